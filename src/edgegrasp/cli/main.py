@@ -1,0 +1,57 @@
+"""The ``edgegrasp`` command line: ``edgegrasp <command> [options]``.
+
+Each subcommand lives in its own module ``edgegrasp.cli.<name>`` exposing
+``add_parser(subparsers) -> None`` (which sets ``func``) — parse, build a config, call the library.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from edgegrasp import __version__
+from edgegrasp.errors import EdgeGraspError
+
+SUBCOMMANDS = ("demo", "predict", "dump", "synth", "graspness", "train", "eval")
+"""Modules under ``edgegrasp.cli``; a name whose module is not present yet is skipped."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="edgegrasp",
+        description="7-DoF parallel-jaw grasp detection from one RGB-D frame (EdgeGrasp).",
+    )
+    parser.add_argument("--version", action="version", version=f"edgegrasp {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in SUBCOMMANDS:
+        try:
+            module = importlib.import_module(f"edgegrasp.cli.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"edgegrasp.cli.{name}":
+                continue
+            raise
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s"
+    )
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except (EdgeGraspError, FileNotFoundError, ValueError) as exc:
+        print(f"edgegrasp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

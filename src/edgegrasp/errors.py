@@ -1,0 +1,22 @@
+"""Named errors. Every bad input raises one of these with a message that names the file or field."""
+
+from __future__ import annotations
+
+
+class EdgeGraspError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class InputError(EdgeGraspError, ValueError):
+    """An argument has the wrong shape, dtype, units or value (NaN, negative width, ...)."""
+
+
+class DatasetError(EdgeGraspError, FileNotFoundError):
+    """A dataset file is missing or malformed; the message names the path."""
+
+
+class SplitError(EdgeGraspError, KeyError):
+    """An unknown split name was asked for."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
+        return str(self.args[0]) if self.args else ""

@@ -1,0 +1,62 @@
+"""Parallel-jaw gripper geometry as data (reference B.2, D.7, E.3d)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True)
+class GripperSpec:
+    """Box model of a parallel-jaw gripper, in metres, in the gripper frame (x approach, y closing, z height).
+
+    With a grasp of width ``w`` and depth ``d`` centred at the origin:
+      * fingers: ``x ∈ (-base_depth, d)`` (evaluator) / ``(d - finger_length, d)`` (collision detector),
+        ``|y| ∈ (w/2, w/2 + finger_width)``, ``|z| < height/2``;
+      * palm (bottom): ``x ∈ (-base_depth - finger_width, -base_depth)``;
+      * approach box: ``approach_dist`` behind the palm, swept by the arm.
+
+    Attributes:
+        max_width: largest opening, m (GraspNet: 0.10).
+        finger_width: finger thickness along y, m (0.01).
+        finger_length: finger length along x used by the model-free collision detector, m (0.06).
+        height: finger extent along z, m (0.02; graspnetAPI's ``GRASP_HEIGHT``).
+        base_depth: distance from the grasp centre back to the palm, m (graspnetAPI's ``depth_base`` 0.02).
+        approach_dist: length of the approach box behind the palm, m (collision detector's 0.05).
+    """
+
+    max_width: float = 0.10
+    finger_width: float = 0.01
+    finger_length: float = 0.06
+    height: float = 0.02
+    base_depth: float = 0.02
+    approach_dist: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if not (value > 0):
+                raise ValueError(f"GripperSpec.{name} must be > 0 m, got {value}")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GripperSpec:
+        unknown = set(data) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"GripperSpec: unknown field(s) {sorted(unknown)}")
+        return cls(**{k: float(v) for k, v in data.items()})
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> GripperSpec:
+        import yaml
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"gripper spec file not found: {path}")
+        return cls.from_dict(yaml.safe_load(path.read_text()) or {})
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+GRASPNET_GRIPPER = GripperSpec()
+"""The gripper of GraspNet-1Billion's labels and evaluator."""

@@ -1,0 +1,1 @@
+"""edgegrasp.labels"""
