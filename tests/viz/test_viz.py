@@ -72,3 +72,19 @@ def test_export_scene_glb_and_ply(tmp_path):
     ply = trimesh.load(export_scene(tmp_path / "s.ply", points, g), process=False)
     assert len(ply.vertices) == 50 + 4 * 8
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_json_round_trip(tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    from edgegrasp.grasp.export import load_json, save_json
+
+    rot = Rotation.from_euler("xyz", [0.3, -0.2, 1.0]).as_matrix()
+    g = _grasp(t=(0.1, -0.05, 0.6), rot=rot, score=0.7)
+    back = load_json(save_json(g, tmp_path / "g.json"))
+    np.testing.assert_allclose(back.to_array(np.float64), g.to_array(np.float64))
+    import json
+
+    record = json.loads((tmp_path / "g.json").read_text())["grasps"][0]
+    np.testing.assert_allclose(Rotation.from_quat(record["quaternion_xyzw"]).as_matrix(), rot, atol=1e-12)
+    np.testing.assert_allclose(record["approach"], rot[:, 0])
