@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from edgegrasp.errors import InputError
+
 GOLDEN_PHI = (np.sqrt(5.0) - 1.0) / 2.0
 """Fibonacci-lattice constant of graspnetAPI's ``generate_views``."""
 
@@ -22,7 +24,7 @@ def grasp_views(n: int = 300, radius: float = 1.0) -> np.ndarray:
         (n, 3) float64 unit (times ``radius``) vectors. The grasp *approach* vector is ``-view``.
     """
     if n <= 0:
-        raise ValueError(f"grasp_views: n must be positive, got {n}")
+        raise InputError(f"grasp_views: n must be positive, got {n}")
     i = np.arange(n, dtype=np.float64)
     z = (2.0 * i + 1.0) / n - 1.0
     r_xy = np.sqrt(np.clip(1.0 - z * z, 0.0, None))
@@ -46,15 +48,15 @@ def views_to_rotation(approach: np.ndarray, angle: np.ndarray | float) -> np.nda
         y (closing) and z (height) axes expressed in the input frame.
     """
     a = np.asarray(approach, dtype=np.float64)
-    if a.shape[-1] != 3:
-        raise ValueError(f"views_to_rotation: approach must have shape (..., 3), got {a.shape}")
+    if a.ndim == 0 or a.shape[-1] != 3:
+        raise InputError(f"views_to_rotation: approach must have shape (..., 3), got {a.shape}")
     ang = np.asarray(angle, dtype=np.float64)
     shape = np.broadcast_shapes(a.shape[:-1], ang.shape)
     a = np.broadcast_to(a, shape + (3,))
     ang = np.broadcast_to(ang, shape)
     norm = np.linalg.norm(a, axis=-1, keepdims=True)
     if np.any(norm == 0):
-        raise ValueError("views_to_rotation: an approach vector has zero length")
+        raise InputError("views_to_rotation: an approach vector has zero length")
     x = a / norm
     y = np.stack([-a[..., 1], a[..., 0], np.zeros_like(a[..., 0])], axis=-1)
     y_norm = np.linalg.norm(y, axis=-1, keepdims=True)
