@@ -65,7 +65,9 @@ class GraspSet:
                     raise InputError("GraspSet.object_ids: must be finite integers")
                 value = np.round(value).astype(np.int64)
             else:
-                value = value.astype(dtype, copy=False)
+                # always a private copy: a view would let the caller change a "frozen" set, and
+                # setflags below would otherwise make the caller's own array read-only
+                value = np.array(value, dtype=dtype, copy=True)
                 bad = ~np.isfinite(value)
                 if bad.any():
                     rows = np.unique(np.nonzero(bad.reshape(n, -1))[0])[:5].tolist()
@@ -94,7 +96,7 @@ class GraspSet:
 
     @classmethod
     def from_array(cls, array: np.ndarray) -> GraspSet:
-        """From graspnetAPI's (N, 17) array ``[score, width, height, depth, R row-major (9), t (3), obj_id]``."""
+        """From graspnetAPI's (N, 17) array ``[score, width, height, depth, R row-major (9), t (3), id]``."""
         a = np.asarray(array)
         if a.ndim != 2 or a.shape[1] != GRASP_ARRAY_LEN:
             raise InputError(
@@ -132,7 +134,7 @@ class GraspSet:
     def concatenate(cls, sets: Sequence[GraspSet]) -> GraspSet:
         if not sets:
             return cls.empty()
-        return cls.from_array(np.concatenate([s.to_array() for s in sets], axis=0))
+        return cls.from_array(np.concatenate([s.to_array(np.float64) for s in sets], axis=0))
 
     # ------------------------------------------------------------------ export
     def to_array(self, dtype: type = np.float32) -> np.ndarray:
@@ -171,6 +173,8 @@ class GraspSet:
         if isinstance(index, (int, np.integer)):
             index = np.array([index])
         idx = np.asarray(index) if not isinstance(index, slice) else index
+        if isinstance(idx, np.ndarray) and idx.size == 0 and idx.dtype != bool:
+            idx = idx.astype(np.intp)  # ``[]`` arrives as float64, which numpy refuses as an index
         if isinstance(idx, np.ndarray) and idx.dtype == bool and idx.shape != (len(self),):
             raise InputError(f"GraspSet: boolean mask of shape {idx.shape} for {len(self)} grasps")
         return GraspSet(
