@@ -35,7 +35,7 @@ class CameraIntrinsics:
         for name in ("fx", "fy"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
-                raise InputError(f"CameraIntrinsics.{name} must be a positive focal length in pixels, got {v}")
+                raise InputError(f"CameraIntrinsics.{name} must be a positive focal length (pixels), got {v}")
         for name in ("cx", "cy"):
             if not np.isfinite(getattr(self, name)):
                 raise InputError(f"CameraIntrinsics.{name} must be finite")
@@ -66,7 +66,8 @@ class CameraIntrinsics:
             raise FileNotFoundError(f"meta file not found: {path}")
         meta = loadmat(str(path))
         if "intrinsic_matrix" not in meta:
-            raise InputError(f"{path}: no 'intrinsic_matrix' key (keys: {sorted(k for k in meta if k[0] != '_')})")
+            keys = sorted(k for k in meta if k[0] != "_")
+            raise InputError(f"{path}: no 'intrinsic_matrix' key (keys: {keys})")
         return cls.from_matrix(meta["intrinsic_matrix"], width, height)
 
     @classmethod
@@ -79,18 +80,27 @@ class CameraIntrinsics:
             data = json.loads(path.read_text())
         except json.JSONDecodeError as exc:
             raise InputError(f"{path}: not valid JSON ({exc})") from exc
+        if not isinstance(data, dict):
+            kind = type(data).__name__
+            raise InputError(f"{path}: expected a JSON object with intrinsics fields, got a {kind}")
+        expected = "expected fx, fy, cx, cy, width, height (or K, width, height)"
         try:
+            size = [_json_int(data[k], k) for k in ("width", "height")]
             if "K" in data:
-                return cls.from_matrix(np.asarray(data["K"]), data["width"], data["height"])
-            return cls(*(float(data[k]) for k in ("fx", "fy", "cx", "cy")), int(data["width"]), int(data["height"]))
+                return cls.from_matrix(np.asarray(data["K"], dtype=np.float64), *size)
+            return cls(*(_json_float(data[k], k) for k in ("fx", "fy", "cx", "cy")), *size)
         except KeyError as exc:
-            raise InputError(
-                f"{path}: missing field {exc}; expected fx, fy, cx, cy, width, height (or K, width, height)"
-            ) from exc
+            raise InputError(f"{path}: missing field {exc}; {expected}") from exc
+        except (InputError, ValueError, TypeError) as exc:
+            raise InputError(f"{path}: {exc}") from exc
 
     @classmethod
     def load(cls, path: str | Path, width: int | None = None, height: int | None = None) -> CameraIntrinsics:
-        """From ``.json``, GraspNet ``.mat`` or a 3×3 ``.npy`` (``camK.npy``; then width/height are needed)."""
+        """From ``.json``, GraspNet ``.mat`` or a 3×3 ``.npy`` (``camK.npy``).
+
+        For ``.mat`` and ``.npy`` the image size is not in the file: pass ``width``/``height``
+        (default: GraspNet's 1280×720).
+        """
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix == ".json":
@@ -120,8 +130,21 @@ class CameraIntrinsics:
         """Raise if an image of ``shape`` (H, W, ...) does not match these intrinsics' size."""
         if tuple(shape[:2]) != (self.height, self.width):
             raise InputError(
-                f"{what} is {shape[1]}x{shape[0]} (W x H) but the intrinsics are for {self.width}x{self.height}"
+                f"{what} is {shape[1]}x{shape[0]} (W x H) but the intrinsics are for "
+                f"{self.width}x{self.height}"
             )
+
+
+def _json_float(value: object, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"field {name!r} must be a number, got {value!r}")
+    return float(value)
+
+
+def _json_int(value: object, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
+        raise InputError(f"field {name!r} must be a whole number of pixels, got {value!r}")
+    return int(value)
 
 
 def depth_to_metres(depth: np.ndarray, depth_scale: float = 1000.0, name: str = "depth") -> np.ndarray:
@@ -142,7 +165,8 @@ def depth_to_metres(depth: np.ndarray, depth_scale: float = 1000.0, name: str = 
     if not np.issubdtype(d.dtype, np.number):
         raise InputError(f"{name}: expected a numeric depth image, got dtype {d.dtype}")
     if np.issubdtype(d.dtype, np.floating) and np.isnan(d).any():
-        raise InputError(f"{name}: contains NaN depth ({int(np.isnan(d).sum())} pixels); use 0 for 'no reading'")
+        n_nan = int(np.isnan(d).sum())
+        raise InputError(f"{name}: contains NaN depth ({n_nan} pixels); use 0 for 'no reading'")
     if (d < 0).any():
         raise InputError(f"{name}: contains negative depth ({int((d < 0).sum())} pixels)")
     if np.isinf(d).any():
@@ -159,7 +183,8 @@ def depth_to_metres(depth: np.ndarray, depth_scale: float = 1000.0, name: str = 
         if depth_scale > 1.0 and median < MIN_PLAUSIBLE_DEPTH_M:
             raise InputError(
                 f"{name}: median raw value {median * depth_scale:.3f} with depth_scale={depth_scale} gives "
-                f"{median * 1000:.2f} mm; the values look like metres given as millimetres (use depth_scale=1)"
+                f"{median * 1000:.2f} mm; the values look like metres given as millimetres "
+                f"(use depth_scale=1)"
             )
     return metres.astype(np.float32)
 
