@@ -1,0 +1,41 @@
+"""Voxel-grid down-sampling of point clouds (Open3D ``voxel_down_sample`` semantics, in numpy)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from edgegrasp.errors import InputError
+
+
+def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    """One point per occupied voxel: the mean of the points inside it.
+
+    The grid starts half a voxel below the points' minimum corner, as Open3D places it, so the result
+    equals Open3D's (and hence GraspNet's / GSNet's) down-sampled cloud up to row order.
+    Hand-written to keep Open3D out of the dependencies.
+
+    Args:
+        points: (N, 3) float, metres, any frame.
+        voxel_size: voxel edge, metres, > 0.
+    Returns:
+        (M, 3) float64 voxel means, metres, same frame, M ≤ N, rows sorted by voxel index.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(f"voxel_downsample: expected (N, 3) points, got {p.shape}")
+    if not voxel_size > 0:
+        raise InputError(f"voxel_downsample: voxel_size must be > 0 m, got {voxel_size}")
+    if not np.isfinite(p).all():
+        raise InputError("voxel_downsample: points contain NaN or inf")
+    if len(p) == 0:
+        return np.zeros((0, 3))
+    grid_origin = p.min(axis=0) - 0.5 * voxel_size
+    cells = np.floor((p - grid_origin) / voxel_size).astype(np.int64)  # (N, 3) ≥ 0
+    try:
+        keys = np.ravel_multi_index(cells.T, cells.max(axis=0) + 1)  # one int64 per voxel
+        _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    except ValueError:  # the grid has more cells than an int64 can index: compare rows instead
+        _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    sums = np.stack([np.bincount(inverse, weights=p[:, i], minlength=len(counts)) for i in range(3)], axis=1)
+    return sums / counts[:, None]
