@@ -1,10 +1,13 @@
-"""Run graspnetAPI's own ``GraspNet.loadGrasp(format='6d')`` and save its arrays (oracle side; NOT edgegrasp).
+"""Run graspnetAPI's own ``GraspNet.loadGrasp(format='6d')`` and save its arrays (oracle side, not edgegrasp).
 
 Runs in the graspnetAPI environment (``EDGEGRASP_ORACLE_PYTHON``), never imported by edgegrasp itself.
 
 usage: python oracle_load_grasp.py --root ROOT --scene 0 --anns 0,1 [--camera realsense] [--thresh 0.4]
        --out X.npz
-Writes ``ann_NNNN`` = (N, 17) float32 GraspGroup arrays.
+       [--images]
+Writes ``ann_NNNN`` = (N, 17) float32 GraspGroup arrays; with ``--images`` also graspnetAPI's ``loadRGB``,
+``loadDepth``, ``loadMask`` and ``loadScenePointCloud(format='numpy')`` results as ``rgb_NNNN``,
+``depth_NNNN``, ``label_NNNN``, ``cloud_NNNN``.
 """
 
 import argparse
@@ -28,6 +31,7 @@ def main() -> None:
     ap.add_argument("--camera", default="realsense")
     ap.add_argument("--thresh", type=float, default=0.4)
     ap.add_argument("--out", required=True)
+    ap.add_argument("--images", action="store_true")
     a = ap.parse_args()
     # split='custom' instead of 'all': 'all' opens object_id_list.txt of all 190 scenes
     api = GraspNet(a.root, a.camera, split="custom", sceneIds=[a.scene])
@@ -41,6 +45,12 @@ def main() -> None:
         group = api.loadGrasp(a.scene, ann, format="6d", camera=a.camera, grasp_labels=grasp_labels,
                               collision_labels=collision_labels, fric_coef_thresh=a.thresh)
         out[f"ann_{ann:04d}"] = np.asarray(group.grasp_group_array, dtype=np.float32)
+        if a.images:
+            out[f"rgb_{ann:04d}"] = api.loadRGB(a.scene, a.camera, ann)
+            out[f"depth_{ann:04d}"] = api.loadDepth(a.scene, a.camera, ann)
+            out[f"label_{ann:04d}"] = api.loadMask(a.scene, a.camera, ann)
+            cloud, _ = api.loadScenePointCloud(a.scene, a.camera, ann, format="numpy")
+            out[f"cloud_{ann:04d}"] = cloud
     np.savez(a.out, **out)
 
 

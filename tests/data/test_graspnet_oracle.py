@@ -1,8 +1,12 @@
-"""``GraspNetDataset.load_grasps`` against graspnetAPI's own ``GraspNet.loadGrasp`` (the oracle), row for row.
+"""edgegrasp's GraspNet reader and writer against graspnetAPI's own ``GraspNet`` (the oracle).
 
-Needs ``EDGEGRASP_ORACLE_PYTHON`` (an interpreter with graspnetAPI) and ``EDGEGRASP_ORACLE_DATASET`` (a
-dataset in GraspNet layout with grasp labels, collision labels and XML annotations, e.g. the one written
-by ``shared/tools/graspnet_oracle/make_primitive_dataset.py``).
+1. ``GraspNetDataset.load_grasps`` vs ``GraspNet.loadGrasp`` row for row on ``EDGEGRASP_ORACLE_DATASET`` (a
+   dataset in GraspNet layout with grasp labels, collision labels and XML annotations, e.g. the one written
+   by ``shared/tools/graspnet_oracle/make_primitive_dataset.py`` with graspnetAPI's own xmlWriter).
+2. graspnetAPI reading a dataset written by ``GraspNetWriter`` (the hand-made one of tiny_graspnet.py):
+   images, point cloud and label grasps.
+
+Needs ``EDGEGRASP_ORACLE_PYTHON`` (an interpreter with graspnetAPI).
 """
 
 from __future__ import annotations
@@ -37,14 +41,29 @@ META_TOL_R, META_TOL_T = 1e-3, 1e-3
 
 
 @pytest.fixture(scope="module")
-def oracle():
+def oracle_python() -> Path:
     python = os.environ.get("EDGEGRASP_ORACLE_PYTHON")
+    if not python:
+        pytest.skip("set EDGEGRASP_ORACLE_PYTHON to run the graspnetAPI oracle")
+    return Path(python)
+
+
+@pytest.fixture(scope="module")
+def oracle(oracle_python):
     root = os.environ.get("EDGEGRASP_ORACLE_DATASET")
-    if not python or not root:
-        pytest.skip("set EDGEGRASP_ORACLE_PYTHON and EDGEGRASP_ORACLE_DATASET to run the graspnetAPI oracle")
+    if not root:
+        pytest.skip("set EDGEGRASP_ORACLE_DATASET to compare load_grasps with graspnetAPI on labelled data")
     if not Path(root, "grasp_label").is_dir():
         pytest.skip(f"{root} has no grasp_label/ folder (is the oracle dataset complete?)")
-    return Path(python), Path(root)
+    return oracle_python, Path(root)
+
+
+def _run_oracle(python: Path, root: Path, scene: int, anns: list[int], out: Path, images: bool = False):
+    cmd = [str(python), str(ORACLE_SCRIPT), "--root", str(root), "--scene", str(scene), "--camera", CAMERA,
+           "--anns", ",".join(map(str, anns)), "--thresh", str(FRICTION_THRESHOLD), "--out", str(out)]
+    proc = subprocess.run(cmd + (["--images"] if images else []), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return np.load(out)
 
 
 def _match_rows(ours: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -63,12 +82,7 @@ def test_load_grasps_matches_graspnetapi(oracle, tmp_path):
     ds = GraspNetDataset(root, CAMERA)
     scene = ds.scenes_on_disk()[0]
     anns = ds.ann_ids(scene)
-    out = tmp_path / "oracle.npz"
-    cmd = [str(python), str(ORACLE_SCRIPT), "--root", str(root), "--scene", str(scene), "--camera", CAMERA,
-           "--anns", ",".join(map(str, anns)), "--thresh", str(FRICTION_THRESHOLD), "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    ref_all = np.load(out)
+    ref_all = _run_oracle(python, root, scene, anns, tmp_path / "oracle.npz")
     report = []
     for ann in anns:
         ref = ref_all[f"ann_{ann:04d}"]
@@ -88,3 +102,27 @@ def test_load_grasps_matches_graspnetapi(oracle, tmp_path):
             # the native row order is the same too (objects in list order, labels in C order)
             assert np.array_equal(idx, np.arange(len(idx))), f"ann {ann} ({source}): row order differs"
     print("\n".join(report), file=sys.stderr)
+
+
+def test_graspnetapi_reads_what_the_writer_wrote(oracle_python, tiny_dataset, tmp_path):
+    """graspnetAPI (cv2 / its xmlReader / np.load) reads GraspNetWriter's files as edgegrasp does."""
+    ds = GraspNetDataset(tiny_dataset.root, CAMERA)
+    scene = ds.scenes_on_disk()[0]
+    anns = ds.ann_ids(scene)
+    ref = _run_oracle(oracle_python, tiny_dataset.root, scene, anns, tmp_path / "oracle.npz", images=True)
+    for ann in anns:
+        rgb, depth_mm, label = tiny_dataset.images[ann]
+        np.testing.assert_array_equal(ref[f"rgb_{ann:04d}"], rgb)
+        assert ref[f"depth_{ann:04d}"].dtype == np.uint16
+        np.testing.assert_array_equal(ref[f"depth_{ann:04d}"], depth_mm)
+        np.testing.assert_array_equal(ref[f"label_{ann:04d}"], label)
+        np.testing.assert_allclose(ref[f"cloud_{ann:04d}"], ds.frame(scene, ann).point_cloud(), atol=1e-6)
+        ours = ds.load_grasps(scene, ann, FRICTION_THRESHOLD, pose_source="xml").to_array(np.float32)
+        theirs = ref[f"ann_{ann:04d}"]
+        assert ours.shape == theirs.shape and len(ours) > 0
+        diff = np.abs(ours.astype(np.float64) - theirs)
+        exact, d_r, d_t = diff[:, EXACT_COLUMNS].max(), diff[:, 4:13].max(), diff[:, 13:16].max()
+        print(f"writer dataset ann {ann}: {len(ours)} grasps; max |diff| exact {exact:.2g}, R {d_r:.2g}, "
+              f"t {d_t:.2g} m", file=sys.stderr)
+        assert diff[:, EXACT_COLUMNS].max() <= EXACT_TOL
+        assert diff[:, 4:13].max() < XML_TOL_R and diff[:, 13:16].max() < XML_TOL_T
