@@ -282,3 +282,30 @@ def test_writer_orders_objects_by_object_id_list(tmp_path):
     ds = GraspNetDataset(tmp_path)
     assert list(ds.object_poses(0, 0)) == [7, 3]
     assert list(ds.object_poses(0, 0, source="xml")) == [7, 3]
+
+
+def test_one_and_zero_object_meta(tmp_path):
+    """(3, 4, 1) poses survive (and MATLAB's squeezed (3, 4) reads too); a frame may hold no object."""
+    from edgegrasp.data.meta import read_meta, write_meta
+
+    write_meta(tmp_path / "one.mat", {5: np.eye(4)}, INTRINSICS.matrix)
+    assert scipy.io.loadmat(str(tmp_path / "one.mat"))["poses"].shape == (3, 4, 1)
+    assert read_meta(tmp_path / "one.mat").object_ids.tolist() == [5]
+    squeezed = {"poses": np.eye(4)[:3], "cls_indexes": [[6]], "intrinsic_matrix": np.eye(3)}
+    squeezed["factor_depth"] = 1000.0
+    scipy.io.savemat(str(tmp_path / "squeezed.mat"), squeezed)
+    assert read_meta(tmp_path / "squeezed.mat").object_ids.tolist() == [5]
+    write_meta(tmp_path / "none.mat", {}, INTRINSICS.matrix)
+    assert read_meta(tmp_path / "none.mat").poses.shape == (0, 4, 4)
+
+
+def test_point_cloud_ply_model(fresh_dataset):
+    """A ply holding only vertices (allowed by graspnetAPI's evaluator) gives model_points, not a mesh."""
+    import trimesh
+
+    ds = GraspNetDataset(fresh_dataset.root)
+    points = np.random.default_rng(0).random((10, 3))
+    ds.layout.model_ply(7).write_bytes(trimesh.PointCloud(points).export(file_type="ply"))
+    np.testing.assert_allclose(ds.model_points(7), points)
+    with pytest.raises(DatasetError, match="point cloud"):
+        ds.model_mesh(7)

@@ -288,12 +288,19 @@ def _load_transforms(path: Path, stacked: bool) -> np.ndarray:
 
 
 def _load_geometry(path: Path) -> trimesh.Trimesh | trimesh.PointCloud:
+    """A ply as stored: a mesh, or a point cloud (GraspNet's evaluator only needs vertices); no merging."""
     if not path.is_file():
         raise DatasetError(f"model file not found: {path}")
     try:
-        return trimesh.load(path, force="mesh", process=False)
+        geometry = trimesh.load(path, process=False)  # force="mesh" would drop a point cloud's vertices
     except Exception as exc:  # trimesh raises many types for bad files
         raise DatasetError(f"{path}: cannot be read as a mesh ({exc})") from exc
+    if isinstance(geometry, trimesh.Scene):
+        parts = list(geometry.geometry.values())
+        geometry = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts)
+    if not isinstance(geometry, (trimesh.Trimesh, trimesh.PointCloud)) or len(geometry.vertices) == 0:
+        raise DatasetError(f"{path}: holds no vertices")
+    return geometry
 
 
 def read_frame(
