@@ -11,7 +11,7 @@ from tiny_graspnet import INTRINSICS, realsense_example_dir
 
 from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.data.graspnet import read_frame
-from edgegrasp.data.images import write_depth, write_mask, write_rgb
+from edgegrasp.data.images import read_depth, write_depth, write_mask, write_rgb
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, points_to_pixels
 
@@ -151,6 +151,12 @@ def real_frame():
         pytest.skip(f"real RealSense example not found at {folder} (set EDGEGRASP_REALSENSE_EXAMPLE)")
     files = ("color.png", "depth.png", "meta.mat", "workspace_mask.png")
     return read_frame(*(folder / name for name in files))
+
+
+def test_real_depth_png_is_uint16_millimetres(real_frame):
+    raw = read_depth(realsense_example_dir() / "depth.png")
+    assert raw.dtype == np.uint16 and raw.shape == (720, 1280)
+    np.testing.assert_array_equal(real_frame.depth, (raw / 1000.0).astype(np.float32))
 
 
 def test_real_frame_reads(real_frame):

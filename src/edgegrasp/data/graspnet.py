@@ -36,8 +36,9 @@ __all__ = ["GraspNetDataset", "dump_path", "read_frame"]
 
 GRASPNET_IMAGE_SIZE = (1280, 720)
 """(width, height) of GraspNet-1Billion images; used for intrinsics when a frame has no image on disk."""
-LABEL_CACHE_SIZE = 16
-"""Objects whose grasp labels stay in memory (GraspNet: up to ~0.5 GB each as float32)."""
+LABEL_CACHE_SIZE = 10
+"""Objects whose grasp labels stay in memory: a GraspNet scene holds ~10 objects, so a scene's frames reuse
+them. Memory: ~0.85 GB per object at Np ≈ 3.5k as float32 (Np · 14400 · 4 values + bools)."""
 COLLISION_CACHE_SIZE = 4
 """Scenes whose collision labels stay in memory."""
 PoseSource = Literal["meta", "xml"]

@@ -162,7 +162,7 @@ class GraspNetWriter:
             intrinsics.check_image(a.shape, f"write_frame {what}")
         ordered = self._ordered_poses(scene_id, poses)
         if label.size and label.max() > 0:
-            unknown = sorted(set(np.unique(label[label > 0]) - 1) - set(ordered))
+            unknown = sorted({int(v) - 1 for v in np.unique(label[label > 0])} - set(ordered))
             if unknown:
                 raise InputError(f"write_frame: label image has object id(s) {unknown} without a pose")
         names = object_names or {}
