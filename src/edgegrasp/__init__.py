@@ -1,7 +1,7 @@
 """edgegrasp: 7-DoF parallel-jaw grasp detection from one RGB-D frame (EdgeGrasp).
 
 Public API (stable names):
-    GraspSet, GripperSpec, CameraIntrinsics, grasp_views, views_to_rotation
+    GraspSet, GripperSpec, CameraIntrinsics, grasp_views, views_to_rotation, grasp_nms
 """
 
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError, SplitError
@@ -9,6 +9,7 @@ from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.geometry.views import grasp_views, views_to_rotation
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.grasp.nms import grasp_nms
 
 __version__ = "0.1.0"
 
@@ -21,6 +22,7 @@ __all__ = [
     "GripperSpec",
     "InputError",
     "SplitError",
+    "grasp_nms",
     "grasp_views",
     "views_to_rotation",
 ]
