@@ -27,9 +27,9 @@ from edgegrasp.data.layout import GraspNetLayout, dump_path
 from edgegrasp.data.meta import FrameMeta, read_meta
 from edgegrasp.data.sdf_file import SdfGrid, read_sdf
 from edgegrasp.data.splits import default_splits, read_splits, select_split
-from edgegrasp.data.workspace import workspace_mask
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres, depth_to_points
+from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
 from edgegrasp.grasp.grasp_set import GraspSet
 
 __all__ = ["GraspNetDataset", "dump_path", "read_frame"]
@@ -162,10 +162,12 @@ class GraspNetDataset:
         raise InputError(f"pose source must be 'meta' or 'xml', got {source!r}")
 
     def workspace_mask(self, scene_id: int, ann_id: int) -> np.ndarray:
-        """(H, W) bool GraspNet workspace mask (``edgegrasp.data.workspace``) of one frame."""
+        """(H, W) bool GraspNet workspace mask of one frame (``geometry.workspace``; foreground box from
+        pixels with depth, grown by 2 cm in the table frame, AND depth > 0)."""
         frame = self.frame(scene_id, ann_id)
         cam_to_table = self.cam0_wrt_table(scene_id) @ self.camera_pose(scene_id, ann_id)
-        return workspace_mask(depth_to_points(frame.depth, frame.intrinsics), frame.label, cam_to_table)
+        points = depth_to_points(frame.depth, frame.intrinsics)
+        return workspace_mask_from_segmentation(points, frame.label, cam_to_table)
 
     # ------------------------------------------------------------------ per scene
     def camera_poses(self, scene_id: int) -> np.ndarray:
