@@ -1,0 +1,395 @@
+"""Evaluate a dump folder over the scenes of a split: per-frame (top_k, n_μ) precision, AP summary, report.
+
+A dump is graspnetAPI's layout, ``DUMP/scene_XXXX/<camera>/NNNN.npy`` with (N, 17) grasps in the
+camera frame. Frames are those of the dataset (``GraspNetDataset.ann_ids``); a frame whose dump file
+is missing scores zero (with a warning), a malformed file raises :class:`DumpError` naming it.
+Frames run in a process pool with ``workers > 1``; each process builds an object's model points and
+ray caster once.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import functools
+import json
+import logging
+import multiprocessing
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import trimesh
+from tqdm import tqdm
+
+from edgegrasp.data.graspnet import GraspNetDataset, dump_path
+from edgegrasp.data.images import read_label
+from edgegrasp.errors import DatasetError, InputError
+from edgegrasp.eval.ap import APSummary, EvalObject, FrameScene, evaluate_frame
+from edgegrasp.eval.edge import edge_grasp_mask
+from edgegrasp.eval.force_closure import NORMAL_METHOD, ContactFinder, NormalMethod
+from edgegrasp.eval.model_points import TableGrid, voxel_sample_points
+from edgegrasp.eval.protocol import GRASPNET_PROTOCOL, EvalProtocol
+from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN, GraspSet
+from edgegrasp.utils.atomic import atomic_write, write_text_atomic
+
+log = logging.getLogger(__name__)
+
+PoseSource = Literal["meta", "xml"]
+REPORT_SPLITS = ("test_seen", "test_similar", "test_novel")
+"""Sub-splits reported on their own (paper Table I: seen / similar / novel) when evaluated."""
+OBJECT_CACHE_SIZE = 128
+"""Objects (model points + ray caster) kept per process; GraspNet has 88."""
+WIDTH_COLUMN = 1
+"""Column of the width in graspnetAPI's 17-column grasp array."""
+
+
+class DumpError(InputError):
+    """A grasp dump file is malformed (not an (N, 17) finite array with proper rotations)."""
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One evaluated frame.
+
+    Attributes:
+        scene_id, ann_id: the frame.
+        precision: (top_k, n_μ) float64 precision@k (zeros for a missing dump).
+        status: ``"ok"`` or ``"missing"`` (no dump file).
+        num_input: grasps in the dump (after the edge filter, when on).
+        num_after_nms: grasps left by NMS.
+        num_evaluated: grasps that went through the checks (≤ ~top_k).
+        num_collision: of those, colliding with the scene.
+        num_empty: of those, empty.
+        num_force_closure: of those, in force closure at the largest μ.
+        seconds: wall time of the frame, s.
+    """
+
+    scene_id: int
+    ann_id: int
+    precision: np.ndarray
+    status: str
+    num_input: int = 0
+    num_after_nms: int = 0
+    num_evaluated: int = 0
+    num_collision: int = 0
+    num_empty: int = 0
+    num_force_closure: int = 0
+    seconds: float = 0.0
+
+    @property
+    def ap(self) -> float:
+        return float(100.0 * self.precision.mean())
+
+    def to_dict(self) -> dict:
+        return {
+            "scene": self.scene_id,
+            "ann": self.ann_id,
+            "AP": self.ap,
+            "status": self.status,
+            "grasps_in": self.num_input,
+            "after_nms": self.num_after_nms,
+            "evaluated": self.num_evaluated,
+            "collision": self.num_collision,
+            "empty": self.num_empty,
+            "force_closure": self.num_force_closure,
+            "time_s": self.seconds,
+        }
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """How a dump is evaluated (everything but the dataset and the dump).
+
+    Attributes:
+        protocol: the metric's parameters.
+        pose_source: object poses from ``meta`` (exact) or the ``xml`` annotations (what graspnetAPI's
+            ``eval_scene`` reads; rounded to 8 decimals by graspnetAPI's writer).
+        edge_px: when set, edge-only AP: only grasps within this many pixels of a ground-truth object
+            boundary are evaluated (``edgegrasp.eval.edge``).
+        normal_method: contact normals, ``"probe"`` (dex-net's plane fit) or ``"face"`` (``force_closure``).
+    """
+
+    protocol: EvalProtocol = field(default=GRASPNET_PROTOCOL)
+    pose_source: PoseSource = "meta"
+    edge_px: float | None = None
+    normal_method: NormalMethod = NORMAL_METHOD
+
+
+@dataclass(frozen=True)
+class EvalReport:
+    """All frames of one evaluation and where they came from."""
+
+    dataset: str
+    dump: str
+    camera: str
+    split: str
+    settings: EvalSettings
+    frames: tuple[FrameResult, ...]
+    splits: dict[str, list[int]]
+
+    @property
+    def precision(self) -> np.ndarray:
+        """(F, top_k, n_μ) float64 per-frame precision, in ``frames`` order."""
+        p = self.settings.protocol
+        if not self.frames:
+            return np.zeros((0, p.top_k, len(p.friction_coefficients)))
+        return np.stack([f.precision for f in self.frames])
+
+    def summary(self, scene_ids: Iterable[int] | None = None) -> APSummary:
+        """AP over the frames of ``scene_ids`` (all frames when None)."""
+        wanted = None if scene_ids is None else set(int(s) for s in scene_ids)
+        keep = [i for i, f in enumerate(self.frames) if wanted is None or f.scene_id in wanted]
+        return APSummary.from_precision(self.precision[keep])
+
+    def split_summaries(self) -> dict[str, APSummary]:
+        """``{split: APSummary}``: the standard test sub-splits that were evaluated, then the asked split."""
+        evaluated = {f.scene_id for f in self.frames}
+        out = {}
+        for name in REPORT_SPLITS:
+            scenes = set(self.splits.get(name, [])) & evaluated
+            if name != self.split and scenes:
+                out[name] = self.summary(scenes)
+        out[self.split] = self.summary()
+        return out
+
+    def to_dict(self) -> dict:
+        proto = self.settings.protocol
+        scenes = sorted({f.scene_id for f in self.frames})
+        return {
+            "dataset": self.dataset,
+            "dump": self.dump,
+            "camera": self.camera,
+            "split": self.split,
+            "settings": {
+                "protocol": proto.to_dict(),
+                "pose_source": self.settings.pose_source,
+                "edge_px": self.settings.edge_px,
+                "normal_method": self.settings.normal_method,
+            },
+            "summary": {name: s.to_dict(proto) for name, s in self.split_summaries().items()},
+            "scenes": {str(s): self.summary([s]).to_dict(proto) for s in scenes},
+            "missing_frames": sum(f.status == "missing" for f in self.frames),
+            "time_per_frame_s": float(np.mean([f.seconds for f in self.frames])) if self.frames else 0.0,
+            "frames": [f.to_dict() for f in self.frames],
+        }
+
+    def save(self, path: str | Path) -> tuple[Path, Path]:
+        """Write the JSON report at ``path`` and the per-frame arrays at ``<path stem>_acc.npz`` (atomic).
+
+        The npz holds ``precision`` (F, top_k, n_μ), ``scene`` (F,), ``ann`` (F,) and ``mu`` (n_μ,).
+        """
+        path = Path(path)
+        write_text_atomic(path, json.dumps(self.to_dict(), indent=1) + "\n")
+        npz = path.with_name(path.stem + "_acc.npz")
+        with atomic_write(npz) as f:
+            np.savez(
+                f,
+                precision=self.precision,
+                scene=np.array([fr.scene_id for fr in self.frames], dtype=np.int64),
+                ann=np.array([fr.ann_id for fr in self.frames], dtype=np.int64),
+                mu=np.array(self.settings.protocol.friction_coefficients),
+            )
+        return path, npz
+
+
+# ---------------------------------------------------------------------------------------------- dumps
+def load_dump(path: str | Path) -> GraspSet:
+    """One frame's grasps from an (N, 17) ``.npy``, widths below 0 clipped to 0 (as graspnetAPI does).
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        DumpError: unreadable, wrong shape or dtype, NaN/inf, or a rotation that is not orthonormal.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"dump file not found: {path}")
+    try:
+        array = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise DumpError(f"{path}: not a readable numeric .npy array ({exc})") from exc
+    if array.ndim != 2 or array.shape[1] != GRASP_ARRAY_LEN:
+        raise DumpError(
+            f"{path}: expected grasps of shape (N, {GRASP_ARRAY_LEN}) "
+            f"[score, width, height, depth, R(9), t(3), object_id], got {array.shape}"
+        )
+    if not np.issubdtype(array.dtype, np.number) or np.issubdtype(array.dtype, np.complexfloating):
+        raise DumpError(f"{path}: expected a real numeric dtype, got {array.dtype}")
+    array = array.astype(np.float64)
+    bad = ~np.isfinite(array)
+    if bad.any():
+        rows, cols = np.nonzero(bad)
+        where = list(zip(rows[:5].tolist(), cols[:5].tolist()))
+        raise DumpError(f"{path}: NaN or inf at (row, column) {where}")
+    array[:, WIDTH_COLUMN] = np.maximum(array[:, WIDTH_COLUMN], 0.0)
+    try:
+        return GraspSet.from_array(array)
+    except InputError as exc:
+        raise DumpError(f"{path}: {exc}") from exc
+
+
+# ---------------------------------------------------------------------------------------------- models
+def load_eval_object(
+    dataset: GraspNetDataset,
+    obj_id: int,
+    protocol: EvalProtocol = GRASPNET_PROTOCOL,
+    normal_method: NormalMethod = NORMAL_METHOD,
+) -> EvalObject:
+    """Model points (ply vertices voxel-sampled) and the ray caster of one object.
+
+    The force-closure mesh is ``nontextured.ply`` when it has faces, else ``textured.obj``.
+    """
+    points = voxel_sample_points(dataset.model_points(obj_id), protocol.model_voxel_size)
+    try:
+        mesh = dataset.model_mesh(obj_id)
+    except DatasetError:
+        obj_path = dataset.layout.model_obj(obj_id)
+        if not obj_path.is_file():
+            raise DatasetError(
+                f"object {obj_id}: {dataset.layout.model_ply(obj_id)} has no faces and {obj_path} is "
+                "missing; force closure needs a triangle mesh"
+            ) from None
+        mesh = trimesh.load(obj_path, force="mesh", process=False)
+    return EvalObject(obj_id=int(obj_id), points=points, contacts=ContactFinder(mesh, normal_method))
+
+
+class FrameEvaluator:
+    """Evaluates single frames of one dataset and dump; caches objects (one instance per process)."""
+
+    def __init__(self, dataset: GraspNetDataset, dump_root: str | Path, settings: EvalSettings) -> None:
+        self.dataset = dataset
+        self.dump_root = Path(dump_root)
+        self.settings = settings
+        self._object = functools.lru_cache(maxsize=OBJECT_CACHE_SIZE)(self._load_object)
+
+    def _load_object(self, obj_id: int) -> EvalObject:
+        return load_eval_object(self.dataset, obj_id, self.settings.protocol, self.settings.normal_method)
+
+    def scene(self, scene_id: int, ann_id: int) -> FrameScene:
+        """The frame's ground truth: objects with poses (object_id_list order), table in the camera frame."""
+        poses = self.dataset.object_poses(scene_id, ann_id, self.settings.pose_source)
+        listed = self.dataset.object_ids(scene_id)
+        order = [o for o in listed if o in poses] + sorted(o for o in poses if o not in listed)
+        cam_to_table = self.dataset.cam0_wrt_table(scene_id) @ self.dataset.camera_pose(scene_id, ann_id)
+        return FrameScene(
+            objects=tuple(self._object(o) for o in order),
+            poses=np.stack([poses[o] for o in order]) if order else np.zeros((0, 4, 4)),
+            table=TableGrid.graspnet(np.linalg.inv(cam_to_table)),
+        )
+
+    def __call__(self, scene_id: int, ann_id: int) -> FrameResult:
+        start = time.perf_counter()
+        protocol = self.settings.protocol
+        path = dump_path(self.dump_root, scene_id, self.dataset.camera, ann_id)
+        if not path.is_file():
+            log.warning("no dump for scene %d frame %d (%s): counted as zero AP", scene_id, ann_id, path)
+            zeros = np.zeros((protocol.top_k, len(protocol.friction_coefficients)))
+            return FrameResult(scene_id, ann_id, zeros, "missing", seconds=time.perf_counter() - start)
+        grasps = load_dump(path)
+        if self.settings.edge_px is not None and len(grasps):
+            grasps = grasps[self._edge_mask(grasps, scene_id, ann_id)]
+        result = evaluate_frame(grasps, self.scene(scene_id, ann_id), protocol)
+        return FrameResult(
+            scene_id=scene_id,
+            ann_id=ann_id,
+            precision=result.precision,
+            status="ok",
+            num_input=result.num_input,
+            num_after_nms=result.num_after_nms,
+            num_evaluated=len(result.grasps),
+            num_collision=int(result.collision.sum()),
+            num_empty=int(result.empty.sum()),
+            num_force_closure=int((result.friction > 0).sum()),
+            seconds=time.perf_counter() - start,
+        )
+
+    def _edge_mask(self, grasps: GraspSet, scene_id: int, ann_id: int) -> np.ndarray:
+        label_path = self.dataset.layout.label(scene_id, ann_id)
+        if not label_path.is_file():
+            raise DatasetError(f"edge-only AP needs the label image, not found: {label_path}")
+        label = read_label(label_path)
+        intrinsics = self.dataset.intrinsics(scene_id, ann_id)
+        return edge_grasp_mask(grasps.translations, intrinsics, label, self.settings.edge_px)
+
+
+# ---------------------------------------------------------------------------------------------- pool
+_WORKER: FrameEvaluator | None = None
+
+
+def _init_worker(root: str, camera: str, dump_root: str, settings: EvalSettings) -> None:
+    global _WORKER
+    _WORKER = FrameEvaluator(GraspNetDataset(root, camera), dump_root, settings)
+
+
+def _run_in_worker(scene_id: int, ann_id: int) -> FrameResult:
+    assert _WORKER is not None, "worker not initialised"
+    return _WORKER(scene_id, ann_id)
+
+
+def evaluate_dump(
+    dataset: GraspNetDataset,
+    dump_root: str | Path,
+    split: str = "test",
+    scene_ids: Sequence[int] | None = None,
+    settings: EvalSettings | None = None,
+    workers: int = 1,
+    progress: bool = True,
+) -> EvalReport:
+    """Evaluate every frame of a split's scenes (or of ``scene_ids``) against the dump.
+
+    Args:
+        dataset: ground truth.
+        dump_root: dump folder (``scene_XXXX/<camera>/NNNN.npy``).
+        split: split name (its scenes are evaluated unless ``scene_ids`` is given; also the report label).
+        scene_ids: explicit scenes, overriding the split's.
+        settings: protocol, pose source, edge filter.
+        workers: processes (1 = in this process).
+        progress: show a tqdm bar over frames.
+    Returns:
+        :class:`EvalReport` with frames in (scene, ann) order.
+    """
+    settings = settings or EvalSettings()
+    dump_root = Path(dump_root)
+    if not dump_root.is_dir():
+        raise DatasetError(f"dump folder not found: {dump_root}")
+    scenes = list(scene_ids) if scene_ids is not None else dataset.scene_ids(split)
+    on_disk = set(dataset.scenes_on_disk())
+    absent = [s for s in scenes if s not in on_disk]
+    if absent:
+        raise DatasetError(f"{dataset.root}: split {split!r} lists scenes not on disk: {absent[:10]}")
+    tasks = [(s, a) for s in scenes for a in dataset.ann_ids(s)]
+    bar = tqdm(total=len(tasks), unit="frame", desc=f"eval {split}", disable=not progress)
+    results: dict[tuple[int, int], FrameResult] = {}
+    try:
+        if workers <= 1:
+            evaluator = FrameEvaluator(dataset, dump_root, settings)
+            for task in tasks:
+                results[task] = evaluator(*task)
+                bar.update()
+                bar.set_postfix(AP=f"{results[task].ap:.1f}")
+        else:
+            context = multiprocessing.get_context("spawn")  # no fork: safe with threads and BLAS pools
+            init = (str(dataset.root), dataset.camera, str(dump_root), settings)
+            pool_args = {"mp_context": context, "initializer": _init_worker, "initargs": init}
+            with cf.ProcessPoolExecutor(workers, **pool_args) as pool:
+                futures = {pool.submit(_run_in_worker, *task): task for task in tasks}
+                try:
+                    for future in cf.as_completed(futures):
+                        results[futures[future]] = future.result()
+                        bar.update()
+                except BaseException:
+                    pool.shutdown(wait=False, cancel_futures=True)  # a malformed dump stops the run
+                    raise
+    finally:
+        bar.close()
+    return EvalReport(
+        dataset=str(dataset.root),
+        dump=str(dump_root),
+        camera=dataset.camera,
+        split=split,
+        settings=settings,
+        frames=tuple(results[t] for t in tasks),
+        splits=dataset.splits(),
+    )
