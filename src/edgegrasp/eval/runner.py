@@ -358,7 +358,10 @@ def evaluate_dump(
     on_disk = set(dataset.scenes_on_disk())
     absent = [s for s in scenes if s not in on_disk]
     if absent:
-        raise DatasetError(f"{dataset.root}: split {split!r} lists scenes not on disk: {absent[:10]}")
+        raise DatasetError(
+            f"{dataset.root}: scenes of split {split!r} not on disk: {absent[:10]}"
+            f"{' ...' if len(absent) > 10 else ''} (on disk: {sorted(on_disk)[:10]}; choose scenes explicitly)"
+        )
     tasks = [(s, a) for s in scenes for a in dataset.ann_ids(s)]
     bar = tqdm(total=len(tasks), unit="frame", desc=f"eval {split}", disable=not progress)
     results: dict[tuple[int, int], FrameResult] = {}
