@@ -31,8 +31,9 @@ NMS_ROTATION_THRESH = float(np.deg2rad(30.0))
 """GraspNet's NMS rotation threshold, radians (30°)."""
 NMS_PAIR_BUDGET = 1_000_000
 """Largest number of candidate pairs gathered in one block (about 30 MB); bounds memory for dense clusters."""
-NMS_MIN_BLOCK, NMS_MAX_BLOCK = 16, 4096
-"""Smallest / largest number of candidates per block."""
+NMS_MIN_BLOCK, NMS_MAX_BLOCK = 16, 256
+"""Smallest / largest number of candidates per block (small blocks waste little work on candidates
+that an earlier one in the same block suppresses; 256 measured best on clustered and uniform sets)."""
 NMS_KDTREE_LEAF_SIZE = 64
 """KD-tree leaf size for the 7-D NMS features (measured faster than scipy's 16 here)."""
 _QUERY_MARGIN = 1e-4
