@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+
 import numpy as np
 import pytest
 
@@ -97,3 +100,32 @@ def test_views_to_rotation_errors():
         views_to_rotation(np.zeros((4, 2)), 0.0)
     with pytest.raises(InputError, match="zero length"):
         views_to_rotation(np.zeros(3), 0.0)
+
+
+ORACLE_SCRIPT = """
+import sys
+import numpy as np
+from graspnetAPI.utils.rotation import batch_viewpoint_params_to_matrix
+from graspnetAPI.utils.utils import generate_views
+views = generate_views(300)
+angles = np.tile(np.arange(12) * np.pi / 12, 300)
+rotations = batch_viewpoint_params_to_matrix(-np.repeat(views, 12, 0), angles)
+np.savez(sys.argv[1], views=views, rotations=rotations)
+"""
+
+
+@pytest.mark.oracle
+def test_matches_graspnetapi(tmp_path):
+    python = os.environ.get("EDGEGRASP_ORACLE_PYTHON")
+    if not python:
+        pytest.skip("EDGEGRASP_ORACLE_PYTHON is not set (graspnetAPI side environment)")
+    out = tmp_path / "oracle.npz"
+    subprocess.run([python, "-c", ORACLE_SCRIPT, str(out)], check=True, capture_output=True, timeout=300)
+    oracle = np.load(out)
+    views = grasp_views(N_VIEWS)
+    # graspnetAPI computes in float32 (np.arange(N, dtype=float32)); its angle 2 pi i phi reaches ~1161 rad,
+    # so its views differ from the float64 formula by up to ~5e-5
+    np.testing.assert_allclose(views, oracle["views"], atol=1e-4)
+    angles = np.tile(np.arange(12) * np.pi / 12, N_VIEWS)
+    rotations = views_to_rotation(-np.repeat(views, 12, axis=0), angles)
+    np.testing.assert_allclose(rotations, oracle["rotations"], atol=1e-4)
