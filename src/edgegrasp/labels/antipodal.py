@@ -1,0 +1,348 @@
+"""Per-object grasp labels on GraspNet's grid, by ray casting (reference A.6, B.2, B.3, E.3).
+
+For every label point ``p`` on the surface and every (view, in-plane angle, depth) of the grid, the
+grasp is the one graspnetAPI's ``loadGrasp`` rebuilds from the label: centre = ``p``, rotation =
+``views_to_rotation(-view, angle)``, fingers symmetric at ``±width/2`` along the closing axis y,
+fingertips at ``x = depth``. The gripper is the evaluator's (``GripperSpec``: height, finger width,
+base depth). For each grasp:
+
+* **width** = 2 · (largest |y| of the object inside the finger slab ``-base_depth < x < depth``,
+  ``|z| < height/2``) + ``width_margin``; the slab is probed by rays cast along ∓y from outside the
+  widest opening on a grid of lines (x every ``line_spacing``, a few z levels);
+* **object collision**: the width exceeds ``max_width``, a ray starts inside the object (the object
+  is wider than the gripper can open), the palm box ``-base_depth - finger_width < x < -base_depth``
+  overlaps the object, or fewer than ``empty_min_points`` evaluator model points (``eval_points``)
+  lie between the fingers (graspnetAPI's "empty" grasp); views pointing away from the surface
+  (``view · n ≤ view_cone_cos``) are not cast and count as collisions;
+* **μ**: the jaws close along the line ``x = depth, z = 0`` (where dex-net closes them) from
+  ``±width/2`` towards the centre; the first hits are the contacts, and the smallest friction
+  coefficient of an antipodal grasp is ``tan`` of the larger angle between a contact's inward normal
+  and the closing line. It is rounded up to ``mu_step`` and stored as the score, or −1 when there are
+  no two contacts, the grasp collides, or μ > ``mu_max``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from edgegrasp.errors import InputError
+from edgegrasp.geometry.views import grasp_views, views_to_rotation
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.labels.raycast import MeshRayCaster
+
+log = logging.getLogger(__name__)
+
+GRASPNET_DEPTHS = (0.01, 0.02, 0.03, 0.04)
+"""Approach depths of the label grid, m (reference B.3)."""
+GRASPNET_NUM_VIEWS = 300
+"""Approach views of the label grid (Fibonacci lattice)."""
+GRASPNET_NUM_ANGLES = 12
+"""In-plane angles ``a·π/12`` of the label grid."""
+NO_GRASP_SCORE = -1.0
+"""Score of a label entry that is not a force-closure grasp (GraspNet convention)."""
+SAMPLES_PER_M2 = 1.0e6
+"""Surface samples per m² from which label points are voxel-thinned (one per mm²)."""
+GEOM_TOL = 1e-6
+"""Tolerance for comparing line positions with depths, m."""
+
+
+@dataclass(frozen=True)
+class AntipodalConfig:
+    """Label grid and labelling parameters.
+
+    Attributes:
+        point_spacing: label points are one surface point per voxel of this edge, m (GraspNet ≈ 5 mm).
+        max_points: if set, at most this many label points, picked by farthest-point sampling.
+        num_views: approach views (300 in GraspNet).
+        num_angles: in-plane angles over [0, π) (12).
+        depths: approach depths, m.
+        view_cone_cos: views with ``view · normal`` at or below this are skipped (0 = the outer hemisphere).
+        line_spacing: x spacing of the probing lines in the finger slab, m.
+        height_levels: z levels of the probing lines as fractions of ``height/2`` (must contain 0).
+        palm_levels: x levels of the palm probing lines as fractions of ``finger_width`` behind the
+            palm's front face.
+        width_margin: added to twice the object's half-extent to get the stored width, m.
+        mu_step: μ quantisation step (labels are multiples of it).
+        mu_max: largest stored μ; a grasp that needs more scores −1 (GraspNet labels stop at 1.0).
+        empty_min_points: fewest evaluator model points between the fingers (graspnetAPI: 10).
+        batch_orientations: (point, view, angle) triples cast per batch (memory ≈ 10 kB each).
+    """
+
+    point_spacing: float = 0.005
+    max_points: int | None = None
+    num_views: int = GRASPNET_NUM_VIEWS
+    num_angles: int = GRASPNET_NUM_ANGLES
+    depths: tuple[float, ...] = GRASPNET_DEPTHS
+    view_cone_cos: float = 0.0
+    line_spacing: float = 0.005
+    height_levels: tuple[float, ...] = (-0.9, 0.0, 0.9)
+    palm_levels: tuple[float, ...] = (0.5, 0.95)
+    width_margin: float = 0.01
+    mu_step: float = 0.1
+    mu_max: float = 1.0
+    empty_min_points: int = 10
+    batch_orientations: int = 4096
+
+    def __post_init__(self) -> None:
+        if self.point_spacing <= 0 or self.line_spacing <= 0:
+            raise InputError("AntipodalConfig: point_spacing and line_spacing must be > 0 m")
+        if 0.0 not in self.height_levels:
+            raise InputError("AntipodalConfig.height_levels must contain 0 (the closing line)")
+        if self.max_points is not None and self.max_points <= 0:
+            raise InputError(f"AntipodalConfig.max_points must be positive, got {self.max_points}")
+        if not self.depths or min(self.depths) <= 0:
+            raise InputError(f"AntipodalConfig.depths must be positive, got {self.depths}")
+
+
+@dataclass(frozen=True)
+class GraspLabels:
+    """Grasp labels of one object, model frame (``grasp_label/NNN_labels.npz`` content).
+
+    Attributes:
+        points: (Np, 3) float32 grasp centres on the surface, m.
+        normals: (Np, 3) float32 outward surface normals at ``points`` (not stored by GraspNet).
+        offsets: (Np, V, A, D, 3) float16 ``[angle rad, depth m, width m]``.
+        scores: (Np, V, A, D) float16 minimal μ (multiples of ``mu_step``), −1 = no grasp.
+        collision: (Np, V, A, D) bool object-level collision (including empty grasps).
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    offsets: np.ndarray
+    scores: np.ndarray
+    collision: np.ndarray
+
+    @property
+    def good(self) -> np.ndarray:
+        """(Np, V, A, D) bool: force closure and free of object-level collision."""
+        return (self.scores > 0) & ~self.collision
+
+
+def sample_label_points(
+    mesh: trimesh.Trimesh, spacing: float, max_points: int | None, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Surface points about ``spacing`` apart with their face normals.
+
+    The surface is sampled at ``SAMPLES_PER_M2``; one sample per ``spacing`` voxel is kept (a real
+    surface point, not a voxel centroid), then farthest-point sampling caps the count at ``max_points``.
+
+    Returns:
+        points (Np, 3) float32 m, normals (Np, 3) float32 unit, model frame.
+    """
+    n_samples = max(int(mesh.area * SAMPLES_PER_M2), 1000)
+    pts, face = trimesh.sample.sample_surface(mesh, n_samples, seed=seed)
+    keys = np.floor(pts / spacing).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    first = np.sort(first)
+    pts, normals = pts[first], mesh.face_normals[face[first]]
+    if max_points is not None and len(pts) > max_points:
+        keep = farthest_point_indices(pts, max_points, seed)
+        pts, normals = pts[keep], normals[keep]
+    return pts.astype(np.float32), normals.astype(np.float32)
+
+
+def farthest_point_indices(points: np.ndarray, k: int, seed: int) -> np.ndarray:
+    """Indices of ``k`` of the (N, 3) points chosen by greedy farthest-point sampling from a seeded start."""
+    n = len(points)
+    if k >= n:
+        return np.arange(n)
+    chosen = np.empty(k, np.int64)
+    chosen[0] = np.random.default_rng(seed).integers(n)
+    dist = np.linalg.norm(points - points[chosen[0]], axis=1)
+    for i in range(1, k):  # k iterations of a vectorised update; k is a few hundred
+        chosen[i] = int(np.argmax(dist))
+        dist = np.minimum(dist, np.linalg.norm(points - points[chosen[i]], axis=1))
+    return np.sort(chosen)
+
+
+@dataclass(frozen=True)
+class _ProbeLines:
+    """Probing lines in the gripper frame: finger-slab lines then palm lines, each at every z level."""
+
+    x: np.ndarray  # (Lx,) x of every line column, m: finger columns (ascending) then palm columns
+    z: np.ndarray  # (Lz,) z levels, m
+    n_finger: int  # the first n_finger columns are in the finger slab
+    depth_cols: np.ndarray  # (D,) finger column of each depth (the closing line's x)
+    z_centre: int  # index of z = 0
+    reach: float  # rays start at y = ±reach, m
+
+
+def _probe_lines(config: AntipodalConfig, gripper: GripperSpec) -> _ProbeLines:
+    d_max = max(config.depths)
+    finger_x = np.arange(-gripper.base_depth, d_max + GEOM_TOL, config.line_spacing)
+    finger_x = np.unique(np.round(np.concatenate([finger_x, config.depths]), 9))
+    finger_x = finger_x[finger_x <= d_max + GEOM_TOL]
+    depth_cols = np.array([int(np.argmin(np.abs(finger_x - d))) for d in config.depths])
+    palm_x = -gripper.base_depth - np.asarray(config.palm_levels) * gripper.finger_width
+    z = np.asarray(config.height_levels, np.float64) * gripper.height / 2
+    return _ProbeLines(
+        x=np.concatenate([finger_x, palm_x]),
+        z=z,
+        n_finger=len(finger_x),
+        depth_cols=depth_cols,
+        z_centre=int(np.argmin(np.abs(z))),
+        reach=gripper.max_width / 2 + gripper.finger_width,
+    )
+
+
+def label_object(
+    mesh: trimesh.Trimesh,
+    eval_points: np.ndarray,
+    config: AntipodalConfig = AntipodalConfig(),
+    gripper: GripperSpec = GRASPNET_GRIPPER,
+    seed: int = 0,
+    points: tuple[np.ndarray, np.ndarray] | None = None,
+    progress: bool = False,
+) -> GraspLabels:
+    """Label one object on the grasp grid.
+
+    Args:
+        mesh: watertight, outward-wound triangle mesh, metres, model frame.
+        eval_points: (M, 3) the evaluator's model points (``voxel_average`` of the written ply's vertices).
+        config: grid and thresholds.
+        gripper: the evaluator's gripper.
+        seed: seeds the label-point sampling.
+        points: optional (points (Np, 3), outward normals (Np, 3)) to label instead of sampling.
+        progress: show a tqdm bar over orientation batches.
+    Returns:
+        ``GraspLabels`` with (Np, V, A, D) arrays.
+    """
+    if points is None:
+        pts, normals = sample_label_points(mesh, config.point_spacing, config.max_points, seed)
+    else:
+        pts, normals = (np.asarray(a, np.float32).reshape(-1, 3) for a in points)
+    n_pts, n_v, n_a, n_d = len(pts), config.num_views, config.num_angles, len(config.depths)
+    views = grasp_views(n_v)
+    angles = np.arange(n_a) * np.pi / n_a
+    rot = views_to_rotation(-views[:, None, :], angles[None, :]).astype(np.float32)  # (V, A, 3, 3)
+
+    widths = np.full((n_pts, n_v, n_a, n_d), gripper.max_width, np.float32)
+    scores = np.full((n_pts, n_v, n_a, n_d), NO_GRASP_SCORE, np.float32)
+    collision = np.ones((n_pts, n_v, n_a, n_d), bool)
+
+    pi, vi = np.nonzero(normals @ views.T.astype(np.float32) > config.view_cone_cos)  # (P·V) kept pairs
+    pi = np.repeat(pi, n_a)
+    vi = np.repeat(vi, n_a)
+    ai = np.tile(np.arange(n_a), len(pi) // n_a if n_a else 0)
+    caster = MeshRayCaster(mesh)
+    lines = _probe_lines(config, gripper)
+    eval_pts = np.asarray(eval_points, np.float32)
+    batches = range(0, len(pi), config.batch_orientations)
+    if progress:
+        from tqdm import tqdm
+
+        batches = tqdm(batches, desc="labels", unit="batch", leave=False)
+    for start in batches:
+        sl = slice(start, start + config.batch_orientations)
+        w, s, c = _label_batch(pts[pi[sl]], rot[vi[sl], ai[sl]], caster, eval_pts, lines, config, gripper)
+        widths[pi[sl], vi[sl], ai[sl]] = w
+        scores[pi[sl], vi[sl], ai[sl]] = s
+        collision[pi[sl], vi[sl], ai[sl]] = c
+
+    offsets = np.empty((n_pts, n_v, n_a, n_d, 3), np.float16)
+    offsets[..., 0] = angles[None, None, :, None]
+    offsets[..., 1] = np.asarray(config.depths)[None, None, None, :]
+    offsets[..., 2] = widths
+    return GraspLabels(pts, normals, offsets, scores.astype(np.float16), collision)
+
+
+def _label_batch(
+    centre: np.ndarray,
+    rot: np.ndarray,
+    caster: MeshRayCaster,
+    eval_pts: np.ndarray,
+    lines: _ProbeLines,
+    config: AntipodalConfig,
+    gripper: GripperSpec,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Widths, scores and object collision of B grasp orientations at all depths.
+
+    Args:
+        centre: (B, 3) float32 grasp centres (label points), model frame.
+        rot: (B, 3, 3) float32 gripper axes (columns x approach, y closing, z height).
+    Returns:
+        widths (B, D) float32 m, scores (B, D) float32 μ or −1, collision (B, D) bool.
+    """
+    b, lx, lz = len(centre), len(lines.x), len(lines.z)
+    ax, ay, az = rot[:, :, 0], rot[:, :, 1], rot[:, :, 2]
+    base = (
+        centre[:, None, None, :]
+        + lines.x[None, :, None, None].astype(np.float32) * ax[:, None, None, :]
+        + lines.z[None, None, :, None].astype(np.float32) * az[:, None, None, :]
+    )  # (B, Lx, Lz, 3) line points at y = 0
+    step = (lines.reach * ay)[:, None, None, :]
+    dirs = np.broadcast_to(ay[:, None, None, :], base.shape)
+    origins = np.concatenate([(base + step).reshape(-1, 3), (base - step).reshape(-1, 3)])
+    directions = np.concatenate([-dirs.reshape(-1, 3), dirs.reshape(-1, 3)])
+    hits = caster.first_hits(origins, directions, max_dist=2 * lines.reach)
+    n = b * lx * lz
+    t_pos, t_neg = hits.t[:n].reshape(b, lx, lz), hits.t[n:].reshape(b, lx, lz)
+    inside = (hits.backface[:n] | hits.backface[n:]).reshape(b, lx, lz)
+    y_right = lines.reach - t_pos  # outermost object surface on the +y side (-inf: none)
+    y_left = t_neg - lines.reach  # outermost on the -y side (+inf: none)
+    extent = np.where(inside, np.inf, np.maximum(y_right, -y_left))  # (B, Lx, Lz) max |y| on each line
+
+    # finger slab: cumulative extent over columns x <= depth
+    slab = np.maximum.accumulate(extent[:, : lines.n_finger].max(axis=2), axis=1)[
+        :, lines.depth_cols
+    ]  # (B, D)
+    widths = 2 * slab + config.width_margin
+    ok = np.isfinite(slab) & (widths <= gripper.max_width)
+    half_span = (widths / 2 + gripper.finger_width)[:, :, None, None]  # (B, D, 1, 1)
+    palm_in = inside[:, None, lines.n_finger :] | (
+        (y_right[:, None, lines.n_finger :] >= -half_span) & (y_left[:, None, lines.n_finger :] <= half_span)
+    )
+    ok &= ~palm_in.any(axis=(2, 3))
+
+    # contacts on the closing line x = depth, z = 0
+    cols, zc = lines.depth_cols, lines.z_centre
+    yr, yl = y_right[:, cols, zc], y_left[:, cols, zc]
+    normal_pos = hits.normal[:n].reshape(b, lx, lz, 3)[:, cols, zc]
+    normal_neg = hits.normal[n:].reshape(b, lx, lz, 3)[:, cols, zc]
+    cos_r = np.einsum("bdk,bk->bd", normal_pos, ay)  # right contact: inward normal · (-y)
+    cos_l = -np.einsum("bdk,bk->bd", normal_neg, ay)  # left contact: inward normal · (+y)
+    cos = np.minimum(cos_r, cos_l)
+    contact = (yr >= 0) & (yl <= 0) & (cos > 0) & ~inside[:, cols, zc]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu = np.sqrt(np.clip(1 - cos**2, 0, None)) / cos
+    mu_label = np.maximum(np.ceil(mu / config.mu_step - 1e-4), 1) * config.mu_step
+    fc = contact & (mu_label <= config.mu_max + GEOM_TOL)
+
+    cand = ok & fc
+    rows = np.nonzero(cand.any(axis=1))[0]
+    if len(rows) and len(eval_pts):
+        ok[rows] &= _inner_counts(centre[rows], rot[rows], eval_pts, widths[rows], config, gripper) >= (
+            config.empty_min_points
+        )
+    scores = np.where(ok & fc, mu_label, NO_GRASP_SCORE).astype(np.float32)
+    return np.minimum(widths, gripper.max_width).astype(np.float32), scores, ~ok
+
+
+def _inner_counts(
+    centre: np.ndarray,
+    rot: np.ndarray,
+    eval_pts: np.ndarray,
+    widths: np.ndarray,
+    config: AntipodalConfig,
+    gripper: GripperSpec,
+) -> np.ndarray:
+    """(C, D) number of eval points between the fingers.
+
+    Between the fingers: ``-base_depth < x < depth``, ``|y| < w/2``, ``|z| < h/2`` (graspnetAPI's inner mask).
+    """
+    counts = np.zeros(widths.shape, np.int64)
+    chunk = max(1, 2_000_000 // max(len(eval_pts), 1))
+    for s in range(0, len(centre), chunk):
+        local = np.einsum(
+            "cmk,ckj->cmj", eval_pts[None] - centre[s : s + chunk, None], rot[s : s + chunk]
+        )  # (C, M, 3)
+        x, ay, az = local[..., 0], np.abs(local[..., 1]), np.abs(local[..., 2])
+        base = (x > -gripper.base_depth) & (az < gripper.height / 2)
+        for k, d in enumerate(config.depths):
+            inner = base & (x < d) & (ay < widths[s : s + chunk, k, None] / 2)
+            counts[s : s + chunk, k] = inner.sum(axis=1)
+    return counts

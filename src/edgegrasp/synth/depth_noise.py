@@ -1,0 +1,153 @@
+"""RealSense-like depth noise for rendered z-depth (on by default in ``edgegrasp synth``).
+
+Applied in this order to a clean (H, W) depth map in metres (0 = no reading):
+
+1. **stereo shadow**: a pixel the second imager (``baseline`` m along camera +x) cannot see is
+   invalid. A pixel at column u and depth z appears at ``u − fx·b/z`` in the other view; it is hidden
+   when some pixel to its right lands at or left of it there (one running minimum per row). This is
+   the invalid band on the left of objects that a D435 shows;
+2. **edge dropout**: pixels within ``edge_radius`` px of a depth jump larger than ``edge_jump`` m are
+   dropped with probability ``edge_drop_prob``;
+3. **grazing dropout**: pixels whose surface is seen at more than ``grazing_deg`` from its normal
+   (normal from the depth gradient) are dropped;
+4. **axial noise**: ``σ(z) = σ_d · z² / (f_IR · b)`` (disparity noise ``σ_d`` px), half white and half
+   spatially correlated (a ``correlated_cell`` px grid, bilinearly upsampled), like block matching;
+5. **speckle holes**: seeds with probability ``speckle_prob`` grown into blobs of
+   ``speckle_radius`` px; then quantisation to ``quantum`` m (1 mm, the uint16 PNG unit).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from edgegrasp.geometry.camera import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class DepthNoiseConfig:
+    """Noise model constants (D435-like at 1280×720; pixel quantities scale with the image width).
+
+    Attributes:
+        enabled: apply noise at all.
+        baseline: stereo baseline, m (D435: 50 mm).
+        ir_focal: focal length of the IR imagers, px at 1280 wide (disparity noise reference).
+        disparity_sigma: sub-pixel disparity noise σ_d, px.
+        correlated_fraction: share of the axial noise variance that is spatially correlated.
+        correlated_cell: correlation length of that part, px.
+        edge_jump: depth discontinuity that triggers edge dropout, m.
+        edge_radius: dilation of discontinuities, px.
+        edge_drop_prob: drop probability near a discontinuity.
+        grazing_deg: incidence angle beyond which a pixel is dropped, degrees.
+        speckle_prob: per-pixel probability of a speckle hole seed.
+        speckle_radius: (min, max) radius of the holes, px.
+        quantum: depth quantisation, m.
+        reference_width: image width the pixel constants are given for.
+    """
+
+    enabled: bool = True
+    baseline: float = 0.05
+    ir_focal: float = 640.0
+    disparity_sigma: float = 0.08
+    correlated_fraction: float = 0.5
+    correlated_cell: int = 8
+    edge_jump: float = 0.01
+    edge_radius: int = 2
+    edge_drop_prob: float = 0.5
+    grazing_deg: float = 80.0
+    speckle_prob: float = 5e-4
+    speckle_radius: tuple[int, int] = (1, 2)
+    quantum: float = 0.001
+    reference_width: int = 1280
+
+
+def stereo_shadow(depth: np.ndarray, fx: float, baseline: float) -> np.ndarray:
+    """(H, W) bool: pixels that the second imager (at +baseline along x) cannot see.
+
+    Args:
+        depth: (H, W) float z-depth, m, 0 = none.
+        fx: focal length, px.
+        baseline: m.
+    """
+    valid = depth > 0
+    shifted = np.where(
+        valid, np.arange(depth.shape[1])[None, :] - fx * baseline / np.where(valid, depth, 1.0), np.inf
+    )
+    # smallest landing column among the pixels to the right (exclusive), per row
+    right_min = np.minimum.accumulate(shifted[:, ::-1], axis=1)[:, ::-1]
+    right_min = np.concatenate([right_min[:, 1:], np.full((depth.shape[0], 1), np.inf)], axis=1)
+    return valid & (right_min <= shifted)
+
+
+def grazing_mask(depth: np.ndarray, intrinsics: CameraIntrinsics, max_deg: float) -> np.ndarray:
+    """(H, W) bool: pixels seen at more than ``max_deg`` from the surface normal (from depth gradients)."""
+    z = depth.astype(np.float64)
+    v, u = np.indices(z.shape, dtype=np.float64)
+    x = (u - intrinsics.cx) * z / intrinsics.fx
+    y = (v - intrinsics.cy) * z / intrinsics.fy
+    pts = np.stack([x, y, z], axis=-1)
+    du = np.gradient(pts, axis=1)
+    dv = np.gradient(pts, axis=0)
+    n = np.cross(du, dv)
+    norm_n = np.linalg.norm(n, axis=-1)
+    norm_p = np.linalg.norm(pts, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.abs((n * pts).sum(-1)) / (norm_n * norm_p)
+    return (z > 0) & (norm_n > 0) & (cos < np.cos(np.deg2rad(max_deg)))
+
+
+def add_depth_noise(
+    depth: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    rng: np.random.Generator,
+    config: DepthNoiseConfig = DepthNoiseConfig(),
+) -> np.ndarray:
+    """Noisy copy of a clean depth map.
+
+    Args:
+        depth: (H, W) float z-depth, m, 0 = none.
+        intrinsics: its camera.
+        rng: noise source.
+        config: constants.
+    Returns:
+        (H, W) float32 noisy depth, m, 0 = no reading, quantised to ``config.quantum``.
+    """
+    z = np.asarray(depth, np.float64).copy()
+    if not config.enabled:
+        return z.astype(np.float32)
+    h, w = z.shape
+    px = w / config.reference_width  # pixel constants scale with the image width
+    invalid = stereo_shadow(z, intrinsics.fx, config.baseline)
+
+    jump = np.zeros_like(invalid)
+    dz_u = np.abs(np.diff(z, axis=1)) > config.edge_jump
+    dz_v = np.abs(np.diff(z, axis=0)) > config.edge_jump
+    jump[:, 1:] |= dz_u
+    jump[:, :-1] |= dz_u
+    jump[1:, :] |= dz_v
+    jump[:-1, :] |= dz_v
+    radius = max(1, int(round(config.edge_radius * px)))
+    near_edge = ndimage.binary_dilation(jump, iterations=radius)
+    invalid |= near_edge & (rng.random(z.shape) < config.edge_drop_prob)
+    invalid |= grazing_mask(z, intrinsics, config.grazing_deg)
+
+    ir_focal = config.ir_focal * px
+    sigma = config.disparity_sigma * z**2 / (ir_focal * config.baseline)
+    white = rng.standard_normal(z.shape) * np.sqrt(1 - config.correlated_fraction)
+    cell = max(1, int(round(config.correlated_cell * px)))
+    coarse = rng.standard_normal((h // cell + 2, w // cell + 2))
+    correlated = ndimage.zoom(coarse, cell, order=1)[:h, :w] * np.sqrt(config.correlated_fraction)
+    z = z + sigma * (white + correlated)
+
+    seeds = rng.random(z.shape) < config.speckle_prob
+    lo, hi = config.speckle_radius
+    for r in range(lo, hi + 1):  # a few radii; each a vectorised dilation of a share of the seeds
+        share = seeds & (rng.integers(lo, hi + 1, z.shape) == r)
+        r_px = max(1, int(round(r * px)))
+        invalid |= ndimage.binary_dilation(share, iterations=r_px)
+
+    z = np.round(z / config.quantum) * config.quantum
+    z[invalid | (np.asarray(depth) <= 0)] = 0.0
+    return np.clip(z, 0.0, None).astype(np.float32)

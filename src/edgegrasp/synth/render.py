@@ -1,0 +1,234 @@
+"""Cameras on a cap above the table and headless rendering (pybullet TinyRenderer): RGB, depth, labels.
+
+Camera frames use OpenCV / GraspNet axes (x right, y down, z forward); poses are camera → table.
+Depth is z-depth along the optical axis in metres (what RealSense and GraspNet store), 0 = no reading.
+
+TinyRenderer's raster is one row off the textbook K → OpenGL projection (measured in the synthetic
+data study: median 0.22 mm error at 1280×720); building the projection with ``cy + 1`` makes
+back-projected depth land on the meshes to about a micrometre. ``TINY_RENDERER_ROW_SHIFT`` is that fix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from edgegrasp.geometry.camera import CameraIntrinsics
+from edgegrasp.synth.scene import PhysicsObject, connect
+
+GRASPNET_REALSENSE = CameraIntrinsics(927.17, 927.37, 651.32, 349.62, 1280, 720)
+"""GraspNet-1Billion's RealSense D435 intrinsics at 1280×720 (reference A.2)."""
+TINY_RENDERER_ROW_SHIFT = 1.0
+"""Pixels added to cy in the GL projection to undo TinyRenderer's one-row raster offset."""
+NEAR_PLANE = 0.05
+"""GL near clipping plane, m."""
+FAR_PLANE = 4.0
+"""GL far clipping plane, m; depth buffer values at or beyond it are 'no reading'."""
+TABLE_HALF_EXTENT = 1.0
+"""Half side of the rendered table top, m (fills the views; the evaluator's table is 1 × 1 m)."""
+TABLE_THICKNESS = 0.02
+"""Rendered table slab thickness, m (top face at z = 0)."""
+UP = np.array([0.0, 0.0, 1.0])
+"""World up (table normal) used to orient cameras."""
+
+
+@dataclass(frozen=True)
+class CameraCapConfig:
+    """Random camera views on a spherical cap looking at the table centre.
+
+    Attributes:
+        radius: (min, max) distance from the look-at point, m.
+        elevation_deg: (min, max) elevation above the table plane, degrees (90 = straight down).
+        target_jitter: the look-at point is uniform in a square of this half side, m.
+        roll_deg: camera roll about its optical axis is uniform in ±this, degrees.
+    """
+
+    radius: tuple[float, float] = (0.45, 0.7)
+    elevation_deg: tuple[float, float] = (40.0, 85.0)
+    target_jitter: float = 0.03
+    roll_deg: float = 10.0
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = UP, roll: float = 0.0) -> np.ndarray:
+    """Camera → world (4, 4) pose, OpenCV axes, looking from ``eye`` at ``target`` (m), rolled by ``roll``."""
+    eye, target = np.asarray(eye, np.float64), np.asarray(target, np.float64)
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    c, s = np.cos(roll), np.sin(roll)
+    x, y = c * x + s * y, -s * x + c * y
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([x, y, z], axis=1)
+    pose[:3, 3] = eye
+    return pose
+
+
+def sample_camera_poses(
+    n: int, rng: np.random.Generator, config: CameraCapConfig = CameraCapConfig()
+) -> np.ndarray:
+    """(n, 4, 4) float64 camera → table poses on the cap, azimuths spread evenly with a random start."""
+    azimuth = rng.uniform(0, 2 * np.pi) + 2 * np.pi * (np.arange(n) + rng.uniform(-0.3, 0.3, n)) / max(n, 1)
+    elevation = np.deg2rad(rng.uniform(*config.elevation_deg, n))
+    radius = rng.uniform(*config.radius, n)
+    target = np.concatenate(
+        [rng.uniform(-config.target_jitter, config.target_jitter, (n, 2)), np.zeros((n, 1))], 1
+    )
+    direction = np.stack(
+        [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)], axis=1
+    )
+    roll = np.deg2rad(rng.uniform(-config.roll_deg, config.roll_deg, n))
+    return np.stack(
+        [look_at(target[i] + radius[i] * direction[i], target[i], roll=roll[i]) for i in range(n)]
+    )
+
+
+def gl_view_matrix(camera_pose: np.ndarray) -> list[float]:
+    """pybullet view matrix (column-major 16 floats) of an OpenCV camera → world pose."""
+    gl_pose = camera_pose.copy()
+    gl_pose[:3, 1:3] *= -1  # OpenGL camera: y up, looking along -z
+    return np.linalg.inv(gl_pose).T.reshape(-1).tolist()
+
+
+def gl_projection_matrix(
+    intrinsics: CameraIntrinsics,
+    near: float = NEAR_PLANE,
+    far: float = FAR_PLANE,
+    row_shift: float = TINY_RENDERER_ROW_SHIFT,
+) -> list[float]:
+    """pybullet projection matrix (column-major) reproducing pinhole K at the intrinsics' image size."""
+    w, h = intrinsics.width, intrinsics.height
+    cy = intrinsics.cy + row_shift
+    proj = np.array(
+        [
+            [2 * intrinsics.fx / w, 0.0, 1 - 2 * intrinsics.cx / w, 0.0],
+            [0.0, 2 * intrinsics.fy / h, 2 * cy / h - 1, 0.0],
+            [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
+            [0.0, 0.0, -1.0, 0.0],
+        ]
+    )
+    return proj.T.reshape(-1).tolist()
+
+
+def zbuffer_to_depth(zbuf: np.ndarray, near: float = NEAR_PLANE, far: float = FAR_PLANE) -> np.ndarray:
+    """OpenGL depth buffer in [0, 1] → z-depth in metres; 0 where nothing was drawn (zbuf ≥ 1)."""
+    z = np.asarray(zbuf, np.float64)
+    depth = far * near / (far - (far - near) * z)
+    return np.where(z < 1.0, depth, 0.0).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class RenderedView:
+    """One rendered camera view.
+
+    Attributes:
+        rgb: (H, W, 3) uint8.
+        depth: (H, W) float32 z-depth, m, 0 = nothing.
+        label: (H, W) int32, 0 = table/background, object id + 1 (GraspNet's label PNG).
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    label: np.ndarray
+
+
+@dataclass(frozen=True)
+class LightConfig:
+    """TinyRenderer Lambert lighting, randomised per view.
+
+    Attributes:
+        elevation_deg: (min, max) light elevation, degrees.
+        ambient, diffuse, specular: lighting coefficients.
+    """
+
+    elevation_deg: tuple[float, float] = (45.0, 85.0)
+    ambient: float = 0.5
+    diffuse: float = 0.5
+    specular: float = 0.05
+
+
+class SceneRenderer:
+    """A pybullet client holding one posed scene (table + objects, visual shapes only) for rendering.
+
+    Args:
+        objects: the scene's objects.
+        poses: (K, 4, 4) model → table poses, in ``objects`` order.
+        table_rgba: table colour.
+    """
+
+    def __init__(
+        self, objects: list[PhysicsObject], poses: np.ndarray, table_rgba=(0.55, 0.45, 0.35, 1.0)
+    ) -> None:
+        import pybullet
+
+        from edgegrasp.synth.scene import _pose_to_pybullet
+
+        self._client = connect()
+        c = self._client
+        table = c.createVisualShape(
+            pybullet.GEOM_BOX,
+            halfExtents=[TABLE_HALF_EXTENT, TABLE_HALF_EXTENT, TABLE_THICKNESS / 2],
+            visualFramePosition=[0, 0, -TABLE_THICKNESS / 2],
+            rgbaColor=list(table_rgba),
+        )
+        c.createMultiBody(baseMass=0, baseVisualShapeIndex=table)
+        self._body_to_label: dict[int, int] = {}
+        for obj, pose in zip(objects, poses):
+            vis = c.createVisualShape(pybullet.GEOM_MESH, fileName=obj.visual_file, rgbaColor=list(obj.rgba))
+            pos, quat = _pose_to_pybullet(pose)
+            body = c.createMultiBody(
+                baseMass=0, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=quat
+            )
+            self._body_to_label[body] = obj.obj_id + 1
+
+    def render(
+        self,
+        camera_pose: np.ndarray,
+        intrinsics: CameraIntrinsics,
+        rng: np.random.Generator | None = None,
+        light: LightConfig = LightConfig(),
+    ) -> RenderedView:
+        """Render one view.
+
+        Args:
+            camera_pose: (4, 4) camera → table, OpenCV axes.
+            intrinsics: image size and pinhole K.
+            rng: randomises the light direction (fixed light when None).
+        """
+        import pybullet
+
+        rng = rng or np.random.default_rng(0)
+        az = rng.uniform(0, 2 * np.pi)
+        el = np.deg2rad(rng.uniform(*light.elevation_deg))
+        light_dir = [float(np.cos(el) * np.cos(az)), float(np.cos(el) * np.sin(az)), float(np.sin(el))]
+        w, h = intrinsics.width, intrinsics.height
+        _, _, rgba, zbuf, seg = self._client.getCameraImage(
+            w,
+            h,
+            viewMatrix=gl_view_matrix(camera_pose),
+            projectionMatrix=gl_projection_matrix(intrinsics),
+            renderer=pybullet.ER_TINY_RENDERER,
+            lightDirection=light_dir,
+            lightAmbientCoeff=light.ambient,
+            lightDiffuseCoeff=light.diffuse,
+            lightSpecularCoeff=light.specular,
+            shadow=0,
+        )
+        rgb = np.asarray(rgba, np.uint8).reshape(h, w, 4)[..., :3].copy()
+        depth = zbuffer_to_depth(np.asarray(zbuf, np.float32).reshape(h, w))
+        seg = np.asarray(seg, np.int64).reshape(h, w)
+        label = np.zeros((h, w), np.int32)
+        for body, value in self._body_to_label.items():
+            label[seg == body] = value
+        return RenderedView(rgb, depth, label)
+
+    def close(self) -> None:
+        self._client.disconnect()
+
+    def __enter__(self) -> SceneRenderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

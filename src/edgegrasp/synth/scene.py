@@ -1,0 +1,246 @@
+"""Physics: drop objects on a table and let them settle (pybullet, headless, seeded).
+
+Table frame: the table top is the plane z = 0, z up. Object poses are model frame → table frame, the
+model frame's origin being the object's centre of mass (``synth.objects``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from edgegrasp.errors import InputError
+from edgegrasp.geometry.rotations import make_transform, random_rotations
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Drop-and-settle parameters (values measured in the synthetic-data study).
+
+    Attributes:
+        drop_half_extent: objects start uniformly in a square of this half side around the table centre, m.
+        drop_base_height: height of the lowest object's centre at the start, m.
+        drop_height_step: extra start height per object (stacked so they do not overlap), m.
+        lateral_friction, rolling_friction, spinning_friction: contact friction coefficients.
+        angular_damping, linear_damping: velocity damping (blob shapes keep rolling without it).
+        collision_margin: Bullet collision margin of the objects, m (halves the resting gap to ~0.5 mm).
+        object_mass: mass of every object, kg.
+        time_step: simulation step, s.
+        settle_speed: all bodies slower than this (linear, m/s) counts as settled.
+        check_every: steps between settle checks.
+        min_steps, max_steps: step limits.
+        keep_radius: objects that end farther than this from the table centre (x/y) are removed, m.
+        min_height: objects whose centre ends below this (fell through) are removed, m.
+    """
+
+    drop_half_extent: float = 0.12
+    drop_base_height: float = 0.08
+    drop_height_step: float = 0.06
+    lateral_friction: float = 0.8
+    rolling_friction: float = 0.002
+    spinning_friction: float = 0.002
+    angular_damping: float = 0.2
+    linear_damping: float = 0.04
+    collision_margin: float = 0.0005
+    object_mass: float = 0.1
+    time_step: float = 1.0 / 240.0
+    settle_speed: float = 0.01
+    check_every: int = 24
+    min_steps: int = 120
+    max_steps: int = 960
+    keep_radius: float = 0.3
+    min_height: float = -0.01
+
+
+@dataclass(frozen=True)
+class PhysicsObject:
+    """What physics needs of one object.
+
+    Attributes:
+        obj_id: dataset object id.
+        collision_file: OBJ whose pieces (convex hulls) form the collision compound.
+        collision_scale: (3,) scale applied to ``collision_file``.
+        collision_offset: (3,) position of ``collision_file``'s origin in the model frame, m (= −com).
+        visual_file: OBJ of the clean mesh in the model frame (for rendering).
+        rgba: render colour.
+    """
+
+    obj_id: int
+    collision_file: str
+    collision_scale: tuple[float, float, float]
+    collision_offset: tuple[float, float, float]
+    visual_file: str
+    rgba: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class SettledScene:
+    """Result of one drop.
+
+    Attributes:
+        object_ids: ids of the objects that stayed on the table, in drop order.
+        poses: (K, 4, 4) float64 model → table transforms of those objects.
+        steps: simulation steps run.
+    """
+
+    object_ids: list[int]
+    poses: np.ndarray
+    steps: int
+
+
+def connect():
+    """A new headless pybullet client (``BulletClient``), one per scene so processes never share state."""
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
+
+    return BulletClient(connection_mode=pybullet.DIRECT)
+
+
+def add_table(client) -> int:
+    """Static ground plane at z = 0 (the table top); returns its body id."""
+    import pybullet
+
+    shape = client.createCollisionShape(pybullet.GEOM_PLANE)
+    return client.createMultiBody(baseMass=0, baseCollisionShapeIndex=shape)
+
+
+def add_object(client, obj: PhysicsObject, config: PhysicsConfig, pose: np.ndarray | None = None) -> int:
+    """Create one object's body (compound collision + clean visual mesh); body frame = model frame."""
+    import pybullet
+
+    for f in (obj.collision_file, obj.visual_file):
+        if not Path(f).is_file():
+            raise InputError(f"physics object {obj.obj_id}: mesh file not found: {f}")
+    col = client.createCollisionShape(
+        pybullet.GEOM_MESH,
+        fileName=obj.collision_file,
+        meshScale=list(obj.collision_scale),
+        collisionFramePosition=list(obj.collision_offset),
+    )
+    vis = client.createVisualShape(pybullet.GEOM_MESH, fileName=obj.visual_file, rgbaColor=list(obj.rgba))
+    pos, quat = _pose_to_pybullet(np.eye(4) if pose is None else pose)
+    body = client.createMultiBody(
+        baseMass=config.object_mass,
+        baseCollisionShapeIndex=col,
+        baseVisualShapeIndex=vis,
+        basePosition=pos,
+        baseOrientation=quat,
+    )
+    client.changeDynamics(
+        body,
+        -1,
+        lateralFriction=config.lateral_friction,
+        rollingFriction=config.rolling_friction,
+        spinningFriction=config.spinning_friction,
+        angularDamping=config.angular_damping,
+        linearDamping=config.linear_damping,
+        collisionMargin=config.collision_margin,
+    )
+    return body
+
+
+def drop_and_settle(
+    objects: list[PhysicsObject], seed: int, config: PhysicsConfig = PhysicsConfig()
+) -> SettledScene:
+    """Drop the objects from random poses above the table and simulate until they rest.
+
+    Args:
+        objects: objects in drop order.
+        seed: seeds the start poses (the simulation itself is deterministic).
+        config: physics parameters.
+    Returns:
+        ``SettledScene`` with the objects that stayed on the table.
+    """
+    if not objects:
+        raise InputError("drop_and_settle: no objects")
+    rng = np.random.default_rng(seed)
+    client = connect()
+    try:
+        client.setGravity(0, 0, -9.81)
+        client.setTimeStep(config.time_step)
+        add_table(client)
+        rotations = random_rotations(len(objects), rng)
+        xy = rng.uniform(-config.drop_half_extent, config.drop_half_extent, size=(len(objects), 2))
+        z = config.drop_base_height + config.drop_height_step * np.arange(len(objects))
+        bodies = [
+            add_object(client, obj, config, make_transform(rotations[i], [xy[i, 0], xy[i, 1], z[i]]))
+            for i, obj in enumerate(objects)
+        ]
+        steps = 0
+        while steps < config.max_steps:
+            for _ in range(config.check_every):
+                client.stepSimulation()
+            steps += config.check_every
+            if steps >= config.min_steps and all(
+                np.linalg.norm(client.getBaseVelocity(b)[0]) < config.settle_speed for b in bodies
+            ):
+                break
+        kept, poses = [], []
+        for obj, body in zip(objects, bodies):
+            pos, quat = client.getBasePositionAndOrientation(body)
+            if np.hypot(pos[0], pos[1]) > config.keep_radius or pos[2] < config.min_height:
+                continue
+            kept.append(obj.obj_id)
+            poses.append(_pybullet_to_pose(pos, quat))
+        return SettledScene(kept, np.array(poses).reshape(-1, 4, 4), steps)
+    finally:
+        client.disconnect()
+
+
+def _pose_to_pybullet(pose: np.ndarray) -> tuple[list[float], list[float]]:
+    from scipy.spatial.transform import Rotation
+
+    return list(map(float, pose[:3, 3])), list(map(float, Rotation.from_matrix(pose[:3, :3]).as_quat()))
+
+
+def _pybullet_to_pose(pos, quat) -> np.ndarray:
+    """(4, 4) transform from a pybullet position and (x, y, z, w) quaternion."""
+    from scipy.spatial.transform import Rotation
+
+    return make_transform(Rotation.from_quat(quat).as_matrix(), np.asarray(pos))
+
+
+VHACD_RESOLUTION = 100_000
+"""Voxel resolution of pybullet's V-HACD for meshes that are not convex decompositions already."""
+
+
+def physics_object_for(clean, obj_id: int, visual_file: str | Path, cache_dir: str | Path) -> PhysicsObject:
+    """Physics description of a cleaned object (``synth.objects.CleanObject``).
+
+    Convex decompositions (random_urdfs) keep their own pieces as the collision compound; other meshes
+    are decomposed once with pybullet's V-HACD into ``cache_dir/NNN_vhacd.obj`` (reused when present).
+    """
+    src = clean.source
+    if src.compound:
+        return PhysicsObject(
+            obj_id,
+            src.path,
+            tuple(src.scale),
+            tuple(float(c) for c in -clean.com),
+            str(visual_file),
+            tuple(src.rgba),
+        )
+    out = Path(cache_dir) / f"{obj_id:03d}_vhacd.obj"
+    if not out.is_file():
+        import os
+        import tempfile
+
+        import pybullet
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        client = connect()
+        try:
+            fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".obj")
+            os.close(fd)
+            log_file = tmp + ".log"
+            client.vhacd(str(visual_file), tmp, log_file, resolution=VHACD_RESOLUTION)
+            os.replace(tmp, out)
+            Path(log_file).unlink(missing_ok=True)
+        finally:
+            client.disconnect()
+        del pybullet
+    return PhysicsObject(
+        obj_id, str(out), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), str(visual_file), tuple(src.rgba)
+    )
