@@ -25,15 +25,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "eval",
         help="GraspNet AP of a dump folder",
-        description="GraspNet-1Billion AP (graspnetAPI's protocol) of DUMP/scene_XXXX/<camera>/NNNN.npy grasps.",
+        description="GraspNet-1Billion AP (graspnetAPI's protocol) of DUMP/scene_XXXX/<camera>/NNNN.npy.",
     )
     p.add_argument("--dataset", required=True, type=Path, help="dataset root (GraspNet-1Billion layout)")
-    p.add_argument("--dump", required=True, type=Path, help="dump folder: scene_XXXX/<camera>/NNNN.npy, N x 17")
-    p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="scenes to evaluate (default: test)")
-    p.add_argument("--scenes", default=None, help="explicit scene ids instead of the split's, e.g. '100-102,105'")
+    p.add_argument("--dump", required=True, type=Path, help="scene_XXXX/<camera>/NNNN.npy, N x 17")
+    p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="scenes (default: test)")
+    p.add_argument("--scenes", default=None, help="scene ids instead of the split's: '100-102,105'")
     p.add_argument("--camera", default="realsense", help="camera folder (realsense or kinect)")
     p.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    p.add_argument("--out", type=Path, default=None, help="JSON report (default DUMP/eval_<split>_<camera>.json)")
+    p.add_argument("--out", type=Path, default=None, help="JSON (default DUMP/eval_<split>_<camera>.json)")
     p.add_argument("--poses", choices=("meta", "xml"), default="meta", help="object poses: meta .mat or xml")
     p.add_argument(
         "--normals", choices=("probe", "face"), default=NORMAL_METHOD, help="contact normals (default: probe)"

@@ -360,7 +360,7 @@ def evaluate_dump(
     if absent:
         raise DatasetError(
             f"{dataset.root}: scenes of split {split!r} not on disk: {absent[:10]}"
-            f"{' ...' if len(absent) > 10 else ''} (on disk: {sorted(on_disk)[:10]}; choose scenes explicitly)"
+            f"{' ...' if len(absent) > 10 else ''} (on disk: {sorted(on_disk)[:10]}; pick scenes explicitly)"
         )
     tasks = [(s, a) for s in scenes for a in dataset.ann_ids(s)]
     bar = tqdm(total=len(tasks), unit="frame", desc=f"eval {split}", disable=not progress)
