@@ -1,0 +1,79 @@
+"""The one builder: a config (or a registry name) → an :class:`EdgeGrasp` network.
+
+This is the only place that wires sizes between components (code anchors, rule 3); every component
+reads its channel counts from here or from an encoder's ``feature_info``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from edgegrasp.models.config import EdgeGraspConfig
+from edgegrasp.models.edge_attention import EdgeSpatialAttention, SumFusion
+from edgegrasp.models.edgegrasp import ONES_FEATURE_CHANNELS, EdgeGrasp
+from edgegrasp.models.external_edge import ExternalEdgeNet
+from edgegrasp.models.graspable_head import GraspableHead
+from edgegrasp.models.heads import ApproachHead, CylinderGroup, GraspablePointHead, ScoreWidthHead
+from edgegrasp.models.image_cnn import ImageCNN
+from edgegrasp.models.image_encoder import Dinov2Encoder
+from edgegrasp.models.point_encoder import PointEncoder
+from edgegrasp.models.registry import model_config
+
+RGB_CHANNELS = 3
+"""Colour channels of a point."""
+
+
+def build_model(cfg: EdgeGraspConfig, use_pretrained: bool = True) -> EdgeGrasp:
+    """Build the network that ``cfg`` describes.
+
+    Args:
+        cfg: resolved model config.
+        use_pretrained: load ``cfg.image.pretrained`` weights; False builds the same architecture
+            randomly initialised (when a checkpoint will overwrite every weight).
+    """
+    c = cfg.feature_channels
+    image_encoder = graspable_head = external = image_cnn = fusion = None
+    if cfg.image_branch == "dinov2":
+        image_encoder = Dinov2Encoder(
+            cfg.image, token_stride=cfg.external.strides[-1], use_pretrained=use_pretrained
+        )
+        d = image_encoder.feature_info[-1]["num_chs"]
+        graspable_head = GraspableHead(
+            d,
+            cfg.graspable.channels,
+            cfg.graspable.num_blocks,
+            token_stride=cfg.external.strides[-1],
+            out_stride=cfg.external.strides[0],
+        )
+        if cfg.fusion.mode != "none":
+            external = ExternalEdgeNet(d, cfg.external.f_channels, cfg.external.strides, c)
+            fusion = EdgeSpatialAttention(c, cfg.fusion) if cfg.fusion.mode == "attention" else SumFusion()
+    point_in = {"ones": ONES_FEATURE_CHANNELS, "rgb": RGB_CHANNELS}.get(cfg.point.input_features)
+    if cfg.image_branch == "cnn":
+        image_cnn = ImageCNN(cfg.cnn.channels, cfg.cnn.out_channels)
+        point_in = RGB_CHANNELS + image_cnn.feature_info[-1]["num_chs"]
+    point_encoder = PointEncoder(cfg.point, point_in, c)
+    h = cfg.heads
+    crop = CylinderGroup(
+        c, h.crop_channels, h.cylinder_radius, h.cylinder_hmin, h.cylinder_hmax, h.cylinder_samples
+    )
+    return EdgeGrasp(
+        cfg,
+        point_encoder=point_encoder,
+        point_head=GraspablePointHead(c, h.hidden_channels or c),
+        approach_head=ApproachHead(c, h.num_views),
+        crop=crop,
+        score_width=ScoreWidthHead(crop.out_channels, h.num_angles, h.num_depths),
+        image_encoder=image_encoder,
+        graspable_head=graspable_head,
+        external_edge=external,
+        image_cnn=image_cnn,
+        fusion=fusion,
+    )
+
+
+def create_model(
+    name: str, overrides: dict[str, Any] | list[str] | None = None, use_pretrained: bool = True
+) -> EdgeGrasp:
+    """Build a registered model by name (``edgegrasp_small``, ``gsnet_tiny``, …) with overrides."""
+    return build_model(model_config(name, overrides), use_pretrained=use_pretrained)

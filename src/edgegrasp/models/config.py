@@ -1,0 +1,363 @@
+"""Model configuration: one frozen dataclass per component (paper section IV; DESIGN §3).
+
+Every constant of the paper is a named field here, with its unit; ``docs/model.md`` maps each one to
+the equation it comes from and to the test that checks it. Presets (``tiny``, ``small``, ``paper``) live
+in ``edgegrasp/configs/model/<size>.yaml``; variants (``gsnet`` … ``edgegrasp``) are registered in
+:mod:`edgegrasp.models.registry`; :func:`load_model_config` resolves a name or a YAML file plus
+``a.b=value`` overrides.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+"""Per-channel RGB mean (0–1 scale) that DINOv2 was trained with."""
+IMAGENET_STD = (0.229, 0.224, 0.225)
+"""Per-channel RGB standard deviation (0–1 scale) that DINOv2 was trained with."""
+
+ImageBranch = Literal["none", "dinov2", "cnn"]
+Voxelize = Literal["all", "interior"]
+PointFeatures = Literal["ones", "rgb", "rgb_cnn"]
+FusionMode = Literal["none", "sum", "attention"]
+AttentionKeys = Literal["window", "point"]
+
+
+def _positive(owner: str, **values: float) -> None:
+    for name, value in values.items():
+        if not value > 0:
+            raise ValueError(f"{owner}.{name} must be > 0, got {value}")
+
+
+@dataclass(frozen=True)
+class InputConfig:
+    """What one frame becomes before the network (paper V.A.2, DESIGN §2).
+
+    Attributes:
+        num_points: N, points per frame after random down-sampling (paper: 25,000).
+        image_height: H of the network image, pixels; a multiple of the largest feature stride (16).
+        image_width: W of the network image, pixels; a multiple of 16.
+        image_mean: RGB mean subtracted after scaling to 0–1 (ImageNet, as DINOv2 expects).
+        image_std: RGB standard deviation divided out after subtracting the mean.
+    """
+
+    num_points: int = 25_000
+    image_height: int = 720
+    image_width: int = 1280
+    image_mean: tuple[float, float, float] = IMAGENET_MEAN
+    image_std: tuple[float, float, float] = IMAGENET_STD
+
+    def __post_init__(self) -> None:
+        _positive(
+            "input", num_points=self.num_points, image_height=self.image_height, image_width=self.image_width
+        )
+        if any(s <= 0 for s in self.image_std):
+            raise ValueError(f"input.image_std must be > 0, got {self.image_std}")
+
+
+@dataclass(frozen=True)
+class ImageEncoderConfig:
+    """DINOv2 vision transformer via ``transformers`` (paper IV.B: ViT-B/14, frozen).
+
+    Attributes:
+        pretrained: hub name (``facebook/dinov2-base``) or a local directory written by
+            ``save_pretrained``; ``None`` builds a random-initialised ViT from the fields below.
+        freeze: keep the ViT's weights fixed (paper: yes) and run it without gradients.
+        hidden_size: token channels D (ViT-B: 768).
+        num_layers: transformer blocks (ViT-B: 12).
+        num_heads: attention heads (ViT-B: 12).
+        mlp_ratio: MLP hidden size / D (ViT-B: 4).
+        patch_size: patch side, pixels (DINOv2: 14).
+        intermediate_layers: 1-based blocks whose (layer-normed) outputs become f1, f2, f3 of Eq. 1.
+    """
+
+    pretrained: str | None = None
+    freeze: bool = True
+    hidden_size: int = 768
+    num_layers: int = 12
+    num_heads: int = 12
+    mlp_ratio: int = 4
+    patch_size: int = 14
+    intermediate_layers: tuple[int, int, int] = (4, 8, 12)
+
+    def __post_init__(self) -> None:
+        _positive(
+            "image",
+            hidden_size=self.hidden_size,
+            num_layers=self.num_layers,
+            num_heads=self.num_heads,
+            mlp_ratio=self.mlp_ratio,
+            patch_size=self.patch_size,
+        )
+        if self.hidden_size % self.num_heads:
+            raise ValueError(
+                f"image.hidden_size {self.hidden_size} is not divisible by num_heads {self.num_heads}"
+            )
+        if any(not 1 <= i <= self.num_layers for i in self.intermediate_layers):
+            raise ValueError(
+                f"image.intermediate_layers {self.intermediate_layers} must lie in 1..{self.num_layers}"
+            )
+
+
+@dataclass(frozen=True)
+class GraspableHeadConfig:
+    """Graspable Head → graspable map Ĝ ∈ [0, 1] (paper IV.B) and the two thresholds on it.
+
+    Attributes:
+        channels: conv channels of the ResNet-style head.
+        num_blocks: residual blocks at the token resolution (another one after each ×2 upsampling).
+        interior_threshold: S1; points with Ĝ > S1 are the object interior, voxelised for Eq. 2 (0.98).
+        graspable_threshold: S2; points with Ĝ > S2 are graspable points (seeds, F'_ext, edges) (0.1).
+    """
+
+    channels: int = 256
+    num_blocks: int = 2
+    interior_threshold: float = 0.98
+    graspable_threshold: float = 0.1
+
+    def __post_init__(self) -> None:
+        _positive("graspable", channels=self.channels, num_blocks=self.num_blocks)
+        if not 0.0 <= self.graspable_threshold <= self.interior_threshold <= 1.0:
+            raise ValueError(
+                "graspable: need 0 ≤ graspable_threshold (S2) ≤ interior_threshold (S1) ≤ 1, got "
+                f"S2={self.graspable_threshold}, S1={self.interior_threshold}"
+            )
+
+
+@dataclass(frozen=True)
+class ExternalEdgeConfig:
+    """External edge net N_ext (Eq. 1).
+
+    Attributes:
+        f_channels: channels of f1, f2, f3 (paper: 192, 384, 768).
+        strides: their strides w.r.t. the network image (paper: H/4, H/8, H/16); the ViT token grid is
+            put at the last one by resizing the image to (H/16·14, W/16·14) before the ViT.
+    """
+
+    f_channels: tuple[int, int, int] = (192, 384, 768)
+    strides: tuple[int, int, int] = (4, 8, 16)
+
+    def __post_init__(self) -> None:
+        _positive("external", f1=self.f_channels[0], f2=self.f_channels[1], f3=self.f_channels[2])
+        s = self.strides
+        if not (s[0] < s[1] < s[2]) or any(x & (x - 1) or x < 1 for x in s) or s[2] % s[0]:
+            raise ValueError(f"external.strides must be increasing powers of two, got {s}")
+
+
+@dataclass(frozen=True)
+class ImageCNNConfig:
+    """Small ResNet-style CNN of the ``gsnet_resnet`` baseline (Table I "Graspness w. ResNet").
+
+    Attributes:
+        channels: channels of the stride-2 stages (the output is at stride 2^len(channels)).
+        out_channels: per-point image features appended to the voxel features.
+    """
+
+    channels: tuple[int, ...] = (32, 64, 128)
+    out_channels: int = 32
+
+    def __post_init__(self) -> None:
+        if not self.channels or any(c <= 0 for c in self.channels):
+            raise ValueError(f"cnn.channels must be non-empty and positive, got {self.channels}")
+        _positive("cnn", out_channels=self.out_channels)
+
+
+@dataclass(frozen=True)
+class PointEncoderConfig:
+    """Internal edge net N_int: sparse 3D ResUNet14 (MinkUNet14-style) on spconv (Eq. 2–3).
+
+    Attributes:
+        voxel_size: quantisation step of Eq. 2, metres (paper/GSNet: 0.005).
+        voxelize: ``interior`` voxelises only points with Ĝ > S1 (EdgeGrasp's strategy); ``all``
+            voxelises every point (GSNet and the no-strategy ablation).
+        input_features: per-voxel input: ``ones`` (GSNet), ``rgb`` (Table I "w. RGB"), ``rgb_cnn``
+            (RGB plus CNN image features, Table I "w. ResNet").
+        init_dim: channels of conv0.
+        planes: channels of the 8 stages (4 encoder, 4 decoder); GSNet: 32, 64, 128, 256, 192 ×4.
+        conv0_kernel: kernel of the first sparse conv (GSNet: 5).
+        propagation_neighbors: points that were not voxelised take the inverse-distance weighted
+            features of this many nearest interior voxels (F'_int, DESIGN §3).
+    """
+
+    voxel_size: float = 0.005
+    voxelize: Voxelize = "interior"
+    input_features: PointFeatures = "ones"
+    init_dim: int = 32
+    planes: tuple[int, int, int, int, int, int, int, int] = (32, 64, 128, 256, 192, 192, 192, 192)
+    conv0_kernel: int = 5
+    propagation_neighbors: int = 3
+
+    def __post_init__(self) -> None:
+        _positive(
+            "point",
+            voxel_size=self.voxel_size,
+            init_dim=self.init_dim,
+            conv0_kernel=self.conv0_kernel,
+            propagation_neighbors=self.propagation_neighbors,
+        )
+        if any(p <= 0 for p in self.planes):
+            raise ValueError(f"point.planes must be positive, got {self.planes}")
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Edge spatial encoding attention (Eq. 4–6) or its ablations.
+
+    Attributes:
+        mode: ``attention`` (ESEA), ``sum`` (F'_int + F'_ext; Table II rows without ESEA), ``none``
+            (point features only: the GSNet baselines).
+        keys: token set of the cross-attention. ``window``: the query (F'_int + F_d of the point)
+            attends to F_ext sampled on a window × window pixel grid around the point, each token with
+            its own edge encoding (DESIGN §3 default). ``point``: it attends to two tokens only,
+            F'_ext and F'_int at the point.
+        window_size: side of the key window, samples (odd).
+        window_stride_px: spacing of the window samples, pixels of the network image.
+        num_heads: attention heads.
+        pe_num_frequencies: K of Eq. 4, k = 0 … K−1 (paper: 10).
+        mlp_ratio: hidden size / channels of the MLPs after the attention and in F_d.
+    """
+
+    mode: FusionMode = "attention"
+    keys: AttentionKeys = "window"
+    window_size: int = 3
+    window_stride_px: float = 4.0
+    num_heads: int = 4
+    pe_num_frequencies: int = 10
+    mlp_ratio: int = 2
+
+    def __post_init__(self) -> None:
+        _positive(
+            "fusion",
+            window_size=self.window_size,
+            window_stride_px=self.window_stride_px,
+            num_heads=self.num_heads,
+            pe_num_frequencies=self.pe_num_frequencies,
+            mlp_ratio=self.mlp_ratio,
+        )
+        if self.window_size % 2 == 0:
+            raise ValueError(f"fusion.window_size must be odd, got {self.window_size}")
+
+
+@dataclass(frozen=True)
+class HeadsConfig:
+    """GSNet heads (paper IV.D, reference D.3–D.4).
+
+    Attributes:
+        num_views: approach views on the Fibonacci sphere (300).
+        num_angles: in-plane angles, bin a ↦ a·π/num_angles (12).
+        num_depths: approach depths, bin j ↦ depth_min + j·depth_step (4).
+        depth_min: first depth bin, metres (0.01).
+        depth_step: depth bin spacing, metres (0.01; depths 0.01 … 0.04).
+        num_seeds: M, seeds per frame after farthest point sampling (1024).
+        graspness_threshold: a point is a seed candidate if its predicted graspness > this (0.1).
+        hidden_channels: hidden channels of the point-wise MLP heads (0 = feature channels).
+        cylinder_radius: cylinder grouping radius, metres (0.05).
+        cylinder_hmin: lower end of the cylinder along the approach axis, metres (−0.02).
+        cylinder_hmax: upper end, metres (0.04).
+        cylinder_samples: seeds grouped per cylinder (16).
+        crop_channels: shared-MLP channels after grouping (GSNet: 256, 256).
+        width_scale: the head regresses width × this (GSNet: 10).
+        width_decode_factor: decoded width = factor × prediction / width_scale (GSNet: 1.2).
+        max_width: decoded widths are clipped to [0, this], metres (0.1).
+        grasp_height: height given to predicted grasps, metres (graspnetAPI's 0.02).
+    """
+
+    num_views: int = 300
+    num_angles: int = 12
+    num_depths: int = 4
+    depth_min: float = 0.01
+    depth_step: float = 0.01
+    num_seeds: int = 1024
+    graspness_threshold: float = 0.1
+    hidden_channels: int = 0
+    cylinder_radius: float = 0.05
+    cylinder_hmin: float = -0.02
+    cylinder_hmax: float = 0.04
+    cylinder_samples: int = 16
+    crop_channels: tuple[int, ...] = (256, 256)
+    width_scale: float = 10.0
+    width_decode_factor: float = 1.2
+    max_width: float = 0.1
+    grasp_height: float = 0.02
+
+    def __post_init__(self) -> None:
+        _positive(
+            "heads",
+            num_views=self.num_views,
+            num_angles=self.num_angles,
+            num_depths=self.num_depths,
+            depth_min=self.depth_min,
+            depth_step=self.depth_step,
+            num_seeds=self.num_seeds,
+            cylinder_radius=self.cylinder_radius,
+            cylinder_samples=self.cylinder_samples,
+            width_scale=self.width_scale,
+            width_decode_factor=self.width_decode_factor,
+            max_width=self.max_width,
+            grasp_height=self.grasp_height,
+        )
+        if not self.cylinder_hmin < self.cylinder_hmax:
+            raise ValueError(f"heads: cylinder_hmin {self.cylinder_hmin} must be < hmax {self.cylinder_hmax}")
+        if not self.crop_channels or any(c <= 0 for c in self.crop_channels):
+            raise ValueError(f"heads.crop_channels must be non-empty and positive, got {self.crop_channels}")
+        if self.hidden_channels < 0:
+            raise ValueError(f"heads.hidden_channels must be ≥ 0, got {self.hidden_channels}")
+
+
+@dataclass(frozen=True)
+class EdgeGraspConfig:
+    """The whole network. ``variant`` and ``size`` name the registry entry it was built from.
+
+    Attributes:
+        variant: registry variant name (``gsnet``, ``gsnet_rgb``, ``gsnet_resnet``,
+            ``edgegrasp_no_strategy``, ``edgegrasp_no_esea``, ``edgegrasp``).
+        size: preset name (``tiny``, ``small``, ``paper``) or ``custom``.
+        image_branch: ``dinov2`` (EdgeGrasp), ``cnn`` (gsnet_resnet) or ``none`` (gsnet, gsnet_rgb).
+        feature_channels: channels of F_ext, F_int and F_fused (paper: 256).
+        seeds_on_graspable_map: seed candidates must also have Ĝ > S2 (needs the DINOv2 branch).
+    """
+
+    variant: str = "edgegrasp"
+    size: str = "paper"
+    image_branch: ImageBranch = "dinov2"
+    feature_channels: int = 256
+    seeds_on_graspable_map: bool = True
+    input: InputConfig = field(default_factory=InputConfig)
+    image: ImageEncoderConfig = field(default_factory=ImageEncoderConfig)
+    graspable: GraspableHeadConfig = field(default_factory=GraspableHeadConfig)
+    external: ExternalEdgeConfig = field(default_factory=ExternalEdgeConfig)
+    cnn: ImageCNNConfig = field(default_factory=ImageCNNConfig)
+    point: PointEncoderConfig = field(default_factory=PointEncoderConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    heads: HeadsConfig = field(default_factory=HeadsConfig)
+
+    def __post_init__(self) -> None:
+        _positive("model", feature_channels=self.feature_channels)
+        dino = self.image_branch == "dinov2"
+        if self.point.voxelize == "interior" and not dino:
+            raise ValueError("model: point.voxelize='interior' needs Ĝ, i.e. image_branch='dinov2'")
+        if self.fusion.mode != "none" and not dino:
+            raise ValueError(f"model: fusion.mode={self.fusion.mode!r} needs image_branch='dinov2'")
+        if self.seeds_on_graspable_map and not dino:
+            raise ValueError("model: seeds_on_graspable_map needs Ĝ, i.e. image_branch='dinov2'")
+        if (self.point.input_features == "rgb_cnn") != (self.image_branch == "cnn"):
+            raise ValueError(
+                "model: point.input_features='rgb_cnn' goes with image_branch='cnn' (and only with it)"
+            )
+        if self.fusion.mode == "attention" and self.feature_channels % self.fusion.num_heads:
+            raise ValueError(
+                f"model: feature_channels {self.feature_channels} not divisible by fusion.num_heads "
+                f"{self.fusion.num_heads}"
+            )
+        largest = self.external.strides[-1]
+        if self.input.image_height % largest or self.input.image_width % largest:
+            raise ValueError(
+                f"model: the network image {self.input.image_width}x{self.input.image_height} must be a "
+                f"multiple of the largest feature stride {largest}"
+            )
+
+    @property
+    def uses_graspable_map(self) -> bool:
+        """Whether the model predicts Ĝ (the DINOv2 branch with its Graspable Head)."""
+        return self.image_branch == "dinov2"

@@ -1,0 +1,67 @@
+"""Network outputs → :class:`GraspSet` per frame (GSNet's ``pred_decode``, reference D.4).
+
+Per valid seed: the best of the 12 × 4 (angle, depth) bins by predicted score; angle = a·π/12,
+depth = 0.01 + j·0.01 m; width = 1.2 · prediction / 10, clipped to [0, 0.1] m; height 0.02 m;
+rotation from (approach = −view, angle); translation = the seed; object id −1. All constants come
+from :class:`HeadsConfig`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from edgegrasp.geometry.views import grasp_views, views_to_rotation
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.models.config import HeadsConfig
+from edgegrasp.models.edgegrasp import GraspOutputs, SeedOutputs
+
+PREDICTED_OBJECT_ID = -1
+"""Object id of predicted grasps (graspnetAPI convention)."""
+
+
+def angle_bins(heads: HeadsConfig) -> np.ndarray:
+    """(A,) in-plane angles of the bins, radians: a·π/A."""
+    return np.arange(heads.num_angles) * np.pi / heads.num_angles
+
+
+def depth_bins(heads: HeadsConfig) -> np.ndarray:
+    """(D,) approach depths of the bins, metres: depth_min + j·depth_step."""
+    return heads.depth_min + np.arange(heads.num_depths) * heads.depth_step
+
+
+def decode_widths(width_pred: np.ndarray, heads: HeadsConfig) -> np.ndarray:
+    """Head output → metres: factor · prediction / width_scale, clipped to [0, max_width]."""
+    return np.clip(heads.width_decode_factor * width_pred / heads.width_scale, 0.0, heads.max_width)
+
+
+def decode_grasps(seeds: SeedOutputs, grasps: GraspOutputs, heads: HeadsConfig) -> list[GraspSet]:
+    """One :class:`GraspSet` (camera frame, one grasp per valid seed, unsorted) per batch element."""
+    views = grasp_views(heads.num_views)
+    angles, depths = angle_bins(heads), depth_bins(heads)
+    out = []
+    with torch.no_grad():
+        scores = grasps.scores.detach().float().cpu().numpy()  # (B, M, A, D)
+        widths = grasps.widths.detach().float().cpu().numpy()
+        view_idx = grasps.view_indices.cpu().numpy()
+        valid = seeds.seed_valid.cpu().numpy()
+        xyz = seeds.seed_xyz.detach().float().cpu().numpy()
+    b, m, a, d = scores.shape
+    for i in range(b):  # one GraspSet per frame
+        keep = np.nonzero(valid[i])[0]
+        flat = scores[i, keep].reshape(len(keep), a * d)
+        best = flat.argmax(axis=1)
+        ai, di = best // d, best % d
+        rotations = views_to_rotation(-views[view_idx[i, keep]], angles[ai])
+        out.append(
+            GraspSet(
+                scores=flat[np.arange(len(keep)), best].astype(np.float64),
+                widths=decode_widths(widths[i, keep, ai, di], heads).astype(np.float64),
+                heights=np.full(len(keep), heads.grasp_height),
+                depths=depths[di],
+                rotations=rotations,
+                translations=xyz[i, keep].astype(np.float64),
+                object_ids=np.full(len(keep), PREDICTED_OBJECT_ID),
+            )
+        )
+    return out

@@ -1,0 +1,198 @@
+"""The composed network (paper Fig. 3) with a staged, pure forward.
+
+``forward_seeds(inputs)``: image branch (DINOv2 → Ĝ and F_ext), point branch (Eq. 2–3 → F'_int),
+fusion (Eq. 4–6 or a sum, or nothing for the GSNet baselines), objectness/graspness per point, seed
+selection (graspness > 0.1 [and Ĝ > S2] → FPS to M) and approach-view scores.
+``forward_grasps(seeds, view_indices)``: cylinder grouping along the given views, score and width for
+12 angles × 4 depths. Training picks the views between the two stages (``edgegrasp.train.task``);
+inference takes the argmax (:meth:`EdgeGrasp.forward`). No labels ever enter the model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from edgegrasp.geometry.views import grasp_views, views_to_rotation
+from edgegrasp.models.config import EdgeGraspConfig
+from edgegrasp.models.edge_attention import edge_distance_map
+from edgegrasp.models.inputs import ModelInputs
+from edgegrasp.models.sampling import farthest_point_sample, sample_pixels
+
+OBJECT_CLASS = 1
+"""Objectness class index of 'object'."""
+ONES_FEATURE_CHANNELS = 3
+"""GSNet feeds its sparse UNet a constant 3-channel feature of ones per voxel."""
+
+
+@dataclass(frozen=True)
+class SeedOutputs:
+    """Stage 1 outputs.
+
+    Attributes:
+        graspable_logits: (B, 1, H, W) logits of Ĝ, or None without the DINOv2 branch.
+        point_graspable: (B, N) Ĝ at each point's pixel, or None.
+        objectness_logits: (B, 2, N) per-point objectness logits.
+        graspness: (B, N) predicted point graspness.
+        seed_indices: (B, M) int64 indices of the seeds into the N points.
+        seed_valid: (B, M) bool; False for padding when fewer than M distinct candidates exist.
+        seed_xyz: (B, M, 3) seed positions, metres, camera frame.
+        seed_features: (B, C, M) seed features (with the approach head's residual added).
+        view_logits: (B, M, V) approach-view scores.
+    """
+
+    graspable_logits: torch.Tensor | None
+    point_graspable: torch.Tensor | None
+    objectness_logits: torch.Tensor
+    graspness: torch.Tensor
+    seed_indices: torch.Tensor
+    seed_valid: torch.Tensor
+    seed_xyz: torch.Tensor
+    seed_features: torch.Tensor
+    view_logits: torch.Tensor
+
+
+@dataclass(frozen=True)
+class GraspOutputs:
+    """Stage 2 outputs.
+
+    Attributes:
+        view_indices: (B, M) int64 chosen approach view per seed.
+        rotations: (B, M, 3, 3) gripper frame of that view at in-plane angle 0 (columns: approach,
+            closing, height).
+        scores: (B, M, A, D) predicted grasp scores per angle and depth bin.
+        widths: (B, M, A, D) predicted widths × ``heads.width_scale``.
+    """
+
+    view_indices: torch.Tensor
+    rotations: torch.Tensor
+    scores: torch.Tensor
+    widths: torch.Tensor
+
+
+class EdgeGrasp(nn.Module):
+    """EdgeGrasp and its baselines; which sub-modules exist is decided by :func:`build_model`.
+
+    Args:
+        cfg: the resolved model config.
+        point_encoder: N_int with F'_int propagation.
+        point_head, approach_head, crop, score_width: GSNet heads.
+        image_encoder, graspable_head, external_edge: the DINOv2 branch (None for the GSNet baselines).
+        image_cnn: the small CNN of ``gsnet_resnet`` (None otherwise).
+        fusion: ESEA or the sum (None when there is no image branch to fuse).
+    """
+
+    def __init__(
+        self,
+        cfg: EdgeGraspConfig,
+        point_encoder: nn.Module,
+        point_head: nn.Module,
+        approach_head: nn.Module,
+        crop: nn.Module,
+        score_width: nn.Module,
+        image_encoder: nn.Module | None = None,
+        graspable_head: nn.Module | None = None,
+        external_edge: nn.Module | None = None,
+        image_cnn: nn.Module | None = None,
+        fusion: nn.Module | None = None,
+    ) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.image_encoder = image_encoder
+        self.graspable_head = graspable_head
+        self.external_edge = external_edge
+        self.image_cnn = image_cnn
+        self.point_encoder = point_encoder
+        self.fusion = fusion
+        self.point_head = point_head
+        self.approach_head = approach_head
+        self.crop = crop
+        self.score_width = score_width
+        views = grasp_views(cfg.heads.num_views)
+        rotations = views_to_rotation(-views, np.zeros(len(views)))  # approach = −view, angle 0
+        self.register_buffer("template_views", torch.from_numpy(views).float(), persistent=False)
+        self.register_buffer("view_rotations", torch.from_numpy(rotations).float(), persistent=False)
+
+    # ------------------------------------------------------------------ stage 1
+    def point_input_features(self, inputs: ModelInputs) -> torch.Tensor:
+        """(B, N, C_in) per-point features fed to the voxels (ones, RGB, or RGB + CNN features)."""
+        kind = self.cfg.point.input_features
+        if kind == "ones":
+            return inputs.points.new_ones(*inputs.points.shape[:2], ONES_FEATURE_CHANNELS)
+        if kind == "rgb":
+            return inputs.colors
+        cnn = self.image_cnn(inputs.image)
+        return torch.cat([inputs.colors, sample_pixels(cnn, inputs.pixels, inputs.image_size)], dim=-1)
+
+    def forward_seeds(self, inputs: ModelInputs, interior_mask: torch.Tensor | None = None) -> SeedOutputs:
+        """Stage 1: everything up to the seeds and their view scores.
+
+        Args:
+            inputs: batched network inputs.
+            interior_mask: optional (B, N) bool that replaces Ĝ > S1 as the voxelised set of Eq. 2
+                (e.g. to teacher-force the split early in training); ignored when all points are voxelised.
+        """
+        cfg = self.cfg
+        b, n, _ = inputs.points.shape
+        g_logits = g_points = f_ext = None
+        if self.image_encoder is not None:
+            feats = self.image_encoder(inputs.image)
+            g_logits = self.graspable_head(feats.last, inputs.image_size)  # (B, 1, H, W)
+            g_points = sample_pixels(torch.sigmoid(g_logits), inputs.pixels)[..., 0]  # (B, N)
+            if self.external_edge is not None:
+                f_ext = self.external_edge(feats.intermediates)  # (B, C, H, W)
+
+        if cfg.point.voxelize == "all":
+            voxel_mask = torch.ones(b, n, dtype=torch.bool, device=inputs.points.device)
+        else:
+            voxel_mask = (
+                interior_mask if interior_mask is not None else g_points > cfg.graspable.interior_threshold
+            )
+        f_int = self.point_encoder(inputs.points, self.point_input_features(inputs), voxel_mask)  # (B, N, C)
+
+        if self.fusion is None:
+            fused = f_int
+        else:
+            region = torch.sigmoid(g_logits[:, 0]) > cfg.graspable.graspable_threshold
+            edge = edge_distance_map(region) if cfg.fusion.mode == "attention" else None
+            fused = self.fusion(f_int, f_ext, edge, inputs.pixels)
+        features = fused.transpose(1, 2)  # (B, C, N)
+
+        obj_logits, graspness = self.point_head(features)
+        candidates = (obj_logits.argmax(dim=1) == OBJECT_CLASS) & (graspness > cfg.heads.graspness_threshold)
+        if cfg.seeds_on_graspable_map:
+            candidates &= g_points > cfg.graspable.graspable_threshold
+        seed_idx, seed_valid = farthest_point_sample(inputs.points, candidates, cfg.heads.num_seeds)
+        seed_xyz = torch.gather(inputs.points, 1, seed_idx.unsqueeze(-1).expand(-1, -1, 3))
+        seed_feat = torch.gather(features, 2, seed_idx.unsqueeze(1).expand(-1, features.shape[1], -1))
+        view_logits, seed_feat = self.approach_head(seed_feat)
+        return SeedOutputs(
+            g_logits, g_points, obj_logits, graspness, seed_idx, seed_valid, seed_xyz, seed_feat, view_logits
+        )
+
+    # ------------------------------------------------------------------ stage 2
+    def forward_grasps(self, seeds: SeedOutputs, view_indices: torch.Tensor) -> GraspOutputs:
+        """Stage 2: group along the given views and predict scores and widths.
+
+        Args:
+            seeds: stage 1 outputs.
+            view_indices: (B, M) int64 approach view per seed (argmax at inference, chosen by the
+                training task during training).
+        """
+        rotations = self.view_rotations[view_indices]  # (B, M, 3, 3)
+        grouped = self.crop(seeds.seed_xyz, seeds.seed_features, rotations, seeds.seed_valid)
+        scores, widths = self.score_width(grouped)
+        return GraspOutputs(view_indices, rotations, scores, widths)
+
+    @staticmethod
+    def predicted_views(seeds: SeedOutputs) -> torch.Tensor:
+        """(B, M) argmax of the view scores (inference)."""
+        return seeds.view_logits.argmax(dim=-1)
+
+    def forward(self, inputs: ModelInputs) -> tuple[SeedOutputs, GraspOutputs]:
+        """Inference: both stages with the predicted views."""
+        seeds = self.forward_seeds(inputs)
+        return seeds, self.forward_grasps(seeds, self.predicted_views(seeds))

@@ -1,0 +1,127 @@
+"""DINOv2 adapter: the only module that knows where the image backbone's weights come from.
+
+``transformers``' ``Dinov2Model`` is built either by ``from_pretrained(name_or_local_dir)`` (the paper's
+frozen ViT-B/14, ``facebook/dinov2-base``) or from a config (random-initialised small ViTs for machines
+without the weights). The image is resized so that the patch grid lands exactly on the stride-``s``
+grid of the network image (s = 16 for f3 of Eq. 1): a H×W image becomes (H/s·14)×(W/s·14) pixels for
+the ViT, whose tokens then form an (H/s)×(W/s) map.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from edgegrasp.errors import InputError
+from edgegrasp.models.config import ImageEncoderConfig
+
+
+@dataclass(frozen=True)
+class ImageFeatures:
+    """Token maps of the ViT.
+
+    Attributes:
+        intermediates: tuple of (B, D, H/s, W/s) maps, one per ``intermediate_layers`` entry.
+        last: (B, D, H/s, W/s) the last layer's (layer-normed) tokens, f_last of the Graspable Head.
+        stride: s, network-image pixels per token.
+    """
+
+    intermediates: tuple[torch.Tensor, ...]
+    last: torch.Tensor
+    stride: int
+
+
+def dinov2_config(cfg: ImageEncoderConfig):
+    """The ``transformers.Dinov2Config`` described by ``cfg`` (for random initialisation)."""
+    from transformers import Dinov2Config
+
+    return Dinov2Config(
+        hidden_size=cfg.hidden_size,
+        num_hidden_layers=cfg.num_layers,
+        num_attention_heads=cfg.num_heads,
+        mlp_ratio=cfg.mlp_ratio,
+        patch_size=cfg.patch_size,
+    )
+
+
+def load_dinov2(cfg: ImageEncoderConfig, use_pretrained: bool = True) -> nn.Module:
+    """``Dinov2Model.from_pretrained(cfg.pretrained)`` or a config-built random one.
+
+    Args:
+        cfg: image encoder config.
+        use_pretrained: False builds the same architecture randomly initialised even when
+            ``cfg.pretrained`` is set (used when a checkpoint will overwrite the weights anyway).
+    Raises:
+        InputError: the pretrained model's architecture differs from ``cfg``.
+    """
+    from transformers import Dinov2Model
+
+    if cfg.pretrained and use_pretrained:
+        model = Dinov2Model.from_pretrained(cfg.pretrained)
+        got = model.config
+        expected = dict(
+            hidden_size=cfg.hidden_size,
+            num_hidden_layers=cfg.num_layers,
+            num_attention_heads=cfg.num_heads,
+            patch_size=cfg.patch_size,
+        )
+        wrong = {k: (v, getattr(got, k)) for k, v in expected.items() if getattr(got, k) != v}
+        if wrong:
+            raise InputError(
+                f"image.pretrained={cfg.pretrained!r}: architecture differs from the config "
+                f"({', '.join(f'{k}: config {a}, weights {b}' for k, (a, b) in wrong.items())})"
+            )
+        return model
+    return Dinov2Model(dinov2_config(cfg))
+
+
+class Dinov2Encoder(nn.Module):
+    """DINOv2 ViT → intermediate and last token maps at stride ``token_stride``.
+
+    Args:
+        cfg: image encoder config.
+        token_stride: network-image pixels per token (the f3 stride of Eq. 1, 16).
+        use_pretrained: see :func:`load_dinov2`.
+
+    ``feature_info``: one dict per output map with ``num_chs``, ``reduction`` and ``module``.
+    """
+
+    def __init__(self, cfg: ImageEncoderConfig, token_stride: int, use_pretrained: bool = True) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.token_stride = token_stride
+        self.vit = load_dinov2(cfg, use_pretrained)
+        if cfg.freeze:
+            self.vit.requires_grad_(False)
+        mask_token = getattr(self.vit.embeddings, "mask_token", None)
+        if mask_token is not None:  # only used for masked-image pre-training, never here
+            mask_token.requires_grad_(False)
+        names = [f"layer{i}" for i in cfg.intermediate_layers] + ["last"]
+        self.feature_info = [dict(module=n, num_chs=cfg.hidden_size, reduction=token_stride) for n in names]
+
+    def train(self, mode: bool = True) -> Dinov2Encoder:
+        super().train(mode)
+        if self.cfg.freeze:  # a frozen backbone stays in inference mode (no dropout)
+            self.vit.eval()
+        return self
+
+    def forward(self, image: torch.Tensor) -> ImageFeatures:
+        """Args: image (B, 3, H, W) float, normalised RGB, H and W multiples of ``token_stride``."""
+        b, _, h, w = image.shape
+        s, p = self.token_stride, self.cfg.patch_size
+        if h % s or w % s:
+            raise InputError(f"image encoder: image {w}x{h} is not a multiple of the token stride {s}")
+        gh, gw = h // s, w // s
+        x = F.interpolate(image, size=(gh * p, gw * p), mode="bilinear", align_corners=False, antialias=True)
+        with torch.set_grad_enabled(torch.is_grad_enabled() and not self.cfg.freeze):
+            out = self.vit(pixel_values=x, output_hidden_states=True)
+        norm = self.vit.layernorm
+
+        def to_map(tokens: torch.Tensor) -> torch.Tensor:
+            return tokens[:, 1:].transpose(1, 2).reshape(b, -1, gh, gw)  # drop CLS; (B, D, gh, gw)
+
+        inter = tuple(to_map(norm(out.hidden_states[i])) for i in self.cfg.intermediate_layers)
+        return ImageFeatures(intermediates=inter, last=to_map(out.last_hidden_state), stride=s)

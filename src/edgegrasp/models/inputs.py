@@ -1,0 +1,141 @@
+"""What the network eats: one RGB-D frame → sampled points with pixels + the normalised image.
+
+:func:`prepare_frame` is shared by training and inference, so both see exactly the same inputs:
+points of the valid pixels (depth > 0 and inside the workspace mask) are sampled to N (without
+replacement when there are enough, else all of them plus random repeats, as GSNet does); the image is
+resized to the network size (antialiased bilinear) and normalised; each point keeps its pixel, mapped
+into the resized image with the pixel-centre convention of ``CameraIntrinsics.scaled``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from edgegrasp.errors import InputError
+from edgegrasp.models.config import InputConfig
+
+RGB_MAX = 255.0
+"""uint8 colours are divided by this to get 0–1."""
+
+
+@dataclass(frozen=True)
+class ModelInputs:
+    """A batch of network inputs (torch tensors on one device).
+
+    Attributes:
+        points: (B, N, 3) float32 points, metres, camera frame.
+        pixels: (B, N, 2) float32 ``(u, v)`` = (column, row) of each point in the network image.
+        colors: (B, N, 3) float32 RGB of each point, 0–1.
+        image: (B, 3, H, W) float32 normalised network image.
+    """
+
+    points: torch.Tensor
+    pixels: torch.Tensor
+    colors: torch.Tensor
+    image: torch.Tensor
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(H, W) of the network image."""
+        return int(self.image.shape[2]), int(self.image.shape[3])
+
+    def to(self, device: torch.device | str) -> ModelInputs:
+        return replace(self, **{f.name: getattr(self, f.name).to(device) for f in fields(self)})
+
+
+@dataclass(frozen=True)
+class PreparedFrame:
+    """One frame's inputs as numpy arrays, plus where each point came from.
+
+    Attributes:
+        points: (N, 3) float32, metres, camera frame.
+        pixels: (N, 2) float32 ``(u, v)`` in the network image.
+        colors: (N, 3) float32 RGB, 0–1.
+        image: (3, H, W) float32 normalised network image.
+        source_pixels: (N, 2) int64 ``(row, col)`` of each point in the original frame.
+    """
+
+    points: np.ndarray
+    pixels: np.ndarray
+    colors: np.ndarray
+    image: np.ndarray
+    source_pixels: np.ndarray
+
+
+def sample_indices(count: int, num: int, rng: np.random.Generator) -> np.ndarray:
+    """``num`` indices into ``count`` items: a random subset, or all plus random repeats when short."""
+    if count <= 0:
+        raise InputError("cannot sample points from an empty point cloud")
+    if count >= num:
+        return rng.choice(count, num, replace=False)
+    return np.concatenate([np.arange(count), rng.choice(count, num - count, replace=True)])
+
+
+def normalise_image(rgb: np.ndarray, cfg: InputConfig) -> np.ndarray:
+    """(H0, W0, 3) uint8 → (3, H, W) float32: antialiased bilinear resize, 0–1, minus mean, over std."""
+    image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float() / RGB_MAX
+    image = F.interpolate(
+        image, size=(cfg.image_height, cfg.image_width), mode="bilinear", align_corners=False, antialias=True
+    )[0]
+    mean = torch.tensor(cfg.image_mean).view(3, 1, 1)
+    std = torch.tensor(cfg.image_std).view(3, 1, 1)
+    return ((image - mean) / std).numpy()
+
+
+def source_to_network_pixels(
+    rows_cols: np.ndarray, source_size: tuple[int, int], cfg: InputConfig
+) -> np.ndarray:
+    """(N, 2) ``(row, col)`` in the original (H0, W0) image → (N, 2) float32 ``(u, v)`` in the network one."""
+    h0, w0 = source_size
+    u = (rows_cols[:, 1] + 0.5) * (cfg.image_width / w0) - 0.5
+    v = (rows_cols[:, 0] + 0.5) * (cfg.image_height / h0) - 0.5
+    return np.stack([u, v], axis=1).astype(np.float32)
+
+
+def prepare_frame(frame, cfg: InputConfig, rng: np.random.Generator) -> PreparedFrame:
+    """An ``RGBDFrame`` → the network inputs of that frame.
+
+    Args:
+        frame: ``edgegrasp.data.frame.RGBDFrame`` (its ``mask`` is the workspace; None = everything).
+        cfg: input config (N, network image size, normalisation).
+        rng: random generator for the point sampling.
+    Raises:
+        InputError: no pixel has depth inside the workspace.
+    """
+    valid = frame.valid_mask()
+    rows_cols = np.argwhere(valid)
+    if len(rows_cols) == 0:
+        raise InputError("frame has no depth reading inside the workspace mask; nothing to grasp")
+    pick = sample_indices(len(rows_cols), cfg.num_points, rng)
+    rows_cols = rows_cols[pick]
+    points = frame.point_map()[rows_cols[:, 0], rows_cols[:, 1]]
+    colors = frame.rgb[rows_cols[:, 0], rows_cols[:, 1]].astype(np.float32) / RGB_MAX
+    return PreparedFrame(
+        points=points.astype(np.float32),
+        pixels=source_to_network_pixels(rows_cols, frame.shape, cfg),
+        colors=colors,
+        image=normalise_image(frame.rgb, cfg),
+        source_pixels=rows_cols.astype(np.int64),
+    )
+
+
+def collate_inputs(frames: Sequence[PreparedFrame]) -> ModelInputs:
+    """Stack prepared frames (same N and image size) into a batch."""
+    if not frames:
+        raise InputError("collate_inputs: empty batch")
+
+    def stack(name: str) -> torch.Tensor:
+        return torch.from_numpy(np.stack([getattr(f, name) for f in frames])).float()
+
+    return ModelInputs(
+        points=stack("points"), pixels=stack("pixels"), colors=stack("colors"), image=stack("image")
+    )

@@ -1,0 +1,151 @@
+"""Sampling and neighbour search in pure torch (with a scipy KD-tree fast path on the CPU).
+
+* :func:`farthest_point_sample` — GSNet's seed sampling (reference D.3), robust to fewer candidates
+  than seeds and to none at all.
+* :func:`knn` — k nearest neighbours within each batch element.
+* :func:`sample_pixels` — bilinear look-up of an image-shaped feature map at sub-pixel positions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+KNN_CHUNK = 4096
+"""Query rows per ``torch.cdist`` block in the pure-torch k-NN (bounds memory to chunk × refs)."""
+BATCH_SEPARATION_M = 1.0e4
+"""Offset, metres, that puts batch elements far apart in one KD-tree (scenes are < 10 m across)."""
+
+
+def farthest_point_sample(
+    xyz: torch.Tensor, candidates: torch.Tensor, num_samples: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Farthest point sampling of ``num_samples`` points among the candidates of each batch element.
+
+    Starts from the first candidate (as the CUDA op GSNet uses) and then repeatedly takes the candidate
+    farthest from all points taken so far. When the candidates run out (fewer distinct candidate
+    positions than ``num_samples``, or none), the remaining slots repeat an already chosen point (or
+    point 0) and are marked invalid, so shapes stay fixed.
+
+    Args:
+        xyz: (B, N, 3) float positions, metres.
+        candidates: (B, N) bool, which points may be chosen.
+        num_samples: M.
+    Returns:
+        indices: (B, M) int64 indices into N.
+        valid: (B, M) bool; True for each distinct candidate position chosen (at most one per position).
+    """
+    b, n, _ = xyz.shape
+    device = xyz.device
+    xyz = xyz.detach().float()
+    # Squared distance to the chosen set; -1 marks points that can never be chosen.
+    dist = torch.where(
+        candidates, torch.full((b, n), float("inf"), device=device), torch.full((b, n), -1.0, device=device)
+    )
+    indices = torch.zeros(b, num_samples, dtype=torch.long, device=device)
+    valid = torch.zeros(b, num_samples, dtype=torch.bool, device=device)
+    rows = torch.arange(b, device=device)
+    # The loop over M is inherent to FPS (each pick depends on the previous ones); it is vectorised over
+    # the batch and the N points.
+    for i in range(num_samples):
+        far_dist, far = dist.max(dim=1)  # (B,), (B,)
+        indices[:, i] = far
+        valid[:, i] = far_dist > 0
+        d = ((xyz - xyz[rows, far].unsqueeze(1)) ** 2).sum(-1)  # (B, N)
+        dist = torch.where(dist >= 0, torch.minimum(dist, d), dist)
+    return indices, valid
+
+
+def _knn_scipy(
+    query: torch.Tensor, ref: torch.Tensor, k: int, query_batch: torch.Tensor, ref_batch: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    from scipy.spatial import cKDTree  # exact KD-tree: ~50x faster than brute force on a CPU
+
+    q = query.detach().double().numpy().copy()
+    r = ref.detach().double().numpy().copy()
+    q[:, 0] += query_batch.numpy() * BATCH_SEPARATION_M
+    r[:, 0] += ref_batch.numpy() * BATCH_SEPARATION_M
+    dist, idx = cKDTree(r).query(q, k=k)
+    dist, idx = np.asarray(dist).reshape(len(q), k), np.asarray(idx).reshape(len(q), k)
+    missing = (idx >= len(r)) | (dist > BATCH_SEPARATION_M / 2)
+    dist[missing] = np.inf
+    idx[missing] = 0
+    return torch.from_numpy(dist).float(), torch.from_numpy(idx).long()
+
+
+def knn_torch(
+    query: torch.Tensor, ref: torch.Tensor, k: int, query_batch: torch.Tensor, ref_batch: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pure-torch reference of :func:`knn` (blocked ``cdist``); used off the CPU and in parity tests."""
+    dist = torch.full((len(query), k), float("inf"), device=query.device)
+    idx = torch.zeros(len(query), k, dtype=torch.long, device=query.device)
+    for b in torch.unique(query_batch).tolist():  # one block per batch element (B is small)
+        q_rows = torch.nonzero(query_batch == b).squeeze(1)
+        r_rows = torch.nonzero(ref_batch == b).squeeze(1)
+        if len(r_rows) == 0:
+            continue
+        kk = min(k, len(r_rows))
+        for start in range(0, len(q_rows), KNN_CHUNK):
+            rows = q_rows[start : start + KNN_CHUNK]
+            d = torch.cdist(
+                query[rows].float(),
+                ref[r_rows].float(),  # (chunk, R_b); exact, no matmul trick
+                compute_mode="donot_use_mm_for_euclid_dist",
+            )
+            top_d, top_i = d.topk(kk, dim=1, largest=False)
+            dist[rows, :kk] = top_d
+            idx[rows, :kk] = r_rows[top_i]
+    return dist, idx
+
+
+def knn(
+    query: torch.Tensor, ref: torch.Tensor, k: int, query_batch: torch.Tensor, ref_batch: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """k nearest reference points of each query point, within the same batch element.
+
+    Args:
+        query: (Q, 3) float positions, metres.
+        ref: (R, 3) float positions, metres.
+        k: neighbours per query.
+        query_batch: (Q,) int64 batch element of each query.
+        ref_batch: (R,) int64 batch element of each reference point.
+    Returns:
+        dist: (Q, k) float32 Euclidean distances, metres, ascending; ``inf`` where the batch element has
+            fewer than k reference points.
+        idx: (Q, k) int64 indices into ``ref`` (0 where ``dist`` is ``inf``).
+    No gradient flows through the search; gather features with ``idx`` to keep one.
+    """
+    if query.device.type == "cpu":
+        return _knn_scipy(query, ref, k, query_batch, ref_batch)
+    return knn_torch(query, ref, k, query_batch, ref_batch)
+
+
+def pixels_to_grid(pixels: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Pixel coordinates ``(u, v)`` (pixel centres at integers) → ``grid_sample`` coordinates in [−1, 1]."""
+    scale = pixels.new_tensor([2.0 / width, 2.0 / height])
+    return (pixels + 0.5) * scale - 1.0
+
+
+def sample_pixels(
+    features: torch.Tensor,
+    pixels: torch.Tensor,
+    image_size: tuple[int, int] | None = None,
+    mode: str = "bilinear",
+) -> torch.Tensor:
+    """Look up a feature map at sub-pixel positions of the network image.
+
+    Args:
+        features: (B, C, h, w) map covering the whole network image (any stride).
+        pixels: (B, ..., 2) float ``(u, v)`` = (column, row) in network-image pixels.
+        image_size: (H, W) of the network image; ``None`` when the map is at full resolution.
+        mode: ``bilinear`` or ``nearest``.
+    Returns:
+        (B, ..., C) features; positions outside the image take the border value.
+    """
+    b, c, h, w = features.shape
+    height, width = image_size or (h, w)
+    lead = pixels.shape[1:-1]
+    grid = pixels_to_grid(pixels.reshape(b, -1, 1, 2).to(features.dtype), height, width)  # (B, P, 1, 2)
+    out = F.grid_sample(features, grid, mode=mode, padding_mode="border", align_corners=False)  # (B, C, P, 1)
+    return out[..., 0].transpose(1, 2).reshape(b, *lead, c)

@@ -1,0 +1,206 @@
+"""Typed configs: frozen dataclasses ⇄ plain dicts / YAML, with ``a.b=value`` overrides.
+
+Layering (code anchors, rule 9): code defaults ⊕ YAML preset ⊕ command-line ``a.b=value`` overrides.
+Every value is checked against the declared field type (``int``, ``float``, ``bool``, ``str``,
+``Literal[...]``, ``tuple[T, ...]``, ``X | None`` and nested dataclasses); nothing goes through ``eval``.
+Unknown keys are errors, so a typo fails at load time and names the full dotted path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
+
+import yaml
+
+from edgegrasp.errors import InputError
+
+T = TypeVar("T")
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+
+
+def _check_value(tp: Any, value: Any, path: str) -> Any:
+    """Coerce ``value`` to the annotation ``tp`` or raise ``InputError`` naming ``path``."""
+    origin = get_origin(tp)
+    if tp is Any:
+        return value
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, Mapping):
+            raise InputError(f"config {path}: expected a mapping for {tp.__name__}, got {value!r}")
+        return config_from_dict(tp, value, path)
+    if origin in (Union, types.UnionType):
+        options = get_args(tp)
+        if value is None:
+            if type(None) in options:
+                return None
+            raise InputError(f"config {path}: may not be null")
+        errors = []
+        for option in options:
+            if option is type(None):
+                continue
+            try:
+                return _check_value(option, value, path)
+            except InputError as exc:
+                errors.append(str(exc))
+        raise InputError(f"config {path}: {value!r} matches none of {_type_name(tp)} ({'; '.join(errors)})")
+    if origin is Literal:
+        allowed = get_args(tp)
+        if value not in allowed:
+            raise InputError(f"config {path}: {value!r} is not one of {list(allowed)}")
+        return value
+    if origin is tuple:
+        args = get_args(tp)
+        if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+            raise InputError(f"config {path}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_check_value(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise InputError(f"config {path}: expected {len(args)} values, got {len(value)} ({value!r})")
+        return tuple(_check_value(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        raise InputError(f"config {path}: expected true/false, got {value!r}")
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"config {path}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"config {path}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise InputError(f"config {path}: expected a string, got {value!r}")
+        return value
+    raise InputError(f"config {path}: unsupported field type {_type_name(tp)}")
+
+
+def config_from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
+    """Build the dataclass ``cls`` from a (nested) mapping; missing fields keep their defaults.
+
+    Raises:
+        InputError: unknown key, wrong type, or a value the dataclass' own validation rejects.
+    """
+    if not isinstance(data, Mapping):
+        raise InputError(f"config {path or cls.__name__}: expected a mapping, got {type(data).__name__}")
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        where = path or cls.__name__
+        raise InputError(f"config {where}: unknown key(s) {unknown}; known: {sorted(fields)}")
+    kwargs = {}
+    for name, value in data.items():
+        kwargs[name] = _check_value(hints[name], value, f"{path}.{name}" if path else name)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"config {path or cls.__name__}: {exc}") from exc
+
+
+def config_to_dict(obj: Any) -> Any:
+    """Dataclass → nested plain dict (tuples become lists), ready for YAML or ``torch.save``."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: config_to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [config_to_dict(v) for v in obj]
+    return obj
+
+
+def merge_dicts(base: Mapping[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
+    """Recursive merge: mappings merge key by key, anything else in ``update`` replaces ``base``."""
+    out = dict(base)
+    for key, value in update.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge_dicts(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _parse_value(raw: str, item: str) -> Any:
+    """A YAML value; numbers YAML 1.1 leaves as strings (``1e9``, ``1.0e9``) become floats."""
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as exc:
+        raise InputError(f"override {item!r}: value is not valid YAML ({exc})") from exc
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``["a.b=3", "c=[1, 2]"]`` → ``{"a": {"b": 3}, "c": [1, 2]}``; values are parsed as YAML scalars.
+
+    Raises:
+        InputError: an item without ``=`` or with an empty key.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip() or any(not k for k in key.strip().split(".")):
+            raise InputError(f"override {item!r}: expected KEY.PATH=VALUE")
+        value = _parse_value(raw, item)
+        node = out
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise InputError(f"override {item!r}: {part!r} was already given a scalar value")
+        node[parts[-1]] = value
+    return out
+
+
+def apply_overrides(obj: T, overrides: Mapping[str, Any] | Sequence[str]) -> T:
+    """A copy of the dataclass ``obj`` with nested overrides (a mapping or ``a.b=value`` strings)."""
+    if not isinstance(overrides, Mapping):
+        overrides = parse_overrides(list(overrides))
+    if not overrides:
+        return obj
+    return config_from_dict(type(obj), merge_dicts(config_to_dict(obj), overrides))
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping (an empty file is ``{}``).
+
+    Raises:
+        FileNotFoundError: no such file.  InputError: not YAML, or not a mapping at the top.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise InputError(f"{path}: not valid YAML ({exc})") from exc
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    return data
+
+
+def dump_yaml(obj: Any) -> str:
+    """A dataclass (or dict) as YAML text, keys in declaration order."""
+    return yaml.safe_dump(config_to_dict(obj), sort_keys=False)
+
+
+__all__ = [
+    "apply_overrides",
+    "config_from_dict",
+    "config_to_dict",
+    "dump_yaml",
+    "load_yaml",
+    "merge_dicts",
+    "parse_overrides",
+]

@@ -1,0 +1,93 @@
+"""Config dataclasses, YAML presets, overrides and the registry."""
+
+from __future__ import annotations
+
+import pytest
+
+from edgegrasp.errors import InputError
+from edgegrasp.models.config import EdgeGraspConfig, FusionConfig
+from edgegrasp.models.registry import SIZES, VARIANTS, list_models, load_model_config, model_config
+from edgegrasp.utils.config import (
+    apply_overrides,
+    config_from_dict,
+    config_to_dict,
+    dump_yaml,
+    parse_overrides,
+)
+
+
+def test_paper_constants_are_named_fields():
+    cfg = model_config("edgegrasp_paper")
+    assert cfg.graspable.interior_threshold == 0.98  # S1
+    assert cfg.graspable.graspable_threshold == 0.1  # S2
+    assert cfg.heads.graspness_threshold == 0.1
+    assert cfg.point.voxel_size == 0.005
+    assert cfg.input.num_points == 25_000
+    assert cfg.heads.num_seeds == 1024
+    assert (cfg.heads.num_views, cfg.heads.num_angles, cfg.heads.num_depths) == (300, 12, 4)
+    assert cfg.heads.depth_min == 0.01 and cfg.heads.depth_min + 3 * cfg.heads.depth_step == pytest.approx(
+        0.04
+    )
+    h = cfg.heads
+    assert (h.cylinder_radius, h.cylinder_hmin, h.cylinder_hmax, h.cylinder_samples) == (
+        0.05,
+        -0.02,
+        0.04,
+        16,
+    )
+    assert cfg.fusion.pe_num_frequencies == 10
+    assert cfg.feature_channels == 256
+    assert cfg.external.f_channels == (192, 384, 768) and cfg.external.strides == (4, 8, 16)
+    assert cfg.image.pretrained == "facebook/dinov2-base" and cfg.image.freeze
+    assert (cfg.image.hidden_size, cfg.image.num_layers, cfg.image.patch_size) == (768, 12, 14)
+    assert (h.width_scale, h.width_decode_factor, h.max_width, h.grasp_height) == (10.0, 1.2, 0.1, 0.02)
+
+
+def test_registry_has_every_variant_and_size():
+    names = list_models()
+    assert len(names) == len(VARIANTS) * len(SIZES) == 18
+    for name in names:
+        cfg = model_config(name)
+        assert f"{cfg.variant}_{cfg.size}" == name
+    assert model_config("small").variant == "edgegrasp"
+    assert model_config("gsnet_rgb_tiny").point.input_features == "rgb"
+    assert model_config("edgegrasp_no_esea_tiny").fusion.mode == "sum"
+    assert model_config("edgegrasp_no_strategy_tiny").point.voxelize == "all"
+    with pytest.raises(InputError, match="unknown model"):
+        model_config("edgegrasp_huge")
+
+
+def test_overrides_are_type_checked():
+    cfg = model_config("edgegrasp_tiny", ["fusion.num_heads=4", "heads.num_seeds=32", "fusion.keys=point"])
+    assert cfg.fusion.num_heads == 4 and cfg.heads.num_seeds == 32 and cfg.fusion.keys == "point"
+    with pytest.raises(InputError, match="fusion.keys"):
+        model_config("edgegrasp_tiny", ["fusion.keys=everything"])
+    with pytest.raises(InputError, match="expected an integer"):
+        model_config("edgegrasp_tiny", ["heads.num_seeds=1.5"])
+    with pytest.raises(InputError, match="unknown key"):
+        model_config("edgegrasp_tiny", ["heads.num_seed=3"])
+    with pytest.raises(InputError, match="KEY.PATH=VALUE"):
+        parse_overrides(["heads.num_seeds"])
+    assert parse_overrides(["a.b=3", "a.c=[1, 2]", "d=null"]) == {"a": {"b": 3, "c": [1, 2]}, "d": None}
+
+
+def test_inconsistent_variant_switches_fail_at_load():
+    with pytest.raises(InputError, match="interior"):
+        model_config("gsnet_tiny", ["point.voxelize=interior"])
+    with pytest.raises(InputError, match="multiple"):
+        model_config("edgegrasp_tiny", ["input.image_width=100"])
+    with pytest.raises(InputError, match="window_size"):
+        config_from_dict(FusionConfig, {"window_size": 4})
+
+
+def test_dict_and_yaml_round_trip(tmp_path):
+    cfg = model_config("edgegrasp_small", ["fusion.window_stride_px=3"])
+    again = config_from_dict(EdgeGraspConfig, config_to_dict(cfg))
+    assert again == cfg
+    path = tmp_path / "m.yaml"
+    path.write_text(dump_yaml(cfg))
+    assert load_model_config(path) == cfg
+    (tmp_path / "b.yaml").write_text("base: gsnet_tiny\nheads:\n  num_seeds: 16\n")
+    based = load_model_config(tmp_path / "b.yaml", ["point.init_dim=4"])
+    assert based.variant == "gsnet" and based.heads.num_seeds == 16 and based.point.init_dim == 4
+    assert apply_overrides(cfg, {}) is cfg

@@ -1,0 +1,77 @@
+"""d_edge, the positional encoding of Eq. 4 and the attention block."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from edgegrasp.models.config import FusionConfig
+from edgegrasp.models.edge_attention import (
+    EdgeSpatialAttention,
+    SumFusion,
+    edge_distance_map,
+    edge_positional_encoding,
+    window_offsets,
+)
+
+
+def test_edge_distance_is_normalised_by_width_and_height():
+    h, w = 20, 40
+    region = torch.zeros(1, h, w, dtype=torch.bool)
+    region[0, 5:15, 10:30] = True  # rows 5..14, cols 10..29
+    d = edge_distance_map(region)[0, 0]
+    assert d.shape == (h, w) and d[0, 0] == 0 and d[4, 20] == 0  # outside the region
+    # row 10, col 20: nearest outside pixel is row 4 or 15 (5 rows away) or col 9/30 (10–11 cols away)
+    assert d[10, 20].item() == pytest.approx(min(5 / h, 10 / w))
+    assert d[5, 20].item() == pytest.approx(1 / h)  # first row inside: one row from the edge
+    assert d[10, 10].item() == pytest.approx(1 / w)  # first column inside: one column from the edge
+
+
+def test_image_border_counts_as_an_edge():
+    region = torch.ones(1, 8, 8, dtype=torch.bool)
+    d = edge_distance_map(region)[0, 0]
+    assert d[0, 3].item() == pytest.approx(1 / 8) and d[3, 3].item() == pytest.approx(4 / 8)
+
+
+def test_positional_encoding_eq4_by_hand():
+    d = torch.tensor([0.25])
+    pe = edge_positional_encoding(d, 10)[0]
+    assert pe.shape == (21,) and pe[0] == 0.25
+    k = torch.arange(10, dtype=torch.float32)
+    assert torch.allclose(pe[1:11], torch.sin(0.25 * 2**k * math.pi), atol=1e-6)
+    assert torch.allclose(pe[11:], torch.cos(0.25 * 2**k * math.pi), atol=1e-6)
+    assert pe[1].item() == pytest.approx(math.sin(math.pi / 4)) and pe[12].item() == pytest.approx(
+        0.0, abs=1e-6
+    )
+
+
+def test_window_offsets_centre_first():
+    off = window_offsets(3, 4.0)
+    assert off.shape == (9, 2) and off[0].tolist() == [0.0, 0.0]
+    assert sorted(map(tuple, off.tolist())) == sorted(
+        (du, dv) for du in (-4.0, 0.0, 4.0) for dv in (-4.0, 0.0, 4.0)
+    )
+
+
+@pytest.mark.parametrize("keys", ["window", "point"])
+def test_attention_shapes_and_gradients(keys):
+    c, b, n, h, w = 8, 2, 30, 16, 24
+    block = EdgeSpatialAttention(c, FusionConfig(keys=keys, num_heads=2, window_size=3, window_stride_px=2.0))
+    f_int = torch.randn(b, n, c, requires_grad=True)
+    f_ext = torch.randn(b, c, h, w, requires_grad=True)
+    edge = edge_distance_map(torch.rand(b, h, w) > 0.3)
+    pixels = torch.rand(b, n, 2) * torch.tensor([w - 1.0, h - 1.0])
+    out = block(f_int, f_ext, edge, pixels)
+    assert out.shape == (b, n, c) and torch.isfinite(out).all()
+    out.square().sum().backward()
+    assert f_int.grad.abs().sum() > 0 and f_ext.grad.abs().sum() > 0
+    assert all(p.grad is not None for p in block.parameters())
+
+
+def test_sum_fusion_adds_the_external_feature_at_the_pixel():
+    f_int = torch.zeros(1, 1, 2)
+    f_ext = torch.arange(2 * 3 * 4.0).reshape(1, 2, 3, 4)
+    out = SumFusion()(f_int, f_ext, None, torch.tensor([[[2.0, 1.0]]]))
+    assert out[0, 0].tolist() == [6.0, 18.0]
