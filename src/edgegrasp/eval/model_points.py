@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from edgegrasp.errors import InputError
 from edgegrasp.eval.protocol import MODEL_VOXEL_SIZE
+from edgegrasp.geometry.downsample import voxel_downsample
 
 TABLE_SIZE = (1.0, 1.0, 0.05)
 """Extent of the table point block along the table frame's x, y, z, metres (graspnetAPI eval_scene)."""
@@ -24,31 +24,18 @@ TABLE_GRID = 0.008
 
 
 def voxel_sample_points(points: np.ndarray, voxel_size: float = MODEL_VOXEL_SIZE) -> np.ndarray:
-    """One point per occupied voxel, the mean of the points inside it (Open3D ``voxel_down_sample``).
+    """graspnetAPI's ``voxel_sample_points``: one point per occupied 8 mm voxel, the mean of its points.
 
-    The voxel grid starts half a voxel below the points' minimum corner, exactly as Open3D places it,
-    so the output equals graspnetAPI's ``voxel_sample_points`` up to the order of the rows.
+    Open3D's grid placement (half a voxel below the minimum corner), via
+    :func:`edgegrasp.geometry.downsample.voxel_downsample`; equal to graspnetAPI's output up to row order.
 
     Args:
-        points: (N, 3) float, metres, any frame.
+        points: (N, 3) float, metres, any frame (the ply vertices, model frame).
         voxel_size: voxel edge, metres.
     Returns:
-        (M, 3) float64 voxel means, metres, same frame, rows sorted by voxel index (deterministic).
+        (M, 3) float64 voxel means, metres, same frame, rows sorted by voxel index.
     """
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise InputError(f"voxel_sample_points: expected (N, 3) points, got {p.shape}")
-    if not voxel_size > 0:
-        raise InputError(f"voxel_sample_points: voxel_size must be > 0 m, got {voxel_size}")
-    if len(p) == 0:
-        return np.zeros((0, 3))
-    grid_origin = p.min(axis=0) - 0.5 * voxel_size
-    cells = np.floor((p - grid_origin) / voxel_size).astype(np.int64)  # (N, 3) ≥ 0
-    dims = cells.max(axis=0) + 1
-    keys = np.ravel_multi_index(cells.T, dims)  # one int64 per voxel; faster than unique(axis=0)
-    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    sums = np.stack([np.bincount(inverse, weights=p[:, i], minlength=len(counts)) for i in range(3)], axis=1)
-    return sums / counts[:, None]
+    return voxel_downsample(points, voxel_size)
 
 
 def table_points(

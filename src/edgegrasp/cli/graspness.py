@@ -1,0 +1,44 @@
+"""``edgegrasp graspness``: cache point-wise graspness maps of a split (GSNet labels, CPU, resumable).
+
+Example::
+
+    edgegrasp graspness --dataset /data/graspnet --split train --workers 4
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from edgegrasp.cli.eval import parse_scene_ids
+from edgegrasp.data.graspnet import GraspNetDataset
+from edgegrasp.labels.graspness import GRASPNESS_DIR, generate_graspness
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "graspness",
+        help="cache point-wise graspness labels",
+        description=f"Point-wise graspness per frame -> ROOT/{GRASPNESS_DIR}/scene_XXXX/<camera>/NNNN.npy.",
+    )
+    p.add_argument("--dataset", required=True, type=Path, help="dataset root (GraspNet-1Billion layout)")
+    p.add_argument("--split", default="train", help="split whose scenes are processed (default: train)")
+    p.add_argument("--scenes", default=None, help="scene ids instead of the split's: '0-9,12'")
+    p.add_argument("--camera", default="realsense", help="camera folder (realsense or kinect)")
+    p.add_argument("--workers", type=int, default=1, help="processes, one scene each (default 1)")
+    p.add_argument("--overwrite", action="store_true", help="recompute frames that already have a map")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.workers < 1:
+        raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
+    dataset = GraspNetDataset(args.dataset, camera=args.camera)
+    scenes = parse_scene_ids(args.scenes) if args.scenes else dataset.scene_ids(args.split)
+    result = generate_graspness(dataset, scenes, args.workers, args.overwrite, not args.no_progress)
+    print(
+        f"graspness: {result.written} frame(s) written, {result.skipped} already cached, "
+        f"under {dataset.root / GRASPNESS_DIR}"
+    )
+    return 0
