@@ -47,6 +47,9 @@ NO_GRASP_SCORE = -1.0
 SAMPLES_PER_M2 = 1.0e6
 """Surface samples per m² from which label points are voxel-thinned (one per mm²)."""
 GEOM_TOL = 1e-6
+SURFACE_LINE_NUDGE = 5e-4
+"""The probing line through the label point itself (x = 0) runs in the tangent plane of a flat face,
+where rays graze the surface; it is moved this far (m) along the approach, into the object."""
 """Tolerance for comparing line positions with depths, m."""
 
 
@@ -174,6 +177,7 @@ class _ProbeLines:
 def _probe_lines(config: AntipodalConfig, gripper: GripperSpec) -> _ProbeLines:
     d_max = max(config.depths)
     finger_x = np.arange(-gripper.base_depth, d_max + GEOM_TOL, config.line_spacing)
+    finger_x[np.abs(finger_x) < GEOM_TOL] = SURFACE_LINE_NUDGE
     finger_x = np.unique(np.round(np.concatenate([finger_x, config.depths]), 9))
     finger_x = finger_x[finger_x <= d_max + GEOM_TOL]
     depth_cols = np.array([int(np.argmin(np.abs(finger_x - d))) for d in config.depths])
