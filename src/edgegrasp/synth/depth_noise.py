@@ -82,20 +82,30 @@ def stereo_shadow(depth: np.ndarray, fx: float, baseline: float) -> np.ndarray:
 
 
 def grazing_mask(depth: np.ndarray, intrinsics: CameraIntrinsics, max_deg: float) -> np.ndarray:
-    """(H, W) bool: pixels seen at more than ``max_deg`` from the surface normal (from depth gradients)."""
-    z = depth.astype(np.float64)
-    v, u = np.indices(z.shape, dtype=np.float64)
-    x = (u - intrinsics.cx) * z / intrinsics.fx
-    y = (v - intrinsics.cy) * z / intrinsics.fy
-    pts = np.stack([x, y, z], axis=-1)
-    du = np.gradient(pts, axis=1)
-    dv = np.gradient(pts, axis=0)
-    n = np.cross(du, dv)
-    norm_n = np.linalg.norm(n, axis=-1)
-    norm_p = np.linalg.norm(pts, axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cos = np.abs((n * pts).sum(-1)) / (norm_n * norm_p)
-    return (z > 0) & (norm_n > 0) & (cos < np.cos(np.deg2rad(max_deg)))
+    """(H, W) bool: pixels seen at more than ``max_deg`` from the surface normal.
+
+    The normal is the cross product of the point map's central differences along u and v; the
+    incidence angle is between it and the viewing ray (float32, component-wise for speed).
+    """
+    z = depth.astype(np.float32)
+    v, u = np.indices(z.shape, dtype=np.float32)
+    x = (u - np.float32(intrinsics.cx)) * z / np.float32(intrinsics.fx)
+    y = (v - np.float32(intrinsics.cy)) * z / np.float32(intrinsics.fy)
+
+    def diff(a: np.ndarray, axis: int) -> np.ndarray:
+        out = np.zeros_like(a)
+        if axis == 1:
+            out[:, 1:-1] = a[:, 2:] - a[:, :-2]
+        else:
+            out[1:-1] = a[2:] - a[:-2]
+        return out
+
+    ux, uy, uz = diff(x, 1), diff(y, 1), diff(z, 1)
+    vx, vy, vz = diff(x, 0), diff(y, 0), diff(z, 0)
+    nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    dot = np.abs(nx * x + ny * y + nz * z)
+    norm = np.sqrt((nx * nx + ny * ny + nz * nz) * (x * x + y * y + z * z))
+    return (z > 0) & (norm > 0) & (dot < np.float32(np.cos(np.deg2rad(max_deg))) * norm)
 
 
 def add_depth_noise(
