@@ -1,0 +1,61 @@
+"""``edgegrasp dump``: predictions for every frame of a split, in the GraspNet dump layout.
+
+Example::
+
+    edgegrasp dump --dataset /data/graspnet --split test_seen --checkpoint run/best.pt --out dump/
+    edgegrasp eval --dataset /data/graspnet --dump dump/ --split test_seen
+
+Resumable: frames already in ``dump/`` are skipped (``--overwrite`` predicts them again).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from edgegrasp.cli.eval import SPLIT_CHOICES, parse_scene_ids
+from edgegrasp.cli.predictor_args import ALL_GRASPS, add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.data.graspnet import GraspNetDataset
+from edgegrasp.dump import dump_split
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "dump",
+        help="predict every frame of a split (GraspNet dump layout)",
+        description="Predict grasps for every frame of a split into DUMP/scene_XXXX/<camera>/NNNN.npy "
+                    "(N x 17, camera frame), ready for `edgegrasp eval` and graspnetAPI.",
+    )
+    p.add_argument("--dataset", required=True, type=Path, help="dataset root (GraspNet-1Billion layout)")
+    p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="scenes to predict (default: test)")
+    p.add_argument("--scenes", default=None,
+                   help="explicit scene ids instead of the split's, e.g. '100-102,105'")
+    p.add_argument("--camera", default="realsense", help="camera folder (realsense or kinect)")
+    p.add_argument("--no-workspace", action="store_true",
+                   help="use the whole frame instead of GraspNet's workspace mask")
+    p.add_argument("--batch-size", type=int, default=1, help="frames per forward pass (default 1)")
+    p.add_argument("--overwrite", action="store_true", help="predict frames again even if already dumped")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_predictor_arguments(p, top_k=ALL_GRASPS)
+    p.add_argument("--out", required=True, type=Path, help="dump folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    dataset = GraspNetDataset(args.dataset, camera=args.camera)
+    predictor = predictor_from_args(args)
+    summary = dump_split(
+        predictor,
+        dataset,
+        args.out,
+        split=args.split,
+        scene_ids=parse_scene_ids(args.scenes) if args.scenes else None,
+        use_workspace=not args.no_workspace,
+        batch_size=args.batch_size,
+        overwrite=args.overwrite,
+        info=run_info(predictor),
+        progress=not args.no_progress,
+    )
+    print(f"dumped {summary.written} frame(s) to {summary.root} ({summary.skipped} already there, "
+          f"{summary.empty} without grasps)")
+    return 0

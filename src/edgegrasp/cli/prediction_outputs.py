@@ -1,0 +1,103 @@
+"""What ``predict`` and ``demo`` write for one frame, and how they print grasps.
+
+``OUT/grasps.npy`` (N × 17 float32, graspnetAPI's ``GraspGroup`` array), ``OUT/grasps.json`` (one
+record per grasp for robot code), ``OUT/overlay.png`` (grippers on the RGB image, coloured by score)
+and ``OUT/scene.glb`` (coloured scene points + gripper meshes). Everything is in the camera frame, in
+metres, and every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from edgegrasp.data.frame import RGBDFrame
+from edgegrasp.grasp.export import save_json
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.utils.atomic import write_bytes_atomic
+from edgegrasp.viz.overlay import draw_grasps
+from edgegrasp.viz.scene3d import export_scene
+
+GRASPS_NPY = "grasps.npy"
+GRASPS_JSON = "grasps.json"
+OVERLAY_PNG = "overlay.png"
+SCENE_GLB = "scene.glb"
+SCENE_MAX_POINTS = 150_000
+"""Scene points written to the GLB at most (a random subset beyond that keeps the file ~3 MB)."""
+SCENE_POINTS_SEED = 0
+"""Seed of that random subset."""
+OVERLAY_LINE_WIDTH = 2
+"""Gripper line width in the overlay, pixels."""
+PRINT_TOP = 10
+"""Grasps listed on the terminal by default."""
+
+
+@dataclass(frozen=True)
+class PredictionFiles:
+    """Paths of the files written for one frame."""
+
+    grasps_npy: Path
+    grasps_json: Path
+    overlay_png: Path
+    scene_glb: Path
+
+    def all(self) -> tuple[Path, ...]:
+        return (self.grasps_npy, self.grasps_json, self.overlay_png, self.scene_glb)
+
+
+def scene_points(frame: RGBDFrame, max_points: int = SCENE_MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """The workspace's points and colours for the 3D file: (N, 3) metres, camera frame; (N, 3) uint8."""
+    points = frame.point_cloud()
+    colors = frame.rgb[frame.valid_mask()]
+    if len(points) > max_points:
+        rng = np.random.default_rng(SCENE_POINTS_SEED)
+        keep = np.sort(rng.choice(len(points), max_points, replace=False))
+        points, colors = points[keep], colors[keep]
+    return points, colors
+
+
+def write_prediction(out_dir: str | Path, frame: RGBDFrame, grasps: GraspSet, info: dict | None = None
+                     ) -> PredictionFiles:
+    """Write the four output files of one frame into ``out_dir`` (created if needed).
+
+    Args:
+        out_dir: output folder.
+        frame: the frame the grasps were predicted on (its mask = the workspace shown in 3D).
+        grasps: camera frame, metres.
+        info: extra JSON fields (checkpoint, model, settings, ...).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = PredictionFiles(out / GRASPS_NPY, out / GRASPS_JSON, out / OVERLAY_PNG, out / SCENE_GLB)
+    grasps.save_npy(files.grasps_npy)
+    k = frame.intrinsics
+    extra = {"image_size": [k.width, k.height],
+             "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}, **(info or {})}
+    save_json(grasps, files.grasps_json, frame="camera", extra=extra)
+    overlay = draw_grasps(frame.rgb, grasps, k, line_width=OVERLAY_LINE_WIDTH)
+    buffer = io.BytesIO()
+    overlay.save(buffer, format="PNG", optimize=True)
+    write_bytes_atomic(files.overlay_png, buffer.getvalue())
+    points, colors = scene_points(frame)
+    export_scene(files.scene_glb, points, grasps, point_colors=colors)
+    return files
+
+
+def format_grasps(grasps: GraspSet, top: int = PRINT_TOP) -> str:
+    """A text table of the best ``top`` grasps: score, width, depth (cm), centre (m) and approach axis."""
+    if len(grasps) == 0:
+        return "no grasps"
+    best = grasps.sort_by_score()[:top]
+    lines = [f"{'#':>3} {'score':>7} {'width cm':>9} {'depth cm':>9}   {'centre x, y, z (m)':<24} approach"]
+    for i in range(len(best)):
+        t, a = best.translations[i], best.approaches[i]
+        lines.append(
+            f"{i + 1:>3} {best.scores[i]:7.3f} {100 * best.widths[i]:9.2f} {100 * best.depths[i]:9.2f}   "
+            f"{t[0]:+.3f}, {t[1]:+.3f}, {t[2]:+.3f}     {a[0]:+.2f}, {a[1]:+.2f}, {a[2]:+.2f}"
+        )
+    if len(grasps) > top:
+        lines.append(f"... and {len(grasps) - top} more")
+    return "\n".join(lines)

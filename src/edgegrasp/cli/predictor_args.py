@@ -1,0 +1,54 @@
+"""Command-line options shared by ``predict``, ``dump`` and ``demo``: checkpoint, device, filters."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from edgegrasp.grasp.collision import COLLISION_THRESH
+from edgegrasp.predictor import DEFAULT_TOP_K, GraspPredictor, PredictorConfig
+
+ALL_GRASPS = 0
+"""``--top-k 0`` keeps every grasp."""
+
+
+def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAULT_TOP_K,
+                            collision_thresh: float = COLLISION_THRESH) -> None:
+    """``--checkpoint``, ``--device``, ``--top-k``, ``--collision-thresh``, ``--no-nms``."""
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="model checkpoint (default: the shipped edgegrasp_small.pt)")
+    parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default: cpu)")
+    parser.add_argument("--top-k", type=int, default=top_k,
+                        help=f"grasps kept per frame after NMS, {ALL_GRASPS} = all (default: {top_k})")
+    parser.add_argument("--collision-thresh", type=float, default=collision_thresh,
+                        help="drop grasps whose gripper overlaps the scene cloud by more than this fraction "
+                             f"of its voxels; negative = no collision filter (default: {collision_thresh:g})")
+    parser.add_argument("--no-nms", action="store_true", help="skip grasp NMS (3 cm, 30 degrees)")
+
+
+def predictor_config(args: argparse.Namespace) -> PredictorConfig:
+    """The ``PredictorConfig`` that the shared options describe."""
+    if args.top_k < 0:
+        raise ValueError(f"--top-k must be ≥ 0 (0 = all), got {args.top_k}")
+    return PredictorConfig(
+        top_k=None if args.top_k == ALL_GRASPS else args.top_k,
+        nms=not args.no_nms,
+        collision_thresh=None if args.collision_thresh < 0 else args.collision_thresh,
+    )
+
+
+def predictor_from_args(args: argparse.Namespace) -> GraspPredictor:
+    """Load the checkpoint that the options name, with their settings."""
+    return GraspPredictor.from_checkpoint(args.checkpoint, device=args.device, config=predictor_config(args))
+
+
+def run_info(predictor: GraspPredictor) -> dict:
+    """Provenance written next to outputs: checkpoint, model, device and settings."""
+    cfg = predictor.config
+    return {
+        "checkpoint": str(predictor.checkpoint_path) if predictor.checkpoint_path else None,
+        "model": f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}",
+        "device": str(predictor.device),
+        "predictor": {"top_k": cfg.top_k, "nms": cfg.nms, "collision_thresh": cfg.collision_thresh,
+                      "collision_voxel_size": cfg.collision_voxel_size, "sampling_seed": cfg.sampling_seed},
+    }

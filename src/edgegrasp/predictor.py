@@ -1,0 +1,511 @@
+"""``GraspPredictor``: one RGB-D frame from a camera → a ``GraspSet`` (camera frame, metres).
+
+The middle of the three API layers (module → predictor → CLI, code anchors rule 6). It owns everything
+around the network:
+
+1. **inputs** (:meth:`GraspPredictor.make_frame`): files or arrays → a validated ``RGBDFrame``; every
+   bad input is a named :class:`~edgegrasp.errors.InputError` / ``DatasetError`` (missing or unreadable
+   file, RGB and depth of different sizes, depth in the wrong unit, NaN or negative depth, intrinsics of
+   another image size or principal point, an empty workspace);
+2. **pre-processing**: the model's own :func:`edgegrasp.models.inputs.prepare_frame` (the same sampling
+   of N points and image normalisation as in training);
+3. **forward** under ``torch.inference_mode`` on the CPU or a CUDA device;
+4. **post-processing** (:func:`postprocess_grasps`): decode → collision filter against the masked scene
+   cloud (``ModelFreeCollisionDetector``, GSNet's test-time setting: voxel 1 cm, threshold 0.01) → grasp
+   NMS (3 cm, 30°) → top-k, sorted by score.
+
+A frame where the model finds no graspable point gives an empty ``GraspSet`` and a logged warning.
+
+Example::
+
+    predictor = GraspPredictor.from_checkpoint()            # the shipped edgegrasp_small.pt
+    grasps = predictor.predict("color.png", "depth.png", "meta.mat", mask="workspace_mask.png")
+    grasps_base = grasps.transformed(T_base_cam)            # hand-eye calibration, see docs/frames.md
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from edgegrasp.data.frame import RGBDFrame
+from edgegrasp.data.images import read_depth, read_mask, read_rgb
+from edgegrasp.errors import DatasetError, EdgeGraspError, InputError
+from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres, depth_to_points
+from edgegrasp.geometry.workspace import workspace_mask_from_box
+from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH, grasp_nms
+from edgegrasp.models.checkpoint import load_checkpoint
+from edgegrasp.models.decode import decode_grasps
+from edgegrasp.models.edgegrasp import EdgeGrasp
+from edgegrasp.models.inputs import collate_inputs, prepare_frame
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CHECKPOINT_NAME = "edgegrasp_small.pt"
+"""File name of the shipped checkpoint inside ``edgegrasp/assets/checkpoints/``."""
+DEFAULT_CHECKPOINT_PARTS = ("assets", "checkpoints", DEFAULT_CHECKPOINT_NAME)
+"""Its location relative to the installed ``edgegrasp`` package."""
+DEFAULT_TOP_K = 50
+"""Grasps returned per frame by default (GraspNet's AP looks at the best 50 per frame)."""
+DEFAULT_DEPTH_SCALE = 1000.0
+"""Raw depth units per metre: 1000 = uint16 millimetres (RealSense, GraspNet ``factor_depth``)."""
+PRINCIPAL_POINT_TOLERANCE = 0.25
+"""Largest distance of the principal point from the image centre, as a fraction of the image's width
+(for cx) or height (for cy). Intrinsics of a camera resized or cropped to another resolution put it
+far off-centre (e.g. 1280×720 intrinsics on a 640×480 image: cx = 638 vs 320)."""
+DEFAULT_SAMPLING_SEED = 0
+"""Seed of the random point sampling, so that one frame always gives the same grasps."""
+AUTO_DEVICE = "auto"
+"""Device name meaning "CUDA when available, else the CPU"."""
+
+
+class CheckpointNotShippedError(DatasetError):
+    """The default checkpoint is not inside this installation of the package."""
+
+
+class EmptyWorkspaceError(InputError):
+    """The workspace mask / box leaves no pixel with a depth reading: there is nothing to grasp."""
+
+
+class PredictionError(EdgeGraspError):
+    """The network failed on a frame that passed validation (e.g. out of GPU memory)."""
+
+
+@dataclass(frozen=True)
+class WorkspaceBox:
+    """An axis-aligned box that the grasped points must lie in (bounds included).
+
+    Attributes:
+        box_min: (3,) lower corner, metres, in the box frame.
+        box_max: (3,) upper corner, metres, in the box frame.
+        camera_to_box: optional (4, 4) transform from the camera frame to the box frame (e.g. to a robot
+            base or table frame from a hand-eye calibration); None = the box is in the camera frame.
+    """
+
+    box_min: tuple[float, float, float]
+    box_max: tuple[float, float, float]
+    camera_to_box: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        lo, hi = np.asarray(self.box_min, float), np.asarray(self.box_max, float)
+        if lo.shape != (3,) or hi.shape != (3,) or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            raise InputError(f"WorkspaceBox: corners must be 3 finite numbers (metres), got {self.box_min}, "
+                             f"{self.box_max}")
+        if np.any(lo >= hi):
+            raise EmptyWorkspaceError(f"WorkspaceBox: box_min {lo.tolist()} must be below box_max "
+                                      f"{hi.tolist()} on every axis (the box is empty)")
+        if self.camera_to_box is not None:
+            t = np.asarray(self.camera_to_box, float)
+            if t.shape != (4, 4) or not np.isfinite(t).all():
+                raise InputError(f"WorkspaceBox.camera_to_box: expected a finite (4, 4) transform, "
+                                 f"got {t.shape}")
+
+    def mask(self, depth_m: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+        """(H, W) bool: pixels with depth whose point (camera frame) falls inside the box."""
+        points = depth_to_points(depth_m, intrinsics)
+        return workspace_mask_from_box(points, np.asarray(self.box_min), np.asarray(self.box_max),
+                                       self.camera_to_box)
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    """Everything the predictor does around the network.
+
+    Attributes:
+        top_k: grasps kept per frame after NMS (None = all).
+        nms: apply GraspNet's grasp NMS.
+        nms_translation_thresh: NMS distance between grasp centres, metres (GraspNet: 0.03).
+        nms_rotation_thresh: NMS angle between rotations, radians (GraspNet: 30°).
+        collision_thresh: drop grasps whose gripper boxes hold more than this fraction of occupied voxels
+            of the masked scene cloud (GSNet test time: 0.01); None turns the filter off.
+        collision_voxel_size: scene down-sampling voxel of the collision filter, metres (GSNet: 0.01).
+        collision_approach_dist: length of the approach box behind the gripper, metres (GSNet: 0.05).
+        drop_empty: also drop grasps with (almost) no scene points between the fingers.
+        gripper: gripper boxes used by the collision filter.
+        sampling_seed: seed of the model's random point sampling (fixed → repeatable predictions).
+        principal_point_tolerance: see :data:`PRINCIPAL_POINT_TOLERANCE`; None skips the check.
+    """
+
+    top_k: int | None = DEFAULT_TOP_K
+    nms: bool = True
+    nms_translation_thresh: float = NMS_TRANSLATION_THRESH
+    nms_rotation_thresh: float = NMS_ROTATION_THRESH
+    collision_thresh: float | None = COLLISION_THRESH
+    collision_voxel_size: float = COLLISION_VOXEL_SIZE
+    collision_approach_dist: float = GRASPNET_GRIPPER.approach_dist
+    drop_empty: bool = False
+    gripper: GripperSpec = field(default=GRASPNET_GRIPPER)
+    sampling_seed: int = DEFAULT_SAMPLING_SEED
+    principal_point_tolerance: float | None = PRINCIPAL_POINT_TOLERANCE
+
+    def __post_init__(self) -> None:
+        if self.top_k is not None and self.top_k < 0:
+            raise InputError(f"PredictorConfig.top_k must be ≥ 0 or None, got {self.top_k}")
+        if self.collision_thresh is not None and not (np.isfinite(self.collision_thresh)
+                                                      and self.collision_thresh >= 0):
+            raise InputError("PredictorConfig.collision_thresh must be ≥ 0 or None (off), got "
+                             f"{self.collision_thresh}")
+        for name in ("nms_translation_thresh", "nms_rotation_thresh", "collision_voxel_size"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise InputError(f"PredictorConfig.{name} must be > 0, got {value}")
+        if not (np.isfinite(self.collision_approach_dist) and self.collision_approach_dist >= 0):
+            raise InputError(f"PredictorConfig.collision_approach_dist must be ≥ 0 m, got "
+                             f"{self.collision_approach_dist}")
+        if self.principal_point_tolerance is not None and not self.principal_point_tolerance > 0:
+            raise InputError("PredictorConfig.principal_point_tolerance must be > 0 or None, got "
+                             f"{self.principal_point_tolerance}")
+
+
+@dataclass(frozen=True)
+class PredictionTimings:
+    """Wall-clock seconds of the stages of the last :meth:`GraspPredictor.predict_frames` call."""
+
+    prepare_s: float = 0.0
+    forward_s: float = 0.0
+    postprocess_s: float = 0.0
+
+    @property
+    def total_s(self) -> float:
+        return self.prepare_s + self.forward_s + self.postprocess_s
+
+
+# ---------------------------------------------------------------------------------------------- checkpoint
+def default_checkpoint_path() -> Path:
+    """Where the shipped checkpoint lives in this installation (it may not exist yet)."""
+    return Path(str(resources.files("edgegrasp").joinpath(*DEFAULT_CHECKPOINT_PARTS)))
+
+
+def resolve_checkpoint(path: str | Path | None = None) -> Path:
+    """``path``, or the shipped default checkpoint when None.
+
+    Raises:
+        CheckpointNotShippedError: ``path`` is None and no default checkpoint is installed.
+        FileNotFoundError: ``path`` does not exist.
+    """
+    if path is None:
+        default = default_checkpoint_path()
+        if not default.is_file():
+            raise CheckpointNotShippedError(
+                f"the default checkpoint {DEFAULT_CHECKPOINT_NAME} is not shipped in this installation yet "
+                f"(expected at {default}). Train one: `edgegrasp synth DATA --preset small`, then "
+                "`edgegrasp train` on DATA with the edgegrasp_small model (docs/predict.md), and pass its "
+                "checkpoint with --checkpoint PATH (or GraspPredictor.from_checkpoint(PATH))"
+            )
+        return default
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    return path
+
+
+def resolve_device(device: str | torch.device) -> torch.device:
+    """``"cpu"``, ``"cuda"``, ``"cuda:1"``, ``"auto"`` → a torch device that exists here.
+
+    Raises:
+        InputError: unknown name, or CUDA asked for but not available.
+    """
+    if str(device) == AUTO_DEVICE:
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise InputError(f"unknown device {device!r} (use 'cpu', 'cuda', 'cuda:N' or 'auto')") from exc
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise InputError(f"device {device!r} asked for, but this torch has no usable CUDA; use 'cpu'")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise InputError(f"device {device!r}: only {torch.cuda.device_count()} CUDA device(s) present")
+    elif dev.type != "cpu":
+        raise InputError(f"device {device!r}: only 'cpu' and 'cuda' devices are supported")
+    return dev
+
+
+# ---------------------------------------------------------------------------------------------- inputs
+def _load_rgb(rgb: np.ndarray | str | Path) -> np.ndarray:
+    if isinstance(rgb, (str, Path)):
+        return read_rgb(rgb)
+    a = np.asarray(rgb)
+    if a.ndim != 3 or a.shape[2] != 3 or a.dtype != np.uint8:
+        raise InputError(f"rgb: expected an (H, W, 3) uint8 colour image, got shape {a.shape} "
+                         f"dtype {a.dtype}")
+    return a
+
+
+def _load_depth_raw(depth: np.ndarray | str | Path) -> tuple[np.ndarray, str]:
+    """Raw depth (any numeric dtype, ``depth_scale`` units per metre) and a name for messages."""
+    if isinstance(depth, (str, Path)):
+        path = Path(depth)
+        if path.suffix.lower() == ".npy":
+            if not path.is_file():
+                raise DatasetError(f"depth file not found: {path}")
+            try:
+                return np.load(path, allow_pickle=False), str(path)
+            except (ValueError, OSError, EOFError) as exc:
+                raise DatasetError(f"{path}: cannot be read as a .npy depth array ({exc})") from exc
+        return read_depth(path), str(path)
+    return np.asarray(depth), "depth"
+
+
+def _load_intrinsics(intrinsics: CameraIntrinsics | np.ndarray | str | Path, width: int, height: int
+                     ) -> CameraIntrinsics:
+    if isinstance(intrinsics, CameraIntrinsics):
+        return intrinsics
+    if isinstance(intrinsics, (str, Path)):
+        path = Path(intrinsics)
+        if not path.is_file():
+            raise DatasetError(f"intrinsics file not found: {path}")
+        try:
+            return CameraIntrinsics.load(path, width=width, height=height)
+        except (OSError, ValueError) as exc:
+            if isinstance(exc, EdgeGraspError):
+                raise
+            raise DatasetError(f"{path}: cannot be read as intrinsics ({exc})") from exc
+    return CameraIntrinsics.from_matrix(np.asarray(intrinsics), width, height)
+
+
+def check_intrinsics(intrinsics: CameraIntrinsics, shape: tuple[int, int], tolerance: float | None,
+                     what: str = "image") -> None:
+    """Raise :class:`InputError` when ``intrinsics`` cannot belong to an image of ``shape`` (H, W).
+
+    Checks the size recorded in the intrinsics and (unless ``tolerance`` is None) that the principal
+    point lies within ``tolerance`` × width / height of the image centre.
+    """
+    intrinsics.check_image(shape, what)
+    if tolerance is None:
+        return
+    h, w = shape
+    off_x, off_y = abs(intrinsics.cx - (w - 1) / 2) / w, abs(intrinsics.cy - (h - 1) / 2) / h
+    if off_x > tolerance or off_y > tolerance:
+        raise InputError(
+            f"intrinsics do not match the {w}x{h} {what}: principal point ({intrinsics.cx:.1f}, "
+            f"{intrinsics.cy:.1f}) is far from the image centre ({(w - 1) / 2:.1f}, {(h - 1) / 2:.1f}); "
+            "were they calibrated for another resolution? (scale them with CameraIntrinsics.scaled)"
+        )
+
+
+def _load_mask(mask: np.ndarray | str | Path | None, shape: tuple[int, int]) -> np.ndarray | None:
+    if mask is None:
+        return None
+    m = read_mask(mask) if isinstance(mask, (str, Path)) else np.asarray(mask)
+    name = str(mask) if isinstance(mask, (str, Path)) else "mask"
+    if m.shape != shape:
+        raise InputError(f"{name}: workspace mask has shape {m.shape} but the depth image is "
+                         f"(H, W) = {shape}")
+    if not (m.dtype == bool or np.issubdtype(m.dtype, np.integer)):
+        raise InputError(f"{name}: workspace mask must be boolean or integer (nonzero = inside), "
+                         f"got {m.dtype}")
+    m = m != 0
+    if not m.any():
+        raise EmptyWorkspaceError(f"{name}: the workspace mask is empty (no nonzero pixel)")
+    return m
+
+
+# ---------------------------------------------------------------------------------------------- post
+def postprocess_grasps(grasps: GraspSet, scene_points: np.ndarray, cfg: PredictorConfig) -> GraspSet:
+    """Decoded grasps → the predictor's output: collision filter, NMS, top-k, sorted by score.
+
+    Args:
+        grasps: decoded grasps, camera frame, metres.
+        scene_points: (M, 3) the masked scene cloud, metres, camera frame (collision filter).
+        cfg: predictor settings.
+    Returns:
+        GraspSet sorted by descending score.
+    """
+    if len(grasps) and cfg.collision_thresh is not None and len(scene_points):
+        detector = ModelFreeCollisionDetector(scene_points, cfg.collision_voxel_size, cfg.gripper)
+        result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh)
+        keep = result.valid if cfg.drop_empty else ~result.collision
+        log.debug("collision filter: %d of %d grasps kept", int(keep.sum()), len(grasps))
+        grasps = grasps[keep]
+    if cfg.nms:
+        grasps = grasp_nms(grasps, cfg.nms_translation_thresh, cfg.nms_rotation_thresh)
+    grasps = grasps.sort_by_score()
+    return grasps if cfg.top_k is None else grasps[: cfg.top_k]
+
+
+# ---------------------------------------------------------------------------------------------- predictor
+class GraspPredictor:
+    """Grasps for camera frames with one loaded model.
+
+    Args:
+        model: an :class:`EdgeGrasp` network (any variant / size); it is put in eval mode on ``device``.
+        device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or ``"auto"``.
+        config: post-processing settings.
+    """
+
+    def __init__(self, model: EdgeGrasp, device: str | torch.device = "cpu",
+                 config: PredictorConfig | None = None) -> None:
+        if not isinstance(model, EdgeGrasp):
+            raise InputError("GraspPredictor: expected an edgegrasp EdgeGrasp model, got "
+                             f"{type(model).__name__}")
+        self.device = resolve_device(device)
+        self.model = model.to(self.device).eval()
+        self.config = config or PredictorConfig()
+        self.checkpoint_path: Path | None = None
+        self.last_timings = PredictionTimings()
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path | None = None, device: str | torch.device = "cpu",
+                        config: PredictorConfig | None = None) -> GraspPredictor:
+        """Load a checkpoint written by ``edgegrasp train`` (None = the shipped ``edgegrasp_small.pt``).
+
+        Raises:
+            CheckpointNotShippedError: no path given and the default checkpoint is not installed.
+            FileNotFoundError: the file does not exist.
+            InputError: the file is not an edgegrasp checkpoint.
+        """
+        ckpt = resolve_checkpoint(path)
+        dev = resolve_device(device)
+        try:
+            model, _ = load_checkpoint(ckpt, map_location=dev)
+        except (EdgeGraspError, FileNotFoundError):
+            raise
+        except Exception as exc:  # torch.load / pickle / state-dict errors: name the file, not torch
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            raise InputError(f"{ckpt}: cannot be loaded as an edgegrasp checkpoint "
+                             f"({type(exc).__name__}: {first})") from exc
+        predictor = cls(model, dev, config)
+        predictor.checkpoint_path = ckpt
+        return predictor
+
+    def with_config(self, **changes) -> GraspPredictor:
+        """A predictor sharing this model with some settings changed (``top_k=10``, ...)."""
+        other = GraspPredictor(self.model, self.device, replace(self.config, **changes))
+        other.checkpoint_path = self.checkpoint_path
+        return other
+
+    # ------------------------------------------------------------------ inputs
+    def make_frame(
+        self,
+        rgb: np.ndarray | str | Path,
+        depth: np.ndarray | str | Path,
+        intrinsics: CameraIntrinsics | np.ndarray | str | Path,
+        mask: np.ndarray | str | Path | None = None,
+        workspace: WorkspaceBox | None = None,
+        depth_scale: float = DEFAULT_DEPTH_SCALE,
+    ) -> RGBDFrame:
+        """Validate the inputs of :meth:`predict` and build the frame (depth in metres, mask combined).
+
+        Raises:
+            DatasetError: a file is missing or unreadable (the message names it).
+            InputError: sizes disagree, depth in the wrong unit, NaN / negative depth, intrinsics of
+                another image (:class:`EmptyWorkspaceError` when the workspace leaves no depth pixel).
+        """
+        if not (np.isfinite(depth_scale) and depth_scale > 0):
+            raise InputError("depth_scale must be a positive number of depth units per metre, got "
+                             f"{depth_scale}")
+        colour = _load_rgb(rgb)
+        raw, depth_name = _load_depth_raw(depth)
+        if raw.ndim != 2:
+            raise InputError(f"{depth_name}: expected a single-channel (H, W) depth image, "
+                             f"got shape {raw.shape}")
+        if raw.shape != colour.shape[:2]:
+            raise InputError(
+                f"rgb is {colour.shape[1]}x{colour.shape[0]} (W x H) but {depth_name} is "
+                f"{raw.shape[1]}x{raw.shape[0]}; align the depth to the colour image first"
+            )
+        shape = (int(raw.shape[0]), int(raw.shape[1]))
+        k = _load_intrinsics(intrinsics, width=shape[1], height=shape[0])
+        check_intrinsics(k, shape, self.config.principal_point_tolerance, f"depth image {depth_name}")
+        depth_m = depth_to_metres(raw, depth_scale, name=depth_name)
+        if not (depth_m > 0).any():
+            raise EmptyWorkspaceError(f"{depth_name}: no pixel has a depth reading (all zero)")
+        workspace_mask = _load_mask(mask, shape)
+        if workspace is not None:
+            box = workspace.mask(depth_m, k)
+            workspace_mask = box if workspace_mask is None else workspace_mask & box
+        frame = RGBDFrame(rgb=colour, depth=depth_m, intrinsics=k, mask=workspace_mask)
+        if not frame.valid_mask().any():
+            raise EmptyWorkspaceError(
+                "the workspace (mask and/or box) contains no pixel with a depth reading; nothing to grasp"
+            )
+        return frame
+
+    # ------------------------------------------------------------------ prediction
+    def predict(
+        self,
+        rgb: np.ndarray | str | Path,
+        depth: np.ndarray | str | Path,
+        intrinsics: CameraIntrinsics | np.ndarray | str | Path,
+        mask: np.ndarray | str | Path | None = None,
+        workspace: WorkspaceBox | None = None,
+        depth_scale: float = DEFAULT_DEPTH_SCALE,
+    ) -> GraspSet:
+        """Grasps for one frame, camera frame, metres, sorted by descending score.
+
+        Args:
+            rgb: (H, W, 3) uint8 colour image, or its file.
+            depth: (H, W) raw depth in ``depth_scale`` units per metre (uint16 mm by default; float metres
+                with ``depth_scale=1``), 0 = no reading; or a 16-bit PNG / ``.npy`` file. It must be
+                aligned to the colour image.
+            intrinsics: ``CameraIntrinsics``, a 3×3 K of this image, or a ``.json`` / GraspNet
+                ``meta.mat`` / ``camK.npy`` file.
+            mask: optional (H, W) workspace mask (nonzero = inside), or its image file.
+            workspace: optional box the grasped points must lie in (combined with ``mask``).
+            depth_scale: raw depth units per metre.
+        Returns:
+            GraspSet (empty, with a logged warning, when the model finds no graspable point).
+        """
+        return self.predict_frame(self.make_frame(rgb, depth, intrinsics, mask, workspace, depth_scale))
+
+    def predict_frame(self, frame: RGBDFrame) -> GraspSet:
+        """Grasps for one validated frame (its ``mask`` is the workspace)."""
+        return self.predict_frames([frame])[0]
+
+    def predict_frames(self, frames: Sequence[RGBDFrame]) -> list[GraspSet]:
+        """Grasps for several frames in one batched forward pass (one ``GraspSet`` per frame)."""
+        if not frames:
+            return []
+        for i, frame in enumerate(frames):
+            if not isinstance(frame, RGBDFrame):
+                raise InputError(f"predict_frames: item {i} is a {type(frame).__name__}, not an RGBDFrame")
+            check_intrinsics(frame.intrinsics, frame.shape, self.config.principal_point_tolerance)
+            if not frame.valid_mask().any():
+                raise EmptyWorkspaceError(f"frame {i}: no pixel with a depth reading inside the workspace")
+        t0 = time.perf_counter()
+        # a fresh generator per frame: a frame's grasps do not depend on its place in the batch
+        prepared = [prepare_frame(f, self.model.cfg.input, np.random.default_rng(self.config.sampling_seed))
+                    for f in frames]
+        inputs = collate_inputs(prepared).to(self.device)
+        t1 = time.perf_counter()
+        try:
+            with torch.inference_mode():
+                seeds, outputs = self.model(inputs)
+                decoded = decode_grasps(seeds, outputs, self.model.cfg.heads)
+        except RuntimeError as exc:  # out of memory, device errors: a named error instead of torch's
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise PredictionError(
+                f"the model failed on {len(frames)} frame(s) of {frames[0].shape[1]}x{frames[0].shape[0]} px "
+                f"with {self.model.cfg.input.num_points} points each on {self.device}: {first}"
+            ) from exc
+        t2 = time.perf_counter()
+        results = []
+        for i, (frame, grasps) in enumerate(zip(frames, decoded)):
+            if len(grasps) == 0:
+                log.warning("frame %d: the model found no graspable point in the workspace (%d points); "
+                            "returning no grasps", i, int(frame.valid_mask().sum()))
+                results.append(GraspSet.empty())
+                continue
+            out = postprocess_grasps(grasps, frame.point_cloud(), self.config)
+            if len(out) == 0:
+                log.warning("frame %d: all %d predicted grasps collide with the scene; returning no grasps",
+                            i, len(grasps))
+            results.append(out)
+        self.last_timings = PredictionTimings(t1 - t0, t2 - t1, time.perf_counter() - t2)
+        return results
+
+    def __repr__(self) -> str:
+        cfg = self.model.cfg
+        return (f"GraspPredictor({cfg.variant}_{cfg.size} on {self.device}, "
+                f"checkpoint={self.checkpoint_path}, top_k={self.config.top_k})")

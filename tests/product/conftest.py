@@ -1,0 +1,57 @@
+"""Fixtures of the product tests: the real RealSense frame, a model checkpoint, a small hand-made frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from product_helpers import (
+    BOX_COLS,
+    BOX_ROWS,
+    BOX_TOP_MM,
+    SMALL_H,
+    SMALL_K,
+    SMALL_W,
+    TABLE_MM,
+    ModelUnderTest,
+    RealFrame,
+    SmallFrame,
+    fallback_model,
+    realsense_dir,
+)
+
+from edgegrasp.models.checkpoint import save_checkpoint
+from edgegrasp.predictor import GraspPredictor, default_checkpoint_path
+
+
+@pytest.fixture(scope="session")
+def real_frame() -> RealFrame:
+    root = realsense_dir()
+    files = RealFrame(root / "color.png", root / "depth.png", root / "meta.mat", root / "workspace_mask.png")
+    missing = [str(p) for p in vars(files).values() if not p.is_file()]
+    if missing:
+        pytest.skip(f"real RealSense example not found ({missing[0]}); set EDGEGRASP_REALSENSE_EXAMPLE")
+    return files
+
+
+@pytest.fixture(scope="session")
+def model_under_test(tmp_path_factory) -> ModelUnderTest:
+    shipped = default_checkpoint_path()
+    if shipped.is_file():
+        return ModelUnderTest(shipped, trained=True)
+    path = tmp_path_factory.mktemp("ckpt") / "edgegrasp_tiny_untrained.pt"
+    save_checkpoint(path, fallback_model())
+    return ModelUnderTest(path, trained=False)
+
+
+@pytest.fixture(scope="session")
+def predictor(model_under_test) -> GraspPredictor:
+    return model_under_test.predictor()
+
+
+@pytest.fixture()
+def small_frame() -> SmallFrame:
+    rgb = np.full((SMALL_H, SMALL_W, 3), 120, np.uint8)
+    depth = np.full((SMALL_H, SMALL_W), TABLE_MM, np.uint16)
+    depth[BOX_ROWS, BOX_COLS] = BOX_TOP_MM
+    rgb[BOX_ROWS, BOX_COLS] = (200, 40, 30)
+    return SmallFrame(rgb, depth, SMALL_K)

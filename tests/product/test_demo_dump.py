@@ -1,0 +1,82 @@
+"""``edgegrasp demo`` on the bundled sample, and ``edgegrasp dump`` → ``edgegrasp eval``."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from edgegrasp.cli.main import main
+from edgegrasp.data.graspnet import GraspNetDataset, dump_path
+from edgegrasp.demo import DEMO_CAMERA, demo_sample_root
+from edgegrasp.dump import DUMP_INFO, dump_split
+from edgegrasp.errors import InputError
+from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN
+
+SAMPLE_MAX_BYTES = 3_000_000
+
+
+@pytest.fixture(scope="module")
+def sample():
+    return GraspNetDataset(demo_sample_root(), camera=DEMO_CAMERA)
+
+
+def test_sample_is_a_small_one_frame_dataset_with_labels(sample):
+    size = sum(p.stat().st_size for p in sample.root.rglob("*") if p.is_file())
+    assert size <= SAMPLE_MAX_BYTES
+    (scene,) = sample.scenes_on_disk()
+    assert len(sample.ann_ids(scene)) == 1
+    ann = sample.ann_ids(scene)[0]
+    assert sample.workspace_mask(scene, ann).any()
+    labels = sample.load_grasps(scene, ann)
+    assert len(labels) > 0
+    provenance = json.loads((sample.root / "provenance.json").read_text())
+    assert provenance["object_ids"] == sample.object_ids(scene)
+    assert provenance["label_grasps_ap"] > 50.0  # the metric scores the sample's own labels as good grasps
+
+
+def test_demo_prints_grasps_and_ap_and_writes_pictures(model_under_test, tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", *model_under_test.cli_args(), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    ap = re.search(r"GraspNet AP of this frame: ([0-9.]+)", printed)
+    assert ap is not None and 0.0 <= float(ap.group(1)) <= 100.0
+    for name in ("grasps.npy", "grasps.json", "overlay.png", "scene.glb"):
+        assert (out / name).stat().st_size > 0
+    array = np.load(out / "grasps.npy")
+    assert array.shape[1] == GRASP_ARRAY_LEN and len(array) > 0
+    assert json.loads((out / "grasps.json").read_text())["AP"] == pytest.approx(float(ap.group(1)), abs=0.05)
+
+
+def test_dump_is_accepted_by_eval_and_resumes(model_under_test, sample, tmp_path, capsys):
+    dump = tmp_path / "dump"
+    args = ["dump", "--dataset", str(sample.root), "--split", "all", *model_under_test.cli_args(),
+            "--no-progress", "--out", str(dump)]
+    assert main(args) == 0
+    assert "dumped 1 frame(s)" in capsys.readouterr().out
+    (scene,) = sample.scenes_on_disk()
+    path = dump_path(dump, scene, DEMO_CAMERA, sample.ann_ids(scene)[0])
+    first = np.load(path)
+    assert first.dtype == np.float32 and first.shape[1] == GRASP_ARRAY_LEN and len(first) > 0
+
+    assert main(args) == 0  # resumed: nothing left to do
+    printed = capsys.readouterr().out
+    assert "dumped 0 frame(s)" in printed and "1 already there" in printed
+    np.testing.assert_array_equal(np.load(path), first)
+
+    report = tmp_path / "report.json"
+    assert main(["eval", "--dataset", str(sample.root), "--dump", str(dump), "--split", "all",
+                 "--no-progress", "--out", str(report)]) == 0
+    frames = json.loads(report.read_text())["frames"]
+    assert len(frames) == 1 and frames[0]["status"] == "ok" and frames[0]["grasps_in"] == len(first)
+
+
+def test_dump_refuses_to_mix_checkpoints(predictor, sample, tmp_path):
+    dump = tmp_path / "dump"
+    (dump).mkdir()
+    (dump / DUMP_INFO).write_text(json.dumps({"checkpoint": "/elsewhere/other.pt", "model": "gsnet_small"}))
+    with pytest.raises(InputError, match="other.pt"):
+        dump_split(predictor, sample, dump, split="all", info={"checkpoint": "mine.pt", "model": "x"},
+                   progress=False)

@@ -1,0 +1,67 @@
+"""postprocess_grasps on hand-made grasps: collision filter, NMS, top-k, order; PredictorConfig checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from edgegrasp.errors import InputError
+from edgegrasp.geometry.camera import CameraIntrinsics
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.predictor import PredictorConfig, check_intrinsics, postprocess_grasps
+
+WIDTH_M, DEPTH_M, HEIGHT_M = 0.05, 0.02, 0.02
+
+
+def grasps_at(centres, scores) -> GraspSet:
+    """Top-down grasps (approach +z, camera frame) at the given centres."""
+    n = len(scores)
+    down = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]).T  # columns: approach z, closing x
+    return GraspSet(scores=np.asarray(scores, float), widths=np.full(n, WIDTH_M),
+                    heights=np.full(n, HEIGHT_M), depths=np.full(n, DEPTH_M),
+                    rotations=np.repeat(down[None], n, axis=0),
+                    translations=np.asarray(centres, float), object_ids=np.full(n, -1.0))
+
+
+def test_nms_keeps_the_best_of_close_grasps_and_sorts():
+    g = grasps_at([[0, 0, 0.5], [0.01, 0, 0.5], [0.2, 0, 0.5]], [0.5, 0.9, 0.7])
+    out = postprocess_grasps(g, np.zeros((0, 3)), PredictorConfig(collision_thresh=None))
+    np.testing.assert_allclose(out.scores, [0.9, 0.7])  # 0.5 lies 1 cm from 0.9 with the same rotation
+    np.testing.assert_allclose(out.translations[:, 0], [0.01, 0.2])
+
+
+def test_top_k_and_no_nms():
+    g = grasps_at([[0, 0, 0.5], [0.01, 0, 0.5], [0.2, 0, 0.5]], [0.5, 0.9, 0.7])
+    out = postprocess_grasps(g, np.zeros((0, 3)), PredictorConfig(collision_thresh=None, nms=False, top_k=2))
+    np.testing.assert_allclose(out.scores, [0.9, 0.7])
+    every = PredictorConfig(collision_thresh=None, top_k=None)
+    assert len(postprocess_grasps(g, np.zeros((0, 3)), every)) == 2
+
+
+def test_collision_filter_drops_a_grasp_whose_finger_is_inside_the_scene():
+    g = grasps_at([[0, 0, 0.5], [0.3, 0, 0.5]], [0.9, 0.8])
+    # a 2 cm cube of points (5 mm spacing) where the first grasp's +x finger is (x ≈ 0.025–0.035 m)
+    axis = np.arange(-0.01, 0.0101, 0.005)
+    cube = np.stack(np.meshgrid(axis + 0.03, axis, axis + 0.5), -1).reshape(-1, 3)
+    out = postprocess_grasps(g, cube, PredictorConfig())
+    np.testing.assert_allclose(out.scores, [0.8])
+    off = postprocess_grasps(g, cube, PredictorConfig(collision_thresh=None))
+    assert len(off) == 2
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(InputError, match="top_k"):
+        PredictorConfig(top_k=-1)
+    with pytest.raises(InputError, match="collision_thresh"):
+        PredictorConfig(collision_thresh=-0.1)
+    with pytest.raises(InputError, match="nms_translation_thresh"):
+        PredictorConfig(nms_translation_thresh=0.0)
+
+
+def test_principal_point_check_by_hand():
+    k = CameraIntrinsics(100.0, 100.0, 49.5, 29.5, 100, 60)
+    check_intrinsics(k, (60, 100), tolerance=0.25)  # centred: fine
+    off = CameraIntrinsics(100.0, 100.0, 49.5 + 26.0, 29.5, 100, 60)  # 26 px = 0.26 of the width off
+    with pytest.raises(InputError, match="principal point"):
+        check_intrinsics(off, (60, 100), tolerance=0.25)
+    check_intrinsics(off, (60, 100), tolerance=None)
