@@ -115,11 +115,15 @@ class SurfaceDistance:
 class ContactFinder:
     """Closes parallel jaws on one triangle mesh by ray casting (one Embree BVH, built once)."""
 
-    def __init__(self, mesh: trimesh.Trimesh, normal_method: NormalMethod = NORMAL_METHOD) -> None:
+    def __init__(
+        self, mesh: trimesh.Trimesh, normal_method: NormalMethod = NORMAL_METHOD, voxel: float | None = None
+    ) -> None:
         """
         Args:
             mesh: the object's surface, metres, object (model) frame; need not be watertight.
             normal_method: ``"probe"`` (dex-net's plane fit, the default) or ``"face"`` (hit face).
+            voxel: SDF voxel edge that scales the probe, metres (the dataset's ``textured.sdf`` when it
+                has one); None = dex-net's default, the longest extent / ``SDF_DIM``.
         """
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             raise InputError("ContactFinder: expected a trimesh.Trimesh with faces")
@@ -127,7 +131,9 @@ class ContactFinder:
             raise InputError(f"ContactFinder: normal_method must be 'probe' or 'face', got {normal_method!r}")
         self.mesh = mesh
         self.normal_method = normal_method
-        self.voxel = float(np.max(mesh.extents)) / SDF_DIM
+        if voxel is not None and not voxel > 0:
+            raise InputError(f"ContactFinder: voxel must be > 0 m, got {voxel}")
+        self.voxel = float(voxel) if voxel is not None else float(np.max(mesh.extents)) / SDF_DIM
         self._face_normals = np.asarray(mesh.face_normals, dtype=np.float64)
         self._intersector = _ray_intersector(mesh)
         self._distance = None  # probe normals only: nearest-surface queries

@@ -112,9 +112,8 @@ def _box_counts(
     gripper: GripperSpec,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(K,) collision flags and (K,) inside-point counts for one chunk of grasps."""
-    # p_local = (p - t) R  for every grasp and point: (K, M, 3) in the gripper frame
-    offset = np.einsum("ki,kij->kj", translations, rotations)  # (K, 3) = t R
-    local = np.einsum("mi,kij->kmj", points, rotations) - offset[:, None]
+    # p_local = (p - t) R  for every grasp and point (batched BLAS matmul): (K, M, 3) gripper frame
+    local = np.matmul(points[None] - translations[:, None], rotations)
     x, y, z = local[..., 0], local[..., 1], local[..., 2]
     half_w = 0.5 * widths[:, None]
     outer_w = half_w + gripper.finger_width
