@@ -110,14 +110,15 @@ def build(seed: int, keep_synth: Path | None) -> dict:
         staging = SAMPLE_DIR.with_name(SAMPLE_DIR.name + ".tmp")
         shutil.rmtree(staging, ignore_errors=True)
         writer = GraspNetWriter(staging, camera=CAMERA)
-        shutil.copytree(src.layout.scene_dir(scene_id), staging / "scenes" / src.layout.scene_dir(scene_id).name)
+        scene_dir = src.layout.scene_dir(scene_id)
+        shutil.copytree(scene_dir, staging / "scenes" / scene_dir.name)
         copy_models(src, writer, obj_ids)
         copy_labels(src, writer, scene_id, obj_ids)
         writer.write_splits({"demo": [scene_id], "all": [scene_id]})
         report = check_sample(staging)
         size = folder_bytes(staging)
         if size > MAX_SAMPLE_BYTES:
-            raise SystemExit(f"sample is {size / 1e6:.2f} MB, over the {MAX_SAMPLE_BYTES / 1e6:.1f} MB budget")
+            raise SystemExit(f"sample is {size} bytes, over the budget of {MAX_SAMPLE_BYTES}")
         provenance = {
             "made_by": "scripts/make_demo_sample.py",
             "synth": f"edgegrasp synth DIR --preset {SYNTH_PRESET} --scenes 1 --views 1 --seed {seed}",

@@ -1,7 +1,8 @@
 """edgegrasp: 7-DoF parallel-jaw grasp detection from one RGB-D frame (EdgeGrasp).
 
 Public API (stable names):
-    GraspSet, GripperSpec, CameraIntrinsics, grasp_views, views_to_rotation, grasp_nms
+    GraspSet, GripperSpec, CameraIntrinsics, grasp_views, views_to_rotation, grasp_nms,
+    GraspPredictor, PredictorConfig, WorkspaceBox (imported on first use: they pull in torch)
 """
 
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError, SplitError
@@ -13,15 +14,31 @@ from edgegrasp.grasp.nms import grasp_nms
 
 __version__ = "0.1.0"
 
+_LAZY = {"GraspPredictor": "edgegrasp.predictor", "PredictorConfig": "edgegrasp.predictor",
+         "WorkspaceBox": "edgegrasp.predictor"}
+"""Public names whose modules import torch: loaded on first access, so ``import edgegrasp`` stays light."""
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'edgegrasp' has no attribute {name!r}")
+
+
 __all__ = [
     "CameraIntrinsics",
     "DatasetError",
     "EdgeGraspError",
     "GRASPNET_GRIPPER",
+    "GraspPredictor",
     "GraspSet",
     "GripperSpec",
     "InputError",
+    "PredictorConfig",
     "SplitError",
+    "WorkspaceBox",
     "grasp_nms",
     "grasp_views",
     "views_to_rotation",

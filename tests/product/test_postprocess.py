@@ -65,3 +65,13 @@ def test_principal_point_check_by_hand():
     with pytest.raises(InputError, match="principal point"):
         check_intrinsics(off, (60, 100), tolerance=0.25)
     check_intrinsics(off, (60, 100), tolerance=None)
+
+
+def test_top_level_names():
+    import edgegrasp
+    import edgegrasp.predictor as predictor_module
+
+    assert edgegrasp.GraspPredictor is predictor_module.GraspPredictor
+    assert edgegrasp.PredictorConfig is predictor_module.PredictorConfig
+    with pytest.raises(AttributeError):
+        edgegrasp.NoSuchThing  # noqa: B018

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import torch
+
 from edgegrasp.grasp.collision import COLLISION_THRESH
 from edgegrasp.predictor import DEFAULT_TOP_K, GraspPredictor, PredictorConfig
 
@@ -14,7 +16,7 @@ ALL_GRASPS = 0
 
 def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAULT_TOP_K,
                             collision_thresh: float = COLLISION_THRESH) -> None:
-    """``--checkpoint``, ``--device``, ``--top-k``, ``--collision-thresh``, ``--no-nms``."""
+    """``--checkpoint``, ``--device``, ``--top-k``, ``--collision-thresh``, ``--no-nms``, ``--threads``."""
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="model checkpoint (default: the shipped edgegrasp_small.pt)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default: cpu)")
@@ -24,6 +26,8 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="drop grasps whose gripper overlaps the scene cloud by more than this fraction "
                              f"of its voxels; negative = no collision filter (default: {collision_thresh:g})")
     parser.add_argument("--no-nms", action="store_true", help="skip grasp NMS (3 cm, 30 degrees)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch CPU threads (default: torch's; 1 is often faster on a busy machine)")
 
 
 def predictor_config(args: argparse.Namespace) -> PredictorConfig:
@@ -38,7 +42,11 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
 
 
 def predictor_from_args(args: argparse.Namespace) -> GraspPredictor:
-    """Load the checkpoint that the options name, with their settings."""
+    """Load the checkpoint that the options name, with their settings (and set ``--threads``)."""
+    if args.threads is not None:
+        if args.threads < 1:
+            raise ValueError(f"--threads must be ≥ 1, got {args.threads}")
+        torch.set_num_threads(args.threads)
     return GraspPredictor.from_checkpoint(args.checkpoint, device=args.device, config=predictor_config(args))
 
 
