@@ -9,24 +9,21 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import trimesh
 
-from edgegrasp.cli.main import main
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import InputError
 from edgegrasp.synth.objects import LibraryRequest, build_library
 from edgegrasp.synth.pipeline import plan_scenes, run_synth, scene_marker
 from edgegrasp.synth.presets import TINY, SceneCounts, get_preset
+from edgegrasp.synth.sdf import surface_distance
 
 NOISY_SURFACE_TOL_M = 0.004
 """Median distance of noisy back-projected object pixels to their posed mesh (noise σ ≈ 0.3–1 mm, edges)."""
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    root = tmp_path_factory.mktemp("synth") / "tiny"
-    assert main(["synth", str(root), "--preset", "tiny", "--preview", "--quiet"]) == 0
-    return root
+def tiny(tiny_synth):
+    return tiny_synth
 
 
 def test_layout_and_splits(tiny):
@@ -58,7 +55,7 @@ def test_frames_agree_with_poses_and_meshes(tiny):
                 assert mask.sum() > 50, f"object {obj_id} barely visible"
                 mesh = ds.model_mesh(obj_id).copy().apply_transform(pose)  # camera frame
                 sample = points[mask][:: max(1, mask.sum() // 500)]
-                _, dist, _ = trimesh.proximity.closest_point(mesh, sample)
+                dist = surface_distance(mesh, sample)
                 assert np.median(dist) < NOISY_SURFACE_TOL_M
                 # the object rests on the table: its lowest point in the table frame is near z = 0
                 table_pose = table_from_cam0 @ ds.camera_poses(scene)[ann] @ pose
@@ -82,7 +79,7 @@ def test_label_grasps_sit_on_their_objects_and_avoid_the_table(tiny):
         for obj_id in np.unique(grasps.object_ids):
             sel = grasps.object_ids == obj_id
             mesh = ds.model_mesh(int(obj_id)).copy().apply_transform(poses[int(obj_id)])
-            _, dist, _ = trimesh.proximity.closest_point(mesh, grasps.translations[sel][:200])
+            dist = surface_distance(mesh, grasps.translations[sel][:200])
             assert np.max(dist) < 2e-3  # grasp centres are surface label points
         tips = grasps.translations + grasps.depths[:, None] * grasps.rotations[:, :, 0]
         assert ((tips @ cam_to_table[:3, :3].T + cam_to_table[:3, 3])[:, 2] > -1e-6).all()

@@ -18,6 +18,7 @@ from edgegrasp.synth.render import (
     sample_camera_poses,
 )
 from edgegrasp.synth.scene import drop_and_settle, physics_object_for
+from edgegrasp.synth.sdf import surface_distance
 
 MAX_MEDIAN_DEPTH_ERROR_M = 0.0005
 """Acceptance: back-projected (noise-free) depth lies on the posed meshes to a median of 0.5 mm."""
@@ -82,7 +83,7 @@ def test_back_projected_depth_lies_on_the_posed_meshes(scene, size):
         mask = (view.label == obj_id + 1) & (view.depth > 0)
         pts_cam = depth_to_points(view.depth, intrinsics)[mask].astype(np.float64)
         pts = pts_cam @ camera[:3, :3].T + camera[:3, 3]  # table frame
-        _, dist, _ = trimesh.proximity.closest_point(mesh, pts[:: max(1, len(pts) // 2000)])
+        dist = surface_distance(mesh, pts[:: max(1, len(pts) // 2000)])
         errors.append(dist)
     errors = np.concatenate(errors)
     assert np.median(errors) < MAX_MEDIAN_DEPTH_ERROR_M

@@ -188,7 +188,10 @@ def clean_mesh(source: ObjectSource) -> CleanObject:
     if not mesh.is_watertight or not mesh.is_volume:
         raise SkippedObject(f"{source.name} ({source.path}): not a watertight volume after cleaning")
     com = np.asarray(mesh.center_mass, np.float64)
-    mesh = trimesh.Trimesh(mesh.vertices - com, mesh.faces, process=True)
+    mesh = mesh.copy()
+    mesh.apply_translation(-com)  # no re-processing: merging close vertices again can break the surface
+    if not mesh.is_watertight:
+        raise SkippedObject(f"{source.name} ({source.path}): not watertight after centring")
     return CleanObject(source, mesh, com)
 
 

@@ -46,6 +46,32 @@ class SignedDistanceGrid:
     voxel_size: float
 
 
+def surface_distance(
+    mesh: trimesh.Trimesh, points: np.ndarray, spacing: float = 5e-4, seed: int = 0
+) -> np.ndarray:
+    """(N,) float64 distance of points to a mesh's surface, m, for points within a few ``spacing`` of it.
+
+    Exact point-to-triangle distance over the triangles of the ``BAND_CANDIDATES`` surface samples
+    (``spacing`` m apart) nearest to each point; far from the surface it can overestimate. Hand-written
+    because trimesh's exact ``proximity.closest_point`` needs rtree and is 5x slower here.
+    """
+    n_samples = int(np.ceil(mesh.area / spacing**2))
+    samples, face = trimesh.sample.sample_surface(mesh, n_samples, seed=seed)
+    return _distance_via_samples(mesh, np.asarray(points, np.float64).reshape(-1, 3), samples, face)
+
+
+def _distance_via_samples(
+    mesh: trimesh.Trimesh, points: np.ndarray, samples: np.ndarray, sample_face: np.ndarray
+) -> np.ndarray:
+    """Exact distance to the triangles of the nearest samples (the closest triangle is among them)."""
+    _, nearest = cKDTree(samples).query(points, k=BAND_CANDIDATES)
+    dist = np.full(len(points), np.inf)
+    for k in range(BAND_CANDIDATES):
+        closest = trimesh.triangles.closest_point(mesh.triangles[sample_face[nearest[:, k]]], points)
+        dist = np.minimum(dist, np.linalg.norm(closest - points, axis=1))
+    return dist
+
+
 def signed_distance_grid(
     mesh: trimesh.Trimesh, dim: int = SDF_DIM, padding: int = SDF_PADDING, seed: int = 0
 ) -> SignedDistanceGrid:
@@ -80,12 +106,7 @@ def signed_distance_grid(
     shell_idx = np.argwhere(shell)
     shell_pts = origin + voxel * shell_idx  # (S, 3) m
 
-    # exact distance to the triangles of the nearest samples (the closest triangle is among them)
-    _, nearest = cKDTree(samples).query(shell_pts, k=BAND_CANDIDATES)
-    dist = np.full(len(shell_pts), np.inf)
-    for k in range(BAND_CANDIDATES):
-        closest = trimesh.triangles.closest_point(mesh.triangles[sample_face[nearest[:, k]]], shell_pts)
-        dist = np.minimum(dist, np.linalg.norm(closest - shell_pts, axis=1))
+    dist = _distance_via_samples(mesh, shell_pts, samples, sample_face)
     inside_shell = mesh.contains(shell_pts)
 
     # elsewhere: voxel-accurate distance transform, sign from the connected region outside the shell
