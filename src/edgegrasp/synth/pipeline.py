@@ -115,6 +115,11 @@ def object_complete(writer: GraspNetWriter, obj_id: int) -> bool:
     )
 
 
+def object_marker(root: Path, obj_id: int) -> Path:
+    """Timings of a finished object item (informational; completeness is judged by the files)."""
+    return state_dir(root) / "objects" / f"{obj_id:03d}.json"
+
+
 def scene_marker(root: Path, scene_id: int) -> Path:
     return state_dir(root) / "scenes" / f"scene_{scene_id:04d}.json"
 
@@ -138,8 +143,9 @@ def make_object(root: str, camera: str, config: SynthConfig, entry: LibraryEntry
     t_label = time.perf_counter()
     writer.write_grasp_label(entry.obj_id, labels.points, labels.offsets, labels.scores, labels.collision)
     t_end = time.perf_counter()
-    return {
+    timings = {
         "obj_id": entry.obj_id,
+        "name": entry.source.name,
         "points": int(len(labels.points)),
         "good": int(labels.good.sum()),
         "model_s": t_model - t0,
@@ -147,6 +153,8 @@ def make_object(root: str, camera: str, config: SynthConfig, entry: LibraryEntry
         "label_s": t_label - t_sdf,
         "write_s": t_end - t_label,
     }
+    write_text_atomic(object_marker(Path(root), entry.obj_id), json.dumps(timings, indent=1))
+    return timings
 
 
 def make_scene(
