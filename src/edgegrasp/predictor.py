@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
@@ -38,16 +38,23 @@ import torch
 from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.data.images import read_depth, read_mask, read_rgb
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError
-from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres, depth_to_points
-from edgegrasp.geometry.workspace import workspace_mask_from_box
-from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
+from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres
+from edgegrasp.grasp.collision import ModelFreeCollisionDetector
 from edgegrasp.grasp.grasp_set import GraspSet
-from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
-from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH, grasp_nms
+from edgegrasp.grasp.nms import grasp_nms
 from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.decode import decode_grasps
 from edgegrasp.models.edgegrasp import EdgeGrasp
 from edgegrasp.models.inputs import collate_inputs, prepare_frame
+from edgegrasp.predictor_config import (
+    DEFAULT_DEPTH_SCALE,
+    DEFAULT_SAMPLING_SEED,
+    DEFAULT_TOP_K,
+    PRINCIPAL_POINT_TOLERANCE,
+    EmptyWorkspaceError,
+    PredictorConfig,
+    WorkspaceBox,
+)
 
 log = logging.getLogger(__name__)
 
@@ -55,16 +62,6 @@ DEFAULT_CHECKPOINT_NAME = "edgegrasp_small.pt"
 """File name of the shipped checkpoint inside ``edgegrasp/assets/checkpoints/``."""
 DEFAULT_CHECKPOINT_PARTS = ("assets", "checkpoints", DEFAULT_CHECKPOINT_NAME)
 """Its location relative to the installed ``edgegrasp`` package."""
-DEFAULT_TOP_K = 50
-"""Grasps returned per frame by default (GraspNet's AP looks at the best 50 per frame)."""
-DEFAULT_DEPTH_SCALE = 1000.0
-"""Raw depth units per metre: 1000 = uint16 millimetres (RealSense, GraspNet ``factor_depth``)."""
-PRINCIPAL_POINT_TOLERANCE = 0.25
-"""Largest distance of the principal point from the image centre, as a fraction of the image's width
-(for cx) or height (for cy). Intrinsics of a camera resized or cropped to another resolution put it
-far off-centre (e.g. 1280×720 intrinsics on a 640×480 image: cx = 638 vs 320)."""
-DEFAULT_SAMPLING_SEED = 0
-"""Seed of the random point sampling, so that one frame always gives the same grasps."""
 AUTO_DEVICE = "auto"
 """Device name meaning "CUDA when available, else the CPU"."""
 
@@ -73,98 +70,8 @@ class CheckpointNotShippedError(DatasetError):
     """The default checkpoint is not inside this installation of the package."""
 
 
-class EmptyWorkspaceError(InputError):
-    """The workspace mask / box leaves no pixel with a depth reading: there is nothing to grasp."""
-
-
 class PredictionError(EdgeGraspError):
     """The network failed on a frame that passed validation (e.g. out of GPU memory)."""
-
-
-@dataclass(frozen=True)
-class WorkspaceBox:
-    """An axis-aligned box that the grasped points must lie in (bounds included).
-
-    Attributes:
-        box_min: (3,) lower corner, metres, in the box frame.
-        box_max: (3,) upper corner, metres, in the box frame.
-        camera_to_box: optional (4, 4) transform from the camera frame to the box frame (e.g. to a robot
-            base or table frame from a hand-eye calibration); None = the box is in the camera frame.
-    """
-
-    box_min: tuple[float, float, float]
-    box_max: tuple[float, float, float]
-    camera_to_box: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        lo, hi = np.asarray(self.box_min, float), np.asarray(self.box_max, float)
-        if lo.shape != (3,) or hi.shape != (3,) or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
-            raise InputError(f"WorkspaceBox: corners must be 3 finite numbers (metres), got {self.box_min}, "
-                             f"{self.box_max}")
-        if np.any(lo >= hi):
-            raise EmptyWorkspaceError(f"WorkspaceBox: box_min {lo.tolist()} must be below box_max "
-                                      f"{hi.tolist()} on every axis (the box is empty)")
-        if self.camera_to_box is not None:
-            t = np.asarray(self.camera_to_box, float)
-            if t.shape != (4, 4) or not np.isfinite(t).all():
-                raise InputError(f"WorkspaceBox.camera_to_box: expected a finite (4, 4) transform, "
-                                 f"got {t.shape}")
-
-    def mask(self, depth_m: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
-        """(H, W) bool: pixels with depth whose point (camera frame) falls inside the box."""
-        points = depth_to_points(depth_m, intrinsics)
-        return workspace_mask_from_box(points, np.asarray(self.box_min), np.asarray(self.box_max),
-                                       self.camera_to_box)
-
-
-@dataclass(frozen=True)
-class PredictorConfig:
-    """Everything the predictor does around the network.
-
-    Attributes:
-        top_k: grasps kept per frame after NMS (None = all).
-        nms: apply GraspNet's grasp NMS.
-        nms_translation_thresh: NMS distance between grasp centres, metres (GraspNet: 0.03).
-        nms_rotation_thresh: NMS angle between rotations, radians (GraspNet: 30°).
-        collision_thresh: drop grasps whose gripper boxes hold more than this fraction of occupied voxels
-            of the masked scene cloud (GSNet test time: 0.01); None turns the filter off.
-        collision_voxel_size: scene down-sampling voxel of the collision filter, metres (GSNet: 0.01).
-        collision_approach_dist: length of the approach box behind the gripper, metres (GSNet: 0.05).
-        drop_empty: also drop grasps with (almost) no scene points between the fingers.
-        gripper: gripper boxes used by the collision filter.
-        sampling_seed: seed of the model's random point sampling (fixed → repeatable predictions).
-        principal_point_tolerance: see :data:`PRINCIPAL_POINT_TOLERANCE`; None skips the check.
-    """
-
-    top_k: int | None = DEFAULT_TOP_K
-    nms: bool = True
-    nms_translation_thresh: float = NMS_TRANSLATION_THRESH
-    nms_rotation_thresh: float = NMS_ROTATION_THRESH
-    collision_thresh: float | None = COLLISION_THRESH
-    collision_voxel_size: float = COLLISION_VOXEL_SIZE
-    collision_approach_dist: float = GRASPNET_GRIPPER.approach_dist
-    drop_empty: bool = False
-    gripper: GripperSpec = field(default=GRASPNET_GRIPPER)
-    sampling_seed: int = DEFAULT_SAMPLING_SEED
-    principal_point_tolerance: float | None = PRINCIPAL_POINT_TOLERANCE
-
-    def __post_init__(self) -> None:
-        if self.top_k is not None and self.top_k < 0:
-            raise InputError(f"PredictorConfig.top_k must be ≥ 0 or None, got {self.top_k}")
-        if self.collision_thresh is not None and not (np.isfinite(self.collision_thresh)
-                                                      and self.collision_thresh >= 0):
-            raise InputError("PredictorConfig.collision_thresh must be ≥ 0 or None (off), got "
-                             f"{self.collision_thresh}")
-        for name in ("nms_translation_thresh", "nms_rotation_thresh", "collision_voxel_size"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise InputError(f"PredictorConfig.{name} must be > 0, got {value}")
-        if not (np.isfinite(self.collision_approach_dist) and self.collision_approach_dist >= 0):
-            raise InputError(f"PredictorConfig.collision_approach_dist must be ≥ 0 m, got "
-                             f"{self.collision_approach_dist}")
-        if self.principal_point_tolerance is not None and not self.principal_point_tolerance > 0:
-            raise InputError("PredictorConfig.principal_point_tolerance must be > 0 or None, got "
-                             f"{self.principal_point_tolerance}")
 
 
 @dataclass(frozen=True)
@@ -198,9 +105,10 @@ def resolve_checkpoint(path: str | Path | None = None) -> Path:
         if not default.is_file():
             raise CheckpointNotShippedError(
                 f"the default checkpoint {DEFAULT_CHECKPOINT_NAME} is not shipped in this installation yet "
-                f"(expected at {default}). Train one: `edgegrasp synth DATA --preset small`, then "
-                "`edgegrasp train` on DATA with the edgegrasp_small model (docs/predict.md), and pass its "
-                "checkpoint with --checkpoint PATH (or GraspPredictor.from_checkpoint(PATH))"
+                f"(expected at {default}). Train one: `edgegrasp synth DATA --preset small`, "
+                "`edgegrasp train --config small --dataset DATA --out RUN`, then pass "
+                "--checkpoint RUN/checkpoints/last.pt (or GraspPredictor.from_checkpoint(PATH)), or install "
+                "it as the default with `python scripts/ship_checkpoint.py RUN/checkpoints/last.pt`"
             )
         return default
     path = Path(path)
@@ -267,10 +175,10 @@ def _load_intrinsics(intrinsics: CameraIntrinsics | np.ndarray | str | Path, wid
             raise DatasetError(f"intrinsics file not found: {path}")
         try:
             return CameraIntrinsics.load(path, width=width, height=height)
-        except (OSError, ValueError) as exc:
-            if isinstance(exc, EdgeGraspError):
-                raise
-            raise DatasetError(f"{path}: cannot be read as intrinsics ({exc})") from exc
+        except EdgeGraspError:
+            raise
+        except Exception as exc:  # scipy / numpy parsers raise anything on a corrupt file: name the file
+            raise DatasetError(f"{path}: cannot be read as intrinsics ({type(exc).__name__}: {exc})") from exc
     return CameraIntrinsics.from_matrix(np.asarray(intrinsics), width, height)
 
 
@@ -509,3 +417,23 @@ class GraspPredictor:
         cfg = self.model.cfg
         return (f"GraspPredictor({cfg.variant}_{cfg.size} on {self.device}, "
                 f"checkpoint={self.checkpoint_path}, top_k={self.config.top_k})")
+
+
+__all__ = [
+    "DEFAULT_DEPTH_SCALE",
+    "DEFAULT_SAMPLING_SEED",
+    "DEFAULT_TOP_K",
+    "PRINCIPAL_POINT_TOLERANCE",
+    "CheckpointNotShippedError",
+    "EmptyWorkspaceError",
+    "GraspPredictor",
+    "PredictionError",
+    "PredictionTimings",
+    "PredictorConfig",
+    "WorkspaceBox",
+    "check_intrinsics",
+    "default_checkpoint_path",
+    "postprocess_grasps",
+    "resolve_checkpoint",
+    "resolve_device",
+]

@@ -35,6 +35,10 @@ def test_missing_and_unreadable_files(predictor, small_frame, tmp_path):
         predictor.predict(small_frame.rgb, garbage, small_frame.intrinsics)
     with pytest.raises(DatasetError, match="K.json"):
         predictor.predict(small_frame.rgb, small_frame.depth_mm, tmp_path / "K.json")
+    corrupt = tmp_path / "meta.mat"
+    corrupt.write_bytes(b"MATLAB 5.0 MAT-file, then garbage" * 8)
+    with pytest.raises(DatasetError, match="meta.mat"):
+        predictor.predict(small_frame.rgb, small_frame.depth_mm, corrupt)
 
 
 def test_rgb_and_depth_of_different_sizes(predictor, small_frame):

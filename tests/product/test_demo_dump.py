@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 import pytest
+from product_helpers import REPO
 
 from edgegrasp.cli.main import main
 from edgegrasp.data.graspnet import GraspNetDataset, dump_path
@@ -80,3 +81,26 @@ def test_dump_refuses_to_mix_checkpoints(predictor, sample, tmp_path):
     with pytest.raises(InputError, match="other.pt"):
         dump_split(predictor, sample, dump, split="all", info={"checkpoint": "mine.pt", "model": "x"},
                    progress=False)
+
+
+def test_ship_checkpoint_keeps_only_the_model_and_provenance(model_under_test, tmp_path):
+    import runpy
+
+    import torch
+
+    from edgegrasp.models.checkpoint import load_checkpoint, save_checkpoint
+
+    model, _ = load_checkpoint(model_under_test.checkpoint)
+    training = tmp_path / "last.pt"
+    save_checkpoint(training, model, extra={"optimizer": {"huge": torch.zeros(1000)}, "state": {"epoch": 3},
+                                            "train_config": {"seed": 0}})
+    dest = tmp_path / "assets" / "edgegrasp_small.pt"
+    name = f"{model.cfg.variant}_{model.cfg.size}"
+    ship = runpy.run_path(str(REPO / "scripts" / "ship_checkpoint.py"))["ship"]
+    report = ship(training, dest, name)
+    assert report["dropped"] == ["optimizer"] and report["bytes"] == dest.stat().st_size
+    payload = torch.load(dest, weights_only=False)
+    assert "optimizer" not in payload and payload["state"] == {"epoch": 3}
+    assert payload["provenance"]["source"] == str(training)
+    with pytest.raises(SystemExit, match="not gsnet_paper"):
+        ship(training, tmp_path / "x.pt", "gsnet_paper")

@@ -12,11 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from edgegrasp.cli.prediction_outputs import PRINT_TOP, format_grasps
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
-from edgegrasp.demo import run_demo
-from edgegrasp.eval.ap import APSummary
-from edgegrasp.eval.protocol import GRASPNET_PROTOCOL
 
 DEFAULT_OUT = Path("edgegrasp_demo")
 """Output folder when ``--out`` is not given (relative to the working directory)."""
@@ -32,19 +28,24 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default: ./{DEFAULT_OUT})")
     p.add_argument("--sample", type=Path, default=None,
                    help="another one-frame GraspNet-layout dataset (default: the bundled sample)")
-    p.add_argument("--show", type=int, default=PRINT_TOP, help=f"grasps to print (default {PRINT_TOP})")
+    p.add_argument("--show", type=int, default=None, help="how many of the best grasps to print")
     add_predictor_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from edgegrasp.cli.prediction_outputs import format_grasps
+    from edgegrasp.demo import run_demo
+    from edgegrasp.eval.ap import APSummary
+    from edgegrasp.eval.protocol import GRASPNET_PROTOCOL
+
     predictor = predictor_from_args(args)
     result = run_demo(predictor, args.out, sample_root=args.sample, info=run_info(predictor))
     ev = result.evaluation
     model = f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}"
     print(f"edgegrasp demo: {model} on sample scene {result.scene_id} frame {result.ann_id} "
           f"({result.predict_s:.2f} s to predict, {result.eval_s:.2f} s to evaluate)")
-    print(format_grasps(result.grasps, args.show))
+    print(format_grasps(result.grasps) if args.show is None else format_grasps(result.grasps, args.show))
     summary = APSummary.from_precision(ev.precision[None])
     max_mu = GRASPNET_PROTOCOL.friction_coefficients[-1]
     print(f"GraspNet AP of this frame: {summary.ap:.1f} (AP0.8 {summary.ap08:.1f}, "

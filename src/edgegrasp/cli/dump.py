@@ -15,8 +15,6 @@ from pathlib import Path
 
 from edgegrasp.cli.eval import SPLIT_CHOICES, parse_scene_ids
 from edgegrasp.cli.predictor_args import ALL_GRASPS, add_predictor_arguments, predictor_from_args, run_info
-from edgegrasp.data.graspnet import GraspNetDataset
-from edgegrasp.dump import dump_split
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -42,6 +40,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from edgegrasp.data.graspnet import GraspNetDataset
+    from edgegrasp.dump import dump_split
+
     dataset = GraspNetDataset(args.dataset, camera=args.camera)
     predictor = predictor_from_args(args)
     summary = dump_split(

@@ -15,9 +15,8 @@ import argparse
 import logging
 from pathlib import Path
 
-from edgegrasp.cli.prediction_outputs import format_grasps, write_prediction
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
-from edgegrasp.predictor import DEFAULT_DEPTH_SCALE, WorkspaceBox
+from edgegrasp.predictor_config import DEFAULT_DEPTH_SCALE, WorkspaceBox
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +45,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from edgegrasp.cli.prediction_outputs import format_grasps, write_prediction
+
     predictor = predictor_from_args(args)
     box = WorkspaceBox(tuple(args.box[:3]), tuple(args.box[3:])) if args.box else None
     frame = predictor.make_frame(args.rgb, args.depth, args.intrinsics, mask=args.mask, workspace=box,

@@ -32,7 +32,7 @@ SCENE_POINTS_SEED = 0
 OVERLAY_LINE_WIDTH = 2
 """Gripper line width in the overlay, pixels."""
 PRINT_TOP = 10
-"""Grasps listed on the terminal by default."""
+"""Grasps listed by :func:`format_grasps` by default."""
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,19 @@
-"""Command-line options shared by ``predict``, ``dump`` and ``demo``: checkpoint, device, filters."""
+"""Command-line options shared by ``predict``, ``dump`` and ``demo``: checkpoint, device, filters.
+
+torch and the model are imported only when a command runs, so that ``edgegrasp --help`` stays fast.
+"""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
-
-import torch
+from typing import TYPE_CHECKING
 
 from edgegrasp.grasp.collision import COLLISION_THRESH
-from edgegrasp.predictor import DEFAULT_TOP_K, GraspPredictor, PredictorConfig
+from edgegrasp.predictor_config import DEFAULT_TOP_K, PredictorConfig
+
+if TYPE_CHECKING:
+    from edgegrasp.predictor import GraspPredictor
 
 ALL_GRASPS = 0
 """``--top-k 0`` keeps every grasp."""
@@ -43,6 +48,10 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
 
 def predictor_from_args(args: argparse.Namespace) -> GraspPredictor:
     """Load the checkpoint that the options name, with their settings (and set ``--threads``)."""
+    import torch
+
+    from edgegrasp.predictor import GraspPredictor
+
     if args.threads is not None:
         if args.threads < 1:
             raise ValueError(f"--threads must be ≥ 1, got {args.threads}")

@@ -1,0 +1,74 @@
+"""Install a trained checkpoint as the package's default (``assets/checkpoints/edgegrasp_small.pt``).
+
+    python scripts/ship_checkpoint.py RUN/checkpoints/last.pt [--dest PATH] [--allow-model NAME]
+
+A training checkpoint (``edgegrasp train``) also holds the optimiser, scheduler and RNG states (Adam
+alone doubles the size); the shipped file keeps only what inference needs — the resolved model config
+and the weights (``edgegrasp.models.checkpoint`` layout) — plus provenance: the training config, the
+train state (epoch, step), the source file and its SHA-256. The model is rebuilt from the result and
+checked to load strictly, and the file must stay within the package budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+from pathlib import Path
+
+from edgegrasp.models.checkpoint import (
+    load_checkpoint,
+    model_from_checkpoint,
+    read_checkpoint,
+    save_checkpoint,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_DEST = REPO / "src" / "edgegrasp" / "assets" / "checkpoints" / "edgegrasp_small.pt"
+SHIPPED_MODEL = "edgegrasp_small"
+"""The registry model the default checkpoint must be (``--allow-model`` to ship another)."""
+MAX_BYTES = 25_000_000
+"""Size budget of the shipped checkpoint (issue 6: ≤ 25 MB)."""
+PROVENANCE_KEYS = ("train_config", "state")
+"""Training-checkpoint entries kept for provenance (small); everything else but the model is dropped."""
+HASH_CHUNK = 1 << 20
+
+
+def sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(HASH_CHUNK), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def ship(source: Path, dest: Path, model_name: str = SHIPPED_MODEL) -> dict:
+    payload = read_checkpoint(source)
+    model = model_from_checkpoint(payload)
+    name = f"{model.cfg.variant}_{model.cfg.size}"
+    if name != model_name:
+        raise SystemExit(f"{source} holds {name}, not {model_name} (pass --allow-model {name} to ship it)")
+    extra = {key: payload[key] for key in PROVENANCE_KEYS if key in payload}
+    extra["provenance"] = {"source": str(source), "source_sha256": sha256(source)}
+    save_checkpoint(dest, model, extra=extra)
+    load_checkpoint(dest)  # strict reload: the file is self-contained
+    size = dest.stat().st_size
+    if size > MAX_BYTES:
+        dest.unlink()
+        raise SystemExit(f"{dest}: {size} bytes, over the budget of {MAX_BYTES}; not shipped")
+    return {"model": name, "dest": str(dest), "bytes": size, "kept": sorted(extra),
+            "dropped": sorted(set(payload) - set(extra) - {"format", "model_config", "state_dict"})}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("source", type=Path, help="training checkpoint (RUN/checkpoints/last.pt, ...)")
+    parser.add_argument("--dest", type=Path, default=DEFAULT_DEST, help=f"default: {DEFAULT_DEST}")
+    parser.add_argument("--allow-model", default=SHIPPED_MODEL,
+                        help=f"model to expect (default {SHIPPED_MODEL})")
+    args = parser.parse_args()
+    print(json.dumps(ship(args.source, args.dest, args.allow_model), indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,116 @@
+"""Settings of :class:`edgegrasp.predictor.GraspPredictor`, and the workspace box (no torch here, so the
+command line can show these defaults without loading the network stack)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from edgegrasp.errors import InputError
+from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_points
+from edgegrasp.geometry.workspace import workspace_mask_from_box
+from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH
+
+DEFAULT_TOP_K = 50
+"""Grasps returned per frame by default (GraspNet's AP looks at the best 50 per frame)."""
+DEFAULT_DEPTH_SCALE = 1000.0
+"""Raw depth units per metre: 1000 = uint16 millimetres (RealSense, GraspNet ``factor_depth``)."""
+PRINCIPAL_POINT_TOLERANCE = 0.25
+"""Largest distance of the principal point from the image centre, as a fraction of the image's width
+(for cx) or height (for cy). Intrinsics of a camera resized or cropped to another resolution put it
+far off-centre (e.g. 1280×720 intrinsics on a 640×480 image: cx = 638 vs 320)."""
+DEFAULT_SAMPLING_SEED = 0
+"""Seed of the random point sampling, so that one frame always gives the same grasps."""
+
+
+class EmptyWorkspaceError(InputError):
+    """The workspace mask / box leaves no pixel with a depth reading: there is nothing to grasp."""
+
+
+@dataclass(frozen=True)
+class WorkspaceBox:
+    """An axis-aligned box that the grasped points must lie in (bounds included).
+
+    Attributes:
+        box_min: (3,) lower corner, metres, in the box frame.
+        box_max: (3,) upper corner, metres, in the box frame.
+        camera_to_box: optional (4, 4) transform from the camera frame to the box frame (e.g. to a robot
+            base or table frame from a hand-eye calibration); None = the box is in the camera frame.
+    """
+
+    box_min: tuple[float, float, float]
+    box_max: tuple[float, float, float]
+    camera_to_box: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        lo, hi = np.asarray(self.box_min, float), np.asarray(self.box_max, float)
+        if lo.shape != (3,) or hi.shape != (3,) or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            raise InputError(f"WorkspaceBox: corners must be 3 finite numbers (metres), got {self.box_min}, "
+                             f"{self.box_max}")
+        if np.any(lo >= hi):
+            raise EmptyWorkspaceError(f"WorkspaceBox: box_min {lo.tolist()} must be below box_max "
+                                      f"{hi.tolist()} on every axis (the box is empty)")
+        if self.camera_to_box is not None:
+            t = np.asarray(self.camera_to_box, float)
+            if t.shape != (4, 4) or not np.isfinite(t).all():
+                raise InputError(f"WorkspaceBox.camera_to_box: expected a finite (4, 4) transform, "
+                                 f"got {t.shape}")
+
+    def mask(self, depth_m: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+        """(H, W) bool: pixels with depth whose point (camera frame) falls inside the box."""
+        points = depth_to_points(depth_m, intrinsics)
+        return workspace_mask_from_box(points, np.asarray(self.box_min), np.asarray(self.box_max),
+                                       self.camera_to_box)
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    """Everything the predictor does around the network.
+
+    Attributes:
+        top_k: grasps kept per frame after NMS (None = all).
+        nms: apply GraspNet's grasp NMS.
+        nms_translation_thresh: NMS distance between grasp centres, metres (GraspNet: 0.03).
+        nms_rotation_thresh: NMS angle between rotations, radians (GraspNet: 30°).
+        collision_thresh: drop grasps whose gripper boxes hold more than this fraction of occupied voxels
+            of the masked scene cloud (GSNet test time: 0.01); None turns the filter off.
+        collision_voxel_size: scene down-sampling voxel of the collision filter, metres (GSNet: 0.01).
+        collision_approach_dist: length of the approach box behind the gripper, metres (GSNet: 0.05).
+        drop_empty: also drop grasps with (almost) no scene points between the fingers.
+        gripper: gripper boxes used by the collision filter.
+        sampling_seed: seed of the model's random point sampling (fixed → repeatable predictions).
+        principal_point_tolerance: see :data:`PRINCIPAL_POINT_TOLERANCE`; None skips the check.
+    """
+
+    top_k: int | None = DEFAULT_TOP_K
+    nms: bool = True
+    nms_translation_thresh: float = NMS_TRANSLATION_THRESH
+    nms_rotation_thresh: float = NMS_ROTATION_THRESH
+    collision_thresh: float | None = COLLISION_THRESH
+    collision_voxel_size: float = COLLISION_VOXEL_SIZE
+    collision_approach_dist: float = GRASPNET_GRIPPER.approach_dist
+    drop_empty: bool = False
+    gripper: GripperSpec = field(default=GRASPNET_GRIPPER)
+    sampling_seed: int = DEFAULT_SAMPLING_SEED
+    principal_point_tolerance: float | None = PRINCIPAL_POINT_TOLERANCE
+
+    def __post_init__(self) -> None:
+        if self.top_k is not None and self.top_k < 0:
+            raise InputError(f"PredictorConfig.top_k must be ≥ 0 or None, got {self.top_k}")
+        if self.collision_thresh is not None and not (np.isfinite(self.collision_thresh)
+                                                      and self.collision_thresh >= 0):
+            raise InputError("PredictorConfig.collision_thresh must be ≥ 0 or None (off), got "
+                             f"{self.collision_thresh}")
+        for name in ("nms_translation_thresh", "nms_rotation_thresh", "collision_voxel_size"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise InputError(f"PredictorConfig.{name} must be > 0, got {value}")
+        if not (np.isfinite(self.collision_approach_dist) and self.collision_approach_dist >= 0):
+            raise InputError(f"PredictorConfig.collision_approach_dist must be ≥ 0 m, got "
+                             f"{self.collision_approach_dist}")
+        if self.principal_point_tolerance is not None and not self.principal_point_tolerance > 0:
+            raise InputError("PredictorConfig.principal_point_tolerance must be > 0 or None, got "
+                             f"{self.principal_point_tolerance}")
