@@ -2,7 +2,7 @@
 
 Public API (stable names):
     GraspSet, GripperSpec, CameraIntrinsics, grasp_views, views_to_rotation, grasp_nms,
-    GraspPredictor, PredictorConfig, WorkspaceBox (imported on first use: they pull in torch)
+    GraspPredictor, PredictorConfig, WorkspaceBox (imported on first use; the predictor pulls in torch)
 """
 
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError, SplitError
@@ -14,9 +14,9 @@ from edgegrasp.grasp.nms import grasp_nms
 
 __version__ = "0.1.0"
 
-_LAZY = {"GraspPredictor": "edgegrasp.predictor", "PredictorConfig": "edgegrasp.predictor",
-         "WorkspaceBox": "edgegrasp.predictor"}
-"""Public names whose modules import torch: loaded on first access, so ``import edgegrasp`` stays light."""
+_LAZY = {"GraspPredictor": "edgegrasp.predictor", "PredictorConfig": "edgegrasp.predictor_config",
+         "WorkspaceBox": "edgegrasp.predictor_config"}
+"""Public names loaded on first access (the predictor imports torch), so ``import edgegrasp`` stays light."""
 
 
 def __getattr__(name: str):
