@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import batch_inputs
+from model_fixtures import batch_inputs
 
 from edgegrasp.errors import InputError
 from edgegrasp.models.build import create_model

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import batch_inputs, box_frame
+from model_fixtures import batch_inputs, box_frame
 
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.build import create_model

@@ -251,6 +251,7 @@ class HeadsConfig:
         depth_step: depth bin spacing, metres (0.01; depths 0.01 … 0.04).
         num_seeds: M, seeds per frame after farthest point sampling (1024).
         graspness_threshold: a point is a seed candidate if its predicted graspness > this (0.1).
+        seeds_need_objectness: a seed candidate must also be classified as an object (GSNet: yes).
         hidden_channels: hidden channels of the point-wise MLP heads (0 = feature channels).
         cylinder_radius: cylinder grouping radius, metres (0.05).
         cylinder_hmin: lower end of the cylinder along the approach axis, metres (−0.02).
@@ -270,6 +271,7 @@ class HeadsConfig:
     depth_step: float = 0.01
     num_seeds: int = 1024
     graspness_threshold: float = 0.1
+    seeds_need_objectness: bool = True
     hidden_channels: int = 0
     cylinder_radius: float = 0.05
     cylinder_hmin: float = -0.02

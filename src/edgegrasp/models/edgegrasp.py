@@ -162,7 +162,9 @@ class EdgeGrasp(nn.Module):
         features = fused.transpose(1, 2)  # (B, C, N)
 
         obj_logits, graspness = self.point_head(features)
-        candidates = (obj_logits.argmax(dim=1) == OBJECT_CLASS) & (graspness > cfg.heads.graspness_threshold)
+        candidates = graspness > cfg.heads.graspness_threshold
+        if cfg.heads.seeds_need_objectness:
+            candidates &= obj_logits.argmax(dim=1) == OBJECT_CLASS
         if cfg.seeds_on_graspable_map:
             candidates &= g_points > cfg.graspable.graspable_threshold
         seed_idx, seed_valid = farthest_point_sample(inputs.points, candidates, cfg.heads.num_seeds)

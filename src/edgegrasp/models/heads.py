@@ -135,10 +135,9 @@ class CylinderGroup(nn.Module):
         index, local = cylinder_query(
             xyz, rotations, valid, self.radius, self.hmin, self.hmax, self.num_samples
         )
-        grouped = torch.gather(
-            features.unsqueeze(2).expand(b, c, m, m), 3, index.unsqueeze(1).expand(b, c, m, self.num_samples)
-        )  # (B, C, M, S)
-        x = torch.cat([(local / self.radius).permute(0, 3, 1, 2), grouped], dim=1)  # (B, 3 + C, M, S)
+        rows = torch.arange(b, device=features.device).view(b, 1, 1)
+        grouped = features.transpose(1, 2)[rows, index]  # (B, M, S, C); backward scatters into (B, M, C) only
+        x = torch.cat([local / self.radius, grouped], dim=3).permute(0, 3, 1, 2)  # (B, 3 + C, M, S)
         return self.mlp(x).max(dim=3).values
 
 

@@ -79,19 +79,35 @@ def scatter_mean(values: torch.Tensor, index: torch.Tensor, size: int) -> torch.
     return total / count.clamp(min=1).unsqueeze(1)
 
 
+class VoxelBatchNorm(nn.BatchNorm1d):
+    """BatchNorm over voxel features that also works when a level holds a single voxel.
+
+    In training, batch statistics of one row are undefined (torch raises); such a call normalises with
+    the running statistics instead and leaves them unchanged. That happens when only a handful of points
+    are voxelised (e.g. early in training, when few points pass Ĝ > S1).
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.training and x.shape[0] <= 1:
+            return nn.functional.batch_norm(
+                x, self.running_mean, self.running_var, self.weight, self.bias, training=False, eps=self.eps
+            )
+        return super().forward(x)
+
+
 class SparseBasicBlock(spconv.SparseModule):
     """ResNet basic block on a sparse tensor: two submanifold 3×3×3 convs and a shortcut."""
 
     def __init__(self, in_ch: int, out_ch: int, indice_key: str) -> None:
         super().__init__()
         self.conv1 = spconv.SubMConv3d(in_ch, out_ch, 3, bias=False, indice_key=indice_key)
-        self.bn1 = nn.BatchNorm1d(out_ch)
+        self.bn1 = VoxelBatchNorm(out_ch)
         self.conv2 = spconv.SubMConv3d(out_ch, out_ch, 3, bias=False, indice_key=indice_key)
-        self.bn2 = nn.BatchNorm1d(out_ch)
+        self.bn2 = VoxelBatchNorm(out_ch)
         self.shortcut = (
             nn.Identity()
             if in_ch == out_ch
-            else nn.Sequential(nn.Linear(in_ch, out_ch, bias=False), nn.BatchNorm1d(out_ch))
+            else nn.Sequential(nn.Linear(in_ch, out_ch, bias=False), VoxelBatchNorm(out_ch))
         )
         self.act = nn.ReLU(inplace=True)
 
@@ -106,7 +122,7 @@ def _down(in_ch: int, out_ch: int, stride: int) -> spconv.SparseSequential:
     """Stride-2 sparse conv (kernel 2) from tensor stride ``stride`` to ``2·stride``, BN, ReLU."""
     return spconv.SparseSequential(
         spconv.SparseConv3d(in_ch, out_ch, 2, stride=2, bias=False, indice_key=f"down{stride}"),
-        nn.BatchNorm1d(out_ch),
+        VoxelBatchNorm(out_ch),
         nn.ReLU(inplace=True),
     )
 
@@ -115,7 +131,7 @@ def _up(in_ch: int, out_ch: int, stride: int) -> spconv.SparseSequential:
     """Inverse of :func:`_down` from tensor stride ``2·stride`` back to ``stride`` (same indices)."""
     return spconv.SparseSequential(
         spconv.SparseInverseConv3d(in_ch, out_ch, 2, bias=False, indice_key=f"down{stride}"),
-        nn.BatchNorm1d(out_ch),
+        VoxelBatchNorm(out_ch),
         nn.ReLU(inplace=True),
     )
 
@@ -146,7 +162,7 @@ class SparseResUNet14(nn.Module):
         p = list(planes)
         self.conv0p1s1 = spconv.SparseSequential(
             spconv.SubMConv3d(in_channels, init_dim, conv0_kernel, bias=False, indice_key="subm1_conv0"),
-            nn.BatchNorm1d(init_dim),
+            VoxelBatchNorm(init_dim),
             nn.ReLU(inplace=True),
         )
         self.conv1p1s2, self.block1 = _down(init_dim, init_dim, 1), SparseBasicBlock(init_dim, p[0], "subm2")

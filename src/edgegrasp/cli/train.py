@@ -1,0 +1,50 @@
+"""``edgegrasp train --config NAME|file.yaml --dataset ROOT --out RUN_DIR [key=value ...]``.
+
+NAME is a training preset (``tiny``, ``small``, ``paper``) or a model name (``gsnet_small`` = the
+``small`` preset with that model). ``key=value`` overrides any field (``optim.epochs=3``,
+``model.fusion.keys=point``, ``model_name=edgegrasp_no_esea_small``). Several GPUs:
+``torchrun --nproc_per_node=4 -m edgegrasp.cli.main train ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "train",
+        help="train EdgeGrasp or a baseline/ablation variant",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--config", default="small", help="preset (tiny/small/paper), model name or YAML file")
+    p.add_argument("--dataset", required=True, help="dataset root in the GraspNet-1Billion layout")
+    p.add_argument("--out", required=True, help="run folder (checkpoints, scalars, loss curve, validation)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: CUDA when available)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from edgegrasp.train.config import load_train_config
+    from edgegrasp.train.run import fit, resolve_run_config
+
+    cfg = None if args.resume else load_train_config(args.config, args.overrides)
+    cfg = resolve_run_config(cfg, Path(args.out), args.resume, args.overrides if args.resume else [])
+    try:
+        result = fit(
+            cfg, args.dataset, args.out, resume=args.resume, device=args.device, progress=not args.no_progress
+        )
+    except KeyboardInterrupt:
+        print(f"interrupted; resume with: edgegrasp train --dataset {args.dataset} --out {args.out} --resume")
+        return 130
+    print(f"trained {result.state.epoch} epoch(s), {result.state.step} steps -> {result.last_checkpoint}")
+    for epoch, aps in sorted(result.validation.items()):
+        print(f"epoch {epoch} validation: {json.dumps({s: round(r['AP'], 2) for s, r in aps.items()})}")
+    return 0

@@ -1,0 +1,93 @@
+"""Training checkpoints: a model checkpoint (weights + resolved model config, loadable by
+:func:`edgegrasp.models.checkpoint.load_checkpoint`) plus what resuming needs.
+
+Extra keys: ``train_config`` (the resolved :class:`TrainConfig` as a dict), ``optimizer``,
+``scheduler``, ``scaler`` (AMP), ``state`` (epoch, global step, steps done in the current epoch) and
+``rng`` (torch, CUDA, numpy and Python generator states).
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from edgegrasp.models.checkpoint import read_checkpoint, save_checkpoint
+from edgegrasp.train.config import TrainConfig, resolve_train_config
+from edgegrasp.utils.config import config_to_dict
+
+LAST = "last.pt"
+"""Checkpoint rewritten every epoch, every ``loop.checkpoint_every_steps`` and on interrupt."""
+
+
+@dataclass
+class TrainState:
+    """Where training is.
+
+    Attributes:
+        epoch: the current epoch (0-based); equals the number of finished epochs at an epoch boundary.
+        step: optimiser steps done in total.
+        epoch_step: optimiser steps done in the current epoch (0 at an epoch boundary).
+    """
+
+    epoch: int = 0
+    step: int = 0
+    epoch_step: int = 0
+
+
+def epoch_checkpoint_name(epoch: int) -> str:
+    """``epoch_NNN.pt`` for the checkpoint written after finishing epoch ``epoch`` (0-based)."""
+    return f"epoch_{epoch:03d}.pt"
+
+
+def rng_state() -> dict[str, Any]:
+    state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def save_training_checkpoint(
+    path: str | Path, model, optimizer, scheduler, scaler, state: TrainState, cfg: TrainConfig
+) -> Path:
+    """Write everything needed to resume (atomically)."""
+    extra = {
+        "train_config": config_to_dict(cfg),
+        "optimizer": optimizer.state_dict(),
+        "scheduler": scheduler.state_dict(),
+        "scaler": scaler.state_dict(),
+        "state": asdict(state),
+        "rng": rng_state(),
+    }
+    return save_checkpoint(path, model, extra=extra)
+
+
+def load_training_checkpoint(
+    path: str | Path, model, optimizer, scheduler, scaler, map_location: str | torch.device = "cpu"
+) -> TrainState:
+    """Restore model, optimiser, scheduler, AMP scaler and RNG states; returns the training state."""
+    payload = read_checkpoint(path, map_location)
+    module = model.module if hasattr(model, "module") else model
+    module.load_state_dict(payload["state_dict"], strict=True)
+    optimizer.load_state_dict(payload["optimizer"])
+    scheduler.load_state_dict(payload["scheduler"])
+    scaler.load_state_dict(payload["scaler"])
+    set_rng_state(payload["rng"])
+    return TrainState(**payload["state"])
+
+
+def checkpoint_train_config(path: str | Path) -> TrainConfig:
+    """The resolved training config stored in a training checkpoint."""
+    return resolve_train_config(read_checkpoint(path)["train_config"])

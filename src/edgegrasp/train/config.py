@@ -1,0 +1,248 @@
+"""Training configuration: model ⊕ loss ⊕ labels ⊕ augmentation ⊕ data ⊕ optimiser ⊕ loop.
+
+Presets live in ``edgegrasp/configs/train/<size>.yaml`` (``tiny``, ``small``, ``paper``). A preset names
+its model (``model_name: edgegrasp_small``) and may override model fields under ``model:``. On the
+command line, ``model_name=gsnet_small`` switches the variant and ``model.fusion.num_heads=2`` (any
+dotted path) overrides a field. The resolved config is stored in every checkpoint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from edgegrasp.errors import InputError
+from edgegrasp.models.config import EdgeGraspConfig
+from edgegrasp.models.registry import SIZES, model_config, split_name
+from edgegrasp.utils.config import apply_overrides, config_from_dict, load_yaml, merge_dicts, parse_overrides
+
+ViewChoice = Literal["sample", "label", "predicted"]
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Eq. 7 plus the objectness and graspable-map terms (reference D.5; paper V.A.2).
+
+    L = objectness·CE + λ1·L_graspness + λ2·L_view + λ3·L_pos + λ4·L_width + graspable_map·BCE.
+
+    Attributes:
+        objectness: weight of the objectness cross-entropy (GSNet: 1).
+        graspness: λ1, point-wise graspness smooth-L1 on object points (10).
+        view: λ2, view-wise graspness smooth-L1 over all 300 views of each seed (100).
+        score: λ3 (L_pos), grasp score smooth-L1 over the 12 × 4 bins of the chosen view (15).
+        width: λ4, width smooth-L1 where the score label is positive (10).
+        graspable_map: weight of the binary cross-entropy of Ĝ against the graspable-object mask.
+        smooth_l1_beta: transition point of the smooth-L1 loss (torch's ``beta``; GSNet: 1).
+    """
+
+    objectness: float = 1.0
+    graspness: float = 10.0
+    view: float = 100.0
+    score: float = 15.0
+    width: float = 10.0
+    graspable_map: float = 1.0
+    smooth_l1_beta: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("objectness", "graspness", "view", "score", "width", "graspable_map"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"loss.{name} must be ≥ 0, got {getattr(self, name)}")
+        if self.smooth_l1_beta <= 0:
+            raise ValueError(f"loss.smooth_l1_beta must be > 0, got {self.smooth_l1_beta}")
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    """Training-time labels (reference C.2–C.4).
+
+    Attributes:
+        view_mu_threshold: view graspness counts (angle, depth) bins with 0 < μ ≤ this (GSNet: 0.6).
+        score_max_width: label grasps wider than this (metres) get score 0 (GSNet: 0.1).
+        score_log_eps: added to log(μ_max / μ_min) in the score normalisation (GSNet: 1e-6).
+        min_object_points: objects with fewer sampled scene points get no grasp labels (GSNet: 50).
+        grasp_point_fraction: share of an object's label points kept per frame (GSNet: 1/4) ...
+        min_grasp_points: ... but at least this many (GSNet: 300), or all when there are fewer.
+        match_max_distance: a seed farther than this (metres) from every label point gets no grasp label;
+            ``None`` = no cut-off (GSNet).
+    """
+
+    view_mu_threshold: float = 0.6
+    score_max_width: float = 0.1
+    score_log_eps: float = 1e-6
+    min_object_points: int = 50
+    grasp_point_fraction: float = 0.25
+    min_grasp_points: int = 300
+    match_max_distance: float | None = None
+
+    def __post_init__(self) -> None:
+        if not 0 < self.grasp_point_fraction <= 1:
+            raise ValueError(
+                f"labels.grasp_point_fraction must be in (0, 1], got {self.grasp_point_fraction}"
+            )
+        if self.min_object_points < 0 or self.min_grasp_points < 1:
+            raise ValueError("labels: min_object_points must be ≥ 0 and min_grasp_points ≥ 1")
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Geometric augmentation (GSNet ``augment_data``), applied to points, image, poses and labels together.
+
+    Attributes:
+        enabled: augment training frames.
+        flip_probability: probability of mirroring x → −x (the camera's YZ plane); the image is mirrored
+            horizontally with it.
+        max_rotation_deg: rotation about the camera x axis, uniform in ±this, degrees (GSNet: 30).
+    """
+
+    enabled: bool = True
+    flip_probability: float = 0.5
+    max_rotation_deg: float = 30.0
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.flip_probability <= 1 or self.max_rotation_deg < 0:
+            raise ValueError("augment: flip_probability must be in [0, 1] and max_rotation_deg ≥ 0")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Which frames train and validate.
+
+    Attributes:
+        camera: camera folder (``realsense`` / ``kinect``).
+        train_split: split of the training scenes.
+        val_splits: splits evaluated with the GraspNet AP after each epoch (empty = no validation).
+        num_workers: DataLoader worker processes (0 = in the main process).
+        max_train_frames: use at most this many training frames (0 = all), e.g. to overfit one frame.
+    """
+
+    camera: str = "realsense"
+    train_split: str = "train"
+    val_splits: tuple[str, ...] = ("test_seen", "test_similar", "test_novel")
+    num_workers: int = 0
+    max_train_frames: int = 0
+
+    def __post_init__(self) -> None:
+        if self.num_workers < 0 or self.max_train_frames < 0:
+            raise ValueError("data: num_workers and max_train_frames must be ≥ 0")
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """Adam with an exponential per-epoch decay (paper V.A.2: lr 1e-3 × 0.95 per epoch, 15 epochs, batch 4).
+
+    Attributes:
+        lr: initial learning rate.
+        lr_decay: learning rate multiplier applied after every epoch.
+        weight_decay: Adam weight decay.
+        grad_clip_norm: clip the global gradient norm to this (0 = no clipping).
+        epochs: training epochs.
+        batch_size: frames per step (per process under DDP).
+    """
+
+    lr: float = 1e-3
+    lr_decay: float = 0.95
+    weight_decay: float = 0.0
+    grad_clip_norm: float = 0.0
+    epochs: int = 15
+    batch_size: int = 4
+
+    def __post_init__(self) -> None:
+        if self.lr <= 0 or not 0 < self.lr_decay <= 1 or self.epochs < 1 or self.batch_size < 1:
+            raise ValueError("optim: need lr > 0, 0 < lr_decay ≤ 1, epochs ≥ 1, batch_size ≥ 1")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The training loop.
+
+    Attributes:
+        seed: seeds torch, numpy and the per-frame sampling.
+        amp: mixed precision on CUDA (ignored on the CPU).
+        log_every: write scalars every this many steps.
+        view_choice: how stage 2 gets its views in training: ``sample`` (GSNet: multinomial over the
+            detached, min-max normalised predicted view scores), ``label`` (argmax of the view-graspness
+            label) or ``predicted`` (argmax of the prediction).
+        teacher_interior_epochs: during the first this many epochs the voxelised interior of Eq. 2 is the
+            ground-truth object mask instead of Ĝ > S1 (0 = never; the paper does not say).
+        max_steps_per_epoch: stop an epoch after this many steps (0 = the whole loader).
+        val_every: validate every this many epochs (0 = never).
+        checkpoint_every_steps: also checkpoint within an epoch every this many steps (0 = only per epoch).
+    """
+
+    seed: int = 0
+    amp: bool = True
+    log_every: int = 10
+    view_choice: ViewChoice = "sample"
+    teacher_interior_epochs: int = 0
+    max_steps_per_epoch: int = 0
+    val_every: int = 1
+    checkpoint_every_steps: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("log_every",):
+            if getattr(self, name) < 1:
+                raise ValueError(f"loop.{name} must be ≥ 1")
+        for name in ("teacher_interior_epochs", "max_steps_per_epoch", "val_every", "checkpoint_every_steps"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"loop.{name} must be ≥ 0")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run needs; ``model_name`` is the registry entry ``model`` was resolved from."""
+
+    model_name: str = "edgegrasp_small"
+    model: EdgeGraspConfig = field(default_factory=EdgeGraspConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    labels: LabelConfig = field(default_factory=LabelConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+
+
+def train_preset(size: str) -> dict[str, Any]:
+    """The YAML mapping of ``configs/train/<size>.yaml``."""
+    if size not in SIZES:
+        raise InputError(f"unknown training preset {size!r}; known: {list(SIZES)}")
+    ref = resources.files("edgegrasp").joinpath("configs", "train", f"{size}.yaml")
+    with resources.as_file(ref) as path:
+        return load_yaml(path)
+
+
+def resolve_train_config(data: dict[str, Any]) -> TrainConfig:
+    """A (possibly partial) nested mapping → TrainConfig; ``model`` overrides go on top of ``model_name``."""
+    data = dict(data)
+    name = data.get("model_name", TrainConfig.model_name)
+    if not isinstance(name, str):
+        raise InputError(f"config model_name: expected a registry name, got {name!r}")
+    base = model_config(name)
+    model_over = data.pop("model", None) or {}
+    if not isinstance(model_over, dict):
+        raise InputError(f"config model: expected a mapping of model overrides, got {model_over!r}")
+
+    data["model"] = apply_overrides(base, model_over)
+    return config_from_dict(TrainConfig, data)
+
+
+def load_train_config(name_or_path: str | Path, overrides: list[str] | None = None) -> TrainConfig:
+    """``tiny`` / ``small`` / ``paper``, a registry model name (its size's preset with that model), or a
+    YAML file (optionally with ``base: <preset or model name>``), then ``a.b=value`` overrides."""
+    text = str(name_or_path)
+    if text.endswith((".yaml", ".yml")):
+        data = load_yaml(name_or_path)
+        base = data.pop("base", None)
+        data = merge_dicts(_named_preset(base), data) if base else data
+    else:
+        data = _named_preset(text)
+    data = merge_dicts(data, parse_overrides(overrides or []))
+    return resolve_train_config(data)
+
+
+def _named_preset(name: str) -> dict[str, Any]:
+    if name in SIZES:
+        return train_preset(name)
+    _, size = split_name(name)
+    return merge_dicts(train_preset(size), {"model_name": name})

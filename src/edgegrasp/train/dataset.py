@@ -1,0 +1,173 @@
+"""A torch ``Dataset`` over a GraspNet-layout dataset (GraspNet-1Billion or ``edgegrasp synth`` output).
+
+Per frame (reference C, D.1, D.6):
+
+* inputs: :func:`edgegrasp.models.inputs.prepare_frame` on the frame restricted to GraspNet's workspace
+  mask (the objects' box in the table frame + 2 cm; the whole depth image for a frame without objects);
+* objectness: label image > 0 at each point's pixel;
+* point graspness: :func:`edgegrasp.labels.graspness.point_graspness_map` (cached per frame on disk)
+  at each point's pixel;
+* graspable mask: label image > 0, nearest-resized to the network image (supervises Ĝ);
+* grasp labels: for each object with at least ``labels.min_object_points`` sampled points, a random
+  subset of its label points (GSNet: max(Np/4, 300)), its friction with scene collisions set to 0, its
+  widths and its view graspness, posed into the camera frame;
+* augmentation (training only): :mod:`edgegrasp.train.augment`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from torch.utils.data import Dataset
+
+from edgegrasp.data.graspnet import GraspNetDataset
+from edgegrasp.errors import DatasetError
+from edgegrasp.geometry.rotations import apply_transform as transform_points
+from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
+from edgegrasp.labels.graspness import point_graspness_map, view_graspness
+from edgegrasp.models.config import HeadsConfig, InputConfig
+from edgegrasp.models.inputs import prepare_frame
+from edgegrasp.train.augment import augment_sample
+from edgegrasp.train.config import LabelConfig, TrainConfig
+from edgegrasp.train.samples import GraspLabelSet, TrainSample
+
+WIDTH_OFFSET = 2
+"""Index of the width in the last axis of GraspNet's label ``offsets`` ([angle, depth, width])."""
+
+
+def nearest_resize(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(H0, W0) array → (H, W) by nearest pixel centres (pixel-centre convention)."""
+    h0, w0 = mask.shape
+    h, w = size
+    rows = np.minimum(((np.arange(h) + 0.5) * h0 / h).astype(np.int64), h0 - 1)
+    cols = np.minimum(((np.arange(w) + 0.5) * w0 / w).astype(np.int64), w0 - 1)
+    return mask[rows[:, None], cols[None, :]]
+
+
+def label_point_count(num_points: int, cfg: LabelConfig) -> int:
+    """How many of an object's label points a frame keeps: min(max(Np · fraction, minimum), Np)."""
+    return min(max(int(num_points * cfg.grasp_point_fraction), cfg.min_grasp_points), num_points)
+
+
+def frame_grasp_labels(
+    dataset: GraspNetDataset,
+    scene_id: int,
+    ann_id: int,
+    point_segment: np.ndarray,
+    cfg: LabelConfig,
+    heads: HeadsConfig,
+    rng: np.random.Generator,
+) -> GraspLabelSet:
+    """Grasp labels of the objects seen in a frame (camera frame, before augmentation).
+
+    Args:
+        point_segment: (N,) int label-image value at each sampled point (0 = background, k = object k−1).
+    """
+    object_ids = dataset.object_ids(scene_id)
+    collisions = dataset.collision_labels(scene_id)
+    if len(collisions) != len(object_ids):
+        raise DatasetError(
+            f"scene {scene_id}: {len(collisions)} collision arrays for {len(object_ids)} objects"
+        )
+    poses = dataset.object_poses(scene_id, ann_id)
+    counts = np.bincount(point_segment, minlength=max(object_ids, default=0) + 2)
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("points", "index", "rot", "mu", "w", "vg", "ids")}
+    for obj_id, collision in zip(object_ids, collisions):
+        if counts[obj_id + 1] < cfg.min_object_points or obj_id not in poses:
+            continue
+        labels = dataset.grasp_labels(obj_id)
+        rows = np.sort(
+            rng.choice(labels.num_points, label_point_count(labels.num_points, cfg), replace=False)
+        )
+        scores, coll = labels.scores[rows], collision[rows]
+        pose = poses[obj_id]
+        parts["points"].append(transform_points(pose, labels.points[rows]).astype(np.float32))
+        parts["index"].append(np.full(len(rows), len(parts["ids"]), dtype=np.int64))
+        parts["rot"].append(pose[:3, :3].astype(np.float32))
+        parts["mu"].append(np.where((scores > 0) & ~coll, scores, 0.0).astype(np.float16))
+        parts["w"].append(labels.offsets[rows, ..., WIDTH_OFFSET].astype(np.float16))
+        parts["vg"].append(view_graspness(scores, coll, cfg.view_mu_threshold))
+        parts["ids"].append(np.int64(obj_id))
+    if not parts["ids"]:
+        return GraspLabelSet.empty((heads.num_views, heads.num_angles, heads.num_depths))
+    return GraspLabelSet(
+        points=np.concatenate(parts["points"]),
+        object_index=np.concatenate(parts["index"]),
+        rotations=np.stack(parts["rot"]),
+        friction=np.concatenate(parts["mu"]),
+        widths=np.concatenate(parts["w"]),
+        view_graspness=np.concatenate(parts["vg"]),
+        object_ids=np.array(parts["ids"], dtype=np.int64),
+    )
+
+
+def load_sample(
+    dataset: GraspNetDataset,
+    scene_id: int,
+    ann_id: int,
+    cfg: TrainConfig,
+    rng: np.random.Generator,
+    augment: bool,
+) -> TrainSample:
+    """Read, sample, label and (optionally) augment one frame."""
+    frame = dataset.frame(scene_id, ann_id)
+    cam_to_table = dataset.cam0_wrt_table(scene_id) @ dataset.camera_pose(scene_id, ann_id)
+    workspace = workspace_mask_from_segmentation(frame.point_map(), frame.label, cam_to_table)
+    frame = frame.with_mask(workspace if workspace.any() else None)  # no object: the whole depth image
+    input_cfg: InputConfig = cfg.model.input
+    prepared = prepare_frame(frame, input_cfg, rng)
+    rows, cols = prepared.source_pixels[:, 0], prepared.source_pixels[:, 1]
+    segment = frame.label[rows, cols].astype(np.int64)
+    graspness = point_graspness_map(dataset, scene_id, ann_id)[rows, cols].astype(np.float32)
+    graspable = nearest_resize(frame.label > 0, (input_cfg.image_height, input_cfg.image_width))
+    sample = TrainSample(
+        inputs=prepared,
+        objectness=(segment > 0).astype(np.int64),
+        graspness=graspness,
+        graspable_mask=graspable.astype(np.float32),
+        grasp_labels=frame_grasp_labels(dataset, scene_id, ann_id, segment, cfg.labels, cfg.model.heads, rng),
+        scene_id=int(scene_id),
+        ann_id=int(ann_id),
+    )
+    return augment_sample(sample, cfg.augment, rng) if augment else sample
+
+
+class GraspNetTrainDataset(Dataset):
+    """Frames of one split as :class:`TrainSample` s.
+
+    Args:
+        root: dataset root (GraspNet layout).
+        cfg: training config (model inputs, labels, augmentation, camera).
+        split: split whose scenes are used (only scenes present on disk).
+        augment: apply the augmentation (training) or not (validation).
+        max_frames: keep only the first this many frames (0 = all).
+
+    Sampling is reproducible: frame ``i`` of epoch ``e`` uses the generator seeded with
+    ``(loop.seed, e, i)``; call :meth:`set_epoch` at the start of every epoch.
+    """
+
+    def __init__(self, root, cfg: TrainConfig, split: str, augment: bool, max_frames: int = 0) -> None:
+        self.cfg = cfg
+        self.dataset = GraspNetDataset(root, cfg.data.camera)
+        on_disk = set(self.dataset.scenes_on_disk())
+        scenes = [s for s in self.dataset.scene_ids(split) if s in on_disk]
+        self.frames = [(s, a) for s in scenes for a in self.dataset.ann_ids(s)]
+        if max_frames:
+            self.frames = self.frames[:max_frames]
+        if not self.frames:
+            raise DatasetError(
+                f"{self.dataset.root}: no frames of split {split!r} on disk "
+                f"(scenes on disk: {sorted(on_disk)[:10]})"
+            )
+        self.augment = augment
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, index: int) -> TrainSample:
+        scene_id, ann_id = self.frames[index]
+        rng = np.random.default_rng([self.cfg.loop.seed, self.epoch, index])
+        return load_sample(self.dataset, scene_id, ann_id, self.cfg, rng, self.augment)

@@ -1,0 +1,232 @@
+"""The training loop: ``train_one_epoch`` and ``validate`` (shaped after torchvision's detection engine).
+
+AMP on CUDA, a stop on a non-finite loss (naming the step and the terms), a tqdm bar showing the loss
+terms, scalars to a CSV file (long format: ``step,epoch,tag,value``) and to TensorBoard when it is
+importable. Validation dumps predicted grasps for the held-out splits and scores them with the GraspNet
+AP of :mod:`edgegrasp.eval`.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import math
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Sampler
+from tqdm import tqdm
+
+from edgegrasp.errors import EdgeGraspError
+from edgegrasp.train.checkpoint import TrainState
+from edgegrasp.train.config import TrainConfig
+from edgegrasp.train.samples import TrainBatch
+
+log = logging.getLogger(__name__)
+
+LOSS_KEY = "loss"
+"""Key of the total loss in the task's output."""
+CSV_NAME = "scalars.csv"
+TENSORBOARD_DIR = "tensorboard"
+
+
+class NonFiniteLossError(EdgeGraspError):
+    """Training stopped because the loss became NaN or infinite."""
+
+
+class EpochSampler(Sampler[int]):
+    """A seeded per-epoch permutation, split across DDP ranks, that can start part-way (for resuming).
+
+    Args:
+        size: dataset length.
+        seed: base seed; epoch ``e`` shuffles with ``(seed, e)``.
+        shuffle: permute (training) or keep the order.
+        rank, world_size: this process's share (every ``world_size``-th index from ``rank``).
+    """
+
+    def __init__(
+        self, size: int, seed: int, shuffle: bool = True, rank: int = 0, world_size: int = 1
+    ) -> None:
+        self.size, self.seed, self.shuffle = size, seed, shuffle
+        self.rank, self.world_size = rank, world_size
+        self.epoch, self.start = 0, 0
+
+    def set_epoch(self, epoch: int, start: int = 0) -> None:
+        """Use epoch ``epoch``'s order and skip its first ``start`` indices of this rank."""
+        self.epoch, self.start = epoch, start
+
+    def indices(self) -> list[int]:
+        order = (
+            np.random.default_rng([self.seed, self.epoch]).permutation(self.size)
+            if self.shuffle
+            else np.arange(self.size)
+        )
+        per_rank = math.ceil(self.size / self.world_size)
+        padded = np.resize(order, per_rank * self.world_size)  # equal shares (DDP needs equal step counts)
+        return padded[self.rank :: self.world_size].tolist()
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self.indices()[self.start :])
+
+    def __len__(self) -> int:
+        return max(len(self.indices()) - self.start, 0)
+
+
+class ScalarLog:
+    """Scalars to ``RUN/scalars.csv`` (appended, flushed per write) and TensorBoard if available."""
+
+    def __init__(self, run_dir: Path, enabled: bool = True) -> None:
+        self.enabled = enabled
+        self.path = run_dir / CSV_NAME
+        self.tb = None
+        if not enabled:
+            return
+        new = not self.path.exists()
+        self._file = self.path.open("a", newline="")
+        self._csv = csv.writer(self._file)
+        if new:
+            self._csv.writerow(["step", "epoch", "tag", "value"])
+        try:
+            from torch.utils.tensorboard import SummaryWriter  # optional: needs the tensorboard package
+
+            self.tb = SummaryWriter(str(run_dir / TENSORBOARD_DIR))
+        except ImportError:
+            log.info("tensorboard is not installed; scalars go to %s only", self.path)
+
+    def write(self, step: int, epoch: int, scalars: dict[str, float]) -> None:
+        if not self.enabled:
+            return
+        for tag, value in scalars.items():
+            self._csv.writerow([step, epoch, tag, f"{value:.6g}"])
+            if self.tb is not None:
+                self.tb.add_scalar(tag, value, step)
+        self._file.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self._file.close()
+            if self.tb is not None:
+                self.tb.close()
+
+
+def _scalars(out: dict[str, torch.Tensor]) -> dict[str, float]:
+    return {k: float(v.detach()) for k, v in out.items()}
+
+
+def train_one_epoch(
+    task: torch.nn.Module,
+    loader,
+    optimizer: torch.optim.Optimizer,
+    scaler: torch.amp.GradScaler,
+    device: torch.device,
+    state: TrainState,
+    cfg: TrainConfig,
+    scalars: ScalarLog,
+    on_checkpoint: Callable[[], None] | None = None,
+    progress: bool = True,
+) -> dict[str, float]:
+    """One pass over ``loader`` (from ``state.epoch_step`` on); updates ``state``; returns the mean terms.
+
+    Raises:
+        NonFiniteLossError: the total loss is NaN or infinite (nothing is stepped with it).
+    """
+    task.train()
+    amp = cfg.loop.amp and device.type == "cuda"
+    sums: dict[str, float] = {}
+    count = 0
+    limit = cfg.loop.max_steps_per_epoch or None
+    bar = tqdm(
+        loader,
+        desc=f"epoch {state.epoch}",
+        unit="step",
+        disable=not progress,
+        initial=state.epoch_step,
+        total=(state.epoch_step + len(loader)) if limit is None else limit,
+    )
+    for batch in bar:
+        batch: TrainBatch = batch.to(device)
+        with torch.autocast(device_type=device.type, dtype=torch.float16, enabled=amp):
+            out = task(batch)
+        loss = out[LOSS_KEY]
+        if not torch.isfinite(loss):
+            terms = ", ".join(f"{k}={v:.4g}" for k, v in _scalars(out).items())
+            raise NonFiniteLossError(
+                f"non-finite loss at step {state.step} (epoch {state.epoch}, "
+                f"frames {list(batch.frames)}): {terms}"
+            )
+        optimizer.zero_grad(set_to_none=True)
+        scaler.scale(loss).backward()
+        if cfg.optim.grad_clip_norm > 0:
+            scaler.unscale_(optimizer)
+            torch.nn.utils.clip_grad_norm_(task.parameters(), cfg.optim.grad_clip_norm)
+        scaler.step(optimizer)
+        scaler.update()
+        state.step += 1
+        state.epoch_step += 1
+        values = _scalars(out)
+        count += 1
+        for k, v in values.items():
+            sums[k] = sums.get(k, 0.0) + v
+        bar.set_postfix({k: f"{v:.3g}" for k, v in values.items()})
+        if state.step % cfg.loop.log_every == 0:
+            lr = optimizer.param_groups[0]["lr"]
+            scalars.write(
+                state.step, state.epoch, {f"train/{k}": v for k, v in values.items()} | {"train/lr": lr}
+            )
+        if (
+            on_checkpoint is not None
+            and cfg.loop.checkpoint_every_steps
+            and state.step % cfg.loop.checkpoint_every_steps == 0
+        ):
+            on_checkpoint()
+        if limit is not None and state.epoch_step >= limit:
+            break
+    bar.close()
+    return {k: v / max(count, 1) for k, v in sums.items()}
+
+
+def validate(
+    model,
+    dataset_root: str | Path,
+    cfg: TrainConfig,
+    out_dir: Path,
+    device: torch.device,
+    progress: bool = True,
+) -> dict[str, dict]:
+    """GraspNet AP of ``model`` on each validation split present on disk.
+
+    Predictions go through :class:`edgegrasp.predictor.GraspPredictor` without the collision filter
+    (paper V.A.2: "without any post-processing, such as collision detection"), are dumped in
+    graspnetAPI's layout under ``out_dir/dump`` and scored by :func:`edgegrasp.eval.runner.evaluate_dump`.
+
+    Returns:
+        ``{split: APSummary.to_dict()}`` (AP, AP0.8, AP0.4, per-μ AP, frames); splits without scenes on
+        disk are skipped with a log line.
+    """
+    from edgegrasp.data.graspnet import GraspNetDataset
+    from edgegrasp.dump import dump_split
+    from edgegrasp.eval.runner import evaluate_dump
+    from edgegrasp.predictor import GraspPredictor, PredictorConfig
+
+    dataset = GraspNetDataset(dataset_root, cfg.data.camera)
+    splits = dataset.splits()
+    on_disk = set(dataset.scenes_on_disk())
+    predictor = GraspPredictor(
+        model, device=device, config=PredictorConfig(collision_thresh=None, top_k=None)
+    )
+    results = {}
+    for split in cfg.data.val_splits:
+        scenes = [s for s in splits.get(split, []) if s in on_disk]
+        if not scenes:
+            log.info("validation: split %r has no scene on disk; skipped", split)
+            continue
+        dump_split(
+            predictor, dataset, out_dir / "dump", split, scene_ids=scenes, overwrite=True, progress=progress
+        )
+        report = evaluate_dump(dataset, out_dir / "dump", split, scene_ids=scenes, progress=progress)
+        report.save(out_dir / f"{split}.json")
+        results[split] = report.summary().to_dict()
+    model.train()
+    return results

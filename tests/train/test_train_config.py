@@ -1,0 +1,37 @@
+"""Training presets, loss weights (paper Eq. 7), overrides and the model switch."""
+
+from __future__ import annotations
+
+import pytest
+
+from edgegrasp.errors import InputError
+from edgegrasp.train.config import load_train_config, resolve_train_config
+from edgegrasp.utils.config import config_to_dict, dump_yaml
+
+
+def test_paper_schedule_and_loss_weights():
+    cfg = load_train_config("paper")
+    assert (cfg.loss.graspness, cfg.loss.view, cfg.loss.score, cfg.loss.width) == (10.0, 100.0, 15.0, 10.0)
+    assert cfg.loss.objectness == 1.0 and cfg.loss.smooth_l1_beta == 1.0
+    assert (cfg.optim.lr, cfg.optim.lr_decay, cfg.optim.epochs, cfg.optim.batch_size) == (1e-3, 0.95, 15, 4)
+    assert cfg.model.variant == "edgegrasp" and cfg.model.size == "paper"
+    assert cfg.labels.view_mu_threshold == 0.6 and cfg.labels.score_max_width == 0.1
+    assert (cfg.augment.flip_probability, cfg.augment.max_rotation_deg) == (0.5, 30.0)
+
+
+def test_model_switches_and_overrides(tmp_path):
+    cfg = load_train_config("gsnet_rgb_small", ["optim.epochs=3", "model.heads.num_seeds=256"])
+    assert cfg.model_name == "gsnet_rgb_small" and cfg.model.point.input_features == "rgb"
+    assert cfg.optim.epochs == 3 and cfg.model.heads.num_seeds == 256
+    cfg2 = load_train_config("small", ["model_name=edgegrasp_no_esea_small"])
+    assert cfg2.model.fusion.mode == "sum"
+    (tmp_path / "t.yaml").write_text("base: tiny\noptim:\n  lr: 0.01\nmodel:\n  fusion:\n    keys: point\n")
+    cfg3 = load_train_config(tmp_path / "t.yaml")
+    assert cfg3.optim.lr == 0.01 and cfg3.model.fusion.keys == "point" and cfg3.model.size == "tiny"
+    assert resolve_train_config(config_to_dict(cfg3)) == cfg3  # a resolved config reloads unchanged
+    (tmp_path / "r.yaml").write_text(dump_yaml(cfg3))
+    assert load_train_config(tmp_path / "r.yaml") == cfg3
+    with pytest.raises(InputError, match="unknown key"):
+        load_train_config("tiny", ["optim.learning_rate=1"])
+    with pytest.raises(InputError, match="view_choice"):
+        load_train_config("tiny", ["loop.view_choice=best"])
