@@ -1,4 +1,4 @@
-"""Antipodal force closure of parallel-jaw grasps from ray-cast contacts on the object mesh.
+"""Antipodal force closure of parallel-jaw grasps: jaw contacts, contact normals, the friction-cone test.
 
 graspnetAPI scores a collision-free grasp with dex-net (reference E.3e): in the object frame, the
 two jaws start at ``c ± (w/2)·y`` with ``c = t + depth·x`` (the fingertip level) and close along the
@@ -8,16 +8,19 @@ and the line joining the contacts is at most ``arctan(μ)`` (Nguyen's antipodal 
 ignored). The score is the smallest μ of the list that passes, −1 when none does or a jaw meets no
 surface before the centre.
 
-Contacts: exact first hits of rays against the triangle mesh (Embree through trimesh) — dex-net
-steps through a signed-distance grid instead and lands within ~0.01 mm of these.
+How contacts and normals are found (:class:`ContactFinder`):
 
-Normals (``normal_method="probe"``, the default) follow dex-net's definition, computed on the mesh:
-27 probe points on a sphere of 1.5 SDF voxels around the contact (the 3×3×3 grid directions), the
-ones closer to the surface than ``voxel·√2/2`` kept, and the normal of the plane fitted through them
-(smallest principal axis). The SDF voxel is dex-net's SDFGen default, the model's longest extent /
-100. The plane fit smooths facets and, near an edge, tilts the normal the way the official metric
-does; on the primitive parity set this reproduces dex-net's μ bin for 97 % of grasps, against 87 %
-with the hit face's own normal (``normal_method="face"``, the exact normal of the mesh).
+* ``normal_method="probe"`` (default), the object has an SDF grid (``textured.sdf``, as GraspNet
+  and ``edgegrasp synth`` ship): exactly dex-net's search on that grid (``sdf_contacts``) and its
+  normal — 27 probe points on a sphere of 1.5 voxels around the contact (the 3×3×3 grid directions),
+  those with ``|sdf| < voxel·√2/2`` kept, the normal of the plane fitted through them. On the
+  synthetic parity set this gives graspnetAPI's μ for 3439 of 3439 grasps.
+* ``"probe"`` without an SDF: contacts are the exact first ray hits on the triangle mesh (Embree
+  through trimesh), normals the same probe plane with exact mesh distances at dex-net's default
+  voxel (longest extent / 100): graspnetAPI's μ for 97 % of grasps on the primitive parity set,
+  whose SDFs the oracle builds itself (87 % with face normals).
+* ``"face"``: exact ray hits and the hit faces' normals — physics rather than the official metric
+  (no SDF quantisation: the μ bins follow ``tan(asin(d / r))`` on a cylinder exactly).
 """
 
 from __future__ import annotations
@@ -29,8 +32,10 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from edgegrasp.data.sdf_file import SdfGrid
 from edgegrasp.errors import InputError
 from edgegrasp.eval.protocol import FRICTION_COEFFICIENTS
+from edgegrasp.eval.sdf_contacts import SURFACE_BAND_VOXELS, SdfField, sdf_line_contacts
 
 NormalMethod = Literal["probe", "face"]
 
@@ -42,8 +47,6 @@ SDF_DIM = 100
 """dex-net's SDF resolution: voxel = longest model extent / SDF_DIM."""
 PROBE_RADIUS_VOXELS = 1.5
 """Radius of the normal probe sphere, in SDF voxels (dex-net ``Sdf3D.surface_normal`` delta)."""
-SURFACE_BAND_VOXELS = float(np.sqrt(2.0) / 2.0)
-"""A probe is on the surface when closer than this many voxels (dex-net ``Sdf3D.surface_thresh``)."""
 MIN_PLANE_POINTS = 3
 """Fewer kept probes than this cannot define a plane; the hit face's normal is used instead."""
 SAMPLES_PER_VOXEL = 2.0
@@ -102,6 +105,10 @@ class SurfaceDistance:
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """(n,) distances, metres, of (n, 3) points."""
+        return self.nearest(points)[0]
+
+    def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) distances, metres, and (n,) indices of the nearest triangles, of (n, 3) points."""
         k = min(DISTANCE_CANDIDATES, self._tree.n)
         _, idx = self._tree.query(points, k=k)
         tri = self._faces[np.asarray(idx).reshape(len(points), k)]  # (n, k)
@@ -109,21 +116,25 @@ class SurfaceDistance:
             self._triangles[tri.reshape(-1)], np.repeat(points, k, axis=0)
         )
         dist = np.linalg.norm(closest - np.repeat(points, k, axis=0), axis=1).reshape(len(points), k)
-        return dist.min(axis=1)
+        best = dist.argmin(axis=1)
+        rows = np.arange(len(points))
+        return dist[rows, best], tri[rows, best]
 
 
 class ContactFinder:
     """Closes parallel jaws on one triangle mesh by ray casting (one Embree BVH, built once)."""
 
     def __init__(
-        self, mesh: trimesh.Trimesh, normal_method: NormalMethod = NORMAL_METHOD, voxel: float | None = None
+        self, mesh: trimesh.Trimesh, normal_method: NormalMethod = NORMAL_METHOD, sdf: SdfGrid | None = None
     ) -> None:
         """
         Args:
             mesh: the object's surface, metres, object (model) frame; need not be watertight.
-            normal_method: ``"probe"`` (dex-net's plane fit, the default) or ``"face"`` (hit face).
-            voxel: SDF voxel edge that scales the probe, metres (the dataset's ``textured.sdf`` when it
-                has one); None = dex-net's default, the longest extent / ``SDF_DIM``.
+            normal_method: ``"probe"`` (graspnetAPI's contacts and normals, the default) or ``"face"``
+                (exact ray hits and face normals).
+            sdf: the object's signed distance grid (the dataset's ``textured.sdf``, which dex-net reads):
+                probe distances and the voxel come from it. None: exact distances to ``mesh`` and
+                dex-net's default voxel, the longest extent / ``SDF_DIM``.
         """
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             raise InputError("ContactFinder: expected a trimesh.Trimesh with faces")
@@ -131,17 +142,21 @@ class ContactFinder:
             raise InputError(f"ContactFinder: normal_method must be 'probe' or 'face', got {normal_method!r}")
         self.mesh = mesh
         self.normal_method = normal_method
-        if voxel is not None and not voxel > 0:
-            raise InputError(f"ContactFinder: voxel must be > 0 m, got {voxel}")
-        self.voxel = float(voxel) if voxel is not None else float(np.max(mesh.extents)) / SDF_DIM
+        self.voxel = sdf.voxel_size if sdf is not None else float(np.max(mesh.extents)) / SDF_DIM
         self._face_normals = np.asarray(mesh.face_normals, dtype=np.float64)
         self._intersector = _ray_intersector(mesh)
-        self._distance = None  # probe normals only: nearest-surface queries
+        self._field = SdfField(sdf) if (sdf is not None and normal_method == "probe") else None
+        self._surface_cache: SurfaceDistance | None = None
+        # probe normals: the band test reads the SDF when there is one, else exact mesh distances
+        self._distance = None
         if normal_method == "probe":
-            self._distance = SurfaceDistance(mesh, self.voxel / SAMPLES_PER_VOXEL)
+            self._distance = self._field if self._field is not None else self._surface()
 
     def close_fingers(self, centres: np.ndarray, axes: np.ndarray, widths: np.ndarray) -> Contacts:
         """Contacts of K grasps whose jaws close along ``axes`` onto ``centres``.
+
+        With an SDF (probe normals) a jaw's contact is dex-net's (``sdf_contacts``); otherwise it is
+        the jaw's first ray hit on the mesh within ``width / 2``.
 
         Args:
             centres: (K, 3) closing centres, metres, mesh frame (graspnetAPI: ``t + depth·approach``).
@@ -156,31 +171,44 @@ class ContactFinder:
         origins = np.concatenate([centres - half[:, None] * axes, centres + half[:, None] * axes])  # (2K, 3)
         directions = np.concatenate([axes, -axes])
         reach = np.concatenate([half, half])
-        points = np.full((2 * k, 3), np.nan)
-        normals = np.full((2 * k, 3), np.nan)
-        hit = np.zeros(2 * k, dtype=bool)
-        if k:
+        travel = np.full(2 * k, np.inf)  # distance each jaw moves before its contact
+        faces = np.full(2 * k, -1, dtype=np.int64)
+        if k and self._field is not None:  # the dataset's SDF: dex-net's own search
+            found, hits = sdf_line_contacts(self._field, origins, directions, reach)
+            travel[found] = np.einsum("ij,ij->i", hits[found] - origins[found], directions[found])
+        elif k:
             tri, ray, loc = self._intersector.intersects_id(
                 origins, directions, multiple_hits=False, return_locations=True
             )
             dist = np.einsum("ij,ij->i", loc - origins[ray], directions[ray])
             ok = dist <= reach[ray]
-            tri, ray, loc = tri[ok], ray[ok], loc[ok]
-            hit[ray] = True
-            points[ray] = loc
-            normals[ray] = self.normals_at(tri, loc)
-        hit2 = hit.reshape(2, k).T
+            travel[ray[ok]], faces[ray[ok]] = dist[ok], tri[ok]
+        found = np.isfinite(travel)
+        points = np.full((2 * k, 3), np.nan)
+        normals = np.full((2 * k, 3), np.nan)
+        points[found] = origins[found] + travel[found, None] * directions[found]
+        normals[found] = self.normals_at(faces[found], points[found])
         return Contacts(
-            found=hit2.all(axis=1),
+            found=found.reshape(2, k).all(axis=0),
             points=points.reshape(2, k, 3).transpose(1, 0, 2),
             normals=normals.reshape(2, k, 3).transpose(1, 0, 2),
         )
 
+    def _surface(self) -> SurfaceDistance:
+        """Exact distances to the mesh (built on first use: ~0.1 s per object)."""
+        if self._surface_cache is None:
+            self._surface_cache = SurfaceDistance(self.mesh, self.voxel / SAMPLES_PER_VOXEL)
+        return self._surface_cache
+
     def normals_at(self, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """(n, 3) unit normals at surface points lying on ``faces`` (per ``normal_method``)."""
-        face_normals = self._face_normals[faces]
+        """(n, 3) unit normals at surface points (per ``normal_method``).
+
+        Args:
+            faces: (n,) mesh face of each point, −1 when unknown (an SDF or graze contact).
+            points: (n, 3) contact points, metres, mesh frame.
+        """
         if self._distance is None or len(faces) == 0:
-            return face_normals
+            return self._face_normals[faces]
         radius = PROBE_RADIUS_VOXELS * self.voxel
         probes = points[:, None, :] + radius * PROBE_OFFSETS[None]  # (n, 27, 3)
         near = self._distance(probes.reshape(-1, 3)).reshape(len(points), -1)
@@ -190,8 +218,15 @@ class ContactFinder:
         centred = probes - mean[:, None, :]
         scatter = np.einsum("np,npi,npj->nij", keep, centred, centred)  # (n, 3, 3)
         _, vectors = np.linalg.eigh(scatter)  # ascending eigenvalues: column 0 = plane normal
-        fitted = vectors[:, :, 0]
-        return np.where((count >= MIN_PLANE_POINTS)[:, None], fitted, face_normals)
+        normals = vectors[:, :, 0]
+        degenerate = count < MIN_PLANE_POINTS  # no plane: the (nearest) mesh face's normal
+        if degenerate.any():
+            face = faces[degenerate].copy()
+            unknown = face < 0
+            if unknown.any():
+                face[unknown] = self._surface().nearest(points[degenerate][unknown])[1]
+            normals[degenerate] = self._face_normals[face]
+        return normals
 
 
 def _ray_intersector(mesh: trimesh.Trimesh):

@@ -44,8 +44,6 @@ OBJECT_CACHE_SIZE = 128
 """Objects (model points + ray caster) kept per process; GraspNet has 88."""
 WIDTH_COLUMN = 1
 """Column of the width in graspnetAPI's 17-column grasp array."""
-SDF_HEADER_LINES = 3
-"""SDFGen text header: dims, origin, voxel size (then the values)."""
 
 
 class DumpError(InputError):
@@ -242,7 +240,7 @@ def load_eval_object(
     """Model points (ply vertices voxel-sampled) and the ray caster of one object.
 
     The force-closure mesh is ``nontextured.ply`` when it has faces, else ``textured.obj``; the normal
-    probe takes the voxel of ``textured.sdf`` when the dataset has one (what dex-net reads).
+    probe reads ``textured.sdf`` when the dataset has one (the grid dex-net reads).
     """
     points = voxel_sample_points(dataset.model_points(obj_id), protocol.model_voxel_size)
     try:
@@ -255,28 +253,8 @@ def load_eval_object(
                 "missing; force closure needs a triangle mesh"
             ) from None
         mesh = trimesh.load(obj_path, force="mesh", process=False)
-    voxel = sdf_voxel_size(dataset.layout.model_sdf(obj_id))
-    return EvalObject(obj_id=int(obj_id), points=points, contacts=ContactFinder(mesh, normal_method, voxel))
-
-
-def sdf_voxel_size(path: Path) -> float | None:
-    """Voxel edge (metres) from the header of an SDFGen ``.sdf`` (line 3), None when there is no file.
-
-    Only the three header lines are read (the grid itself can be millions of values).
-    """
-    if not path.is_file():
-        return None
-    with open(path) as f:
-        header = [f.readline() for _ in range(SDF_HEADER_LINES)]
-    try:
-        voxel = float(header[SDF_HEADER_LINES - 1])
-    except ValueError:
-        raise DatasetError(
-            f"{path}: line {SDF_HEADER_LINES} should be the voxel size, got {header[-1]!r}"
-        ) from None
-    if not voxel > 0:
-        raise DatasetError(f"{path}: voxel size must be > 0, got {voxel}")
-    return voxel
+    sdf = dataset.model_sdf(obj_id) if dataset.layout.model_sdf(obj_id).is_file() else None
+    return EvalObject(obj_id=int(obj_id), points=points, contacts=ContactFinder(mesh, normal_method, sdf))
 
 
 class FrameEvaluator:
