@@ -59,15 +59,14 @@ def test_a_graze_within_the_band_is_a_contact_a_miss_is_not():
     assert abs(abs(field.signed(pts[:1])[0]) - 0.4 * VOXEL) < band
 
 
-def test_linear_sdf_at_the_end_of_the_path_finds_nothing():
-    """The flat-SDF quirk: a face reached exactly at the path's end, no noise -> no contact."""
-    field = SdfField(box_sdf(noise=0.0))
-    reach = 0.03
-    start = np.array([[-0.025 - reach, 0.0, 0.0]])  # the -x face is the closing centre
-    found, _ = sdf_line_contacts(field, start, np.array([[1.0, 0, 0]]), np.array([reach]))
+def test_exactly_linear_sdf_gives_no_contact():
+    """dex-net's flat-SDF quirk: a face crossed along a grid axis with an exactly linear SDF has no
+    quadratic term, so no contact; the 10 µm noise that real and synthetic SDFs carry restores it."""
+    start, direction, reach = np.array([[-0.06, 0.0, 0.0]]), np.array([[1.0, 0, 0]]), np.array([0.06])
+    found, _ = sdf_line_contacts(SdfField(box_sdf(noise=0.0)), start, direction, reach)
     assert not found[0]
-    found, _ = sdf_line_contacts(field, start, np.array([[1.0, 0, 0]]), np.array([2 * reach]))
-    assert found[0]  # with room to cross the face it is found
+    found, _ = sdf_line_contacts(SdfField(box_sdf(noise=1e-5)), start, direction, reach)
+    assert found[0]
 
 
 @pytest.mark.parametrize("method", ["probe", "face"])
