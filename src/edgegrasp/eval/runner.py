@@ -40,8 +40,8 @@ log = logging.getLogger(__name__)
 PoseSource = Literal["meta", "xml"]
 REPORT_SPLITS = ("test_seen", "test_similar", "test_novel")
 """Sub-splits reported on their own (paper Table I: seen / similar / novel) when evaluated."""
-OBJECT_CACHE_SIZE = 128
-"""Objects (model points + ray caster) kept per process; GraspNet has 88."""
+OBJECT_CACHE_SIZE = 32
+"""Objects (model points, mesh, SDF: up to ~10 MB each) kept per process; a GraspNet scene has ≤ ~10."""
 WIDTH_COLUMN = 1
 """Column of the width in graspnetAPI's 17-column grasp array."""
 
