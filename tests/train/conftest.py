@@ -13,6 +13,18 @@ def box_dataset(tmp_path_factory):
     return write_box_dataset(tmp_path_factory.mktemp("box_graspnet"), frames=2)
 
 
+TEST_THREADS = 1
+"""torch CPU threads in these tests: on a machine shared with other jobs, 2 threads stall each other."""
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(TEST_THREADS)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(autouse=True)
 def _seed_torch():
     torch.manual_seed(0)

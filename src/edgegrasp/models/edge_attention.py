@@ -8,9 +8,11 @@
 * Eq. 5: F_d = MLP(concat(d, PE(d))).
 * Eq. 6: F_fused = MLP(CrossAttention(F'_int, F'_ext, F_d)). The token sets are this project's choice
   (DESIGN §3; switch ``fusion.keys``): the query is F'_int + F_d of the point; keys/values are F_ext
-  sampled on a small window around the point's pixel, each plus its own F_d (``window``), or just
-  F'_ext and F'_int at the point (``point``). The block is a pre-norm transformer layer:
-  x = q + Attn(LN(q), LN(kv)); F_fused = x + MLP(LN(x)).
+  read on a small window of pixels around the point's pixel (nearest pixels), each plus its own F_d
+  (``window``), or just F'_ext and F'_int at the point (``point``). The block is a pre-norm
+  transformer layer: x = q + Attn(LN(q), LN(kv)); F_fused = x + MLP(LN(x)). It runs on the graspable
+  points (Ĝ > S2, paper IV.C: F'_ext is "aligned based on the graspable map ... using the threshold
+  S2"); the other points keep F'_int (they can never be seeds).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import torch
 from torch import nn
 
 from edgegrasp.models.config import FusionConfig
-from edgegrasp.models.sampling import sample_pixels
+from edgegrasp.models.sampling import gather_pixels, sample_pixels
 
 
 def edge_distance_map(region: torch.Tensor) -> torch.Tensor:
@@ -70,7 +72,11 @@ class EdgeDistanceEncoder(nn.Module):
         )
 
     def forward(self, d: torch.Tensor) -> torch.Tensor:
-        return self.mlp(edge_positional_encoding(d, self.num_frequencies))
+        """(...) distances → (..., channels). The MLP runs once per distinct value (nearest-pixel distances
+        repeat a lot: a window shares most of its pixels with its neighbours')."""
+        values, inverse = torch.unique(d, return_inverse=True)
+        table = self.mlp(edge_positional_encoding(values, self.num_frequencies))  # (U, C)
+        return torch.index_select(table, 0, inverse.reshape(-1)).reshape(*d.shape, -1)  # index_add backward
 
 
 def window_offsets(size: int, stride_px: float) -> torch.Tensor:
@@ -82,8 +88,42 @@ def window_offsets(size: int, stride_px: float) -> torch.Tensor:
     return offsets[order]
 
 
+def pack_rows(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Indices of the selected points of each batch element, padded to the largest count.
+
+    Args:
+        mask: (B, N) bool.
+    Returns:
+        index: (B, P) int64, the selected points first (in index order), then other, unselected points;
+            the indices of a row are distinct.
+        valid: (B, P) bool, which entries are selected points.
+    """
+    counts = mask.sum(dim=1)
+    p = int(counts.max()) if mask.numel() else 0
+    index = torch.argsort((~mask).to(torch.int8), dim=1, stable=True)[:, :p]
+    valid = torch.arange(p, device=mask.device) < counts.unsqueeze(1)
+    return index, valid
+
+
+def gather_rows(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """(B, N, ...) rows at (B, P) indices → (B, P, ...)."""
+    rows = torch.arange(x.shape[0], device=x.device).unsqueeze(1)
+    return x[rows, index]
+
+
+def scatter_rows(
+    base: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, values: torch.Tensor
+) -> torch.Tensor:
+    """``base`` (B, N, C) with the rows ``index`` (B, P) replaced by ``values`` (B, P, C) where ``valid``."""
+    src = torch.where(valid.unsqueeze(-1), values, gather_rows(base, index))
+    return base.scatter(1, index.unsqueeze(-1).expand(-1, -1, base.shape[-1]), src)
+
+
 class EdgeSpatialAttention(nn.Module):
-    """ESEA: fuse F'_int and F_ext guided by the edge encoding F_d (Eq. 4–6).
+    """ESEA: fuse F'_int and F_ext guided by the edge encoding F_d (Eq. 4–6), on the graspable points.
+
+    Multi-head attention of one query per point over its K key tokens, written out with einsum (one
+    query per point makes ``nn.MultiheadAttention``'s reshapes the dominant cost on a CPU).
 
     Args:
         channels: C of F'_int, F_ext and the output.
@@ -93,10 +133,12 @@ class EdgeSpatialAttention(nn.Module):
     def __init__(self, channels: int, cfg: FusionConfig) -> None:
         super().__init__()
         self.cfg = cfg
+        self.num_heads = cfg.num_heads
         self.edge_encoder = EdgeDistanceEncoder(channels, cfg.pe_num_frequencies, cfg.mlp_ratio)
         self.norm_q = nn.LayerNorm(channels)
         self.norm_kv = nn.LayerNorm(channels)
-        self.attn = nn.MultiheadAttention(channels, cfg.num_heads, batch_first=True)
+        self.q, self.k, self.v = (nn.Linear(channels, channels) for _ in range(3))
+        self.out = nn.Linear(channels, channels)
         self.norm_out = nn.LayerNorm(channels)
         self.mlp = nn.Sequential(
             nn.Linear(channels, channels * cfg.mlp_ratio),
@@ -107,37 +149,65 @@ class EdgeSpatialAttention(nn.Module):
             "offsets", window_offsets(cfg.window_size, cfg.window_stride_px), persistent=False
         )
 
+    def attend(self, query: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
+        """Pre-norm cross-attention block. query (B, P, C), tokens (B, P, K, C) → (B, P, C)."""
+        b, p, k, c = tokens.shape
+        h = self.num_heads
+        q = self.q(self.norm_q(query)).view(b, p, h, c // h)  # (B, P, h, d)
+        kv = self.norm_kv(tokens)
+        key = self.k(kv).view(b, p, k, h, c // h)  # (B, P, K, h, d)
+        value = self.v(kv).view(b, p, k, h, c // h)
+        weights = torch.einsum("bphd,bpkhd->bphk", q, key).mul_((c // h) ** -0.5).softmax(dim=-1)
+        attended = torch.einsum("bphk,bpkhd->bphd", weights, value).reshape(b, p, c)
+        x = query + self.out(attended)
+        return x + self.mlp(self.norm_out(x))
+
     def forward(
-        self, f_int: torch.Tensor, f_ext: torch.Tensor, edge_dist: torch.Tensor, pixels: torch.Tensor
+        self,
+        f_int: torch.Tensor,
+        f_ext: torch.Tensor,
+        edge_dist: torch.Tensor,
+        pixels: torch.Tensor,
+        point_mask: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Args:
             f_int: (B, N, C) F'_int per point.
             f_ext: (B, C, H, W) F_ext over the network image.
             edge_dist: (B, 1, H, W) d_edge map (:func:`edge_distance_map`).
             pixels: (B, N, 2) float (u, v) of each point in the network image.
+            point_mask: (B, N) bool graspable points (Ĝ > S2) to fuse; the others keep F'_int
+                (None = every point).
         Returns:
             (B, N, C) F_fused.
         """
-        b, n, c = f_int.shape
-        d_point = sample_pixels(edge_dist, pixels)[..., 0]  # (B, N)
-        f_d = self.edge_encoder(d_point)  # (B, N, C)
-        query = f_int + f_d
+        if point_mask is None:
+            point_mask = torch.ones(f_int.shape[:2], dtype=torch.bool, device=f_int.device)
+        index, valid = pack_rows(point_mask)
+        if index.shape[1] == 0:
+            return f_int
+        f_in, pix = gather_rows(f_int, index), gather_rows(pixels, index)  # (B, P, C), (B, P, 2)
+        d_point = gather_pixels(edge_dist, pix)[..., 0]  # (B, P) d_edge of each point's pixel
+        f_d = self.edge_encoder(d_point)  # (B, P, C)
+        query = f_in + f_d
         if self.cfg.keys == "window":
-            win = pixels.unsqueeze(2) + self.offsets.to(pixels.dtype)  # (B, N, K, 2)
-            tokens = sample_pixels(f_ext, win) + self.edge_encoder(sample_pixels(edge_dist, win)[..., 0])
+            win = pix.unsqueeze(2) + self.offsets.to(pix.dtype)  # (B, P, K, 2)
+            tokens = gather_pixels(f_ext, win) + self.edge_encoder(gather_pixels(edge_dist, win)[..., 0])
         else:
-            tokens = torch.stack([sample_pixels(f_ext, pixels) + f_d, query], dim=2)  # (B, N, 2, C)
-        q = query.reshape(b * n, 1, c)
-        kv = self.norm_kv(tokens.reshape(b * n, -1, c))  # (B·N, K, C)
-        x = q + self.attn(self.norm_q(q), kv, kv, need_weights=False)[0]
-        x = x + self.mlp(self.norm_out(x))
-        return x.reshape(b, n, c)
+            tokens = torch.stack([sample_pixels(f_ext, pix) + f_d, query], dim=2)  # (B, P, 2, C)
+        return scatter_rows(f_int, index, valid, self.attend(query, tokens))
 
 
 class SumFusion(nn.Module):
-    """Ablation without ESEA (Table II): F_fused = F'_int + F'_ext (F_ext sampled at each point's pixel)."""
+    """Ablation without ESEA (Table II): F_fused = F'_int + F'_ext on the graspable points (F_ext sampled
+    at each point's pixel); the other points keep F'_int."""
 
     def forward(
-        self, f_int: torch.Tensor, f_ext: torch.Tensor, edge_dist: torch.Tensor | None, pixels: torch.Tensor
+        self,
+        f_int: torch.Tensor,
+        f_ext: torch.Tensor,
+        edge_dist: torch.Tensor | None,
+        pixels: torch.Tensor,
+        point_mask: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        return f_int + sample_pixels(f_ext, pixels)
+        f_pts = sample_pixels(f_ext, pixels)
+        return f_int + (f_pts if point_mask is None else f_pts * point_mask.unsqueeze(-1).to(f_pts.dtype))

@@ -127,21 +127,32 @@ class EdgeGrasp(nn.Module):
         cnn = self.image_cnn(inputs.image)
         return torch.cat([inputs.colors, sample_pixels(cnn, inputs.pixels, inputs.image_size)], dim=-1)
 
-    def forward_seeds(self, inputs: ModelInputs, interior_mask: torch.Tensor | None = None) -> SeedOutputs:
+    def forward_seeds(
+        self,
+        inputs: ModelInputs,
+        interior_mask: torch.Tensor | None = None,
+        graspable_mask: torch.Tensor | None = None,
+    ) -> SeedOutputs:
         """Stage 1: everything up to the seeds and their view scores.
 
         Args:
             inputs: batched network inputs.
-            interior_mask: optional (B, N) bool that replaces Ĝ > S1 as the voxelised set of Eq. 2
-                (e.g. to teacher-force the split early in training); ignored when all points are voxelised.
+            interior_mask: optional (B, N) bool that replaces Ĝ > S1 as the voxelised set of Eq. 2;
+                ignored when all points are voxelised.
+            graspable_mask: optional (B, N) bool that replaces Ĝ > S2 as the graspable points (those
+                fused with F_ext and allowed as seeds). Both overrides serve teacher forcing in training
+                and full-size benchmarks; no label ever enters through ``inputs``.
         """
         cfg = self.cfg
         b, n, _ = inputs.points.shape
-        g_logits = g_points = f_ext = None
+        g_logits = g_points = f_ext = graspable = None
         if self.image_encoder is not None:
             feats = self.image_encoder(inputs.image)
             g_logits = self.graspable_head(feats.last, inputs.image_size)  # (B, 1, H, W)
             g_points = sample_pixels(torch.sigmoid(g_logits), inputs.pixels)[..., 0]  # (B, N)
+            graspable = (
+                graspable_mask if graspable_mask is not None else g_points > cfg.graspable.graspable_threshold
+            )
             if self.external_edge is not None:
                 f_ext = self.external_edge(feats.intermediates)  # (B, C, H, W)
 
@@ -158,7 +169,7 @@ class EdgeGrasp(nn.Module):
         else:
             region = torch.sigmoid(g_logits[:, 0]) > cfg.graspable.graspable_threshold
             edge = edge_distance_map(region) if cfg.fusion.mode == "attention" else None
-            fused = self.fusion(f_int, f_ext, edge, inputs.pixels)
+            fused = self.fusion(f_int, f_ext, edge, inputs.pixels, graspable)
         features = fused.transpose(1, 2)  # (B, C, N)
 
         obj_logits, graspness = self.point_head(features)
@@ -166,7 +177,7 @@ class EdgeGrasp(nn.Module):
         if cfg.heads.seeds_need_objectness:
             candidates &= obj_logits.argmax(dim=1) == OBJECT_CLASS
         if cfg.seeds_on_graspable_map:
-            candidates &= g_points > cfg.graspable.graspable_threshold
+            candidates &= graspable
         seed_idx, seed_valid = farthest_point_sample(inputs.points, candidates, cfg.heads.num_seeds)
         seed_xyz = torch.gather(inputs.points, 1, seed_idx.unsqueeze(-1).expand(-1, -1, 3))
         seed_feat = torch.gather(features, 2, seed_idx.unsqueeze(1).expand(-1, features.shape[1], -1))

@@ -14,6 +14,9 @@ import torch.nn.functional as F
 
 KNN_CHUNK = 4096
 """Query rows per ``torch.cdist`` block in the pure-torch k-NN (bounds memory to chunk × refs)."""
+FPS_SAME_POSITION_M2 = (0.5e-3) ** 2
+"""Squared distance, m², below which an FPS pick is taken to repeat a chosen position (0.5 mm; well above
+the ~1e-8 m² float32 rounding of the expanded-square distance on centred scenes)."""
 BATCH_SEPARATION_M = 1.0e4
 """Offset, metres, that puts batch elements far apart in one KD-tree (scenes are < 10 m across)."""
 
@@ -34,27 +37,32 @@ def farthest_point_sample(
         num_samples: M.
     Returns:
         indices: (B, M) int64 indices into N.
-        valid: (B, M) bool; True for each distinct candidate position chosen (at most one per position).
+        valid: (B, M) bool; True for each distinct candidate position chosen (positions closer than
+            sqrt(:data:`FPS_SAME_POSITION_M2`) to a chosen one count as the same).
     """
     b, n, _ = xyz.shape
     device = xyz.device
-    xyz = xyz.detach().float()
-    # Squared distance to the chosen set; -1 marks points that can never be chosen.
+    x = xyz.detach().float()
+    x = x - x.mean(dim=1, keepdim=True)  # centred: smaller rounding in the expanded square below
+    xt = x.transpose(1, 2)  # (B, 3, N)
+    sq = (x * x).sum(-1).unsqueeze(1)  # (B, 1, N)
+    # Squared distance to the chosen set; -1 marks points that can never be chosen (minimum keeps it).
     dist = torch.where(
         candidates, torch.full((b, n), float("inf"), device=device), torch.full((b, n), -1.0, device=device)
     )
     indices = torch.zeros(b, num_samples, dtype=torch.long, device=device)
-    valid = torch.zeros(b, num_samples, dtype=torch.bool, device=device)
+    picked = torch.zeros(b, num_samples, device=device)
     rows = torch.arange(b, device=device)
     # The loop over M is inherent to FPS (each pick depends on the previous ones); it is vectorised over
-    # the batch and the N points.
+    # the batch and the N points: |x − p|² = |x|² − 2 x·p + |p|² in one batched matmul per pick.
     for i in range(num_samples):
         far_dist, far = dist.max(dim=1)  # (B,), (B,)
         indices[:, i] = far
-        valid[:, i] = far_dist > 0
-        d = ((xyz - xyz[rows, far].unsqueeze(1)) ** 2).sum(-1)  # (B, N)
-        dist = torch.where(dist >= 0, torch.minimum(dist, d), dist)
-    return indices, valid
+        picked[:, i] = far_dist
+        p = x[rows, far].unsqueeze(1)  # (B, 1, 3)
+        d = torch.baddbmm(sq + (p * p).sum(-1, keepdim=True), p, xt, alpha=-2.0)[:, 0]  # (B, N)
+        torch.minimum(dist, d, out=dist)
+    return indices, picked > FPS_SAME_POSITION_M2
 
 
 def _knn_scipy(
@@ -149,3 +157,22 @@ def sample_pixels(
     grid = pixels_to_grid(pixels.reshape(b, -1, 1, 2).to(features.dtype), height, width)  # (B, P, 1, 2)
     out = F.grid_sample(features, grid, mode=mode, padding_mode="border", align_corners=False)  # (B, C, P, 1)
     return out[..., 0].transpose(1, 2).reshape(b, *lead, c)
+
+
+def gather_pixels(features: torch.Tensor, pixels: torch.Tensor) -> torch.Tensor:
+    """Nearest-pixel look-up of a full-resolution map (a plain gather: cheaper than ``grid_sample``,
+    forward and backward, when many positions are read).
+
+    Args:
+        features: (B, C, H, W) map at the network image resolution.
+        pixels: (B, ..., 2) float ``(u, v)``; rounded to the nearest pixel and clamped to the image.
+    Returns:
+        (B, ..., C) features.
+    """
+    b, c, h, w = features.shape
+    lead = pixels.shape[1:-1]
+    u = pixels[..., 0].round().clamp(0, w - 1).long()
+    v = pixels[..., 1].round().clamp(0, h - 1).long()
+    flat = (v * w + u).reshape(b, 1, -1)  # (B, 1, P)
+    out = torch.gather(features.reshape(b, c, h * w), 2, flat.expand(b, c, flat.shape[2]))  # (B, C, P)
+    return out.transpose(1, 2).reshape(b, *lead, c)

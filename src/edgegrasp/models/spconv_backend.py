@@ -53,7 +53,7 @@ class _TorchGatherScatterOps:
     def gather_cpu(out: Any, inp: Any, inds: Any) -> None:
         """out[:n] = inp[inds] for the n indices."""
         index = _torch_view(inds).long()
-        _torch_view(out)[: len(index)] = _torch_view(inp)[index]
+        torch.index_select(_torch_view(inp), 0, index, out=_torch_view(out)[: len(index)])
 
     @staticmethod
     def scatter_add_cpu(out: Any, inp: Any, inds: Any) -> None:

@@ -164,27 +164,37 @@ class LoopConfig:
         view_choice: how stage 2 gets its views in training: ``sample`` (GSNet: multinomial over the
             detached, min-max normalised predicted view scores), ``label`` (argmax of the view-graspness
             label) or ``predicted`` (argmax of the prediction).
-        teacher_interior_epochs: during the first this many epochs the voxelised interior of Eq. 2 is the
-            ground-truth object mask instead of Ĝ > S1 (0 = never; the paper does not say).
+        teacher_masks_epochs: during the first this many epochs the voxelised interior of Eq. 2 (Ĝ > S1)
+            and the graspable points (Ĝ > S2) are both the ground-truth object mask (0 = never; the paper
+            does not say).
         max_steps_per_epoch: stop an epoch after this many steps (0 = the whole loader).
         val_every: validate every this many epochs (0 = never).
         checkpoint_every_steps: also checkpoint within an epoch every this many steps (0 = only per epoch).
+        num_threads: torch CPU threads (0 = torch's default). On a machine shared with other jobs, 1
+            avoids the thread-synchronisation stalls that make 2 threads several times slower there.
     """
 
     seed: int = 0
     amp: bool = True
     log_every: int = 10
     view_choice: ViewChoice = "sample"
-    teacher_interior_epochs: int = 0
+    teacher_masks_epochs: int = 0
     max_steps_per_epoch: int = 0
     val_every: int = 1
     checkpoint_every_steps: int = 0
+    num_threads: int = 0
 
     def __post_init__(self) -> None:
         for name in ("log_every",):
             if getattr(self, name) < 1:
                 raise ValueError(f"loop.{name} must be ≥ 1")
-        for name in ("teacher_interior_epochs", "max_steps_per_epoch", "val_every", "checkpoint_every_steps"):
+        for name in (
+            "teacher_masks_epochs",
+            "max_steps_per_epoch",
+            "val_every",
+            "checkpoint_every_steps",
+            "num_threads",
+        ):
             if getattr(self, name) < 0:
                 raise ValueError(f"loop.{name} must be ≥ 0")
 

@@ -183,6 +183,8 @@ def fit(
     dist = init_distributed()
     dev = pick_device(dist, device)
     seed_everything(cfg.loop.seed + dist.rank)
+    if cfg.loop.num_threads:
+        torch.set_num_threads(cfg.loop.num_threads)
     ckpt_dir = run_dir / CHECKPOINT_DIR
     last = ckpt_dir / LAST
     if dist.is_main:
@@ -234,7 +236,7 @@ def fit(
         while state.epoch < cfg.optim.epochs:
             train_set.set_epoch(state.epoch)
             sampler.set_epoch(state.epoch, start=state.epoch_step * cfg.optim.batch_size)
-            task.teacher_interior = state.epoch < cfg.loop.teacher_interior_epochs
+            task.teacher_masks = state.epoch < cfg.loop.teacher_masks_epochs
             means = train_one_epoch(
                 wrapped,
                 loader,

@@ -67,14 +67,15 @@ class GraspTask(nn.Module):
         super().__init__()
         self.model = model
         self.cfg = cfg
-        self.teacher_interior = False
+        self.teacher_masks = False
+        """Use the ground-truth object mask as the interior (Ĝ > S1) and graspable (Ĝ > S2) sets."""
 
     def forward(self, batch: TrainBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
         cfg, model = self.cfg, self.model
         heads = model.cfg.heads
         batch = batch.to(batch.inputs.points.device)  # grasp labels to tensors (no-op when already)
-        interior = batch.objectness > 0 if self.teacher_interior else None
-        seeds = model.forward_seeds(batch.inputs, interior_mask=interior)
+        teacher = batch.objectness > 0 if self.teacher_masks else None
+        seeds = model.forward_seeds(batch.inputs, interior_mask=teacher, graspable_mask=teacher)
         match = match_seeds(
             seeds.seed_xyz, batch.grasp_labels, model.view_rotations, heads.num_angles, cfg.labels
         )
