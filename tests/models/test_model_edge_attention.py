@@ -9,10 +9,14 @@ import torch
 
 from edgegrasp.models.config import FusionConfig
 from edgegrasp.models.edge_attention import (
+    EdgeDistanceEncoder,
     EdgeSpatialAttention,
     SumFusion,
     edge_distance_map,
     edge_positional_encoding,
+    gather_rows,
+    pack_rows,
+    scatter_rows,
     window_offsets,
 )
 
@@ -75,3 +79,21 @@ def test_sum_fusion_adds_the_external_feature_at_the_pixel():
     f_ext = torch.arange(2 * 3 * 4.0).reshape(1, 2, 3, 4)
     out = SumFusion()(f_int, f_ext, None, torch.tensor([[[2.0, 1.0]]]))
     assert out[0, 0].tolist() == [6.0, 18.0]
+
+
+def test_edge_encoder_per_distinct_value_equals_direct_mlp():
+    enc = EdgeDistanceEncoder(8, 10, 2)
+    d = torch.tensor([[0.1, 0.2, 0.1], [0.0, 0.2, 0.3]])
+    direct = enc.mlp(edge_positional_encoding(d, 10))
+    assert torch.allclose(enc(d), direct, atol=1e-6) and enc(d).shape == (2, 3, 8)
+
+
+def test_pack_and_scatter_rows():
+    mask = torch.tensor([[True, False, True, False], [False, False, False, True]])
+    index, valid = pack_rows(mask)
+    assert index[:, :1].tolist() == [[0], [3]] and index[0].tolist() == [0, 2]
+    assert valid.tolist() == [[True, True], [True, False]]
+    base = torch.zeros(2, 4, 1)
+    out = scatter_rows(base, index, valid, torch.ones(2, 2, 1))
+    assert out[..., 0].tolist() == [[1, 0, 1, 0], [0, 0, 0, 1]]
+    assert torch.equal(gather_rows(out, index)[..., 0], torch.tensor([[1.0, 1.0], [1.0, 0.0]]))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from edgegrasp.models.sampling import farthest_point_sample, knn, knn_torch, sample_pixels
+from edgegrasp.models.sampling import farthest_point_sample, gather_pixels, knn, knn_torch, sample_pixels
 
 
 def test_fps_on_a_line_takes_the_far_ends_first():
@@ -62,3 +62,11 @@ def test_sample_pixels_hits_pixel_centres_and_interpolates():
     assert torch.allclose(
         centre, torch.tensor([0.0, 3.0]), atol=1e-5
     )  # network pixel 0.5 is the coarse cell 0 centre
+
+
+def test_gather_pixels_rounds_and_clamps():
+    fmap = torch.arange(12.0).reshape(1, 1, 3, 4)  # value = 4·row + col
+    pix = torch.tensor([[[0.4, 0.0], [2.6, 1.2], [-3.0, 9.0]]])  # (u, v)
+    assert gather_pixels(fmap, pix)[0, :, 0].tolist() == [0.0, 7.0, 8.0]
+    win = pix.unsqueeze(2).expand(1, 3, 2, 2)
+    assert gather_pixels(fmap, win).shape == (1, 3, 2, 1)

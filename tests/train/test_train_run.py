@@ -89,3 +89,73 @@ def test_cli_train_with_validation(box_dataset, tmp_path, capsys):
         )
         == 2
     )
+
+
+def test_non_finite_loss_stops_training(box_dataset, tmp_path, monkeypatch):
+    from edgegrasp.train.loop import NonFiniteLossError
+    from edgegrasp.train.task import GraspTask
+
+    original = GraspTask.forward
+
+    def nan_loss(self, batch, generator=None):
+        out = original(self, batch, generator)
+        return {**out, "loss": out["loss"] * float("nan")}
+
+    monkeypatch.setattr(GraspTask, "forward", nan_loss)
+    with pytest.raises(NonFiniteLossError, match="non-finite loss at step 0"):
+        fit(load_train_config("tiny", FAST), box_dataset, tmp_path / "nan", progress=False)
+
+
+def test_interrupt_saves_a_resumable_checkpoint(box_dataset, tmp_path, monkeypatch):
+    from edgegrasp.train.task import GraspTask
+
+    original, calls = GraspTask.forward, []
+
+    def interrupt_second_step(self, batch, generator=None):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return original(self, batch, generator)
+
+    monkeypatch.setattr(GraspTask, "forward", interrupt_second_step)
+    with pytest.raises(KeyboardInterrupt):
+        fit(load_train_config("tiny", FAST), box_dataset, tmp_path / "int", progress=False)
+    state = load_checkpoint(tmp_path / "int/checkpoints/last.pt")[1]["state"]
+    assert state == {"epoch": 0, "step": 1, "epoch_step": 1}
+    monkeypatch.setattr(GraspTask, "forward", original)
+    cfg = resolve_run_config(None, tmp_path / "int", resume=True, overrides=[])
+    done = fit(cfg, box_dataset, tmp_path / "int", resume=True, progress=False)
+    assert done.state.epoch == 2 and done.state.step == 4  # the interrupted epoch finished its last step
+
+
+@pytest.mark.slow
+def test_ddp_two_processes_with_torchrun(box_dataset, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "ddp"
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node=2",
+        "--master_port=29531",
+        "-m",
+        "edgegrasp.cli.main",
+        "train",
+        "--config",
+        "tiny",
+        "--dataset",
+        str(box_dataset),
+        "--out",
+        str(out),
+        "--no-progress",
+        "optim.epochs=1",
+        "data.val_splits=[]",
+    ]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.count("trained 1 epoch(s), 1 steps") == 1  # 2 frames over 2 ranks, one report
+    assert load_checkpoint(out / "checkpoints/last.pt")[1]["state"]["step"] == 1

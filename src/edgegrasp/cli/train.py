@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 
 
 def add_parser(subparsers) -> None:
@@ -44,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print(f"interrupted; resume with: edgegrasp train --dataset {args.dataset} --out {args.out} --resume")
         return 130
+    if int(os.environ.get("RANK", "0")) != 0:  # under torchrun only the first process reports
+        return 0
     print(f"trained {result.state.epoch} epoch(s), {result.state.step} steps -> {result.last_checkpoint}")
     for epoch, aps in sorted(result.validation.items()):
         print(f"epoch {epoch} validation: {json.dumps({s: round(r['AP'], 2) for s, r in aps.items()})}")
