@@ -115,7 +115,7 @@ def scatter_rows(
     base: torch.Tensor, index: torch.Tensor, valid: torch.Tensor, values: torch.Tensor
 ) -> torch.Tensor:
     """``base`` (B, N, C) with the rows ``index`` (B, P) replaced by ``values`` (B, P, C) where ``valid``."""
-    src = torch.where(valid.unsqueeze(-1), values, gather_rows(base, index))
+    src = torch.where(valid.unsqueeze(-1), values.to(base.dtype), gather_rows(base, index))
     return base.scatter(1, index.unsqueeze(-1).expand(-1, -1, base.shape[-1]), src)
 
 

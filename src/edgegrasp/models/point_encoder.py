@@ -224,9 +224,11 @@ class PointEncoder(nn.Module):
         if len(chosen) == 0:
             return xyz.new_zeros(b, n, self.out_channels) + 0.0 * self.unet.final.bias.sum()
         vox = voxelize(flat_xyz[chosen], point_batch[chosen], self.cfg.voxel_size, b)
-        voxel_in = scatter_mean(features.reshape(b * n, -1)[chosen], vox.point_to_voxel, len(vox.coords))
+        point_in = features.reshape(b * n, -1)[chosen].float()
+        voxel_in = scatter_mean(point_in, vox.point_to_voxel, len(vox.coords))
         tensor = spconv.SparseConvTensor(voxel_in, vox.coords, list(vox.spatial_shape), b)
-        voxel_out = self.unet(tensor)  # (V, C)
+        with torch.autocast(device_type=xyz.device.type, enabled=False):  # sparse convs in float32 (as GSNet)
+            voxel_out = self.unet(tensor)  # (V, C)
         dist, idx = knn(
             flat_xyz, vox.centres, self.cfg.propagation_neighbors, point_batch, vox.coords[:, 0].long()
         )  # (B·N, k)
