@@ -34,8 +34,19 @@ def oracle_paths() -> tuple[str, Path]:
     return python, tools
 
 
-def score(root: Path, scenes: str, mode: str, max_grasps: int, work: Path, camera: str = "realsense") -> dict:
-    """Dump ``mode`` grasps ('label' or 'random') for ``scenes`` and return the oracle's summary (AP in %)."""
+def score(
+    root: Path,
+    scenes: str,
+    mode: str,
+    max_grasps: int,
+    work: Path,
+    camera: str = "realsense",
+    anns: str | None = None,
+) -> dict:
+    """Dump ``mode`` grasps ("label" or "random") for ``scenes``: oracle summary (AP, %) and per-scene AP.
+
+    ``anns`` (e.g. '0,8') limits the scored frames of every scene.
+    """
     python, tools = oracle_paths()
     dump, result = work / f"dump_{mode}", work / f"result_{mode}.json"
     env = {**os.environ, "GN_ORACLE_CACHE": str(work / "dexnet_cache")}
@@ -82,23 +93,26 @@ def score(root: Path, scenes: str, mode: str, max_grasps: int, work: Path, camer
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    return json.loads(result.read_text())["summary"]
+    data = json.loads(result.read_text())
+    return {**data["summary"], "scenes": data["scenes"]}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("root", type=Path)
     ap.add_argument("--scenes", default="0", help="scene ids, e.g. '0,1' or '95-99'")
+    ap.add_argument("--anns", help="frames to score in every scene, e.g. '0,8' (default: all)")
     ap.add_argument("--max-grasps", type=int, default=1000, help="grasps per frame in each dump")
     ap.add_argument("--out", type=Path, help="write both summaries as JSON")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         results = {
-            mode: score(args.root, args.scenes, mode, args.max_grasps, Path(tmp))
+            mode: score(args.root, args.scenes, mode, args.max_grasps, Path(tmp), anns=args.anns)
             for mode in ("label", "random")
         }
     for mode, s in results.items():
         print(f"{mode:7s} AP {s['AP']:6.2f}  AP0.8 {s['AP0.8']:6.2f}  AP0.4 {s['AP0.4']:6.2f}")
+        print(f"        per scene: {json.dumps(s['scenes'])}")
     if args.out:
         args.out.write_text(json.dumps(results, indent=1))
 
