@@ -87,6 +87,7 @@ def score(
             "--out",
             str(result),
             "--quiet",
+            *(["--anns", anns] if anns else []),
         ],
         check=True,
         env=env,
