@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import re
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -54,6 +55,8 @@ USER_MESH_SUFFIXES = (".obj", ".ply", ".stl")
 USER_SPLIT_FOLDERS: tuple[Split, ...] = ("seen", "similar", "novel")
 
 DEFAULT_RGBA = (0.7, 0.7, 0.7, 1.0)
+USER_COLOR_RANGE = (0.2, 0.95)
+"""User meshes get a random RGB colour with channels in this range."""
 
 
 @dataclass(frozen=True)
@@ -282,13 +285,14 @@ def user_sources(mesh_dir: str | Path, scale: float) -> dict[Split, list[ObjectS
     if not root.is_dir():
         raise InputError(f"--mesh-dir {root}: not a directory")
     out: dict[Split, list[ObjectSource]] = {s: [] for s in USER_SPLIT_FOLDERS}
-    rng = np.random.default_rng(len(str(root)))
     for split, folder in [("seen", root)] + [(s, root / s) for s in USER_SPLIT_FOLDERS]:
         if not folder.is_dir():
             continue
         for f in sorted(folder.iterdir()):
             if f.suffix.lower() in USER_MESH_SUFFIXES and f.is_file():
-                rgba = (*rng.uniform(0.2, 0.95, 3).round(3).tolist(), 1.0)
+                # a colour per file name, stable across machines and folders
+                rgb = np.random.default_rng(zlib.crc32(f.name.encode())).uniform(*USER_COLOR_RANGE, 3)
+                rgba = (*rgb.round(3).tolist(), 1.0)
                 out[split].append(ObjectSource(f.stem, "user", str(f), (scale, scale, scale), tuple(rgba)))
     if not any(out.values()):
         raise InputError(f"--mesh-dir {root}: no {'/'.join(USER_MESH_SUFFIXES)} files found")
