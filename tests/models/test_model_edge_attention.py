@@ -19,6 +19,7 @@ from edgegrasp.models.edge_attention import (
     scatter_rows,
     window_offsets,
 )
+from edgegrasp.models.sampling import gather_pixels
 
 
 def test_edge_distance_is_normalised_by_width_and_height():
@@ -72,6 +73,30 @@ def test_attention_shapes_and_gradients(keys):
     out.square().sum().backward()
     assert f_int.grad.abs().sum() > 0 and f_ext.grad.abs().sum() > 0
     assert all(p.grad is not None for p in block.parameters())
+
+
+def test_window_keys_per_distinct_pixel_equal_per_token_projection():
+    """The per-pixel K/V shortcut gives the keys, values and output of projecting every window token
+    (F_ext + F_d at its nearest pixel), gradients included; windows overlap and leave the image."""
+    torch.manual_seed(0)
+    c, b, n, h, w = 8, 2, 40, 10, 14
+    cfg = FusionConfig(keys="window", num_heads=2, window_size=3, window_stride_px=2.0)
+    block = EdgeSpatialAttention(c, cfg)
+    f_ext = torch.randn(b, c, h, w, requires_grad=True)
+    edge = edge_distance_map(torch.rand(b, h, w) > 0.3)
+    pix = torch.rand(b, n, 2) * torch.tensor([w + 2.0, h + 2.0]) - 1.0  # some windows off the image
+    win = pix.unsqueeze(2) + block.offsets
+    key, value = block.window_key_value(f_ext, edge, win)
+    tokens = gather_pixels(f_ext, win) + block.edge_encoder(gather_pixels(edge, win)[..., 0])
+    kv = block.norm_kv(tokens)
+    assert key.shape == value.shape == (b, n, 9, c)
+    assert torch.allclose(key, block.k(kv), atol=1e-6) and torch.allclose(value, block.v(kv), atol=1e-6)
+    query = torch.randn(b, n, c)
+    fast, slow = block.attend_kv(query, key, value), block.attend(query, tokens)
+    assert torch.allclose(fast, slow, atol=1e-6)
+    (g_fast,) = torch.autograd.grad(fast.square().sum(), f_ext)
+    (g_slow,) = torch.autograd.grad(slow.square().sum(), f_ext)
+    assert torch.allclose(g_fast, g_slow, atol=1e-5)
 
 
 def test_sum_fusion_adds_the_external_feature_at_the_pixel():

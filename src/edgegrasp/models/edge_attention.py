@@ -151,12 +151,43 @@ class EdgeSpatialAttention(nn.Module):
 
     def attend(self, query: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
         """Pre-norm cross-attention block. query (B, P, C), tokens (B, P, K, C) → (B, P, C)."""
-        b, p, k, c = tokens.shape
+        kv = self.norm_kv(tokens)
+        return self.attend_kv(query, self.k(kv), self.v(kv))
+
+    def window_key_value(
+        self, f_ext: torch.Tensor, edge_dist: torch.Tensor, win: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Keys and values of the window tokens, computed once per distinct pixel.
+
+        A token is F_ext + F_d at one nearest pixel, and LN, K and V act on each token alone, so a pixel
+        that several windows share (most of them: the window stride is a few pixels) is projected
+        once and the result gathered — the same numbers as projecting every (point, window) token.
+
+        Args:
+            f_ext: (B, C, H, W); edge_dist: (B, 1, H, W); win: (B, P, K, 2) float (u, v) pixels.
+        Returns:
+            key, value: (B, P, K, C).
+        """
+        b, c, h, w = f_ext.shape
+        u = win[..., 0].round().clamp(0, w - 1).long()
+        v = win[..., 1].round().clamp(0, h - 1).long()
+        batch = torch.arange(b, device=win.device).view(b, *([1] * (win.dim() - 2)))
+        flat = (batch * (h * w) + v * w + u).reshape(-1)  # (B·P·K,) pixel ids over the batch
+        pixels, inverse = torch.unique(flat, return_inverse=True)  # (U,), (B·P·K,)
+        ext = f_ext.permute(0, 2, 3, 1).reshape(b * h * w, c).index_select(0, pixels)  # (U, C)
+        dist = edge_dist.reshape(b * h * w).index_select(0, pixels)  # (U,)
+        kv = self.norm_kv(ext + self.edge_encoder(dist))
+        key = self.k(kv).index_select(0, inverse).view(*win.shape[:-1], c)
+        value = self.v(kv).index_select(0, inverse).view(*win.shape[:-1], c)
+        return key, value
+
+    def attend_kv(self, query: torch.Tensor, key: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
+        """The block from projected keys and values: query (B, P, C), key/value (B, P, K, C) → (B, P, C)."""
+        b, p, k, c = key.shape
         h = self.num_heads
         q = self.q(self.norm_q(query)).view(b, p, h, c // h)  # (B, P, h, d)
-        kv = self.norm_kv(tokens)
-        key = self.k(kv).view(b, p, k, h, c // h)  # (B, P, K, h, d)
-        value = self.v(kv).view(b, p, k, h, c // h)
+        key = key.reshape(b, p, k, h, c // h)  # (B, P, K, h, d)
+        value = value.reshape(b, p, k, h, c // h)
         weights = torch.einsum("bphd,bpkhd->bphk", q, key).mul_((c // h) ** -0.5).softmax(dim=-1)
         attended = torch.einsum("bphk,bpkhd->bphd", weights, value).reshape(b, p, c)
         x = query + self.out(attended)
@@ -191,10 +222,11 @@ class EdgeSpatialAttention(nn.Module):
         query = f_in + f_d
         if self.cfg.keys == "window":
             win = pix.unsqueeze(2) + self.offsets.to(pix.dtype)  # (B, P, K, 2)
-            tokens = gather_pixels(f_ext, win) + self.edge_encoder(gather_pixels(edge_dist, win)[..., 0])
+            fused = self.attend_kv(query, *self.window_key_value(f_ext, edge_dist, win))
         else:
             tokens = torch.stack([sample_pixels(f_ext, pix) + f_d, query], dim=2)  # (B, P, 2, C)
-        return scatter_rows(f_int, index, valid, self.attend(query, tokens))
+            fused = self.attend(query, tokens)
+        return scatter_rows(f_int, index, valid, fused)
 
 
 class SumFusion(nn.Module):
