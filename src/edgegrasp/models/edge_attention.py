@@ -24,7 +24,7 @@ import torch
 from torch import nn
 
 from edgegrasp.models.config import FusionConfig
-from edgegrasp.models.sampling import gather_pixels, sample_pixels
+from edgegrasp.models.sampling import gather_pixels, nearest_pixel_index, sample_pixels
 
 
 def edge_distance_map(region: torch.Tensor) -> torch.Tensor:
@@ -169,10 +169,8 @@ class EdgeSpatialAttention(nn.Module):
             key, value: (B, P, K, C).
         """
         b, c, h, w = f_ext.shape
-        u = win[..., 0].round().clamp(0, w - 1).long()
-        v = win[..., 1].round().clamp(0, h - 1).long()
         batch = torch.arange(b, device=win.device).view(b, *([1] * (win.dim() - 2)))
-        flat = (batch * (h * w) + v * w + u).reshape(-1)  # (B·P·K,) pixel ids over the batch
+        flat = (batch * (h * w) + nearest_pixel_index(win, h, w)).reshape(-1)  # (B·P·K,) ids over the batch
         pixels, inverse = torch.unique(flat, return_inverse=True)  # (U,), (B·P·K,)
         ext = f_ext.permute(0, 2, 3, 1).reshape(b * h * w, c).index_select(0, pixels)  # (U, C)
         dist = edge_dist.reshape(b * h * w).index_select(0, pixels)  # (U,)

@@ -159,6 +159,14 @@ def sample_pixels(
     return out[..., 0].transpose(1, 2).reshape(b, *lead, c)
 
 
+def nearest_pixel_index(pixels: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """(..., 2) float ``(u, v)`` → (...) int64 row-major index ``v · width + u`` of the nearest pixel,
+    clamped to the image."""
+    u = pixels[..., 0].round().clamp(0, width - 1).long()
+    v = pixels[..., 1].round().clamp(0, height - 1).long()
+    return v * width + u
+
+
 def gather_pixels(features: torch.Tensor, pixels: torch.Tensor) -> torch.Tensor:
     """Nearest-pixel look-up of a full-resolution map (a plain gather: cheaper than ``grid_sample``,
     forward and backward, when many positions are read).
@@ -171,8 +179,6 @@ def gather_pixels(features: torch.Tensor, pixels: torch.Tensor) -> torch.Tensor:
     """
     b, c, h, w = features.shape
     lead = pixels.shape[1:-1]
-    u = pixels[..., 0].round().clamp(0, w - 1).long()
-    v = pixels[..., 1].round().clamp(0, h - 1).long()
-    flat = (v * w + u).reshape(b, 1, -1)  # (B, 1, P)
+    flat = nearest_pixel_index(pixels, h, w).reshape(b, 1, -1)  # (B, 1, P)
     out = torch.gather(features.reshape(b, c, h * w), 2, flat.expand(b, c, flat.shape[2]))  # (B, C, P)
     return out.transpose(1, 2).reshape(b, *lead, c)
