@@ -99,7 +99,7 @@ def run_edgegrasp(dataset: GraspNetDataset, dump: Path, scene_ids: list[int]) ->
     evaluator = FrameEvaluator(dataset, dump, EvalSettings())
     frames = [(s, a) for s in scene_ids for a in dataset.ann_ids(s)]
     for s, a in frames:
-        evaluator.scene(s, a)  # load every object first, as the oracle does
+        evaluator.ground_truth.scene(s, a)  # load every object first, as the oracle does
     accs, times = [], []
     for s, a in frames:
         start = time.perf_counter()

@@ -78,7 +78,7 @@ def synthetic_sample(frame: RGBDFrame, cfg, rng: np.random.Generator) -> TrainSa
     prepared = prepare_frame(frame, cfg.model.input, rng)
     objectness = object_mask(prepared.points).astype(np.int64)
     heads = cfg.model.heads
-    grid = (heads.num_views, heads.num_angles, heads.num_depths)
+    grid = heads.grid.shape
     on_obj = np.nonzero(objectness)[0]
     pick = rng.choice(on_obj, LABEL_POINTS, replace=len(on_obj) < LABEL_POINTS)
     grasp = rng.random((LABEL_POINTS, *grid)) < GRASP_SHARE

@@ -31,10 +31,10 @@ import numpy as np
 import torch
 from PIL import Image
 
-from edgegrasp.cli.prediction_outputs import OVERLAY_LINE_WIDTH
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.models.build import create_model
 from edgegrasp.models.checkpoint import save_checkpoint
+from edgegrasp.prediction_outputs import OVERLAY_LINE_WIDTH
 from edgegrasp.predictor import GraspPredictor, default_checkpoint_path
 from edgegrasp.viz.overlay import draw_grasps
 

@@ -32,7 +32,7 @@ import trimesh
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.data.graspnet_writer import GraspNetWriter
 from edgegrasp.eval.ap import evaluate_frame
-from edgegrasp.eval.runner import EvalSettings, FrameEvaluator
+from edgegrasp.eval.runner import EvalSettings, FrameGroundTruth
 from edgegrasp.geometry.downsample import voxel_downsample
 
 REPO = Path(__file__).resolve().parents[1]
@@ -94,7 +94,7 @@ def check_sample(root: Path) -> dict:
     mask = dataset.workspace_mask(scene_id, ann_id)
     assert mask.any(), "the sample's workspace is empty"
     labels = dataset.load_grasps(scene_id, ann_id)
-    scene = FrameEvaluator(dataset, root, EvalSettings()).scene(scene_id, ann_id)
+    scene = FrameGroundTruth(dataset, EvalSettings()).scene(scene_id, ann_id)
     evaluation = evaluate_frame(labels, scene)
     return {"scene": scene_id, "ann": ann_id, "workspace_pixels": int(mask.sum()),
             "label_grasps": len(labels), "label_grasps_ap": evaluation.ap}

@@ -4,8 +4,9 @@
 
 A training checkpoint (``edgegrasp train``) also holds the optimiser, scheduler and RNG states (Adam
 alone doubles the size); the shipped file keeps only what inference needs — the resolved model config
-and the weights (``edgegrasp.models.checkpoint`` layout) — plus provenance: the training config, the
-train state (epoch, step), the source file and its SHA-256. The model is rebuilt from the result and
+and the weights (``edgegrasp.models.checkpoint`` layout, with the shipping code's git SHA) — plus
+provenance: the training config, the train state (epoch, step), the source file, its SHA-256 and the
+git SHA of the code that trained it. The model is rebuilt from the result and
 checked to load strictly, and the file must stay within the package budget.
 """
 
@@ -17,6 +18,8 @@ import json
 from pathlib import Path
 
 from edgegrasp.models.checkpoint import (
+    CODE_VERSION_KEY,
+    RESERVED_KEYS,
     load_checkpoint,
     model_from_checkpoint,
     read_checkpoint,
@@ -49,7 +52,8 @@ def ship(source: Path, dest: Path, model_name: str = SHIPPED_MODEL) -> dict:
     if name != model_name:
         raise SystemExit(f"{source} holds {name}, not {model_name} (pass --allow-model {name} to ship it)")
     extra = {key: payload[key] for key in PROVENANCE_KEYS if key in payload}
-    extra["provenance"] = {"source": str(source), "source_sha256": sha256(source)}
+    extra["provenance"] = {"source": str(source), "source_sha256": sha256(source),
+                           "source_code_version": payload.get(CODE_VERSION_KEY)}  # the training code's
     save_checkpoint(dest, model, extra=extra)
     load_checkpoint(dest)  # strict reload: the file is self-contained
     size = dest.stat().st_size
@@ -57,7 +61,7 @@ def ship(source: Path, dest: Path, model_name: str = SHIPPED_MODEL) -> dict:
         dest.unlink()
         raise SystemExit(f"{dest}: {size} bytes, over the budget of {MAX_BYTES}; not shipped")
     return {"model": name, "dest": str(dest), "bytes": size, "kept": sorted(extra),
-            "dropped": sorted(set(payload) - set(extra) - {"format", "model_config", "state_dict"})}
+            "dropped": sorted(set(payload) - set(extra) - {*RESERVED_KEYS, CODE_VERSION_KEY})}
 
 
 def main() -> None:

@@ -13,13 +13,13 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from edgegrasp.cli.prediction_outputs import PredictionFiles, write_prediction
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError
 from edgegrasp.eval.ap import FrameEvaluation, evaluate_frame
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL
-from edgegrasp.eval.runner import EvalSettings, FrameEvaluator
+from edgegrasp.eval.runner import EvalSettings, FrameGroundTruth
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.prediction_outputs import PredictionFiles, write_prediction
 from edgegrasp.predictor import GraspPredictor
 
 DEMO_SAMPLE_PARTS = ("assets", "demo_sample")
@@ -87,8 +87,8 @@ def run_demo(predictor: GraspPredictor, out_dir: str | Path, sample_root: str | 
     frame = dataset.frame(scene_id, ann_id).with_mask(dataset.workspace_mask(scene_id, ann_id))
     grasps = predictor.predict_frame(frame)
     t1 = time.perf_counter()
-    evaluator = FrameEvaluator(dataset, out_dir, EvalSettings())
-    evaluation = evaluate_frame(grasps, evaluator.scene(scene_id, ann_id), GRASPNET_PROTOCOL)
+    ground_truth = FrameGroundTruth(dataset, EvalSettings(protocol=GRASPNET_PROTOCOL)).scene(scene_id, ann_id)
+    evaluation = evaluate_frame(grasps, ground_truth, GRASPNET_PROTOCOL)
     t2 = time.perf_counter()
     files = write_prediction(out_dir, frame, grasps, {**(info or {}), "sample": str(dataset.root),
                                                       "scene": scene_id, "ann": ann_id, "AP": evaluation.ap})

@@ -7,13 +7,14 @@ import json
 import numpy as np
 import pytest
 import scipy.io
-from tiny_graspnet import INTRINSICS, realsense_example_dir
+from tiny_graspnet import INTRINSICS
 
 from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.data.graspnet import read_frame
 from edgegrasp.data.images import read_depth, write_depth, write_mask, write_rgb
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, points_to_pixels
+from helpers.paths import REALSENSE_FILES
 
 H, W = INTRINSICS.height, INTRINSICS.width
 
@@ -145,16 +146,12 @@ VALID_DEPTH_FRACTION_RANGE = (0.93, 0.995)
 
 
 @pytest.fixture(scope="module")
-def real_frame():
-    folder = realsense_example_dir()
-    if not (folder / "depth.png").is_file():
-        pytest.skip(f"real RealSense example not found at {folder} (set EDGEGRASP_REALSENSE_EXAMPLE)")
-    files = ("color.png", "depth.png", "meta.mat", "workspace_mask.png")
-    return read_frame(*(folder / name for name in files))
+def real_frame(realsense_example):
+    return read_frame(*(realsense_example / name for name in REALSENSE_FILES))
 
 
-def test_real_depth_png_is_uint16_millimetres(real_frame):
-    raw = read_depth(realsense_example_dir() / "depth.png")
+def test_real_depth_png_is_uint16_millimetres(real_frame, realsense_example):
+    raw = read_depth(realsense_example / "depth.png")
     assert raw.dtype == np.uint16 and raw.shape == (720, 1280)
     np.testing.assert_array_equal(real_frame.depth, (raw / 1000.0).astype(np.float32))
 

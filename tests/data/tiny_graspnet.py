@@ -14,22 +14,23 @@ Label entries are set by hand (everything else has μ = −1):
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from edgegrasp.data.grasp_labels import GRID_SHAPE, NUM_OFFSETS
+from edgegrasp.data.grasp_labels import NUM_OFFSETS
 from edgegrasp.data.graspnet_writer import GraspNetWriter
 from edgegrasp.geometry.camera import CameraIntrinsics
+from edgegrasp.grasp.grid import GRASPNET_GRID
 
 SCENE = 2
 OBJECTS = (3, 7)
 WIDTH, HEIGHT = 32, 24
 INTRINSICS = CameraIntrinsics(fx=30.0, fy=31.0, cx=15.5, cy=11.5, width=WIDTH, height=HEIGHT)
 NUM_POINTS = 3
+GRID_SHAPE = GRASPNET_GRID.shape
 LABEL_WIDTH_M = 0.05
 """Width stored in every label entry (m)."""
 ANGLE_STEP = np.pi / 12
@@ -138,12 +139,3 @@ def build_tiny_dataset(root: Path) -> TinyDataset:
         rgb, depth, label = images[ann]
         writer.write_frame(SCENE, ann, rgb, depth, label, poses_in_frame(ann), INTRINSICS)
     return TinyDataset(root, meshes, labels, images)
-
-
-def realsense_example_dir() -> Path:
-    """The real RealSense frame (env ``EDGEGRASP_REALSENSE_EXAMPLE`` or ``<repo>/../shared/data/...``)."""
-    env = os.environ.get("EDGEGRASP_REALSENSE_EXAMPLE")
-    if env:
-        return Path(env)
-    repo = Path(__file__).resolve().parents[2]
-    return repo.parent / "shared" / "data" / "realsense_example"

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from eval_primitives import PrimitiveScene, build_primitive_dataset
 
 from edgegrasp.data.graspnet import GraspNetDataset
+from helpers.eval_primitives import PrimitiveScene, build_primitive_dataset
 
 
 @pytest.fixture(scope="session")

@@ -4,17 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from eval_primitives import (
-    BOX,
-    CENTRES,
-    CYLINDER,
-    cylinder_offset_grasp,
-    empty_grasp,
-    good_box_grasp,
-    grasp_row,
-    table_collision_grasp,
-    to_camera,
-)
 
 from edgegrasp.eval.ap import (
     APSummary,
@@ -25,8 +14,19 @@ from edgegrasp.eval.ap import (
     select_top_grasps,
 )
 from edgegrasp.eval.protocol import FRICTION_COEFFICIENTS, EvalProtocol
-from edgegrasp.eval.runner import EvalSettings, FrameEvaluator
+from edgegrasp.eval.runner import EvalSettings, FrameGroundTruth
 from edgegrasp.grasp.grasp_set import GraspSet
+from helpers.eval_primitives import (
+    BOX,
+    CENTRES,
+    CYLINDER,
+    cylinder_offset_grasp,
+    empty_grasp,
+    good_box_grasp,
+    grasp_row,
+    table_collision_grasp,
+    to_camera,
+)
 
 MU = FRICTION_COEFFICIENTS
 
@@ -93,7 +93,7 @@ def test_ap_summary_columns():
 
 # ---------------------------------------------------------------------------- on the primitive scene
 def frame_scene(dataset, ann, normals="face"):
-    return FrameEvaluator(dataset, dataset.root, EvalSettings(normal_method=normals)).scene(0, ann)
+    return FrameGroundTruth(dataset, EvalSettings(normal_method=normals)).scene(0, ann)
 
 
 def rotate_about_vertical(row: np.ndarray, pivot: np.ndarray, angle: float) -> np.ndarray:

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from eval_primitives import INTRINSICS, SCENE, cylinder_offset_grasp, good_box_grasp, to_camera
 
 from edgegrasp.data.graspnet import dump_path
 from edgegrasp.errors import InputError
 from edgegrasp.eval.ap import evaluate_frame
 from edgegrasp.eval.edge import boundary_distance, boundary_pixels, edge_grasp_mask
-from edgegrasp.eval.runner import EvalSettings, FrameEvaluator, evaluate_dump
+from edgegrasp.eval.runner import EvalSettings, FrameGroundTruth, evaluate_dump
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.grasp.grasp_set import GraspSet
+from helpers.eval_primitives import INTRINSICS, SCENE, cylinder_offset_grasp, good_box_grasp, to_camera
 
 
 def test_boundary_pixels_hand_made():
@@ -60,7 +60,7 @@ def test_runner_edge_filter_equals_filtering_by_hand(primitive_scene, primitive_
     keep = edge_grasp_mask(grasps.translations, INTRINSICS, frame.label, 1.5)
     assert 0 < keep.sum() < len(keep)  # the band drops the centre grasps, keeps the one at the rim
     by_hand = evaluate_frame(
-        grasps[keep], FrameEvaluator(primitive_dataset, tmp_path, settings).scene(SCENE, 0)
+        grasps[keep], FrameGroundTruth(primitive_dataset, settings).scene(SCENE, 0)
     )
     np.testing.assert_allclose(report.frames[0].precision, by_hand.precision)
     assert report.frames[0].num_input == keep.sum()

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from eval_primitives import CYL_RADIUS, box_mesh, cylinder_mesh
 
 from edgegrasp.errors import InputError
 from edgegrasp.eval.force_closure import (
@@ -16,6 +15,7 @@ from edgegrasp.eval.force_closure import (
     min_friction_coefficient,
 )
 from edgegrasp.eval.protocol import FRICTION_COEFFICIENTS
+from helpers.eval_primitives import CYL_RADIUS, box_mesh, cylinder_mesh
 
 BINS = (*FRICTION_COEFFICIENTS, NO_FRICTION)
 

@@ -13,7 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from eval_primitives import (
+
+from edgegrasp.data.graspnet import GraspNetDataset, dump_path
+from edgegrasp.data.graspnet_writer import GraspNetWriter
+from edgegrasp.eval.runner import evaluate_dump
+from edgegrasp.geometry.rotations import random_rotations
+from helpers.eval_primitives import (
     BOX,
     BOX_SIZE,
     CYL_HEIGHT,
@@ -25,11 +30,6 @@ from eval_primitives import (
     table_collision_grasp,
     to_camera,
 )
-
-from edgegrasp.data.graspnet import GraspNetDataset, dump_path
-from edgegrasp.data.graspnet_writer import GraspNetWriter
-from edgegrasp.eval.runner import evaluate_dump
-from edgegrasp.geometry.rotations import random_rotations
 
 ORACLE_PYTHON = os.environ.get("EDGEGRASP_ORACLE_PYTHON")
 TOOLS = Path(

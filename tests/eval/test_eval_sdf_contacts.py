@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from eval_primitives import box_mesh
 
 from edgegrasp.data.sdf_file import SdfGrid
 from edgegrasp.eval.force_closure import ContactFinder, grasp_friction
 from edgegrasp.eval.sdf_contacts import SURFACE_BAND_VOXELS, SdfField, _zero_crossings, sdf_line_contacts
+from helpers.eval_primitives import box_mesh
 
 HALF = np.array([0.025, 0.04, 0.05])  # the 5 x 8 x 10 cm box
 VOXEL = 0.001

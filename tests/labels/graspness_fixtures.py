@@ -2,23 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from edgegrasp.data.graspnet_writer import GraspNetWriter
+from edgegrasp.grasp.grid import GRASPNET_GRID
+from helpers import eval_primitives
 
-_spec = importlib.util.spec_from_file_location(
-    "eval_primitives", Path(__file__).resolve().parents[1] / "eval" / "eval_primitives.py"
-)
-eval_primitives = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("eval_primitives", eval_primitives)
-_spec.loader.exec_module(eval_primitives)
-
-GRID = (300, 12, 4)
+GRID = GRASPNET_GRID.shape
 BOX_TOP = np.array([0.0, 0.0, 0.05])  # box model frame: top-face centre
 BOX_BOTTOM = np.array([0.0, 0.0, -0.05])
 CYL_TOP = np.array([0.0, 0.0, 0.06])

@@ -25,7 +25,7 @@ from edgegrasp.synth.objects import dense_mesh
 
 VIEW = 299  # the grid view nearest to +z
 MARGIN = AntipodalConfig().width_margin
-DEPTHS = AntipodalConfig().depths
+DEPTHS = AntipodalConfig().grid.depths
 
 
 def grasp_frame() -> np.ndarray:

@@ -116,9 +116,13 @@ def test_cache_is_written_then_read(labelled_scene, tmp_path, monkeypatch):
 
     monkeypatch.setattr(gr, "compute_point_graspness_map", fail)
     np.testing.assert_array_equal(gr.point_graspness_map(dataset, SCENE, 0), first)
-    path.write_bytes(b"broken")
-    with pytest.raises(DatasetError, match="0000.npy"):
-        gr.point_graspness_map(dataset, SCENE, 0)
+    monkeypatch.undo()
+    for broken in (b"broken", path.read_bytes()[:-7]):  # garbage, and a truncated copy
+        path.write_bytes(broken)
+        with pytest.raises(DatasetError, match="0000.npy"):
+            gr.read_graspness_map(path)
+        np.testing.assert_array_equal(gr.point_graspness_map(dataset, SCENE, 0), first)  # recomputed ...
+        np.testing.assert_array_equal(gr.read_graspness_map(path), first)  # ... and repaired
 
 
 def test_cli_writes_every_frame_and_resumes(labelled_scene, tmp_path, capsys):
@@ -137,3 +141,9 @@ def test_cli_writes_every_frame_and_resumes(labelled_scene, tmp_path, capsys):
         np.testing.assert_array_equal(np.load(gr.graspness_path(root, SCENE, "realsense", ann)), expected)
     assert main(argv) == 0
     assert "0 frame(s) written, 2 already cached" in capsys.readouterr().out
+    cached = gr.graspness_path(root, SCENE, "realsense", 1)
+    cached.write_bytes(cached.read_bytes()[:100])  # a truncated cache file is not "already cached"
+    assert main(argv) == 0
+    assert "1 frame(s) written, 1 already cached" in capsys.readouterr().out
+    expected = gr.compute_point_graspness_map(GraspNetDataset(root), SCENE, 1)
+    np.testing.assert_array_equal(np.load(cached), expected)

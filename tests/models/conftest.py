@@ -1,9 +1,9 @@
-"""Fixtures of the model tests (helpers live in ``model_fixtures.py``)."""
+"""Fixtures of the model tests (helpers live in ``model_fixtures.py``; one thread and the torch seed come
+from ``tests/conftest.py``)."""
 
 from __future__ import annotations
 
 import pytest
-import torch
 from model_fixtures import box_frame
 
 from edgegrasp.data.frame import RGBDFrame
@@ -13,19 +13,3 @@ from edgegrasp.data.frame import RGBDFrame
 def frame() -> RGBDFrame:
     return box_frame()
 
-
-TEST_THREADS = 1
-"""torch CPU threads in these tests: on a machine shared with other jobs, 2 threads stall each other."""
-
-
-@pytest.fixture(autouse=True, scope="session")
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(TEST_THREADS)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture(autouse=True)
-def _seed_torch():
-    torch.manual_seed(0)

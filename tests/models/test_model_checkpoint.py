@@ -76,3 +76,47 @@ def test_from_pretrained_local_directory_round_trip(tmp_path):
     ).image
     with pytest.raises(InputError, match="architecture differs"):
         Dinov2Encoder(wrong, token_stride=16)
+
+
+class _Payload:
+    """An arbitrary object: a ``weights_only`` load must refuse to unpickle it."""
+
+
+def test_checkpoints_load_weights_only(tmp_path):
+    import pickle
+
+    import numpy as np
+
+    model = create_model("gsnet_tiny")
+    rng = {"torch": torch.get_rng_state(), "numpy": np.random.get_state()}  # what training stores
+    path = save_checkpoint(tmp_path / "train.pt", model, extra={"rng": rng, "state": {"epoch": 1}})
+    _, payload = load_checkpoint(path)
+    assert payload["rng"]["numpy"][0] == "MT19937" and isinstance(payload["rng"]["numpy"][1], np.ndarray)
+    evil = save_checkpoint(tmp_path / "evil.pt", model, extra={"note": _Payload()})
+    with pytest.raises(pickle.UnpicklingError):
+        read_checkpoint(evil)
+
+
+def test_checkpoints_record_the_code_version(tmp_path):
+    from edgegrasp import __version__
+    from edgegrasp.models.checkpoint import CODE_VERSION_KEY
+    from edgegrasp.utils.provenance import code_version
+
+    _, payload = load_checkpoint(save_checkpoint(tmp_path / "m.pt", create_model("gsnet_tiny")))
+    version = payload[CODE_VERSION_KEY]
+    assert version == code_version() and version["package_version"] == __version__
+    sha = version["git_sha"]
+    assert sha is None or (len(sha) == 40 and isinstance(version["git_dirty"], bool))
+    with pytest.raises(InputError, match="reserved"):
+        save_checkpoint(tmp_path / "x.pt", create_model("gsnet_tiny"), extra={CODE_VERSION_KEY: {}})
+
+
+def test_shipped_checkpoint_loads_with_a_plain_weights_only_load():
+    from edgegrasp.predictor import default_checkpoint_path
+
+    path = default_checkpoint_path()
+    if not path.is_file():
+        pytest.skip("no shipped checkpoint in this install")
+    payload = torch.load(path, map_location="cpu", weights_only=True)  # no allowlist needed
+    model, _ = load_checkpoint(path)
+    assert set(payload["state_dict"]) == set(model.state_dict())  # the state-dict keys are unchanged

@@ -91,3 +91,12 @@ def test_dict_and_yaml_round_trip(tmp_path):
     based = load_model_config(tmp_path / "b.yaml", ["point.init_dim=4"])
     assert based.variant == "gsnet" and based.heads.num_seeds == 16 and based.point.init_dim == 4
     assert apply_overrides(cfg, {}) is cfg
+
+
+def test_the_default_config_is_the_paper_preset():
+    """One source of truth: ``EdgeGraspConfig()`` (size 'paper') is ``edgegrasp_paper``, field by field."""
+    assert EdgeGraspConfig() == model_config("edgegrasp_paper")
+    assert config_to_dict(EdgeGraspConfig()) == config_to_dict(model_config("paper"))
+    cfg = EdgeGraspConfig()
+    assert cfg.image.pretrained == "facebook/dinov2-base" and cfg.fusion.num_heads == 8
+    assert cfg.cnn.channels == (64, 128, 256) and cfg.cnn.out_channels == 64

@@ -4,22 +4,28 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
+from scipy.ndimage import gaussian_filter
 
 from edgegrasp.models.config import FusionConfig
 from edgegrasp.models.edge_attention import (
     EdgeDistanceEncoder,
     EdgeSpatialAttention,
+    ExternalFeatures,
     SumFusion,
+    edge_distance_at,
+    edge_distance_at_torch,
     edge_distance_map,
+    edge_distance_map_scipy,
     edge_positional_encoding,
     gather_rows,
     pack_rows,
     scatter_rows,
     window_offsets,
 )
-from edgegrasp.models.sampling import gather_pixels
+from edgegrasp.models.sampling import gather_pixels, nearest_pixel_index
 
 
 def test_edge_distance_is_normalised_by_width_and_height():
@@ -38,6 +44,34 @@ def test_image_border_counts_as_an_edge():
     region = torch.ones(1, 8, 8, dtype=torch.bool)
     d = edge_distance_map(region)[0, 0]
     assert d[0, 3].item() == pytest.approx(1 / 8) and d[3, 3].item() == pytest.approx(4 / 8)
+
+
+def _regions(h: int, w: int, seed: int) -> list[torch.Tensor]:
+    """Noise, blobs of several sizes, all-in and all-out regions (B = 2 each)."""
+    rng = np.random.default_rng(seed)
+    blobs = [gaussian_filter(rng.random((2, h, w)), sigma=s, axes=(1, 2)) > 0.5 for s in (1.0, 2.5, 6.0)]
+    return [
+        torch.from_numpy(r)
+        for r in [rng.random((2, h, w)) > 0.3, rng.random((2, h, w)) > 0.9, *blobs]
+        + [np.ones((2, h, w), bool), np.zeros((2, h, w), bool)]
+    ]
+
+
+@pytest.mark.parametrize(("h", "w"), [(8, 8), (20, 40), (64, 112), (17, 5), (1, 9), (224, 400)])
+def test_torch_edge_distance_equals_scipy_exactly(h, w):
+    """The accelerator's d_edge (torch) and the CPU's (scipy) are the same float32 numbers."""
+    for i, region in enumerate(_regions(h, w, seed=h * w)):
+        every = torch.arange(region.numel())
+        expected = edge_distance_map_scipy(region)
+        assert torch.equal(edge_distance_at_torch(region, every).view_as(expected), expected), f"region {i}"
+
+
+def test_edge_distance_at_reads_the_queried_pixels():
+    region = _regions(20, 40, seed=1)[2]
+    index = torch.tensor([0, 5, 799, 800, 1599, 333, 333])
+    full = edge_distance_map(region).reshape(-1)
+    assert torch.equal(edge_distance_at(region, index), full[index])
+    assert torch.equal(edge_distance_at_torch(region, index), full[index])
 
 
 def test_positional_encoding_eq4_by_hand():
@@ -66,9 +100,9 @@ def test_attention_shapes_and_gradients(keys):
     block = EdgeSpatialAttention(c, FusionConfig(keys=keys, num_heads=2, window_size=3, window_stride_px=2.0))
     f_int = torch.randn(b, n, c, requires_grad=True)
     f_ext = torch.randn(b, c, h, w, requires_grad=True)
-    edge = edge_distance_map(torch.rand(b, h, w) > 0.3)
+    region = torch.rand(b, h, w) > 0.3
     pixels = torch.rand(b, n, 2) * torch.tensor([w - 1.0, h - 1.0])
-    out = block(f_int, f_ext, edge, pixels)
+    out = block(f_int, ExternalFeatures(f_ext, region), pixels)
     assert out.shape == (b, n, c) and torch.isfinite(out).all()
     out.square().sum().backward()
     assert f_int.grad.abs().sum() > 0 and f_ext.grad.abs().sum() > 0
@@ -86,7 +120,12 @@ def test_window_keys_per_distinct_pixel_equal_per_token_projection():
     edge = edge_distance_map(torch.rand(b, h, w) > 0.3)
     pix = torch.rand(b, n, 2) * torch.tensor([w + 2.0, h + 2.0]) - 1.0  # some windows off the image
     win = pix.unsqueeze(2) + block.offsets
-    key, value = block.window_key_value(f_ext, edge, win)
+    ids = block.window_pixels(pix, h, w)
+    batch = torch.arange(b).view(b, 1, 1) * (h * w)
+    assert torch.equal(ids, batch + nearest_pixel_index(win, h, w))
+    assert torch.equal(ids[..., 0] - batch[..., 0], nearest_pixel_index(pix, h, w))  # own pixel first
+    distinct, inverse = torch.unique(ids.reshape(-1), return_inverse=True)
+    key, value = block.window_key_value(f_ext, edge.reshape(-1)[distinct], distinct, inverse.view(ids.shape))
     tokens = gather_pixels(f_ext, win) + block.edge_encoder(gather_pixels(edge, win)[..., 0])
     kv = block.norm_kv(tokens)
     assert key.shape == value.shape == (b, n, 9, c)
@@ -102,7 +141,8 @@ def test_window_keys_per_distinct_pixel_equal_per_token_projection():
 def test_sum_fusion_adds_the_external_feature_at_the_pixel():
     f_int = torch.zeros(1, 1, 2)
     f_ext = torch.arange(2 * 3 * 4.0).reshape(1, 2, 3, 4)
-    out = SumFusion()(f_int, f_ext, None, torch.tensor([[[2.0, 1.0]]]))
+    region = torch.zeros(1, 3, 4, dtype=torch.bool)  # the sum never looks at the region
+    out = SumFusion()(f_int, ExternalFeatures(f_ext, region), torch.tensor([[[2.0, 1.0]]]))
     assert out[0, 0].tolist() == [6.0, 18.0]
 
 

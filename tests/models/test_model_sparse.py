@@ -6,9 +6,11 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from edgegrasp.models import spconv_backend
+from edgegrasp.models.build import create_model
 from edgegrasp.models.config import PointEncoderConfig
 from edgegrasp.models.point_encoder import PointEncoder, SparseResUNet14, scatter_mean, voxelize
-from edgegrasp.models.spconv_backend import NULL_STREAM, current_stream_or_null, spconv
+from edgegrasp.models.spconv_backend import NULL_STREAM, current_stream_or_null, install, spconv
 
 GRID = 16
 """Side of the test volume; with ~1,500 occupied cells the CPU wheel's own gather/scatter kernels were
@@ -20,6 +22,7 @@ THREADS = 2
 def _two_threads():
     before = torch.get_num_threads()
     torch.set_num_threads(THREADS)
+    install()  # these tests drive spconv directly, not through the builder
     yield
     torch.set_num_threads(before)
 
@@ -41,8 +44,29 @@ def _scatter(cells, feats):
     return vol.permute(3, 0, 1, 2)[None]
 
 
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the null stream is the CPU-only torch's")
 def test_null_stream_on_cpu():
-    assert not torch.cuda.is_available() and current_stream_or_null() == NULL_STREAM
+    assert current_stream_or_null() == NULL_STREAM
+
+
+@pytest.mark.gpu
+def test_current_stream_with_cuda():
+    if not torch.cuda.is_available():
+        pytest.skip("needs CUDA")
+    assert current_stream_or_null() == torch.cuda.current_stream().cuda_stream
+
+
+def test_install_is_idempotent_and_the_builder_installs():
+    import spconv.pytorch.ops as spconv_ops
+
+    install()
+    install()
+    assert spconv_backend.installed()
+    wrapped = spconv_ops.SpconvOps
+    assert isinstance(wrapped, spconv_backend._TorchGatherScatterOps)
+    assert not isinstance(wrapped._ops, spconv_backend._TorchGatherScatterOps)  # wrapped once
+    create_model("gsnet_tiny")
+    assert spconv_ops.SpconvOps is wrapped and spconv_backend.installed()
 
 
 def test_submanifold_conv_matches_dense_conv3d_forward_and_grad():
@@ -106,3 +130,16 @@ def test_unet_keeps_voxels_and_propagates_to_points():
     assert torch.count_nonzero(out[1]) == 0
     assert torch.count_nonzero(out[0, 200:]) > 0  # non-voxelised points get their neighbours' features
     assert isinstance(enc.unet, SparseResUNet14) and enc.feature_info[0]["num_chs"] == 6
+
+
+def test_importing_the_backend_patches_nothing():
+    """The fixes are an explicit install(), not an import side effect (checked in a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    code = (
+        "from edgegrasp.models import spconv_backend as b; before = b.installed(); b.install(); "
+        "print(before, b.installed())"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "True"]

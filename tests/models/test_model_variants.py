@@ -10,6 +10,7 @@ from model_fixtures import batch_inputs, box_frame
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.build import create_model
 from edgegrasp.models.decode import decode_grasps
+from edgegrasp.models.point_features import OnesPointFeatures, RGBCNNPointFeatures, RGBPointFeatures
 from edgegrasp.models.registry import VARIANTS
 
 TINY = [f"{v}_tiny" for v in VARIANTS]
@@ -112,7 +113,7 @@ def test_empty_interior_set(name, frame):
     nothing = torch.zeros(2, model.cfg.input.num_points, dtype=torch.bool)
     with torch.no_grad():
         seeds = model.forward_seeds(inputs, interior_mask=nothing)
-        f_int = model.point_encoder(inputs.points, model.point_input_features(inputs), nothing)
+        f_int = model.point_encoder(inputs.points, model.point_features(inputs), nothing)
         grasps = model.forward_grasps(seeds, model.predicted_views(seeds))
     assert torch.count_nonzero(f_int) == 0
     assert torch.isfinite(grasps.scores).all() and torch.isfinite(seeds.view_logits).all()
@@ -125,3 +126,49 @@ def test_prepared_inputs_keep_points_on_their_pixels(frame):
     z = inputs.points[0, :, 2].numpy()
     assert np.allclose(z[on_box], 0.55, atol=1e-6) and np.allclose(z[~on_box], 0.60, atol=1e-6)
     assert inputs.image.shape == (1, 3, model.cfg.input.image_height, model.cfg.input.image_width)
+
+
+@pytest.mark.parametrize("name", TINY)
+def test_point_features_are_an_injected_module(name, frame):
+    """``point.input_features`` picks a module at build time; the network never switches on the name."""
+    model = create_model(name)
+    kind = model.cfg.point.input_features
+    expected = {"ones": OnesPointFeatures, "rgb": RGBPointFeatures, "rgb_cnn": RGBCNNPointFeatures}[kind]
+    assert type(model.point_features) is expected and not hasattr(model, "image_cnn")
+    inputs = batch_inputs(model.cfg, [frame])
+    feats = model.point_features(inputs)
+    assert feats.shape == (1, model.cfg.input.num_points, model.point_features.out_channels)
+    if kind == "rgb":
+        assert torch.equal(feats, inputs.colors)
+
+
+def test_checkpoints_with_the_old_image_cnn_keys_still_load():
+    model = create_model("gsnet_resnet_tiny")
+    old = {
+        k.replace("point_features.cnn.", "image_cnn.", 1): v for k, v in model.state_dict().items()
+    }
+    assert any(k.startswith("image_cnn.") for k in old)
+    assert not any(k.startswith("point_features") for k in old)
+    fresh = create_model("gsnet_resnet_tiny")
+    fresh.load_state_dict(old, strict=True)
+    assert all(torch.equal(v, model.state_dict()[k]) for k, v in fresh.state_dict().items())
+
+
+def test_teacher_region_replaces_the_predicted_region_for_d_edge_only(frame):
+    """``graspable_region`` is where ESEA measures d_edge; the sum ignores it; the predicted region is the
+    default (so passing it changes nothing)."""
+    torch.manual_seed(0)
+    inputs = batch_inputs(create_model("edgegrasp_tiny").cfg, [frame])
+    teacher = _object_points(inputs, frame)
+    label = torch.from_numpy(frame.label > 0)[None, None].float()
+    region = torch.nn.functional.interpolate(label, size=inputs.image_size, mode="nearest")[:, 0] > 0.5
+    for name, uses_region in (("edgegrasp_tiny", True), ("edgegrasp_no_esea_tiny", False)):
+        torch.manual_seed(0)
+        model = create_model(name).eval()
+        with torch.no_grad():
+            base = model.forward_seeds(inputs, interior_mask=teacher, graspable_mask=teacher)
+            predicted = torch.sigmoid(base.graspable_logits[:, 0]) > model.cfg.graspable.graspable_threshold
+            same = model.forward_seeds(inputs, teacher, teacher, graspable_region=predicted)
+            gt = model.forward_seeds(inputs, teacher, teacher, graspable_region=region)
+        assert torch.equal(same.graspness, base.graspness)
+        assert torch.equal(gt.graspness, base.graspness) != uses_region, name

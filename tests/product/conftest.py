@@ -16,7 +16,6 @@ from product_helpers import (
     RealFrame,
     SmallFrame,
     fallback_model,
-    realsense_dir,
 )
 
 from edgegrasp.models.checkpoint import save_checkpoint
@@ -24,13 +23,9 @@ from edgegrasp.predictor import GraspPredictor, default_checkpoint_path
 
 
 @pytest.fixture(scope="session")
-def real_frame() -> RealFrame:
-    root = realsense_dir()
-    files = RealFrame(root / "color.png", root / "depth.png", root / "meta.mat", root / "workspace_mask.png")
-    missing = [str(p) for p in vars(files).values() if not p.is_file()]
-    if missing:
-        pytest.skip(f"real RealSense example not found ({missing[0]}); set EDGEGRASP_REALSENSE_EXAMPLE")
-    return files
+def real_frame(realsense_example) -> RealFrame:
+    root = realsense_example
+    return RealFrame(root / "color.png", root / "depth.png", root / "meta.mat", root / "workspace_mask.png")
 
 
 @pytest.fixture(scope="session")

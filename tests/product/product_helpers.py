@@ -9,7 +9,6 @@ widths are arbitrary, so every grasp would collide).
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,11 +27,6 @@ GATE_LOGIT = 8.0
 """Logit bias that opens a gate: sigmoid(8) = 0.9997 > S1 = 0.98, objectness margin e^16."""
 GRASPNESS_OPEN = 1.0
 """Constant graspness of an opened model (> the 0.1 seed threshold)."""
-
-
-def realsense_dir() -> Path:
-    default = REPO.parent / "shared" / "data" / "realsense_example"
-    return Path(os.environ.get("EDGEGRASP_REALSENSE_EXAMPLE", default))
 
 
 @dataclass(frozen=True)

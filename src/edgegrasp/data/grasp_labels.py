@@ -2,8 +2,9 @@
 ``collision_label/scene_XXXX/collision_labels.npz``, and their expansion into camera-frame grasps with
 graspnetAPI's ``GraspNet.loadGrasp(format='6d')`` semantics.
 
-Label grid per grasp point: ``NUM_VIEWS`` approach views (``approach = -grasp_views()[v]``) ×
-``NUM_ANGLES`` in-plane angles × ``NUM_DEPTHS`` depths; ``offsets[..., :]`` = [angle rad, depth m, width m];
+Label grid per grasp point: :data:`~edgegrasp.grasp.grid.GRASPNET_GRID`, 300 approach views
+(``approach = -views[v]``) × 12 in-plane angles × 4 depths; ``offsets[..., :]`` = [angle rad, depth m,
+width m];
 ``scores`` = the minimum friction coefficient μ of a stable grasp (lower is better, ≤ 0 = not a grasp).
 """
 
@@ -17,19 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from edgegrasp.errors import DatasetError, InputError
-from edgegrasp.geometry.views import grasp_views, views_to_rotation
+from edgegrasp.geometry.views import views_to_rotation
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.grid import GRASPNET_GRID
 from edgegrasp.utils.atomic import write_bytes_atomic
 
-NUM_VIEWS = 300
-"""Approach views per grasp point (Fibonacci lattice)."""
-NUM_ANGLES = 12
-"""In-plane angles per view (a·π/12)."""
-NUM_DEPTHS = 4
-"""Approach depths per angle (0.01 … 0.04 m)."""
 NUM_OFFSETS = 3
 """Per-entry offsets: [in-plane angle (rad), depth (m), width (m)]."""
-GRID_SHAPE = (NUM_VIEWS, NUM_ANGLES, NUM_DEPTHS)
 LABEL_GRASP_HEIGHT = 0.02
 """Finger height given to label grasps, m (graspnetAPI's ``GRASP_HEIGHT``)."""
 SCORE_FROM_FRICTION_OFFSET = 1.1
@@ -82,9 +77,9 @@ def check_grasp_label_arrays(
     np_ = arrays["points"].shape[0] if arrays["points"].ndim else -1
     expected = {
         "points": (np_, 3),
-        "offsets": (np_, *GRID_SHAPE, NUM_OFFSETS),
-        "scores": (np_, *GRID_SHAPE),
-        "collision": (np_, *GRID_SHAPE),
+        "offsets": (np_, *GRASPNET_GRID.shape, NUM_OFFSETS),
+        "scores": (np_, *GRASPNET_GRID.shape),
+        "collision": (np_, *GRASPNET_GRID.shape),
     }
     for key, shape in expected.items():
         if arrays[key].shape != shape:
@@ -145,8 +140,9 @@ def write_grasp_labels(path: str | Path, labels: ObjectGraspLabels) -> Path:
 def check_collision_array(array: np.ndarray, source: str) -> np.ndarray:
     """(Np, V, A, D) bool scene-collision mask of one object; raises ``InputError`` naming ``source``."""
     a = np.asarray(array)
-    if a.ndim != 4 or a.shape[1:] != GRID_SHAPE:
-        raise InputError(f"{source}: must have shape (Np, {', '.join(map(str, GRID_SHAPE))}), got {a.shape}")
+    grid = GRASPNET_GRID.shape
+    if a.ndim != 4 or a.shape[1:] != grid:
+        raise InputError(f"{source}: must have shape (Np, {', '.join(map(str, grid))}), got {a.shape}")
     if a.dtype != bool:
         if not np.issubdtype(a.dtype, np.number) or not np.isin(a, (0, 1)).all():
             raise InputError(f"{source}: must be boolean (0/1), got dtype {a.dtype}")
@@ -210,7 +206,7 @@ def label_grasps(
         keep &= ~coll
     p_idx, v_idx, a_idx, d_idx = np.nonzero(keep)
     off = labels.offsets[p_idx, v_idx, a_idx, d_idx].astype(np.float64)  # (M, 3) angle, depth, width
-    views = grasp_views(NUM_VIEWS)
+    views = GRASPNET_GRID.views()
     rot_obj = views_to_rotation(-views[v_idx], off[:, 0])  # (M, 3, 3), model frame
     pose = np.asarray(pose, dtype=np.float64)
     rotations = np.einsum("ij,mjk->mik", pose[:3, :3], rot_obj)  # (M, 3, 3), camera frame

@@ -1,17 +1,19 @@
 """The GraspNet-1Billion AP protocol as data (reference E; graspnetAPI ``eval_scene`` / ``eval_grasp``).
 
-Every threshold of the metric is a named constant here and a field of :class:`EvalProtocol`, whose
-defaults are graspnetAPI's values, so that a variant (another gripper, a stricter top-k) is a config,
-not an edit.
+Every threshold of the metric is a field of :class:`EvalProtocol`, whose defaults are graspnetAPI's
+values, so that a variant (another gripper, a stricter top-k) is a config, not an edit. The thresholds
+shared with the rest of the project are defined once where they belong and read from there: the width
+clip from the grasp grid (:mod:`edgegrasp.grasp.grid`), the NMS thresholds from :mod:`edgegrasp.grasp.nms`,
+the gripper from ``configs/gripper/graspnet.yaml``.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-import numpy as np
-
+from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH
 
 FRICTION_COEFFICIENTS = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
 """Friction coefficients μ of the force-closure test, ascending (graspnetAPI ``list_coe_of_friction``)."""
@@ -19,12 +21,6 @@ TOP_K = 50
 """Grasps evaluated per frame; precision@k runs over k = 1..TOP_K."""
 TOP_K_PER_OBJECT = 10
 """Best-scored grasps kept per object before the frame-level top-k."""
-MAX_WIDTH = 0.10
-"""Dump widths are clipped to [0, MAX_WIDTH], metres."""
-NMS_TRANSLATION_THRESH = 0.03
-"""Grasp NMS: a grasp closer than this (metres) to a better one ..."""
-NMS_ROTATION_THRESH = np.deg2rad(30.0)
-"""... and rotated less than this (radians, geodesic angle) from it is suppressed."""
 MODEL_VOXEL_SIZE = 0.008
 """Voxel size (metres) at which the model-ply vertices are down-sampled for assignment and collision."""
 EMPTY_POINTS_THRESH = 10
@@ -45,9 +41,11 @@ class EvalProtocol:
         friction_coefficients: ascending μ values of the force-closure test.
         top_k: grasps evaluated per frame (precision@k for k = 1..top_k).
         top_k_per_object: grasps kept per object before the frame-level cut.
-        max_width: width clip, metres.
-        nms_translation_thresh: NMS translation threshold, metres.
-        nms_rotation_thresh: NMS rotation threshold, radians.
+        max_width: width clip, metres (the grid's, which is the gripper's largest opening).
+        nms_translation_thresh: NMS translation threshold, metres (a grasp closer than this to a better
+            one ...).
+        nms_rotation_thresh: NMS rotation threshold, radians (... and rotated less than this from it is
+            suppressed).
         model_voxel_size: voxel size of the model points, metres.
         empty_points_thresh: fewer scene points than this between the fingers = empty grasp.
         scene_crop_margin: crop margin around the assigned object's box, metres.
@@ -57,9 +55,9 @@ class EvalProtocol:
     friction_coefficients: tuple[float, ...] = FRICTION_COEFFICIENTS
     top_k: int = TOP_K
     top_k_per_object: int = TOP_K_PER_OBJECT
-    max_width: float = MAX_WIDTH
+    max_width: float = GRASPNET_GRID.max_width
     nms_translation_thresh: float = NMS_TRANSLATION_THRESH
-    nms_rotation_thresh: float = float(NMS_ROTATION_THRESH)
+    nms_rotation_thresh: float = NMS_ROTATION_THRESH
     model_voxel_size: float = MODEL_VOXEL_SIZE
     empty_points_thresh: int = EMPTY_POINTS_THRESH
     scene_crop_margin: float = SCENE_CROP_MARGIN
@@ -73,6 +71,11 @@ class EvalProtocol:
         for name in ("top_k", "top_k_per_object", "empty_points_thresh"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"EvalProtocol.{name} must be ≥ 1, got {getattr(self, name)}")
+        if abs(self.max_width - self.gripper.max_width) > 1e-9:
+            raise GridMismatchError(
+                f"EvalProtocol.max_width {self.max_width:g} m differs from its gripper's opening "
+                f"{self.gripper.max_width:g} m; widths are clipped to what the gripper can open"
+            )
 
     def to_dict(self) -> dict:
         out = asdict(self)

@@ -1,19 +1,24 @@
-"""Grasp containers and grasp-level operations (NMS, collision)."""
+"""Grasp containers and grasp-level operations (NMS, collision), the grasp grid and the gripper."""
 
 from edgegrasp.grasp.collision import CollisionResult, ModelFreeCollisionDetector
 from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN, GraspSet
-from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.grasp.grid import GRASPNET_GRID, GraspGrid, GridMismatchError
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec, load_gripper
 from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH, grasp_nms, nms_indices
 
 __all__ = [
     "GRASP_ARRAY_LEN",
+    "GRASPNET_GRID",
     "GRASPNET_GRIPPER",
     "NMS_ROTATION_THRESH",
     "NMS_TRANSLATION_THRESH",
     "CollisionResult",
+    "GraspGrid",
     "GraspSet",
+    "GridMismatchError",
     "GripperSpec",
     "ModelFreeCollisionDetector",
     "grasp_nms",
+    "load_gripper",
     "nms_indices",
 ]

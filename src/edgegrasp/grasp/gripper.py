@@ -1,10 +1,18 @@
-"""Parallel-jaw gripper geometry as data (reference B.2, D.7, E.3d)."""
+"""Parallel-jaw gripper geometry as data (reference B.2, D.7, E.3d).
+
+A gripper is a YAML file of the six :class:`GripperSpec` fields; the shipped ones live in
+``edgegrasp/configs/gripper/<name>.yaml`` (:func:`load_gripper`), GraspNet's is :data:`GRASPNET_GRIPPER`.
+"""
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
+
+SHIPPED_GRIPPERS = ("graspnet",)
+"""Gripper files shipped in ``edgegrasp/configs/gripper``."""
 
 
 @dataclass(frozen=True)
@@ -26,12 +34,12 @@ class GripperSpec:
         approach_dist: length of the approach box behind the palm, m (collision detector's 0.05).
     """
 
-    max_width: float = 0.10
-    finger_width: float = 0.01
-    finger_length: float = 0.06
-    height: float = 0.02
-    base_depth: float = 0.02
-    approach_dist: float = 0.05
+    max_width: float
+    finger_width: float
+    finger_length: float
+    height: float
+    base_depth: float
+    approach_dist: float
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
@@ -40,9 +48,10 @@ class GripperSpec:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GripperSpec:
-        unknown = set(data) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"GripperSpec: unknown field(s) {sorted(unknown)}")
+        fields = set(cls.__dataclass_fields__)
+        unknown, missing = set(data) - fields, fields - set(data)
+        if unknown or missing:
+            raise ValueError(f"GripperSpec: unknown field(s) {sorted(unknown)}, missing {sorted(missing)}")
         return cls(**{k: float(v) for k, v in data.items()})
 
     @classmethod
@@ -58,5 +67,14 @@ class GripperSpec:
         return asdict(self)
 
 
-GRASPNET_GRIPPER = GripperSpec()
-"""The gripper of GraspNet-1Billion's labels and evaluator."""
+def load_gripper(name: str) -> GripperSpec:
+    """A shipped gripper by name (``graspnet``), read from ``edgegrasp/configs/gripper/<name>.yaml``."""
+    if name not in SHIPPED_GRIPPERS:
+        raise ValueError(f"unknown gripper {name!r}; shipped grippers: {list(SHIPPED_GRIPPERS)}")
+    ref = resources.files("edgegrasp").joinpath("configs", "gripper", f"{name}.yaml")
+    with resources.as_file(ref) as path:
+        return GripperSpec.from_yaml(path)
+
+
+GRASPNET_GRIPPER = load_gripper("graspnet")
+"""The gripper of GraspNet-1Billion's labels and evaluator (``configs/gripper/graspnet.yaml``)."""

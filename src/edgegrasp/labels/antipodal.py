@@ -30,27 +30,22 @@ import numpy as np
 import trimesh
 
 from edgegrasp.errors import InputError
-from edgegrasp.geometry.views import grasp_views, views_to_rotation
+from edgegrasp.geometry.views import views_to_rotation
+from edgegrasp.grasp.grid import GRASPNET_GRID, GraspGrid, GridMismatchError
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.labels.raycast import MeshRayCaster
 
 log = logging.getLogger(__name__)
 
-GRASPNET_DEPTHS = (0.01, 0.02, 0.03, 0.04)
-"""Approach depths of the label grid, m (reference B.3)."""
-GRASPNET_NUM_VIEWS = 300
-"""Approach views of the label grid (Fibonacci lattice)."""
-GRASPNET_NUM_ANGLES = 12
-"""In-plane angles ``a·π/12`` of the label grid."""
 NO_GRASP_SCORE = -1.0
 """Score of a label entry that is not a force-closure grasp (GraspNet convention)."""
 SAMPLES_PER_M2 = 1.0e6
 """Surface samples per m² from which label points are voxel-thinned (one per mm²)."""
 GEOM_TOL = 1e-6
+"""Tolerance for comparing line positions with depths, m."""
 SURFACE_LINE_NUDGE = 5e-4
 """The probing line through the label point itself (x = 0) runs in the tangent plane of a flat face,
 where rays graze the surface; it is moved this far (m) along the approach, into the object."""
-"""Tolerance for comparing line positions with depths, m."""
 
 
 @dataclass(frozen=True)
@@ -60,9 +55,8 @@ class AntipodalConfig:
     Attributes:
         point_spacing: label points are one surface point per voxel of this edge, m (GraspNet ≈ 5 mm).
         max_points: if set, at most this many label points, picked by farthest-point sampling.
-        num_views: approach views (300 in GraspNet).
-        num_angles: in-plane angles over [0, π) (12).
-        depths: approach depths, m.
+        grid: the (view, angle, depth) grid labelled; it must be the grid of the label files
+            (:data:`GRASPNET_GRID`: 300 views, 12 angles, depths 0.01–0.04 m, widths ≤ 0.10 m).
         view_cone_cos: views with ``view · normal`` at or below this are skipped (0 = the outer hemisphere).
         line_spacing: x spacing of the probing lines in the finger slab, m.
         height_levels: z levels of the probing lines as fractions of ``height/2`` (must contain 0).
@@ -77,9 +71,7 @@ class AntipodalConfig:
 
     point_spacing: float = 0.005
     max_points: int | None = None
-    num_views: int = GRASPNET_NUM_VIEWS
-    num_angles: int = GRASPNET_NUM_ANGLES
-    depths: tuple[float, ...] = GRASPNET_DEPTHS
+    grid: GraspGrid = GRASPNET_GRID
     view_cone_cos: float = 0.0
     line_spacing: float = 0.005
     height_levels: tuple[float, ...] = (-0.9, 0.0, 0.9)
@@ -97,8 +89,7 @@ class AntipodalConfig:
             raise InputError("AntipodalConfig.height_levels must contain 0 (the closing line)")
         if self.max_points is not None and self.max_points <= 0:
             raise InputError(f"AntipodalConfig.max_points must be positive, got {self.max_points}")
-        if not self.depths or min(self.depths) <= 0:
-            raise InputError(f"AntipodalConfig.depths must be positive, got {self.depths}")
+        self.grid.require(GRASPNET_GRID, "AntipodalConfig.grid", "the grid of the label files")
 
 
 @dataclass(frozen=True)
@@ -175,12 +166,13 @@ class _ProbeLines:
 
 
 def _probe_lines(config: AntipodalConfig, gripper: GripperSpec) -> _ProbeLines:
-    d_max = max(config.depths)
+    depths = config.grid.depths
+    d_max = max(depths)
     finger_x = np.arange(-gripper.base_depth, d_max + GEOM_TOL, config.line_spacing)
     finger_x[np.abs(finger_x) < GEOM_TOL] = SURFACE_LINE_NUDGE
-    finger_x = np.unique(np.round(np.concatenate([finger_x, config.depths]), 9))
+    finger_x = np.unique(np.round(np.concatenate([finger_x, depths]), 9))
     finger_x = finger_x[finger_x <= d_max + GEOM_TOL]
-    depth_cols = np.array([int(np.argmin(np.abs(finger_x - d))) for d in config.depths])
+    depth_cols = np.array([int(np.argmin(np.abs(finger_x - d))) for d in depths])
     palm_x = -gripper.base_depth - np.asarray(config.palm_levels) * gripper.finger_width
     z = np.asarray(config.height_levels, np.float64) * gripper.height / 2
     return _ProbeLines(
@@ -214,14 +206,21 @@ def label_object(
         progress: show a tqdm bar over orientation batches.
     Returns:
         ``GraspLabels`` with (Np, V, A, D) arrays.
+    Raises:
+        GridMismatchError: the gripper opens wider or less wide than the grid's ``max_width``.
     """
+    grid = config.grid
+    if abs(gripper.max_width - grid.max_width) > GEOM_TOL:
+        raise GridMismatchError(
+            f"label_object: the gripper opens {gripper.max_width:g} m but the grid's max width is "
+            f"{grid.max_width:g} m; they must agree"
+        )
     if points is None:
         pts, normals = sample_label_points(mesh, config.point_spacing, config.max_points, seed)
     else:
         pts, normals = (np.asarray(a, np.float32).reshape(-1, 3) for a in points)
-    n_pts, n_v, n_a, n_d = len(pts), config.num_views, config.num_angles, len(config.depths)
-    views = grasp_views(n_v)
-    angles = np.arange(n_a) * np.pi / n_a
+    n_pts, (n_v, n_a, n_d) = len(pts), grid.shape
+    views, angles = grid.views(), grid.angles()
     rot = views_to_rotation(-views[:, None, :], angles[None, :]).astype(np.float32)  # (V, A, 3, 3)
 
     widths = np.full((n_pts, n_v, n_a, n_d), gripper.max_width, np.float32)
@@ -249,7 +248,7 @@ def label_object(
 
     offsets = np.empty((n_pts, n_v, n_a, n_d, 3), np.float16)
     offsets[..., 0] = angles[None, None, :, None]
-    offsets[..., 1] = np.asarray(config.depths)[None, None, None, :]
+    offsets[..., 1] = grid.depth_bins()[None, None, None, :]
     offsets[..., 2] = widths
     return GraspLabels(pts, normals, offsets, scores.astype(np.float16), collision)
 
@@ -346,7 +345,7 @@ def _inner_counts(
         )  # (C, M, 3)
         x, ay, az = local[..., 0], np.abs(local[..., 1]), np.abs(local[..., 2])
         base = (x > -gripper.base_depth) & (az < gripper.height / 2)
-        for k, d in enumerate(config.depths):
+        for k, d in enumerate(config.grid.depths):
             inner = base & (x < d) & (ay < widths[s : s + chunk, k, None] / 2)
             counts[s : s + chunk, k] = inner.sum(axis=1)
     return counts

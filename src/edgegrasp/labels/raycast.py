@@ -97,12 +97,3 @@ class MeshRayCaster:
         normal[hit] = self._face_normals[face[hit]]
         backface = (normal * d).sum(axis=1) > 0
         return RayHits(t, face, normal, backface)
-
-    def any_hit(self, origins: np.ndarray, directions: np.ndarray, lengths: float | np.ndarray) -> np.ndarray:
-        """(N,) bool: does the segment ``origin + s * direction``, ``0 <= s <= length``, touch the mesh?"""
-        o = np.ascontiguousarray(origins, np.float32).reshape(-1, 3)
-        d = np.ascontiguousarray(directions, np.float32).reshape(-1, 3)
-        if len(o) == 0:
-            return np.zeros(0, bool)
-        dists = np.array(np.broadcast_to(np.asarray(lengths, np.float32), (len(o),)), np.float32)
-        return self._scene.run(o, d, dists=dists, query="OCCLUDED") != NO_HIT

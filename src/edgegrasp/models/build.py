@@ -10,17 +10,16 @@ from typing import Any
 
 from edgegrasp.models.config import EdgeGraspConfig
 from edgegrasp.models.edge_attention import EdgeSpatialAttention, SumFusion
-from edgegrasp.models.edgegrasp import ONES_FEATURE_CHANNELS, EdgeGrasp
+from edgegrasp.models.edgegrasp import EdgeGrasp
 from edgegrasp.models.external_edge import ExternalEdgeNet
 from edgegrasp.models.graspable_head import GraspableHead
 from edgegrasp.models.heads import ApproachHead, CylinderGroup, GraspablePointHead, ScoreWidthHead
 from edgegrasp.models.image_cnn import ImageCNN
 from edgegrasp.models.image_encoder import Dinov2Encoder
 from edgegrasp.models.point_encoder import PointEncoder
+from edgegrasp.models.point_features import OnesPointFeatures, RGBCNNPointFeatures, RGBPointFeatures
 from edgegrasp.models.registry import model_config
-
-RGB_CHANNELS = 3
-"""Colour channels of a point."""
+from edgegrasp.models.spconv_backend import install as install_spconv_fixes
 
 
 def build_model(cfg: EdgeGraspConfig, use_pretrained: bool = True) -> EdgeGrasp:
@@ -31,11 +30,15 @@ def build_model(cfg: EdgeGraspConfig, use_pretrained: bool = True) -> EdgeGrasp:
         use_pretrained: load ``cfg.image.pretrained`` weights; False builds the same architecture
             randomly initialised (when a checkpoint will overwrite every weight).
     """
+    install_spconv_fixes()  # the sparse UNet's CPU fixes (idempotent)
     c = cfg.feature_channels
-    image_encoder = graspable_head = external = image_cnn = fusion = None
+    image_encoder = graspable_head = external = fusion = None
     if cfg.image_branch == "dinov2":
         image_encoder = Dinov2Encoder(
-            cfg.image, token_stride=cfg.external.strides[-1], use_pretrained=use_pretrained
+            cfg.image,
+            token_stride=cfg.external.strides[-1],
+            use_pretrained=use_pretrained,
+            in_channels=cfg.input.num_image_channels,
         )
         d = image_encoder.feature_info[-1]["num_chs"]
         graspable_head = GraspableHead(
@@ -48,11 +51,11 @@ def build_model(cfg: EdgeGraspConfig, use_pretrained: bool = True) -> EdgeGrasp:
         if cfg.fusion.mode != "none":
             external = ExternalEdgeNet(d, cfg.external.f_channels, cfg.external.strides, c)
             fusion = EdgeSpatialAttention(c, cfg.fusion) if cfg.fusion.mode == "attention" else SumFusion()
-    point_in = {"ones": ONES_FEATURE_CHANNELS, "rgb": RGB_CHANNELS}.get(cfg.point.input_features)
-    if cfg.image_branch == "cnn":
-        image_cnn = ImageCNN(cfg.cnn.channels, cfg.cnn.out_channels)
-        point_in = RGB_CHANNELS + image_cnn.feature_info[-1]["num_chs"]
-    point_encoder = PointEncoder(cfg.point, point_in, c)
+    if cfg.point.input_features == "rgb_cnn":  # the config allows it with image_branch='cnn' only
+        point_features = RGBCNNPointFeatures(ImageCNN(cfg.cnn.channels, cfg.cnn.out_channels))
+    else:
+        point_features = {"ones": OnesPointFeatures, "rgb": RGBPointFeatures}[cfg.point.input_features]()
+    point_encoder = PointEncoder(cfg.point, point_features.out_channels, c)
     h = cfg.heads
     crop = CylinderGroup(
         c, h.crop_channels, h.cylinder_radius, h.cylinder_hmin, h.cylinder_hmax, h.cylinder_samples
@@ -67,8 +70,8 @@ def build_model(cfg: EdgeGraspConfig, use_pretrained: bool = True) -> EdgeGrasp:
         image_encoder=image_encoder,
         graspable_head=graspable_head,
         external_edge=external,
-        image_cnn=image_cnn,
         fusion=fusion,
+        point_features=point_features,
     )
 
 

@@ -1,10 +1,11 @@
 """Model configuration: one frozen dataclass per component (paper section IV; DESIGN §3).
 
 Every constant of the paper is a named field here, with its unit; ``docs/model.md`` maps each one to
-the equation it comes from and to the test that checks it. Presets (``tiny``, ``small``, ``paper``) live
-in ``edgegrasp/configs/model/<size>.yaml``; variants (``gsnet`` … ``edgegrasp``) are registered in
-:mod:`edgegrasp.models.registry`; :func:`load_model_config` resolves a name or a YAML file plus
-``a.b=value`` overrides.
+the equation it comes from and to the test that checks it. The defaults *are* the paper's network:
+``EdgeGraspConfig()`` is ``edgegrasp_paper`` (``configs/model/paper.yaml`` names the size and nothing
+else). Presets (``tiny``, ``small``, ``paper``) live in ``edgegrasp/configs/model/<size>.yaml``;
+variants (``gsnet`` … ``edgegrasp``) are registered in :mod:`edgegrasp.models.registry`;
+:func:`load_model_config` resolves a name or a YAML file plus ``a.b=value`` overrides.
 """
 
 from __future__ import annotations
@@ -12,16 +13,25 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from edgegrasp.grasp.grid import GRASPNET_GRID, GraspGrid
+
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 """Per-channel RGB mean (0–1 scale) that DINOv2 was trained with."""
 IMAGENET_STD = (0.229, 0.224, 0.225)
 """Per-channel RGB standard deviation (0–1 scale) that DINOv2 was trained with."""
+PAPER_IMAGE_ENCODER = "facebook/dinov2-base"
+"""The paper's frozen ViT-B/14 (hub name; a local ``save_pretrained`` directory works too)."""
+RGB_IMAGE_CHANNELS = 3
+"""Colour channels of the network image."""
+GEOMETRY_CHANNELS = 4
+"""Extra channels of ``image_channels = rgb_geometry``: normal x, y, z and relative depth."""
 
 ImageBranch = Literal["none", "dinov2", "cnn"]
 Voxelize = Literal["all", "interior"]
 PointFeatures = Literal["ones", "rgb", "rgb_cnn"]
 FusionMode = Literal["none", "sum", "attention"]
 AttentionKeys = Literal["window", "point"]
+ImageChannels = Literal["rgb", "rgb_geometry"]
 
 
 def _positive(owner: str, **values: float) -> None:
@@ -40,6 +50,10 @@ class InputConfig:
         image_width: W of the network image, pixels; a multiple of 16.
         image_mean: RGB mean subtracted after scaling to 0–1 (ImageNet, as DINOv2 expects).
         image_std: RGB standard deviation divided out after subtracting the mean.
+        image_channels: what the image branch sees: ``rgb`` (the paper) or ``rgb_geometry`` (RGB plus
+            four channels computed from the depth image: surface normal x, y, z in the camera frame and
+            depth relative to the frame's median, see ``models.inputs.geometry_image``).
+        depth_channel_scale: the relative-depth channel is (z − median z) / this, metres.
     """
 
     num_points: int = 25_000
@@ -47,6 +61,13 @@ class InputConfig:
     image_width: int = 1280
     image_mean: tuple[float, float, float] = IMAGENET_MEAN
     image_std: tuple[float, float, float] = IMAGENET_STD
+    image_channels: ImageChannels = "rgb"
+    depth_channel_scale: float = 0.1
+
+    @property
+    def num_image_channels(self) -> int:
+        """Channels of the network image: 3, or 3 + ``GEOMETRY_CHANNELS``."""
+        return RGB_IMAGE_CHANNELS + (GEOMETRY_CHANNELS if self.image_channels == "rgb_geometry" else 0)
 
     def __post_init__(self) -> None:
         _positive(
@@ -54,6 +75,11 @@ class InputConfig:
         )
         if any(s <= 0 for s in self.image_std):
             raise ValueError(f"input.image_std must be > 0, got {self.image_std}")
+        if self.image_channels not in ("rgb", "rgb_geometry"):
+            raise ValueError(
+                f"input.image_channels must be 'rgb' or 'rgb_geometry', got {self.image_channels!r}"
+            )
+        _positive("input", depth_channel_scale=self.depth_channel_scale)
 
 
 @dataclass(frozen=True)
@@ -154,8 +180,8 @@ class ImageCNNConfig:
         out_channels: per-point image features appended to the voxel features.
     """
 
-    channels: tuple[int, ...] = (32, 64, 128)
-    out_channels: int = 32
+    channels: tuple[int, ...] = (64, 128, 256)
+    out_channels: int = 64
 
     def __post_init__(self) -> None:
         if not self.channels or any(c <= 0 for c in self.channels):
@@ -222,7 +248,7 @@ class FusionConfig:
     keys: AttentionKeys = "window"
     window_size: int = 3
     window_stride_px: float = 4.0
-    num_heads: int = 4
+    num_heads: int = 8
     pe_num_frequencies: int = 10
     mlp_ratio: int = 2
 
@@ -242,6 +268,9 @@ class FusionConfig:
 @dataclass(frozen=True)
 class HeadsConfig:
     """GSNet heads (paper IV.D, reference D.3–D.4).
+
+    The five grid fields and ``max_width`` are the heads' :class:`GraspGrid` (:attr:`grid`); it must be
+    the grid of the labels and the evaluator (:data:`GRASPNET_GRID`), checked here.
 
     Attributes:
         num_views: approach views on the Fibonacci sphere (300).
@@ -264,11 +293,11 @@ class HeadsConfig:
         grasp_height: height given to predicted grasps, metres (graspnetAPI's 0.02).
     """
 
-    num_views: int = 300
-    num_angles: int = 12
-    num_depths: int = 4
-    depth_min: float = 0.01
-    depth_step: float = 0.01
+    num_views: int = GRASPNET_GRID.num_views
+    num_angles: int = GRASPNET_GRID.num_angles
+    num_depths: int = GRASPNET_GRID.num_depths
+    depth_min: float = GRASPNET_GRID.depths[0]
+    depth_step: float = GRASPNET_GRID.depths[1] - GRASPNET_GRID.depths[0]
     num_seeds: int = 1024
     graspness_threshold: float = 0.1
     seeds_need_objectness: bool = True
@@ -280,7 +309,7 @@ class HeadsConfig:
     crop_channels: tuple[int, ...] = (256, 256)
     width_scale: float = 10.0
     width_decode_factor: float = 1.2
-    max_width: float = 0.1
+    max_width: float = GRASPNET_GRID.max_width
     grasp_height: float = 0.02
 
     def __post_init__(self) -> None:
@@ -305,6 +334,14 @@ class HeadsConfig:
             raise ValueError(f"heads.crop_channels must be non-empty and positive, got {self.crop_channels}")
         if self.hidden_channels < 0:
             raise ValueError(f"heads.hidden_channels must be ≥ 0, got {self.hidden_channels}")
+        self.grid.require(GRASPNET_GRID, "the heads' grid (model.heads)")
+
+    @property
+    def grid(self) -> GraspGrid:
+        """The (view, angle, depth) grid the heads predict on, with the width clip."""
+        return GraspGrid.uniform(
+            self.num_views, self.num_angles, self.num_depths, self.depth_min, self.depth_step, self.max_width
+        )
 
 
 @dataclass(frozen=True)
@@ -326,7 +363,9 @@ class EdgeGraspConfig:
     feature_channels: int = 256
     seeds_on_graspable_map: bool = True
     input: InputConfig = field(default_factory=InputConfig)
-    image: ImageEncoderConfig = field(default_factory=ImageEncoderConfig)
+    image: ImageEncoderConfig = field(
+        default_factory=lambda: ImageEncoderConfig(pretrained=PAPER_IMAGE_ENCODER)
+    )
     graspable: GraspableHeadConfig = field(default_factory=GraspableHeadConfig)
     external: ExternalEdgeConfig = field(default_factory=ExternalEdgeConfig)
     cnn: ImageCNNConfig = field(default_factory=ImageCNNConfig)
@@ -358,8 +397,3 @@ class EdgeGraspConfig:
                 f"model: the network image {self.input.image_width}x{self.input.image_height} must be a "
                 f"multiple of the largest feature stride {largest}"
             )
-
-    @property
-    def uses_graspable_map(self) -> bool:
-        """Whether the model predicts Ĝ (the DINOv2 branch with its Graspable Head)."""
-        return self.image_branch == "dinov2"

@@ -3,7 +3,7 @@
 Per valid seed: the best of the 12 × 4 (angle, depth) bins by predicted score; angle = a·π/12,
 depth = 0.01 + j·0.01 m; width = 1.2 · prediction / 10, clipped to [0, 0.1] m; height 0.02 m;
 rotation from (approach = −view, angle); translation = the seed; object id −1. All constants come
-from :class:`HeadsConfig`.
+from :class:`HeadsConfig` and its :class:`GraspGrid` (whose cached views the model's buffers are made of).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from edgegrasp.geometry.views import grasp_views, views_to_rotation
+from edgegrasp.geometry.views import views_to_rotation
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.config import HeadsConfig
 from edgegrasp.models.edgegrasp import GraspOutputs, SeedOutputs
@@ -22,12 +22,12 @@ PREDICTED_OBJECT_ID = -1
 
 def angle_bins(heads: HeadsConfig) -> np.ndarray:
     """(A,) in-plane angles of the bins, radians: a·π/A."""
-    return np.arange(heads.num_angles) * np.pi / heads.num_angles
+    return heads.grid.angles()
 
 
 def depth_bins(heads: HeadsConfig) -> np.ndarray:
     """(D,) approach depths of the bins, metres: depth_min + j·depth_step."""
-    return heads.depth_min + np.arange(heads.num_depths) * heads.depth_step
+    return heads.grid.depth_bins()
 
 
 def decode_widths(width_pred: np.ndarray, heads: HeadsConfig) -> np.ndarray:
@@ -37,8 +37,8 @@ def decode_widths(width_pred: np.ndarray, heads: HeadsConfig) -> np.ndarray:
 
 def decode_grasps(seeds: SeedOutputs, grasps: GraspOutputs, heads: HeadsConfig) -> list[GraspSet]:
     """One :class:`GraspSet` (camera frame, one grasp per valid seed, unsorted) per batch element."""
-    views = grasp_views(heads.num_views)
-    angles, depths = angle_bins(heads), depth_bins(heads)
+    grid = heads.grid
+    views, angles, depths = grid.views(), grid.angles(), grid.depth_bins()
     out = []
     with torch.no_grad():
         scores = grasps.scores.detach().float().cpu().numpy()  # (B, M, A, D)
@@ -46,7 +46,7 @@ def decode_grasps(seeds: SeedOutputs, grasps: GraspOutputs, heads: HeadsConfig) 
         view_idx = grasps.view_indices.cpu().numpy()
         valid = seeds.seed_valid.cpu().numpy()
         xyz = seeds.seed_xyz.detach().float().cpu().numpy()
-    b, m, a, d = scores.shape
+    b, _, a, d = scores.shape
     for i in range(b):  # one GraspSet per frame
         keep = np.nonzero(valid[i])[0]
         flat = scores[i, keep].reshape(len(keep), a * d)

@@ -3,7 +3,10 @@
 * d_edge: for each pixel of the graspable region (Ĝ > S2), the distance in the image plane to the
   nearest pixel outside it, with the u axis divided by the image width and the v axis by the height
   (paper: "computed in pixel space and normalized by the image width and height"). Pixels outside the
-  region get 0; the image border counts as an edge.
+  region get 0; the image border counts as an edge. It is the exact Euclidean distance transform on the
+  model's device (scipy's on a CPU, an equal torch one elsewhere, only at the pixels the tokens read:
+  :func:`edge_distance_at`); the block owns it: a fusion module gets F_ext and the region
+  (:class:`ExternalFeatures`).
 * Eq. 4: PE(d) = [sin(d·2^k·π), cos(d·2^k·π)], k = 0 … K−1 (K = 10).
 * Eq. 5: F_d = MLP(concat(d, PE(d))).
 * Eq. 6: F_fused = MLP(CrossAttention(F'_int, F'_ext, F_d)). The token sets are this project's choice
@@ -18,17 +21,145 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
 from edgegrasp.models.config import FusionConfig
-from edgegrasp.models.sampling import gather_pixels, nearest_pixel_index, sample_pixels
+from edgegrasp.models.sampling import nearest_pixel_index, sample_pixels
+
+
+@dataclass(frozen=True)
+class ExternalFeatures:
+    """What a fusion module reads from the image branch.
+
+    Attributes:
+        features: (B, C, H, W) F_ext over the network image.
+        region: (B, H, W) bool graspable region (Ĝ > S2, or the teacher's region): ESEA's d_edge is the
+            distance to its edge. The fused points are chosen separately (``point_mask``); under teacher
+            forcing both come from the ground truth (see :meth:`EdgeGrasp.forward_seeds`).
+    """
+
+    features: torch.Tensor
+    region: torch.Tensor
+
+
+EDGE_DISTANCE_CHUNK = 1 << 22
+"""Largest number of (query pixel, candidate column) pairs evaluated at once by :func:`edge_distance_at`."""
+
+
+def _outside_distances(region: torch.Tensor, dim: int) -> torch.Tensor:
+    """(B, H, W) int64: pixels along ``dim`` (1 = rows, 2 = columns) to the nearest non-region pixel,
+    the ring just outside the image counting as non-region (0 outside the region)."""
+    n = region.shape[dim]
+    shape = [1, 1, 1]
+    shape[dim] = n
+    pos = torch.arange(n, device=region.device).view(shape)
+    outside = ~region
+    before = torch.where(outside, pos, -1).cummax(dim=dim).values  # last non-region at or before (−1: ring)
+    after = torch.where(outside, pos, n).flip(dim).cummin(dim=dim).values.flip(dim)  # first at or after
+    return torch.minimum(pos - before, after - pos)
+
+
+def edge_distance_at(region: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """d_edge of the pixels ``index``, computed where the region lives (no host copy on an accelerator).
+
+    On the CPU: scipy's exact distance transform of the whole map (:func:`edge_distance_map_scipy`, a
+    few ms for 224×400), then the queried pixels; elsewhere :func:`edge_distance_at_torch`, which gives
+    the same float32 values (``tests/models/test_model_edge_attention.py``) but is an order of magnitude
+    slower than scipy on a CPU.
+
+    Args:
+        region: (B, H, W) bool graspable region (Ĝ > S2).
+        index: (Q,) int64 flat indices ``b·H·W + v·W + u`` of the query pixels.
+    Returns:
+        (Q,) float32 normalised distances (0 outside the region).
+    """
+    if region.device.type == "cpu":
+        return edge_distance_map_scipy(region).reshape(-1)[index]
+    return edge_distance_at_torch(region, index)
+
+
+def edge_distance_map_scipy(region: torch.Tensor) -> torch.Tensor:
+    """(B, H, W) bool CPU region → (B, 1, H, W) float32 d_edge by :func:`scipy.ndimage.distance_transform_edt`
+    (a non-region ring around the image makes the border an edge)."""
+    from scipy.ndimage import distance_transform_edt  # exact O(HW) Euclidean distance transform
+
+    b, h, w = region.shape
+    padded = np.zeros((b, h + 2, w + 2), dtype=bool)
+    padded[:, 1:-1, 1:-1] = region.detach().numpy()
+    out = np.stack([distance_transform_edt(m, sampling=(1.0 / h, 1.0 / w))[1:-1, 1:-1] for m in padded])
+    return torch.from_numpy(out.astype(np.float32)).unsqueeze(1)
+
+
+def edge_distance_at_torch(region: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """:func:`edge_distance_at` in torch on the region's device: the exact Euclidean distance transform at
+    the queried pixels, equal to the value of :func:`scipy.ndimage.distance_transform_edt`.
+
+    Separable: with g(i, j') the rows from (i, j') to the nearest non-region pixel of column j',
+    d²(i, j) = min over j' of ((j − j')/W)² + (g(i, j')/H)², each term in float64 as scipy forms it; the
+    candidate columns are bounded by the distance to the nearest non-region pixel of the pixel's own row
+    and column (no farther column can be nearer).
+
+    Args:
+        region: (B, H, W) bool graspable region (Ĝ > S2).
+        index: (Q,) int64 flat indices ``b·H·W + v·W + u`` of the query pixels.
+    Returns:
+        (Q,) float32 normalised distances (0 outside the region).
+    """
+    b, h, w = region.shape
+    rows = _outside_distances(region, 1).reshape(-1)  # (B·H·W,) g
+    q_rows, q_cols = rows[index], _outside_distances(region, 2).reshape(-1)[index]
+    sh = 1.0 / h
+    own = q_rows.double() * sh
+    best = own * own  # the pixel's own column
+    inside = torch.nonzero(q_rows > 0)[:, 0]  # pixels outside the region are at 0
+    if inside.numel() == 0:
+        return best.sqrt().float()
+    q_rows, q_cols, flat = q_rows[inside], q_cols[inside], index[inside]
+    # a column farther than the nearest non-region pixel of the row (or of the column, rescaled) cannot
+    # be nearer; one more column keeps the ties at that bound
+    bound = torch.minimum(q_cols.double(), q_rows.double() * (w / h))
+    reach = (torch.ceil(bound).long() + 1).clamp(max=w + 1)  # (Q',) candidate columns each side
+    bucket = torch.ceil(torch.log2(reach.double())).long()  # queries of similar reach go together
+    sub = best[inside]
+    for k in torch.unique(bucket).tolist():
+        sel = torch.nonzero(bucket == k)[:, 0]
+        sub[sel] = _nearest_in_columns(rows, flat[sel], sub[sel], int(reach[sel].max()), h, w)
+    best[inside] = sub
+    return best.sqrt().float()
+
+
+def _nearest_in_columns(
+    rows: torch.Tensor, flat: torch.Tensor, best: torch.Tensor, reach: int, h: int, w: int
+) -> torch.Tensor:
+    """min(best, ((j − j')/W)² + (g(i, j')/H)²) over the columns j' ≠ j within ``reach`` of each query.
+
+    Args:
+        rows: (B·H·W,) int64 g of every pixel.  flat: (Q,) query pixels.  best: (Q,) float64 d² so far.
+    """
+    sh, sw = 1.0 / h, 1.0 / w
+    col = flat % w
+    row_start = flat - col  # flat index of column 0 of the query's row
+    offsets = torch.cat([torch.arange(-reach, 0), torch.arange(1, reach + 1)]).to(flat.device)
+    chunk = max(1, EDGE_DISTANCE_CHUNK // len(flat))
+    for start in range(0, len(offsets), chunk):
+        dj = offsets[start : start + chunk]  # (K,)
+        cand = col.unsqueeze(1) + dj  # (Q, K) candidate columns
+        in_image = (cand >= 0) & (cand < w)
+        g = rows[row_start.unsqueeze(1) + cand.clamp(0, w - 1)].double() * sh
+        g = torch.where(in_image, g, 0.0)  # the ring columns −1 and W are non-region
+        du = dj.double() * sw
+        d2 = torch.where(in_image | (cand == -1) | (cand == w), g * g + du * du, torch.inf)
+        best = torch.minimum(best, d2.min(dim=1).values)
+    return best
 
 
 def edge_distance_map(region: torch.Tensor) -> torch.Tensor:
-    """Normalised distance of every region pixel to the region's edge.
+    """Normalised distance of every region pixel to the region's edge (:func:`edge_distance_at` of
+    every pixel, on the region's device).
 
     Args:
         region: (B, H, W) bool graspable region (Ĝ > S2).
@@ -36,14 +167,9 @@ def edge_distance_map(region: torch.Tensor) -> torch.Tensor:
         (B, 1, H, W) float32: sqrt((Δu/W)² + (Δv/H)²) to the nearest non-region pixel (or the image
         border); 0 outside the region. Not differentiable (the region is a thresholded map).
     """
-    from scipy.ndimage import distance_transform_edt  # exact O(HW) Euclidean distance transform
-
     b, h, w = region.shape
-    mask = region.detach().cpu().numpy()
-    padded = np.zeros((b, h + 2, w + 2), dtype=bool)  # a background ring makes the border an edge
-    padded[:, 1:-1, 1:-1] = mask
-    out = np.stack([distance_transform_edt(m, sampling=(1.0 / h, 1.0 / w))[1:-1, 1:-1] for m in padded])
-    return torch.from_numpy(out.astype(np.float32)).to(region.device).unsqueeze(1)
+    index = torch.arange(b * h * w, device=region.device)
+    return edge_distance_at(region, index).view(b, 1, h, w)
 
 
 def edge_positional_encoding(d: torch.Tensor, num_frequencies: int) -> torch.Tensor:
@@ -155,7 +281,7 @@ class EdgeSpatialAttention(nn.Module):
         return self.attend_kv(query, self.k(kv), self.v(kv))
 
     def window_key_value(
-        self, f_ext: torch.Tensor, edge_dist: torch.Tensor, win: torch.Tensor
+        self, f_ext: torch.Tensor, pixel_dist: torch.Tensor, pixels: torch.Tensor, inverse: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Keys and values of the window tokens, computed once per distinct pixel.
 
@@ -164,20 +290,31 @@ class EdgeSpatialAttention(nn.Module):
         once and the result gathered — the same numbers as projecting every (point, window) token.
 
         Args:
-            f_ext: (B, C, H, W); edge_dist: (B, 1, H, W); win: (B, P, K, 2) float (u, v) pixels.
+            f_ext: (B, C, H, W).
+            pixel_dist: (U,) d_edge of the distinct pixels.
+            pixels: (U,) their flat ids ``b·H·W + v·W + u`` (:meth:`window_pixels`).
+            inverse: (B, P, K) the distinct pixel of every window token.
         Returns:
             key, value: (B, P, K, C).
         """
         b, c, h, w = f_ext.shape
-        batch = torch.arange(b, device=win.device).view(b, *([1] * (win.dim() - 2)))
-        flat = (batch * (h * w) + nearest_pixel_index(win, h, w)).reshape(-1)  # (B·P·K,) ids over the batch
-        pixels, inverse = torch.unique(flat, return_inverse=True)  # (U,), (B·P·K,)
         ext = f_ext.permute(0, 2, 3, 1).reshape(b * h * w, c).index_select(0, pixels)  # (U, C)
-        dist = edge_dist.reshape(b * h * w).index_select(0, pixels)  # (U,)
-        kv = self.norm_kv(ext + self.edge_encoder(dist))
-        key = self.k(kv).index_select(0, inverse).view(*win.shape[:-1], c)
-        value = self.v(kv).index_select(0, inverse).view(*win.shape[:-1], c)
+        kv = self.norm_kv(ext + self.edge_encoder(pixel_dist))
+        flat = inverse.reshape(-1)
+        key = self.k(kv).index_select(0, flat).view(*inverse.shape, c)
+        value = self.v(kv).index_select(0, flat).view(*inverse.shape, c)
         return key, value
+
+    def window_pixels(self, pix: torch.Tensor, height: int, width: int) -> torch.Tensor:
+        """(B, P, K) flat ids ``b·H·W + v·W + u`` of the nearest pixel of every token position: the K
+        window samples around each point (``keys='window'``; the point's own pixel first) or the point's
+        pixel alone (``keys='point'``, K = 1)."""
+        b = pix.shape[0]
+        win = pix.unsqueeze(2)
+        if self.cfg.keys == "window":
+            win = win + self.offsets.to(pix.dtype)  # (B, P, K, 2); offset 0 first
+        batch = torch.arange(b, device=pix.device).view(b, 1, 1)
+        return batch * (height * width) + nearest_pixel_index(win, height, width)
 
     def attend_kv(self, query: torch.Tensor, key: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
         """The block from projected keys and values: query (B, P, C), key/value (B, P, K, C) → (B, P, C)."""
@@ -194,15 +331,14 @@ class EdgeSpatialAttention(nn.Module):
     def forward(
         self,
         f_int: torch.Tensor,
-        f_ext: torch.Tensor,
-        edge_dist: torch.Tensor,
+        ext: ExternalFeatures,
         pixels: torch.Tensor,
         point_mask: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Args:
             f_int: (B, N, C) F'_int per point.
-            f_ext: (B, C, H, W) F_ext over the network image.
-            edge_dist: (B, 1, H, W) d_edge map (:func:`edge_distance_map`).
+            ext: F_ext over the network image and the graspable region whose d_edge this block computes
+                (:func:`edge_distance_at`, only at the pixels its tokens read).
             pixels: (B, N, 2) float (u, v) of each point in the network image.
             point_mask: (B, N) bool graspable points (Ĝ > S2) to fuse; the others keep F'_int
                 (None = every point).
@@ -215,12 +351,15 @@ class EdgeSpatialAttention(nn.Module):
         if index.shape[1] == 0:
             return f_int
         f_in, pix = gather_rows(f_int, index), gather_rows(pixels, index)  # (B, P, C), (B, P, 2)
-        d_point = gather_pixels(edge_dist, pix)[..., 0]  # (B, P) d_edge of each point's pixel
-        f_d = self.edge_encoder(d_point)  # (B, P, C)
+        f_ext = ext.features
+        ids = self.window_pixels(pix, f_ext.shape[2], f_ext.shape[3])  # (B, P, K)
+        distinct, inverse = torch.unique(ids.reshape(-1), return_inverse=True)  # (U,), (B·P·K,)
+        inverse = inverse.view(ids.shape)
+        pixel_dist = edge_distance_at(ext.region, distinct)  # (U,) d_edge
+        f_d = self.edge_encoder(pixel_dist[inverse[..., 0]])  # (B, P, C) at each point's own pixel
         query = f_in + f_d
         if self.cfg.keys == "window":
-            win = pix.unsqueeze(2) + self.offsets.to(pix.dtype)  # (B, P, K, 2)
-            fused = self.attend_kv(query, *self.window_key_value(f_ext, edge_dist, win))
+            fused = self.attend_kv(query, *self.window_key_value(f_ext, pixel_dist, distinct, inverse))
         else:
             tokens = torch.stack([sample_pixels(f_ext, pix) + f_d, query], dim=2)  # (B, P, 2, C)
             fused = self.attend(query, tokens)
@@ -229,15 +368,10 @@ class EdgeSpatialAttention(nn.Module):
 
 class SumFusion(nn.Module):
     """Ablation without ESEA (Table II): F_fused = F'_int + F'_ext on the graspable points (F_ext sampled
-    at each point's pixel); the other points keep F'_int."""
+    at each point's pixel); the other points keep F'_int. Same call as :class:`EdgeSpatialAttention`; the
+    region in ``ext`` is not used."""
 
-    def forward(
-        self,
-        f_int: torch.Tensor,
-        f_ext: torch.Tensor,
-        edge_dist: torch.Tensor | None,
-        pixels: torch.Tensor,
-        point_mask: torch.Tensor | None = None,
-    ) -> torch.Tensor:
-        f_pts = sample_pixels(f_ext, pixels)
+    def forward(self, f_int: torch.Tensor, ext: ExternalFeatures, pixels: torch.Tensor,
+                point_mask: torch.Tensor | None = None) -> torch.Tensor:
+        f_pts = sample_pixels(ext.features, pixels)
         return f_int + (f_pts if point_mask is None else f_pts * point_mask.unsqueeze(-1).to(f_pts.dtype))

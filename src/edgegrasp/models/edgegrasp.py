@@ -16,16 +16,25 @@ import numpy as np
 import torch
 from torch import nn
 
-from edgegrasp.geometry.views import grasp_views, views_to_rotation
+from edgegrasp.geometry.views import views_to_rotation
 from edgegrasp.models.config import EdgeGraspConfig
-from edgegrasp.models.edge_attention import edge_distance_map
+from edgegrasp.models.edge_attention import ExternalFeatures
 from edgegrasp.models.inputs import ModelInputs
 from edgegrasp.models.sampling import farthest_point_sample, sample_pixels
 
 OBJECT_CLASS = 1
 """Objectness class index of 'object'."""
-ONES_FEATURE_CHANNELS = 3
-"""GSNet feeds its sparse UNet a constant 3-channel feature of ones per voxel."""
+LEGACY_KEY_PREFIXES = (("image_cnn.", "point_features.cnn."),)
+"""State-dict prefixes renamed since checkpoints were first written (old, new): the CNN of
+``gsnet_resnet`` moved into its point-feature module. Old checkpoints load unchanged."""
+
+
+def renamed_legacy_key(key: str, prefix: str = "") -> str:
+    """Today's name of a state-dict key written by an earlier version (:data:`LEGACY_KEY_PREFIXES`)."""
+    for old, new in LEGACY_KEY_PREFIXES:
+        if key.startswith(prefix + old):
+            return prefix + new + key[len(prefix + old) :]
+    return key
 
 
 @dataclass(frozen=True)
@@ -80,9 +89,11 @@ class EdgeGrasp(nn.Module):
         cfg: the resolved model config.
         point_encoder: N_int with F'_int propagation.
         point_head, approach_head, crop, score_width: GSNet heads.
+        point_features: inputs → (B, N, C_in) per-point voxel features (ones, RGB, or RGB + the small CNN
+            of ``gsnet_resnet``; :mod:`edgegrasp.models.point_features`).
         image_encoder, graspable_head, external_edge: the DINOv2 branch (None for the GSNet baselines).
-        image_cnn: the small CNN of ``gsnet_resnet`` (None otherwise).
-        fusion: ESEA or the sum (None when there is no image branch to fuse).
+        fusion: ESEA or the sum, called as ``fusion(F'_int, ExternalFeatures, pixels, point_mask)`` (None
+            when there is no image branch to fuse).
     """
 
     def __init__(
@@ -93,10 +104,10 @@ class EdgeGrasp(nn.Module):
         approach_head: nn.Module,
         crop: nn.Module,
         score_width: nn.Module,
+        point_features: nn.Module,
         image_encoder: nn.Module | None = None,
         graspable_head: nn.Module | None = None,
         external_edge: nn.Module | None = None,
-        image_cnn: nn.Module | None = None,
         fusion: nn.Module | None = None,
     ) -> None:
         super().__init__()
@@ -104,34 +115,33 @@ class EdgeGrasp(nn.Module):
         self.image_encoder = image_encoder
         self.graspable_head = graspable_head
         self.external_edge = external_edge
-        self.image_cnn = image_cnn
+        self.point_features = point_features
         self.point_encoder = point_encoder
         self.fusion = fusion
         self.point_head = point_head
         self.approach_head = approach_head
         self.crop = crop
         self.score_width = score_width
-        views = grasp_views(cfg.heads.num_views)
+        views = cfg.heads.grid.views()  # the grid's cached views, as decoding reads them
         rotations = views_to_rotation(-views, np.zeros(len(views)))  # approach = −view, angle 0
-        self.register_buffer("template_views", torch.from_numpy(views).float(), persistent=False)
+        self.register_buffer("template_views", torch.tensor(views, dtype=torch.float32), persistent=False)
         self.register_buffer("view_rotations", torch.from_numpy(rotations).float(), persistent=False)
 
-    # ------------------------------------------------------------------ stage 1
-    def point_input_features(self, inputs: ModelInputs) -> torch.Tensor:
-        """(B, N, C_in) per-point features fed to the voxels (ones, RGB, or RGB + CNN features)."""
-        kind = self.cfg.point.input_features
-        if kind == "ones":
-            return inputs.points.new_ones(*inputs.points.shape[:2], ONES_FEATURE_CHANNELS)
-        if kind == "rgb":
-            return inputs.colors
-        cnn = self.image_cnn(inputs.image)
-        return torch.cat([inputs.colors, sample_pixels(cnn, inputs.pixels, inputs.image_size)], dim=-1)
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        """Rename :data:`LEGACY_KEY_PREFIXES` first, so that checkpoints of earlier versions load."""
+        for key in list(state_dict):
+            new = renamed_legacy_key(key, prefix)
+            if new != key:
+                state_dict[new] = state_dict.pop(key)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
+    # ------------------------------------------------------------------ stage 1
     def forward_seeds(
         self,
         inputs: ModelInputs,
         interior_mask: torch.Tensor | None = None,
         graspable_mask: torch.Tensor | None = None,
+        graspable_region: torch.Tensor | None = None,
     ) -> SeedOutputs:
         """Stage 1: everything up to the seeds and their view scores.
 
@@ -140,21 +150,30 @@ class EdgeGrasp(nn.Module):
             interior_mask: optional (B, N) bool that replaces Ĝ > S1 as the voxelised set of Eq. 2;
                 ignored when all points are voxelised.
             graspable_mask: optional (B, N) bool that replaces Ĝ > S2 as the graspable points (those
-                fused with F_ext and allowed as seeds). Both overrides serve teacher forcing in training
-                and full-size benchmarks; no label ever enters through ``inputs``.
+                fused with F_ext and allowed as seeds).
+            graspable_region: optional (B, H, W) bool that replaces Ĝ > S2 as the graspable *region* of
+                the network image, whose edge d_edge measures (ESEA).
+
+        Teacher forcing (training, full-size benchmarks) passes the ground truth through these three;
+        no label ever enters through ``inputs``. Without overrides the points and the region are one
+        thresholding of one map (Ĝ > S2 at the point's pixel / at every pixel). A teacher that replaces
+        the points should replace the region with the same ground truth (e.g. the graspable-object mask
+        at the network size): with ``graspable_mask`` alone, the fused points are the teacher's but
+        d_edge is still measured to the edge of the *predicted* region.
         """
         cfg = self.cfg
         b, n, _ = inputs.points.shape
-        g_logits = g_points = f_ext = graspable = None
+        g_logits = g_points = ext = graspable = None
         if self.image_encoder is not None:
             feats = self.image_encoder(inputs.image)
             g_logits = self.graspable_head(feats.last, inputs.image_size)  # (B, 1, H, W)
-            g_points = sample_pixels(torch.sigmoid(g_logits), inputs.pixels)[..., 0]  # (B, N)
-            graspable = (
-                graspable_mask if graspable_mask is not None else g_points > cfg.graspable.graspable_threshold
-            )
+            g_map = torch.sigmoid(g_logits)
+            g_points = sample_pixels(g_map, inputs.pixels)[..., 0]  # (B, N)
+            s2 = cfg.graspable.graspable_threshold
+            graspable = graspable_mask if graspable_mask is not None else g_points > s2
             if self.external_edge is not None:
-                f_ext = self.external_edge(feats.intermediates)  # (B, C, H, W)
+                region = graspable_region if graspable_region is not None else g_map[:, 0] > s2
+                ext = ExternalFeatures(self.external_edge(feats.intermediates), region)  # F_ext (B, C, H, W)
 
         if cfg.point.voxelize == "all":
             voxel_mask = torch.ones(b, n, dtype=torch.bool, device=inputs.points.device)
@@ -162,14 +181,8 @@ class EdgeGrasp(nn.Module):
             voxel_mask = (
                 interior_mask if interior_mask is not None else g_points > cfg.graspable.interior_threshold
             )
-        f_int = self.point_encoder(inputs.points, self.point_input_features(inputs), voxel_mask)  # (B, N, C)
-
-        if self.fusion is None:
-            fused = f_int
-        else:
-            region = torch.sigmoid(g_logits[:, 0]) > cfg.graspable.graspable_threshold
-            edge = edge_distance_map(region) if cfg.fusion.mode == "attention" else None
-            fused = self.fusion(f_int, f_ext, edge, inputs.pixels, graspable)
+        f_int = self.point_encoder(inputs.points, self.point_features(inputs), voxel_mask)  # (B, N, C)
+        fused = f_int if self.fusion is None else self.fusion(f_int, ext, inputs.pixels, graspable)
         features = fused.transpose(1, 2)  # (B, C, N)
 
         obj_logits, graspness = self.point_head(features)

@@ -131,7 +131,7 @@ class CylinderGroup(nn.Module):
         Returns:
             (B, out_channels, M) grouped features.
         """
-        b, c, m = features.shape
+        b = features.shape[0]
         index, local = cylinder_query(
             xyz, rotations, valid, self.radius, self.hmin, self.hmax, self.num_samples
         )

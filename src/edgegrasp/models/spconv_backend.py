@@ -1,6 +1,9 @@
 """The one place that imports spconv and makes its CPU wheel trainable and correct.
 
-Two fixes, both tested against dense ``conv3d`` in ``tests/models/test_model_sparse.py``:
+Importing this module imports ``spconv.pytorch`` and changes nothing in it; :func:`install` applies two
+fixes (idempotent: a second call does nothing). :func:`edgegrasp.models.build.build_model` calls it, so
+every network built by the builder runs patched; code that drives spconv directly calls it first. Both
+fixes are tested against dense ``conv3d`` in ``tests/models/test_model_sparse.py``:
 
 1. spconv 2.x asks ``torch.cuda.current_stream()`` for a stream handle in every op, also when the
    tensors live on the CPU; with a CPU-only torch the backward pass then fails with "Torch not compiled
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import spconv.pytorch as spconv
 import torch
 
 NULL_STREAM = 0
@@ -62,22 +66,29 @@ class _TorchGatherScatterOps:
         _torch_view(out).index_add_(0, index, _torch_view(inp)[: len(index)])
 
 
-def _load() -> Any:
+def _stream_modules() -> list[Any]:
     import importlib
 
-    import spconv.pytorch as spconv_pytorch
+    modules = [importlib.import_module(name) for name in _PATCHED_MODULES]
+    return [m for m in modules if hasattr(m, "get_current_stream")]
+
+
+def installed() -> bool:
+    """Whether both fixes are in place."""
     import spconv.pytorch.ops as spconv_ops
 
-    for name in _PATCHED_MODULES:
-        module = importlib.import_module(name)
-        if hasattr(module, "get_current_stream"):
-            module.get_current_stream = current_stream_or_null
+    streams = all(m.get_current_stream is current_stream_or_null for m in _stream_modules())
+    return streams and isinstance(spconv_ops.SpconvOps, _TorchGatherScatterOps)
+
+
+def install() -> None:
+    """Apply both fixes to the imported spconv (idempotent; safe to call from every builder)."""
+    import spconv.pytorch.ops as spconv_ops
+
+    for module in _stream_modules():
+        module.get_current_stream = current_stream_or_null
     if not isinstance(spconv_ops.SpconvOps, _TorchGatherScatterOps):
         spconv_ops.SpconvOps = _TorchGatherScatterOps(spconv_ops.SpconvOps)
-    return spconv_pytorch
 
 
-spconv = _load()
-"""``spconv.pytorch`` with both CPU fixes applied; import sparse-conv classes from here."""
-
-__all__ = ["NULL_STREAM", "current_stream_or_null", "spconv"]
+__all__ = ["NULL_STREAM", "current_stream_or_null", "install", "installed", "spconv"]

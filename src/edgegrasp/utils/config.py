@@ -27,61 +27,92 @@ def _type_name(tp: Any) -> str:
 
 def _check_value(tp: Any, value: Any, path: str) -> Any:
     """Coerce ``value`` to the annotation ``tp`` or raise ``InputError`` naming ``path``."""
-    origin = get_origin(tp)
     if tp is Any:
         return value
     if dataclasses.is_dataclass(tp):
-        if isinstance(value, tp):
-            return value
-        if not isinstance(value, Mapping):
-            raise InputError(f"config {path}: expected a mapping for {tp.__name__}, got {value!r}")
-        return config_from_dict(tp, value, path)
+        return _check_dataclass(tp, value, path)
+    origin = get_origin(tp)
     if origin in (Union, types.UnionType):
-        options = get_args(tp)
-        if value is None:
-            if type(None) in options:
-                return None
-            raise InputError(f"config {path}: may not be null")
-        errors = []
-        for option in options:
-            if option is type(None):
-                continue
-            try:
-                return _check_value(option, value, path)
-            except InputError as exc:
-                errors.append(str(exc))
-        raise InputError(f"config {path}: {value!r} matches none of {_type_name(tp)} ({'; '.join(errors)})")
+        return _check_union(tp, value, path)
     if origin is Literal:
-        allowed = get_args(tp)
-        if value not in allowed:
-            raise InputError(f"config {path}: {value!r} is not one of {list(allowed)}")
-        return value
+        return _check_literal(tp, value, path)
     if origin is tuple:
-        args = get_args(tp)
-        if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-            raise InputError(f"config {path}: expected a list, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_check_value(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise InputError(f"config {path}: expected {len(args)} values, got {len(value)} ({value!r})")
-        return tuple(_check_value(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
-    if tp is bool:
-        if isinstance(value, bool):
-            return value
-        raise InputError(f"config {path}: expected true/false, got {value!r}")
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise InputError(f"config {path}: expected an integer, got {value!r}")
+        return _check_tuple(tp, value, path)
+    scalar = _SCALAR_CHECKS.get(tp)
+    if scalar is None:
+        raise InputError(f"config {path}: unsupported field type {_type_name(tp)}")
+    return scalar(value, path)
+
+
+def _check_dataclass(tp: Any, value: Any, path: str) -> Any:
+    if isinstance(value, tp):
         return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InputError(f"config {path}: expected a number, got {value!r}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise InputError(f"config {path}: expected a string, got {value!r}")
+    if not isinstance(value, Mapping):
+        raise InputError(f"config {path}: expected a mapping for {tp.__name__}, got {value!r}")
+    return config_from_dict(tp, value, path)
+
+
+def _check_union(tp: Any, value: Any, path: str) -> Any:
+    options = get_args(tp)
+    if value is None:
+        if type(None) in options:
+            return None
+        raise InputError(f"config {path}: may not be null")
+    errors = []
+    for option in options:
+        if option is type(None):
+            continue
+        try:
+            return _check_value(option, value, path)
+        except InputError as exc:
+            errors.append(str(exc))
+    raise InputError(f"config {path}: {value!r} matches none of {_type_name(tp)} ({'; '.join(errors)})")
+
+
+def _check_literal(tp: Any, value: Any, path: str) -> Any:
+    allowed = get_args(tp)
+    if value not in allowed:
+        raise InputError(f"config {path}: {value!r} is not one of {list(allowed)}")
+    return value
+
+
+def _check_tuple(tp: Any, value: Any, path: str) -> tuple:
+    args = get_args(tp)
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise InputError(f"config {path}: expected a list, got {value!r}")
+    if len(args) == 2 and args[1] is Ellipsis:
+        return tuple(_check_value(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
+    if len(value) != len(args):
+        raise InputError(f"config {path}: expected {len(args)} values, got {len(value)} ({value!r})")
+    return tuple(_check_value(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+
+
+def _check_bool(value: Any, path: str) -> bool:
+    if isinstance(value, bool):
         return value
-    raise InputError(f"config {path}: unsupported field type {_type_name(tp)}")
+    raise InputError(f"config {path}: expected true/false, got {value!r}")
+
+
+def _check_int(value: Any, path: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise InputError(f"config {path}: expected an integer, got {value!r}")
+    return value
+
+
+def _check_float(value: Any, path: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"config {path}: expected a number, got {value!r}")
+    return float(value)
+
+
+def _check_str(value: Any, path: str) -> str:
+    if not isinstance(value, str):
+        raise InputError(f"config {path}: expected a string, got {value!r}")
+    return value
+
+
+_SCALAR_CHECKS = {bool: _check_bool, int: _check_int, float: _check_float, str: _check_str}
+"""Checkers of the scalar field types, by type."""
 
 
 def config_from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:

@@ -3,21 +3,28 @@
 ``OUT/grasps.npy`` (N × 17 float32, graspnetAPI's ``GraspGroup`` array), ``OUT/grasps.json`` (one
 record per grasp for robot code), ``OUT/overlay.png`` (grippers on the RGB image, coloured by score)
 and ``OUT/scene.glb`` (coloured scene points + gripper meshes). Everything is in the camera frame, in
-metres, and every file is written atomically.
+metres. The four files are written as a set: into a staging folder inside ``OUT`` first, and moved into
+place only when all four were written, so a failure (disk full, ...) leaves the previous run's files
+untouched instead of mixing new and old ones.
 """
 
 from __future__ import annotations
 
 import io
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from edgegrasp.data.frame import RGBDFrame
+from edgegrasp.errors import OutputError
 from edgegrasp.grasp.export import save_json
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.utils.atomic import write_bytes_atomic
+from edgegrasp.utils.outputs import check_output_dir, output_errors
 from edgegrasp.viz.overlay import draw_grasps
 from edgegrasp.viz.scene3d import export_scene
 
@@ -33,6 +40,8 @@ OVERLAY_LINE_WIDTH = 2
 """Gripper line width in the overlay, pixels."""
 PRINT_TOP = 10
 """Grasps listed by :func:`format_grasps` by default."""
+STAGING_PREFIX = ".edgegrasp-staging-"
+"""Name start of the folder inside ``OUT`` where a prediction's files are written before the swap."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +55,10 @@ class PredictionFiles:
 
     def all(self) -> tuple[Path, ...]:
         return (self.grasps_npy, self.grasps_json, self.overlay_png, self.scene_glb)
+
+    @classmethod
+    def in_folder(cls, folder: Path) -> PredictionFiles:
+        return cls(folder / GRASPS_NPY, folder / GRASPS_JSON, folder / OVERLAY_PNG, folder / SCENE_GLB)
 
 
 def scene_points(frame: RGBDFrame, max_points: int = SCENE_MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -61,17 +74,42 @@ def scene_points(frame: RGBDFrame, max_points: int = SCENE_MAX_POINTS) -> tuple[
 
 def write_prediction(out_dir: str | Path, frame: RGBDFrame, grasps: GraspSet, info: dict | None = None
                      ) -> PredictionFiles:
-    """Write the four output files of one frame into ``out_dir`` (created if needed).
+    """Write the four output files of one frame into ``out_dir`` (created if needed), as a set.
 
     Args:
         out_dir: output folder.
         frame: the frame the grasps were predicted on (its mask = the workspace shown in 3D).
         grasps: camera frame, metres.
         info: extra JSON fields (checkpoint, model, settings, ...).
+    Raises:
+        OutputError: ``out_dir`` is a file, lies under a file or is not writable, an output name is a
+            folder, or a write fails; the files of a previous run are then left as they were.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    files = PredictionFiles(out / GRASPS_NPY, out / GRASPS_JSON, out / OVERLAY_PNG, out / SCENE_GLB)
+    out = check_output_dir(out_dir, "output folder")
+    files = PredictionFiles.in_folder(out)
+    in_the_way = [p for p in files.all() if p.is_dir()]
+    if in_the_way:
+        raise OutputError(f"cannot write {in_the_way[0]}: a folder of that name is in the way")
+    created = not out.exists()
+    with output_errors(out):
+        out.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(dir=out, prefix=STAGING_PREFIX))
+    try:
+        staged = PredictionFiles.in_folder(staging)
+        with output_errors(out):
+            _write_files(staged, frame, grasps, info)
+            for source, target in zip(staged.all(), files.all()):
+                os.replace(source, target)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    shutil.rmtree(staging, ignore_errors=True)
+    return files
+
+
+def _write_files(files: PredictionFiles, frame: RGBDFrame, grasps: GraspSet, info: dict | None) -> None:
     grasps.save_npy(files.grasps_npy)
     k = frame.intrinsics
     extra = {"image_size": [k.width, k.height],
@@ -83,7 +121,6 @@ def write_prediction(out_dir: str | Path, frame: RGBDFrame, grasps: GraspSet, in
     write_bytes_atomic(files.overlay_png, buffer.getvalue())
     points, colors = scene_points(frame)
     export_scene(files.scene_glb, points, grasps, point_colors=colors)
-    return files
 
 
 def format_grasps(grasps: GraspSet, top: int = PRINT_TOP) -> str:

@@ -1,0 +1,31 @@
+"""Layers point one way: the library never imports the command line (``edgegrasp.cli``)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import edgegrasp
+
+PACKAGE = Path(edgegrasp.__file__).resolve().parent
+
+
+def _imports(path: Path) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            names.update(f"{node.module}.{a.name}" for a in node.names)
+    return names
+
+
+def test_no_library_module_imports_the_cli():
+    offenders = {
+        str(p.relative_to(PACKAGE)): sorted(n for n in _imports(p) if n == "edgegrasp.cli" or
+                                            n.startswith("edgegrasp.cli."))
+        for p in PACKAGE.rglob("*.py")
+        if "cli" not in p.relative_to(PACKAGE).parts
+    }
+    assert not {k: v for k, v in offenders.items() if v}
