@@ -2,8 +2,11 @@
 
 ``DUMP/scene_XXXX/<camera>/NNNN.npy`` holds one frame's grasps, (N, 17) float32, camera frame — what
 ``edgegrasp eval`` and graspnetAPI's ``GraspNetEval`` read. Each file is written atomically, so an
-interrupted run resumes by skipping the frames already on disk. ``DUMP/dump_info.json`` records the
-checkpoint and settings; resuming with another checkpoint is refused.
+interrupted run resumes by skipping the frames already on disk. ``DUMP/dump_info.json`` records what
+decides a frame's grasps — the model, a SHA-256 of its weights (so a retrained checkpoint at the same
+path differs, and the same checkpoint given by another path does not), every predictor setting, the
+workspace choice and the dataset — and a resume that differs in any of them is refused with a message
+that lists the differences (``--overwrite`` predicts every frame again instead).
 
 The workspace of a frame is GraspNet's (``GraspNetDataset.workspace_mask``: the objects' box in the
 table frame + 2 cm), as GSNet and graspnet-baseline use at test time.
@@ -14,14 +17,15 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.data.graspnet import GraspNetDataset, dump_path
-from edgegrasp.errors import InputError
+from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.predictor import GraspPredictor
 from edgegrasp.utils.atomic import write_text_atomic
@@ -30,6 +34,16 @@ log = logging.getLogger(__name__)
 
 DUMP_INFO = "dump_info.json"
 """Provenance file at the dump root."""
+DUMP_INFO_FORMAT = 2
+"""Version of ``dump_info.json``: 2 records the weights' hash and every setting (1 had the path only)."""
+COMPARED_KEYS = ("model", "weights_sha256", "predictor", "workspace", "dataset")
+"""Entries of ``dump_info.json`` that decide a frame's grasps: a resume must match all of them."""
+ACCUMULATED_KEYS = ("splits", "cameras")
+"""Entries that list what the folder holds; a resume adds to them (they choose files, not grasps)."""
+NOT_RECORDED = "(not recorded)"
+"""How a message shows a setting that an older ``dump_info.json`` lacks."""
+HASH_SHOWN = 12
+"""Hex digits of a hash shown in messages."""
 
 
 @dataclass(frozen=True)
@@ -49,15 +63,97 @@ class DumpSummary:
     root: Path
 
 
+def dump_provenance(predictor: GraspPredictor, dataset: GraspNetDataset, use_workspace: bool) -> dict:
+    """What decides the grasps of a dump's frames (the :data:`COMPARED_KEYS`), plus the checkpoint path.
+
+    JSON-ready: the values are what ``json.loads`` gives back, so that a stored record compares equal.
+    """
+    cfg = predictor.model.cfg
+    ckpt = predictor.checkpoint_path
+    record = {
+        "format": DUMP_INFO_FORMAT,
+        "model": f"{cfg.variant}_{cfg.size}",
+        "weights_sha256": predictor.weights_sha256(),
+        "checkpoint": str(Path(ckpt).resolve()) if ckpt else None,
+        "predictor": asdict(predictor.config),
+        "workspace": bool(use_workspace),
+        "dataset": str(Path(dataset.root).resolve()),
+    }
+    return json.loads(json.dumps(record, default=_jsonable))
+
+
+def _jsonable(value: object) -> object:
+    """numpy scalars and arrays, paths and other values of a setting, as JSON can store them."""
+    if isinstance(value, np.generic | np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+def read_dump_info(path: Path) -> dict:
+    """A dump folder's ``dump_info.json``.
+
+    Raises:
+        DatasetError: not valid JSON, or not a JSON object (the message names the file).
+    """
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{path}: cannot be read as the dump's provenance ({exc}); delete it, or use "
+                           "--overwrite to predict every frame again") from exc
+    if not isinstance(data, dict):
+        raise DatasetError(f"{path}: expected a JSON object (the dump's provenance), got a "
+                           f"{type(data).__name__}; delete it, or use --overwrite to predict every frame "
+                           "again")
+    return data
+
+
+_ABSENT = object()
+"""Marks an entry missing from a record (an older ``dump_info.json``), unlike a recorded ``null``."""
+
+
+def _show(key: str, value: object) -> str:
+    if value is _ABSENT:
+        return NOT_RECORDED
+    if key == "weights_sha256" and isinstance(value, str):
+        return f"sha256 {value[:HASH_SHOWN]}…"
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+def provenance_differences(old: dict, new: dict) -> list[str]:
+    """``"key: old → new"`` for each compared entry that differs (predictor settings one by one)."""
+    out = []
+    for key in COMPARED_KEYS:
+        before, after = old.get(key, _ABSENT), new.get(key, _ABSENT)
+        if key == "predictor" and isinstance(before, dict) and isinstance(after, dict):
+            for name in sorted(set(before) | set(after)):
+                b, a = before.get(name, _ABSENT), after.get(name, _ABSENT)
+                if b != a:
+                    out.append(f"{name}: {_show(name, b)} → {_show(name, a)}")
+        elif before != after:
+            line = f"{key}: {_show(key, before)} → {_show(key, after)}"
+            if key == "weights_sha256":
+                line = (f"checkpoint weights: {old.get('checkpoint') or NOT_RECORDED} ({_show(key, before)}) "
+                        f"→ {new.get('checkpoint')} ({_show(key, after)})")
+            out.append(line)
+    return out
+
+
 def _check_provenance(root: Path, info: dict, overwrite: bool) -> None:
+    """Refuse a resume whose model or settings differ from the folder's; then record ``info``."""
     path = root / DUMP_INFO
-    if path.is_file() and not overwrite:
-        old = json.loads(path.read_text())
-        if old.get("checkpoint") != info.get("checkpoint") or old.get("model") != info.get("model"):
+    if path.exists() and not overwrite:
+        old = read_dump_info(path)
+        differences = provenance_differences(old, info)
+        if differences:
             raise InputError(
-                f"{root}: holds a dump of checkpoint {old.get('checkpoint')} ({old.get('model')}), not "
-                f"{info.get('checkpoint')} ({info.get('model')}); use another folder or --overwrite"
+                f"{root}: holds a dump made with another model or settings ({path}); "
+                + "; ".join(differences)
+                + ". Resume with the same checkpoint and options, use another folder, or --overwrite to "
+                "predict every frame again"
             )
+        for key in ACCUMULATED_KEYS:
+            previous = old.get(key) if isinstance(old.get(key), list) else []
+            info[key] = sorted({str(v) for v in previous} | set(info.get(key, [])))
     write_text_atomic(path, json.dumps(info, indent=1))
 
 
@@ -89,16 +185,21 @@ def dump_split(
         scene_ids: explicit scenes.
         use_workspace: restrict each frame to GraspNet's workspace mask (False: the whole frame).
         batch_size: frames per forward pass.
-        overwrite: predict frames again even when their file exists.
-        info: provenance written to ``dump_info.json``.
+        overwrite: predict frames again even when their file exists (and record new provenance).
+        info: extra provenance written to ``dump_info.json`` (device, ...); the compared entries
+            (:func:`dump_provenance`) are always computed here.
         progress: tqdm bar over frames.
+    Raises:
+        InputError: the folder holds a dump of another model or settings (the differences are listed).
+        DatasetError: its ``dump_info.json`` is unreadable.
     """
     if batch_size < 1:
         raise InputError(f"dump batch_size must be ≥ 1, got {batch_size}")
     root = Path(out_dir)
     root.mkdir(parents=True, exist_ok=True)
-    _check_provenance(root, {**(info or {}), "dataset": str(dataset.root), "camera": dataset.camera,
-                             "split": split}, overwrite)
+    record = {**(info or {}), **dump_provenance(predictor, dataset, use_workspace),
+              "splits": [split], "cameras": [dataset.camera]}
+    _check_provenance(root, record, overwrite)
     scenes = list(scene_ids) if scene_ids is not None else dataset.scene_ids(split)
     tasks = [(s, a) for s in scenes for a in dataset.ann_ids(s)]
     todo = [t for t in tasks if overwrite or not dump_path(root, t[0], dataset.camera, t[1]).is_file()]

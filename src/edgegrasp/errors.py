@@ -20,3 +20,8 @@ class SplitError(EdgeGraspError, KeyError):
 
     def __str__(self) -> str:  # KeyError quotes its message; keep it readable
         return str(self.args[0]) if self.args else ""
+
+
+class OutputError(EdgeGraspError):
+    """An output file or folder cannot be written (a file in the way, no permission, disk full, ...);
+    the message names the path."""

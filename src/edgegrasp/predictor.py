@@ -14,7 +14,9 @@ around the network:
    cloud (``ModelFreeCollisionDetector``, GSNet's test-time setting: voxel 1 cm, threshold 0.01) → grasp
    NMS (3 cm, 30°) → top-k, sorted by score.
 
-A frame where the model finds no graspable point gives an empty ``GraspSet`` and a logged warning.
+A frame where the model finds no graspable point gives an empty ``GraspSet`` and a logged warning; so
+does an empty table (a workspace that is one plane, ``PredictorConfig.empty_scene_fraction``), which is
+recognised before the network runs.
 
 Example::
 
@@ -25,6 +27,7 @@ Example::
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import time
 from collections.abc import Sequence
@@ -37,8 +40,10 @@ import torch
 
 from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.data.images import read_depth, read_mask, read_rgb
+from edgegrasp.data.meta import resolve_depth_scale
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres
+from edgegrasp.geometry.support_plane import FRACTION_SAMPLE, off_plane_fraction
 from edgegrasp.grasp.collision import ModelFreeCollisionDetector
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.nms import grasp_nms
@@ -55,6 +60,7 @@ from edgegrasp.predictor_config import (
     PredictorConfig,
     WorkspaceBox,
 )
+from edgegrasp.utils.npy import read_npy
 
 log = logging.getLogger(__name__)
 
@@ -157,10 +163,7 @@ def _load_depth_raw(depth: np.ndarray | str | Path) -> tuple[np.ndarray, str]:
         if path.suffix.lower() == ".npy":
             if not path.is_file():
                 raise DatasetError(f"depth file not found: {path}")
-            try:
-                return np.load(path, allow_pickle=False), str(path)
-            except (ValueError, OSError, EOFError) as exc:
-                raise DatasetError(f"{path}: cannot be read as a .npy depth array ({exc})") from exc
+            return read_npy(path, DatasetError, "a (H, W) .npy depth array"), str(path)
         return read_depth(path), str(path)
     return np.asarray(depth), "depth"
 
@@ -183,13 +186,16 @@ def _load_intrinsics(intrinsics: CameraIntrinsics | np.ndarray | str | Path, wid
 
 
 def check_intrinsics(intrinsics: CameraIntrinsics, shape: tuple[int, int], tolerance: float | None,
-                     what: str = "image") -> None:
+                     what: str = "image", warn: bool = True) -> None:
     """Raise :class:`InputError` when ``intrinsics`` cannot belong to an image of ``shape`` (H, W).
 
-    Checks the size recorded in the intrinsics and (unless ``tolerance`` is None) that the principal
-    point lies within ``tolerance`` × width / height of the image centre.
+    Checks the size recorded in the intrinsics, the field of view (an error outside 2°–160°, a logged
+    warning outside 20°–120° when ``warn``: ``CameraIntrinsics.check_field_of_view``) and (unless
+    ``tolerance`` is None) that the principal point lies within ``tolerance`` × width / height of the
+    image centre.
     """
     intrinsics.check_image(shape, what)
+    intrinsics.check_field_of_view(f"intrinsics of the {what}", warn=warn)
     if tolerance is None:
         return
     h, w = shape
@@ -287,6 +293,18 @@ class GraspPredictor:
         predictor.checkpoint_path = ckpt
         return predictor
 
+    def weights_sha256(self) -> str:
+        """SHA-256 of the model's weights and buffers (names, dtypes, shapes and bytes, on the CPU).
+
+        The same network gives the same hash wherever its checkpoint lies; a retrained one another.
+        """
+        digest = hashlib.sha256()
+        for name, tensor in self.model.state_dict().items():
+            t = tensor.detach().cpu().contiguous()
+            digest.update(f"{name}:{t.dtype}:{tuple(t.shape)};".encode())
+            digest.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+        return digest.hexdigest()
+
     def with_config(self, **changes) -> GraspPredictor:
         """A predictor sharing this model with some settings changed (``top_k=10``, ...)."""
         other = GraspPredictor(self.model, self.device, replace(self.config, **changes))
@@ -301,16 +319,17 @@ class GraspPredictor:
         intrinsics: CameraIntrinsics | np.ndarray | str | Path,
         mask: np.ndarray | str | Path | None = None,
         workspace: WorkspaceBox | None = None,
-        depth_scale: float = DEFAULT_DEPTH_SCALE,
+        depth_scale: float | None = None,
     ) -> RGBDFrame:
         """Validate the inputs of :meth:`predict` and build the frame (depth in metres, mask combined).
 
         Raises:
             DatasetError: a file is missing or unreadable (the message names it).
             InputError: sizes disagree, depth in the wrong unit, NaN / negative depth, intrinsics of
-                another image (:class:`EmptyWorkspaceError` when the workspace leaves no depth pixel).
+                another image, a ``depth_scale`` that contradicts the meta file's ``factor_depth``
+                (:class:`EmptyWorkspaceError` when the workspace leaves no depth pixel).
         """
-        if not (np.isfinite(depth_scale) and depth_scale > 0):
+        if depth_scale is not None and not (np.isfinite(depth_scale) and depth_scale > 0):
             raise InputError("depth_scale must be a positive number of depth units per metre, got "
                              f"{depth_scale}")
         colour = _load_rgb(rgb)
@@ -326,7 +345,10 @@ class GraspPredictor:
         shape = (int(raw.shape[0]), int(raw.shape[1]))
         k = _load_intrinsics(intrinsics, width=shape[1], height=shape[0])
         check_intrinsics(k, shape, self.config.principal_point_tolerance, f"depth image {depth_name}")
-        depth_m = depth_to_metres(raw, depth_scale, name=depth_name)
+        scale = resolve_depth_scale(depth_scale, intrinsics, DEFAULT_DEPTH_SCALE)
+        if depth_scale is None and scale != DEFAULT_DEPTH_SCALE:
+            log.info("depth scale %g units per metre: factor_depth of %s", scale, intrinsics)
+        depth_m = depth_to_metres(raw, scale, name=depth_name)
         if not (depth_m > 0).any():
             raise EmptyWorkspaceError(f"{depth_name}: no pixel has a depth reading (all zero)")
         workspace_mask = _load_mask(mask, shape)
@@ -348,7 +370,7 @@ class GraspPredictor:
         intrinsics: CameraIntrinsics | np.ndarray | str | Path,
         mask: np.ndarray | str | Path | None = None,
         workspace: WorkspaceBox | None = None,
-        depth_scale: float = DEFAULT_DEPTH_SCALE,
+        depth_scale: float | None = None,
     ) -> GraspSet:
         """Grasps for one frame, camera frame, metres, sorted by descending score.
 
@@ -361,7 +383,9 @@ class GraspPredictor:
                 ``meta.mat`` / ``camK.npy`` file.
             mask: optional (H, W) workspace mask (nonzero = inside), or its image file.
             workspace: optional box the grasped points must lie in (combined with ``mask``).
-            depth_scale: raw depth units per metre.
+            depth_scale: raw depth units per metre; None = the ``factor_depth`` of a ``meta.mat`` given as
+                ``intrinsics``, else 1000 (millimetres). Given with a ``meta.mat``, it must match its
+                ``factor_depth``.
         Returns:
             GraspSet (empty, with a logged warning, when the model finds no graspable point).
         """
@@ -372,15 +396,34 @@ class GraspPredictor:
         return self.predict_frames([frame])[0]
 
     def predict_frames(self, frames: Sequence[RGBDFrame]) -> list[GraspSet]:
-        """Grasps for several frames in one batched forward pass (one ``GraspSet`` per frame)."""
+        """Grasps for several frames in one batched forward pass (one ``GraspSet`` per frame).
+
+        A frame whose workspace is an empty table (``PredictorConfig.empty_scene_fraction``) gets an empty
+        set and a logged warning, without running the network.
+        """
         if not frames:
             return []
         for i, frame in enumerate(frames):
             if not isinstance(frame, RGBDFrame):
                 raise InputError(f"predict_frames: item {i} is a {type(frame).__name__}, not an RGBDFrame")
-            check_intrinsics(frame.intrinsics, frame.shape, self.config.principal_point_tolerance)
+            # no second warning for a frame from make_frame, which warned already
+            check_intrinsics(frame.intrinsics, frame.shape, self.config.principal_point_tolerance,
+                             f"frame {i}", warn=False)
             if not frame.valid_mask().any():
                 raise EmptyWorkspaceError(f"frame {i}: no pixel with a depth reading inside the workspace")
+        t0 = time.perf_counter()
+        occupied = [i for i, frame in enumerate(frames) if not self._is_empty_table(frame, i)]
+        results = dict.fromkeys(range(len(frames)), GraspSet.empty())
+        check_s = time.perf_counter() - t0
+        if occupied:
+            results.update(zip(occupied, self._predict_occupied([frames[i] for i in occupied], occupied)))
+        else:
+            self.last_timings = PredictionTimings()
+        self.last_timings = replace(self.last_timings, prepare_s=self.last_timings.prepare_s + check_s)
+        return [results[i] for i in range(len(frames))]
+
+    def _predict_occupied(self, frames: Sequence[RGBDFrame], indices: Sequence[int]) -> list[GraspSet]:
+        """The network and post-processing for validated frames (``indices``: their places, for messages)."""
         t0 = time.perf_counter()
         # a fresh generator per frame: a frame's grasps do not depend on its place in the batch
         prepared = [prepare_frame(f, self.model.cfg.input, np.random.default_rng(self.config.sampling_seed))
@@ -399,7 +442,7 @@ class GraspPredictor:
             ) from exc
         t2 = time.perf_counter()
         results = []
-        for i, (frame, grasps) in enumerate(zip(frames, decoded)):
+        for i, frame, grasps in zip(indices, frames, decoded):
             if len(grasps) == 0:
                 log.warning("frame %d: the model found no graspable point in the workspace (%d points); "
                             "returning no grasps", i, int(frame.valid_mask().sum()))
@@ -412,6 +455,28 @@ class GraspPredictor:
             results.append(out)
         self.last_timings = PredictionTimings(t1 - t0, t2 - t1, time.perf_counter() - t2)
         return results
+
+    def _is_empty_table(self, frame: RGBDFrame, index: int) -> bool:
+        """Whether the frame's workspace is one plane with (almost) nothing on it (logged when so)."""
+        cfg = self.config
+        if cfg.empty_scene_fraction is None:
+            return False
+        valid = np.flatnonzero(frame.valid_mask())
+        rng = np.random.default_rng(cfg.sampling_seed)
+        pick = valid if len(valid) <= FRACTION_SAMPLE else valid[rng.integers(0, len(valid), FRACTION_SAMPLE)]
+        rows, cols = np.divmod(pick, frame.shape[1])
+        k, z = frame.intrinsics, frame.depth[rows, cols].astype(np.float64)
+        points = np.stack([(cols - k.cx) * z / k.fx, (rows - k.cy) * z / k.fy, z], axis=1)
+        share = off_plane_fraction(points, cfg.empty_scene_height, seed=cfg.sampling_seed)
+        if share >= cfg.empty_scene_fraction:
+            return False
+        log.warning(
+            "frame %d: no object in the workspace: %.3f %% of its %d points lie more than %.1f cm off its "
+            "dominant plane (an object needs %.2f %%); returning no grasps (PredictorConfig("
+            "empty_scene_fraction=None) or --no-empty-check turns this off)",
+            index, 100 * share, len(valid), 100 * cfg.empty_scene_height, 100 * cfg.empty_scene_fraction,
+        )
+        return True
 
     def __repr__(self) -> str:
         cfg = self.model.cfg

@@ -24,6 +24,15 @@ PRINCIPAL_POINT_TOLERANCE = 0.25
 far off-centre (e.g. 1280×720 intrinsics on a 640×480 image: cx = 638 vs 320)."""
 DEFAULT_SAMPLING_SEED = 0
 """Seed of the random point sampling, so that one frame always gives the same grasps."""
+EMPTY_SCENE_HEIGHT = 0.02
+"""A workspace point farther than this from the workspace's dominant plane (the table) belongs to an
+object, m. 2 cm: the gripper's finger height, and > 4.5σ of a D435's axial noise at 0.5 m even with 6×
+its nominal disparity noise."""
+EMPTY_SCENE_FRACTION = 0.002
+"""A frame whose workspace has fewer than this share of its points off the plane is an empty table: no
+grasps. Calibrated on synthetic frames (docs/predict.md): an empty table with RealSense-like noise up to
+6× the nominal gives ≤ 0.18 % in the workspace; one object of the demo sample alone on it 5.9–7.6 %,
+the real RealSense frame 37 %, the cluttered demo frame 21 %."""
 
 
 class EmptyWorkspaceError(InputError):
@@ -83,6 +92,10 @@ class PredictorConfig:
         gripper: gripper boxes used by the collision filter.
         sampling_seed: seed of the model's random point sampling (fixed → repeatable predictions).
         principal_point_tolerance: see :data:`PRINCIPAL_POINT_TOLERANCE`; None skips the check.
+        empty_scene_fraction: frames whose workspace has fewer than this share of points more than
+            ``empty_scene_height`` from its dominant plane are an empty table and get no grasps (with a
+            logged warning, without running the network); None turns the check off.
+        empty_scene_height: see :data:`EMPTY_SCENE_HEIGHT`, m.
     """
 
     top_k: int | None = DEFAULT_TOP_K
@@ -96,6 +109,8 @@ class PredictorConfig:
     gripper: GripperSpec = field(default=GRASPNET_GRIPPER)
     sampling_seed: int = DEFAULT_SAMPLING_SEED
     principal_point_tolerance: float | None = PRINCIPAL_POINT_TOLERANCE
+    empty_scene_fraction: float | None = EMPTY_SCENE_FRACTION
+    empty_scene_height: float = EMPTY_SCENE_HEIGHT
 
     def __post_init__(self) -> None:
         if self.top_k is not None and self.top_k < 0:
@@ -114,3 +129,9 @@ class PredictorConfig:
         if self.principal_point_tolerance is not None and not self.principal_point_tolerance > 0:
             raise InputError("PredictorConfig.principal_point_tolerance must be > 0 or None, got "
                              f"{self.principal_point_tolerance}")
+        if self.empty_scene_fraction is not None and not 0 <= self.empty_scene_fraction < 1:
+            raise InputError("PredictorConfig.empty_scene_fraction must lie in [0, 1) or be None (off), got "
+                             f"{self.empty_scene_fraction}")
+        if not (np.isfinite(self.empty_scene_height) and self.empty_scene_height > 0):
+            raise InputError("PredictorConfig.empty_scene_height must be > 0 m, got "
+                             f"{self.empty_scene_height}")

@@ -309,3 +309,37 @@ def test_point_cloud_ply_model(fresh_dataset):
     np.testing.assert_allclose(ds.model_points(7), points)
     with pytest.raises(DatasetError, match="point cloud"):
         ds.model_mesh(7)
+
+
+def test_meta_intrinsics_error_names_the_file(fresh_dataset):
+    ds = GraspNetDataset(fresh_dataset.root)
+    path = ds.layout.meta(SCENE, 0)
+    raw = {k: v for k, v in scipy.io.loadmat(str(path)).items() if not k.startswith("_")}
+    raw["intrinsic_matrix"] = np.array(raw["intrinsic_matrix"], dtype=np.float64)
+    raw["intrinsic_matrix"][0, 1] = np.nan  # a NaN skew was accepted
+    scipy.io.savemat(str(path), raw)
+    with pytest.raises(DatasetError, match=f"{path.name}: key 'intrinsic_matrix'.*NaN"):
+        ds.frame(SCENE, 0)
+    with pytest.raises(DatasetError, match=path.name):
+        ds.intrinsics(SCENE, 0)
+
+
+def test_factor_depth_is_read_and_checked(fresh_dataset, tmp_path):
+    from edgegrasp.data.meta import read_factor_depth, resolve_depth_scale
+
+    ds = GraspNetDataset(fresh_dataset.root)
+    path = ds.layout.meta(SCENE, 0)
+    assert read_factor_depth(path) == 1000.0
+    assert resolve_depth_scale(None, path) == 1000.0 and resolve_depth_scale(1000, path) == 1000.0
+    assert resolve_depth_scale(None, tmp_path / "K.json") == 1000.0  # not a .mat: the default
+    with pytest.raises(InputError, match="differs from factor_depth"):
+        resolve_depth_scale(1.0, path)
+    bad = tmp_path / "bad.mat"
+    scipy.io.savemat(str(bad), {"factor_depth": np.array([[-4.0]])})
+    with pytest.raises(DatasetError, match="bad.mat: key 'factor_depth'"):
+        read_factor_depth(bad)
+    garbage = tmp_path / "garbage.mat"
+    garbage.write_bytes(b"MATLAB 5.0 MAT-file" + b"\x00" * 200)
+    with pytest.raises(DatasetError, match="garbage.mat"):
+        read_factor_depth(garbage)
+    assert ds.expected_ann_ids(SCENE) == list(range(len(ds.camera_poses(SCENE))))

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,11 +18,6 @@ from edgegrasp.geometry.camera import (
 )
 
 K_SMALL = CameraIntrinsics(fx=600.0, fy=500.0, cx=320.0, cy=240.0, width=640, height=480)
-
-
-def realsense_example_dir() -> Path:
-    default = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "realsense_example"
-    return Path(os.environ.get("EDGEGRASP_REALSENSE_EXAMPLE", default))
 
 
 def test_matrix():
@@ -203,10 +196,8 @@ def test_depth_to_metres_bad_values():
         depth_to_metres(np.array([["a", "b"]]))
 
 
-def test_realsense_example_intrinsics():
-    root = realsense_example_dir()
-    if not (root / "meta.mat").is_file():
-        pytest.skip(f"real RealSense example not found at {root} (set EDGEGRASP_REALSENSE_EXAMPLE)")
+def test_realsense_example_intrinsics(realsense_example):
+    root = realsense_example
     from PIL import Image
 
     k = CameraIntrinsics.load(root / "meta.mat")
@@ -217,3 +208,57 @@ def test_realsense_example_intrinsics():
     valid = depth > 0
     columns = points_to_pixels(points[valid][:1000], k)[:, 0]
     np.testing.assert_allclose(columns, np.nonzero(valid)[1][:1000], atol=1e-2)
+
+
+# ---------------------------------------------------------------------------------------------- issue 11
+@pytest.mark.parametrize("raw, scale, unit, suggested", [
+    (40.0, 1000.0, "centimetres given as millimetres", 100),  # was told "use depth_scale=1"
+    (40.0, 1.0, "centimetres given as metres", 100),  # was told "use depth_scale=1000": circular
+    (600.0, 1e6, "millimetres given as micrometres", 1000),  # was told "use depth_scale=1"
+    (600.0, 1.0, "millimetres given as metres", 1000),
+    (0.6, 1000.0, "metres given as millimetres", 1),
+])
+def test_depth_unit_hint_suggests_the_scale_that_fits(raw, scale, unit, suggested):
+    with pytest.raises(InputError, match=f"{unit} \\(use depth_scale={suggested}, ") as info:
+        depth_to_metres(np.full((4, 4), raw), depth_scale=scale, name="d.png")
+    median = raw / suggested
+    assert 0.2 <= median <= 3.0 and f"median at {median:.2f} m" in str(info.value)
+    depth_to_metres(np.full((4, 4), raw), depth_scale=suggested)  # the suggestion is accepted
+
+
+def test_depth_that_is_complex_or_inf_is_named():
+    with pytest.raises(InputError, match="real numeric"):
+        depth_to_metres(np.full((2, 2), 0.5 + 1j), depth_scale=1.0)
+    d = np.ones((3, 3))
+    d[0, :2] = np.inf
+    with pytest.raises(InputError, match=r"infinite depth \(2 pixels\)"):
+        depth_to_metres(d, depth_scale=1.0)
+
+
+def test_intrinsic_matrix_with_nan_skew_is_refused(tmp_path):
+    k = K_SMALL.matrix.copy()
+    k[0, 1] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        CameraIntrinsics.from_matrix(k, 640, 480)
+    path = tmp_path / "0000.mat"
+    savemat(path, {"intrinsic_matrix": k})
+    with pytest.raises(InputError, match="0000.mat"):  # a meta.mat's K error names the file
+        CameraIntrinsics.load(path, 640, 480)
+    npy = tmp_path / "camK.npy"
+    np.save(npy, k)
+    with pytest.raises(InputError, match="camK.npy"):
+        CameraIntrinsics.load(npy, 640, 480)
+
+
+def test_field_of_view(caplog):
+    import logging
+
+    assert K_SMALL.field_of_view_deg()[0] == pytest.approx(2 * np.degrees(np.arctan(320 / 600)))
+    K_SMALL.check_field_of_view()  # 56° x 51°: nothing to say
+    wide = CameraIntrinsics(100.0, 100.0, 320.0, 240.0, 640, 480)  # 145° wide
+    with caplog.at_level(logging.WARNING):
+        wide.check_field_of_view("K")
+    assert "field of view" in caplog.text
+    for fx in (1e-6, 1.88, 6.3, 1e6):
+        with pytest.raises(InputError, match="field of view"):
+            CameraIntrinsics(fx, fx, 639.5, 359.5, 1280, 720).check_field_of_view()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -210,3 +212,78 @@ def test_reflection_is_not_a_rotation():
 def test_non_numeric_array():
     with pytest.raises(InputError, match="numeric"):
         GraspSet.from_array(np.full((2, GRASP_ARRAY_LEN), "x"))
+
+
+# ---------------------------------------------------------------------------------------------- issue 11
+def test_load_npy_of_empty_truncated_or_npz_files_is_a_named_error(tmp_path):
+    empty = tmp_path / "empty.npy"
+    empty.write_bytes(b"")
+    with pytest.raises(InputError, match="empty.npy"):
+        GraspSet.load_npy(empty)
+    whole = GraspSet.from_array(random_array(4)).save_npy(tmp_path / "whole.npy")
+    truncated = tmp_path / "truncated.npy"
+    truncated.write_bytes(whole.read_bytes()[:-10])
+    with pytest.raises(InputError, match="truncated.npy"):
+        GraspSet.load_npy(truncated)
+    archive = tmp_path / "archive.npy"
+    with archive.open("wb") as f:
+        np.savez(f, grasps=random_array(2))
+    with pytest.raises(InputError, match="archive.npy: holds an .npz archive"):
+        GraspSet.load_npy(archive)
+
+
+def test_load_json_errors_are_named(tmp_path):
+    from edgegrasp.grasp.export import load_json, save_json
+
+    good = save_json(GraspSet.from_array(random_array(3)), tmp_path / "good.json")
+    assert len(load_json(good)) == 3
+    record = json.loads(good.read_text())
+    del record["grasps"][1]["rotation"]
+    cases = {
+        "not_json.json": ("{oops", "not valid JSON"),
+        "no_list.json": (json.dumps({"format_version": 1}), "'grasps' list"),
+        "a_list.json": (json.dumps([1, 2]), "'grasps' list"),
+        "no_key.json": (json.dumps(record), r"record 1 lacks \['rotation'\]"),
+        "bad_value.json": (good.read_text().replace('"width": ', '"width": -', 1), "negative width"),
+    }
+    for name, (text, words) in cases.items():
+        (tmp_path / name).write_text(text)
+        with pytest.raises(InputError, match=f"{name}.*{words}"):
+            load_json(tmp_path / name)
+    with pytest.raises(FileNotFoundError):
+        load_json(tmp_path / "absent.json")
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda t: t.__setitem__(3, [5.0, 5.0, 5.0, 5.0]), "bottom row"),
+    (lambda t: t.__setitem__((0, 1), np.nan), "NaN"),
+    (lambda t: t.__setitem__((slice(0, 3), slice(0, 3)), 2 * np.eye(3)), "orthonormal"),
+])
+def test_transformed_refuses_a_transform_that_is_not_rigid(edit, words):
+    g = GraspSet.from_array(random_array(3))
+    t = np.eye(4)
+    edit(t)
+    with pytest.raises(InputError, match=words):
+        g.transformed(t)
+
+
+def test_saved_files_respect_the_umask(tmp_path):
+    import os
+
+    from edgegrasp.grasp.export import save_json
+
+    g = GraspSet.from_array(random_array(2))
+    for mask, mode in ((0o022, 0o644), (0o002, 0o664)):
+        old = os.umask(mask)
+        try:
+            paths = [g.save_npy(tmp_path / f"{mask}.npy"), save_json(g, tmp_path / f"{mask}.json")]
+        finally:
+            os.umask(old)
+        assert [p.stat().st_mode & 0o777 for p in paths] == [mode, mode]
+
+
+def test_object_id_too_large_for_an_integer_is_refused():
+    a = random_array(2).astype(np.float64)
+    a[1, 16] = 1e30  # a corrupt dump: integral, but no int64 holds it
+    with pytest.raises(InputError, match="object_ids"):
+        GraspSet.from_array(a)

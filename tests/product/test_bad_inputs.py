@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import io
 import json
 import logging
+import os
 
 import numpy as np
 import pytest
 import torch
 from PIL import Image
-from product_helpers import SMALL_H, SMALL_W, close_seed_gates, fallback_model
+from product_helpers import SMALL_H, SMALL_W, TABLE_MM, close_seed_gates, fallback_model
 
 from edgegrasp.cli.main import main
 from edgegrasp.errors import DatasetError, InputError
@@ -150,3 +152,182 @@ def test_intrinsics_objects_are_checked_too(predictor, small_frame):
     shifted = CameraIntrinsics(150.0, 150.0, 150.0, 59.5, SMALL_W, SMALL_H)  # cx at the right border
     with pytest.raises(InputError, match="principal point"):
         predictor.predict(small_frame.rgb, small_frame.depth_mm, shifted)
+
+
+# ---------------------------------------------------------------------------------------------- issue 11
+def _write_meta(path, k, factor_depth):
+    from edgegrasp.data.meta import write_meta
+
+    return write_meta(path, {}, k.matrix, factor_depth=factor_depth)
+
+
+def test_factor_depth_of_a_meta_mat_is_used(predictor, small_frame, tmp_path):
+    meta = _write_meta(tmp_path / "meta.mat", small_frame.intrinsics, 4000.0)
+    raw = (small_frame.depth_mm.astype(np.uint32) * 4).astype(np.uint16)  # 4000 units per metre
+    frame = predictor.make_frame(small_frame.rgb, raw, meta)
+    assert float(np.median(frame.depth)) == pytest.approx(TABLE_MM / 1000.0)
+    assert predictor.make_frame(small_frame.rgb, raw, meta, depth_scale=4000).depth.max() == frame.depth.max()
+    with pytest.raises(InputError, match="depth_scale 1000 differs from factor_depth 4000 in .*meta.mat"):
+        predictor.make_frame(small_frame.rgb, raw, meta, depth_scale=1000)
+    from edgegrasp.data.graspnet import read_frame
+
+    rgb_path, depth_path = tmp_path / "c.png", tmp_path / "d.png"
+    Image.fromarray(small_frame.rgb).save(rgb_path)
+    Image.fromarray(raw).save(depth_path)
+    assert float(np.median(read_frame(rgb_path, depth_path, meta).depth)) == pytest.approx(TABLE_MM / 1000.0)
+
+
+def test_predict_cli_takes_the_depth_scale_from_meta_mat(model_under_test, small_frame, tmp_path, capsys):
+    meta = _write_meta(tmp_path / "meta.mat", small_frame.intrinsics, 4000.0)
+    rgb, depth = tmp_path / "c.png", tmp_path / "d.png"
+    Image.fromarray(small_frame.rgb).save(rgb)
+    Image.fromarray((small_frame.depth_mm.astype(np.uint32) * 4).astype(np.uint16)).save(depth)
+    argv = ["predict", "--rgb", str(rgb), "--depth", str(depth), "--intrinsics", str(meta),
+            *model_under_test.cli_args(), "--out", str(tmp_path / "out")]
+    assert main(argv) == 0
+    record = json.loads((tmp_path / "out" / "grasps.json").read_text())
+    assert record["depth_scale"] == 4000.0
+    z = [g["translation"][2] for g in record["grasps"]]
+    assert not z or float(np.median(z)) < 1.0  # grasps at the table's 0.6 m, not at 2.4 m
+    capsys.readouterr()
+    assert main([*argv, "--depth-scale", "1000"]) == 2
+    err = capsys.readouterr().err
+    assert "differs from factor_depth 4000" in err and "Traceback" not in err
+
+
+def test_png_with_a_corrupt_chunk_is_a_named_error(predictor, small_frame, tmp_path, capsys):
+    noise = np.random.default_rng(0).integers(0, 255, (200, 200, 3), dtype=np.uint8)  # > 64 kB: two IDATs
+    buffer = io.BytesIO()
+    Image.fromarray(noise).save(buffer, format="PNG")
+    data = bytearray(buffer.getvalue())
+    second = data.find(b"IDAT", data.find(b"IDAT") + 4)
+    assert second > 0
+    data[second:second + 4] = b"\x00\x01\x02\x03"  # Pillow: SyntaxError("broken PNG file (chunk ...)")
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match="broken.png"):
+        predictor.predict(bad, small_frame.depth_mm, small_frame.intrinsics)
+    with pytest.raises(DatasetError, match="broken.png"):
+        predictor.predict(small_frame.rgb, bad, small_frame.intrinsics)
+    from edgegrasp.data.images import image_size
+
+    bad_header = tmp_path / "header.png"
+    bad_header.write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 40)
+    with pytest.raises(DatasetError, match="header.png"):
+        image_size(bad_header)
+
+
+@pytest.mark.parametrize("fx", [1e-6, 1.88, 6.3])
+def test_absurd_focal_length_is_an_error(predictor, small_frame, fx):
+    k = CameraIntrinsics(fx, fx, small_frame.intrinsics.cx, small_frame.intrinsics.cy, SMALL_W, SMALL_H)
+    with pytest.raises(InputError, match="field of view"):
+        predictor.predict(small_frame.rgb, small_frame.depth_mm, k)
+
+
+def test_implausible_focal_length_is_a_warning(predictor, small_frame, caplog):
+    k = CameraIntrinsics(25.0, 25.0, small_frame.intrinsics.cx, small_frame.intrinsics.cy, SMALL_W, SMALL_H)
+    assert 120 < k.field_of_view_deg()[0] < 160
+    with caplog.at_level(logging.WARNING):
+        predictor.make_frame(small_frame.rgb, small_frame.depth_mm, k)
+    assert caplog.text.count("field of view") == 1
+
+
+def _out_path(tmp_path, where, monkeypatch):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file")
+    if where == "file":
+        return blocker
+    if where == "under a file":
+        return blocker / "out"
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    if os.access(locked, os.W_OK):  # root ignores the mode bits: make the check see a read-only folder
+        real_access = os.access
+        monkeypatch.setattr(os, "access", lambda p, mode: str(p) != str(locked) and real_access(p, mode))
+    return locked / "out"
+
+
+@pytest.mark.parametrize("command", ["predict", "demo"])
+@pytest.mark.parametrize("where", ["file", "under a file", "read-only"])
+def test_bad_out_folder_is_a_named_error_before_the_model_loads(model_under_test, small_frame, tmp_path,
+                                                                capsys, monkeypatch, command, where):
+    out = _out_path(tmp_path, where, monkeypatch)
+
+    def must_not_load(args):
+        raise AssertionError("the model was loaded before --out was checked")
+
+    monkeypatch.setattr(f"edgegrasp.cli.{command}.predictor_from_args", must_not_load)
+    rgb, depth, k = tmp_path / "c.png", tmp_path / "d.png", tmp_path / "K.json"
+    Image.fromarray(small_frame.rgb).save(rgb)
+    Image.fromarray(small_frame.depth_mm).save(depth)
+    small_frame.intrinsics.to_json(k)
+    inputs = ["--rgb", str(rgb), "--depth", str(depth), "--intrinsics", str(k)]
+    try:
+        code = main([command, *(inputs if command == "predict" else []), *model_under_test.cli_args(),
+                     "--out", str(out)])
+    finally:
+        if (tmp_path / "locked").exists():
+            (tmp_path / "locked").chmod(0o755)
+    err = capsys.readouterr().err
+    assert code == 2 and f"edgegrasp {command}: error: --out" in err and "Traceback" not in err
+
+
+def test_outputs_are_replaced_as_a_set_or_not_at_all(predictor, small_frame, tmp_path, monkeypatch):
+    from edgegrasp import prediction_outputs
+    from edgegrasp.errors import OutputError
+
+    frame = predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
+    grasps = predictor.predict_frame(frame)
+    out = tmp_path / "out"
+    files = prediction_outputs.write_prediction(out, frame, grasps, {"run": 1})
+    before = {p.name: p.read_bytes() for p in files.all()}
+
+    def disk_full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(prediction_outputs, "export_scene", disk_full)  # the last of the four files
+    with pytest.raises(OutputError, match="no space left on device"):
+        prediction_outputs.write_prediction(out, frame, grasps[:1], {"run": 2})
+    assert {p.name: p.read_bytes() for p in files.all()} == before  # the previous run's set, untouched
+    assert sorted(p.name for p in out.iterdir()) == sorted(before)  # no staging folder left
+    with pytest.raises(OutputError):
+        prediction_outputs.write_prediction(tmp_path / "new", frame, grasps, {"run": 3})
+    assert not (tmp_path / "new").exists()
+
+
+def test_output_files_respect_the_umask(predictor, small_frame, tmp_path):
+    from edgegrasp.prediction_outputs import write_prediction
+
+    frame = predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
+    old = os.umask(0o022)
+    try:
+        files = write_prediction(tmp_path / "out", frame, predictor.predict_frame(frame))
+    finally:
+        os.umask(old)
+    assert {oct(p.stat().st_mode & 0o777) for p in files.all()} == {oct(0o644)}
+
+
+def test_npz_or_empty_files_under_npy_names_are_named(predictor, small_frame, tmp_path):
+    archive = tmp_path / "depth.npy"
+    with archive.open("wb") as f:
+        np.savez(f, depth=small_frame.depth_mm)
+    with pytest.raises(DatasetError, match="depth.npy: holds an .npz archive"):
+        predictor.predict(small_frame.rgb, archive, small_frame.intrinsics)
+    empty = tmp_path / "empty.npy"
+    empty.write_bytes(b"")
+    with pytest.raises(DatasetError, match="empty.npy"):
+        predictor.predict(small_frame.rgb, empty, small_frame.intrinsics)
+    camk = tmp_path / "camK.npy"
+    with camk.open("wb") as f:
+        np.savez(f, k=small_frame.intrinsics.matrix)
+    with pytest.raises(DatasetError, match="camK.npy: holds an .npz archive"):
+        predictor.predict(small_frame.rgb, small_frame.depth_mm, camk)
+    from edgegrasp.data.graspnet import read_frame
+
+    rgb = tmp_path / "c.png"
+    Image.fromarray(small_frame.rgb).save(rgb)
+    small_frame.intrinsics.to_json(tmp_path / "K.json")
+    for bad in (archive, empty):
+        with pytest.raises(DatasetError, match=bad.name):
+            read_frame(rgb, bad, tmp_path / "K.json")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -83,6 +84,57 @@ def test_dump_refuses_to_mix_checkpoints(predictor, sample, tmp_path):
                    progress=False)
 
 
+def test_dump_resume_compares_weights_and_every_setting(model_under_test, sample, tmp_path, monkeypatch,
+                                                       capsys):
+    import torch
+
+    from edgegrasp.models.checkpoint import load_checkpoint, save_checkpoint
+    from edgegrasp.predictor import GraspPredictor
+
+    ckpt = tmp_path / "last.pt"
+    shutil.copy(model_under_test.checkpoint, ckpt)
+    monkeypatch.chdir(tmp_path)
+    dump = tmp_path / "dump"
+    flags = model_under_test.cli_args()[2:]  # without "--checkpoint PATH"
+    args = ["dump", "--dataset", str(sample.root), "--no-progress", *flags, "--out", str(dump)]
+    assert main([*args, "--checkpoint", "last.pt"]) == 0  # a relative path ...
+    # the sample has no test scene: the default split falls back to 'all' instead of failing
+    assert "dumped 1 frame(s)" in capsys.readouterr().out
+    assert main([*args, "--checkpoint", str(ckpt)]) == 0  # ... and the absolute one: the same checkpoint
+    assert "dumped 0 frame(s)" in capsys.readouterr().out
+    info = json.loads((dump / DUMP_INFO).read_text())
+    assert info["checkpoint"] == str(ckpt.resolve()) and len(info["weights_sha256"]) == 64
+    assert info["splits"] == ["all"] and info["cameras"] == [DEMO_CAMERA]
+
+    predictor = GraspPredictor.from_checkpoint(ckpt, config=model_under_test.predictor().config)
+    changes = {"top_k": 10, "nms": False, "collision_thresh": 0.5}
+    for name, value in changes.items():
+        with pytest.raises(InputError, match=f"{name}: .* → {json.dumps(value)}"):
+            dump_split(predictor.with_config(**{name: value}), sample, dump, split="all", progress=False)
+    with pytest.raises(InputError, match="workspace: true → false"):
+        dump_split(predictor, sample, dump, split="all", use_workspace=False, progress=False)
+
+    model, _ = load_checkpoint(ckpt)  # "retrained": other weights saved at the same path
+    with torch.no_grad():
+        next(model.parameters()).add_(1e-3)
+    save_checkpoint(ckpt, model)
+    retrained = GraspPredictor.from_checkpoint(ckpt, config=predictor.config)
+    with pytest.raises(InputError, match="checkpoint weights: .*last.pt"):
+        dump_split(retrained, sample, dump, split="all", progress=False)
+    assert json.loads((dump / DUMP_INFO).read_text()) == info  # a refused resume changes nothing
+
+
+@pytest.mark.parametrize("content, words", [("{not json", "cannot be read"), ("[1, 2]", "got a list")])
+def test_dump_info_that_is_corrupt_is_named(predictor, sample, tmp_path, content, words):
+    from edgegrasp.errors import DatasetError
+
+    dump = tmp_path / "dump"
+    dump.mkdir()
+    (dump / DUMP_INFO).write_text(content)
+    with pytest.raises(DatasetError, match=f"{DUMP_INFO}.*{words}"):
+        dump_split(predictor, sample, dump, split="all", progress=False)
+
+
 def test_ship_checkpoint_keeps_only_the_model_and_provenance(model_under_test, tmp_path):
     import runpy
 
@@ -102,5 +154,9 @@ def test_ship_checkpoint_keeps_only_the_model_and_provenance(model_under_test, t
     payload = torch.load(dest, weights_only=False)
     assert "optimizer" not in payload and payload["state"] == {"epoch": 3}
     assert payload["provenance"]["source"] == str(training)
+    from edgegrasp.utils.provenance import code_version
+
+    # the git SHA of the code that shipped it and of the code that trained it (here the same)
+    assert payload["code_version"] == code_version() == payload["provenance"]["source_code_version"]
     with pytest.raises(SystemExit, match="not gsnet_paper"):
         ship(training, tmp_path / "x.pt", "gsnet_paper")

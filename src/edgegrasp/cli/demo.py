@@ -13,6 +13,7 @@ import argparse
 from pathlib import Path
 
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.utils.outputs import check_output_dir
 
 DEFAULT_OUT = Path("edgegrasp_demo")
 """Output folder when ``--out`` is not given (relative to the working directory)."""
@@ -34,11 +35,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from edgegrasp.cli.prediction_outputs import format_grasps
     from edgegrasp.demo import run_demo
     from edgegrasp.eval.ap import APSummary
     from edgegrasp.eval.protocol import GRASPNET_PROTOCOL
+    from edgegrasp.prediction_outputs import format_grasps
 
+    check_output_dir(args.out, "--out")  # before loading the model and predicting
     predictor = predictor_from_args(args)
     result = run_demo(predictor, args.out, sample_root=args.sample, info=run_info(predictor))
     ev = result.evaluation

@@ -11,10 +11,17 @@ Resumable: frames already in ``dump/`` are skipped (``--overwrite`` predicts the
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 from edgegrasp.cli.eval import SPLIT_CHOICES, parse_scene_ids
 from edgegrasp.cli.predictor_args import ALL_GRASPS, add_predictor_arguments, predictor_from_args, run_info
+
+DEFAULT_SPLIT = "test"
+"""Split dumped when ``--split`` is not given and the dataset has test scenes."""
+FALLBACK_SPLIT = "all"
+"""Split dumped by default when the dataset has no test scene (e.g. synth data from few meshes)."""
+log = logging.getLogger(__name__)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -25,7 +32,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                     "(N x 17, camera frame), ready for `edgegrasp eval` and graspnetAPI.",
     )
     p.add_argument("--dataset", required=True, type=Path, help="dataset root (GraspNet-1Billion layout)")
-    p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="scenes to predict (default: test)")
+    p.add_argument("--split", default=None, choices=SPLIT_CHOICES,
+                   help=f"scenes to predict (default: {DEFAULT_SPLIT}; {FALLBACK_SPLIT} when the dataset has "
+                        "no test scene)")
     p.add_argument("--scenes", default=None,
                    help="explicit scene ids instead of the split's, e.g. '100-102,105'")
     p.add_argument("--camera", default="realsense", help="camera folder (realsense or kinect)")
@@ -39,17 +48,27 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def default_split(splits: dict[str, list[int]]) -> str:
+    """``test`` when the dataset's splits give it scenes, else ``all`` (with a warning)."""
+    if splits.get(DEFAULT_SPLIT):
+        return DEFAULT_SPLIT
+    log.warning("the dataset has no %s scene (splits: %s); dumping split %r", DEFAULT_SPLIT,
+                {name: len(ids) for name, ids in splits.items()}, FALLBACK_SPLIT)
+    return FALLBACK_SPLIT
+
+
 def run(args: argparse.Namespace) -> int:
     from edgegrasp.data.graspnet import GraspNetDataset
     from edgegrasp.dump import dump_split
 
     dataset = GraspNetDataset(args.dataset, camera=args.camera)
+    split = args.split or (DEFAULT_SPLIT if args.scenes else default_split(dataset.splits()))
     predictor = predictor_from_args(args)
     summary = dump_split(
         predictor,
         dataset,
         args.out,
-        split=args.split,
+        split=split,
         scene_ids=parse_scene_ids(args.scenes) if args.scenes else None,
         use_workspace=not args.no_workspace,
         batch_size=args.batch_size,

@@ -13,9 +13,11 @@ import logging
 from pathlib import Path
 
 from edgegrasp.data.graspnet import GraspNetDataset
+from edgegrasp.errors import InputError
 from edgegrasp.eval.edge import EDGE_PX
 from edgegrasp.eval.force_closure import NORMAL_METHOD
-from edgegrasp.eval.runner import EvalReport, EvalSettings, evaluate_dump
+from edgegrasp.eval.runner import EvalReport, EvalSettings, accuracy_path, evaluate_dump
+from edgegrasp.utils.outputs import check_output_file
 
 SPLIT_CHOICES = ("test_seen", "test_similar", "test_novel", "test", "all", "train")
 log = logging.getLogger(__name__)
@@ -40,12 +42,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--edge-only", action="store_true", help="edge-only AP (paper Table III)")
     p.add_argument("--edge-px", type=float, default=EDGE_PX, help=f"edge band, pixels (default {EDGE_PX:g})")
+    p.add_argument("--allow-missing", action="store_true",
+                   help="score the frames present when some frames of the scenes have no ground truth "
+                        "(default: an error); the report lists the frames left out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
-def parse_scene_ids(text: str) -> list[int]:
-    """``"100-102,105"`` → ``[100, 101, 102, 105]``."""
+def parse_scene_ids(text: str, option: str = "--scenes") -> list[int]:
+    """``"100-102,105"`` → ``[100, 101, 102, 105]`` (each id once, in the order given).
+
+    Raises:
+        InputError: not ids and ranges, a reversed range (``"5-3"``), or no id at all.
+    """
     out: list[int] = []
     for part in text.split(","):
         part = part.strip()
@@ -53,18 +62,32 @@ def parse_scene_ids(text: str) -> list[int]:
             continue
         lo, _, hi = part.partition("-")
         try:
-            out.extend(range(int(lo), int(hi or lo) + 1))
+            first, last = int(lo), int(hi or lo)
         except ValueError:
-            raise ValueError(f"--scenes: expected ids like '100-102,105', got {text!r}") from None
-    return out
+            raise InputError(f"{option}: expected non-negative ids like '100-102,105', "
+                             f"got {text!r}") from None
+        if first < 0 or last < first:
+            raise InputError(f"{option}: the range {part!r} is reversed or negative (write "
+                             f"'{min(first, last)}-{max(first, last)}'); got {text!r}")
+        out.extend(range(first, last + 1))
+    if not out:
+        raise InputError(f"{option}: no scene id in {text!r}")
+    return list(dict.fromkeys(out))
 
 
 def format_table(report: EvalReport) -> str:
-    """Rows per split: frames, AP, AP0.8, AP0.4 (percent), like the paper's Table I."""
+    """Rows per split: frames scored and expected, AP, AP0.8, AP0.4 (percent), like the paper's Table I."""
     title = "edge-only AP" if report.settings.edge_px is not None else "AP"
-    lines = [f"{'split':<14}{'frames':>8}{title:>14}{'AP0.8':>9}{'AP0.4':>9}"]
-    for name, s in report.split_summaries().items():
-        lines.append(f"{name:<14}{s.num_frames:>8d}{s.ap:>14.2f}{s.ap08:>9.2f}{s.ap04:>9.2f}")
+    lines = [f"{'split':<14}{'frames':>8}{'of':>6}{title:>14}{'AP0.8':>9}{'AP0.4':>9}"]
+    for name, scenes in report.split_scenes().items():
+        s = report.summary(scenes)
+        lines.append(f"{name:<14}{s.num_frames:>8d}{report.expected_frames(scenes):>6d}"
+                     f"{s.ap:>14.2f}{s.ap08:>9.2f}{s.ap04:>9.2f}")
+    lines.append(f"scored {report.scored_frames()} of the {report.expected_frames()} frames of split "
+                 f"{report.split!r}")
+    if report.missing_ground_truth:
+        lines.append(f"({len(report.missing_ground_truth)} frame(s) have no ground truth in the dataset and "
+                     "were left out: --allow-missing; see missing_ground_truth in the JSON)")
     missing = sum(f.status == "missing" for f in report.frames)
     if missing:
         lines.append(f"({missing} frame(s) had no dump file and count as zero)")
@@ -74,6 +97,9 @@ def format_table(report: EvalReport) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
+    out = args.out or args.dump / f"eval_{args.split}_{args.camera}.json"
+    check_output_file(out, "--out")  # before the evaluation, not after it
+    check_output_file(accuracy_path(out), "--out's per-frame arrays")
     dataset = GraspNetDataset(args.dataset, camera=args.camera)
     settings = EvalSettings(
         pose_source=args.poses,
@@ -89,9 +115,9 @@ def run(args: argparse.Namespace) -> int:
         settings=settings,
         workers=args.workers,
         progress=not args.no_progress,
+        allow_missing=args.allow_missing,
     )
     print(format_table(report))
-    out = args.out or args.dump / f"eval_{args.split}_{args.camera}.json"
     json_path, npz_path = report.save(out)
     print(f"wrote {json_path} and {npz_path}")
     return 0

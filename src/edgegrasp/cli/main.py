@@ -14,6 +14,8 @@ import sys
 from edgegrasp import __version__
 from edgegrasp.errors import EdgeGraspError
 
+INTERRUPTED_EXIT_CODE = 130
+"""Exit code after Ctrl-C (128 + SIGINT), as shells report it."""
 SUBCOMMANDS = ("demo", "predict", "dump", "synth", "graspness", "train", "eval")
 """Modules under ``edgegrasp.cli``; a name whose module is not present yet is skipped."""
 
@@ -51,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     except (EdgeGraspError, FileNotFoundError, ValueError) as exc:
         print(f"edgegrasp {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: a line, not a traceback (resumable jobs say so themselves)
+        print(f"edgegrasp {args.command}: interrupted", file=sys.stderr)
+        return INTERRUPTED_EXIT_CODE
 
 
 if __name__ == "__main__":

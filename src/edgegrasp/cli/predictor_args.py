@@ -10,7 +10,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from edgegrasp.grasp.collision import COLLISION_THRESH
-from edgegrasp.predictor_config import DEFAULT_TOP_K, PredictorConfig
+from edgegrasp.predictor_config import (
+    DEFAULT_TOP_K,
+    EMPTY_SCENE_FRACTION,
+    EMPTY_SCENE_HEIGHT,
+    PredictorConfig,
+)
 
 if TYPE_CHECKING:
     from edgegrasp.predictor import GraspPredictor
@@ -21,7 +26,8 @@ ALL_GRASPS = 0
 
 def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAULT_TOP_K,
                             collision_thresh: float = COLLISION_THRESH) -> None:
-    """``--checkpoint``, ``--device``, ``--top-k``, ``--collision-thresh``, ``--no-nms``, ``--threads``."""
+    """``--checkpoint``, ``--device``, ``--top-k``, ``--collision-thresh``, ``--no-nms``,
+    ``--no-empty-check``, ``--threads``."""
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="model checkpoint (default: the shipped edgegrasp_small.pt)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default: cpu)")
@@ -31,6 +37,10 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="drop grasps whose gripper overlaps the scene cloud by more than this fraction "
                              f"of its voxels; negative = no collision filter (default: {collision_thresh:g})")
     parser.add_argument("--no-nms", action="store_true", help="skip grasp NMS (3 cm, 30 degrees)")
+    parser.add_argument("--no-empty-check", action="store_true",
+                        help="predict even when the workspace looks like an empty table (fewer than "
+                             f"{100 * EMPTY_SCENE_FRACTION:g} %% of its points more than "
+                             f"{100 * EMPTY_SCENE_HEIGHT:g} cm off its dominant plane); default: no grasps")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: torch's; 1 is often faster on a busy machine)")
 
@@ -43,6 +53,7 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
         top_k=None if args.top_k == ALL_GRASPS else args.top_k,
         nms=not args.no_nms,
         collision_thresh=None if args.collision_thresh < 0 else args.collision_thresh,
+        empty_scene_fraction=None if args.no_empty_check else EMPTY_SCENE_FRACTION,
     )
 
 
@@ -67,5 +78,6 @@ def run_info(predictor: GraspPredictor) -> dict:
         "model": f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}",
         "device": str(predictor.device),
         "predictor": {"top_k": cfg.top_k, "nms": cfg.nms, "collision_thresh": cfg.collision_thresh,
-                      "collision_voxel_size": cfg.collision_voxel_size, "sampling_seed": cfg.sampling_seed},
+                      "collision_voxel_size": cfg.collision_voxel_size, "sampling_seed": cfg.sampling_seed,
+                      "empty_scene_fraction": cfg.empty_scene_fraction},
     }

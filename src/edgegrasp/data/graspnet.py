@@ -24,13 +24,14 @@ from edgegrasp.data.grasp_labels import (
 )
 from edgegrasp.data.images import image_size, read_depth, read_label, read_mask, read_rgb
 from edgegrasp.data.layout import GraspNetLayout, dump_path
-from edgegrasp.data.meta import FrameMeta, read_meta
+from edgegrasp.data.meta import FrameMeta, read_meta, resolve_depth_scale
 from edgegrasp.data.sdf_file import SdfGrid, read_sdf
 from edgegrasp.data.splits import default_splits, read_splits, select_split
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres, depth_to_points
 from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.utils.npy import read_npy
 
 __all__ = ["GraspNetDataset", "dump_path", "read_frame"]
 
@@ -111,6 +112,17 @@ class GraspNetDataset:
                 return ids
         return []
 
+    def expected_ann_ids(self, scene_id: int) -> list[int]:
+        """Frame ids the scene should have for this camera: one per pose in ``camera_poses.npy``.
+
+        GraspNet's writer (and ``edgegrasp synth``) writes the camera poses before any frame, so a scene
+        whose frames were lost (an interrupted job, a partial copy) still says how many it should hold.
+
+        Raises:
+            DatasetError: ``camera_poses.npy`` is missing or malformed (the path is named).
+        """
+        return list(range(self.camera_poses(scene_id).shape[0]))
+
     def object_ids(self, scene_id: int) -> list[int]:
         """0-based object ids of the scene, in ``object_id_list.txt`` order (= collision label order)."""
         path = self.layout.object_id_list(scene_id)
@@ -149,7 +161,11 @@ class GraspNetDataset:
         label_path = self.layout.label(scene_id, ann_id)
         rgb, raw, label = read_rgb(rgb_path), read_depth(depth_path), read_label(label_path)
         _check_same_size({rgb_path: rgb.shape, depth_path: raw.shape, label_path: label.shape})
-        k = CameraIntrinsics.from_matrix(meta.intrinsic_matrix, raw.shape[1], raw.shape[0])
+        try:
+            k = CameraIntrinsics.from_matrix(meta.intrinsic_matrix, raw.shape[1], raw.shape[0])
+        except InputError as exc:
+            meta_path = self.layout.meta(scene_id, ann_id)
+            raise DatasetError(f"{meta_path}: key 'intrinsic_matrix': {exc}") from exc
         depth = depth_to_metres(raw, meta.factor_depth, name=str(depth_path))
         return RGBDFrame(rgb=rgb, depth=depth, intrinsics=k, label=label)
 
@@ -275,10 +291,7 @@ def _check_same_size(shapes: dict[Path, tuple[int, ...]]) -> None:
 def _load_npy(path: Path) -> np.ndarray:
     if not path.is_file():
         raise DatasetError(f"file not found: {path}")
-    try:
-        return np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
-        raise DatasetError(f"{path}: cannot be read as a .npy array ({exc})") from exc
+    return read_npy(path, DatasetError)
 
 
 def _load_transforms(path: Path, stacked: bool) -> np.ndarray:
@@ -311,7 +324,7 @@ def read_frame(
     depth_path: str | Path,
     meta_or_intrinsics_path: str | Path,
     mask_path: str | Path | None = None,
-    depth_scale: float = 1000.0,
+    depth_scale: float | None = None,
 ) -> RGBDFrame:
     """One RGB-D frame from a user's camera (or a GraspNet frame), as an ``RGBDFrame``.
 
@@ -321,7 +334,8 @@ def read_frame(
         meta_or_intrinsics_path: GraspNet ``meta.mat`` (``intrinsic_matrix``), ``.json`` (fx, fy, cx, cy,
             width, height) or a 3×3 ``.npy``. When the file carries an image size, the images must match it.
         mask_path: optional workspace mask image (nonzero = inside).
-        depth_scale: raw depth units per metre (1000 = millimetres, 1 = metres).
+        depth_scale: raw depth units per metre (1000 = millimetres, 1 = metres); None = the
+            ``factor_depth`` of a ``meta.mat``, else 1000. Given with a ``meta.mat``, it must match.
     Returns:
         RGBDFrame with depth in metres (float32, 0 = no reading) and no label.
     Raises:
@@ -341,7 +355,8 @@ def read_frame(
         intrinsics.check_image(raw.shape, f"depth image {depth_path}")
     except InputError as exc:
         raise InputError(f"{exc} (from {k_path})") from exc
-    depth = depth_to_metres(raw, depth_scale, name=str(depth_path))
+    scale = resolve_depth_scale(depth_scale, k_path)
+    depth = depth_to_metres(raw, scale, name=str(depth_path))
     mask = None
     if mask_path is not None:
         mask = read_mask(mask_path)

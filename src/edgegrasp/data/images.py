@@ -5,6 +5,8 @@ label (object id + 1, 0 = background), boolean workspace masks. Writers are atom
 from __future__ import annotations
 
 import io
+import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +21,9 @@ UINT8_MAX = np.iinfo(np.uint8).max
 """Largest label value stored as an 8-bit PNG; larger ones are written as 16-bit."""
 _INT_MODES = ("I", "I;16", "I;16B", "I;16L", "I;16N")
 """Pillow modes of single-channel 16/32-bit integer images (16-bit PNGs open as I;16 or I)."""
+PILLOW_READ_ERRORS = (OSError, SyntaxError, ValueError, EOFError, struct.error, zlib.error,
+                      Image.DecompressionBombError)
+"""What Pillow raises on a corrupt, truncated or oversized file: a broken PNG chunk is a ``SyntaxError``."""
 
 
 def _open(path: str | Path, what: str) -> Image.Image:
@@ -28,7 +33,7 @@ def _open(path: str | Path, what: str) -> Image.Image:
     try:
         img = Image.open(path)
         img.load()
-    except OSError as exc:
+    except PILLOW_READ_ERRORS as exc:
         raise DatasetError(f"{path}: cannot be read as an image ({exc})") from exc
     return img
 
@@ -38,8 +43,11 @@ def image_size(path: str | Path) -> tuple[int, int]:
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"image file not found: {path}")
-    with Image.open(path) as img:
-        return img.size
+    try:
+        with Image.open(path) as img:
+            return img.size
+    except PILLOW_READ_ERRORS as exc:
+        raise DatasetError(f"{path}: cannot be read as an image ({exc})") from exc
 
 
 def read_rgb(path: str | Path) -> np.ndarray:

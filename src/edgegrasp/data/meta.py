@@ -16,6 +16,7 @@ import scipy.io
 
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.utils.atomic import write_bytes_atomic
+from edgegrasp.utils.matfile import load_mat
 
 GRASPNET_FACTOR_DEPTH = 1000.0
 """GraspNet's depth units per metre: depth PNGs hold millimetres."""
@@ -50,10 +51,7 @@ def read_meta(path: str | Path) -> FrameMeta:
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"meta file not found: {path}")
-    try:
-        raw = scipy.io.loadmat(str(path))
-    except (ValueError, OSError) as exc:
-        raise DatasetError(f"{path}: cannot be read as a .mat file ({exc})") from exc
+    raw = _loadmat(path)
     missing = [k for k in META_KEYS if k not in raw]
     if missing:
         raise DatasetError(f"{path}: missing key(s) {missing}; a GraspNet meta file has {list(META_KEYS)}")
@@ -75,9 +73,7 @@ def read_meta(path: str | Path) -> FrameMeta:
     k = np.asarray(raw["intrinsic_matrix"], dtype=np.float64)
     if k.shape != (3, 3):
         raise DatasetError(f"{path}: key 'intrinsic_matrix' must be (3, 3), got {k.shape}")
-    factor = np.asarray(raw["factor_depth"], dtype=np.float64).reshape(-1)
-    if factor.shape != (1,) or not factor[0] > 0:
-        raise DatasetError(f"{path}: key 'factor_depth' must be one positive number, got {factor.tolist()}")
+    factor = _factor_depth(raw["factor_depth"], path)
     n = poses.shape[2]
     mats = np.tile(np.eye(4), (n, 1, 1))
     mats[:, :3, :] = np.moveaxis(poses, 2, 0)
@@ -85,8 +81,73 @@ def read_meta(path: str | Path) -> FrameMeta:
         object_ids=np.round(cls).astype(np.int64) - 1,
         poses=mats,
         intrinsic_matrix=k,
-        factor_depth=float(factor[0]),
+        factor_depth=factor,
     )
+
+
+def _loadmat(path: Path, keys: list[str] | None = None) -> dict:
+    return load_mat(path, keys, DatasetError)
+
+
+def _factor_depth(value: object, path: Path) -> float:
+    factor = np.asarray(value).reshape(-1)
+    if (
+        factor.shape != (1,)
+        or not np.issubdtype(factor.dtype, np.number)
+        or np.iscomplexobj(factor)
+        or not (np.isfinite(factor[0]) and factor[0] > 0)
+    ):
+        raise DatasetError(
+            f"{path}: key 'factor_depth' must be one positive number (depth units per metre), "
+            f"got {factor.tolist()}"
+        )
+    return float(factor[0])
+
+
+def read_factor_depth(path: str | Path) -> float | None:
+    """``factor_depth`` (depth units per metre) of a ``.mat`` file; None when it has no such key.
+
+    Raises:
+        DatasetError: the file is missing or unreadable, or the value is not one positive number.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"meta file not found: {path}")
+    raw = _loadmat(path, ["factor_depth"])
+    return _factor_depth(raw["factor_depth"], path) if "factor_depth" in raw else None
+
+
+DEPTH_SCALE_RTOL = 1e-6
+"""Relative difference below which a given depth scale and a meta file's ``factor_depth`` agree."""
+
+
+def resolve_depth_scale(
+    depth_scale: float | None, intrinsics_source: object, default: float = GRASPNET_FACTOR_DEPTH
+) -> float:
+    """The depth units per metre of a frame: the given ``depth_scale``, else the ``factor_depth`` of a
+    ``.mat`` intrinsics file, else ``default``.
+
+    Args:
+        depth_scale: what the caller gave (None = not given).
+        intrinsics_source: the intrinsics argument; only a ``.mat`` path is read (for ``factor_depth``).
+        default: the scale when neither says (1000 = millimetres).
+    Raises:
+        InputError: ``depth_scale`` is not a positive number, or differs from the meta file's.
+        DatasetError: the ``.mat`` file is unreadable or its ``factor_depth`` is malformed.
+    """
+    if depth_scale is not None and not (np.isfinite(depth_scale) and depth_scale > 0):
+        raise InputError(f"depth_scale must be a positive number of depth units per metre, got {depth_scale}")
+    factor = None
+    if isinstance(intrinsics_source, (str, Path)) and Path(intrinsics_source).suffix.lower() == ".mat":
+        factor = read_factor_depth(intrinsics_source)
+    if depth_scale is None:
+        return default if factor is None else factor
+    if factor is not None and abs(depth_scale - factor) > DEPTH_SCALE_RTOL * factor:
+        raise InputError(
+            f"depth_scale {depth_scale:g} differs from factor_depth {factor:g} in {intrinsics_source}; give "
+            "no depth scale to use the meta file's, or the matching one"
+        )
+    return float(depth_scale)
 
 
 def check_rigid(transform: np.ndarray, what: str) -> np.ndarray:

@@ -6,7 +6,14 @@ frame from arrays), :class:`EvalProtocol` (the metric's constants), :class:`APSu
 
 from edgegrasp.eval.ap import APSummary, EvalObject, FrameEvaluation, FrameScene, evaluate_frame
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL, EvalProtocol
-from edgegrasp.eval.runner import DumpError, EvalReport, EvalSettings, evaluate_dump, load_dump
+from edgegrasp.eval.runner import (
+    DumpError,
+    EvalReport,
+    EvalSettings,
+    MissingFramesError,
+    evaluate_dump,
+    load_dump,
+)
 
 __all__ = [
     "APSummary",
@@ -18,6 +25,7 @@ __all__ = [
     "FrameEvaluation",
     "FrameScene",
     "GRASPNET_PROTOCOL",
+    "MissingFramesError",
     "evaluate_dump",
     "evaluate_frame",
     "load_dump",

@@ -1,8 +1,12 @@
 """Evaluate a dump folder over the scenes of a split: per-frame (top_k, n_μ) precision, AP summary, report.
 
 A dump is graspnetAPI's layout, ``DUMP/scene_XXXX/<camera>/NNNN.npy`` with (N, 17) grasps in the
-camera frame. Frames are those of the dataset (``GraspNetDataset.ann_ids``); a frame whose dump file
-is missing scores zero (with a warning), a malformed file raises :class:`DumpError` naming it.
+camera frame. The frames a scene should have are one per pose in its ``camera_poses.npy``
+(``GraspNetDataset.expected_ann_ids``); a frame among them without its ground truth (``meta/NNNN.mat``,
+or the XML annotation with ``pose_source="xml"``) is a :class:`MissingFramesError` unless
+``allow_missing`` is given, in which case it is left out of the AP and listed in the report. A frame
+whose dump file is missing scores zero (with a warning), a malformed file raises :class:`DumpError`
+naming it.
 Frames run in a process pool with ``workers > 1``; each process builds an object's model points and
 ray caster once.
 """
@@ -34,6 +38,8 @@ from edgegrasp.eval.model_points import TableGrid, voxel_sample_points
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL, EvalProtocol
 from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN, GraspSet
 from edgegrasp.utils.atomic import atomic_write, write_text_atomic
+from edgegrasp.utils.npy import read_npy
+from edgegrasp.utils.outputs import output_errors
 
 log = logging.getLogger(__name__)
 
@@ -46,8 +52,16 @@ WIDTH_COLUMN = 1
 """Column of the width in graspnetAPI's 17-column grasp array."""
 
 
+MISSING_LIST_LEN = 10
+"""Scenes / frames named in a message about missing ground truth before it says "..."."""
+
+
 class DumpError(InputError):
     """A grasp dump file is malformed (not an (N, 17) finite array with proper rotations)."""
+
+
+class MissingFramesError(DatasetError):
+    """Frames that a split's scenes should have are not in the dataset (their ground truth is gone)."""
 
 
 @dataclass(frozen=True)
@@ -120,7 +134,13 @@ class EvalSettings:
 
 @dataclass(frozen=True)
 class EvalReport:
-    """All frames of one evaluation and where they came from."""
+    """All frames of one evaluation and where they came from.
+
+    Attributes:
+        expected: ``{scene id: frames it should have}`` (``camera_poses.npy``); empty = ``frames``' scenes.
+        missing_ground_truth: (scene, ann) frames that should exist but have no ground truth in the
+            dataset; not scored (only possible with ``allow_missing``).
+    """
 
     dataset: str
     dump: str
@@ -129,6 +149,19 @@ class EvalReport:
     settings: EvalSettings
     frames: tuple[FrameResult, ...]
     splits: dict[str, list[int]]
+    expected: dict[int, int] = field(default_factory=dict)
+    missing_ground_truth: tuple[tuple[int, int], ...] = ()
+
+    def expected_frames(self, scene_ids: Iterable[int] | None = None) -> int:
+        """Frames the scenes of ``scene_ids`` (all evaluated scenes when None) should have."""
+        expected = self.expected or _count_by_scene(self.frames)
+        wanted = expected.keys() if scene_ids is None else set(int(s) for s in scene_ids)
+        return sum(n for s, n in expected.items() if s in wanted)
+
+    def scored_frames(self, scene_ids: Iterable[int] | None = None) -> int:
+        """Frames of ``scene_ids`` (all when None) that were scored (with or without a dump file)."""
+        wanted = None if scene_ids is None else set(int(s) for s in scene_ids)
+        return sum(wanted is None or f.scene_id in wanted for f in self.frames)
 
     @property
     def precision(self) -> np.ndarray:
@@ -144,16 +177,20 @@ class EvalReport:
         keep = [i for i, f in enumerate(self.frames) if wanted is None or f.scene_id in wanted]
         return APSummary.from_precision(self.precision[keep])
 
-    def split_summaries(self) -> dict[str, APSummary]:
-        """``{split: APSummary}``: the standard test sub-splits that were evaluated, then the asked split."""
-        evaluated = {f.scene_id for f in self.frames}
-        out = {}
+    def split_scenes(self) -> dict[str, set[int] | None]:
+        """``{split: evaluated scene ids}`` of the rows of :meth:`split_summaries` (None = every scene)."""
+        evaluated = {f.scene_id for f in self.frames} | set(self.expected)
+        out: dict[str, set[int] | None] = {}
         for name in REPORT_SPLITS:
             scenes = set(self.splits.get(name, [])) & evaluated
             if name != self.split and scenes:
-                out[name] = self.summary(scenes)
-        out[self.split] = self.summary()
+                out[name] = scenes
+        out[self.split] = None
         return out
+
+    def split_summaries(self) -> dict[str, APSummary]:
+        """``{split: APSummary}``: the standard test sub-splits that were evaluated, then the asked split."""
+        return {name: self.summary(scenes) for name, scenes in self.split_scenes().items()}
 
     def to_dict(self) -> dict:
         proto = self.settings.protocol
@@ -169,8 +206,14 @@ class EvalReport:
                 "edge_px": self.settings.edge_px,
                 "normal_method": self.settings.normal_method,
             },
-            "summary": {name: s.to_dict(proto) for name, s in self.split_summaries().items()},
+            "summary": {
+                name: {**self.summary(ids).to_dict(proto), "expected_frames": self.expected_frames(ids)}
+                for name, ids in self.split_scenes().items()
+            },
             "scenes": {str(s): self.summary([s]).to_dict(proto) for s in scenes},
+            "expected_frames": self.expected_frames(),
+            "scored_frames": self.scored_frames(),
+            "missing_ground_truth": [list(t) for t in self.missing_ground_truth],
             "missing_frames": sum(f.status == "missing" for f in self.frames),
             "time_per_frame_s": float(np.mean([f.seconds for f in self.frames])) if self.frames else 0.0,
             "frames": [f.to_dict() for f in self.frames],
@@ -180,11 +223,15 @@ class EvalReport:
         """Write the JSON report at ``path`` and the per-frame arrays at ``<path stem>_acc.npz`` (atomic).
 
         The npz holds ``precision`` (F, top_k, n_μ), ``scene`` (F,), ``ann`` (F,) and ``mu`` (n_μ,).
+
+        Raises:
+            OutputError: a file cannot be written (the message names it).
         """
         path = Path(path)
-        write_text_atomic(path, json.dumps(self.to_dict(), indent=1) + "\n")
-        npz = path.with_name(path.stem + "_acc.npz")
-        with atomic_write(npz) as f:
+        npz = accuracy_path(path)
+        with output_errors(path):
+            write_text_atomic(path, json.dumps(self.to_dict(), indent=1) + "\n")
+        with output_errors(npz), atomic_write(npz) as f:
             np.savez(
                 f,
                 precision=self.precision,
@@ -193,6 +240,19 @@ class EvalReport:
                 mu=np.array(self.settings.protocol.friction_coefficients),
             )
         return path, npz
+
+
+def accuracy_path(report_path: str | Path) -> Path:
+    """Where :meth:`EvalReport.save` puts the per-frame arrays of the report at ``report_path``."""
+    report_path = Path(report_path)
+    return report_path.with_name(report_path.stem + "_acc.npz")
+
+
+def _count_by_scene(frames: Iterable[FrameResult]) -> dict[int, int]:
+    counts: dict[int, int] = {}
+    for f in frames:
+        counts[f.scene_id] = counts.get(f.scene_id, 0) + 1
+    return counts
 
 
 # ---------------------------------------------------------------------------------------------- dumps
@@ -206,10 +266,7 @@ def load_dump(path: str | Path) -> GraspSet:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"dump file not found: {path}")
-    try:
-        array = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise DumpError(f"{path}: not a readable numeric .npy array ({exc})") from exc
+    array = read_npy(path, DumpError, f"a numeric (N, {GRASP_ARRAY_LEN}) grasp array")
     if array.ndim != 2 or array.shape[1] != GRASP_ARRAY_LEN:
         raise DumpError(
             f"{path}: expected grasps of shape (N, {GRASP_ARRAY_LEN}) "
@@ -257,13 +314,16 @@ def load_eval_object(
     return EvalObject(obj_id=int(obj_id), points=points, contacts=ContactFinder(mesh, normal_method, sdf))
 
 
-class FrameEvaluator:
-    """Evaluates single frames of one dataset and dump; caches objects (one instance per process)."""
+class FrameGroundTruth:
+    """A dataset's ground truth for the metric, frame by frame; caches objects (one instance per process).
 
-    def __init__(self, dataset: GraspNetDataset, dump_root: str | Path, settings: EvalSettings) -> None:
+    Loading a frame's ground truth is all it does: scoring a dump is :class:`FrameEvaluator`'s, scoring
+    grasps in memory :func:`edgegrasp.eval.ap.evaluate_frame`'s.
+    """
+
+    def __init__(self, dataset: GraspNetDataset, settings: EvalSettings | None = None) -> None:
         self.dataset = dataset
-        self.dump_root = Path(dump_root)
-        self.settings = settings
+        self.settings = settings or EvalSettings()
         self._object = functools.lru_cache(maxsize=OBJECT_CACHE_SIZE)(self._load_object)
 
     def _load_object(self, obj_id: int) -> EvalObject:
@@ -281,6 +341,16 @@ class FrameEvaluator:
             table=TableGrid.graspnet(np.linalg.inv(cam_to_table)),
         )
 
+
+class FrameEvaluator:
+    """Scores single frames of one dump against a dataset's ground truth (one instance per process)."""
+
+    def __init__(self, dataset: GraspNetDataset, dump_root: str | Path, settings: EvalSettings) -> None:
+        self.dataset = dataset
+        self.dump_root = Path(dump_root)
+        self.settings = settings
+        self.ground_truth = FrameGroundTruth(dataset, settings)
+
     def __call__(self, scene_id: int, ann_id: int) -> FrameResult:
         start = time.perf_counter()
         protocol = self.settings.protocol
@@ -292,7 +362,7 @@ class FrameEvaluator:
         grasps = load_dump(path)
         if self.settings.edge_px is not None and len(grasps):
             grasps = grasps[self._edge_mask(grasps, scene_id, ann_id)]
-        result = evaluate_frame(grasps, self.scene(scene_id, ann_id), protocol)
+        result = evaluate_frame(grasps, self.ground_truth.scene(scene_id, ann_id), protocol)
         return FrameResult(
             scene_id=scene_id,
             ann_id=ann_id,
@@ -330,6 +400,70 @@ def _run_in_worker(scene_id: int, ann_id: int) -> FrameResult:
     return _WORKER(scene_id, ann_id)
 
 
+def ground_truth_path(dataset: GraspNetDataset, scene_id: int, ann_id: int, pose_source: PoseSource) -> Path:
+    """The file holding a frame's object poses: ``meta/NNNN.mat``, or the XML annotation."""
+    if pose_source == "xml":
+        return dataset.layout.annotation(scene_id, ann_id)
+    return dataset.layout.meta(scene_id, ann_id)
+
+
+def frame_inventory(
+    dataset: GraspNetDataset, scenes: Sequence[int], pose_source: PoseSource = "meta"
+) -> tuple[list[tuple[int, int]], dict[int, int], list[tuple[int, int]]]:
+    """Which frames of ``scenes`` the dataset should have and which of them have their ground truth.
+
+    Returns:
+        ``(present, expected, missing)``: the (scene, ann) frames with a ground-truth file, in order;
+        ``{scene: frames it should have}``; the (scene, ann) frames without one.
+    Raises:
+        DatasetError: a scene's ``camera_poses.npy`` (which fixes its number of frames) is missing.
+    """
+    present: list[tuple[int, int]] = []
+    missing: list[tuple[int, int]] = []
+    expected: dict[int, int] = {}
+    for s in scenes:
+        ids = dataset.expected_ann_ids(s)
+        expected[s] = len(ids)
+        for a in ids:
+            (present if ground_truth_path(dataset, s, a, pose_source).is_file() else missing).append((s, a))
+    return present, expected, missing
+
+
+def _describe_missing(missing: Sequence[tuple[int, int]], expected: dict[int, int]) -> str:
+    """``scene 3: 3 of 3 frames (0, 1, 2); scene 5: 1 of 3 frames (2)``, cut after a few scenes."""
+    by_scene: dict[int, list[int]] = {}
+    for s, a in missing:
+        by_scene.setdefault(s, []).append(a)
+    parts = []
+    for s, anns in list(by_scene.items())[:MISSING_LIST_LEN]:
+        shown = ", ".join(str(a) for a in anns[:MISSING_LIST_LEN]) + (", ..." if len(anns) > MISSING_LIST_LEN
+                                                                      else "")
+        parts.append(f"scene {s}: {len(anns)} of {expected[s]} frames ({shown})")
+    more = f"; and {len(by_scene) - MISSING_LIST_LEN} more scenes" if len(by_scene) > MISSING_LIST_LEN else ""
+    return "; ".join(parts) + more
+
+
+def _scenes_to_evaluate(dataset: GraspNetDataset, split: str, scene_ids: Sequence[int] | None) -> list[int]:
+    """``scene_ids`` (or the split's scenes) once each, in order, all on disk.
+
+    Raises:
+        InputError: no scene.  DatasetError: a scene is not on disk.
+    """
+    scenes = list(dict.fromkeys(int(s) for s in (scene_ids if scene_ids is not None
+                                                 else dataset.scene_ids(split))))
+    if not scenes:
+        source = "the scene ids given" if scene_ids is not None else f"split {split!r}"
+        raise InputError(f"{dataset.root}: {source} name no scene; nothing to evaluate")
+    on_disk = set(dataset.scenes_on_disk())
+    absent = [s for s in scenes if s not in on_disk]
+    if absent:
+        raise DatasetError(
+            f"{dataset.root}: scenes of split {split!r} not on disk: {absent[:10]}"
+            f"{' ...' if len(absent) > 10 else ''} (on disk: {sorted(on_disk)[:10]}; pick scenes explicitly)"
+        )
+    return scenes
+
+
 def evaluate_dump(
     dataset: GraspNetDataset,
     dump_root: str | Path,
@@ -338,6 +472,7 @@ def evaluate_dump(
     settings: EvalSettings | None = None,
     workers: int = 1,
     progress: bool = True,
+    allow_missing: bool = False,
 ) -> EvalReport:
     """Evaluate every frame of a split's scenes (or of ``scene_ids``) against the dump.
 
@@ -345,26 +480,39 @@ def evaluate_dump(
         dataset: ground truth.
         dump_root: dump folder (``scene_XXXX/<camera>/NNNN.npy``).
         split: split name (its scenes are evaluated unless ``scene_ids`` is given; also the report label).
-        scene_ids: explicit scenes, overriding the split's.
+        scene_ids: explicit scenes, overriding the split's (duplicates are evaluated once).
         settings: protocol, pose source, edge filter.
         workers: processes (1 = in this process).
         progress: show a tqdm bar over frames.
+        allow_missing: score the frames present when some of the scenes' frames have no ground truth
+            (they are listed in the report's ``missing_ground_truth``) instead of raising.
     Returns:
         :class:`EvalReport` with frames in (scene, ann) order.
+    Raises:
+        InputError: no scene to evaluate (an empty ``scene_ids`` or split).
+        DatasetError: the dump folder or a scene is missing; :class:`MissingFramesError` when frames of
+            the scenes lack their ground truth and ``allow_missing`` is False, or no frame is left.
     """
     settings = settings or EvalSettings()
     dump_root = Path(dump_root)
     if not dump_root.is_dir():
         raise DatasetError(f"dump folder not found: {dump_root}")
-    scenes = list(scene_ids) if scene_ids is not None else dataset.scene_ids(split)
-    on_disk = set(dataset.scenes_on_disk())
-    absent = [s for s in scenes if s not in on_disk]
-    if absent:
-        raise DatasetError(
-            f"{dataset.root}: scenes of split {split!r} not on disk: {absent[:10]}"
-            f"{' ...' if len(absent) > 10 else ''} (on disk: {sorted(on_disk)[:10]}; pick scenes explicitly)"
-        )
-    tasks = [(s, a) for s in scenes for a in dataset.ann_ids(s)]
+    scenes = _scenes_to_evaluate(dataset, split, scene_ids)
+    tasks, expected, missing = frame_inventory(dataset, scenes, settings.pose_source)
+    total = sum(expected.values())
+    if missing:
+        what = "meta/NNNN.mat" if settings.pose_source == "meta" else "annotations/NNNN.xml"
+        text = (f"{dataset.root}: {len(missing)} of the {total} frames of split {split!r} have no ground "
+                f"truth ({what}) on disk: {_describe_missing(missing, expected)}")
+        if not allow_missing:
+            raise MissingFramesError(
+                f"{text}. Was the dataset's job interrupted? Finish it (edgegrasp synth resumes), or pass "
+                "--allow-missing (allow_missing=True) to score only the frames present"
+            )
+        log.warning("%s; scoring the %d frames present (allow_missing)", text, len(tasks))
+    if not tasks:
+        raise MissingFramesError(f"{dataset.root}: split {split!r} has no frame with ground truth to "
+                                 f"evaluate ({total} expected)")
     bar = tqdm(total=len(tasks), unit="frame", desc=f"eval {split}", disable=not progress)
     results: dict[tuple[int, int], FrameResult] = {}
     try:
@@ -397,4 +545,6 @@ def evaluate_dump(
         settings=settings,
         frames=tuple(results[t] for t in tasks),
         splits=dataset.splits(),
+        expected=expected,
+        missing_ground_truth=tuple(missing),
     )

@@ -7,17 +7,33 @@ Conventions (graspnetAPI, reference A.2): u is the column, v the row; ``z = d / 
 from __future__ import annotations
 
 import json
+import logging
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import DatasetError, InputError
+from edgegrasp.utils.npy import read_npy
+
+log = logging.getLogger(__name__)
 
 MAX_PLAUSIBLE_DEPTH_M = 20.0
 """A metric depth map with values above this is taken to be in millimetres (RGB-D cameras read < 10 m)."""
 MIN_PLAUSIBLE_DEPTH_M = 0.05
 """A depth map whose valid median converts to less than this (5 cm) was given in metres, not in units."""
+TYPICAL_MEDIAN_DEPTH_M = (0.2, 3.0)
+"""Where a tabletop depth camera's median depth lies: a suggested ``depth_scale`` puts the median here."""
+DEPTH_UNITS = {1.0: "metres", 10.0: "decimetres", 100.0: "centimetres", 1000.0: "millimetres",
+               4000.0: "quarter millimetres", 10000.0: "tenths of a millimetre", 1e6: "micrometres"}
+"""Depth units per metre that cameras and datasets use, most common first in :data:`SCALE_PREFERENCE`."""
+SCALE_PREFERENCE = (1000.0, 1.0, 100.0, 10000.0, 4000.0, 1e6, 10.0)
+"""The order in which a suggestion tries the units of :data:`DEPTH_UNITS`."""
+PLAUSIBLE_FOV_DEG = (20.0, 120.0)
+"""Horizontal / vertical field of view of RGB-D cameras (narrow to wide); outside it a warning is logged."""
+POSSIBLE_FOV_DEG = (2.0, 160.0)
+"""Outside this a pinhole field of view is taken to be a unit or resolution mistake (an error)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +58,30 @@ class CameraIntrinsics:
         if self.width <= 0 or self.height <= 0:
             raise InputError(f"CameraIntrinsics: image size must be positive, got {self.width}x{self.height}")
 
+    def field_of_view_deg(self) -> tuple[float, float]:
+        """(horizontal, vertical) field of view in degrees: ``2 atan(W / 2 fx)``, ``2 atan(H / 2 fy)``."""
+        return (math.degrees(2.0 * math.atan(self.width / (2.0 * self.fx))),
+                math.degrees(2.0 * math.atan(self.height / (2.0 * self.fy))))
+
+    def check_field_of_view(self, what: str = "intrinsics", warn: bool = True) -> None:
+        """Raise outside :data:`POSSIBLE_FOV_DEG` (a focal length in the wrong unit or for another
+        resolution); log a warning (when ``warn``) outside :data:`PLAUSIBLE_FOV_DEG`.
+
+        Raises:
+            InputError: the field of view is below 2° or above 160° on an axis.
+        """
+        fov = self.field_of_view_deg()
+        text = (f"{what}: fx = {self.fx:.4g} px, fy = {self.fy:.4g} px give a {fov[0]:.1f}° x {fov[1]:.1f}° "
+                f"field of view for a {self.width}x{self.height} image")
+        lo, hi = POSSIBLE_FOV_DEG
+        if min(fov) < lo or max(fov) > hi:
+            raise InputError(f"{text}, which no depth camera has (they see {PLAUSIBLE_FOV_DEG[0]:g}°–"
+                             f"{PLAUSIBLE_FOV_DEG[1]:g}°); are the focal lengths in pixels, and for this "
+                             "resolution?")
+        lo, hi = PLAUSIBLE_FOV_DEG
+        if warn and (min(fov) < lo or max(fov) > hi):
+            log.warning("%s, outside the %g°–%g° of depth cameras; check the focal lengths", text, lo, hi)
+
     @property
     def matrix(self) -> np.ndarray:
         """(3, 3) float64 K."""
@@ -49,9 +89,14 @@ class CameraIntrinsics:
 
     @classmethod
     def from_matrix(cls, k: np.ndarray, width: int, height: int) -> CameraIntrinsics:
-        k = np.asarray(k, dtype=np.float64)
+        k = np.asarray(k)
         if k.shape != (3, 3):
             raise InputError(f"intrinsic matrix: expected shape (3, 3), got {k.shape}")
+        if not np.issubdtype(k.dtype, np.number) or np.iscomplexobj(k):
+            raise InputError(f"intrinsic matrix: expected real numbers, got dtype {k.dtype}")
+        k = k.astype(np.float64)
+        if not np.isfinite(k).all():
+            raise InputError(f"intrinsic matrix: NaN or inf entries in {k.tolist()}")
         if abs(k[0, 1]) > 1e-9 or abs(k[1, 0]) > 1e-9 or not np.allclose(k[2], [0, 0, 1]):
             raise InputError(f"intrinsic matrix: expected [[fx,0,cx],[0,fy,cy],[0,0,1]], got {k.tolist()}")
         return cls(float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]), int(width), int(height))
@@ -59,16 +104,19 @@ class CameraIntrinsics:
     @classmethod
     def from_meta_mat(cls, path: str | Path, width: int = 1280, height: int = 720) -> CameraIntrinsics:
         """From a GraspNet ``meta/NNNN.mat`` (key ``intrinsic_matrix``); GraspNet images are 1280×720."""
-        from scipy.io import loadmat
+        from edgegrasp.utils.matfile import load_mat
 
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"meta file not found: {path}")
-        meta = loadmat(str(path))
+        meta = load_mat(path, error=DatasetError)
         if "intrinsic_matrix" not in meta:
             keys = sorted(k for k in meta if k[0] != "_")
             raise InputError(f"{path}: no 'intrinsic_matrix' key (keys: {keys})")
-        return cls.from_matrix(meta["intrinsic_matrix"], width, height)
+        try:
+            return cls.from_matrix(meta["intrinsic_matrix"], width, height)
+        except InputError as exc:
+            raise InputError(f"{path}: key 'intrinsic_matrix': {exc}") from exc
 
     @classmethod
     def from_json(cls, path: str | Path) -> CameraIntrinsics:
@@ -78,7 +126,7 @@ class CameraIntrinsics:
             raise FileNotFoundError(f"intrinsics file not found: {path}")
         try:
             data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise InputError(f"{path}: not valid JSON ({exc})") from exc
         if not isinstance(data, dict):
             kind = type(data).__name__
@@ -110,7 +158,11 @@ class CameraIntrinsics:
         if suffix == ".npy":
             if not path.is_file():
                 raise FileNotFoundError(f"intrinsics file not found: {path}")
-            return cls.from_matrix(np.load(path), width or 1280, height or 720)
+            k = read_npy(path, DatasetError, "a 3x3 intrinsic matrix")
+            try:
+                return cls.from_matrix(k, width or 1280, height or 720)
+            except InputError as exc:
+                raise InputError(f"{path}: {exc}") from exc
         raise InputError(f"{path}: unknown intrinsics format {suffix!r} (use .json, .mat or .npy)")
 
     def to_json(self, path: str | Path) -> None:
@@ -162,31 +214,54 @@ def depth_to_metres(depth: np.ndarray, depth_scale: float = 1000.0, name: str = 
     d = np.asarray(depth)
     if d.ndim != 2:
         raise InputError(f"{name}: expected a single-channel (H, W) depth image, got shape {d.shape}")
-    if not np.issubdtype(d.dtype, np.number):
-        raise InputError(f"{name}: expected a numeric depth image, got dtype {d.dtype}")
+    if not np.issubdtype(d.dtype, np.number) or np.iscomplexobj(d) or d.dtype == bool:
+        raise InputError(f"{name}: expected a real numeric depth image, got dtype {d.dtype}")
     if np.issubdtype(d.dtype, np.floating) and np.isnan(d).any():
         n_nan = int(np.isnan(d).sum())
         raise InputError(f"{name}: contains NaN depth ({n_nan} pixels); use 0 for 'no reading'")
     if (d < 0).any():
         raise InputError(f"{name}: contains negative depth ({int((d < 0).sum())} pixels)")
     if np.isinf(d).any():
-        raise InputError(f"{name}: contains infinite depth")
+        raise InputError(f"{name}: contains infinite depth ({int(np.isinf(d).sum())} pixels); use 0 for "
+                         "'no reading'")
+    if not (np.isfinite(depth_scale) and depth_scale > 0):
+        raise InputError(f"depth_scale must be a positive number of depth units per metre, got {depth_scale}")
     metres = d.astype(np.float64) / float(depth_scale)
     valid = metres[metres > 0]
     if valid.size:
         median = float(np.median(valid))
-        if median > MAX_PLAUSIBLE_DEPTH_M:
+        if median > MAX_PLAUSIBLE_DEPTH_M or (depth_scale > 1.0 and median < MIN_PLAUSIBLE_DEPTH_M):
             raise InputError(
-                f"{name}: median depth {median:.1f} m after dividing by depth_scale={depth_scale}; "
-                f"the values look like millimetres given as metres (use depth_scale=1000)"
-            )
-        if depth_scale > 1.0 and median < MIN_PLAUSIBLE_DEPTH_M:
-            raise InputError(
-                f"{name}: median raw value {median * depth_scale:.3f} with depth_scale={depth_scale} gives "
-                f"{median * 1000:.2f} mm; the values look like metres given as millimetres "
-                f"(use depth_scale=1)"
+                f"{name}: median raw value {median * depth_scale:.4g} with depth_scale={depth_scale:g} gives "
+                f"a median depth of {_show_metres(median)}, outside {MIN_PLAUSIBLE_DEPTH_M:g}–"
+                f"{MAX_PLAUSIBLE_DEPTH_M:g} m; {_unit_hint(median * depth_scale, depth_scale)}"
             )
     return metres.astype(np.float32)
+
+
+def _show_metres(value: float) -> str:
+    return f"{value:.1f} m" if value >= 1.0 else f"{value * 1000:.2f} mm"
+
+
+def _unit_name(scale: float) -> str:
+    return DEPTH_UNITS.get(float(scale), f"units of 1/{scale:g} m")
+
+
+def suggest_depth_scale(raw_median: float) -> float:
+    """The depth units per metre that put a raw median depth in :data:`TYPICAL_MEDIAN_DEPTH_M`: the first
+    common unit of :data:`SCALE_PREFERENCE` that does, else the scale that makes the median 1 m."""
+    lo, hi = TYPICAL_MEDIAN_DEPTH_M
+    for scale in SCALE_PREFERENCE:
+        if lo <= raw_median / scale <= hi:
+            return scale
+    return float(f"{raw_median:.2g}")
+
+
+def _unit_hint(raw_median: float, depth_scale: float) -> str:
+    suggested = suggest_depth_scale(raw_median)
+    at = raw_median / suggested
+    return (f"the values look like {_unit_name(suggested)} given as {_unit_name(depth_scale)} (use "
+            f"depth_scale={suggested:g}, which puts the median at {at:.2f} m)")
 
 
 def depth_to_points(depth_m: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:

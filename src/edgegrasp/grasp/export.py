@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from edgegrasp.errors import InputError
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.utils.atomic import atomic_write
 
 JSON_FORMAT_VERSION = 1
 
@@ -48,25 +48,49 @@ def save_json(grasps: GraspSet, path: str | Path, frame: str = "camera", extra: 
         **(extra or {}),
         "grasps": grasps_to_records(grasps),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
+    with atomic_write(path, "w") as f:
         json.dump(payload, f, indent=1)
-    os.replace(tmp, path)
     return path
 
 
+RECORD_KEYS = ("score", "width", "height", "depth", "rotation", "translation", "object_id")
+"""Fields of a grasp record that :func:`load_json` reads."""
+
+
 def load_json(path: str | Path) -> GraspSet:
-    """Read a file written by :func:`save_json` back into a GraspSet."""
-    records = json.loads(Path(path).read_text())["grasps"]
+    """Read a file written by :func:`save_json` back into a GraspSet.
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        InputError: not JSON, no ``grasps`` list, a record without one of :data:`RECORD_KEYS`, or values
+            that are not valid grasps (the message names the file and the record).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"grasp file not found: {path}")
+    try:
+        data = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not valid JSON ({exc})") from exc
+    records = data.get("grasps") if isinstance(data, dict) else None
+    if not isinstance(records, list):
+        raise InputError(f"{path}: expected a JSON object with a 'grasps' list (as save_json writes)")
+    for i, r in enumerate(records):
+        missing = [k for k in RECORD_KEYS if not isinstance(r, dict) or k not in r]
+        if missing:
+            raise InputError(f"{path}: grasp record {i} lacks {missing}")
     if not records:
         return GraspSet.empty()
-    return GraspSet(
-        scores=np.array([r["score"] for r in records]),
-        widths=np.array([r["width"] for r in records]),
-        heights=np.array([r["height"] for r in records]),
-        depths=np.array([r["depth"] for r in records]),
-        rotations=np.array([r["rotation"] for r in records]),
-        translations=np.array([r["translation"] for r in records]),
-        object_ids=np.array([r["object_id"] for r in records]),
-    )
+    try:
+        columns = {key: np.array([r[key] for r in records], dtype=np.float64) for key in RECORD_KEYS}
+        return GraspSet(
+            scores=columns["score"],
+            widths=columns["width"],
+            heights=columns["height"],
+            depths=columns["depth"],
+            rotations=columns["rotation"],
+            translations=columns["translation"],
+            object_ids=columns["object_id"],
+        )
+    except (InputError, ValueError, TypeError) as exc:
+        raise InputError(f"{path}: {exc}") from exc

@@ -6,8 +6,6 @@ is the exchange format at the edges (``from_array`` / ``to_array`` / ``save_npy`
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,11 +13,17 @@ from pathlib import Path
 import numpy as np
 
 from edgegrasp.errors import InputError
+from edgegrasp.utils.atomic import atomic_write
+from edgegrasp.utils.npy import read_npy
 
 GRASP_ARRAY_LEN = 17
 """Columns of graspnetAPI's GraspGroup array."""
 ORTHONORMAL_TOL = 1e-3
 """Largest accepted |RᵀR − I| entry and |det R − 1|; float32 dumps sit near 1e-6."""
+OBJECT_ID_LIMIT = np.iinfo(np.int32).max
+"""Largest accepted |object id| (GraspNet's are 0–87, −1 for predictions); beyond it a corrupt value."""
+RIGID_BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+"""Last row of a homogeneous rigid transform."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,8 +65,10 @@ class GraspSet:
             if value.shape != shape:
                 raise InputError(f"GraspSet.{name}: expected shape {shape}, got {value.shape}")
             if name == "object_ids":
-                if not np.all(np.isfinite(value)) or np.any(value != np.round(value)):
-                    raise InputError("GraspSet.object_ids: must be finite integers")
+                if (not np.all(np.isfinite(value)) or np.any(value != np.round(value))
+                        or np.any(np.abs(value) > OBJECT_ID_LIMIT)):
+                    raise InputError("GraspSet.object_ids: must be finite integers of magnitude ≤ "
+                                     f"{OBJECT_ID_LIMIT}")
                 value = np.round(value).astype(np.int64)
             else:
                 # always a private copy: a view would let the caller change a "frozen" set, and
@@ -103,8 +109,8 @@ class GraspSet:
                 f"grasp array: expected shape (N, {GRASP_ARRAY_LEN}) "
                 f"[score, width, height, depth, R(9), t(3), object_id], got {a.shape}"
             )
-        if not np.issubdtype(a.dtype, np.number):
-            raise InputError(f"grasp array: expected a numeric dtype, got {a.dtype}")
+        if not np.issubdtype(a.dtype, np.number) or np.iscomplexobj(a):
+            raise InputError(f"grasp array: expected a real numeric dtype, got {a.dtype}")
         a = a.astype(np.float64)
         return cls(
             scores=a[:, 0],
@@ -118,13 +124,17 @@ class GraspSet:
 
     @classmethod
     def load_npy(cls, path: str | Path) -> GraspSet:
+        """Read an (N, 17) ``.npy`` written by :meth:`save_npy` or graspnetAPI.
+
+        Raises:
+            FileNotFoundError: no file at ``path``.
+            InputError: empty, truncated or not a ``.npy`` file, an ``.npz`` archive, or not valid grasps
+                (the message names the file).
+        """
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"grasp file not found: {path}")
-        try:
-            array = np.load(path, allow_pickle=False)
-        except ValueError as exc:
-            raise InputError(f"{path}: not a plain numeric .npy array ({exc})") from exc
+        array = read_npy(path, InputError, f"a plain numeric (N, {GRASP_ARRAY_LEN}) .npy array")
         try:
             return cls.from_array(array)
         except InputError as exc:
@@ -153,15 +163,8 @@ class GraspSet:
     def save_npy(self, path: str | Path) -> Path:
         """Write the (N, 17) float32 array atomically (a temp file renamed into place)."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.save(f, self.to_array())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_write(path, "wb") as f:
+            np.save(f, self.to_array())
         return path
 
     # ------------------------------------------------------------------ selection
@@ -213,7 +216,16 @@ class GraspSet:
         t = np.asarray(transform, dtype=np.float64)
         if t.shape != (4, 4):
             raise InputError(f"GraspSet.transformed: expected a 4x4 transform, got {t.shape}")
+        if not np.isfinite(t).all():
+            raise InputError("GraspSet.transformed: the transform holds NaN or inf")
         rot, trans = t[:3, :3], t[:3, 3]
+        if np.abs(t[3] - RIGID_BOTTOM_ROW).max() > ORTHONORMAL_TOL:
+            raise InputError("GraspSet.transformed: the bottom row must be [0, 0, 0, 1] (a rigid "
+                             f"transform), got {t[3].tolist()}")
+        if (np.abs(rot.T @ rot - np.eye(3)).max() > ORTHONORMAL_TOL
+                or abs(np.linalg.det(rot) - 1.0) > ORTHONORMAL_TOL):
+            raise InputError("GraspSet.transformed: the rotation block is not a proper orthonormal rotation "
+                             f"{rot.tolist()}")
         return GraspSet(
             scores=self.scores,
             widths=self.widths,

@@ -11,8 +11,9 @@ Point-wise graspness, offline, per frame:
 
 It is stored per pixel — ``(H, W) float32``, 0 outside the masked cloud — so that any sampling of
 the cloud can look it up, at ``ROOT/graspness/scene_XXXX/<camera>/NNNN.npy`` (atomic writes; a frame
-whose file exists is not recomputed). Step 1 runs once per scene (it reads the big label arrays) and
-is kept in memory for that scene's frames.
+whose file exists is not recomputed, unless it is not a complete ``.npy`` map — truncated, garbage, an
+interrupted copy — which is recomputed and replaced with a warning). Step 1 runs once per scene (it
+reads the big label arrays) and is kept in memory for that scene's frames.
 
 View-wise graspness, online, per seed point: share of the 12 × 4 (angle, depth) configurations of a
 view with ``0 < μ ≤ 0.6`` and no collision, min-max normalised over the 300 views with ``+1e-5``.
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import io
+import logging
 import multiprocessing
 from collections import OrderedDict
 from collections.abc import Callable
@@ -39,6 +41,7 @@ from edgegrasp.geometry.camera import depth_to_points
 from edgegrasp.geometry.rotations import apply_transform
 from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
 from edgegrasp.utils.atomic import write_bytes_atomic
+from edgegrasp.utils.npy import NPY_READ_ERRORS, read_npy
 
 POINT_MU_THRESH = 0.8
 """Point-wise graspness counts configurations with 0 < μ ≤ this (GSNet ``fric_coef_thresh``)."""
@@ -50,6 +53,8 @@ GRASPNESS_DIR = "graspness"
 """Cache folder under the dataset root: ``graspness/scene_XXXX/<camera>/NNNN.npy``."""
 SCENE_CACHE_SIZE = 2
 """Scenes whose per-object point graspness stays in memory (small: (Np,) floats per object)."""
+
+log = logging.getLogger(__name__)
 
 
 # ---------------------------------------------------------------------------------------------- pure
@@ -224,15 +229,42 @@ def graspness_path(root: str | Path, scene_id: int, camera: str, ann_id: int) ->
 def read_graspness_map(path: str | Path, shape: tuple[int, int] | None = None) -> np.ndarray:
     """A cached (H, W) float32 map; DatasetError if unreadable or of the wrong shape."""
     path = Path(path)
-    try:
-        g = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise DatasetError(f"{path}: not a readable graspness map ({exc})") from exc
+    g = read_npy(path, DatasetError, "a graspness map")
     if g.ndim != 2 or (shape is not None and g.shape != tuple(shape)):
         raise DatasetError(
             f"{path}: expected an (H, W) graspness map{f' of shape {shape}' if shape else ''}, got {g.shape}"
         )
     return g.astype(np.float32, copy=False)
+
+
+def is_complete_map(path: str | Path) -> bool:
+    """Whether ``path`` is a whole 2-D ``.npy`` array: a valid header and as many bytes as it announces.
+
+    Reads the header only (a resume checks every cached frame); a truncated or garbage file is False.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            version = np.lib.format.read_magic(f)
+            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0)
+            shape, _, dtype = read_header(f)
+            data_start = f.tell()
+    except NPY_READ_ERRORS:
+        return False
+    if len(shape) != 2 or dtype.hasobject:
+        return False
+    return path.stat().st_size == data_start + int(np.prod(shape)) * dtype.itemsize
+
+
+def _cached(path: Path) -> bool:
+    """A cache file that can be used; an unusable one is reported (and will be recomputed)."""
+    if not path.is_file():
+        return False
+    if is_complete_map(path):
+        return True
+    log.warning("%s: corrupt or truncated graspness map; recomputing it", path)
+    return False
 
 
 def write_graspness_map(path: str | Path, graspness: np.ndarray) -> Path:
@@ -255,8 +287,11 @@ def point_graspness_map(
         (H, W) float32 in [0, 1], 0 outside the masked cloud.
     """
     path = graspness_path(dataset.root, scene_id, dataset.camera, ann_id)
-    if use_cache and path.is_file():
-        return read_graspness_map(path)
+    if use_cache and _cached(path):
+        try:
+            return read_graspness_map(path)
+        except DatasetError as exc:
+            log.warning("%s; recomputing it", exc)
     graspness = compute_point_graspness_map(dataset, scene_id, ann_id)
     if use_cache:
         write_graspness_map(path, graspness)
@@ -278,7 +313,7 @@ def _scene_job(
     """Write the missing graspness maps of one scene (labels read once); frames already done are skipped."""
     dataset = GraspNetDataset(root, camera, label_cache_size=1, collision_cache_size=1)
     frames = dataset.ann_ids(scene_id)
-    todo = [a for a in frames if overwrite or not graspness_path(root, scene_id, camera, a).is_file()]
+    todo = [a for a in frames if overwrite or not _cached(graspness_path(root, scene_id, camera, a))]
     skipped = len(frames) - len(todo)
     if on_frame is not None:
         for _ in range(skipped):

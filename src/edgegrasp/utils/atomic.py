@@ -1,7 +1,9 @@
 """Atomic file writing: write a temp file in the target's directory, then ``os.replace`` it into place.
 
 A reader never sees a half-written file, and an interrupted writer leaves the old file (or none) behind.
-No fsync: this protects against killed processes (resumable jobs), not against power loss.
+No fsync: this protects against killed processes (resumable jobs), not against power loss. The file gets
+the mode a plain ``open`` would give it (0666 less the umask), not ``mkstemp``'s private 0600, so that
+datasets and results stay readable for the other users the umask allows.
 """
 
 from __future__ import annotations
@@ -12,6 +14,24 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO
+
+NEW_FILE_MODE = 0o666
+"""Mode of a new file before the umask, as ``open(path, "w")`` creates it."""
+PROC_STATUS = Path("/proc/self/status")
+"""Linux: holds this process's umask (read without changing it, unlike ``os.umask``)."""
+
+
+def current_umask() -> int:
+    """This process's umask (from ``/proc/self/status`` where Linux has it, else by setting it back)."""
+    try:
+        for line in PROC_STATUS.read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 @contextmanager
@@ -33,6 +53,7 @@ def atomic_write(path: str | Path, mode: str = "wb") -> Iterator[IO]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, NEW_FILE_MODE & ~current_umask())  # mkstemp makes it 0600
         with os.fdopen(fd, mode, **({"encoding": "utf-8"} if mode == "w" else {})) as f:
             yield f
         os.replace(tmp, path)

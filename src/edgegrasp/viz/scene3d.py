@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +9,7 @@ import trimesh
 
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.utils.atomic import write_bytes_atomic
 from edgegrasp.viz.gripper_geometry import gripper_boxes
 from edgegrasp.viz.overlay import score_colors
 
@@ -70,9 +69,5 @@ def export_scene(
         data = data.export(file_type="ply") if len(grasps) else cloud.export(file_type="ply")
     else:
         raise ValueError(f"export_scene: unknown 3D format {suffix!r} (use .glb or .ply)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
+    write_bytes_atomic(path, data)
     return path
