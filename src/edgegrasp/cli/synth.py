@@ -63,6 +63,18 @@ def add_parser(subparsers) -> None:
     p.add_argument(
         "--mesh-scale", type=float, help="unit scale of --mesh-dir meshes to metres (0.001 for mm)"
     )
+    p.add_argument(
+        "--household-dir",
+        type=Path,
+        help="folder of household meshes (e.g. YCB, one folder per object, metres) added beside the "
+        "packaged shapes, dealt into seen/similar/novel",
+    )
+    p.add_argument(
+        "--appearance",
+        choices=("plain", "random"),
+        help="plain: one brown table, one colour per object, clean images; random: randomised tables, "
+        "textures, light, camera, image noise, fixtures and bins (default of small/benchmark)",
+    )
     p.add_argument("--no-noise", action="store_true", help="write clean rendered depth (no RealSense noise)")
     p.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     p.add_argument("--seed", type=int, help="master seed (default: the preset's, 0)")
@@ -95,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
         mesh_scale=args.mesh_scale,
         seed=args.seed,
         noise=False if args.no_noise else None,
+        appearance=args.appearance,
+        household_dir=str(args.household_dir) if args.household_dir else None,
     )
     summary = run_synth(
         args.out_dir, config, scene_range=args.scene_range, workers=args.workers, progress=not args.quiet

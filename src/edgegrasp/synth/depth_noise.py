@@ -13,7 +13,12 @@ Applied in this order to a clean (H, W) depth map in metres (0 = no reading):
 4. **axial noise**: ``σ(z) = σ_d · z² / (f_IR · b)`` (disparity noise ``σ_d`` px), half white and half
    spatially correlated (a ``correlated_cell`` px grid, bilinearly upsampled), like block matching;
 5. **speckle holes**: seeds with probability ``speckle_prob`` grown into blobs of
-   ``speckle_radius`` px; then quantisation to ``quantum`` m (1 mm, the uint16 PNG unit).
+   ``speckle_radius`` px; then quantisation to ``quantum`` m (1 mm, the uint16 PNG unit);
+6. **dark and shiny surfaces** (only when the rendered colour image is given, as ``--appearance
+   random`` does): stereo matching fails on surfaces too dark to carry the projector's pattern and on
+   specular highlights. Pixels darker than ``dark_luminance`` and brighter than ``shiny_luminance``
+   are dropped in blobs (a coarse random field at ``dropout_cell`` px thresholded at
+   ``dark_drop_prob`` / ``shiny_drop_prob``), like the holes a D435 shows on black plastic and metal.
 """
 
 from __future__ import annotations
@@ -45,6 +50,11 @@ class DepthNoiseConfig:
         speckle_radius: (min, max) radius of the holes, px.
         quantum: depth quantisation, m.
         reference_width: image width the pixel constants are given for.
+        dark_luminance: colour luminance (0–1) below which a surface counts as dark.
+        dark_drop_prob: share of dark pixels without a reading.
+        shiny_luminance: luminance above which a pixel counts as a specular highlight.
+        shiny_drop_prob: share of highlight pixels without a reading.
+        dropout_cell: size of the blobs of dark / shiny dropout, px.
     """
 
     enabled: bool = True
@@ -61,6 +71,11 @@ class DepthNoiseConfig:
     speckle_radius: tuple[int, int] = (1, 2)
     quantum: float = 0.001
     reference_width: int = 1280
+    dark_luminance: float = 0.08
+    dark_drop_prob: float = 0.6
+    shiny_luminance: float = 0.97
+    shiny_drop_prob: float = 0.7
+    dropout_cell: int = 6
 
 
 def stereo_shadow(depth: np.ndarray, fx: float, baseline: float) -> np.ndarray:
@@ -113,6 +128,7 @@ def add_depth_noise(
     intrinsics: CameraIntrinsics,
     rng: np.random.Generator,
     config: DepthNoiseConfig = DepthNoiseConfig(),
+    rgb: np.ndarray | None = None,
 ) -> np.ndarray:
     """Noisy copy of a clean depth map.
 
@@ -121,6 +137,7 @@ def add_depth_noise(
         intrinsics: its camera.
         rng: noise source.
         config: constants.
+        rgb: (H, W, 3) uint8 colour image of the same view; enables step 6 (dark / shiny dropout).
     Returns:
         (H, W) float32 noisy depth, m, 0 = no reading, quantised to ``config.quantum``.
     """
@@ -158,6 +175,26 @@ def add_depth_noise(
         r_px = max(1, int(round(r * px)))
         invalid |= ndimage.binary_dilation(share, iterations=r_px)
 
+    if rgb is not None:
+        invalid |= surface_dropout(rgb, rng, config, px)
+
     z = np.round(z / config.quantum) * config.quantum
     z[invalid | (np.asarray(depth) <= 0)] = 0.0
     return np.clip(z, 0.0, None).astype(np.float32)
+
+
+LUMA_WEIGHTS = (0.299, 0.587, 0.114)
+"""Rec. 601 luminance weights of R, G, B."""
+
+
+def surface_dropout(
+    rgb: np.ndarray, rng: np.random.Generator, config: DepthNoiseConfig, px: float
+) -> np.ndarray:
+    """(H, W) bool: dark or highlight pixels whose depth is lost (step 6 of the module docstring)."""
+    luma = np.asarray(rgb, np.float32) @ np.asarray(LUMA_WEIGHTS, np.float32) / 255.0
+    h, w = luma.shape
+    cell = max(1, int(round(config.dropout_cell * px)))
+    field = ndimage.zoom(rng.random((h // cell + 2, w // cell + 2)), cell, order=1)[:h, :w]
+    dark = (luma < config.dark_luminance) & (field < config.dark_drop_prob)
+    shiny = (luma > config.shiny_luminance) & (field < config.shiny_drop_prob)
+    return dark | shiny

@@ -34,7 +34,7 @@ from edgegrasp.errors import InputError
 
 log = logging.getLogger(__name__)
 
-Family = Literal["blocky", "blob", "mixed", "named", "user"]
+Family = Literal["blocky", "blob", "mixed", "named", "user", "household"]
 Split = Literal["seen", "similar", "novel"]
 
 INFLATE_M = 0.0002
@@ -100,6 +100,9 @@ class ObjectSource:
         scale: (3,) per-axis factor from file units to metres.
         rgba: render colour.
         compound: True when ``path`` is a convex decomposition whose pieces physics can use as is.
+        texture: the mesh's own colour image (from its MTL's ``map_Kd``), None when it has none.
+        has_uv: the file carries per-vertex UV coordinates (rendered with them; merged away for
+            physics, labels and ``nontextured.ply``).
     """
 
     name: str
@@ -108,6 +111,8 @@ class ObjectSource:
     scale: tuple[float, float, float]
     rgba: tuple[float, float, float, float] = DEFAULT_RGBA
     compound: bool = False
+    texture: str | None = None
+    has_uv: bool = False
 
 
 @dataclass(frozen=True)
@@ -144,7 +149,9 @@ def load_raw_mesh(path: str | Path, scale: tuple[float, float, float], merge: bo
     path = Path(path)
     if not path.is_file():
         raise SkippedObject(f"{path}: file not found")
-    loaded = trimesh.load(str(path), force="mesh", process=False)
+    # geometry only: skip the materials, so a broken texture image cannot stop the load (and a large
+    # one is not decoded every time an object is cleaned)
+    loaded = trimesh.load(str(path), force="mesh", process=False, skip_materials=True)
     vertices = np.asarray(loaded.vertices, np.float64) * np.asarray(scale, np.float64)
     if not np.isfinite(vertices).all():
         raise SkippedObject(f"{path}: NaN or infinite vertices")
@@ -182,6 +189,16 @@ def clean_mesh(source: ObjectSource) -> CleanObject:
                 "watertight"
             )
         mesh = union_of_inflated_hulls(bodies) if source.compound or len(bodies) > 1 else raw
+    if float(mesh.extents.max()) > MAX_OBJECT_EXTENT_M:
+        hint = ""
+        for factor, unit in UNIT_HINTS:  # the first unit that makes the mesh object-sized
+            if MIN_HINT_EXTENT_M <= factor * float(mesh.extents.max()) <= MAX_OBJECT_EXTENT_M:
+                hint = f" (a mesh in {unit}? use --mesh-scale {factor * source.scale[0]:g})"
+                break
+        raise SkippedObject(
+            f"{source.name} ({source.path}): {float(mesh.extents.max()):.3g} m long at scale "
+            f"{source.scale[0]:g}, more than the {MAX_OBJECT_EXTENT_M} m of a graspable object{hint}"
+        )
     trimesh.repair.fix_normals(mesh)
     n_bodies = len(mesh.split(only_watertight=False))
     if n_bodies != 1:
@@ -274,28 +291,106 @@ def named_source(named: NamedMesh, data_path: Path | None = None) -> ObjectSourc
     return ObjectSource(named.name, "named", str(path), scale, named.rgba)
 
 
-def user_sources(mesh_dir: str | Path, scale: float) -> dict[Split, list[ObjectSource]]:
-    """User meshes by split: files in ``mesh_dir/{seen,similar,novel}/``, or directly in ``mesh_dir`` (seen).
+MAX_OBJECT_EXTENT_M = 0.6
+"""A graspable object longer than this (m) is taken for a mesh in other units (mm, cm) and skipped."""
+UNIT_HINTS = ((0.001, "millimetres"), (0.01, "centimetres"))
+"""Unit factors suggested for an over-long mesh, tried in this order (CAD files are mostly in mm)."""
+MIN_HINT_EXTENT_M = 0.02
+"""A unit is suggested only if it makes the object at least this long, m."""
+FOLDER_MESH_PREFERENCE = ("textured", "visual", "model", "mesh")
+"""In a folder per object, the mesh whose name starts with the first of these is the visual mesh;
+files starting with ``collision`` are never used."""
+HOUSEHOLD_SPLIT_FRACTIONS = (0.6, 0.2, 0.2)
+"""Shares of seen / similar / novel objects of a household folder without split subfolders."""
+
+
+def _folder_mesh(folder: Path) -> Path | None:
+    """The visual mesh of a folder holding one object (e.g. YCB: ``textured_simple_reoriented.obj``)."""
+    files = [
+        f
+        for f in sorted(folder.iterdir())
+        if f.is_file()
+        and f.suffix.lower() in USER_MESH_SUFFIXES
+        and not f.name.lower().startswith("collision")
+    ]
+    for prefix in FOLDER_MESH_PREFERENCE:
+        for f in files:
+            if f.name.lower().startswith(prefix):
+                return f
+    return files[0] if files else None
+
+
+def _mesh_source(f: Path, name: str, family: Family, scale: float) -> ObjectSource:
+    from edgegrasp.synth.visual_mesh import inspect_mesh_file
+
+    # a colour per file name, stable across machines and folders
+    rgb = np.random.default_rng(zlib.crc32(f.name.encode())).uniform(*USER_COLOR_RANGE, 3)
+    rgba = (*rgb.round(3).tolist(), 1.0)
+    look = inspect_mesh_file(f)
+    return ObjectSource(
+        name, family, str(f), (scale, scale, scale), tuple(rgba), texture=look.texture, has_uv=look.has_uv
+    )
+
+
+def _meshes_in(folder: Path) -> list[tuple[str, Path]]:
+    """(name, mesh file) of every mesh file in ``folder`` and of every object subfolder of it."""
+    out = []
+    for f in sorted(folder.iterdir()):
+        if f.is_file() and f.suffix.lower() in USER_MESH_SUFFIXES:
+            out.append((f.stem, f))
+        elif f.is_dir() and f.name not in USER_SPLIT_FOLDERS:
+            mesh = _folder_mesh(f)
+            if mesh is not None:
+                out.append((f.name, mesh))
+    return out
+
+
+def user_sources(
+    mesh_dir: str | Path,
+    scale: float,
+    family: Family = "user",
+    auto_split: bool = False,
+    option: str = "--mesh-dir",
+) -> dict[Split, list[ObjectSource]]:
+    """User meshes by split.
+
+    Layout: mesh files (OBJ + MTL + texture, PLY / GLB with vertex colours, STL) or one folder per
+    object, either directly in ``mesh_dir`` or in ``mesh_dir/{seen,similar,novel}/``. Objects directly in
+    ``mesh_dir`` are ``seen``, or with ``auto_split`` dealt into seen / similar / novel by
+    ``HOUSEHOLD_SPLIT_FRACTIONS`` in an order fixed by their names (CRC-32), so adding an object never
+    moves another one to a different split... unless it changes the counts.
 
     Args:
-        mesh_dir: folder of OBJ / PLY / STL files.
+        mesh_dir: the folder.
         scale: factor from the files' units to metres (0.001 for millimetres).
+        family: family recorded for these objects.
+        auto_split: deal the top-level objects into the three splits.
+        option: the command-line option named in error messages.
     """
     root = Path(mesh_dir)
     if not root.is_dir():
-        raise InputError(f"--mesh-dir {root}: not a directory")
+        raise InputError(f"{option} {root}: not a directory")
     out: dict[Split, list[ObjectSource]] = {s: [] for s in USER_SPLIT_FOLDERS}
-    for split, folder in [("seen", root)] + [(s, root / s) for s in USER_SPLIT_FOLDERS]:
-        if not folder.is_dir():
-            continue
-        for f in sorted(folder.iterdir()):
-            if f.suffix.lower() in USER_MESH_SUFFIXES and f.is_file():
-                # a colour per file name, stable across machines and folders
-                rgb = np.random.default_rng(zlib.crc32(f.name.encode())).uniform(*USER_COLOR_RANGE, 3)
-                rgba = (*rgb.round(3).tolist(), 1.0)
-                out[split].append(ObjectSource(f.stem, "user", str(f), (scale, scale, scale), tuple(rgba)))
+    top = _meshes_in(root)
+    if auto_split and top:
+        order = sorted(top, key=lambda item: (zlib.crc32(item[0].encode()), item[0]))
+        n = len(order)
+        n_seen = max(1, int(round(n * HOUSEHOLD_SPLIT_FRACTIONS[0])))
+        n_sim = int(round(n * HOUSEHOLD_SPLIT_FRACTIONS[1])) if n - n_seen > 1 else 0
+        for k, (name, f) in enumerate(order):
+            split: Split = "seen" if k < n_seen else "similar" if k < n_seen + n_sim else "novel"
+            out[split].append(_mesh_source(f, name, family, scale))
+    else:
+        out["seen"] += [_mesh_source(f, name, family, scale) for name, f in top]
+    for split in USER_SPLIT_FOLDERS:
+        if (root / split).is_dir():
+            out[split] += [_mesh_source(f, name, family, scale) for name, f in _meshes_in(root / split)]
     if not any(out.values()):
-        raise InputError(f"--mesh-dir {root}: no {'/'.join(USER_MESH_SUFFIXES)} files found")
+        raise InputError(
+            f"--mesh-dir {root}: no {'/'.join(USER_MESH_SUFFIXES)} files or object folders found"
+        )
+    for split in out:
+        out[split].sort(key=lambda src: src.name)
     return out
 
 
@@ -319,6 +414,8 @@ class LibraryRequest:
         blob_fraction: share of ``blob`` shapes among seen and similar (the rest ``blocky``).
         mesh_dir: user meshes instead of the packaged ones.
         mesh_scale: unit factor of the user meshes.
+        household_dir: a folder of household meshes (e.g. YCB objects, one folder each) added beside
+            the packaged shapes, split-aware (``user_sources(..., auto_split=True)``), metres.
     """
 
     num_seen: int = 20
@@ -327,6 +424,7 @@ class LibraryRequest:
     blob_fraction: float = 0.5
     mesh_dir: str | None = None
     mesh_scale: float = 1.0
+    household_dir: str | None = None
 
 
 def build_library(request: LibraryRequest, seed: int) -> tuple[list[LibraryEntry], list[str]]:
@@ -389,6 +487,14 @@ def build_library(request: LibraryRequest, seed: int) -> tuple[list[LibraryEntry
                 continue
             if src is not None:
                 chosen["novel"].append(src)
+    if request.household_dir is not None:
+        for split, sources in user_sources(
+            request.household_dir, 1.0, "household", auto_split=True, option="--household-dir"
+        ).items():
+            for src in sources:
+                ok = usable(src)
+                if ok is not None:
+                    chosen[split].append(ok)
     entries: list[LibraryEntry] = []
     for split in USER_SPLIT_FOLDERS:
         for src in chosen[split]:

@@ -36,12 +36,22 @@ from edgegrasp.geometry.rotations import invert_transform
 from edgegrasp.labels.antipodal import label_object
 from edgegrasp.labels.collision_labels import scene_collision_labels
 from edgegrasp.labels.eval_points import voxel_average
+from edgegrasp.synth.appearance import (
+    PLAIN_TABLE_RGBA,
+    apply_image_pipeline,
+    draw_image,
+    draw_light,
+    draw_object_texture,
+    draw_table_texture,
+)
 from edgegrasp.synth.depth_noise import add_depth_noise
+from edgegrasp.synth.fixtures import sample_fixtures
 from edgegrasp.synth.objects import LibraryEntry, build_library, clean_mesh, dense_mesh
 from edgegrasp.synth.presets import SPLIT_OBJECTS, SynthConfig
-from edgegrasp.synth.render import GRASPNET_REALSENSE, SceneRenderer, sample_camera_poses
+from edgegrasp.synth.render import GRASPNET_REALSENSE, RenderLook, SceneRenderer, sample_camera_poses
 from edgegrasp.synth.scene import drop_and_settle, physics_object_for
 from edgegrasp.synth.sdf import signed_distance_grid
+from edgegrasp.synth.visual_mesh import RenderMesh, write_render_mesh
 from edgegrasp.utils.atomic import write_text_atomic
 
 log = logging.getLogger(__name__)
@@ -56,6 +66,10 @@ DEPTH_UNITS_PER_M = 1000.0
 MAX_DEPTH_UNITS = np.iinfo(np.uint16).max
 # seed streams: independent generators per purpose, all derived from the master seed
 _STREAM_SCENE_OBJECTS, _STREAM_DROP, _STREAM_CAMERAS, _STREAM_VIEW = 1, 2, 3, 4
+_STREAM_SCENE_LOOK, _STREAM_VIEW_LOOK = (
+    5,
+    6,
+)  # appearance: separate streams, so plain datasets stay as they were
 
 
 @dataclass(frozen=True)
@@ -157,6 +171,11 @@ def make_object(root: str, camera: str, config: SynthConfig, entry: LibraryEntry
     return timings
 
 
+def render_mesh_path(root: Path, obj_id: int) -> Path:
+    """The object's render mesh with UVs (``synth.visual_mesh``), made on first use."""
+    return state_dir(root) / "visual" / f"{obj_id:03d}.obj"
+
+
 def make_scene(
     root: str, camera: str, config: SynthConfig, library: list[LibraryEntry], plan: ScenePlan
 ) -> dict:
@@ -164,28 +183,19 @@ def make_scene(
     t0 = time.perf_counter()
     root_path = Path(root)
     writer = GraspNetWriter(root, camera)
+    look_cfg = config.appearance
     by_id = {e.obj_id: e for e in library}
     cleans = {i: clean_mesh(by_id[i].source) for i in plan.object_ids}
     physics = {
         i: physics_object_for(c, i, writer.layout.model_obj(i), state_dir(root_path) / "vhacd")
         for i, c in cleans.items()
     }
-    for attempt in range(MAX_DROP_ATTEMPTS):
-        settled = drop_and_settle(
-            [physics[i] for i in plan.object_ids],
-            seed=_seed(config.seed, _STREAM_DROP, plan.scene_id, attempt),
-            config=config.physics,
-        )
-        if settled.object_ids:
-            break
-    else:
-        raise InputError(f"scene {plan.scene_id}: every object left the table in {MAX_DROP_ATTEMPTS} drops")
-    order = np.argsort(settled.object_ids)
-    obj_ids = [settled.object_ids[k] for k in order]
-    obj_poses = settled.poses[order]  # (K, 4, 4) model → table
+    scene_rng = np.random.default_rng(_seed(config.seed, _STREAM_SCENE_LOOK, plan.scene_id))
+    fixtures = sample_fixtures(scene_rng, look_cfg)
+    settled, obj_ids, obj_poses = _settle(config, plan, physics, fixtures)
     t_physics = time.perf_counter()
 
-    intrinsics = GRASPNET_REALSENSE.scaled(config.width, config.height)
+    intrinsics = _scene_intrinsics(config, scene_rng)
     cams = sample_camera_poses(
         config.views,
         np.random.default_rng(_seed(config.seed, _STREAM_CAMERAS, plan.scene_id)),
@@ -196,32 +206,56 @@ def make_scene(
     camera_poses[0] = np.eye(4)
     writer.write_scene(plan.scene_id, obj_ids, intrinsics.matrix, camera_poses, cam0_wrt_table)
 
-    scene_mesh = trimesh.util.concatenate(
-        [cleans[i].mesh.copy().apply_transform(p) for i, p in zip(obj_ids, obj_poses)]
-    )
+    parts = [cleans[i].mesh.copy().apply_transform(p) for i, p in zip(obj_ids, obj_poses)]
+    fixture_mesh = fixtures.mesh()
+    scene_mesh = trimesh.util.concatenate(parts + ([fixture_mesh] if fixture_mesh is not None else []))
     labels = [read_grasp_labels(writer.layout.grasp_label(i)) for i in obj_ids]
     collisions = scene_collision_labels(labels, obj_poses, scene_mesh, config=config.collision)
     writer.write_collision_label(plan.scene_id, collisions)
     t_collision = time.perf_counter()
 
     names = {i: by_id[i].source.name for i in obj_ids}
-    t_render = t_noise = 0.0
-    with SceneRenderer([physics[i] for i in obj_ids], obj_poses) as renderer:
+    meshes = {}
+    for i in obj_ids:
+        src = by_id[i].source
+        if look_cfg.random or src.texture is not None:
+            meshes[i] = write_or_reuse_render_mesh(root_path, i, cleans[i])
+    render_look = RenderLook(
+        meshes=meshes, fixtures=fixtures, textured_table=look_cfg.random, table_tiles=look_cfg.table.tiles
+    )
+    t_render = t_noise = t_look = 0.0
+    with SceneRenderer([physics[i] for i in obj_ids], obj_poses, PLAIN_TABLE_RGBA, render_look) as renderer:
         for view, cam in enumerate(cams):
             rng = np.random.default_rng(_seed(config.seed, _STREAM_VIEW, plan.scene_id, view))
             t = time.perf_counter()
-            shot = renderer.render(cam, intrinsics, rng, config.light)
+            light_draw = image_draw = view_rng = None
+            if look_cfg.random:
+                view_rng = np.random.default_rng(_seed(config.seed, _STREAM_VIEW_LOOK, plan.scene_id, view))
+                if view == 0 or view_rng.uniform() < look_cfg.retexture_probability:
+                    _retexture(renderer, view_rng, look_cfg, obj_ids, by_id)
+                light_draw = draw_light(view_rng, look_cfg.light)
+                image_draw = draw_image(view_rng, look_cfg.image)
+            t_look += time.perf_counter() - t
+            t = time.perf_counter()
+            shot = renderer.render(cam, intrinsics, rng, config.light, light_draw=light_draw)
             t_render += time.perf_counter() - t
             t = time.perf_counter()
-            depth = add_depth_noise(shot.depth, intrinsics, rng, config.noise)
+            depth = add_depth_noise(
+                shot.depth, intrinsics, rng, config.noise, rgb=shot.rgb if look_cfg.random else None
+            )
             t_noise += time.perf_counter() - t
+            rgb = shot.rgb
+            if image_draw is not None:
+                t = time.perf_counter()
+                rgb = apply_image_pipeline(shot.rgb, image_draw, view_rng)
+                t_look += time.perf_counter() - t
             depth_units = np.clip(np.round(depth * DEPTH_UNITS_PER_M), 0, MAX_DEPTH_UNITS).astype(np.uint16)
             table_to_cam = invert_transform(cam)
             poses = {i: table_to_cam @ p for i, p in zip(obj_ids, obj_poses)}
             writer.write_frame(
                 plan.scene_id,
                 view,
-                shot.rgb,
+                rgb,
                 depth_units,
                 shot.label,
                 poses,
@@ -235,17 +269,72 @@ def make_scene(
         "split": plan.split,
         "objects": obj_ids,
         "dropped_off": sorted(set(plan.object_ids) - set(obj_ids)),
+        "bin": fixtures.is_bin,
+        "fixtures": [b.kind for b in fixtures.boxes],
         "physics_steps": settled.steps,
         "physics_s": t_physics - t0,
         "collision_s": t_collision - t_physics,
         "render_s": t_render,
         "noise_s": t_noise,
+        "appearance_s": t_look,
         "views_total_s": t_end - t_collision,
         "total_s": t_end - t0,
         "collision_free_grasps": int(sum((~c).sum() for c in collisions)),
     }
     write_text_atomic(scene_marker(root_path, plan.scene_id), json.dumps(timings, indent=1))
     return timings
+
+
+def _settle(config: SynthConfig, plan: ScenePlan, physics: dict, fixtures):
+    """Drop (re-drop with new seeds when every object fell off); (settled, ids sorted, (K, 4, 4) poses)."""
+    for attempt in range(MAX_DROP_ATTEMPTS):
+        settled = drop_and_settle(
+            [physics[i] for i in plan.object_ids],
+            seed=_seed(config.seed, _STREAM_DROP, plan.scene_id, attempt),
+            config=config.physics,
+            static_boxes=fixtures.boxes,
+        )
+        if settled.object_ids:
+            break
+    else:
+        raise InputError(f"scene {plan.scene_id}: every object left the table in {MAX_DROP_ATTEMPTS} drops")
+    order = np.argsort(settled.object_ids)
+    return settled, [settled.object_ids[k] for k in order], settled.poses[order]  # model → table
+
+
+def _scene_intrinsics(config: SynthConfig, rng: np.random.Generator):
+    """The preset's camera scaled to the image size, with the per-scene jitter of random appearance."""
+    base = GRASPNET_REALSENSE.scaled(config.width, config.height)
+    if not config.appearance.random:
+        return base
+    cam = config.appearance.camera
+    f = rng.uniform(*cam.focal_scale)
+    du, dv = rng.uniform(-cam.principal_jitter, cam.principal_jitter, 2) * (base.width, base.height)
+    return type(base)(base.fx * f, base.fy * f, base.cx + du, base.cy + dv, base.width, base.height)
+
+
+def _retexture(renderer: SceneRenderer, rng: np.random.Generator, look_cfg, obj_ids, by_id) -> None:
+    """A new table texture and a new texture (or its own) for every object."""
+    renderer.set_table_texture(draw_table_texture(rng, look_cfg))
+    for i in obj_ids:
+        src = by_id[i].source
+        label_like = src.family == "blocky" or any(k in src.name.lower() for k in ("box", "can", "bottle"))
+        tex = draw_object_texture(
+            rng, look_cfg, "blocky" if label_like else src.family, src.texture is not None
+        )
+        renderer.set_object_texture(i, tex)
+
+
+def write_or_reuse_render_mesh(root: Path, obj_id: int, clean) -> RenderMesh:
+    """The object's render mesh (``.synth/visual/NNN.obj``), written by the first scene that needs it."""
+    path = render_mesh_path(root, obj_id)
+    if path.is_file():
+        atlas = path.with_name(path.stem + "_atlas.png")
+        if atlas.is_file():
+            return RenderMesh(str(path), str(atlas))
+        src = clean.source
+        return RenderMesh(str(path), src.texture if (src.has_uv and not src.compound) else None)
+    return write_render_mesh(clean, path)
 
 
 def _seed(*parts: int) -> list[int]:
@@ -257,13 +346,28 @@ def _check_config(root: Path, config: SynthConfig) -> None:
     path = state_dir(root) / "config.json"
     text = json.dumps(config.to_dict(), indent=1, sort_keys=True, default=list)
     if path.is_file():
-        if json.loads(path.read_text()) != json.loads(text):
+        stored = _with_defaults(
+            json.loads(path.read_text()), json.loads(json.dumps(SynthConfig().to_dict(), default=list))
+        )
+        if stored != json.loads(text):
             raise InputError(
                 f"{root} already holds a synthetic dataset made with a different configuration ({path}); "
                 "use a new OUT_DIR, or the same preset and options to resume it"
             )
         return
     write_text_atomic(path, text)
+
+
+def _with_defaults(stored: dict, defaults: dict) -> dict:
+    """``stored`` with the keys it lacks taken from ``defaults`` (recursively): a dataset written before a
+    config field existed was made with that field's default."""
+    out = dict(stored)
+    for key, value in defaults.items():
+        if key not in out:
+            out[key] = value
+        elif isinstance(value, dict) and isinstance(out[key], dict):
+            out[key] = _with_defaults(out[key], value)
+    return out
 
 
 def _write_library(root: Path, library: list[LibraryEntry], skipped: list[str]) -> None:

@@ -12,6 +12,7 @@ from typing import Literal
 from edgegrasp.errors import InputError
 from edgegrasp.labels.antipodal import AntipodalConfig
 from edgegrasp.labels.collision_labels import SceneCollisionConfig
+from edgegrasp.synth.appearance import AppearanceConfig
 from edgegrasp.synth.depth_noise import DepthNoiseConfig
 from edgegrasp.synth.objects import LibraryRequest
 from edgegrasp.synth.render import CameraCapConfig, LightConfig
@@ -61,6 +62,7 @@ class SynthConfig:
         collision: scene collision probes.
         physics, cameras, light, noise: stage parameters.
         camera: camera folder name.
+        appearance: how scenes look (``plain`` or ``random``; ``synth.appearance``).
     """
 
     preset: str = "tiny"
@@ -78,6 +80,7 @@ class SynthConfig:
     light: LightConfig = LightConfig()
     noise: DepthNoiseConfig = field(default_factory=DepthNoiseConfig)
     camera: str = "realsense"
+    appearance: AppearanceConfig = field(default_factory=AppearanceConfig)
 
     def __post_init__(self) -> None:
         if self.views <= 0 or self.width <= 0 or self.height <= 0:
@@ -107,6 +110,8 @@ class SynthConfig:
         mesh_scale: float | None = None,
         seed: int | None = None,
         noise: bool | None = None,
+        appearance: str | None = None,
+        household_dir: str | None = None,
     ) -> SynthConfig:
         """A copy with CLI overrides.
 
@@ -137,11 +142,15 @@ class SynthConfig:
             lib = replace(lib, mesh_dir=str(mesh_dir))
         if mesh_scale is not None:
             lib = replace(lib, mesh_scale=mesh_scale)
+        if household_dir is not None:
+            lib = replace(lib, household_dir=str(household_dir))
         cfg = replace(cfg, library=lib)
         if seed is not None:
             cfg = replace(cfg, seed=seed)
         if noise is not None:
             cfg = replace(cfg, noise=replace(cfg.noise, enabled=noise))
+        if appearance is not None:
+            cfg = replace(cfg, appearance=replace(cfg.appearance, mode=appearance))
         return cfg
 
 
@@ -167,9 +176,11 @@ SMALL = SynthConfig(
     objects_per_scene=(5, 10),
     library=LibraryRequest(num_seen=30, num_similar=10, num_novel=8),
     labels=AntipodalConfig(max_points=300),
+    appearance=AppearanceConfig(mode="random"),
 )
 """CPU training set: 100 scenes × 16 views at GraspNet's 1280×720, 5–10 of 30 seen objects per scene,
-300 label points per object; 85 train scenes and 5 scenes for each of the three test splits."""
+300 label points per object; 85 train scenes and 5 scenes for each of the three test splits; random
+appearance (``--appearance plain`` gives the original look of the first shipped checkpoint's data)."""
 
 BENCHMARK = SynthConfig(
     preset="benchmark",
@@ -180,6 +191,7 @@ BENCHMARK = SynthConfig(
     objects_per_scene=(5, 10),
     library=LibraryRequest(num_seen=40, num_similar=15, num_novel=11),
     labels=AntipodalConfig(max_points=500),
+    appearance=AppearanceConfig(mode="random"),
 )
 """Fixed comparison set: 120 scenes (60 train / 20 test_seen / 20 test_similar / 20 test_novel) × 8 views
 at GraspNet's 1280×720, 5–10 objects per scene from 40 seen / 15 similar / 11 novel objects, 500 label

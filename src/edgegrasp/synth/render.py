@@ -10,9 +10,12 @@ back-projected depth land on the meshes to about a micrometre. ``TINY_RENDERER_R
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.synth.scene import PhysicsObject, connect
@@ -27,6 +30,8 @@ FAR_PLANE = 4.0
 """GL far clipping plane, m; depth buffer values at or beyond it are 'no reading'."""
 TABLE_HALF_EXTENT = 1.0
 """Half side of the rendered table top, m (fills the views; the evaluator's table is 1 × 1 m)."""
+FLOOR_HALF_EXTENT = 3.0
+"""Half side of the floor drawn below a smaller table, m."""
 TABLE_THICKNESS = 0.02
 """Rendered table slab thickness, m (top face at z = 0)."""
 UP = np.array([0.0, 0.0, 1.0])
@@ -149,6 +154,52 @@ class LightConfig:
     specular: float = 0.05
 
 
+def write_tiled_quad(path: str | Path, half_extent: float, z: float, tiles: int) -> None:
+    """An OBJ square |x|, |y| ≤ half_extent at height z (m), normal +z, its texture mirror-tiled
+    ``tiles`` × ``tiles`` times (neighbouring tiles flipped, so any image tiles without seams)."""
+    lines, vts, faces = [], [], []
+    step = 2 * half_extent / tiles
+    k = 1
+    for i in range(tiles):
+        for j in range(tiles):
+            x0, y0 = -half_extent + i * step, -half_extent + j * step
+            us = (0.0, 1.0) if i % 2 == 0 else (1.0, 0.0)
+            vs = (0.0, 1.0) if j % 2 == 0 else (1.0, 0.0)
+            for dx, dy, u, v in (
+                (0, 0, us[0], vs[0]),
+                (1, 0, us[1], vs[0]),
+                (1, 1, us[1], vs[1]),
+                (0, 1, us[0], vs[1]),
+            ):
+                lines.append(f"v {x0 + dx * step:.6f} {y0 + dy * step:.6f} {z:.6f}")
+                vts.append(f"vt {u} {v}")
+            faces += [
+                f"f {k}/{k} {k + 1}/{k + 1} {k + 2}/{k + 2}",
+                f"f {k}/{k} {k + 2}/{k + 2} {k + 3}/{k + 3}",
+            ]
+            k += 4
+    Path(path).write_text("\n".join(lines + vts + faces) + "\n")
+
+
+@dataclass(frozen=True)
+class RenderLook:
+    """Optional extras of a scene's render (``--appearance random`` and textured meshes).
+
+    Attributes:
+        meshes: obj_id → render mesh with UVs (``synth.visual_mesh.RenderMesh``); objects without one
+            are drawn from their physics visual file in their colour.
+        fixtures: static boxes, table size and floor (``synth.fixtures.SceneFixtures``); None = the
+            plain 2 × 2 m table only.
+        textured_table: draw the table (and floor) as textured quads instead of the plain slab.
+        table_tiles: mirror tiles of the table texture.
+    """
+
+    meshes: dict = field(default_factory=dict)
+    fixtures: object | None = None
+    textured_table: bool = False
+    table_tiles: int = 8
+
+
 class SceneRenderer:
     """A pybullet client holding one posed scene (table + objects, visual shapes only) for rendering.
 
@@ -156,32 +207,105 @@ class SceneRenderer:
         objects: the scene's objects.
         poses: (K, 4, 4) model → table poses, in ``objects`` order.
         table_rgba: table colour.
+        look: render meshes, fixtures and a textured table (None = the plain scene).
     """
 
     def __init__(
-        self, objects: list[PhysicsObject], poses: np.ndarray, table_rgba=(0.55, 0.45, 0.35, 1.0)
+        self,
+        objects: list[PhysicsObject],
+        poses: np.ndarray,
+        table_rgba=(0.55, 0.45, 0.35, 1.0),
+        look: RenderLook | None = None,
     ) -> None:
         import pybullet
 
         from edgegrasp.synth.scene import _pose_to_pybullet
 
         self._client = connect()
+        self._tmp = tempfile.TemporaryDirectory(prefix="edgegrasp_render_")
+        self._textures = 0
         c = self._client
-        table = c.createVisualShape(
-            pybullet.GEOM_BOX,
-            halfExtents=[TABLE_HALF_EXTENT, TABLE_HALF_EXTENT, TABLE_THICKNESS / 2],
-            visualFramePosition=[0, 0, -TABLE_THICKNESS / 2],
-            rgbaColor=list(table_rgba),
-        )
-        c.createMultiBody(baseMass=0, baseVisualShapeIndex=table)
+        look = look or RenderLook()
+        fixtures = look.fixtures
+        half = fixtures.table_half_extent if fixtures is not None else TABLE_HALF_EXTENT
+        self._table_bodies: list[int] = []
+        if look.textured_table:
+            quads = [(half, 0.0)]
+            if fixtures is not None and fixtures.floor_depth is not None:
+                quads.append((FLOOR_HALF_EXTENT, -fixtures.floor_depth))
+            for k, (h, z) in enumerate(quads):
+                path = Path(self._tmp.name) / f"surface_{k}.obj"
+                write_tiled_quad(path, h, z, look.table_tiles if k == 0 else max(2, look.table_tiles // 2))
+                vis = c.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), rgbaColor=[1, 1, 1, 1])
+                self._table_bodies.append(c.createMultiBody(baseMass=0, baseVisualShapeIndex=vis))
+        else:
+            table = c.createVisualShape(
+                pybullet.GEOM_BOX,
+                halfExtents=[half, half, TABLE_THICKNESS / 2],
+                visualFramePosition=[0, 0, -TABLE_THICKNESS / 2],
+                rgbaColor=list(table_rgba),
+            )
+            self._table_bodies.append(c.createMultiBody(baseMass=0, baseVisualShapeIndex=table))
+        if fixtures is not None:
+            for box in fixtures.boxes:
+                vis = c.createVisualShape(
+                    pybullet.GEOM_BOX, halfExtents=list(box.half_extents), rgbaColor=list(box.rgba)
+                )
+                pos, quat = _pose_to_pybullet(box.pose)
+                c.createMultiBody(
+                    baseMass=0, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=quat
+                )
         self._body_to_label: dict[int, int] = {}
+        self._object_body: dict[int, int] = {}
+        self._own_texture: dict[int, str | None] = {}
+        self._rgba: dict[int, tuple] = {}
         for obj, pose in zip(objects, poses):
-            vis = c.createVisualShape(pybullet.GEOM_MESH, fileName=obj.visual_file, rgbaColor=list(obj.rgba))
+            mesh = look.meshes.get(obj.obj_id)
+            if mesh is not None:
+                vis = c.createVisualShape(pybullet.GEOM_MESH, fileName=mesh.obj, rgbaColor=list(obj.rgba))
+            else:
+                vis = c.createVisualShape(
+                    pybullet.GEOM_MESH, fileName=obj.visual_file, rgbaColor=list(obj.rgba)
+                )
             pos, quat = _pose_to_pybullet(pose)
             body = c.createMultiBody(
                 baseMass=0, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=quat
             )
             self._body_to_label[body] = obj.obj_id + 1
+            self._object_body[obj.obj_id] = body
+            self._own_texture[obj.obj_id] = mesh.texture if mesh is not None else None
+            self._rgba[obj.obj_id] = tuple(obj.rgba)
+            if mesh is not None and mesh.texture is not None:
+                self.set_object_texture(obj.obj_id, None)
+
+    def _load_texture(self, image: np.ndarray | str) -> int:
+        if isinstance(image, str):
+            path = image
+        else:
+            path = str(Path(self._tmp.name) / f"tex_{self._textures}.png")
+            Image.fromarray(np.ascontiguousarray(image)).save(path, compress_level=1)
+        self._textures += 1
+        return self._client.loadTexture(path)
+
+    def set_table_texture(self, image: np.ndarray) -> None:
+        """Texture the table (and floor) with an (S, S, 3) uint8 image (textured-table scenes only)."""
+        tex = self._load_texture(image)
+        for body in self._table_bodies:
+            self._client.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
+
+    def set_object_texture(self, obj_id: int, image: np.ndarray | None) -> None:
+        """Texture one object: an (S, S, 3) uint8 image, or None = its own texture image (or its colour
+        when it has none). Needs a render mesh with UVs for images."""
+        body = self._object_body[obj_id]
+        if image is None:
+            own = self._own_texture.get(obj_id)
+            if own is None:  # a texture of the object's colour (pybullet cannot take a texture off)
+                rgb = np.round(np.asarray(self._rgba[obj_id][:3]) * 255).astype(np.uint8)
+                image = np.broadcast_to(rgb, (4, 4, 3))
+            else:
+                image = own
+        tex = self._load_texture(image)
+        self._client.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
 
     def render(
         self,
@@ -189,6 +313,7 @@ class SceneRenderer:
         intrinsics: CameraIntrinsics,
         rng: np.random.Generator | None = None,
         light: LightConfig = LightConfig(),
+        light_draw=None,
     ) -> RenderedView:
         """Render one view.
 
@@ -196,13 +321,31 @@ class SceneRenderer:
             camera_pose: (4, 4) camera → table, OpenCV axes.
             intrinsics: image size and pinhole K.
             rng: randomises the light direction (fixed light when None).
+            light: the plain light ranges.
+            light_draw: a full light draw (``synth.appearance.LightDraw``) used instead of ``light``.
         """
         import pybullet
 
-        rng = rng or np.random.default_rng(0)
-        az = rng.uniform(0, 2 * np.pi)
-        el = np.deg2rad(rng.uniform(*light.elevation_deg))
-        light_dir = [float(np.cos(el) * np.cos(az)), float(np.cos(el) * np.sin(az)), float(np.sin(el))]
+        if light_draw is None:
+            rng = rng or np.random.default_rng(0)
+            az = rng.uniform(0, 2 * np.pi)
+            el = np.deg2rad(rng.uniform(*light.elevation_deg))
+            light_dir = [float(np.cos(el) * np.cos(az)), float(np.cos(el) * np.sin(az)), float(np.sin(el))]
+            extra = dict(
+                lightAmbientCoeff=light.ambient,
+                lightDiffuseCoeff=light.diffuse,
+                lightSpecularCoeff=light.specular,
+                shadow=0,
+            )
+        else:
+            light_dir = list(light_draw.direction)
+            extra = dict(
+                lightColor=list(light_draw.color),
+                lightAmbientCoeff=light_draw.ambient,
+                lightDiffuseCoeff=light_draw.diffuse,
+                lightSpecularCoeff=light_draw.specular,
+                shadow=int(light_draw.shadow),
+            )
         w, h = intrinsics.width, intrinsics.height
         _, _, rgba, zbuf, seg = self._client.getCameraImage(
             w,
@@ -211,10 +354,7 @@ class SceneRenderer:
             projectionMatrix=gl_projection_matrix(intrinsics),
             renderer=pybullet.ER_TINY_RENDERER,
             lightDirection=light_dir,
-            lightAmbientCoeff=light.ambient,
-            lightDiffuseCoeff=light.diffuse,
-            lightSpecularCoeff=light.specular,
-            shadow=0,
+            **extra,
         )
         rgb = np.asarray(rgba, np.uint8).reshape(h, w, 4)[..., :3].copy()
         depth = zbuffer_to_depth(np.asarray(zbuf, np.float32).reshape(h, w))
@@ -226,6 +366,7 @@ class SceneRenderer:
 
     def close(self) -> None:
         self._client.disconnect()
+        self._tmp.cleanup()
 
     def __enter__(self) -> SceneRenderer:
         return self

@@ -141,8 +141,24 @@ def add_object(client, obj: PhysicsObject, config: PhysicsConfig, pose: np.ndarr
     return body
 
 
+def add_static_box(client, half_extents, pose: np.ndarray, config: PhysicsConfig) -> int:
+    """A static box (a fixture: bin wall, plate) with the objects' friction; returns its body id."""
+    import pybullet
+
+    shape = client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[float(h) for h in half_extents])
+    pos, quat = _pose_to_pybullet(pose)
+    body = client.createMultiBody(
+        baseMass=0, baseCollisionShapeIndex=shape, basePosition=pos, baseOrientation=quat
+    )
+    client.changeDynamics(body, -1, lateralFriction=config.lateral_friction)
+    return body
+
+
 def drop_and_settle(
-    objects: list[PhysicsObject], seed: int, config: PhysicsConfig = PhysicsConfig()
+    objects: list[PhysicsObject],
+    seed: int,
+    config: PhysicsConfig = PhysicsConfig(),
+    static_boxes: tuple = (),
 ) -> SettledScene:
     """Drop the objects from random poses above the table and simulate until they rest.
 
@@ -150,6 +166,8 @@ def drop_and_settle(
         objects: objects in drop order.
         seed: seeds the start poses (the simulation itself is deterministic).
         config: physics parameters.
+        static_boxes: fixtures (``synth.fixtures.BoxFixture``: ``half_extents``, ``pose``) that
+            objects collide with but never move (bin walls).
     Returns:
         ``SettledScene`` with the objects that stayed on the table.
     """
@@ -161,6 +179,8 @@ def drop_and_settle(
         client.setGravity(0, 0, -9.81)
         client.setTimeStep(config.time_step)
         add_table(client)
+        for box in static_boxes:
+            add_static_box(client, box.half_extents, box.pose, config)
         rotations = random_rotations(len(objects), rng)
         xy = rng.uniform(-config.drop_half_extent, config.drop_half_extent, size=(len(objects), 2))
         z = config.drop_base_height + config.drop_height_step * np.arange(len(objects))
