@@ -78,6 +78,33 @@ def load_dinov2(cfg: ImageEncoderConfig, use_pretrained: bool = True) -> nn.Modu
     return Dinov2Model(dinov2_config(cfg))
 
 
+def expand_patch_embedding(vit: nn.Module, in_channels: int) -> None:
+    """Let a 3-channel ViT take ``in_channels`` ≥ 3 input channels (``input.image_channels``).
+
+    The patch projection gets zero-initialised weights for the extra channels, so the network computes
+    exactly what it did on RGB until training gives them weight (a pretrained DINOv2 stays DINOv2).
+    """
+    patch = vit.embeddings.patch_embeddings
+    old = patch.projection
+    if in_channels == old.in_channels:
+        return
+    if in_channels < old.in_channels:
+        raise InputError(
+            f"image encoder: cannot take {in_channels} channels, fewer than its {old.in_channels}"
+        )
+    new = nn.Conv2d(
+        in_channels, old.out_channels, old.kernel_size, old.stride, old.padding, bias=old.bias is not None
+    )
+    with torch.no_grad():
+        new.weight.zero_()
+        new.weight[:, : old.in_channels] = old.weight
+        if old.bias is not None:
+            new.bias.copy_(old.bias)
+    patch.projection = new
+    patch.num_channels = in_channels
+    vit.config.num_channels = in_channels
+
+
 class Dinov2Encoder(nn.Module):
     """DINOv2 ViT → intermediate and last token maps at stride ``token_stride``.
 
@@ -85,17 +112,24 @@ class Dinov2Encoder(nn.Module):
         cfg: image encoder config.
         token_stride: network-image pixels per token (the f3 stride of Eq. 1, 16).
         use_pretrained: see :func:`load_dinov2`.
+        in_channels: channels of the network image (3 = RGB; more with geometric channels).
 
     ``feature_info``: one dict per output map with ``num_chs``, ``reduction`` and ``module``.
     """
 
-    def __init__(self, cfg: ImageEncoderConfig, token_stride: int, use_pretrained: bool = True) -> None:
+    def __init__(
+        self, cfg: ImageEncoderConfig, token_stride: int, use_pretrained: bool = True, in_channels: int = 3
+    ) -> None:
         super().__init__()
         self.cfg = cfg
         self.token_stride = token_stride
         self.vit = load_dinov2(cfg, use_pretrained)
+        expand_patch_embedding(self.vit, in_channels)
+        self._trainable_patch = bool(cfg.freeze and in_channels > 3)
         if cfg.freeze:
             self.vit.requires_grad_(False)
+            if in_channels > 3:  # the new channels' patch weights must learn even in a frozen ViT
+                self.vit.embeddings.patch_embeddings.projection.requires_grad_(True)
         mask_token = getattr(self.vit.embeddings, "mask_token", None)
         if mask_token is not None:  # only used for masked-image pre-training, never here
             mask_token.requires_grad_(False)
@@ -109,14 +143,16 @@ class Dinov2Encoder(nn.Module):
         return self
 
     def forward(self, image: torch.Tensor) -> ImageFeatures:
-        """Args: image (B, 3, H, W) float, normalised RGB, H and W multiples of ``token_stride``."""
+        """Args: image (B, C, H, W) float, normalised RGB (+ geometry), H, W multiples of ``token_stride``."""
         b, _, h, w = image.shape
         s, p = self.token_stride, self.cfg.patch_size
         if h % s or w % s:
             raise InputError(f"image encoder: image {w}x{h} is not a multiple of the token stride {s}")
         gh, gw = h // s, w // s
         x = F.interpolate(image, size=(gh * p, gw * p), mode="bilinear", align_corners=False, antialias=True)
-        with torch.set_grad_enabled(torch.is_grad_enabled() and not self.cfg.freeze):
+        with torch.set_grad_enabled(
+            torch.is_grad_enabled() and (not self.cfg.freeze or self._trainable_patch)
+        ):
             out = self.vit(pixel_values=x, output_hidden_states=True)
         norm = self.vit.layernorm
 

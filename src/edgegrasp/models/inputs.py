@@ -21,6 +21,10 @@ from edgegrasp.models.config import InputConfig
 
 RGB_MAX = 255.0
 """uint8 colours are divided by this to get 0–1."""
+NORMAL_X_CHANNEL = 3
+"""Index of the normal's x component in an ``rgb_geometry`` network image (negated by a mirror)."""
+MIN_VALID_SHARE = 0.5
+"""A network-image pixel has depth when at least this share of the source pixels under it have one."""
 
 
 @dataclass(frozen=True)
@@ -31,7 +35,7 @@ class ModelInputs:
         points: (B, N, 3) float32 points, metres, camera frame.
         pixels: (B, N, 2) float32 ``(u, v)`` = (column, row) of each point in the network image.
         colors: (B, N, 3) float32 RGB of each point, 0–1.
-        image: (B, 3, H, W) float32 normalised network image.
+        image: (B, C, H, W) float32 normalised network image (C = 3, or 7 with geometric channels).
     """
 
     points: torch.Tensor
@@ -60,7 +64,7 @@ class PreparedFrame:
         points: (N, 3) float32, metres, camera frame.
         pixels: (N, 2) float32 ``(u, v)`` in the network image.
         colors: (N, 3) float32 RGB, 0–1.
-        image: (3, H, W) float32 normalised network image.
+        image: (C, H, W) float32 normalised network image (C = 3, or 7 with geometric channels).
         source_pixels: (N, 2) int64 ``(row, col)`` of each point in the original frame.
     """
 
@@ -89,6 +93,58 @@ def normalise_image(rgb: np.ndarray, cfg: InputConfig) -> np.ndarray:
     mean = torch.tensor(cfg.image_mean).view(3, 1, 1)
     std = torch.tensor(cfg.image_std).view(3, 1, 1)
     return ((image - mean) / std).numpy()
+
+
+def geometry_image(depth: np.ndarray, intrinsics, cfg: InputConfig) -> np.ndarray:
+    """(H0, W0) depth in metres (0 = none) → (4, H, W) float32 geometric channels of the network image.
+
+    The depth is averaged over valid pixels down to the network size (area resize of z·valid and of
+    valid), back-projected with the scaled intrinsics, and differentiated:
+
+    * channels 0–2: the unit surface normal (camera frame, facing the camera), from the cross product of
+      central differences along u and v; 0 where the pixel or a neighbour has no depth;
+    * channel 3: (z − median z) / ``cfg.depth_channel_scale``, 0 where there is no depth.
+
+    Independent of the image's colours, so the image branch can tell a flat table from what lies on it
+    whatever the table looks like.
+    """
+    h, w = cfg.image_height, cfg.image_width
+    z0 = torch.from_numpy(np.ascontiguousarray(depth, np.float32))[None, None]
+    valid0 = (z0 > 0).float()
+    area = dict(size=(h, w), mode="area")
+    share = F.interpolate(valid0, **area)[0, 0].numpy()
+    zsum = F.interpolate(z0 * valid0, **area)[0, 0].numpy()
+    valid = share >= MIN_VALID_SHARE
+    z = np.where(valid, zsum / np.maximum(share, 1e-6), 0.0).astype(np.float32)
+    k = intrinsics.scaled(w, h)
+    v, u = np.indices((h, w), dtype=np.float32)
+    pts = np.stack([(u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z], axis=-1)  # (H, W, 3)
+    du = np.zeros_like(pts)
+    dv = np.zeros_like(pts)
+    du[:, 1:-1] = pts[:, 2:] - pts[:, :-2]
+    dv[1:-1] = pts[2:] - pts[:-2]
+    ok = valid.copy()
+    ok[:, 1:-1] &= valid[:, 2:] & valid[:, :-2]
+    ok[1:-1] &= valid[2:] & valid[:-2]
+    ok[[0, -1], :] = False
+    ok[:, [0, -1]] = False
+    n = np.cross(du, dv)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    ok &= norm[..., 0] > 0
+    n = np.where(ok[..., None], n / np.maximum(norm, 1e-12), 0.0)
+    n = np.where((np.sum(n * pts, axis=-1, keepdims=True) > 0), -n, n)  # face the camera
+    med = float(np.median(z[valid])) if valid.any() else 0.0
+    rel = np.where(valid, (z - med) / cfg.depth_channel_scale, 0.0)
+    return np.concatenate([n.transpose(2, 0, 1), rel[None]], axis=0).astype(np.float32)
+
+
+def network_image(frame, cfg: InputConfig) -> np.ndarray:
+    """The network image of a frame: (3, H, W) normalised RGB, plus the geometric channels of
+    :func:`geometry_image` when ``cfg.image_channels == "rgb_geometry"``."""
+    image = normalise_image(frame.rgb, cfg)
+    if cfg.image_channels == "rgb_geometry":
+        image = np.concatenate([image, geometry_image(frame.depth, frame.intrinsics, cfg)], axis=0)
+    return image
 
 
 def source_to_network_pixels(
@@ -123,7 +179,7 @@ def prepare_frame(frame, cfg: InputConfig, rng: np.random.Generator) -> Prepared
         points=points.astype(np.float32),
         pixels=source_to_network_pixels(rows_cols, frame.shape, cfg),
         colors=colors,
-        image=normalise_image(frame.rgb, cfg),
+        image=network_image(frame, cfg),
         source_pixels=rows_cols.astype(np.int64),
     )
 

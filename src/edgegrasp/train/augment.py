@@ -3,7 +3,8 @@
 What happens to each part of a sample, with L = Rx(θ) · (diag(−1, 1, 1) if mirrored else I):
 
 * points, label points and object rotations: multiplied by L (camera frame);
-* image: when mirrored it is flipped left–right, the graspable mask too, and every point's pixel
+* image: when mirrored it is flipped left–right (with geometric channels, the normal's x negated), the
+  graspable mask too, and every point's pixel
   becomes u' = W − 1 − u, so each point still looks at the pixel it came from. The rotation about the
   camera x axis is *not* applied to the image (that would need a re-rendering): points keep their
   pixels, so image features and point geometry stay paired point by point;
@@ -16,6 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from edgegrasp.models.inputs import NORMAL_X_CHANNEL
 from edgegrasp.train.config import AugmentConfig
 from edgegrasp.train.samples import TrainSample
 
@@ -46,6 +48,8 @@ def apply_transform(sample: TrainSample, linear: np.ndarray, mirrored: bool) -> 
     if mirrored:
         width = image.shape[2]
         image = np.ascontiguousarray(image[:, :, ::-1])
+        if image.shape[0] > NORMAL_X_CHANNEL:  # geometric channels: the mirrored normal's x flips
+            image[NORMAL_X_CHANNEL] *= -1
         mask = np.ascontiguousarray(mask[:, ::-1])
         pixels = pixels.copy()
         pixels[:, 0] = width - 1 - pixels[:, 0]

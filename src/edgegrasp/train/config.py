@@ -172,6 +172,8 @@ class LoopConfig:
         checkpoint_every_steps: also checkpoint within an epoch every this many steps (0 = only per epoch).
         num_threads: torch CPU threads (0 = torch's default). On a machine shared with other jobs, 1
             avoids the thread-synchronisation stalls that make 2 threads several times slower there.
+        init_checkpoint: start a new run from this checkpoint's weights (``train.warm_start``; None = random
+            initialisation); ignored on ``--resume``, which continues the run's own checkpoint.
     """
 
     seed: int = 0
@@ -183,6 +185,7 @@ class LoopConfig:
     val_every: int = 1
     checkpoint_every_steps: int = 0
     num_threads: int = 0
+    init_checkpoint: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("log_every",):

@@ -207,7 +207,12 @@ def fit(
         num_workers=cfg.data.num_workers,
         collate_fn=collate_samples,
     )
-    model = build_model(cfg.model).to(dev)
+    model = build_model(cfg.model)
+    if cfg.loop.init_checkpoint and not resume:
+        from edgegrasp.train.warm_start import warm_start
+
+        warm_start(model, cfg.loop.init_checkpoint)
+    model = model.to(dev)
     task = GraspTask(model, cfg).to(dev)
     wrapped = task
     if dist.world_size > 1:
