@@ -188,3 +188,14 @@ def test_farthest_point_sampling_spreads_points():
 def test_gripper_is_the_evaluators():
     g = GRASPNET_GRIPPER
     assert (g.height, g.finger_width, g.base_depth, g.max_width) == (0.02, 0.01, 0.02, 0.10)
+
+
+def test_empty_slab_widths_are_finite():
+    # a label point 10 cm away from a 2 cm cube: no object between the fingers for any grasp there; the
+    # stored width used to be -inf (2 · max of nothing), which turned masked training losses into NaN
+    cube = trimesh.creation.box((0.02, 0.02, 0.02))
+    dense = dense_mesh(cube)
+    far = (np.array([[0.1, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]))
+    labels = label_object(cube, voxel_average(dense.vertices), points=far)
+    assert np.isfinite(labels.offsets).all()
+    assert labels.collision.all() and (labels.scores < 0).all()

@@ -322,7 +322,10 @@ def _label_batch(
             config.empty_min_points
         )
     scores = np.where(ok & fc, mu_label, NO_GRASP_SCORE).astype(np.float32)
-    return np.minimum(widths, gripper.max_width).astype(np.float32), scores, ~ok
+    # an empty slab (no object between the fingers) has width -inf: store the full opening instead, so
+    # every stored width is finite (it is no grasp either way: ok is False there)
+    widths = np.where(np.isfinite(widths), np.minimum(widths, gripper.max_width), gripper.max_width)
+    return widths.astype(np.float32), scores, ~ok
 
 
 def _inner_counts(

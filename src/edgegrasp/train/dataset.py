@@ -84,7 +84,10 @@ def frame_grasp_labels(
         parts["index"].append(np.full(len(rows), len(parts["ids"]), dtype=np.int64))
         parts["rot"].append(pose[:3, :3].astype(np.float32))
         parts["mu"].append(np.where((scores > 0) & ~coll, scores, 0.0).astype(np.float16))
-        parts["w"].append(labels.offsets[rows, ..., WIDTH_OFFSET].astype(np.float16))
+        # datasets written before the label fix hold -inf widths where no object lies between the
+        # fingers (never a grasp): make them 0 so no masked-out entry can turn a loss into NaN
+        widths = np.nan_to_num(labels.offsets[rows, ..., WIDTH_OFFSET], nan=0.0, posinf=0.0, neginf=0.0)
+        parts["w"].append(widths.astype(np.float16))
         parts["vg"].append(view_graspness(scores, coll, cfg.view_mu_threshold))
         parts["ids"].append(np.int64(obj_id))
     if not parts["ids"]:

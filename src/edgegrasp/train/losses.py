@@ -14,9 +14,10 @@ from edgegrasp.train.config import LossConfig
 
 def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Mean of ``values`` where ``mask`` (broadcast) is True; 0 · sum when nothing is selected."""
-    mask = mask.expand_as(values).to(values.dtype)
-    count = mask.sum()
-    return (values * mask).sum() / count.clamp(min=1.0)
+    mask = mask.expand_as(values)
+    count = mask.sum().to(values.dtype)
+    # torch.where, not values * mask: a non-finite value outside the mask must not leak in (inf · 0 = NaN)
+    return torch.where(mask, values, torch.zeros_like(values)).sum() / count.clamp(min=1.0)
 
 
 def objectness_loss(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
