@@ -32,7 +32,7 @@ BUDGET = 1.30
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenes", type=int, default=3)
-    ap.add_argument("--views", type=int, default=4)
+    ap.add_argument("--views", type=int, default=16, help="views per scene (16 = the small preset)")
     ap.add_argument("--resolution", default="1280x720")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--out", type=Path)
@@ -80,7 +80,8 @@ def main() -> int:
         if key == "frames":
             continue
         a, b = summary["plain"][key], summary["random"][key]
-        print(f"{key:28s} {a:9.3f} {b:9.3f} {b / a if a else float('nan'):7.2f}")
+        ratio_text = f"{b / a:7.2f}" if a > 1e-3 else "      -"
+        print(f"{key:28s} {a:9.3f} {b:9.3f} {ratio_text}")
     ratio = summary["random"]["scene_item_s_per_frame"] / summary["plain"]["scene_item_s_per_frame"]
     verdict = "within" if ratio <= BUDGET else "OVER"
     print(f"random / plain per frame (whole scene item): {ratio:.2f} ({verdict} the {BUDGET:.2f} budget)")

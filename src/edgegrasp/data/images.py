@@ -21,8 +21,15 @@ UINT8_MAX = np.iinfo(np.uint8).max
 """Largest label value stored as an 8-bit PNG; larger ones are written as 16-bit."""
 _INT_MODES = ("I", "I;16", "I;16B", "I;16L", "I;16N")
 """Pillow modes of single-channel 16/32-bit integer images (16-bit PNGs open as I;16 or I)."""
-PILLOW_READ_ERRORS = (OSError, SyntaxError, ValueError, EOFError, struct.error, zlib.error,
-                      Image.DecompressionBombError)
+PILLOW_READ_ERRORS = (
+    OSError,
+    SyntaxError,
+    ValueError,
+    EOFError,
+    struct.error,
+    zlib.error,
+    Image.DecompressionBombError,
+)
 """What Pillow raises on a corrupt, truncated or oversized file: a broken PNG chunk is a ``SyntaxError``."""
 
 
@@ -96,9 +103,16 @@ def read_mask(path: str | Path) -> np.ndarray:
     return a != 0
 
 
-def _png_bytes(img: Image.Image) -> bytes:
+PNG_COMPRESS_LEVEL = 6
+"""zlib level of depth, label and mask PNGs (Pillow's default)."""
+RGB_PNG_COMPRESS_LEVEL = 1
+"""zlib level of colour PNGs: camera-like (noisy, textured) images barely compress, and level 6 takes
+3x as long as level 1 for files < 2 % smaller (measured on synthetic 1280x720 frames: 0.44 vs 0.14 s)."""
+
+
+def _png_bytes(img: Image.Image, level: int = PNG_COMPRESS_LEVEL) -> bytes:
     buf = io.BytesIO()
-    img.save(buf, format="PNG")
+    img.save(buf, format="PNG", compress_level=level)
     return buf.getvalue()
 
 
@@ -107,7 +121,8 @@ def write_rgb(path: str | Path, rgb: np.ndarray) -> Path:
     a = np.asarray(rgb)
     if a.ndim != 3 or a.shape[2] != 3 or a.dtype != np.uint8:
         raise InputError(f"rgb for {path}: expected (H, W, 3) uint8, got {a.shape} {a.dtype}")
-    return write_bytes_atomic(path, _png_bytes(Image.fromarray(np.ascontiguousarray(a), mode="RGB")))
+    img = Image.fromarray(np.ascontiguousarray(a), mode="RGB")
+    return write_bytes_atomic(path, _png_bytes(img, RGB_PNG_COMPRESS_LEVEL))
 
 
 def write_depth(path: str | Path, depth: np.ndarray) -> Path:

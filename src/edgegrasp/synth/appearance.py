@@ -106,7 +106,7 @@ class LightLookConfig:
     diffuse: tuple[float, float] = (0.2, 0.8)
     specular: tuple[float, float] = (0.0, 0.6)
     tint: tuple[float, float] = (0.0, 0.3)
-    shadow_probability: float = 0.5
+    shadow_probability: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -133,7 +133,8 @@ class ImageLookConfig:
         gamma: (min, max) exponent applied after the gain.
         white_balance: per-channel gain in 1 ± this.
         blur_probability, blur_sigma_px: share of blurred views and the Gaussian σ range, px at 1280.
-        noise_sigma: (min, max) σ of additive Gaussian sensor noise, in 0–1 intensity.
+        noise_sigma: (min, max) σ of additive Gaussian sensor noise, in 0–1 intensity (one draw per
+            ``NOISE_CELL_PX`` cell and channel).
         jpeg_probability, jpeg_quality: share of views passed through JPEG and the quality range.
     """
 
@@ -194,7 +195,7 @@ class AppearanceConfig:
     """
 
     mode: AppearanceMode = "plain"
-    retexture_probability: float = 0.5
+    retexture_probability: float = 0.35
     colors: ColorConfig = ColorConfig()
     table: TableLookConfig = TableLookConfig()
     objects: ObjectLookConfig = ObjectLookConfig()
@@ -277,6 +278,8 @@ def draw_image(rng: np.random.Generator, cfg: ImageLookConfig) -> ImageDraw:
 
 REFERENCE_WIDTH = 1280
 """Image width at which pixel quantities (blur σ) are given."""
+NOISE_CELL_PX = 2
+"""Side of the cells of the image sensor noise, px (one draw per cell and channel)."""
 
 
 def apply_image_pipeline(rgb: np.ndarray, draw: ImageDraw, rng: np.random.Generator) -> np.ndarray:
@@ -284,17 +287,27 @@ def apply_image_pipeline(rgb: np.ndarray, draw: ImageDraw, rng: np.random.Genera
 
     Order: exposure and white balance on intensity, gamma, Gaussian blur, additive noise, JPEG.
     """
-    # exposure, white balance and gamma as one lookup table per channel (exact on uint8, fast)
+    # exposure, white balance and gamma as one lookup table per channel (exact on uint8; Pillow's
+    # point() applies it in C), then blur on the uint8 image, then noise in float32 in place
     levels = np.arange(256, dtype=np.float64) / 255.0
     gains = draw.exposure * np.asarray(draw.white_balance, np.float64)
     lut = np.clip(np.round(np.clip(levels[:, None] * gains[None], 0, 1) ** draw.gamma * 255.0), 0, 255)
-    out = np.stack([lut[rgb[..., c], c] for c in range(3)], axis=-1).astype(np.uint8)
+    image = Image.fromarray(np.ascontiguousarray(rgb)).point(lut.T.astype(int).reshape(-1).tolist())
     if draw.blur_sigma_px > 0:
-        sigma = draw.blur_sigma_px * rgb.shape[1] / REFERENCE_WIDTH
-        out = np.asarray(Image.fromarray(out).filter(ImageFilter.GaussianBlur(sigma)))
+        image = image.filter(ImageFilter.GaussianBlur(draw.blur_sigma_px * rgb.shape[1] / REFERENCE_WIDTH))
+    out = np.asarray(image)
     if draw.noise_sigma > 0:
-        noise = rng.standard_normal(out.shape, dtype=np.float32) * np.float32(255.0 * draw.noise_sigma)
-        out = np.clip(out.astype(np.int16) + np.rint(noise).astype(np.int16), 0, 255).astype(np.uint8)
+        # drawn on a grid of NOISE_CELL_PX cells: demosaiced camera noise is correlated over ~2 px,
+        # and it is 4x cheaper than per-pixel draws
+        h, w = out.shape[:2]
+        c = NOISE_CELL_PX
+        coarse = rng.standard_normal((-(-h // c), -(-w // c), 3), dtype=np.float32)
+        noisy = np.repeat(np.repeat(coarse, c, axis=0), c, axis=1)[:h, :w]
+        noisy *= np.float32(255.0 * draw.noise_sigma)
+        noisy += out
+        noisy += np.float32(0.5)  # round half up on the cast below
+        np.clip(noisy, 0.0, 255.0, out=noisy)
+        out = noisy.astype(np.uint8)
     if draw.jpeg_quality > 0:
         buf = io.BytesIO()
         Image.fromarray(out).save(buf, format="JPEG", quality=draw.jpeg_quality)

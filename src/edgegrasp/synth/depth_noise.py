@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from PIL import Image
 from scipy import ndimage
 
 from edgegrasp.geometry.camera import CameraIntrinsics
@@ -194,7 +195,9 @@ def surface_dropout(
     luma = np.asarray(rgb, np.float32) @ np.asarray(LUMA_WEIGHTS, np.float32) / 255.0
     h, w = luma.shape
     cell = max(1, int(round(config.dropout_cell * px)))
-    field = ndimage.zoom(rng.random((h // cell + 2, w // cell + 2)), cell, order=1)[:h, :w]
+    coarse = rng.random((h // cell + 2, w // cell + 2), dtype=np.float32)
+    size = (coarse.shape[1] * cell, coarse.shape[0] * cell)  # bilinear upsampling by Pillow (fast, C)
+    field = np.asarray(Image.fromarray(coarse, mode="F").resize(size, Image.Resampling.BILINEAR))[:h, :w]
     dark = (luma < config.dark_luminance) & (field < config.dark_drop_prob)
     shiny = (luma > config.shiny_luminance) & (field < config.shiny_drop_prob)
     return dark | shiny
