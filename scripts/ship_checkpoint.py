@@ -1,6 +1,7 @@
 """Install a trained checkpoint as the package's default (``assets/checkpoints/edgegrasp_small.pt``).
 
     python scripts/ship_checkpoint.py RUN/checkpoints/last.pt [--dest PATH] [--allow-model NAME]
+        [--data-note TEXT]
 
 A training checkpoint (``edgegrasp train``) also holds the optimiser, scheduler and RNG states (Adam
 alone doubles the size); the shipped file keeps only what inference needs — the resolved model config
@@ -45,7 +46,7 @@ def sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def ship(source: Path, dest: Path, model_name: str = SHIPPED_MODEL) -> dict:
+def ship(source: Path, dest: Path, model_name: str = SHIPPED_MODEL, data_note: str | None = None) -> dict:
     payload = read_checkpoint(source)
     model = model_from_checkpoint(payload)
     name = f"{model.cfg.variant}_{model.cfg.size}"
@@ -54,6 +55,8 @@ def ship(source: Path, dest: Path, model_name: str = SHIPPED_MODEL) -> dict:
     extra = {key: payload[key] for key in PROVENANCE_KEYS if key in payload}
     extra["provenance"] = {"source": str(source), "source_sha256": sha256(source),
                            "source_code_version": payload.get(CODE_VERSION_KEY)}  # the training code's
+    if data_note:
+        extra["provenance"]["data"] = data_note  # what it was trained on (licences of third-party meshes)
     save_checkpoint(dest, model, extra=extra)
     load_checkpoint(dest)  # strict reload: the file is self-contained
     size = dest.stat().st_size
@@ -70,8 +73,9 @@ def main() -> None:
     parser.add_argument("--dest", type=Path, default=DEFAULT_DEST, help=f"default: {DEFAULT_DEST}")
     parser.add_argument("--allow-model", default=SHIPPED_MODEL,
                         help=f"model to expect (default {SHIPPED_MODEL})")
+    parser.add_argument("--data-note", help="what the model was trained on, stored in the provenance")
     args = parser.parse_args()
-    print(json.dumps(ship(args.source, args.dest, args.allow_model), indent=1))
+    print(json.dumps(ship(args.source, args.dest, args.allow_model, args.data_note), indent=1))
 
 
 if __name__ == "__main__":
