@@ -18,6 +18,7 @@ import torch
 from torch import nn
 
 from edgegrasp.errors import InputError
+from edgegrasp.models.checkpoint import read_checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -39,10 +40,7 @@ def warm_start(model: nn.Module, path: str | Path) -> list[str]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"loop.init_checkpoint: checkpoint not found: {path}")
-    payload = torch.load(path, map_location="cpu", weights_only=False)
-    if not isinstance(payload, dict) or "state_dict" not in payload:
-        raise InputError(f"loop.init_checkpoint {path}: not an edgegrasp checkpoint (no state_dict)")
-    source = payload["state_dict"]
+    source = read_checkpoint(path)["state_dict"]  # weights_only load, layout and format checked
     target = model.state_dict()
     missing = sorted(set(target) - set(source))
     unexpected = sorted(set(source) - set(target))
