@@ -8,10 +8,11 @@ mass), with UVs:
 * the file's own UVs when it has them (OBJ ``vt``), so its texture image maps as its author meant;
 * otherwise per-face box-projected UVs (each face takes the two coordinates across its dominant normal
   axis), which give procedural and label textures a sensible layout on boxes, cans and blobs;
-* a PLY / GLB with vertex colours gets box UVs plus a baked colour atlas (one texel per face, the mean
+* a PLY with vertex colours gets box UVs plus a baked colour atlas (one texel per face, the mean
   of its corners' colours), because pybullet's renderer draws textures, not vertex colours.
 
-Textures are discovered from the OBJ's MTL (``map_Kd``) or a GLB's material. Anything unreadable (a
+Textures are discovered from the OBJ's MTL (``map_Kd``); ``.glb`` files are not read as objects
+(``objects.USER_MESH_SUFFIXES``). Anything unreadable (a
 missing or corrupt image, a texture on a mesh without UVs) logs a named warning and falls back to a
 synthetic texture or the object's colour; it never stops a run.
 """
@@ -42,7 +43,7 @@ class MeshLook:
     Attributes:
         texture: path of its colour image, None when it has none (or it could not be used).
         has_uv: the file has UVs for every vertex.
-        vertex_colors: the file has per-vertex colours (PLY / GLB).
+        vertex_colors: the file has per-vertex colours (PLY).
         warnings: human-readable reasons why a texture was not used.
     """
 
