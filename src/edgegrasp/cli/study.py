@@ -1,0 +1,58 @@
+"""``edgegrasp study CONFIG --out STUDY_DIR [--dataset ROOT]``: the paper's Tables I-III, reproduced.
+
+CONFIG is a study YAML or a shipped one (``small``: gsnet, gsnet_rgb, edgegrasp_no_esea, edgegrasp;
+``full``: all six rows), see docs/study.md. Trains every (variant, seed) under the same budget, dumps
+and scores each on every test split, and writes STUDY_DIR/tables.md, results.json and ap_chart.png.
+Rerunning continues unfinished runs and skips finished ones; a finished study reruns nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "study",
+        help="train, dump and score several variants; write the paper's tables",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("config", help="study YAML, or a shipped study name (small, full)")
+    p.add_argument("--out", required=True, help="study folder (runs, dumps, evaluations, tables)")
+    p.add_argument("--dataset", default=None, help="dataset root (overrides the config's dataset)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+SHIPPED_STUDIES = ("small", "full")
+"""Study configs in ``edgegrasp/configs/study/``."""
+
+
+def run(args: argparse.Namespace) -> int:
+    from importlib import resources
+    from pathlib import Path
+
+    from edgegrasp.errors import InputError
+    from edgegrasp.study import load_study_config, run_study
+    from edgegrasp.utils.outputs import check_output_dir
+
+    overrides = {"dataset": args.dataset} if args.dataset else {}
+    if args.config in SHIPPED_STUDIES:
+        source = resources.files("edgegrasp").joinpath("configs", "study", f"{args.config}.yaml")
+        with resources.as_file(source) as path:
+            cfg = load_study_config(path, overrides)
+    elif Path(args.config).is_file():
+        cfg = load_study_config(args.config, overrides)
+    else:
+        raise InputError(
+            f"study config {args.config!r}: no such file, and not one of {list(SHIPPED_STUDIES)}"
+        )
+    out = check_output_dir(args.out, "study folder")
+    try:
+        tables, ran = run_study(cfg, out, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"interrupted; continue with: edgegrasp study {args.config} --out {args.out}")
+        return 130
+    print(f"{len(ran)} stage(s) run; tables -> {tables}")
+    return 0

@@ -1,0 +1,272 @@
+"""Run a study: train every (variant, seed), dump it on every test split, score it, write the tables.
+
+Layout of ``STUDY_DIR``::
+
+    study.yaml                 the resolved config (a rerun with another config is refused)
+    runs/<variant>_seed<s>/    edgegrasp train run folders (checkpoints, scalars, loss curve)
+    dumps/<variant>_seed<s>/   edgegrasp dump folders (every split of the study)
+    evals/<variant>_seed<s>/   <split>.json (AP) and <split>_edge.json (edge-only AP)
+    state/<variant>_seed<s>.json  which stages finished, training wall time and steps
+    logs/<variant>_seed<s>_<stage>.log  what each command printed
+    results.json, tables.md, ap_chart.png
+
+Every stage is one ``edgegrasp`` command (a subprocess by default, so that a long study holds no
+memory between runs and one crash costs one stage). Each is skipped when its output is complete and
+resumed when it is not: ``train --resume`` continues a run from its last checkpoint, ``dump`` skips the
+frames it has, an evaluation JSON is written atomically. Rerunning a finished study runs nothing and
+rewrites the same tables.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tqdm import tqdm
+
+from edgegrasp.errors import EdgeGraspError, InputError
+from edgegrasp.study.config import StudyConfig, check_dataset
+from edgegrasp.utils.atomic import write_text_atomic
+from edgegrasp.utils.config import dump_yaml, load_yaml
+
+LOG_TAIL_LINES = 15
+"""Lines of a failed command's log quoted in the error."""
+
+Launcher = Callable[[Sequence[str], Path], int]
+"""Runs ``edgegrasp ARGS`` with its output going to a log file; returns the exit code."""
+
+
+class StudyError(EdgeGraspError):
+    """A stage of the study failed; the message names the stage and its log."""
+
+
+def subprocess_launcher(args: Sequence[str], log: Path) -> int:
+    """``python -m edgegrasp.cli.main ARGS`` in a child process, stdout and stderr into ``log``."""
+    with open(log, "a") as out:
+        return subprocess.call(
+            [sys.executable, "-m", "edgegrasp.cli.main", *args], stdout=out, stderr=subprocess.STDOUT
+        )
+
+
+def in_process_launcher(args: Sequence[str], log: Path) -> int:
+    """The same command in this process (no interpreter start-up: for tests and small studies)."""
+    from edgegrasp.cli.main import main
+
+    with open(log, "a") as out, contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+        return main(list(args))
+
+
+@dataclass
+class RunState:
+    """What is finished for one (variant, seed), persisted in ``state/<run>.json``.
+
+    Attributes:
+        train_done: the training run completed its budget.
+        train_s: wall time of the training commands, seconds (summed over resumes).
+        steps: optimizer steps of the finished run (from its last checkpoint).
+        dumped: test splits whose dump completed.
+    """
+
+    train_done: bool = False
+    train_s: float = 0.0
+    steps: int = 0
+    dumped: list[str] = field(default_factory=list)
+
+    @classmethod
+    def load(cls, path: Path) -> RunState:
+        if not path.is_file():
+            return cls()
+        try:
+            data = json.loads(path.read_text())
+            return cls(**data)
+        except (json.JSONDecodeError, TypeError) as exc:
+            raise StudyError(f"{path}: unreadable study state ({exc}); delete it to redo that run") from exc
+
+    def save(self, path: Path) -> None:
+        write_text_atomic(path, json.dumps(self.__dict__, indent=1, sort_keys=True) + "\n")
+
+
+@dataclass(frozen=True)
+class StudyPaths:
+    """Where one study keeps each of its parts (see the module docstring)."""
+
+    root: Path
+
+    def run(self, name: str) -> Path:
+        return self.root / "runs" / name
+
+    def dump(self, name: str) -> Path:
+        return self.root / "dumps" / name
+
+    def eval(self, name: str, split: str, edge: bool) -> Path:
+        return self.root / "evals" / name / (f"{split}_edge.json" if edge else f"{split}.json")
+
+    def state(self, name: str) -> Path:
+        return self.root / "state" / f"{name}.json"
+
+    def log(self, name: str, stage: str) -> Path:
+        return self.root / "logs" / f"{name}_{stage}.log"
+
+
+def check_study_dir(cfg: StudyConfig, root: Path) -> None:
+    """Write ``study.yaml`` on the first run; refuse a rerun whose config differs from it.
+
+    Raises:
+        InputError: the folder holds a study with another config (the message lists the keys).
+    """
+    saved_path = root / "study.yaml"
+    current = cfg.to_dict()
+    if saved_path.is_file():
+        saved = load_yaml(saved_path)
+        if saved != current:
+            keys = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
+            raise InputError(
+                f"{root} holds a study with another config (differs in {keys}); use a new --out "
+                f"or restore {saved_path}'s settings"
+            )
+        return
+    root.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(saved_path, dump_yaml(current))
+
+
+def _launch(launcher: Launcher, args: Sequence[str], log: Path, stage: str) -> None:
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "a") as out:
+        out.write(f"$ edgegrasp {' '.join(args)}\n")
+    code = launcher(args, log)
+    if code != 0:
+        tail = "\n".join(log.read_text(errors="replace").splitlines()[-LOG_TAIL_LINES:])
+        raise StudyError(f"{stage} failed (exit {code}); log {log}:\n{tail}")
+
+
+def _checkpoint_steps(path: Path) -> int:
+    from edgegrasp.models.checkpoint import read_checkpoint
+
+    return int(read_checkpoint(path)["state"]["step"])
+
+
+@dataclass
+class StudyRunner:
+    """Runs the stages of one study in order; each ``run_*`` method skips finished work."""
+
+    cfg: StudyConfig
+    paths: StudyPaths
+    launcher: Launcher = subprocess_launcher
+    ran: list[str] = field(default_factory=list)
+    """Stages this call actually ran (empty on a rerun of a finished study)."""
+
+    def train(self, variant: str, seed: int, name: str, state: RunState) -> None:
+        if state.train_done:
+            return
+        run_dir = self.paths.run(name)
+        args = ["train", "--dataset", self.cfg.dataset, "--out", str(run_dir), "--no-progress"]
+        if self.cfg.device:
+            args += ["--device", self.cfg.device]
+        if (run_dir / "checkpoints" / "last.pt").is_file():  # continue to this study's budget
+            args += ["--resume", *self.cfg.budget.resume_overrides()]
+        else:
+            args += ["--config", self.cfg.model_name(variant), *self.cfg.budget.train_overrides(seed)]
+        start = time.perf_counter()
+        try:
+            _launch(self.launcher, args, self.paths.log(name, "train"), f"training {name}")
+        finally:  # an interrupted run keeps the time it spent, for the resumed total
+            state.train_s += time.perf_counter() - start
+            state.save(self.paths.state(name))
+        state.train_done = True
+        state.steps = _checkpoint_steps(run_dir / "checkpoints" / "last.pt")
+        state.save(self.paths.state(name))
+        self.ran.append(f"train {name}")
+
+    def dump(self, name: str, split: str, state: RunState) -> None:
+        if split in state.dumped:
+            return
+        ev = self.cfg.eval
+        args = [
+            "dump", "--dataset", self.cfg.dataset, "--split", split,
+            "--checkpoint", str(self.paths.run(name) / "checkpoints" / "last.pt"),
+            "--threads", str(ev.threads), "--collision-thresh", str(ev.collision_thresh),
+            "--out", str(self.paths.dump(name)), "--no-progress",
+        ]  # fmt: skip
+        _launch(self.launcher, args, self.paths.log(name, f"dump_{split}"), f"dump {name} {split}")
+        state.dumped.append(split)
+        state.save(self.paths.state(name))
+        self.ran.append(f"dump {name} {split}")
+
+    def evaluate(self, name: str, split: str, edge: bool) -> None:
+        out = self.paths.eval(name, split, edge)
+        if _valid_json(out):
+            return
+        out.parent.mkdir(parents=True, exist_ok=True)
+        args = [
+            "eval", "--dataset", self.cfg.dataset, "--dump", str(self.paths.dump(name)),
+            "--split", split, "--out", str(out), "--no-progress",
+        ]  # fmt: skip
+        if edge:
+            args += ["--edge-only", "--edge-px", str(self.cfg.eval.edge_px)]
+        stage = f"eval_{split}{'_edge' if edge else ''}"
+        _launch(self.launcher, args, self.paths.log(name, stage), f"{stage} {name}")
+        self.ran.append(f"{stage} {name}")
+
+
+def _valid_json(path: Path) -> bool:
+    if not path.is_file():
+        return False
+    try:
+        json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return False
+    return True
+
+
+def stage_count(cfg: StudyConfig) -> int:
+    """Commands a study runs from scratch: per run, train + a dump and 1-2 evaluations per split."""
+    per_split = 2 + int(cfg.eval.edge_only)
+    return len(cfg.run_names()) * (1 + per_split * len(cfg.splits))
+
+
+def run_study(
+    cfg: StudyConfig,
+    out: str | Path,
+    *,
+    launcher: Launcher = subprocess_launcher,
+    progress: bool = True,
+) -> tuple[Path, list[str]]:
+    """Run (or continue) the study in ``out`` and write its tables.
+
+    Returns:
+        (path of tables.md, the stages run by this call — empty when everything was done already).
+
+    Raises:
+        InputError: bad dataset folder or a config that differs from the study already in ``out``.
+        StudyError: a stage failed (the message quotes its log).
+    """
+    from edgegrasp.study.tables import collect_results, write_outputs
+
+    check_dataset(cfg)
+    root = Path(out)
+    check_study_dir(cfg, root)
+    runner = StudyRunner(cfg, StudyPaths(root), launcher)
+    bar = tqdm(total=stage_count(cfg), unit="stage", desc="study", disable=not progress)
+    with bar:
+        for variant, seed, name in cfg.run_names():
+            state = RunState.load(runner.paths.state(name))
+            bar.set_postfix_str(f"train {name}")
+            runner.train(variant, seed, name, state)
+            bar.update(1)
+            for split in cfg.splits:
+                bar.set_postfix_str(f"dump {name} {split}")
+                runner.dump(name, split, state)
+                bar.update(1)
+                for edge in (False, True) if cfg.eval.edge_only else (False,):
+                    bar.set_postfix_str(f"eval {name} {split}{' edge' if edge else ''}")
+                    runner.evaluate(name, split, edge)
+                    bar.update(1)
+    results = collect_results(cfg, runner.paths)
+    tables = write_outputs(cfg, results, root)
+    return tables, runner.ran

@@ -1,0 +1,144 @@
+"""``edgegrasp study``: config checks, the tables' arithmetic, and a tiny end-to-end study that a rerun
+leaves untouched."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from edgegrasp.cli.main import main
+from edgegrasp.errors import InputError
+from edgegrasp.study.config import StudyConfig, load_study_config
+from edgegrasp.study.runner import in_process_launcher, run_study, stage_count
+from edgegrasp.study.tables import RunResult, Stat, aggregate, render_tables
+from edgegrasp.utils.config import config_from_dict
+from train.box_graspnet import write_box_dataset
+
+
+def _cfg(root, **kw) -> StudyConfig:
+    data = {
+        "dataset": str(root),
+        "size": "tiny",
+        "variants": ["edgegrasp", "gsnet"],
+        "seeds": [0],
+        "splits": ["test_seen"],
+        "budget": {"epochs": 1, "steps_per_epoch": 1},
+    }
+    data.update(kw)
+    return config_from_dict(StudyConfig, data)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"variants": ["gsnet", "resnet50"]}, "unknown variant"),
+        ({"seeds": []}, "seeds is empty"),
+        ({"seeds": [0, 0]}, "repeats"),
+        ({"splits": ["train"]}, "not test splits"),
+        ({"size": "huge"}, "size"),
+        ({"budget": {"epochs": 0}}, "epochs"),
+        ({"budget": {"overrides": ["optim.lr"]}}, "key=value"),
+        ({"dataset": ""}, "dataset is not set"),
+    ],
+)
+def test_bad_study_configs_name_the_field(tmp_path, change, message):
+    with pytest.raises(InputError, match=message):
+        _cfg(tmp_path, **change)
+
+
+def test_rows_follow_the_paper_and_budget_reaches_train(tmp_path):
+    cfg = _cfg(tmp_path, seeds=[3, 4])
+    assert [n for _, _, n in cfg.run_names()] == [
+        "gsnet_seed3", "gsnet_seed4", "edgegrasp_seed3", "edgegrasp_seed4"
+    ]  # fmt: skip
+    assert cfg.model_name("gsnet") == "gsnet_tiny"
+    overrides = cfg.budget.train_overrides(4)
+    assert "optim.epochs=1" in overrides and "loop.max_steps_per_epoch=1" in overrides
+    assert "loop.seed=4" in overrides
+    assert stage_count(cfg) == 4 * (1 + 3)  # train + dump, AP and edge AP of one split
+
+
+def test_stats_and_margins_hand_computed(tmp_path):
+    cfg = _cfg(tmp_path, seeds=[0, 1])
+
+    def run(variant, seed, ap):
+        metrics = {"AP": ap, "AP0.8": ap + 1, "AP0.4": ap - 1}
+        return RunResult(variant, seed, {"test_seen": metrics}, {"test_seen": ap / 2}, 60.0, 5)
+
+    results = [
+        run("gsnet", 0, 10.0),
+        run("gsnet", 1, 14.0),
+        run("edgegrasp", 0, 15.0),
+        run("edgegrasp", 1, 17.0),
+    ]
+    stats = aggregate(results)
+    assert stats["gsnet"]["test_seen/AP"] == Stat(12.0, pytest.approx(2.8284271))  # stdev(10, 14) = 2√2
+    assert stats["edgegrasp"]["test_seen/edge"].mean == 8.0
+    md = render_tables(cfg, results)
+    assert "| gsnet | 12.00 ± 2.83 | 13.00 ± 2.83 | 11.00 ± 2.83 | 1.0 min | 5 |" in md
+    assert "| edgegrasp | ✓ | ✓ | 16.00 ± 1.41 | +4.00 |" in md  # Table II: 16 - 12
+    assert "| edgegrasp | 8.00 ± 0.71 | +2.00 |" in md  # Table III: edge AP 8 vs 6
+    assert Stat.of([3.0]).cell() == "3.00"  # one seed: no spread
+
+
+def test_unknown_dataset_and_shipped_config(tmp_path):
+    with pytest.raises(InputError, match="study dataset not found"):
+        run_study(_cfg(tmp_path / "missing"), tmp_path / "s", progress=False)
+    assert main(["study", "small", "--out", str(tmp_path / "s")]) == 2  # the shipped config needs --dataset
+    assert main(["study", "nonsense", "--out", str(tmp_path / "s")]) == 2
+    cfg = load_study_config(
+        __import__("importlib.resources").resources.files("edgegrasp") / "configs/study/full.yaml",
+        {"dataset": str(tmp_path)},
+    )
+    assert len(cfg.variants) == 6 and cfg.variants[0] == "gsnet"
+
+
+def test_tiny_study_end_to_end_then_rerun_does_nothing(tmp_path):
+    dataset = write_box_dataset(tmp_path / "data", frames=2)
+    cfg = _cfg(dataset)
+    out = tmp_path / "study"
+    tables, ran = run_study(cfg, out, launcher=in_process_launcher, progress=False)
+    assert len(ran) == stage_count(cfg) == 8
+    md = tables.read_text()
+    for title in ("Table I", "Table II", "Table III", "## Runs"):
+        assert title in md
+    assert (out / "ap_chart.png").stat().st_size > 1000
+    results = json.loads((out / "results.json").read_text())
+    assert [r["steps"] for r in results["runs"]] == [1, 1]
+    for run in results["runs"]:
+        assert 0.0 <= run["ap"]["test_seen"]["AP"] <= 100.0 and run["train_s"] > 0
+
+    before = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*") if p.is_file()}
+    tables_bytes, chart_bytes = md, (out / "ap_chart.png").read_bytes()
+    _, ran_again = run_study(cfg, out, launcher=in_process_launcher, progress=False)
+    assert ran_again == []
+    assert {p: p.stat().st_mtime_ns for p in before} == before
+    assert tables.read_text() == tables_bytes and (out / "ap_chart.png").read_bytes() == chart_bytes
+
+    with pytest.raises(InputError, match="another config"):
+        run_study(_cfg(dataset, seeds=[1]), out, launcher=in_process_launcher, progress=False)
+
+
+def test_interrupted_training_resumes(tmp_path):
+    dataset = write_box_dataset(tmp_path / "data", frames=2)
+    cfg = _cfg(dataset, variants=["gsnet"], budget={"epochs": 2, "steps_per_epoch": 1})
+    out = tmp_path / "study"
+    calls = []
+
+    def flaky(args, log):
+        calls.append(args[0])
+        if args[0] == "train" and "--resume" not in args:  # first run: stop after epoch 1
+            code = in_process_launcher([*args, "optim.epochs=1"], log)
+            assert code == 0
+            raise KeyboardInterrupt
+        return in_process_launcher(args, log)
+
+    with pytest.raises(KeyboardInterrupt):
+        run_study(cfg, out, launcher=flaky, progress=False)
+    state = json.loads((out / "state/gsnet_seed0.json").read_text())
+    assert not state["train_done"] and state["train_s"] > 0
+    _, ran = run_study(cfg, out, launcher=flaky, progress=False)
+    assert ran[0] == "train gsnet_seed0"
+    results = json.loads((out / "results.json").read_text())
+    assert results["runs"][0]["steps"] == 2  # resumed to the full budget, not restarted
