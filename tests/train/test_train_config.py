@@ -5,7 +5,9 @@ from __future__ import annotations
 import pytest
 
 from edgegrasp.errors import InputError
-from edgegrasp.train.config import load_train_config, resolve_train_config
+from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
+from edgegrasp.models.registry import model_config
+from edgegrasp.train.config import LabelConfig, TrainConfig, load_train_config, resolve_train_config
 from edgegrasp.utils.config import config_to_dict, dump_yaml
 
 
@@ -35,3 +37,17 @@ def test_model_switches_and_overrides(tmp_path):
         load_train_config("tiny", ["optim.learning_rate=1"])
     with pytest.raises(InputError, match="view_choice"):
         load_train_config("tiny", ["loop.view_choice=best"])
+
+
+def test_default_model_is_the_default_model_name():
+    cfg = TrainConfig()
+    assert cfg.model == model_config(cfg.model_name)  # not EdgeGraspConfig(), which is another model
+    assert resolve_train_config({}) == cfg
+
+
+def test_score_max_width_is_the_grid_max_width():
+    assert LabelConfig().score_max_width == GRASPNET_GRID.max_width
+    with pytest.raises(GridMismatchError, match="score_max_width is 0.08 m"):
+        TrainConfig(labels=LabelConfig(score_max_width=0.08))
+    with pytest.raises(InputError, match="score_max_width"):  # the config loader names it too
+        load_train_config("tiny", ["labels.score_max_width=0.08"])

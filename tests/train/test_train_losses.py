@@ -21,3 +21,22 @@ def test_non_finite_values_outside_the_mask_do_not_leak_in():
     assert out.item() == 2.0
     out.backward()
     assert torch.equal(values.grad, torch.tensor([0.5, 0.0, 0.5, 0.0]))
+
+
+def test_task_returns_diagnostics_apart_from_the_losses(box_dataset):
+    from edgegrasp.models import build_model
+    from edgegrasp.train.config import load_train_config
+    from edgegrasp.train.dataset import GraspNetTrainDataset
+    from edgegrasp.train.loop import NOT_LOSS_TAGS
+    from edgegrasp.train.samples import collate_samples
+    from edgegrasp.train.task import DIAGNOSTICS, GraspTask
+
+    cfg = load_train_config("tiny", ["augment.enabled=false"])
+    batch = collate_samples([GraspNetTrainDataset(box_dataset, cfg, "train", augment=False)[0]])
+    task = GraspTask(build_model(cfg.model), cfg)
+    losses = task(batch, generator=torch.Generator().manual_seed(0))
+    again, diagnostics = task(batch, generator=torch.Generator().manual_seed(0), with_diagnostics=True)
+    assert set(diagnostics) == set(DIAGNOSTICS) == {"seeds_valid"} and not set(losses) & set(diagnostics)
+    assert all(torch.equal(losses[k], again[k]) for k in losses) and losses.keys() == again.keys()
+    assert not diagnostics["seeds_valid"].requires_grad
+    assert "train/seeds_valid" in NOT_LOSS_TAGS and "train/loss" not in NOT_LOSS_TAGS

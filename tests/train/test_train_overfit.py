@@ -32,11 +32,11 @@ def test_tiny_overfits_one_frame(box_dataset):
     optimizer = torch.optim.Adam(task.parameters(), lr=cfg.optim.lr)
     losses = []
     for _ in range(STEPS):
-        out = task(batch)
+        out, diagnostics = task(batch, with_diagnostics=True)
         optimizer.zero_grad()
         out["loss"].backward()
         optimizer.step()
         losses.append(float(out["loss"].detach()))
-        assert out["seeds_valid"] == cfg.model.heads.num_seeds
+        assert diagnostics["seeds_valid"] == cfg.model.heads.num_seeds
     assert losses[-1] * REQUIRED_DROP <= losses[0], f"loss {losses[0]:.3f} -> {losses[-1]:.3f}"
     assert out["view"] > 0 and out["score"] >= 0

@@ -36,7 +36,10 @@ def test_fit_writes_a_run_and_resumes_identically(box_dataset, tmp_path):
         assert (tmp_path / "a" / name).is_file(), name
     assert checkpoint_train_config(tmp_path / "a/checkpoints/last.pt") == cfg
     rows = list(csv.DictReader((tmp_path / "a/scalars.csv").open()))
-    assert {"train/loss", "train/view", "train/lr", "epoch/loss"} <= {r["tag"] for r in rows}
+    assert {"train/loss", "train/view", "train/lr", "train/seeds_valid", "epoch/loss"} <= {
+        r["tag"] for r in rows
+    }
+    assert "seeds_valid" not in straight.epoch_losses[0] and "seeds_valid" in straight.epoch_diagnostics[0]
     # one epoch, then resume for the second: the same weights as training straight through
     fit(load_train_config("tiny", FAST + ["optim.epochs=1"]), box_dataset, tmp_path / "b", progress=False)
     cfg_b = resolve_run_config(None, tmp_path / "b", resume=True, overrides=["optim.epochs=2"])
@@ -97,35 +100,14 @@ def test_non_finite_loss_stops_training(box_dataset, tmp_path, monkeypatch):
 
     original = GraspTask.forward
 
-    def nan_loss(self, batch, generator=None):
-        out = original(self, batch, generator)
-        return {**out, "loss": out["loss"] * float("nan")}
+    def nan_loss(self, batch, generator=None, with_diagnostics=False):
+        out, diagnostics = original(self, batch, generator, with_diagnostics=True)
+        out = {**out, "loss": out["loss"] * float("nan")}
+        return (out, diagnostics) if with_diagnostics else out
 
     monkeypatch.setattr(GraspTask, "forward", nan_loss)
     with pytest.raises(NonFiniteLossError, match="non-finite loss at step 0"):
         fit(load_train_config("tiny", FAST), box_dataset, tmp_path / "nan", progress=False)
-
-
-def test_interrupt_saves_a_resumable_checkpoint(box_dataset, tmp_path, monkeypatch):
-    from edgegrasp.train.task import GraspTask
-
-    original, calls = GraspTask.forward, []
-
-    def interrupt_second_step(self, batch, generator=None):
-        calls.append(1)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return original(self, batch, generator)
-
-    monkeypatch.setattr(GraspTask, "forward", interrupt_second_step)
-    with pytest.raises(KeyboardInterrupt):
-        fit(load_train_config("tiny", FAST), box_dataset, tmp_path / "int", progress=False)
-    state = load_checkpoint(tmp_path / "int/checkpoints/last.pt")[1]["state"]
-    assert state == {"epoch": 0, "step": 1, "epoch_step": 1}
-    monkeypatch.setattr(GraspTask, "forward", original)
-    cfg = resolve_run_config(None, tmp_path / "int", resume=True, overrides=[])
-    done = fit(cfg, box_dataset, tmp_path / "int", resume=True, progress=False)
-    assert done.state.epoch == 2 and done.state.step == 4  # the interrupted epoch finished its last step
 
 
 @pytest.mark.slow

@@ -14,11 +14,14 @@ from pathlib import Path
 from typing import Any, Literal
 
 from edgegrasp.errors import InputError
+from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
 from edgegrasp.models.config import EdgeGraspConfig
 from edgegrasp.models.registry import SIZES, model_config, split_name
 from edgegrasp.utils.config import apply_overrides, config_from_dict, load_yaml, merge_dicts, parse_overrides
 
 ViewChoice = Literal["sample", "label", "predicted"]
+DEFAULT_MODEL_NAME = "edgegrasp_small"
+"""Registry entry of :class:`TrainConfig`'s default ``model`` (and of a config without ``model_name``)."""
 
 
 @dataclass(frozen=True)
@@ -59,7 +62,9 @@ class LabelConfig:
 
     Attributes:
         view_mu_threshold: view graspness counts (angle, depth) bins with 0 < μ ≤ this (GSNet: 0.6).
-        score_max_width: label grasps wider than this (metres) get score 0 (GSNet: 0.1).
+        score_max_width: label grasps wider than this (metres) get score 0 (GSNet: 0.1). It is the grasp
+            grid's max width (:data:`edgegrasp.grasp.grid.GRASPNET_GRID`), which is its default;
+            :class:`TrainConfig` refuses a value that differs from the model heads' grid.
         score_log_eps: added to log(μ_max / μ_min) in the score normalisation (GSNet: 1e-6).
         min_object_points: objects with fewer sampled scene points get no grasp labels (GSNet: 50).
         grasp_point_fraction: share of an object's label points kept per frame (GSNet: 1/4) ...
@@ -69,7 +74,7 @@ class LabelConfig:
     """
 
     view_mu_threshold: float = 0.6
-    score_max_width: float = 0.1
+    score_max_width: float = GRASPNET_GRID.max_width
     score_log_eps: float = 1e-6
     min_object_points: int = 50
     grasp_point_fraction: float = 0.25
@@ -115,6 +120,10 @@ class DataConfig:
         val_splits: splits evaluated with the GraspNet AP after each epoch (empty = no validation).
         num_workers: DataLoader worker processes (0 = in the main process).
         max_train_frames: use at most this many training frames (0 = all), e.g. to overfit one frame.
+        cache_dir: folder of the point-graspness cache (``cache_dir/scene_XXXX/<camera>/NNNN.npy``,
+            for one dataset only); None = ``<dataset>/graspness/``, which must then be writable unless
+            every training frame is cached there already. Maps that ``edgegrasp graspness`` wrote into
+            the dataset are read from there when ``cache_dir`` lacks them.
     """
 
     camera: str = "realsense"
@@ -122,6 +131,7 @@ class DataConfig:
     val_splits: tuple[str, ...] = ("test_seen", "test_similar", "test_novel")
     num_workers: int = 0
     max_train_frames: int = 0
+    cache_dir: str | None = None
 
     def __post_init__(self) -> None:
         if self.num_workers < 0 or self.max_train_frames < 0:
@@ -204,16 +214,29 @@ class LoopConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Everything a training run needs; ``model_name`` is the registry entry ``model`` was resolved from."""
+    """Everything a training run needs; ``model_name`` is the registry entry ``model`` was resolved from
+    (by default both are :data:`DEFAULT_MODEL_NAME`'s).
 
-    model_name: str = "edgegrasp_small"
-    model: EdgeGraspConfig = field(default_factory=EdgeGraspConfig)
+    Raises:
+        GridMismatchError: ``labels.score_max_width`` is not the max width of the heads' grasp grid.
+    """
+
+    model_name: str = DEFAULT_MODEL_NAME
+    model: EdgeGraspConfig = field(default_factory=lambda: model_config(DEFAULT_MODEL_NAME))
     loss: LossConfig = field(default_factory=LossConfig)
     labels: LabelConfig = field(default_factory=LabelConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     data: DataConfig = field(default_factory=DataConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
+
+    def __post_init__(self) -> None:
+        grid_width = self.model.heads.grid.max_width
+        if abs(self.labels.score_max_width - grid_width) > 1e-9:
+            raise GridMismatchError(
+                f"labels.score_max_width is {self.labels.score_max_width:g} m, but the grasp grid's max "
+                f"width (model.heads.max_width) is {grid_width:g} m; they must be the same"
+            )
 
 
 def train_preset(size: str) -> dict[str, Any]:
@@ -228,7 +251,7 @@ def train_preset(size: str) -> dict[str, Any]:
 def resolve_train_config(data: dict[str, Any]) -> TrainConfig:
     """A (possibly partial) nested mapping → TrainConfig; ``model`` overrides go on top of ``model_name``."""
     data = dict(data)
-    name = data.get("model_name", TrainConfig.model_name)
+    name = data.get("model_name", DEFAULT_MODEL_NAME)
     if not isinstance(name, str):
         raise InputError(f"config model_name: expected a registry name, got {name!r}")
     base = model_config(name)

@@ -5,8 +5,9 @@ Per frame (reference C, D.1, D.6):
 * inputs: :func:`edgegrasp.models.inputs.prepare_frame` on the frame restricted to GraspNet's workspace
   mask (the objects' box in the table frame + 2 cm; the whole depth image for a frame without objects);
 * objectness: label image > 0 at each point's pixel;
-* point graspness: :func:`edgegrasp.labels.graspness.point_graspness_map` (cached per frame on disk)
-  at each point's pixel;
+* point graspness: :func:`edgegrasp.labels.graspness.compute_point_graspness_map` at each point's
+  pixel, cached per frame on disk in the dataset or in ``data.cache_dir``
+  (:class:`edgegrasp.train.graspness_cache.GraspnessCache`);
 * graspable mask: label image > 0, nearest-resized to the network image (supervises Ĝ);
 * grasp labels: for each object with at least ``labels.min_object_points`` sampled points, a random
   subset of its label points (GSNet: max(Np/4, 300)), its friction with scene collisions set to 0, its
@@ -23,11 +24,12 @@ from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError
 from edgegrasp.geometry.rotations import apply_transform as transform_points
 from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
-from edgegrasp.labels.graspness import point_graspness_map, view_graspness
+from edgegrasp.labels.graspness import view_graspness
 from edgegrasp.models.config import HeadsConfig, InputConfig
 from edgegrasp.models.inputs import prepare_frame
 from edgegrasp.train.augment import augment_sample
 from edgegrasp.train.config import LabelConfig, TrainConfig
+from edgegrasp.train.graspness_cache import GraspnessCache
 from edgegrasp.train.samples import GraspLabelSet, TrainSample
 
 WIDTH_OFFSET = 2
@@ -110,8 +112,12 @@ def load_sample(
     cfg: TrainConfig,
     rng: np.random.Generator,
     augment: bool,
+    graspness_cache: GraspnessCache | None = None,
 ) -> TrainSample:
-    """Read, sample, label and (optionally) augment one frame."""
+    """Read, sample, label and (optionally) augment one frame.
+
+    ``graspness_cache``: where the frame's point-graspness map is cached (None: in the dataset).
+    """
     frame = dataset.frame(scene_id, ann_id)
     cam_to_table = dataset.cam0_wrt_table(scene_id) @ dataset.camera_pose(scene_id, ann_id)
     workspace = workspace_mask_from_segmentation(frame.point_map(), frame.label, cam_to_table)
@@ -120,7 +126,8 @@ def load_sample(
     prepared = prepare_frame(frame, input_cfg, rng)
     rows, cols = prepared.source_pixels[:, 0], prepared.source_pixels[:, 1]
     segment = frame.label[rows, cols].astype(np.int64)
-    graspness = point_graspness_map(dataset, scene_id, ann_id)[rows, cols].astype(np.float32)
+    cache = graspness_cache if graspness_cache is not None else GraspnessCache(dataset)
+    graspness = cache.load(scene_id, ann_id, frame.depth.shape)[rows, cols].astype(np.float32)
     graspable = nearest_resize(frame.label > 0, (input_cfg.image_height, input_cfg.image_width))
     sample = TrainSample(
         inputs=prepared,
@@ -144,6 +151,11 @@ class GraspNetTrainDataset(Dataset):
         augment: apply the augmentation (training) or not (validation).
         max_frames: keep only the first this many frames (0 = all).
 
+    Raises:
+        DatasetError: no frame of ``split`` on disk.
+        OutputError: the graspness cache (the dataset's, or ``data.cache_dir``) cannot be written and
+            not every frame is cached in it (see :mod:`edgegrasp.train.graspness_cache`).
+
     Sampling is reproducible: frame ``i`` of epoch ``e`` uses the generator seeded with
     ``(loop.seed, e, i)``; call :meth:`set_epoch` at the start of every epoch.
     """
@@ -161,6 +173,8 @@ class GraspNetTrainDataset(Dataset):
                 f"{self.dataset.root}: no frames of split {split!r} on disk "
                 f"(scenes on disk: {sorted(on_disk)[:10]})"
             )
+        self.graspness_cache = GraspnessCache(self.dataset, cfg.data.cache_dir)
+        self.graspness_cache.require_writable(self.frames)
         self.augment = augment
         self.epoch = 0
 
@@ -173,4 +187,4 @@ class GraspNetTrainDataset(Dataset):
     def __getitem__(self, index: int) -> TrainSample:
         scene_id, ann_id = self.frames[index]
         rng = np.random.default_rng([self.cfg.loop.seed, self.epoch, index])
-        return load_sample(self.dataset, scene_id, ann_id, self.cfg, rng, self.augment)
+        return load_sample(self.dataset, scene_id, ann_id, self.cfg, rng, self.augment, self.graspness_cache)

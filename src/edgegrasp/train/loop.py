@@ -12,7 +12,9 @@ import csv
 import logging
 import math
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -20,14 +22,17 @@ from torch.utils.data import Sampler
 from tqdm import tqdm
 
 from edgegrasp.errors import EdgeGraspError
-from edgegrasp.train.checkpoint import TrainState
+from edgegrasp.train.checkpoint import TrainState, set_rng_state
 from edgegrasp.train.config import TrainConfig
 from edgegrasp.train.samples import TrainBatch
+from edgegrasp.train.task import DIAGNOSTICS
 
 log = logging.getLogger(__name__)
 
 LOSS_KEY = "loss"
 """Key of the total loss in the task's output."""
+NOT_LOSS_TAGS = ("train/lr", *(f"train/{name}" for name in DIAGNOSTICS))
+"""``train/*`` scalars that are not loss terms: the learning rate and the task's diagnostics."""
 CSV_NAME = "scalars.csv"
 TENSORBOARD_DIR = "tensorboard"
 
@@ -115,6 +120,62 @@ def _scalars(out: dict[str, torch.Tensor]) -> dict[str, float]:
     return {k: float(v.detach()) for k, v in out.items()}
 
 
+@dataclass
+class EpochOutcome:
+    """What :func:`train_one_epoch` did.
+
+    Attributes:
+        losses: mean of each loss term over the steps run (``loss`` = the weighted total).
+        diagnostics: mean of each of the task's diagnostics (:data:`edgegrasp.train.task.DIAGNOSTICS`).
+        complete: the epoch reached its end (False: stopped part-way by ``should_stop``).
+    """
+
+    losses: dict[str, float]
+    diagnostics: dict[str, float]
+    complete: bool
+
+
+class _Means:
+    """Running sums of per-step scalars."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, float] = {}
+        self.count = 0
+
+    def add(self, values: dict[str, float]) -> None:
+        self.count += 1
+        for k, v in values.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+
+    def means(self) -> dict[str, float]:
+        return {k: v / max(self.count, 1) for k, v in self.sums.items()}
+
+
+def _optimiser_step(task, optimizer, scaler, loss: torch.Tensor, grad_clip_norm: float) -> None:
+    optimizer.zero_grad(set_to_none=True)
+    scaler.scale(loss).backward()
+    if grad_clip_norm > 0:
+        scaler.unscale_(optimizer)
+        torch.nn.utils.clip_grad_norm_(task.parameters(), grad_clip_norm)
+    scaler.step(optimizer)
+    scaler.update()
+
+
+def _check_finite(loss: torch.Tensor, out: dict[str, torch.Tensor], state: TrainState, batch) -> None:
+    if not torch.isfinite(loss):
+        terms = ", ".join(f"{k}={v:.4g}" for k, v in _scalars(out).items())
+        raise NonFiniteLossError(
+            f"non-finite loss at step {state.step} (epoch {state.epoch}, "
+            f"frames {list(batch.frames)}): {terms}"
+        )
+
+
+def epoch_end_step(state: TrainState, loader, cfg: TrainConfig) -> int:
+    """The ``epoch_step`` at which the current epoch ends (its loader runs out, or the step limit)."""
+    end = state.epoch_step + len(loader)
+    return min(end, cfg.loop.max_steps_per_epoch) if cfg.loop.max_steps_per_epoch else end
+
+
 def train_one_epoch(
     task: torch.nn.Module,
     loader,
@@ -126,65 +187,67 @@ def train_one_epoch(
     scalars: ScalarLog,
     on_checkpoint: Callable[[], None] | None = None,
     progress: bool = True,
-) -> dict[str, float]:
-    """One pass over ``loader`` (from ``state.epoch_step`` on); updates ``state``; returns the mean terms.
+    should_stop: Callable[[], bool] | None = None,
+    restore_rng: dict[str, Any] | None = None,
+) -> EpochOutcome:
+    """One pass over ``loader`` (from ``state.epoch_step`` on); updates ``state``.
 
+    Args:
+        task: the :class:`edgegrasp.train.task.GraspTask` (possibly DDP-wrapped).
+        on_checkpoint: called every ``loop.checkpoint_every_steps`` steps (saves ``last.pt``).
+        should_stop: asked after every step that does not end the epoch; True stops there (a step
+            boundary: optimiser, scaler, counters and RNG states agree).
+        restore_rng: RNG states (:func:`edgegrasp.train.checkpoint.rng_state`) to set once the loader's
+            iterator exists. Resuming part-way through an epoch passes the checkpoint's: the loader draws
+            its base seed from torch's generator when its iterator is made, which the checkpointed run
+            did at the start of the epoch, before the states were saved.
     Raises:
         NonFiniteLossError: the total loss is NaN or infinite (nothing is stepped with it).
     """
     task.train()
     amp = cfg.loop.amp and device.type == "cuda"
-    sums: dict[str, float] = {}
-    count = 0
-    limit = cfg.loop.max_steps_per_epoch or None
+    losses, diagnostics = _Means(), _Means()
+    end = epoch_end_step(state, loader, cfg)
+    batches = iter(loader)
+    if restore_rng is not None:
+        set_rng_state(restore_rng)
     bar = tqdm(
-        loader,
+        batches,
         desc=f"epoch {state.epoch}",
         unit="step",
         disable=not progress,
         initial=state.epoch_step,
-        total=(state.epoch_step + len(loader)) if limit is None else limit,
+        total=end,
     )
-    for batch in bar:
+    complete = state.epoch_step >= end
+    for batch in [] if complete else bar:
         batch: TrainBatch = batch.to(device)
         with torch.autocast(device_type=device.type, dtype=torch.float16, enabled=amp):
-            out = task(batch)
+            out, diag = task(batch, with_diagnostics=True)
         loss = out[LOSS_KEY]
-        if not torch.isfinite(loss):
-            terms = ", ".join(f"{k}={v:.4g}" for k, v in _scalars(out).items())
-            raise NonFiniteLossError(
-                f"non-finite loss at step {state.step} (epoch {state.epoch}, "
-                f"frames {list(batch.frames)}): {terms}"
-            )
-        optimizer.zero_grad(set_to_none=True)
-        scaler.scale(loss).backward()
-        if cfg.optim.grad_clip_norm > 0:
-            scaler.unscale_(optimizer)
-            torch.nn.utils.clip_grad_norm_(task.parameters(), cfg.optim.grad_clip_norm)
-        scaler.step(optimizer)
-        scaler.update()
+        _check_finite(loss, out, state, batch)
+        _optimiser_step(task, optimizer, scaler, loss, cfg.optim.grad_clip_norm)
         state.step += 1
         state.epoch_step += 1
-        values = _scalars(out)
-        count += 1
-        for k, v in values.items():
-            sums[k] = sums.get(k, 0.0) + v
+        values, diag_values = _scalars(out), _scalars(diag)
+        losses.add(values)
+        diagnostics.add(diag_values)
         bar.set_postfix({k: f"{v:.3g}" for k, v in values.items()})
         if state.step % cfg.loop.log_every == 0:
-            lr = optimizer.param_groups[0]["lr"]
             scalars.write(
-                state.step, state.epoch, {f"train/{k}": v for k, v in values.items()} | {"train/lr": lr}
+                state.step,
+                state.epoch,
+                {f"train/{k}": v for k, v in (values | diag_values).items()}
+                | {"train/lr": optimizer.param_groups[0]["lr"]},
             )
-        if (
-            on_checkpoint is not None
-            and cfg.loop.checkpoint_every_steps
-            and state.step % cfg.loop.checkpoint_every_steps == 0
-        ):
+        every = cfg.loop.checkpoint_every_steps
+        if on_checkpoint is not None and every and state.step % every == 0:
             on_checkpoint()
-        if limit is not None and state.epoch_step >= limit:
+        complete = state.epoch_step >= end
+        if complete or (should_stop is not None and should_stop()):
             break
     bar.close()
-    return {k: v / max(count, 1) for k, v in sums.items()}
+    return EpochOutcome(losses.means(), diagnostics.means(), complete)
 
 
 def validate(

@@ -9,6 +9,11 @@ Run folder layout::
     RUN/tensorboard/                the same scalars, when tensorboard is installed
     RUN/loss_curve.png              training loss terms over steps
     RUN/val/epoch_NNN/              grasp dump, per-split eval reports, summary.json
+
+Ctrl-C (SIGINT) or SIGTERM stops at the next step boundary and saves ``last.pt`` there
+(:mod:`edgegrasp.train.interrupt`): ``--resume`` then gives the same weights, optimiser state and
+scalars as a run never stopped. A run killed outright (SIGKILL) resumes from its last checkpoint; the
+temporary files of the atomic writes it left (``.last.pt.*.tmp``) are removed at the next start.
 """
 
 from __future__ import annotations
@@ -26,19 +31,30 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.models.build import build_model
+from edgegrasp.models.checkpoint import read_checkpoint
 from edgegrasp.train.checkpoint import (
     LAST,
     TrainState,
     checkpoint_train_config,
     epoch_checkpoint_name,
     load_training_checkpoint,
+    rng_state,
     save_training_checkpoint,
 )
 from edgegrasp.train.config import TrainConfig
 from edgegrasp.train.dataset import GraspNetTrainDataset
-from edgegrasp.train.loop import CSV_NAME, EpochSampler, ScalarLog, train_one_epoch, validate
+from edgegrasp.train.interrupt import StopSignals, TrainingInterrupted, signal_name
+from edgegrasp.train.loop import (
+    CSV_NAME,
+    NOT_LOSS_TAGS,
+    EpochOutcome,
+    EpochSampler,
+    ScalarLog,
+    train_one_epoch,
+    validate,
+)
 from edgegrasp.train.samples import collate_samples
 from edgegrasp.train.task import GraspTask
 from edgegrasp.utils.atomic import write_bytes_atomic, write_text_atomic
@@ -50,6 +66,8 @@ CHECKPOINT_DIR = "checkpoints"
 LOSS_CURVE = "loss_curve.png"
 CURVE_SMOOTHING_STEPS = 20
 """Window (steps) of the moving average drawn over the raw training loss."""
+STALE_TEMPORARY_GLOB = ".*.*.tmp"
+"""Names of :func:`edgegrasp.utils.atomic.atomic_write`'s temporaries (``.NAME.XXXX.tmp``)."""
 
 
 @dataclass(frozen=True)
@@ -74,6 +92,7 @@ class FitResult:
     last_checkpoint: Path
     validation: dict[int, dict[str, dict]] = field(default_factory=dict)
     epoch_losses: dict[int, dict[str, float]] = field(default_factory=dict)
+    epoch_diagnostics: dict[int, dict[str, float]] = field(default_factory=dict)
 
 
 def init_distributed() -> DistInfo:
@@ -115,7 +134,7 @@ def plot_loss_curve(csv_path: Path, png_path: Path) -> Path | None:
         next(f, None)
         for line in f:
             step, _, tag, value = line.rstrip("\n").split(",")
-            if tag.startswith("train/") and tag not in ("train/lr", "train/seeds_valid"):
+            if tag.startswith("train/") and tag not in NOT_LOSS_TAGS:
                 series.setdefault(tag[len("train/") :], []).append((int(step), float(value)))
     if not series:
         return None
@@ -161,35 +180,32 @@ def resolve_run_config(
     return cfg
 
 
-def fit(
-    cfg: TrainConfig,
-    dataset_root: str | Path,
-    run_dir: str | Path,
-    resume: bool = False,
-    device: str | None = None,
-    progress: bool = True,
-) -> FitResult:
-    """Train ``cfg`` on the dataset at ``dataset_root`` into ``run_dir`` (see the module docstring).
+def remove_stale_temporaries(run_dir: Path) -> list[Path]:
+    """Delete the temporaries of atomic writes that a killed run left (``.NAME.*.tmp``, e.g.
+    ``checkpoints/.last.pt.x1y2.tmp`` after SIGKILL) in the run folder and its checkpoints folder."""
+    stale = [
+        path
+        for folder in (run_dir, run_dir / CHECKPOINT_DIR)
+        if folder.is_dir()
+        for path in sorted(folder.glob(STALE_TEMPORARY_GLOB))
+        if path.is_file()
+    ]
+    for path in stale:
+        path.unlink(missing_ok=True)
+    if stale:
+        log.info(
+            "removed %d temporary file(s) left by an interrupted write in %s: %s",
+            len(stale),
+            run_dir,
+            ", ".join(str(p.relative_to(run_dir)) for p in stale),
+        )
+    return stale
 
-    Args:
-        cfg: resolved training config (on ``resume`` pass the checkpoint's, see :func:`resolve_run_config`).
-        dataset_root: GraspNet-layout dataset.
-        run_dir: run folder.
-        resume: continue from ``run_dir/checkpoints/last.pt`` (same epoch and step, same sampling).
-        device: ``cpu`` / ``cuda[:N]``; None picks CUDA when available.
-        progress: tqdm bars.
-    """
-    run_dir = Path(run_dir)
-    dist = init_distributed()
-    dev = pick_device(dist, device)
-    seed_everything(cfg.loop.seed + dist.rank)
-    if cfg.loop.num_threads:
-        torch.set_num_threads(cfg.loop.num_threads)
-    ckpt_dir = run_dir / CHECKPOINT_DIR
-    last = ckpt_dir / LAST
-    if dist.is_main:
-        write_text_atomic(run_dir / "config.yaml", dump_yaml(cfg))
 
+def build_data(
+    cfg: TrainConfig, dataset_root: str | Path, dist: DistInfo
+) -> tuple[GraspNetTrainDataset, EpochSampler, DataLoader]:
+    """The training frames, this rank's resumable sampler and the loader over them."""
     train_set = GraspNetTrainDataset(
         dataset_root,
         cfg,
@@ -207,6 +223,14 @@ def fit(
         num_workers=cfg.data.num_workers,
         collate_fn=collate_samples,
     )
+    return train_set, sampler, loader
+
+
+def build_task(
+    cfg: TrainConfig, dev: torch.device, dist: DistInfo, resume: bool
+) -> tuple[torch.nn.Module, GraspTask, torch.nn.Module]:
+    """The network (warm-started from ``loop.init_checkpoint`` on a new run), the task around it and
+    the module a step calls (the task, or its ``DistributedDataParallel`` wrapper)."""
     model = build_model(cfg.model)
     if cfg.loop.init_checkpoint and not resume:
         from edgegrasp.train.warm_start import warm_start
@@ -214,77 +238,277 @@ def fit(
         warm_start(model, cfg.loop.init_checkpoint)
     model = model.to(dev)
     task = GraspTask(model, cfg).to(dev)
-    wrapped = task
-    if dist.world_size > 1:
-        from torch.nn.parallel import DistributedDataParallel
+    if dist.world_size == 1:
+        return model, task, task
+    from torch.nn.parallel import DistributedDataParallel
 
-        wrapped = DistributedDataParallel(
-            task, device_ids=[dist.local_rank] if dev.type == "cuda" else None, find_unused_parameters=True
-        )
+    wrapped = DistributedDataParallel(
+        task, device_ids=[dist.local_rank] if dev.type == "cuda" else None, find_unused_parameters=True
+    )
+    return model, task, wrapped
+
+
+def build_optimisation(
+    cfg: TrainConfig, task: GraspTask, dev: torch.device
+) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LRScheduler, torch.amp.GradScaler]:
+    """Adam over the trainable parameters, the per-epoch exponential decay and the AMP scaler."""
     params = [p for p in task.parameters() if p.requires_grad]
     optimizer = torch.optim.Adam(params, lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=cfg.optim.lr_decay)
     scaler = torch.amp.GradScaler("cuda", enabled=cfg.loop.amp and dev.type == "cuda")
-    state = TrainState()
-    if resume:
-        state = load_training_checkpoint(last, model, optimizer, scheduler, scaler, map_location=dev)
-        log.info("resumed %s at epoch %d, step %d", last, state.epoch, state.step)
-    scalars = ScalarLog(run_dir, enabled=dist.is_main)
-    result = FitResult(run_dir, state, last)
+    return optimizer, scheduler, scaler
 
-    def save_last() -> None:
+
+def stop_agreed(stop: StopSignals, dist: DistInfo, dev: torch.device) -> bool:
+    """Whether any rank was asked to stop (every rank calls this after the same steps: one all-reduce
+    under DDP, so that all of them stop at the same step boundary)."""
+    if dist.world_size == 1:
+        return stop.requested
+    import torch.distributed as tdist
+
+    flag = torch.tensor([1.0 if stop.requested else 0.0], device=dev if dev.type == "cuda" else "cpu")
+    tdist.all_reduce(flag, op=tdist.ReduceOp.MAX)
+    return bool(flag.item())
+
+
+@dataclass
+class TrainingRun:
+    """Everything one run holds, and its phases: steps, the end of an epoch, validation."""
+
+    cfg: TrainConfig
+    dataset_root: Path
+    run_dir: Path
+    dist: DistInfo
+    device: torch.device
+    progress: bool
+    train_set: GraspNetTrainDataset
+    sampler: EpochSampler
+    loader: DataLoader
+    model: torch.nn.Module
+    task: GraspTask
+    wrapped: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LRScheduler
+    scaler: torch.amp.GradScaler
+    state: TrainState
+    scalars: ScalarLog
+    result: FitResult
+    resume_rng: dict | None = None
+    """RNG states to set once the first epoch's loader exists (resuming part-way through an epoch)."""
+
+    @property
+    def last(self) -> Path:
+        return self.run_dir / CHECKPOINT_DIR / LAST
+
+    @classmethod
+    def start(
+        cls,
+        cfg: TrainConfig,
+        dataset_root: str | Path,
+        run_dir: Path,
+        dist: DistInfo,
+        dev: torch.device,
+        resume: bool,
+        progress: bool,
+    ) -> TrainingRun:
+        """Seed, write ``config.yaml``, build data, model and optimiser, restore ``last.pt`` on resume."""
+        seed_everything(cfg.loop.seed + dist.rank)
+        if cfg.loop.num_threads:
+            torch.set_num_threads(cfg.loop.num_threads)
         if dist.is_main:
-            save_training_checkpoint(last, model, optimizer, scheduler, scaler, state, cfg)
+            remove_stale_temporaries(run_dir)
+            write_text_atomic(run_dir / "config.yaml", dump_yaml(cfg))
+        train_set, sampler, loader = build_data(cfg, dataset_root, dist)
+        model, task, wrapped = build_task(cfg, dev, dist, resume)
+        optimizer, scheduler, scaler = build_optimisation(cfg, task, dev)
+        state, resume_rng = TrainState(), None
+        last = run_dir / CHECKPOINT_DIR / LAST
+        if resume:
+            state = load_training_checkpoint(last, model, optimizer, scheduler, scaler, map_location=dev)
+            resume_rng = rng_state() if state.epoch_step else None
+            log.info("resumed %s at epoch %d, step %d", last, state.epoch, state.step)
+        scalars = ScalarLog(run_dir, enabled=dist.is_main)
+        return cls(
+            cfg=cfg,
+            dataset_root=Path(dataset_root),
+            run_dir=run_dir,
+            dist=dist,
+            device=dev,
+            progress=progress,
+            train_set=train_set,
+            sampler=sampler,
+            loader=loader,
+            model=model,
+            task=task,
+            wrapped=wrapped,
+            optimizer=optimizer,
+            scheduler=scheduler,
+            scaler=scaler,
+            state=state,
+            scalars=scalars,
+            result=FitResult(run_dir, state, last),
+            resume_rng=resume_rng,
+        )
 
-    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # a batch scheduler's stop = Ctrl-C
-    try:
+    def save_last(self) -> None:
+        if self.dist.is_main:
+            self.save(self.last)
+
+    def save(self, path: Path) -> None:
+        save_training_checkpoint(
+            path, self.model, self.optimizer, self.scheduler, self.scaler, self.state, self.cfg
+        )
+
+    def train(self, stop: StopSignals) -> None:
+        """Epochs until ``optim.epochs``.
+
+        Raises:
+            TrainingInterrupted: on SIGINT / SIGTERM (see :mod:`edgegrasp.train.interrupt`).
+        """
+        cfg, state = self.cfg, self.state
         while state.epoch < cfg.optim.epochs:
-            train_set.set_epoch(state.epoch)
-            sampler.set_epoch(state.epoch, start=state.epoch_step * cfg.optim.batch_size)
-            task.teacher_masks = state.epoch < cfg.loop.teacher_masks_epochs
-            means = train_one_epoch(
-                wrapped,
-                loader,
-                optimizer,
-                scaler,
-                dev,
-                state,
-                cfg,
-                scalars,
-                on_checkpoint=save_last,
-                progress=progress and dist.is_main,
+            with stop.deferred():
+                outcome = self.train_epoch(stop)
+                if not outcome.complete:
+                    self.save_last()
+                    raise self.interrupted(stop, saved=True)
+                finished = self.finish_epoch(outcome)
+                stopping = stop_agreed(stop, self.dist, self.device)
+            if stopping:
+                if self.validation_due(finished):
+                    log.warning(
+                        "validation of epoch %d skipped (stopping); score checkpoints/%s with "
+                        "edgegrasp dump and eval",
+                        finished,
+                        epoch_checkpoint_name(finished),
+                    )
+                raise self.interrupted(stop, saved=True)
+            if self.dist.is_main and self.validation_due(finished):
+                self.validate_epoch(finished, stop)
+
+    def train_epoch(self, stop: StopSignals) -> EpochOutcome:
+        """The steps of the current epoch, up to its end or a requested stop."""
+        cfg, state = self.cfg, self.state
+        self.train_set.set_epoch(state.epoch)
+        self.sampler.set_epoch(state.epoch, start=state.epoch_step * cfg.optim.batch_size)
+        self.task.teacher_masks = state.epoch < cfg.loop.teacher_masks_epochs
+        restore, self.resume_rng = self.resume_rng, None
+        return train_one_epoch(
+            self.wrapped,
+            self.loader,
+            self.optimizer,
+            self.scaler,
+            self.device,
+            state,
+            cfg,
+            self.scalars,
+            on_checkpoint=self.save_last,
+            progress=self.progress and self.dist.is_main,
+            should_stop=lambda: stop_agreed(stop, self.dist, self.device),
+            restore_rng=restore,
+        )
+
+    def finish_epoch(self, outcome: EpochOutcome) -> int:
+        """Schedule, count, and (main process) log the epoch, write ``last.pt``, ``epoch_NNN.pt`` and the
+        loss curve; returns the finished epoch."""
+        state = self.state
+        finished = state.epoch
+        self.scheduler.step()
+        state.epoch, state.epoch_step = finished + 1, 0
+        self.result.epoch_losses[finished] = outcome.losses
+        self.result.epoch_diagnostics[finished] = outcome.diagnostics
+        if self.dist.is_main:
+            means = outcome.losses | outcome.diagnostics
+            self.scalars.write(state.step, finished, {f"epoch/{k}": v for k, v in means.items()})
+            self.save_last()
+            self.save(self.run_dir / CHECKPOINT_DIR / epoch_checkpoint_name(finished))
+            plot_loss_curve(self.run_dir / CSV_NAME, self.run_dir / LOSS_CURVE)
+        return finished
+
+    def validation_due(self, finished: int) -> bool:
+        loop = self.cfg.loop
+        return bool(self.cfg.data.val_splits and loop.val_every and (finished + 1) % loop.val_every == 0)
+
+    def validate_epoch(self, finished: int, stop: StopSignals) -> None:
+        """GraspNet AP of the held-out splits into ``val/epoch_NNN/`` and the scalars. A signal stops it
+        at once (the epoch's checkpoints are written)."""
+        out = self.run_dir / "val" / f"epoch_{finished:03d}"
+        aps = validate(self.model, self.dataset_root, self.cfg, out, self.device, progress=self.progress)
+        with stop.deferred():
+            write_text_atomic(out / "summary.json", json.dumps(aps, indent=1) + "\n")
+            self.result.validation[finished] = aps
+            self.scalars.write(
+                self.state.step,
+                finished,
+                {f"val/{s}/{k}": v for s, r in aps.items() for k, v in r.items() if isinstance(v, float)},
             )
-            finished = state.epoch
-            scheduler.step()
-            state.epoch, state.epoch_step = finished + 1, 0
-            result.epoch_losses[finished] = means
-            if not dist.is_main:
-                continue
-            scalars.write(state.step, finished, {f"epoch/{k}": v for k, v in means.items()})
-            save_last()
-            save_training_checkpoint(
-                ckpt_dir / epoch_checkpoint_name(finished), model, optimizer, scheduler, scaler, state, cfg
-            )
-            plot_loss_curve(run_dir / CSV_NAME, run_dir / LOSS_CURVE)
-            if cfg.data.val_splits and cfg.loop.val_every and (finished + 1) % cfg.loop.val_every == 0:
-                out = run_dir / "val" / f"epoch_{finished:03d}"
-                aps = validate(model, dataset_root, cfg, out, dev, progress=progress)
-                write_text_atomic(out / "summary.json", json.dumps(aps, indent=1) + "\n")
-                result.validation[finished] = aps
-                scalars.write(
-                    state.step,
-                    finished,
-                    {f"val/{s}/{k}": v for s, r in aps.items() for k, v in r.items() if isinstance(v, float)},
+
+    def interrupted(self, stop: StopSignals, saved: bool) -> TrainingInterrupted:
+        """The exception that ends an interrupted run (``saved``: ``last.pt`` holds this very state)."""
+        signum = stop.signal_number or signal.SIGINT
+        if saved:
+            if self.dist.is_main:
+                log.warning(
+                    "%s: stopped at epoch %d step %d; saved %s",
+                    signal_name(signum),
+                    self.state.epoch,
+                    self.state.step,
+                    self.last,
                 )
-    except KeyboardInterrupt:
-        log.warning("interrupted at epoch %d step %d; saving %s", state.epoch, state.step, last)
-        save_last()
-        raise
+            return TrainingInterrupted(signum, self.last, self.state.step, saved=True)
+        step = _checkpoint_step(self.last)
+        return TrainingInterrupted(signum, self.last if step is not None else None, step, saved=False)
+
+
+def _checkpoint_step(path: Path) -> int | None:
+    """The step a training checkpoint holds, or None when there is none (or it cannot be read)."""
+    if not path.is_file():
+        return None
+    try:
+        return int(read_checkpoint(path)["state"]["step"])
+    except (EdgeGraspError, OSError, RuntimeError, KeyError, TypeError, ValueError):
+        return None
+
+
+def fit(
+    cfg: TrainConfig,
+    dataset_root: str | Path,
+    run_dir: str | Path,
+    resume: bool = False,
+    device: str | None = None,
+    progress: bool = True,
+) -> FitResult:
+    """Train ``cfg`` on the dataset at ``dataset_root`` into ``run_dir`` (see the module docstring).
+
+    Args:
+        cfg: resolved training config (on ``resume`` pass the checkpoint's, see :func:`resolve_run_config`).
+        dataset_root: GraspNet-layout dataset.
+        run_dir: run folder.
+        resume: continue from ``run_dir/checkpoints/last.pt`` (same epoch and step, same sampling).
+        device: ``cpu`` / ``cuda[:N]``; None picks CUDA when available.
+        progress: tqdm bars.
+    Raises:
+        TrainingInterrupted: SIGINT (Ctrl-C) or SIGTERM stopped the run; ``last.pt`` holds the step
+            boundary it stopped at (:mod:`edgegrasp.train.interrupt`), and ``resume=True`` continues
+            bit-identically to a run that was never stopped.
+    """
+    run_dir = Path(run_dir)
+    dist = init_distributed()
+    try:
+        with StopSignals() as stop:
+            dev = pick_device(dist, device)
+            run = TrainingRun.start(cfg, dataset_root, run_dir, dist, dev, resume, progress)
+            try:
+                run.train(stop)
+            except TrainingInterrupted:
+                raise
+            except KeyboardInterrupt as exc:  # at once: a second signal, or one outside the steps
+                raise run.interrupted(stop, saved=False) from exc
+            finally:
+                run.scalars.close()
     finally:
-        signal.signal(signal.SIGTERM, previous)
-        scalars.close()
         if dist.world_size > 1:
             import torch.distributed as tdist
 
             tdist.destroy_process_group()
-    return result
+    return run.result

@@ -25,6 +25,10 @@ from edgegrasp.train.samples import TrainBatch
 
 NORM_EPS = 1e-8
 """Added to (max − min) when min-max normalising predicted view scores for sampling."""
+DIAGNOSTICS = ("seeds_valid",)
+"""Names of the diagnostics :meth:`GraspTask.forward` returns beside the losses (``with_diagnostics``):
+``seeds_valid`` = seeds per frame that have a grasp label (mean over the batch). Logged as ``train/<name>``
+like the loss terms, but not losses: nothing is backpropagated through them."""
 
 
 def choose_views(
@@ -56,7 +60,8 @@ def choose_views(
 
 
 class GraspTask(nn.Module):
-    """One training step's forward: returns ``{"loss": total, <term>: value, ...}`` (unweighted terms).
+    """One training step's forward: the losses ``{"loss": total, <term>: value, ...}`` (unweighted terms)
+    and, with ``with_diagnostics=True``, a second dict of detached diagnostics (:data:`DIAGNOSTICS`).
 
     Args:
         model: the network.
@@ -70,7 +75,14 @@ class GraspTask(nn.Module):
         self.teacher_masks = False
         """Use the ground-truth object mask as the interior (Ĝ > S1) and graspable (Ĝ > S2) sets."""
 
-    def forward(self, batch: TrainBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+    def forward(
+        self, batch: TrainBatch, generator: torch.Generator | None = None, with_diagnostics: bool = False
+    ) -> dict[str, torch.Tensor] | tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """The losses of ``batch``; ``(losses, diagnostics)`` when ``with_diagnostics``.
+
+        Both are plain dicts of tensors (a tuple of them under ``DistributedDataParallel``, which finds
+        the loss tensors in it); ``generator`` drives the ``sample`` view choice.
+        """
         cfg, model = self.cfg, self.model
         heads = model.cfg.heads
         batch = batch.to(batch.inputs.points.device)  # grasp labels to tensors (no-op when already)
@@ -94,6 +106,7 @@ class GraspTask(nn.Module):
         }
         if seeds.graspable_logits is not None:
             terms["graspable_map"] = graspable_map_loss(seeds.graspable_logits, batch.graspable_mask)
-        out = {"loss": total_loss(terms, cfg.loss), **terms}
-        out["seeds_valid"] = valid.float().sum(dim=1).mean().detach()  # a diagnostic, not a loss
-        return out
+        losses = {"loss": total_loss(terms, cfg.loss), **terms}
+        if not with_diagnostics:
+            return losses
+        return losses, {"seeds_valid": valid.float().sum(dim=1).mean().detach()}

@@ -6,7 +6,9 @@ the optimiser, schedule, step counter and sampling start fresh. A tensor may dif
 model's in one way only: the ViT's patch projection may have gained input channels (``input.image_channels
 = rgb_geometry``); those extra input channels start at zero, so the warm-started network computes what
 the old one did until training moves them. Every other mismatch (a missing or extra tensor, another
-shape) is an error that names the tensors.
+shape) is an error that names the tensors. Keys that an earlier version wrote under another name
+(:data:`edgegrasp.models.edgegrasp.LEGACY_KEY_PREFIXES`, e.g. ``gsnet_resnet``'s ``image_cnn.*``) are
+renamed first, as :func:`edgegrasp.models.checkpoint.load_checkpoint` does, so old checkpoints warm-start.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from torch import nn
 
 from edgegrasp.errors import InputError
 from edgegrasp.models.checkpoint import read_checkpoint
+from edgegrasp.models.edgegrasp import renamed_legacy_key
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +43,11 @@ def warm_start(model: nn.Module, path: str | Path) -> list[str]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"loop.init_checkpoint: checkpoint not found: {path}")
-    source = read_checkpoint(path)["state_dict"]  # weights_only load, layout and format checked
+    stored = read_checkpoint(path)["state_dict"]  # weights_only load, layout and format checked
+    source = {renamed_legacy_key(key): value for key, value in stored.items()}
+    renamed = sum(key not in source for key in stored)
+    if renamed:
+        log.info("warm start from %s: %d tensor(s) renamed from an earlier version's names", path, renamed)
     target = model.state_dict()
     missing = sorted(set(target) - set(source))
     unexpected = sorted(set(source) - set(target))
