@@ -142,3 +142,36 @@ def test_interrupted_training_resumes(tmp_path):
     assert ran[0] == "train gsnet_seed0"
     results = json.loads((out / "results.json").read_text())
     assert results["runs"][0]["steps"] == 2  # resumed to the full budget, not restarted
+
+
+def test_interrupted_child_is_waited_for_and_stops_the_study(tmp_path, monkeypatch):
+    """Ctrl-C while a stage runs: the child gets SIGINT and time to save; exit 130/143 is an interrupt."""
+    import signal
+    import subprocess
+
+    from edgegrasp.study import runner
+
+    sent = []
+
+    class Child:
+        def __init__(self, *a, **k):
+            self.waits = 0
+
+        def wait(self, timeout=None):
+            self.waits += 1
+            if self.waits == 1:
+                raise KeyboardInterrupt
+            return 130
+
+        def send_signal(self, sig):
+            sent.append(sig)
+
+        def kill(self):
+            raise AssertionError("the child stopped by itself; it must not be killed")
+
+    monkeypatch.setattr(subprocess, "Popen", Child)
+    with pytest.raises(KeyboardInterrupt):
+        runner.subprocess_launcher(["train"], tmp_path / "log")
+    assert sent == [signal.SIGINT]
+    with pytest.raises(KeyboardInterrupt, match="interrupted"):
+        runner._launch(lambda args, log: 143, ["train"], tmp_path / "l2", "training x")

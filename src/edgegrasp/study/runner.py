@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -35,6 +36,10 @@ from edgegrasp.study.config import StudyConfig, check_dataset
 from edgegrasp.utils.atomic import write_text_atomic
 from edgegrasp.utils.config import dump_yaml, load_yaml
 
+CHILD_STOP_TIMEOUT_S = 120.0
+"""How long an interrupted stage may take to stop by itself (a training step, its checkpoint)."""
+INTERRUPTED_EXIT_CODES = (130, 143)
+"""Exit codes of a command stopped by SIGINT / SIGTERM: the study stops as interrupted, not failed."""
 LOG_TAIL_LINES = 15
 """Lines of a failed command's log quoted in the error."""
 
@@ -47,11 +52,25 @@ class StudyError(EdgeGraspError):
 
 
 def subprocess_launcher(args: Sequence[str], log: Path) -> int:
-    """``python -m edgegrasp.cli.main ARGS`` in a child process, stdout and stderr into ``log``."""
+    """``python -m edgegrasp.cli.main ARGS`` in a child process, stdout and stderr into ``log``.
+
+    On Ctrl-C the child is given ``CHILD_STOP_TIMEOUT_S`` to stop by itself (``train`` finishes its
+    step and saves there) before it is killed; then the interrupt goes on up.
+    """
     with open(log, "a") as out:
-        return subprocess.call(
+        child = subprocess.Popen(
             [sys.executable, "-m", "edgegrasp.cli.main", *args], stdout=out, stderr=subprocess.STDOUT
         )
+        try:
+            return child.wait()
+        except KeyboardInterrupt:
+            child.send_signal(signal.SIGINT)  # a terminal's Ctrl-C reached it already: one request
+            try:
+                child.wait(timeout=CHILD_STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
+            raise
 
 
 def in_process_launcher(args: Sequence[str], log: Path) -> int:
@@ -140,6 +159,8 @@ def _launch(launcher: Launcher, args: Sequence[str], log: Path, stage: str) -> N
     with open(log, "a") as out:
         out.write(f"$ edgegrasp {' '.join(args)}\n")
     code = launcher(args, log)
+    if code in INTERRUPTED_EXIT_CODES:
+        raise KeyboardInterrupt(f"{stage} was interrupted (exit {code})")
     if code != 0:
         tail = "\n".join(log.read_text(errors="replace").splitlines()[-LOG_TAIL_LINES:])
         raise StudyError(f"{stage} failed (exit {code}); log {log}:\n{tail}")
