@@ -3,6 +3,7 @@ leaves untouched."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 
 import pytest
@@ -10,10 +11,17 @@ import pytest
 from edgegrasp.cli.main import main
 from edgegrasp.errors import InputError
 from edgegrasp.study.config import StudyConfig, load_study_config
-from edgegrasp.study.runner import in_process_launcher, run_study, stage_count
+from edgegrasp.study.runner import run_study, stage_count
 from edgegrasp.study.tables import RunResult, Stat, aggregate, render_tables
 from edgegrasp.utils.config import config_from_dict
 from train.box_graspnet import write_box_dataset
+
+
+def in_process_launcher(args, log) -> int:
+    """The stage's command in this process (no interpreter start-up); the library itself runs each
+    stage as a child process and never imports the command line."""
+    with open(log, "a") as out, contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+        return main(list(args))
 
 
 def _cfg(root, **kw) -> StudyConfig:

@@ -19,7 +19,6 @@ rewrites the same tables.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import signal
 import subprocess
@@ -71,14 +70,6 @@ def subprocess_launcher(args: Sequence[str], log: Path) -> int:
                 child.kill()
                 child.wait()
             raise
-
-
-def in_process_launcher(args: Sequence[str], log: Path) -> int:
-    """The same command in this process (no interpreter start-up: for tests and small studies)."""
-    from edgegrasp.cli.main import main
-
-    with open(log, "a") as out, contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
-        return main(list(args))
 
 
 @dataclass
