@@ -27,8 +27,12 @@ from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.data.graspnet import GraspNetDataset, dump_path
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.models.checkpoint import CODE_VERSION_KEY
 from edgegrasp.predictor import GraspPredictor
 from edgegrasp.utils.atomic import write_text_atomic
+from edgegrasp.utils.jsonfile import read_json
+from edgegrasp.utils.outputs import check_output_dir, output_errors
+from edgegrasp.utils.provenance import code_version
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +68,9 @@ class DumpSummary:
 
 
 def dump_provenance(predictor: GraspPredictor, dataset: GraspNetDataset, use_workspace: bool) -> dict:
-    """What decides the grasps of a dump's frames (the :data:`COMPARED_KEYS`), plus the checkpoint path.
+    """What decides the grasps of a dump's frames (the :data:`COMPARED_KEYS`), plus the checkpoint path
+    and the code that ran (``code_version``: package version, git SHA and dirty flag, as in checkpoints;
+    recorded, not compared: a resume after a commit is allowed and records its own).
 
     JSON-ready: the values are what ``json.loads`` gives back, so that a stored record compares equal.
     """
@@ -78,6 +84,7 @@ def dump_provenance(predictor: GraspPredictor, dataset: GraspNetDataset, use_wor
         "predictor": asdict(predictor.config),
         "workspace": bool(use_workspace),
         "dataset": str(Path(dataset.root).resolve()),
+        CODE_VERSION_KEY: code_version(),
     }
     return json.loads(json.dumps(record, default=_jsonable))
 
@@ -93,18 +100,10 @@ def read_dump_info(path: Path) -> dict:
     """A dump folder's ``dump_info.json``.
 
     Raises:
-        DatasetError: not valid JSON, or not a JSON object (the message names the file).
+        DatasetError: missing, not valid JSON, or not a JSON object (the message names the file).
     """
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"{path}: cannot be read as the dump's provenance ({exc}); delete it, or use "
-                           "--overwrite to predict every frame again") from exc
-    if not isinstance(data, dict):
-        raise DatasetError(f"{path}: expected a JSON object (the dump's provenance), got a "
-                           f"{type(data).__name__}; delete it, or use --overwrite to predict every frame "
-                           "again")
-    return data
+    return read_json(path, "a JSON object (the dump's provenance)", DatasetError,
+                     hint="delete it, or use --overwrite to predict every frame again")
 
 
 _ABSENT = object()
@@ -154,7 +153,8 @@ def _check_provenance(root: Path, info: dict, overwrite: bool) -> None:
         for key in ACCUMULATED_KEYS:
             previous = old.get(key) if isinstance(old.get(key), list) else []
             info[key] = sorted({str(v) for v in previous} | set(info.get(key, [])))
-    write_text_atomic(path, json.dumps(info, indent=1))
+    with output_errors(path):
+        write_text_atomic(path, json.dumps(info, indent=1))
 
 
 def _frame_with_workspace(dataset: GraspNetDataset, scene_id: int, ann_id: int, use_workspace: bool
@@ -192,11 +192,14 @@ def dump_split(
     Raises:
         InputError: the folder holds a dump of another model or settings (the differences are listed).
         DatasetError: its ``dump_info.json`` is unreadable.
+        OutputError: ``out_dir`` is a file, lies under a file or cannot be written; a write failed
+            (disk full, a folder in the way).
     """
     if batch_size < 1:
         raise InputError(f"dump batch_size must be ≥ 1, got {batch_size}")
-    root = Path(out_dir)
-    root.mkdir(parents=True, exist_ok=True)
+    root = check_output_dir(out_dir, "dump folder")
+    with output_errors(root):
+        root.mkdir(parents=True, exist_ok=True)
     record = {**(info or {}), **dump_provenance(predictor, dataset, use_workspace),
               "splits": [split], "cameras": [dataset.camera]}
     _check_provenance(root, record, overwrite)
@@ -218,7 +221,9 @@ def dump_split(
             if ready:
                 results.update(zip(ready, predictor.predict_frames([frames[t] for t in ready])))
             for t in batch:
-                results[t].save_npy(dump_path(root, t[0], dataset.camera, t[1]))
+                path = dump_path(root, t[0], dataset.camera, t[1])
+                with output_errors(path):
+                    results[t].save_npy(path)
                 empty += len(results[t]) == 0
             bar.update(len(batch))
     finally:

@@ -27,13 +27,16 @@ Example::
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import inspect
 import logging
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
+from typing import Concatenate, ParamSpec, TypeVar
 
 import numpy as np
 import torch
@@ -225,6 +228,69 @@ def _load_mask(mask: np.ndarray | str | Path | None, shape: tuple[int, int]) -> 
     return m
 
 
+# ---------------------------------------------------------------------------------------------- signature
+@dataclass(frozen=True)
+class FrameInputs:
+    """One frame as a caller gives it: the arguments of :meth:`GraspPredictor.predict` and
+    :meth:`GraspPredictor.make_frame`, in this order (both take them through :func:`takes_frame_inputs`).
+
+    Attributes:
+        rgb: (H, W, 3) uint8 colour image, or its file.
+        depth: (H, W) raw depth in ``depth_scale`` units per metre (uint16 mm by default; float metres
+            with ``depth_scale=1``), 0 = no reading; or a 16-bit PNG / ``.npy`` file. It must be aligned
+            to the colour image.
+        intrinsics: ``CameraIntrinsics``, a 3×3 K of this image, or a ``.json`` / GraspNet ``meta.mat``
+            / ``camK.npy`` file.
+        mask: optional (H, W) workspace mask (nonzero = inside), or its image file.
+        workspace: optional box the grasped points must lie in (combined with ``mask``).
+        depth_scale: raw depth units per metre; None = the ``factor_depth`` of a ``meta.mat`` given as
+            ``intrinsics``, else 1000 (millimetres). Given with a ``meta.mat``, it must match its
+            ``factor_depth``.
+    """
+
+    rgb: np.ndarray | str | Path
+    depth: np.ndarray | str | Path
+    intrinsics: CameraIntrinsics | np.ndarray | str | Path
+    mask: np.ndarray | str | Path | None = None
+    workspace: WorkspaceBox | None = None
+    depth_scale: float | None = None
+
+
+def _field_values(inputs: FrameInputs) -> tuple:
+    """The fields of ``inputs`` in order, not copied (``dataclasses.astuple`` deep-copies arrays)."""
+    return tuple(getattr(inputs, f.name) for f in fields(inputs))
+
+
+_Args = ParamSpec("_Args")
+_Result = TypeVar("_Result")
+
+
+def _with_arguments_of(source: Callable[_Args, FrameInputs]) -> Callable[
+    [Callable[[GraspPredictor, FrameInputs], _Result]], Callable[Concatenate[GraspPredictor, _Args], _Result]
+]:
+    """A decorator giving ``method(self, inputs)`` the arguments of ``source`` (for type checkers and
+    ``inspect.signature`` / ``help`` too): the wrapper builds ``inputs = source(*args, **kwargs)``."""
+
+    def decorate(method: Callable[[GraspPredictor, FrameInputs], _Result]
+                 ) -> Callable[Concatenate[GraspPredictor, _Args], _Result]:
+        @functools.wraps(method)
+        def wrapper(self: GraspPredictor, *args: _Args.args, **kwargs: _Args.kwargs) -> _Result:
+            return method(self, source(*args, **kwargs))
+
+        own = inspect.signature(method)
+        self_param = next(iter(own.parameters.values()))
+        params = list(inspect.signature(source).parameters.values())
+        wrapper.__signature__ = own.replace(parameters=[self_param, *params])  # type: ignore[attr-defined]
+        return wrapper
+
+    return decorate
+
+
+takes_frame_inputs = _with_arguments_of(FrameInputs)
+"""``method(self, inputs: FrameInputs)`` → ``method(self, rgb, depth, intrinsics, mask=None,
+workspace=None, depth_scale=None)``: the six-argument signature is written once, in :class:`FrameInputs`."""
+
+
 # ---------------------------------------------------------------------------------------------- post
 def postprocess_grasps(grasps: GraspSet, scene_points: np.ndarray, cfg: PredictorConfig) -> GraspSet:
     """Decoded grasps → the predictor's output: collision filter, NMS, top-k, sorted by score.
@@ -312,16 +378,12 @@ class GraspPredictor:
         return other
 
     # ------------------------------------------------------------------ inputs
-    def make_frame(
-        self,
-        rgb: np.ndarray | str | Path,
-        depth: np.ndarray | str | Path,
-        intrinsics: CameraIntrinsics | np.ndarray | str | Path,
-        mask: np.ndarray | str | Path | None = None,
-        workspace: WorkspaceBox | None = None,
-        depth_scale: float | None = None,
-    ) -> RGBDFrame:
+    @takes_frame_inputs
+    def make_frame(self, inputs: FrameInputs) -> RGBDFrame:
         """Validate the inputs of :meth:`predict` and build the frame (depth in metres, mask combined).
+
+        Takes the arguments of :class:`FrameInputs`: ``(rgb, depth, intrinsics, mask=None,
+        workspace=None, depth_scale=None)``.
 
         Raises:
             DatasetError: a file is missing or unreadable (the message names it).
@@ -329,6 +391,7 @@ class GraspPredictor:
                 another image, a ``depth_scale`` that contradicts the meta file's ``factor_depth``
                 (:class:`EmptyWorkspaceError` when the workspace leaves no depth pixel).
         """
+        rgb, depth, intrinsics, mask, workspace, depth_scale = _field_values(inputs)
         if depth_scale is not None and not (np.isfinite(depth_scale) and depth_scale > 0):
             raise InputError("depth_scale must be a positive number of depth units per metre, got "
                              f"{depth_scale}")
@@ -363,33 +426,17 @@ class GraspPredictor:
         return frame
 
     # ------------------------------------------------------------------ prediction
-    def predict(
-        self,
-        rgb: np.ndarray | str | Path,
-        depth: np.ndarray | str | Path,
-        intrinsics: CameraIntrinsics | np.ndarray | str | Path,
-        mask: np.ndarray | str | Path | None = None,
-        workspace: WorkspaceBox | None = None,
-        depth_scale: float | None = None,
-    ) -> GraspSet:
+    @takes_frame_inputs
+    def predict(self, inputs: FrameInputs) -> GraspSet:
         """Grasps for one frame, camera frame, metres, sorted by descending score.
 
-        Args:
-            rgb: (H, W, 3) uint8 colour image, or its file.
-            depth: (H, W) raw depth in ``depth_scale`` units per metre (uint16 mm by default; float metres
-                with ``depth_scale=1``), 0 = no reading; or a 16-bit PNG / ``.npy`` file. It must be
-                aligned to the colour image.
-            intrinsics: ``CameraIntrinsics``, a 3×3 K of this image, or a ``.json`` / GraspNet
-                ``meta.mat`` / ``camK.npy`` file.
-            mask: optional (H, W) workspace mask (nonzero = inside), or its image file.
-            workspace: optional box the grasped points must lie in (combined with ``mask``).
-            depth_scale: raw depth units per metre; None = the ``factor_depth`` of a ``meta.mat`` given as
-                ``intrinsics``, else 1000 (millimetres). Given with a ``meta.mat``, it must match its
-                ``factor_depth``.
+        Takes the arguments of :class:`FrameInputs` (documented there): ``(rgb, depth, intrinsics,
+        mask=None, workspace=None, depth_scale=None)``; they are validated by :meth:`make_frame`.
+
         Returns:
             GraspSet (empty, with a logged warning, when the model finds no graspable point).
         """
-        return self.predict_frame(self.make_frame(rgb, depth, intrinsics, mask, workspace, depth_scale))
+        return self.predict_frame(self.make_frame(*_field_values(inputs)))
 
     def predict_frame(self, frame: RGBDFrame) -> GraspSet:
         """Grasps for one validated frame (its ``mask`` is the workspace)."""
@@ -491,6 +538,7 @@ __all__ = [
     "PRINCIPAL_POINT_TOLERANCE",
     "CheckpointNotShippedError",
     "EmptyWorkspaceError",
+    "FrameInputs",
     "GraspPredictor",
     "PredictionError",
     "PredictionTimings",

@@ -343,3 +343,12 @@ def test_factor_depth_is_read_and_checked(fresh_dataset, tmp_path):
     with pytest.raises(DatasetError, match="garbage.mat"):
         read_factor_depth(garbage)
     assert ds.expected_ann_ids(SCENE) == list(range(len(ds.camera_poses(SCENE))))
+
+
+@pytest.mark.parametrize("content", [json.dumps({"train": [0]}).encode("utf-16"), b"[" * 100_000],
+                         ids=["utf-16", "nested too deep"])
+def test_splits_json_not_utf8_or_nested_too_deep_is_a_dataset_error(fresh_dataset, content):
+    # these raised UnicodeDecodeError / RecursionError: read_splits caught only JSONDecodeError
+    (fresh_dataset.root / "splits.json").write_bytes(content)
+    with pytest.raises(DatasetError, match="splits.json: cannot be read"):
+        GraspNetDataset(fresh_dataset.root).splits()

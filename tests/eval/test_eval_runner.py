@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import shutil
 
 import numpy as np
@@ -16,6 +15,7 @@ from edgegrasp.data.graspnet import GraspNetDataset, dump_path
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.eval.runner import DumpError, EvalSettings, MissingFramesError, evaluate_dump, load_dump
 from helpers.eval_primitives import SCENE, cylinder_offset_grasp, empty_grasp, good_box_grasp, to_camera
+from helpers.outputs import read_only_folder
 
 
 def write_dump(root, ann, array):
@@ -226,12 +226,7 @@ def test_cli_output_in_a_read_only_folder(primitive_scene, tmp_path, capsys, mon
     dump = tmp_path / "dump"
     for ann in (0, 1):
         write_dump(dump, ann, good_rows(primitive_scene, ann))
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o555)
-    if os.access(locked, os.W_OK):  # root ignores the mode bits: make the check see a read-only folder
-        real_access = os.access
-        monkeypatch.setattr(os, "access", lambda p, mode: str(p) != str(locked) and real_access(p, mode))
+    locked = read_only_folder(tmp_path / "locked", monkeypatch)
     try:
         code = main(["eval", "--dataset", str(primitive_scene.root), "--dump", str(dump), "--split", "all",
                      "--scenes", "0", "--no-progress", "--out", str(locked / "r.json")])

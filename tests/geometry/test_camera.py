@@ -262,3 +262,22 @@ def test_field_of_view(caplog):
     for fx in (1e-6, 1.88, 6.3, 1e6):
         with pytest.raises(InputError, match="field of view"):
             CameraIntrinsics(fx, fx, 639.5, 359.5, 1280, 720).check_field_of_view()
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_signalling_nan_in_a_matrix_is_refused_without_a_numpy_warning():
+    k = K_SMALL.matrix.astype(np.float32)
+    k.view(np.uint32)[0, 2] = 0x7FA00000  # a signalling NaN (random bytes in camK.npy make them)
+    with pytest.raises(InputError, match="NaN or inf"):
+        CameraIntrinsics.from_matrix(k, 640, 480)
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"[" * 100_000, "nest too deep"),  # raised RecursionError
+    (b"\xff\xfe{}", "not UTF-8"),
+], ids=["nested too deep", "not utf-8"])
+def test_json_nested_too_deep_or_not_utf8_names_the_file(tmp_path, content, words):
+    path = tmp_path / "K.json"
+    path.write_bytes(content)
+    with pytest.raises(InputError, match=f"K.json: .*{words}"):
+        CameraIntrinsics.from_json(path)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN, GraspSet
 
 
@@ -287,3 +287,38 @@ def test_object_id_too_large_for_an_integer_is_refused():
     a[1, 16] = 1e30  # a corrupt dump: integral, but no int64 holds it
     with pytest.raises(InputError, match="object_ids"):
         GraspSet.from_array(a)
+
+
+def _with_signalling_nan(array: np.ndarray) -> np.ndarray:
+    out = np.ascontiguousarray(array, np.float32).copy()
+    out.view(np.uint32).reshape(-1)[5] = 0x7FA00000  # a signalling NaN, as random bytes make them
+    return out
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_signalling_nan_is_refused_without_a_numpy_warning(tmp_path):
+    # casting a signalling NaN to float64 warned "invalid value encountered in cast" (found by the fuzz test)
+    path = tmp_path / "snan.npy"
+    np.save(path, _with_signalling_nan(random_array(2)))
+    with pytest.raises(InputError, match="snan.npy: .*NaN or inf"):
+        GraspSet.load_npy(path)
+
+
+def test_load_dump_is_load_npy_with_dump_error_and_clipped_widths(tmp_path):
+    from edgegrasp.eval.runner import DumpError, load_dump
+
+    rows = random_array(3)
+    rows[0, 1] = -0.01
+    np.save(tmp_path / "neg.npy", rows)
+    with pytest.raises(InputError, match="negative width"):
+        GraspSet.load_npy(tmp_path / "neg.npy")
+    assert load_dump(tmp_path / "neg.npy").widths[0] == 0.0
+    assert GraspSet.load_npy(tmp_path / "neg.npy", clip_negative_widths=True).widths[0] == 0.0
+    np.save(tmp_path / "cols.npy", rows[:, :16])
+    with pytest.raises(InputError) as plain:
+        GraspSet.load_npy(tmp_path / "cols.npy")
+    with pytest.raises(DumpError) as dump:
+        load_dump(tmp_path / "cols.npy")
+    assert str(plain.value) == str(dump.value)  # one implementation: the same checks and words
+    with pytest.raises(DatasetError, match="absent.npy"):  # a FileNotFoundError too
+        load_dump(tmp_path / "absent.npy")

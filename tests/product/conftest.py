@@ -15,11 +15,11 @@ from product_helpers import (
     ModelUnderTest,
     RealFrame,
     SmallFrame,
-    fallback_model,
 )
 
 from edgegrasp.models.checkpoint import save_checkpoint
 from edgegrasp.predictor import GraspPredictor, default_checkpoint_path
+from helpers.models import fallback_model
 
 
 @pytest.fixture(scope="session")

@@ -1,7 +1,7 @@
-"""Helpers of the product tests (models with opened / closed seed gates, a hand-made frame, paths).
+"""Helpers of the product tests (the model under test, a hand-made frame, paths).
 
 The model is the shipped checkpoint when the package has one; otherwise a ``tiny`` model from the
-registry (fixed seed) whose seed gates are opened by hand (see :func:`open_seed_gates`): an untrained
+registry (fixed seed) whose seed gates are opened by hand (``helpers.models.open_seed_gates``): an untrained
 network's objectness / graspness / Ĝ are arbitrary, and often select no seed at all, which would test
 nothing downstream. Such a model is labelled ``untrained`` and runs without the collision filter (its
 widths are arbitrary, so every grasp would collide).
@@ -13,20 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from edgegrasp.geometry.camera import CameraIntrinsics
-from edgegrasp.models.build import create_model
-from edgegrasp.models.edgegrasp import OBJECT_CLASS, EdgeGrasp
 from edgegrasp.predictor import GraspPredictor, PredictorConfig
 
 REPO = Path(__file__).resolve().parents[2]
-FALLBACK_MODEL = "edgegrasp_tiny"
-MODEL_SEED = 0
-GATE_LOGIT = 8.0
-"""Logit bias that opens a gate: sigmoid(8) = 0.9997 > S1 = 0.98, objectness margin e^16."""
-GRASPNESS_OPEN = 1.0
-"""Constant graspness of an opened model (> the 0.1 seed threshold)."""
 
 
 @dataclass(frozen=True)
@@ -35,36 +26,6 @@ class RealFrame:
     depth: Path
     meta: Path
     mask: Path
-
-
-def open_seed_gates(model: EdgeGrasp) -> EdgeGrasp:
-    """Make every point a seed candidate: Ĝ ≈ 1 (all interior and graspable), objectness = object,
-    graspness = 1. Only the last layers of the two gating heads change; all other weights stay random."""
-    with torch.no_grad():
-        if model.graspable_head is not None:
-            model.graspable_head.out.weight.zero_()
-            model.graspable_head.out.bias.fill_(GATE_LOGIT)
-        last = model.point_head.mlp[-1]
-        last.weight.zero_()
-        last.bias.zero_()
-        last.bias[OBJECT_CLASS] = GATE_LOGIT
-        last.bias[1 - OBJECT_CLASS] = -GATE_LOGIT
-        last.bias[2] = GRASPNESS_OPEN
-    return model
-
-
-def close_seed_gates(model: EdgeGrasp) -> EdgeGrasp:
-    """The opposite: every point is background, so the model finds no graspable point."""
-    open_seed_gates(model)
-    with torch.no_grad():
-        last = model.point_head.mlp[-1]
-        last.bias[OBJECT_CLASS], last.bias[1 - OBJECT_CLASS] = -GATE_LOGIT, GATE_LOGIT
-    return model
-
-
-def fallback_model() -> EdgeGrasp:
-    torch.manual_seed(MODEL_SEED)
-    return open_seed_gates(create_model(FALLBACK_MODEL, use_pretrained=False)).eval()
 
 
 @dataclass(frozen=True)

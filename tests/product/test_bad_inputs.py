@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 from PIL import Image
-from product_helpers import SMALL_H, SMALL_W, TABLE_MM, close_seed_gates, fallback_model
+from product_helpers import SMALL_H, SMALL_W, TABLE_MM
 
 from edgegrasp.cli.main import main
 from edgegrasp.errors import DatasetError, InputError
@@ -25,6 +25,8 @@ from edgegrasp.predictor import (
     resolve_checkpoint,
     resolve_device,
 )
+from helpers.models import close_seed_gates, fallback_model
+from helpers.outputs import read_only_folder
 
 
 def test_missing_and_unreadable_files(predictor, small_frame, tmp_path):
@@ -239,13 +241,7 @@ def _out_path(tmp_path, where, monkeypatch):
         return blocker
     if where == "under a file":
         return blocker / "out"
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o555)
-    if os.access(locked, os.W_OK):  # root ignores the mode bits: make the check see a read-only folder
-        real_access = os.access
-        monkeypatch.setattr(os, "access", lambda p, mode: str(p) != str(locked) and real_access(p, mode))
-    return locked / "out"
+    return read_only_folder(tmp_path / "locked", monkeypatch) / "out"
 
 
 @pytest.mark.parametrize("command", ["predict", "demo"])
@@ -331,3 +327,34 @@ def test_npz_or_empty_files_under_npy_names_are_named(predictor, small_frame, tm
     for bad in (archive, empty):
         with pytest.raises(DatasetError, match=bad.name):
             read_frame(rgb, bad, tmp_path / "K.json")
+
+
+def test_predict_and_make_frame_take_the_arguments_of_frame_inputs(predictor, small_frame):
+    import inspect
+    from dataclasses import fields
+
+    from edgegrasp.predictor import FrameInputs, GraspPredictor
+
+    names = [f.name for f in fields(FrameInputs)]
+    for method in (GraspPredictor.predict, GraspPredictor.make_frame):
+        assert list(inspect.signature(method).parameters) == ["self", *names]
+    frame = predictor.make_frame(depth=small_frame.depth_mm, rgb=small_frame.rgb,
+                                 intrinsics=small_frame.intrinsics, depth_scale=1000)
+    assert frame.depth.shape == small_frame.depth_mm.shape
+    with pytest.raises(TypeError, match="rgb"):
+        predictor.predict(depth=small_frame.depth_mm, intrinsics=small_frame.intrinsics)
+
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.filterwarnings("error::numpy.exceptions.ComplexWarning")
+def test_complex_or_signalling_nan_depth_npy_is_named_without_a_warning(predictor, small_frame, tmp_path):
+    path = tmp_path / "depth.npy"
+    np.save(path, small_frame.depth_mm.astype(np.complex64))  # issue 11 (13): accepted with a ComplexWarning
+    with pytest.raises(InputError, match="depth.npy: expected a real numeric depth image"):
+        predictor.make_frame(small_frame.rgb, path, small_frame.intrinsics)
+    metres = small_frame.depth_mm.astype(np.float32) / 1000
+    metres.view(np.uint32)[3, 4] = 0x7FA00000  # a signalling NaN, as random bytes make them
+    np.save(path, metres)
+    with pytest.raises(InputError, match=r"depth.npy: contains NaN depth \(1 pixels\)"):
+        predictor.make_frame(small_frame.rgb, path, small_frame.intrinsics, depth_scale=1)

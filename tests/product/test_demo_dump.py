@@ -124,7 +124,8 @@ def test_dump_resume_compares_weights_and_every_setting(model_under_test, sample
     assert json.loads((dump / DUMP_INFO).read_text()) == info  # a refused resume changes nothing
 
 
-@pytest.mark.parametrize("content, words", [("{not json", "cannot be read"), ("[1, 2]", "got a list")])
+@pytest.mark.parametrize("content, words", [("{not json", "cannot be read"), ("[1, 2]", "got a list"),
+                                            ("[" * 100_000, "nest too deep")])  # was a RecursionError
 def test_dump_info_that_is_corrupt_is_named(predictor, sample, tmp_path, content, words):
     from edgegrasp.errors import DatasetError
 
@@ -160,3 +161,47 @@ def test_ship_checkpoint_keeps_only_the_model_and_provenance(model_under_test, t
     assert payload["code_version"] == code_version() == payload["provenance"]["source_code_version"]
     with pytest.raises(SystemExit, match="not gsnet_paper"):
         ship(training, tmp_path / "x.pt", "gsnet_paper")
+
+
+def test_dump_info_records_the_code_version(predictor, sample, tmp_path):
+    from edgegrasp.utils.provenance import code_version
+
+    dump = tmp_path / "dump"
+    dump_split(predictor, sample, dump, scene_ids=[], progress=False)
+    recorded = json.loads((dump / DUMP_INFO).read_text())["code_version"]
+    assert recorded == code_version() and set(recorded) == {"package_version", "git_sha", "git_dirty"}
+    assert recorded["git_sha"] is None or len(recorded["git_sha"]) == 40  # None outside a git checkout
+
+
+@pytest.mark.parametrize("out, words", [("blocker", "is a file"), ("blocker/dump", "is a file"),
+                                        ("dump", "reversed")])
+def test_dump_bad_out_or_scenes_is_a_named_error_before_the_model_loads(model_under_test, sample, tmp_path,
+                                                                       capsys, monkeypatch, out, words):
+    # --out that was a file raised FileExistsError (a traceback) after the model had loaded
+    def no_model(args):
+        raise AssertionError("the model was loaded before the arguments were checked")
+
+    monkeypatch.setattr("edgegrasp.cli.dump.predictor_from_args", no_model)
+    (tmp_path / "blocker").write_text("x")
+    args = ["dump", "--dataset", str(sample.root), *model_under_test.cli_args(), "--no-progress",
+            "--out", str(tmp_path / out)] + (["--scenes", "1-0"] if words == "reversed" else [])
+    code = main(args)
+    err = capsys.readouterr().err
+    assert code == 2 and "edgegrasp dump: error:" in err and words in err and "Traceback" not in err
+    assert not (tmp_path / "dump").exists()
+
+
+def test_graspness_reversed_scene_range_is_a_named_error(sample, capsys):
+    code = main(["graspness", "--dataset", str(sample.root), "--scenes", "1-0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "reversed" in err and "Traceback" not in err
+
+
+def test_dump_write_that_fails_is_an_output_error(predictor, sample, tmp_path):
+    from edgegrasp.errors import OutputError
+
+    dump = tmp_path / "dump"
+    (scene,) = sample.scenes_on_disk()
+    dump_path(dump, scene, DEMO_CAMERA, sample.ann_ids(scene)[0]).mkdir(parents=True)  # a folder in the way
+    with pytest.raises(OutputError, match="0000.npy"):
+        dump_split(predictor, sample, dump, split="all", progress=False)

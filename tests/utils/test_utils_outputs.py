@@ -9,6 +9,7 @@ import pytest
 from edgegrasp.errors import OutputError
 from edgegrasp.utils.atomic import current_umask, write_text_atomic
 from edgegrasp.utils.outputs import check_output_dir, check_output_file, output_errors
+from helpers.outputs import read_only_folder
 
 
 def test_output_dir_checks_create_nothing(tmp_path):
@@ -27,13 +28,8 @@ def test_output_dir_checks_create_nothing(tmp_path):
 
 
 def test_read_only_folder(tmp_path, monkeypatch):
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o555)
+    locked = read_only_folder(tmp_path / "locked", monkeypatch)
     try:
-        if os.access(locked, os.W_OK):  # root: pretend, as the mode bits do not stop it
-            real_access = os.access
-            monkeypatch.setattr(os, "access", lambda p, mode: str(p) != str(locked) and real_access(p, mode))
         with pytest.raises(OutputError, match="not writable"):
             check_output_dir(locked / "new", "--out")
     finally:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from edgegrasp.cli.eval import SPLIT_CHOICES, parse_scene_ids
 from edgegrasp.cli.predictor_args import ALL_GRASPS, add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.utils.outputs import check_output_dir
 
 DEFAULT_SPLIT = "test"
 """Split dumped when ``--split`` is not given and the dataset has test scenes."""
@@ -61,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.data.graspnet import GraspNetDataset
     from edgegrasp.dump import dump_split
 
+    check_output_dir(args.out, "--out")  # before loading the model (a file in the way: exit 2, no traceback)
+    scene_ids = parse_scene_ids(args.scenes) if args.scenes else None
     dataset = GraspNetDataset(args.dataset, camera=args.camera)
     split = args.split or (DEFAULT_SPLIT if args.scenes else default_split(dataset.splits()))
     predictor = predictor_from_args(args)
@@ -69,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         dataset,
         args.out,
         split=split,
-        scene_ids=parse_scene_ids(args.scenes) if args.scenes else None,
+        scene_ids=scene_ids,
         use_workspace=not args.no_workspace,
         batch_size=args.batch_size,
         overwrite=args.overwrite,

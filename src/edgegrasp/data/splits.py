@@ -8,10 +8,10 @@ when it has no ``all`` entry, ``all`` is the sorted union of every listed scene.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from edgegrasp.errors import DatasetError, InputError, SplitError
+from edgegrasp.utils.jsonfile import read_json
 
 GRASPNET_SPLITS: dict[str, range] = {
     "train": range(0, 100),
@@ -62,12 +62,7 @@ def validate_splits(splits: object, source: str) -> dict[str, list[int]]:
 def read_splits(path: str | Path) -> dict[str, list[int]]:
     """Read and complete ``splits.json``; raises ``DatasetError`` for an unreadable or malformed file."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise DatasetError(f"splits file not found: {path}") from exc
-    except json.JSONDecodeError as exc:
-        raise DatasetError(f"{path}: not valid JSON ({exc})") from exc
+    data = read_json(path, "a JSON object of split names and scene ids", DatasetError)
     try:
         return complete_splits(validate_splits(data, str(path)))
     except InputError as exc:

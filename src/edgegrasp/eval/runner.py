@@ -36,9 +36,8 @@ from edgegrasp.eval.edge import edge_grasp_mask
 from edgegrasp.eval.force_closure import NORMAL_METHOD, ContactFinder, NormalMethod
 from edgegrasp.eval.model_points import TableGrid, voxel_sample_points
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL, EvalProtocol
-from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN, GraspSet
+from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.utils.atomic import atomic_write, write_text_atomic
-from edgegrasp.utils.npy import read_npy
 from edgegrasp.utils.outputs import output_errors
 
 log = logging.getLogger(__name__)
@@ -48,8 +47,6 @@ REPORT_SPLITS = ("test_seen", "test_similar", "test_novel")
 """Sub-splits reported on their own (paper Table I: seen / similar / novel) when evaluated."""
 OBJECT_CACHE_SIZE = 32
 """Objects (model points, mesh, SDF: up to ~10 MB each) kept per process; a GraspNet scene has ≤ ~10."""
-WIDTH_COLUMN = 1
-"""Column of the width in graspnetAPI's 17-column grasp array."""
 
 
 MISSING_LIST_LEN = 10
@@ -259,32 +256,14 @@ def _count_by_scene(frames: Iterable[FrameResult]) -> dict[int, int]:
 def load_dump(path: str | Path) -> GraspSet:
     """One frame's grasps from an (N, 17) ``.npy``, widths below 0 clipped to 0 (as graspnetAPI does).
 
+    The checks are :meth:`GraspSet.load_npy`'s, with :class:`DumpError` as the error.
+
     Raises:
-        FileNotFoundError: no file at ``path``.
-        DumpError: unreadable, wrong shape or dtype, NaN/inf, or a rotation that is not orthonormal.
+        DatasetError: no file at ``path`` (a ``FileNotFoundError``).
+        DumpError: unreadable (empty, truncated, an ``.npz``), wrong shape or dtype, NaN/inf, or a
+            rotation that is not orthonormal.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"dump file not found: {path}")
-    array = read_npy(path, DumpError, f"a numeric (N, {GRASP_ARRAY_LEN}) grasp array")
-    if array.ndim != 2 or array.shape[1] != GRASP_ARRAY_LEN:
-        raise DumpError(
-            f"{path}: expected grasps of shape (N, {GRASP_ARRAY_LEN}) "
-            f"[score, width, height, depth, R(9), t(3), object_id], got {array.shape}"
-        )
-    if not np.issubdtype(array.dtype, np.number) or np.issubdtype(array.dtype, np.complexfloating):
-        raise DumpError(f"{path}: expected a real numeric dtype, got {array.dtype}")
-    array = array.astype(np.float64)
-    bad = ~np.isfinite(array)
-    if bad.any():
-        rows, cols = np.nonzero(bad)
-        where = list(zip(rows[:5].tolist(), cols[:5].tolist()))
-        raise DumpError(f"{path}: NaN or inf at (row, column) {where}")
-    array[:, WIDTH_COLUMN] = np.maximum(array[:, WIDTH_COLUMN], 0.0)
-    try:
-        return GraspSet.from_array(array)
-    except InputError as exc:
-        raise DumpError(f"{path}: {exc}") from exc
+    return GraspSet.load_npy(path, error=DumpError, clip_negative_widths=True)
 
 
 # ---------------------------------------------------------------------------------------------- models

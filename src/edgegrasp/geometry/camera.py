@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from edgegrasp.errors import DatasetError, InputError
+from edgegrasp.utils.jsonfile import read_json
 from edgegrasp.utils.npy import read_npy
 
 log = logging.getLogger(__name__)
@@ -94,7 +95,8 @@ class CameraIntrinsics:
             raise InputError(f"intrinsic matrix: expected shape (3, 3), got {k.shape}")
         if not np.issubdtype(k.dtype, np.number) or np.iscomplexobj(k):
             raise InputError(f"intrinsic matrix: expected real numbers, got dtype {k.dtype}")
-        k = k.astype(np.float64)
+        with np.errstate(invalid="ignore"):  # a signalling NaN (random bytes) warns; it is refused below
+            k = k.astype(np.float64)
         if not np.isfinite(k).all():
             raise InputError(f"intrinsic matrix: NaN or inf entries in {k.tolist()}")
         if abs(k[0, 1]) > 1e-9 or abs(k[1, 0]) > 1e-9 or not np.allclose(k[2], [0, 0, 1]):
@@ -120,17 +122,15 @@ class CameraIntrinsics:
 
     @classmethod
     def from_json(cls, path: str | Path) -> CameraIntrinsics:
-        """From JSON: ``{"fx","fy","cx","cy","width","height"}`` or ``{"K": 3x3, "width", "height"}``."""
+        """From JSON: ``{"fx","fy","cx","cy","width","height"}`` or ``{"K": 3x3, "width", "height"}``.
+
+        Raises:
+            DatasetError: no file at ``path``.
+            InputError: not JSON (or not readable), not an object, a field missing or of the wrong type,
+                or values that are not intrinsics (the message names the file).
+        """
         path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"intrinsics file not found: {path}")
-        try:
-            data = json.loads(path.read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise InputError(f"{path}: not valid JSON ({exc})") from exc
-        if not isinstance(data, dict):
-            kind = type(data).__name__
-            raise InputError(f"{path}: expected a JSON object with intrinsics fields, got a {kind}")
+        data = read_json(path, "a JSON object with intrinsics fields")
         expected = "expected fx, fy, cx, cy, width, height (or K, width, height)"
         try:
             size = [_json_int(data[k], k) for k in ("width", "height")]

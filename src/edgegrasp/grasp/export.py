@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.utils.atomic import atomic_write
+from edgegrasp.utils.jsonfile import read_json
 
 JSON_FORMAT_VERSION = 1
 
@@ -53,6 +54,8 @@ def save_json(grasps: GraspSet, path: str | Path, frame: str = "camera", extra: 
     return path
 
 
+GRASP_JSON_WHAT = "a JSON object with a 'grasps' list (as save_json writes)"
+"""What a grasp JSON file holds, for messages."""
 RECORD_KEYS = ("score", "width", "height", "depth", "rotation", "translation", "object_id")
 """Fields of a grasp record that :func:`load_json` reads."""
 
@@ -61,20 +64,15 @@ def load_json(path: str | Path) -> GraspSet:
     """Read a file written by :func:`save_json` back into a GraspSet.
 
     Raises:
-        FileNotFoundError: no file at ``path``.
+        DatasetError: no file at ``path`` (a ``FileNotFoundError``).
         InputError: not JSON, no ``grasps`` list, a record without one of :data:`RECORD_KEYS`, or values
             that are not valid grasps (the message names the file and the record).
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"grasp file not found: {path}")
-    try:
-        data = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not valid JSON ({exc})") from exc
-    records = data.get("grasps") if isinstance(data, dict) else None
+    data = read_json(path, GRASP_JSON_WHAT)
+    records = data.get("grasps")
     if not isinstance(records, list):
-        raise InputError(f"{path}: expected a JSON object with a 'grasps' list (as save_json writes)")
+        raise InputError(f"{path}: expected {GRASP_JSON_WHAT}")
     for i, r in enumerate(records):
         missing = [k for k in RECORD_KEYS if not isinstance(r, dict) or k not in r]
         if missing:

@@ -12,12 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.utils.atomic import atomic_write
 from edgegrasp.utils.npy import read_npy
 
 GRASP_ARRAY_LEN = 17
 """Columns of graspnetAPI's GraspGroup array."""
+WIDTH_COLUMN = 1
+"""Column of the opening width in that array."""
 ORTHONORMAL_TOL = 1e-3
 """Largest accepted |RᵀR − I| entry and |det R − 1|; float32 dumps sit near 1e-6."""
 OBJECT_ID_LIMIT = np.iinfo(np.int32).max
@@ -101,8 +103,12 @@ class GraspSet:
         return cls.from_array(np.zeros((0, GRASP_ARRAY_LEN)))
 
     @classmethod
-    def from_array(cls, array: np.ndarray) -> GraspSet:
-        """From graspnetAPI's (N, 17) array ``[score, width, height, depth, R row-major (9), t (3), id]``."""
+    def from_array(cls, array: np.ndarray, clip_negative_widths: bool = False) -> GraspSet:
+        """From graspnetAPI's (N, 17) array ``[score, width, height, depth, R row-major (9), t (3), id]``.
+
+        ``clip_negative_widths`` sets negative widths to 0 instead of refusing them (as graspnetAPI's
+        evaluator does with a dump).
+        """
         a = np.asarray(array)
         if a.ndim != 2 or a.shape[1] != GRASP_ARRAY_LEN:
             raise InputError(
@@ -111,7 +117,10 @@ class GraspSet:
             )
         if not np.issubdtype(a.dtype, np.number) or np.iscomplexobj(a):
             raise InputError(f"grasp array: expected a real numeric dtype, got {a.dtype}")
-        a = a.astype(np.float64)
+        with np.errstate(invalid="ignore"):  # a signalling NaN (random bytes) warns; it is refused below
+            a = a.astype(np.float64)
+        if clip_negative_widths:
+            a[:, WIDTH_COLUMN] = np.maximum(a[:, WIDTH_COLUMN], 0.0)  # NaN stays NaN (and is refused)
         return cls(
             scores=a[:, 0],
             widths=a[:, 1],
@@ -123,22 +132,28 @@ class GraspSet:
         )
 
     @classmethod
-    def load_npy(cls, path: str | Path) -> GraspSet:
+    def load_npy(cls, path: str | Path, error: type[InputError] = InputError,
+                 clip_negative_widths: bool = False) -> GraspSet:
         """Read an (N, 17) ``.npy`` written by :meth:`save_npy` or graspnetAPI.
 
+        Args:
+            path: the file.
+            error: the class of the error for a bad file (``eval``'s ``DumpError``, ...).
+            clip_negative_widths: set negative widths to 0 instead of refusing them (graspnetAPI's
+                evaluator does so with a dump).
         Raises:
-            FileNotFoundError: no file at ``path``.
-            InputError: empty, truncated or not a ``.npy`` file, an ``.npz`` archive, or not valid grasps
-                (the message names the file).
+            DatasetError: no file at ``path`` (a ``FileNotFoundError``).
+            ``error``: empty, truncated or not a ``.npy`` file, an ``.npz`` archive, or not valid grasps:
+                wrong shape or dtype, NaN / inf, a rotation that is not one (the message names the file).
         """
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"grasp file not found: {path}")
-        array = read_npy(path, InputError, f"a plain numeric (N, {GRASP_ARRAY_LEN}) .npy array")
+            raise DatasetError(f"grasp file not found: {path}")
+        array = read_npy(path, error, f"a plain numeric (N, {GRASP_ARRAY_LEN}) .npy array")
         try:
-            return cls.from_array(array)
+            return cls.from_array(array, clip_negative_widths)
         except InputError as exc:
-            raise InputError(f"{path}: {exc}") from exc
+            raise error(f"{path}: {exc}") from exc
 
     @classmethod
     def concatenate(cls, sets: Sequence[GraspSet]) -> GraspSet:

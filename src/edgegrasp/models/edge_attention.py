@@ -109,7 +109,7 @@ def edge_distance_at_torch(region: torch.Tensor, index: torch.Tensor) -> torch.T
     Returns:
         (Q,) float32 normalised distances (0 outside the region).
     """
-    b, h, w = region.shape
+    _, h, w = region.shape
     rows = _outside_distances(region, 1).reshape(-1)  # (B·H·W,) g
     q_rows, q_cols = rows[index], _outside_distances(region, 2).reshape(-1)[index]
     sh = 1.0 / h
