@@ -74,12 +74,23 @@ def test_user_mesh_folder_with_splits_and_a_bad_mesh(tmp_path):
     sources = user_sources(tmp_path, scale=0.001)
     assert sorted(s.name for s in sources["seen"]) == ["brick", "broken"]
     assert [s.name for s in sources["novel"]] == ["ball"]
-    entries, skipped = build_library(LibraryRequest(mesh_dir=str(tmp_path), mesh_scale=0.001), seed=0)
+    report = []
+    entries, skipped = build_library(
+        LibraryRequest(mesh_dir=str(tmp_path), mesh_scale=0.001), seed=0, report=report
+    )
+    # the box with a missing side is repaired (its quad hole filled), not dropped
     assert [(e.obj_id, e.split, e.source.name) for e in entries] == [
         (0, "seen", "brick"),
-        (1, "novel", "ball"),
+        (1, "seen", "broken"),
+        (2, "novel", "ball"),
     ]
-    assert len(skipped) == 1 and "broken" in skipped[0] and "watertight" in skipped[0]
+    assert skipped == []
+    assert [(r.name, r.status) for r in report] == [
+        ("brick", "used"),
+        ("broken", "repaired"),
+        ("ball", "used"),
+    ]
+    assert "repaired (not watertight: small holes filled)" in report[1].note
     np.testing.assert_allclose(np.sort(clean_mesh(entries[0].source).mesh.extents), [0.04, 0.05, 0.06])
 
 

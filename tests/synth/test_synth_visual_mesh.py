@@ -24,7 +24,14 @@ from edgegrasp.synth.objects import (
     clean_mesh,
     user_sources,
 )
-from edgegrasp.synth.visual_mesh import box_projected_uv, inspect_mesh_file, write_render_mesh
+from edgegrasp.synth.pipeline import write_or_reuse_render_mesh
+from edgegrasp.synth.visual_mesh import (
+    EMBEDDED_TEXTURE_TAG,
+    box_projected_uv,
+    inspect_mesh_file,
+    render_texture,
+    write_render_mesh,
+)
 
 YCB_DIR = Path("/work/shared/data/ycb_objects")
 YCB_OBJECTS = 10
@@ -462,3 +469,77 @@ def test_ycb_banana_render_mesh_keeps_its_texture_and_uvs(tmp_path):
     lo, hi = v.min(axis=0), v.max(axis=0)
     np.testing.assert_allclose(lo, clean.mesh.bounds[0], atol=1e-5)
     np.testing.assert_allclose(hi, clean.mesh.bounds[1], atol=1e-5)
+
+
+# ------------------------------------------------------------------------------------ GLB / glTF
+def _textured_glb(path: Path, image: np.ndarray) -> trimesh.Trimesh:
+    """A 5 x 4 x 6 cm box with random UVs and ``image`` embedded as its base-colour texture."""
+    box = trimesh.creation.box((0.05, 0.04, 0.06))
+    uv = np.random.default_rng(1).uniform(0.0, 1.0, (len(box.vertices), 2))
+    box.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.fromarray(image))
+    box.export(path)
+    return box
+
+
+def test_textured_glb_builds_a_library_and_renders_with_its_embedded_texture(tmp_path):
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    image = np.random.default_rng(0).integers(0, 255, (16, 16, 3), dtype=np.uint8)
+    _textured_glb(meshes / "crate.glb", image)
+    look = inspect_mesh_file(meshes / "crate.glb")
+    assert look.has_uv and look.warnings == ()
+    assert look.texture == f"{meshes / 'crate.glb'}{EMBEDDED_TEXTURE_TAG}"
+    entries, skipped = build_library(LibraryRequest(mesh_dir=str(meshes)), seed=0)
+    assert skipped == [] and [e.source.name for e in entries] == ["crate"]
+    src = entries[0].source
+    assert src.texture == look.texture and src.has_uv
+    clean = clean_mesh(src)
+    np.testing.assert_allclose(np.sort(clean.mesh.extents), [0.04, 0.05, 0.06], atol=1e-6)
+    root = tmp_path / "ds"
+    rm = write_or_reuse_render_mesh(root, 0, clean)  # written by the first scene
+    assert rm.texture is not None and Path(rm.texture).name == "000_texture.png"
+    np.testing.assert_array_equal(np.asarray(Image.open(rm.texture).convert("RGB")), image)
+    v, vt, fv, ft = _read_obj(Path(rm.obj))
+    assert len(fv) == 12 and vt.min() >= 0.0 and vt.max() <= 1.0
+    np.testing.assert_allclose(v.min(axis=0), clean.mesh.bounds[0], atol=1e-6)
+    assert write_or_reuse_render_mesh(root, 0, clean) == rm  # reused by later scenes: the same look
+
+
+def test_vertex_coloured_glb_gets_an_atlas_like_a_ply(tmp_path):
+    ply = tmp_path / "two.ply"
+    face_rgb = _two_colour_box_ply(ply)
+    (tmp_path / "glb").mkdir()
+    glb = tmp_path / "glb" / "two.glb"
+    trimesh.load(ply, process=False).export(glb)
+    look = inspect_mesh_file(glb)
+    assert look.vertex_colors and look.texture is None
+    (src,) = user_sources(tmp_path / "glb", 1.0)["seen"]
+    assert src.path == str(glb)
+    rm = write_render_mesh(clean_mesh(src), tmp_path / "visual" / "001.obj")
+    assert rm.texture is not None and Path(rm.texture).name == "001_atlas.png"
+    used = {tuple(c) for c in np.asarray(Image.open(rm.texture).convert("RGB")).reshape(-1, 3)}
+    assert {tuple(c) for c in face_rgb} <= used
+
+
+@pytest.mark.parametrize("kind", ["obj_texture", "ply_colours", "glb_texture", "plain_stl"])
+def test_render_texture_is_one_rule_when_written_and_when_reused(tmp_path, kind):
+    if kind == "obj_texture":
+        Image.fromarray(np.full((8, 8, 3), 200, np.uint8)).save(tmp_path / "tex.png")
+        path = tmp_path / "box.obj"
+        _write_cube_obj(path, mtl=_write_mtl(tmp_path, "tex.png"))
+    elif kind == "ply_colours":
+        path = tmp_path / "box.ply"
+        _two_colour_box_ply(path)
+    elif kind == "glb_texture":
+        path = tmp_path / "box.glb"
+        _textured_glb(path, np.full((4, 4, 3), 90, np.uint8))
+    else:
+        path = tmp_path / "box.stl"
+        trimesh.creation.box((0.04, 0.05, 0.06)).export(path)
+    (src,) = user_sources(tmp_path, 1.0)["seen"]
+    clean = clean_mesh(src)
+    written = write_or_reuse_render_mesh(tmp_path / "ds", 3, clean)
+    reused = write_or_reuse_render_mesh(tmp_path / "ds", 3, clean)
+    assert written == reused
+    assert render_texture(src, written.obj) == written.texture
+    assert (written.texture is None) == (kind == "plain_stl")

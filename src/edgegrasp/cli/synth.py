@@ -7,9 +7,12 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
+import sys
 from pathlib import Path
 
 from edgegrasp.errors import InputError
+from edgegrasp.utils.outputs import check_output_dir, check_output_file
 
 log = logging.getLogger(__name__)
 
@@ -36,14 +39,26 @@ def parse_scene_range(text: str) -> tuple[int, int]:
     return a, b
 
 
+def parse_mesh_scale(text: str) -> float:
+    """A positive, finite unit factor (0.001 for millimetres)."""
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"mesh scale must be a number, got {text!r}") from exc
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"mesh scale must be positive (0.001 for millimetres), got {text!r}")
+    return value
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "synth",
         help="generate a synthetic GraspNet-1Billion-format dataset",
         description=(
-            "Physics-settled tabletop scenes of packaged (or your own) meshes, rendered RGB-D views with "
-            "RealSense-like depth noise, and grasp + collision labels in GraspNet-1Billion's layout. "
-            "Seeded and resumable: rerun the same command to continue an interrupted run."
+            "Physics-settled tabletop scenes of packaged (or your own, --mesh-dir) meshes, rendered RGB-D "
+            "views with RealSense-like depth noise, and grasp + collision labels in GraspNet-1Billion's "
+            "layout. Seeded and resumable: rerun the same command to continue an interrupted run (Ctrl-C "
+            "exits with 130; temporary files of a killed run are removed at the next start)."
         ),
     )
     p.add_argument("out_dir", type=Path, help="dataset root to create or resume")
@@ -58,10 +73,17 @@ def add_parser(subparsers) -> None:
     p.add_argument("--points-per-object", type=int, help="grasp label points per object")
     p.add_argument("--objects", type=int, help="seen objects in the library (similar / novel scale with it)")
     p.add_argument(
-        "--mesh-dir", type=Path, help="folder of OBJ/PLY/STL meshes (optionally seen/ similar/ novel/)"
+        "--mesh-dir",
+        type=Path,
+        help="your meshes INSTEAD of the packaged objects: OBJ(+MTL+texture)/PLY/STL/GLB/glTF files, or one "
+        "folder per object. Files directly in DIR (or in DIR/seen/) are seen objects (train and test_seen "
+        "scenes); DIR/similar/ and DIR/novel/ hold the test_similar and test_novel objects. Unreadable, "
+        "mis-sized or unrepairable meshes are skipped; a table at the end lists every mesh",
     )
     p.add_argument(
-        "--mesh-scale", type=float, help="unit scale of --mesh-dir meshes to metres (0.001 for mm)"
+        "--mesh-scale",
+        type=parse_mesh_scale,
+        help="unit scale of --mesh-dir meshes to metres, > 0 (0.001 for millimetres; default 1)",
     )
     p.add_argument(
         "--household-dir",
@@ -110,9 +132,26 @@ def run(args: argparse.Namespace) -> int:
         appearance=args.appearance,
         household_dir=str(args.household_dir) if args.household_dir else None,
     )
-    summary = run_synth(
-        args.out_dir, config, scene_range=args.scene_range, workers=args.workers, progress=not args.quiet
-    )
+    check_output_dir(args.out_dir, "OUT_DIR")
+    if args.preview not in (True, False):
+        check_output_file(args.preview, "--preview")
+    try:
+        summary = run_synth(
+            args.out_dir, config, scene_range=args.scene_range, workers=args.workers, progress=not args.quiet
+        )
+    except KeyboardInterrupt:
+        from edgegrasp.cli.main import INTERRUPTED_EXIT_CODE
+
+        print(
+            "edgegrasp synth: interrupted; finished objects and scenes are kept, rerun the same command "
+            "to resume",
+            file=sys.stderr,
+        )
+        return INTERRUPTED_EXIT_CODE
+    if summary.meshes:
+        print(format_mesh_table(summary.meshes))
+    for warning in summary.warnings:
+        print(f"edgegrasp synth: warning: {warning}", file=sys.stderr)
     print(
         f"synth {args.preset} -> {args.out_dir}: objects made {summary.objects_made} "
         f"(already done {summary.objects_skipped}) in {summary.object_time_s:.1f} s; scenes made "
@@ -124,3 +163,23 @@ def run(args: argparse.Namespace) -> int:
         out = args.out_dir / "preview.png" if args.preview is True else Path(args.preview)
         print(f"preview: {write_preview(args.out_dir, out)}")
     return 0
+
+
+def format_mesh_table(meshes) -> str:
+    """The end-of-run table of user / household meshes (``synth.objects.MeshReport``): used, repaired or
+    skipped, and why."""
+    counts = {k: sum(m.status == k for m in meshes) for k in ("used", "repaired", "skipped")}
+    rows = [("split", "mesh", "status", "why")]
+    for m in meshes:
+        why = m.note
+        for prefix in (f"{m.name} ({m.path}): ", f"{m.path}: "):
+            if why.startswith(prefix):
+                why = why[len(prefix) :]
+        rows.append((m.split, m.name, m.status, why))
+    widths = [max(len(r[k]) for r in rows) for k in range(3)]
+    lines = [
+        f"meshes: {counts['used']} used, {counts['repaired']} repaired, {counts['skipped']} skipped "
+        f"(of {len(meshes)})"
+    ]
+    lines += ["  " + "  ".join(c.ljust(w) for c, w in zip(r[:3], widths)) + "  " + r[3] for r in rows]
+    return "\n".join(line.rstrip() for line in lines)

@@ -7,11 +7,15 @@ Sources:
     physics keeps the original compound. Families by shape: ``blocky`` (mostly axis-aligned faces),
     ``blob`` (rounded), ``mixed``.
   * pybullet_data named meshes (duck, bunny, torus, ...), rescaled to household sizes: family ``named``.
-  * a user folder of OBJ/PLY/STL meshes with a unit scale: family ``user``.
+  * a user folder of OBJ/PLY/STL/GLB/glTF meshes with a unit scale: family ``user`` (``--mesh-dir``,
+    instead of the packaged ones), or ``household`` (``--household-dir``, beside them).
 
-A mesh with NaN vertices, that is not watertight, or that stays in several bodies (floating parts) is
-skipped with a logged reason. The model frame of every object has its origin at the centre of mass
-(axes as in the source file), so poses are centre-of-mass poses.
+A mesh that cannot be read, has NaN vertices, is not object-sized (longer than 0.6 m or shorter than
+1.5 cm: a unit hint is given), is not watertight, or stays in several bodies (floating parts) is
+skipped with a reason. User and household meshes whose pieces are open are repaired where possible
+(holes filled, or open pieces replaced by their convex hulls) when the repaired surface stays within
+``REPAIR_MAX_DEVIATION_M`` of the file's; the deviation is reported. The model frame of every object
+has its origin at the centre of mass (axes as in the source file), so poses are centre-of-mass poses.
 
 Splits, as on GraspNet: ``seen`` objects (train and test_seen scenes) and ``similar`` objects
 (test_similar) are disjoint instances of the same random_urdfs families; ``novel`` objects
@@ -51,7 +55,7 @@ DENSE_MAX_EDGE_M = 0.002
 """Edge length of the dense ``nontextured.ply``, m: a vertex every ≤ 2 mm, like GraspNet's scans."""
 NUM_RANDOM_URDFS = 1000
 """Folders ``random_urdfs/000`` .. ``999`` in pybullet_data."""
-USER_MESH_SUFFIXES = (".obj", ".ply", ".stl")
+USER_MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf")
 USER_SPLIT_FOLDERS: tuple[Split, ...] = ("seen", "similar", "novel")
 
 DEFAULT_RGBA = (0.7, 0.7, 0.7, 1.0)
@@ -123,11 +127,14 @@ class CleanObject:
         source: where it came from.
         mesh: watertight single-body triangle mesh, outward normals.
         com: (3,) centre of mass in the source file's scaled frame, m (model = scaled source − com).
+        repair: how the mesh was repaired, None when it was used as it is.
     """
 
     source: ObjectSource
     mesh: trimesh.Trimesh
     com: np.ndarray = field(repr=False)
+    repair: str | None = None
+    """How a user / household mesh was repaired (with the deviation), None when it was not."""
 
 
 class SkippedObject(InputError):
@@ -149,15 +156,28 @@ def load_raw_mesh(path: str | Path, scale: tuple[float, float, float], merge: bo
     path = Path(path)
     if not path.is_file():
         raise SkippedObject(f"{path}: file not found")
-    # geometry only: skip the materials, so a broken texture image cannot stop the load (and a large
-    # one is not decoded every time an object is cleaned)
-    loaded = trimesh.load(str(path), force="mesh", process=False, skip_materials=True)
-    vertices = np.asarray(loaded.vertices, np.float64) * np.asarray(scale, np.float64)
+    try:
+        # geometry only: skip the materials, so a broken texture image cannot stop the load (and a
+        # large one is not decoded every time an object is cleaned)
+        loaded = trimesh.load(str(path), force="mesh", process=False, skip_materials=True)
+        if not isinstance(loaded, trimesh.Trimesh):
+            raise SkippedObject(f"{path}: no triangles in the file (read as a {type(loaded).__name__})")
+        vertices = np.asarray(loaded.vertices, np.float64)
+        faces = np.asarray(loaded.faces)
+    except SkippedObject:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any parser failure: the file is not a readable mesh
+        raise SkippedObject(f"{path}: cannot be read as a mesh ({type(exc).__name__}: {exc})") from exc
+    if len(faces) == 0 or len(vertices) == 0:
+        raise SkippedObject(f"{path}: no faces (an empty or truncated file?)")
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+        raise SkippedObject(f"{path}: malformed mesh (vertices {vertices.shape}, faces {faces.shape})")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise SkippedObject(f"{path}: faces index vertices that the file does not have (truncated?)")
+    vertices = vertices * np.asarray(scale, np.float64)
     if not np.isfinite(vertices).all():
         raise SkippedObject(f"{path}: NaN or infinite vertices")
-    if len(loaded.faces) == 0:
-        raise SkippedObject(f"{path}: no faces")
-    return trimesh.Trimesh(vertices, np.asarray(loaded.faces), process=merge)
+    return trimesh.Trimesh(vertices, faces, process=merge)
 
 
 def union_of_inflated_hulls(bodies: list[trimesh.Trimesh], inflate: float = INFLATE_M) -> trimesh.Trimesh:
@@ -175,30 +195,12 @@ def clean_mesh(source: ObjectSource) -> CleanObject:
     """Rebuild one object from its source as a watertight single body centred at its centre of mass.
 
     Raises:
-        SkippedObject: NaN vertices, not watertight, several bodies (floating parts), or zero volume.
+        SkippedObject: unreadable, NaN vertices, not object-sized, not watertight (and not repairable),
+            several bodies (floating parts), or zero volume.
     """
     raw = load_raw_mesh(source.path, source.scale, merge=not source.compound)
-    bodies = [trimesh.Trimesh(b.vertices, b.faces, process=True) for b in raw.split(only_watertight=False)]
-    if len(bodies) == 1 and raw.is_watertight and not source.compound:
-        mesh = raw
-    else:
-        open_bodies = [i for i, b in enumerate(bodies) if not b.is_watertight]
-        if open_bodies:
-            raise SkippedObject(
-                f"{source.name} ({source.path}): {len(open_bodies)} of {len(bodies)} pieces are not "
-                "watertight"
-            )
-        mesh = union_of_inflated_hulls(bodies) if source.compound or len(bodies) > 1 else raw
-    if float(mesh.extents.max()) > MAX_OBJECT_EXTENT_M:
-        hint = ""
-        for factor, unit in UNIT_HINTS:  # the first unit that makes the mesh object-sized
-            if MIN_HINT_EXTENT_M <= factor * float(mesh.extents.max()) <= MAX_OBJECT_EXTENT_M:
-                hint = f" (a mesh in {unit}? use --mesh-scale {factor * source.scale[0]:g})"
-                break
-        raise SkippedObject(
-            f"{source.name} ({source.path}): {float(mesh.extents.max()):.3g} m long at scale "
-            f"{source.scale[0]:g}, more than the {MAX_OBJECT_EXTENT_M} m of a graspable object{hint}"
-        )
+    check_object_size(source, float(raw.extents.max()))
+    mesh, repair = _outer_surface(source, raw)
     trimesh.repair.fix_normals(mesh)
     n_bodies = len(mesh.split(only_watertight=False))
     if n_bodies != 1:
@@ -212,7 +214,140 @@ def clean_mesh(source: ObjectSource) -> CleanObject:
     mesh.apply_translation(-com)  # no re-processing: merging close vertices again can break the surface
     if not mesh.is_watertight:
         raise SkippedObject(f"{source.name} ({source.path}): not watertight after centring")
-    return CleanObject(source, mesh, com)
+    return CleanObject(source, mesh, com, repair)
+
+
+def check_object_size(source: ObjectSource, extent: float) -> None:
+    """Refuse a mesh that is not object-sized (longest side ``extent`` m), with a ``--mesh-scale`` hint.
+
+    Raises:
+        SkippedObject: longer than ``MAX_OBJECT_EXTENT_M``, or (user and household meshes) shorter
+            than ``MIN_OBJECT_EXTENT_M``.
+    """
+    scale = source.scale[0]
+    if extent > MAX_OBJECT_EXTENT_M:
+        hint = ""
+        for factor, unit in UNIT_HINTS:  # the first unit that makes the mesh object-sized
+            if MIN_HINT_EXTENT_M <= factor * extent <= MAX_OBJECT_EXTENT_M:
+                hint = f" (a mesh in {unit}? use --mesh-scale {factor * scale:g})"
+                break
+        raise SkippedObject(
+            f"{source.name} ({source.path}): {extent:.3g} m long at scale {scale:g}, more than the "
+            f"{MAX_OBJECT_EXTENT_M} m of a graspable object{hint}"
+        )
+    # packaged shapes keep their sizes (random_urdfs 602 and 824 are 1.5 and 0.8 cm long): the
+    # libraries of the presets do not change
+    if extent < MIN_OBJECT_EXTENT_M and repairable(source):
+        fits = [f for f in SMALL_UNIT_FACTORS if MIN_HINT_EXTENT_M <= f * extent <= MAX_OBJECT_EXTENT_M]
+        best = min(fits, key=lambda f: abs(np.log(f * extent / TYPICAL_EXTENT_M)), default=None)
+        hint = f" (wrong units? use --mesh-scale {best * scale:g})" if best is not None else ""
+        raise SkippedObject(
+            f"{source.name} ({source.path}): {extent * 1000:.3g} mm long at scale {scale:g}, less than "
+            f"the {MIN_OBJECT_EXTENT_M * 1000:g} mm below which the gripper finds no grasp{hint}"
+        )
+
+
+def repairable(source: ObjectSource) -> bool:
+    """User and household meshes are repaired; packaged ones are used as they are or skipped."""
+    return source.family in ("user", "household")
+
+
+def _outer_surface(source: ObjectSource, raw: trimesh.Trimesh) -> tuple[trimesh.Trimesh, str | None]:
+    """One outer surface of a loaded mesh, and how it was repaired (None: as it is)."""
+    bodies = [trimesh.Trimesh(b.vertices, b.faces, process=True) for b in raw.split(only_watertight=False)]
+    if len(bodies) == 1 and raw.is_watertight and not source.compound:
+        return raw, None
+    open_bodies = [i for i, b in enumerate(bodies) if not b.is_watertight]
+    where = f"{source.name} ({source.path})"
+    if open_bodies:
+        if not repairable(source):
+            raise SkippedObject(f"{where}: {len(open_bodies)} of {len(bodies)} pieces are not watertight")
+        return repair_open_pieces(source, raw, bodies)
+    if not (source.compound or len(bodies) > 1):
+        if raw.is_watertight or not repairable(source):
+            return raw, None
+        # split() closed the piece (it fills triangle and quad holes): use it
+        return bodies[0], _checked_repair(where, raw, bodies[0], "not watertight: small holes filled")
+    mesh = union_of_inflated_hulls(bodies)
+    if not repairable(source):
+        return mesh, None
+    how = f"{len(bodies)} separate bodies: union of their convex hulls"
+    return mesh, _checked_repair(where, raw, mesh, how)
+
+
+def repair_open_pieces(
+    source: ObjectSource, raw: trimesh.Trimesh, bodies: list[trimesh.Trimesh]
+) -> tuple[trimesh.Trimesh, str]:
+    """Close the open pieces of a mesh: fill their holes where that closes them, else replace them by
+    their (0.2 mm inflated) convex hulls, and union the pieces.
+
+    Raises:
+        SkippedObject: the repaired surface strays more than ``REPAIR_MAX_DEVIATION_M`` from the file's.
+    """
+    where = f"{source.name} ({source.path})"
+    pieces, filled, hulled = [], 0, 0
+    for body in bodies:
+        if body.is_watertight:
+            pieces.append(body)
+            continue
+        closed = body.copy()
+        trimesh.repair.fill_holes(closed)
+        if closed.is_watertight and closed.is_volume:
+            pieces.append(closed)
+            filled += 1
+            continue
+        pieces.append(_solid_hull(body))
+        hulled += 1
+    done = [
+        f"{filled} filled" if filled else "",
+        f"{hulled} replaced by convex hulls" if hulled else "",
+    ]
+    how = f"not watertight: {filled + hulled} of {len(bodies)} pieces open, " + ", ".join(
+        d for d in done if d
+    )
+    if len(pieces) == 1:
+        mesh = pieces[0]
+    else:
+        try:
+            mesh = trimesh.boolean.union(pieces, engine="manifold")
+        except Exception as exc:  # noqa: BLE001 - manifold refuses a piece: not repairable
+            raise SkippedObject(f"{where}: not watertight, and the repair failed ({exc})") from exc
+    return mesh, _checked_repair(where, raw, mesh, how)
+
+
+def _solid_hull(body: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The convex hull of a piece grown by ``INFLATE_M`` along ±x, ±y, ±z: a volume even for a flat piece."""
+    offsets = INFLATE_M * np.concatenate([np.eye(3), -np.eye(3)])
+    points = (np.asarray(body.vertices)[:, None, :] + offsets[None]).reshape(-1, 3)
+    return trimesh.convex.convex_hull(points)
+
+
+def repair_deviation(original: trimesh.Trimesh, repaired: trimesh.Trimesh) -> tuple[float, float, float]:
+    """How far a repair moved a surface, m, from seeded surface samples (accurate to about their
+    spacing, ~1 mm for a 10 cm object).
+
+    Returns:
+        (max, mean) distance from the file's surface to the repaired one (what the repair lost: a
+        concavity under a hull), and the max distance from the repaired surface to the file's (what it
+        added: the patches over holes and openings).
+    """
+    from scipy.spatial import cKDTree
+
+    a, _ = trimesh.sample.sample_surface(original, REPAIR_SAMPLES, seed=1)
+    b, _ = trimesh.sample.sample_surface(repaired, REPAIR_SAMPLES, seed=0)
+    lost, _ = cKDTree(b).query(a)
+    added, _ = cKDTree(a).query(b)
+    return float(lost.max()), float(lost.mean()), float(added.max())
+
+
+def _checked_repair(where: str, raw: trimesh.Trimesh, mesh: trimesh.Trimesh, how: str) -> str:
+    """The repair note with its deviation; refuses a repair that moves the file's surface too far."""
+    worst, mean, patch = repair_deviation(raw, mesh)
+    moved = f"the file's surface lies within {worst * 1000:.1f} mm of it (mean {mean * 1000:.1f} mm)"
+    note = f"repaired ({how}); {moved}, patches reach {patch * 1000:.1f} mm from it"
+    if worst > REPAIR_MAX_DEVIATION_M:
+        raise SkippedObject(f"{where}: {note}: more than the {REPAIR_MAX_DEVIATION_M * 1000:g} mm allowed")
+    return note
 
 
 def dense_mesh(mesh: trimesh.Trimesh, max_edge: float = DENSE_MAX_EDGE_M) -> trimesh.Trimesh:
@@ -297,6 +432,19 @@ UNIT_HINTS = ((0.001, "millimetres"), (0.01, "centimetres"))
 """Unit factors suggested for an over-long mesh, tried in this order (CAD files are mostly in mm)."""
 MIN_HINT_EXTENT_M = 0.02
 """A unit is suggested only if it makes the object at least this long, m."""
+MIN_OBJECT_EXTENT_M = 0.015
+"""A mesh shorter than this (m) is skipped: no label grasp passes the evaluator's 10-point test (a 1 cm
+cube gets 0 good grasps, a 1.5 cm cube 17 k at 64 points)."""
+SMALL_UNIT_FACTORS = (10.0, 100.0, 1000.0)
+"""Factors suggested for a tiny mesh (a metre mesh given --mesh-scale 0.001, ...)."""
+TYPICAL_EXTENT_M = 0.08
+"""Among the factors that make a tiny mesh object-sized, the hint takes the one closest to this."""
+REPAIR_MAX_DEVIATION_M = 0.005
+"""A repaired user mesh is kept when the file's surface lies within this distance of the repaired one
+(m): a hull over a deep concavity moves it further and is refused. Patches over holes are reported,
+not limited."""
+REPAIR_SAMPLES = 20_000
+"""Seeded surface samples of the original and of the repaired mesh (``repair_deviation``)."""
 FOLDER_MESH_PREFERENCE = ("textured", "visual", "model", "mesh")
 """In a folder per object, the mesh whose name starts with the first of these is the visual mesh;
 files starting with ``collision`` are never used."""
@@ -321,12 +469,18 @@ def _folder_mesh(folder: Path) -> Path | None:
 
 
 def _mesh_source(f: Path, name: str, family: Family, scale: float) -> ObjectSource:
-    from edgegrasp.synth.visual_mesh import inspect_mesh_file
+    from edgegrasp.synth.visual_mesh import MeshLook, inspect_mesh_file
 
     # a colour per file name, stable across machines and folders
     rgb = np.random.default_rng(zlib.crc32(f.name.encode())).uniform(*USER_COLOR_RANGE, 3)
     rgba = (*rgb.round(3).tolist(), 1.0)
-    look = inspect_mesh_file(f)
+    try:
+        look = inspect_mesh_file(f)
+    except Exception as exc:  # noqa: BLE001 - an unreadable file: no own colours (clean_mesh judges it)
+        log.warning(
+            "mesh colours: %s: cannot be read for its colours (%s: %s)", f.name, type(exc).__name__, exc
+        )
+        look = MeshLook(None, False, False)
     return ObjectSource(
         name, family, str(f), (scale, scale, scale), tuple(rgba), texture=look.texture, has_uv=look.has_uv
     )
@@ -386,9 +540,7 @@ def user_sources(
         if (root / split).is_dir():
             out[split] += [_mesh_source(f, name, family, scale) for name, f in _meshes_in(root / split)]
     if not any(out.values()):
-        raise InputError(
-            f"--mesh-dir {root}: no {'/'.join(USER_MESH_SUFFIXES)} files or object folders found"
-        )
+        raise InputError(f"{option} {root}: no {'/'.join(USER_MESH_SUFFIXES)} files or object folders found")
     for split in out:
         out[split].sort(key=lambda src: src.name)
     return out
@@ -426,79 +578,139 @@ class LibraryRequest:
     mesh_scale: float = 1.0
     household_dir: str | None = None
 
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.mesh_scale) and self.mesh_scale > 0):
+            raise InputError(f"--mesh-scale must be a positive number, got {self.mesh_scale}")
 
-def build_library(request: LibraryRequest, seed: int) -> tuple[list[LibraryEntry], list[str]]:
+
+@dataclass(frozen=True)
+class MeshReport:
+    """What became of one user / household mesh: ``used``, ``repaired`` or ``skipped``, and why."""
+
+    name: str
+    path: str
+    split: Split
+    status: Literal["used", "repaired", "skipped"]
+    note: str = ""
+
+
+class _Vetting:
+    """Cleans candidate sources, keeping every rejection's reason (``skipped``) and, for user and
+    household meshes, one ``MeshReport`` each."""
+
+    def __init__(self, report: list[MeshReport] | None) -> None:
+        self.skipped: list[str] = []
+        self.report = report if report is not None else []
+
+    def usable(self, src: ObjectSource, split: Split | None = None) -> ObjectSource | None:
+        """``src`` (with its family when it was unknown), or None when it cannot be used."""
+        try:
+            obj = clean_mesh(src)
+        except SkippedObject as exc:
+            return self._skip(src, split, str(exc))
+        except Exception as exc:  # noqa: BLE001 - a user file that breaks a mesh library: skipped
+            if not repairable(src):
+                raise
+            return self._skip(src, split, f"{src.name} ({src.path}): {type(exc).__name__}: {exc}")
+        if split is not None:
+            status = "repaired" if obj.repair else "used"
+            self.report.append(MeshReport(src.name, src.path, split, status, obj.repair or ""))
+        if src.family in ("mixed",) and src.compound:
+            return ObjectSource(src.name, shape_family(obj.mesh), src.path, src.scale, src.rgba, src.compound)
+        return src
+
+    def _skip(self, src: ObjectSource, split: Split | None, reason: str) -> None:
+        """Record a rejection; returns None (nothing usable)."""
+        self.skipped.append(reason)
+        log.info("skipping object: %s", reason)
+        if split is not None:
+            self.report.append(MeshReport(src.name, src.path, split, "skipped", reason))
+        return None
+
+
+def build_library(
+    request: LibraryRequest, seed: int, report: list[MeshReport] | None = None
+) -> tuple[list[LibraryEntry], list[str]]:
     """Choose and validate the objects of a dataset, deterministically for a seed.
 
     random_urdfs are visited in a seeded order and cleaned until each family has its share; the named
     meshes (or user meshes) are taken in order. Ids: seen first, then similar, then novel.
 
+    Args:
+        request: what to build.
+        seed: master seed.
+        report: when given, one ``MeshReport`` per user / household mesh is appended to it.
     Returns:
         (entries, skipped) where skipped lists one human-readable reason per rejected source.
     """
-    skipped: list[str] = []
-
-    def usable(src: ObjectSource) -> ObjectSource | None:
-        try:
-            obj = clean_mesh(src)
-        except SkippedObject as exc:
-            skipped.append(str(exc))
-            log.info("skipping object: %s", exc)
-            return None
-        if src.family in ("mixed",) and src.compound:
-            return ObjectSource(src.name, shape_family(obj.mesh), src.path, src.scale, src.rgba, src.compound)
-        return src
-
+    vetting = _Vetting(report)
     chosen: dict[Split, list[ObjectSource]] = {"seen": [], "similar": [], "novel": []}
     if request.mesh_dir is not None:
-        for split, sources in user_sources(request.mesh_dir, request.mesh_scale).items():
-            for src in sources:
-                ok = usable(src)
-                if ok is not None:
-                    chosen[split].append(ok)
+        _add_user_objects(chosen, vetting, user_sources(request.mesh_dir, request.mesh_scale))
     else:
-        n_fam = request.num_seen + request.num_similar
-        want_blob = int(round(n_fam * request.blob_fraction))
-        want = {"blob": want_blob, "blocky": n_fam - want_blob}
-        picked: dict[str, list[ObjectSource]] = {"blob": [], "blocky": []}
-        data = pybullet_data_path()
-        for index in np.random.default_rng(seed).permutation(NUM_RANDOM_URDFS):
-            if all(len(picked[f]) >= want[f] for f in want):
-                break
-            try:
-                src = usable(random_urdf_source(int(index), data))
-            except SkippedObject as exc:
-                skipped.append(str(exc))
-                continue
-            if src is not None and src.family in picked and len(picked[src.family]) < want[src.family]:
-                picked[src.family].append(src)
-        # interleave the families, then deal: the first num_seen are seen, the rest similar
-        mixed = [s for pair in zip(picked["blocky"], picked["blob"]) for s in pair]
-        mixed += picked["blocky"][len(picked["blob"]) :] + picked["blob"][len(picked["blocky"]) :]
-        chosen["seen"] = mixed[: request.num_seen]
-        chosen["similar"] = mixed[request.num_seen : n_fam]
-        for named in NAMED_MESHES:
-            if len(chosen["novel"]) >= request.num_novel:
-                break
-            try:
-                src = usable(named_source(named, data))
-            except SkippedObject as exc:
-                skipped.append(str(exc))
-                continue
-            if src is not None:
-                chosen["novel"].append(src)
+        chosen["seen"], chosen["similar"] = _packaged_family_objects(request, seed, vetting)
+        chosen["novel"] = _packaged_named_objects(request, vetting)
     if request.household_dir is not None:
-        for split, sources in user_sources(
+        household = user_sources(
             request.household_dir, 1.0, "household", auto_split=True, option="--household-dir"
-        ).items():
-            for src in sources:
-                ok = usable(src)
-                if ok is not None:
-                    chosen[split].append(ok)
+        )
+        _add_user_objects(chosen, vetting, household)
     entries: list[LibraryEntry] = []
     for split in USER_SPLIT_FOLDERS:
         for src in chosen[split]:
             entries.append(LibraryEntry(len(entries), split, src))
     if not entries:
         raise InputError("build_library: no usable objects (see the logged reasons)")
-    return entries, skipped
+    return entries, vetting.skipped
+
+
+def _add_user_objects(
+    chosen: dict[Split, list[ObjectSource]], vetting: _Vetting, sources: dict[Split, list[ObjectSource]]
+) -> None:
+    for split, split_sources in sources.items():
+        for src in split_sources:
+            ok = vetting.usable(src, split)
+            if ok is not None:
+                chosen[split].append(ok)
+
+
+def _packaged_family_objects(
+    request: LibraryRequest, seed: int, vetting: _Vetting
+) -> tuple[list[ObjectSource], list[ObjectSource]]:
+    """(seen, similar) random_urdfs: visited in a seeded order until each family has its share."""
+    n_fam = request.num_seen + request.num_similar
+    want_blob = int(round(n_fam * request.blob_fraction))
+    want = {"blob": want_blob, "blocky": n_fam - want_blob}
+    picked: dict[str, list[ObjectSource]] = {"blob": [], "blocky": []}
+    data = pybullet_data_path()
+    for index in np.random.default_rng(seed).permutation(NUM_RANDOM_URDFS):
+        if all(len(picked[f]) >= want[f] for f in want):
+            break
+        try:
+            src = vetting.usable(random_urdf_source(int(index), data))
+        except SkippedObject as exc:
+            vetting.skipped.append(str(exc))
+            continue
+        if src is not None and src.family in picked and len(picked[src.family]) < want[src.family]:
+            picked[src.family].append(src)
+    # interleave the families, then deal: the first num_seen are seen, the rest similar
+    mixed = [s for pair in zip(picked["blocky"], picked["blob"]) for s in pair]
+    mixed += picked["blocky"][len(picked["blob"]) :] + picked["blob"][len(picked["blocky"]) :]
+    return mixed[: request.num_seen], mixed[request.num_seen : n_fam]
+
+
+def _packaged_named_objects(request: LibraryRequest, vetting: _Vetting) -> list[ObjectSource]:
+    """The first ``num_novel`` usable named meshes."""
+    novel: list[ObjectSource] = []
+    data = pybullet_data_path()
+    for named in NAMED_MESHES:
+        if len(novel) >= request.num_novel:
+            break
+        try:
+            src = vetting.usable(named_source(named, data))
+        except SkippedObject as exc:
+            vetting.skipped.append(str(exc))
+            continue
+        if src is not None:
+            novel.append(src)
+    return novel

@@ -21,8 +21,13 @@ from __future__ import annotations
 import json
 import logging
 import multiprocessing
+import os
+import signal
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -31,7 +36,7 @@ import trimesh
 
 from edgegrasp.data.grasp_labels import read_grasp_labels
 from edgegrasp.data.graspnet_writer import GraspNetWriter
-from edgegrasp.errors import InputError
+from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.geometry.rotations import invert_transform
 from edgegrasp.labels.antipodal import label_object
 from edgegrasp.labels.collision_labels import scene_collision_labels
@@ -45,14 +50,15 @@ from edgegrasp.synth.appearance import (
     draw_table_texture,
 )
 from edgegrasp.synth.depth_noise import add_depth_noise
-from edgegrasp.synth.fixtures import sample_fixtures
-from edgegrasp.synth.objects import LibraryEntry, build_library, clean_mesh, dense_mesh
+from edgegrasp.synth.fixtures import SceneFixtures, sample_fixtures
+from edgegrasp.synth.objects import LibraryEntry, MeshReport, build_library, clean_mesh, dense_mesh
 from edgegrasp.synth.presets import SPLIT_OBJECTS, SynthConfig
 from edgegrasp.synth.render import GRASPNET_REALSENSE, RenderLook, SceneRenderer, sample_camera_poses
-from edgegrasp.synth.scene import drop_and_settle, physics_object_for
+from edgegrasp.synth.scene import VHACD_TMP_SUFFIX, drop_and_settle, physics_object_for
 from edgegrasp.synth.sdf import signed_distance_grid
-from edgegrasp.synth.visual_mesh import RenderMesh, write_render_mesh
+from edgegrasp.synth.visual_mesh import RenderMesh, render_texture, write_render_mesh
 from edgegrasp.utils.atomic import write_text_atomic
+from edgegrasp.utils.outputs import check_output_dir, output_errors
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +89,7 @@ class ScenePlan:
 
 @dataclass(frozen=True)
 class SynthSummary:
-    """What a run did: items made and skipped, and wall time per stage, s."""
+    """What a run did: items made and skipped, wall time per stage (s), the fate of every user mesh."""
 
     objects_made: int
     objects_skipped: int
@@ -91,6 +97,10 @@ class SynthSummary:
     scenes_skipped: int
     object_time_s: float
     scene_time_s: float
+    meshes: tuple[MeshReport, ...] = ()
+    """One row per user / household mesh: used, repaired or skipped, and why."""
+    warnings: tuple[str, ...] = ()
+    """Things the user should know (no test scenes, objects without a good label grasp)."""
 
 
 def state_dir(root: Path) -> Path:
@@ -104,8 +114,11 @@ def plan_scenes(config: SynthConfig, library: list[LibraryEntry]) -> list[SceneP
     for split, ids in config.scenes.split_ranges().items():
         pool = pools[SPLIT_OBJECTS[split]]
         if len(ids) and not pool:
+            kind = SPLIT_OBJECTS[split]
             raise InputError(
-                f"{len(ids)} {split} scenes requested but the library has no {SPLIT_OBJECTS[split]} objects"
+                f"{len(ids)} {split} scenes requested but the library has no {kind} objects (with "
+                f"--mesh-dir, put {kind} meshes in its {kind}/ subfolder, or use a preset or --scenes "
+                "without such scenes)"
             )
         for scene_id in ids:
             rng = np.random.default_rng([config.seed, _STREAM_SCENE_OBJECTS, scene_id])
@@ -183,7 +196,6 @@ def make_scene(
     t0 = time.perf_counter()
     root_path = Path(root)
     writer = GraspNetWriter(root, camera)
-    look_cfg = config.appearance
     by_id = {e.obj_id: e for e in library}
     cleans = {i: clean_mesh(by_id[i].source) for i in plan.object_ids}
     physics = {
@@ -191,78 +203,18 @@ def make_scene(
         for i, c in cleans.items()
     }
     scene_rng = np.random.default_rng(_seed(config.seed, _STREAM_SCENE_LOOK, plan.scene_id))
-    fixtures = sample_fixtures(scene_rng, look_cfg)
+    fixtures = sample_fixtures(scene_rng, config.appearance)
     settled, obj_ids, obj_poses = _settle(config, plan, physics, fixtures)
     t_physics = time.perf_counter()
 
     intrinsics = _scene_intrinsics(config, scene_rng)
-    cams = sample_camera_poses(
-        config.views,
-        np.random.default_rng(_seed(config.seed, _STREAM_CAMERAS, plan.scene_id)),
-        config.cameras,
-    )  # (V, 4, 4) camera → table
-    cam0_wrt_table = cams[0]
-    camera_poses = invert_transform(cam0_wrt_table) @ cams
-    camera_poses[0] = np.eye(4)
-    writer.write_scene(plan.scene_id, obj_ids, intrinsics.matrix, camera_poses, cam0_wrt_table)
-
-    parts = [cleans[i].mesh.copy().apply_transform(p) for i, p in zip(obj_ids, obj_poses)]
-    fixture_mesh = fixtures.mesh()
-    scene_mesh = trimesh.util.concatenate(parts + ([fixture_mesh] if fixture_mesh is not None else []))
-    labels = [read_grasp_labels(writer.layout.grasp_label(i)) for i in obj_ids]
-    collisions = scene_collision_labels(labels, obj_poses, scene_mesh, config=config.collision)
-    writer.write_collision_label(plan.scene_id, collisions)
+    cams = _write_scene_cameras(writer, config, plan, obj_ids, intrinsics)
+    collisions = _write_collision_labels(writer, config, plan, cleans, obj_ids, obj_poses, fixtures)
     t_collision = time.perf_counter()
 
-    names = {i: by_id[i].source.name for i in obj_ids}
-    meshes = {}
-    for i in obj_ids:
-        src = by_id[i].source
-        if look_cfg.random or src.texture is not None:
-            meshes[i] = write_or_reuse_render_mesh(root_path, i, cleans[i])
-    render_look = RenderLook(
-        meshes=meshes, fixtures=fixtures, textured_table=look_cfg.random, table_tiles=look_cfg.table.tiles
-    )
-    t_render = t_noise = t_look = 0.0
-    with SceneRenderer([physics[i] for i in obj_ids], obj_poses, PLAIN_TABLE_RGBA, render_look) as renderer:
-        for view, cam in enumerate(cams):
-            rng = np.random.default_rng(_seed(config.seed, _STREAM_VIEW, plan.scene_id, view))
-            t = time.perf_counter()
-            light_draw = image_draw = view_rng = None
-            if look_cfg.random:
-                view_rng = np.random.default_rng(_seed(config.seed, _STREAM_VIEW_LOOK, plan.scene_id, view))
-                if view == 0 or view_rng.uniform() < look_cfg.retexture_probability:
-                    _retexture(renderer, view_rng, look_cfg, obj_ids, by_id)
-                light_draw = draw_light(view_rng, look_cfg.light)
-                image_draw = draw_image(view_rng, look_cfg.image)
-            t_look += time.perf_counter() - t
-            t = time.perf_counter()
-            shot = renderer.render(cam, intrinsics, rng, config.light, light_draw=light_draw)
-            t_render += time.perf_counter() - t
-            t = time.perf_counter()
-            depth = add_depth_noise(
-                shot.depth, intrinsics, rng, config.noise, rgb=shot.rgb if look_cfg.random else None
-            )
-            t_noise += time.perf_counter() - t
-            rgb = shot.rgb
-            if image_draw is not None:
-                t = time.perf_counter()
-                rgb = apply_image_pipeline(shot.rgb, image_draw, view_rng)
-                t_look += time.perf_counter() - t
-            depth_units = np.clip(np.round(depth * DEPTH_UNITS_PER_M), 0, MAX_DEPTH_UNITS).astype(np.uint16)
-            table_to_cam = invert_transform(cam)
-            poses = {i: table_to_cam @ p for i, p in zip(obj_ids, obj_poses)}
-            writer.write_frame(
-                plan.scene_id,
-                view,
-                rgb,
-                depth_units,
-                shot.label,
-                poses,
-                intrinsics,
-                DEPTH_UNITS_PER_M,
-                object_names=names,
-            )
+    scene = _PosedScene(plan, obj_ids, obj_poses, by_id, fixtures)
+    meshes = _render_meshes(root_path, config.appearance, scene, cleans)
+    view_times = _render_views(writer, config, scene, physics, meshes, cams, intrinsics)
     t_end = time.perf_counter()
     timings = {
         "scene_id": plan.scene_id,
@@ -274,15 +226,146 @@ def make_scene(
         "physics_steps": settled.steps,
         "physics_s": t_physics - t0,
         "collision_s": t_collision - t_physics,
-        "render_s": t_render,
-        "noise_s": t_noise,
-        "appearance_s": t_look,
+        **view_times,
         "views_total_s": t_end - t_collision,
         "total_s": t_end - t0,
         "collision_free_grasps": int(sum((~c).sum() for c in collisions)),
     }
     write_text_atomic(scene_marker(root_path, plan.scene_id), json.dumps(timings, indent=1))
     return timings
+
+
+@dataclass(frozen=True)
+class _PosedScene:
+    """A settled scene: the objects still on the table (ids sorted), their model → table poses, the
+    library by id and the scene's fixtures."""
+
+    plan: ScenePlan
+    obj_ids: list[int]
+    obj_poses: np.ndarray
+    by_id: dict[int, LibraryEntry]
+    fixtures: SceneFixtures
+
+
+def _write_scene_cameras(
+    writer: GraspNetWriter, config: SynthConfig, plan: ScenePlan, obj_ids: list[int], intrinsics
+) -> np.ndarray:
+    """Draw the scene's camera poses and write the scene files; returns the (V, 4, 4) camera → table."""
+    cams = sample_camera_poses(
+        config.views,
+        np.random.default_rng(_seed(config.seed, _STREAM_CAMERAS, plan.scene_id)),
+        config.cameras,
+    )  # (V, 4, 4) camera → table
+    cam0_wrt_table = cams[0]
+    camera_poses = invert_transform(cam0_wrt_table) @ cams
+    camera_poses[0] = np.eye(4)
+    writer.write_scene(plan.scene_id, obj_ids, intrinsics.matrix, camera_poses, cam0_wrt_table)
+    return cams
+
+
+def _write_collision_labels(
+    writer: GraspNetWriter,
+    config: SynthConfig,
+    plan: ScenePlan,
+    cleans: dict,
+    obj_ids: list[int],
+    obj_poses: np.ndarray,
+    fixtures: SceneFixtures,
+) -> list[np.ndarray]:
+    """Every object's label grasps against the posed scene (objects, table, fixtures), written; returned."""
+    parts = [cleans[i].mesh.copy().apply_transform(p) for i, p in zip(obj_ids, obj_poses)]
+    fixture_mesh = fixtures.mesh()
+    scene_mesh = trimesh.util.concatenate(parts + ([fixture_mesh] if fixture_mesh is not None else []))
+    labels = [read_grasp_labels(writer.layout.grasp_label(i)) for i in obj_ids]
+    collisions = scene_collision_labels(labels, obj_poses, scene_mesh, config=config.collision)
+    writer.write_collision_label(plan.scene_id, collisions)
+    return collisions
+
+
+def _render_meshes(root: Path, look_cfg, scene: _PosedScene, cleans: dict) -> dict[int, RenderMesh]:
+    """Render meshes of the objects that need one (all in random appearance, textured ones always)."""
+    meshes = {}
+    for i in scene.obj_ids:
+        if look_cfg.random or scene.by_id[i].source.texture is not None:
+            meshes[i] = write_or_reuse_render_mesh(root, i, cleans[i])
+    return meshes
+
+
+def _render_views(
+    writer: GraspNetWriter,
+    config: SynthConfig,
+    scene: _PosedScene,
+    physics: dict,
+    meshes: dict[int, RenderMesh],
+    cams: np.ndarray,
+    intrinsics,
+) -> dict[str, float]:
+    """Render, add noise to and write every view; returns the stage times (s)."""
+    look_cfg = config.appearance
+    render_look = RenderLook(
+        meshes=meshes,
+        fixtures=scene.fixtures,
+        textured_table=look_cfg.random,
+        table_tiles=look_cfg.table.tiles,
+    )
+    times = {"render_s": 0.0, "noise_s": 0.0, "appearance_s": 0.0}
+    names = {i: scene.by_id[i].source.name for i in scene.obj_ids}
+    bodies = [physics[i] for i in scene.obj_ids]
+    with SceneRenderer(bodies, scene.obj_poses, PLAIN_TABLE_RGBA, render_look) as renderer:
+        for view, cam in enumerate(cams):
+            rgb, depth, label = _render_view(renderer, config, scene, view, cam, intrinsics, times)
+            depth_units = np.clip(np.round(depth * DEPTH_UNITS_PER_M), 0, MAX_DEPTH_UNITS).astype(np.uint16)
+            table_to_cam = invert_transform(cam)
+            poses = {i: table_to_cam @ p for i, p in zip(scene.obj_ids, scene.obj_poses)}
+            writer.write_frame(
+                scene.plan.scene_id,
+                view,
+                rgb,
+                depth_units,
+                label,
+                poses,
+                intrinsics,
+                DEPTH_UNITS_PER_M,
+                object_names=names,
+            )
+    return times
+
+
+def _render_view(
+    renderer: SceneRenderer,
+    config: SynthConfig,
+    scene: _PosedScene,
+    view: int,
+    cam: np.ndarray,
+    intrinsics,
+    times: dict[str, float],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One view: (rgb, noisy depth in m, label image); adds its stage times to ``times``."""
+    look_cfg = config.appearance
+    scene_id = scene.plan.scene_id
+    rng = np.random.default_rng(_seed(config.seed, _STREAM_VIEW, scene_id, view))
+    t = time.perf_counter()
+    light_draw = image_draw = view_rng = None
+    if look_cfg.random:
+        view_rng = np.random.default_rng(_seed(config.seed, _STREAM_VIEW_LOOK, scene_id, view))
+        if view == 0 or view_rng.uniform() < look_cfg.retexture_probability:
+            _retexture(renderer, view_rng, look_cfg, scene.obj_ids, scene.by_id)
+        light_draw = draw_light(view_rng, look_cfg.light)
+        image_draw = draw_image(view_rng, look_cfg.image)
+    times["appearance_s"] += time.perf_counter() - t
+    t = time.perf_counter()
+    shot = renderer.render(cam, intrinsics, rng, config.light, light_draw=light_draw)
+    times["render_s"] += time.perf_counter() - t
+    t = time.perf_counter()
+    noise_rgb = shot.rgb if look_cfg.random else None
+    depth = add_depth_noise(shot.depth, intrinsics, rng, config.noise, rgb=noise_rgb)
+    times["noise_s"] += time.perf_counter() - t
+    rgb = shot.rgb
+    if image_draw is not None:
+        t = time.perf_counter()
+        rgb = apply_image_pipeline(shot.rgb, image_draw, view_rng)
+        times["appearance_s"] += time.perf_counter() - t
+    return rgb, depth, shot.label
 
 
 def _settle(config: SynthConfig, plan: ScenePlan, physics: dict, fixtures):
@@ -326,14 +409,11 @@ def _retexture(renderer: SceneRenderer, rng: np.random.Generator, look_cfg, obj_
 
 
 def write_or_reuse_render_mesh(root: Path, obj_id: int, clean) -> RenderMesh:
-    """The object's render mesh (``.synth/visual/NNN.obj``), written by the first scene that needs it."""
+    """The object's render mesh (``.synth/visual/NNN.obj``), written by the first scene that needs it;
+    its texture by ``visual_mesh.render_texture``, the same rule either way."""
     path = render_mesh_path(root, obj_id)
     if path.is_file():
-        atlas = path.with_name(path.stem + "_atlas.png")
-        if atlas.is_file():
-            return RenderMesh(str(path), str(atlas))
-        src = clean.source
-        return RenderMesh(str(path), src.texture if (src.has_uv and not src.compound) else None)
+        return RenderMesh(str(path), render_texture(clean.source, path))
     return write_render_mesh(clean, path)
 
 
@@ -370,34 +450,159 @@ def _with_defaults(stored: dict, defaults: dict) -> dict:
     return out
 
 
-def _write_library(root: Path, library: list[LibraryEntry], skipped: list[str]) -> None:
+def _write_library(
+    root: Path, library: list[LibraryEntry], skipped: list[str], meshes: list[MeshReport]
+) -> None:
     data = {
         "objects": [{"obj_id": e.obj_id, "split": e.split, **asdict(e.source)} for e in library],
         "skipped": skipped,
     }
+    if meshes:  # user / household meshes only: packaged-only datasets keep their file as it was
+        data["meshes"] = [asdict(m) for m in meshes]
     write_text_atomic(root / LIBRARY_FILE, json.dumps(data, indent=1))
 
 
-def _run_items(fn, items: list[tuple], workers: int, desc: str, unit: str, progress: bool) -> list[dict]:
-    """Run ``fn(*item)`` for every item, in-process (workers ≤ 1) or in a spawn process pool; tqdm bar."""
+class SynthItemError(EdgeGraspError):
+    """An object or scene item failed with an unexpected error (or its worker process died); the
+    message names the item and where its traceback was written. Finished items are kept: fix the
+    cause and rerun the same command to resume."""
+
+
+def _call_item(fn, label: str, root: str, *args):
+    """``fn(*args)``, with an unexpected exception turned into one ``SynthItemError`` line naming the
+    item (the traceback goes to ``.synth/errors/<item>.txt``); named errors pass unchanged."""
+    try:
+        return fn(*args)
+    except EdgeGraspError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the item's own bug or a library failure: one line
+        import traceback
+
+        where = state_dir(Path(root)) / "errors" / f"{label.split(' (')[0].replace(' ', '_')}.txt"
+        try:
+            write_text_atomic(where, traceback.format_exc())
+            saved = f"traceback in {where}"
+        except OSError:
+            saved = "traceback not saved"
+        raise SynthItemError(f"{label}: {type(exc).__name__}: {exc} ({saved})") from None
+
+
+def _ignore_sigint() -> None:
+    """Worker initialiser: Ctrl-C is the main process's to handle (it stops the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and terminate the workers (their items are redone on resume)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        proc.terminate()
+    for proc in processes:
+        proc.join(timeout=10)
+
+
+def _run_items(
+    fn, items: list[tuple], labels: list[str], root: Path, workers: int, desc: str, unit: str, progress: bool
+) -> list[dict]:
+    """Run ``fn(*item)`` for every item, in-process (workers ≤ 1) or in a spawn process pool; tqdm bar.
+
+    Raises:
+        SynthItemError: an item failed unexpectedly, or a worker process died.
+        KeyboardInterrupt: after stopping the workers (no worker prints a traceback).
+    """
     from tqdm import tqdm
 
     results = []
+    calls = [(fn, label, str(root), *item) for item, label in zip(items, labels)]
     bar = tqdm(total=len(items), desc=desc, unit=unit, disable=not progress, smoothing=0.1)
     try:
         if workers <= 1:
-            for item in items:
-                results.append(fn(*item))
+            for call in calls:
+                results.append(_call_item(*call))
                 bar.update(1)
         else:
-            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = [pool.submit(fn, *item) for item in items]
-                for fut in as_completed(futures):
-                    results.append(fut.result())
-                    bar.update(1)
+            results = _run_in_pool(calls, workers, bar)
     finally:
         bar.close()
     return results
+
+
+def _run_in_pool(calls: list[tuple], workers: int, bar) -> list[dict]:
+    results = []
+    pool = ProcessPoolExecutor(
+        workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
+    )
+    try:
+        # workers start with SIGINT ignored (inherited through exec), so a Ctrl-C during their start
+        # cannot print a traceback either
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            futures = [pool.submit(_call_item, *call) for call in calls]
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        for fut in as_completed(futures):
+            results.append(fut.result())
+            bar.update(1)
+    except BrokenProcessPool as exc:
+        _stop_pool(pool)
+        raise SynthItemError(
+            f"a worker process died ({exc}; killed, or out of memory?): finished items are kept, rerun "
+            "the same command to resume"
+        ) from None
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown()
+    return results
+
+
+STALE_TMP_SUFFIXES = (".tmp", VHACD_TMP_SUFFIX, VHACD_TMP_SUFFIX + ".log")
+"""Hidden files (``.name.XXXX<suffix>``) that atomic writes and V-HACD leave when a run is killed."""
+
+
+def remove_stale_temp_files(root: Path) -> list[Path]:
+    """Delete the temporary files a killed run left under ``root`` (SIGKILL skips their clean-up);
+    returns them. Only call it while no other run writes into ``root`` (``_claim_dataset``)."""
+    removed = []
+    for path in root.rglob(".*"):
+        name = path.name
+        legacy_vhacd = path.parent.name == "vhacd" and name.startswith("tmp")  # older runs' names
+        if path.is_file() and (name.endswith(STALE_TMP_SUFFIXES) or legacy_vhacd):
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    vhacd = state_dir(root) / "vhacd"
+    if vhacd.is_dir():
+        for path in vhacd.glob("tmp*.obj*"):  # V-HACD outputs named by mkstemp's default before
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed
+
+
+@contextmanager
+def _claim_dataset(root: Path) -> Iterator[None]:
+    """Hold a shared lock on ``root/.synth`` for the run; whoever gets it exclusively first (no other
+    run in this folder now: shards may run side by side) removes a killed run's temporary files."""
+    folder = state_dir(root)
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:  # no flock (Windows): leftovers stay, harmless
+        yield
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            removed = remove_stale_temp_files(root)
+            if removed:
+                log.info("removed %d temporary files of an interrupted run", len(removed))
+        except BlockingIOError:
+            pass  # another run is writing here: its temporary files are in use
+        fcntl.flock(fd, fcntl.LOCK_SH)
+        yield
+    finally:
+        os.close(fd)
 
 
 def run_synth(
@@ -418,14 +623,28 @@ def run_synth(
         progress: show tqdm bars.
     Returns:
         ``SynthSummary``.
+    Raises:
+        OutputError: ``out_dir`` cannot be created or written.
+        InputError: a bad configuration or mesh folder, or a folder made with another configuration.
+        SynthItemError: an item failed unexpectedly (finished items are kept).
     """
-    root = Path(out_dir)
-    root.mkdir(parents=True, exist_ok=True)
+    root = check_output_dir(out_dir, "OUT_DIR")
+    with output_errors(root):
+        root.mkdir(parents=True, exist_ok=True)
+    with _claim_dataset(root):
+        return _run_claimed(root, config, scene_range, workers, progress)
+
+
+def _run_claimed(
+    root: Path, config: SynthConfig, scene_range: tuple[int, int] | None, workers: int, progress: bool
+) -> SynthSummary:
     _check_config(root, config)
     writer = GraspNetWriter(root, config.camera)
-    library, skipped = build_library(config.library, config.seed)
-    _write_library(root, library, skipped)
+    meshes: list[MeshReport] = []
+    library, skipped = build_library(config.library, config.seed, report=meshes)
+    _write_library(root, library, skipped, meshes)
     plans = plan_scenes(config, library)
+    warnings = _split_warnings(config)
     writer.write_splits({name: list(r) for name, r in config.scenes.split_ranges().items() if len(r)})
     if scene_range is not None:
         a, b = scene_range
@@ -440,6 +659,8 @@ def run_synth(
     obj_results = _run_items(
         make_object,
         [(str(root), config.camera, config, by_id[i]) for i in todo_obj],
+        [f"object {i:03d} ({by_id[i].source.name})" for i in todo_obj],
+        root,
         workers,
         "objects",
         "obj",
@@ -450,6 +671,8 @@ def run_synth(
     scene_results = _run_items(
         make_scene,
         [(str(root), config.camera, config, library, p) for p in todo_scenes],
+        [f"scene {p.scene_id:04d}" for p in todo_scenes],
+        root,
         workers,
         "scenes",
         "scene",
@@ -457,6 +680,9 @@ def run_synth(
     )
     t2 = time.perf_counter()
     _append_timings(root, obj_results, scene_results, t1 - t0, t2 - t1, workers)
+    warnings += _label_warnings(root, library, needed)
+    for w in warnings:
+        log.warning("%s", w)
     return SynthSummary(
         len(obj_results),
         len(needed) - len(todo_obj),
@@ -464,7 +690,35 @@ def run_synth(
         len(plans) - len(todo_scenes),
         t1 - t0,
         t2 - t1,
+        tuple(meshes),
+        tuple(warnings),
     )
+
+
+def _split_warnings(config: SynthConfig) -> list[str]:
+    """A warning when the dataset has no test scene (``dump``/``eval`` of ``test`` find nothing)."""
+    counts = config.scenes
+    if counts.test_seen + counts.test_similar + counts.test_novel == 0:
+        return [
+            f"no test scenes: all {counts.total} scenes are train scenes, so the test splits are empty "
+            "(dump and eval need --split train or all); use --scenes 2 or more, or another preset"
+        ]
+    return []
+
+
+def _label_warnings(root: Path, library: list[LibraryEntry], needed: list[int]) -> list[str]:
+    """A warning per object of this run whose labels hold no good grasp (from its done marker)."""
+    out = []
+    for i in needed:
+        marker = object_marker(root, i)
+        try:
+            good = json.loads(marker.read_text()).get("good")
+        except (OSError, ValueError, AttributeError):
+            continue
+        if good == 0:
+            name = library[i].source.name
+            out.append(f"object {i:03d} ({name}) has no good label grasp (too small or too thin to grasp?)")
+    return out
 
 
 def _append_timings(
@@ -472,8 +726,6 @@ def _append_timings(
 ) -> None:
     """Record this run's per-item timings in ``.synth/runs/<time>_<pid>.json`` (one file per run, so
     shards running at the same time never overwrite each other)."""
-    import os
-
     stamp = time.strftime("%Y%m%d-%H%M%S")
     path = state_dir(root) / "runs" / f"{stamp}_{os.getpid()}.json"
     data = {

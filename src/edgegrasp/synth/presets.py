@@ -127,23 +127,7 @@ class SynthConfig:
             cfg = replace(cfg, width=resolution[0], height=resolution[1])
         if points_per_object is not None:
             cfg = replace(cfg, labels=replace(cfg.labels, max_points=points_per_object))
-        lib = cfg.library
-        if objects is not None:
-            if objects <= 0:
-                raise InputError(f"--objects must be positive, got {objects}")
-            ratio = objects / max(lib.num_seen, 1)
-            lib = replace(
-                lib,
-                num_seen=objects,
-                num_similar=int(round(lib.num_similar * ratio)),
-                num_novel=int(round(lib.num_novel * ratio)),
-            )
-        if mesh_dir is not None:
-            lib = replace(lib, mesh_dir=str(mesh_dir))
-        if mesh_scale is not None:
-            lib = replace(lib, mesh_scale=mesh_scale)
-        if household_dir is not None:
-            lib = replace(lib, household_dir=str(household_dir))
+        lib = _library_overrides(cfg.library, objects, mesh_dir, mesh_scale, household_dir)
         cfg = replace(cfg, library=lib)
         if seed is not None:
             cfg = replace(cfg, seed=seed)
@@ -152,6 +136,34 @@ class SynthConfig:
         if appearance is not None:
             cfg = replace(cfg, appearance=replace(cfg.appearance, mode=appearance))
         return cfg
+
+
+def _library_overrides(
+    lib: LibraryRequest,
+    objects: int | None,
+    mesh_dir: str | None,
+    mesh_scale: float | None,
+    household_dir: str | None,
+) -> LibraryRequest:
+    """``lib`` with the CLI's object options: ``objects`` sets the seen count and rescales similar /
+    novel proportionally; the folders and the unit scale replace the request's."""
+    if objects is not None:
+        if objects <= 0:
+            raise InputError(f"--objects must be positive, got {objects}")
+        ratio = objects / max(lib.num_seen, 1)
+        lib = replace(
+            lib,
+            num_seen=objects,
+            num_similar=int(round(lib.num_similar * ratio)),
+            num_novel=int(round(lib.num_novel * ratio)),
+        )
+    if mesh_dir is not None:
+        lib = replace(lib, mesh_dir=str(mesh_dir))
+    if mesh_scale is not None:
+        lib = replace(lib, mesh_scale=mesh_scale)
+    if household_dir is not None:
+        lib = replace(lib, household_dir=str(household_dir))
+    return lib
 
 
 def _rescale_scenes(counts: SceneCounts, total: int) -> SceneCounts:

@@ -217,11 +217,11 @@ class SceneRenderer:
         table_rgba=(0.55, 0.45, 0.35, 1.0),
         look: RenderLook | None = None,
     ) -> None:
-        import pybullet
-
         from edgegrasp.synth.scene import _pose_to_pybullet
 
-        self._client = connect()
+        self._client = connect()  # first: the first import of pybullet prints a banner (silenced there)
+        import pybullet
+
         self._tmp = tempfile.TemporaryDirectory(prefix="edgegrasp_render_")
         self._textures = 0
         c = self._client

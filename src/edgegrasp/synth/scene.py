@@ -6,6 +6,11 @@ model frame's origin being the object's centre of mass (``synth.objects``).
 
 from __future__ import annotations
 
+import ctypes
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,12 +95,39 @@ class SettledScene:
     steps: int
 
 
+@contextmanager
+def native_output_silenced(fds: tuple[int, ...] = (1,)) -> Iterator[None]:
+    """Send what C code writes to the file descriptors ``fds`` (1 = stdout, 2 = stderr) to /dev/null for
+    the duration: pybullet's ``argv[0]=`` and build banner (stderr), V-HACD's usage text and progress
+    bars. Python's own buffered output is flushed first."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    libc = ctypes.CDLL(None)
+    saved = []
+    try:
+        for fd in fds:
+            try:
+                saved.append((fd, os.dup(fd)))
+            except OSError:  # not open: nothing to silence
+                continue
+        with open(os.devnull, "wb") as null:
+            for fd, _ in saved:
+                os.dup2(null.fileno(), fd)
+        yield
+    finally:
+        libc.fflush(None)  # C stdio buffers: written now, into /dev/null, not after the fds are restored
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
 def connect():
     """A new headless pybullet client (``BulletClient``), one per scene so processes never share state."""
-    import pybullet
-    from pybullet_utils.bullet_client import BulletClient
+    with native_output_silenced((1, 2)):
+        import pybullet
+        from pybullet_utils.bullet_client import BulletClient
 
-    return BulletClient(connection_mode=pybullet.DIRECT)
+        return BulletClient(connection_mode=pybullet.DIRECT)
 
 
 def add_table(client) -> int:
@@ -224,6 +256,8 @@ def _pybullet_to_pose(pos, quat) -> np.ndarray:
 
 VHACD_RESOLUTION = 100_000
 """Voxel resolution of pybullet's V-HACD for meshes that are not convex decompositions already."""
+VHACD_TMP_SUFFIX = ".tmp.obj"
+"""Suffix of V-HACD's output while it runs (renamed into place when done)."""
 
 
 def physics_object_for(clean, obj_id: int, visual_file: str | Path, cache_dir: str | Path) -> PhysicsObject:
@@ -244,23 +278,22 @@ def physics_object_for(clean, obj_id: int, visual_file: str | Path, cache_dir: s
         )
     out = Path(cache_dir) / f"{obj_id:03d}_vhacd.obj"
     if not out.is_file():
-        import os
         import tempfile
-
-        import pybullet
 
         out.parent.mkdir(parents=True, exist_ok=True)
         client = connect()
         try:
-            fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".obj")
+            # a hidden ``.NNN_vhacd.obj.XXXX.tmp.obj`` (+ ``.log``): a killed run's leftovers are
+            # recognised and removed at the next start (``pipeline.remove_stale_temp_files``)
+            fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=VHACD_TMP_SUFFIX)
             os.close(fd)
             log_file = tmp + ".log"
-            client.vhacd(str(visual_file), tmp, log_file, resolution=VHACD_RESOLUTION)
+            with native_output_silenced():  # V-HACD prints its usage text and progress bars
+                client.vhacd(str(visual_file), tmp, log_file, resolution=VHACD_RESOLUTION)
             os.replace(tmp, out)
             Path(log_file).unlink(missing_ok=True)
         finally:
             client.disconnect()
-        del pybullet
     return PhysicsObject(
         obj_id, str(out), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), str(visual_file), tuple(src.rgba)
     )

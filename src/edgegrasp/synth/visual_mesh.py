@@ -11,14 +11,18 @@ mass), with UVs:
 * a PLY with vertex colours gets box UVs plus a baked colour atlas (one texel per face, the mean
   of its corners' colours), because pybullet's renderer draws textures, not vertex colours.
 
-Textures are discovered from the OBJ's MTL (``map_Kd``); ``.glb`` files are not read as objects
-(``objects.USER_MESH_SUFFIXES``). Anything unreadable (a
-missing or corrupt image, a texture on a mesh without UVs) logs a named warning and falls back to a
-synthetic texture or the object's colour; it never stops a run.
+Textures are discovered from the OBJ's MTL (``map_Kd``) and, for GLB / glTF, from the base-colour
+texture of the file's material (an image embedded in the file: ``ObjectSource.texture`` is then
+``<file>#embedded`` and the image is written beside the render mesh as ``NNN_texture.png``). GLB / glTF
+vertex colours are baked like a PLY's. Which image a render mesh is drawn with is one rule,
+``render_texture``, used when the mesh is written and when a later scene reuses it. Anything
+unreadable (a missing or corrupt image, a texture on a mesh without UVs) logs a named warning and
+falls back to a synthetic texture or the object's colour; it never stops a run.
 """
 
 from __future__ import annotations
 
+import io
 import logging
 import re
 from dataclasses import dataclass
@@ -34,6 +38,10 @@ log = logging.getLogger(__name__)
 
 ATLAS_MAX_PX = 2048
 """Largest side of a baked vertex-colour atlas, px (one texel per face; larger meshes share texels)."""
+EMBEDDED_TEXTURE_SUFFIXES = (".glb", ".gltf")
+"""Mesh files whose texture image lives inside the file (glTF's base-colour texture)."""
+EMBEDDED_TEXTURE_TAG = "#embedded"
+"""``ObjectSource.texture`` of a file with an embedded texture: ``<mesh file>#embedded``."""
 
 
 @dataclass(frozen=True)
@@ -98,7 +106,9 @@ def inspect_mesh_file(path: str | Path) -> MeshLook:
         visual = loaded.visual
         has_uv = getattr(visual, "uv", None) is not None and len(visual.uv) == len(loaded.vertices)
         vertex_colors = visual.kind == "vertex"
-        if visual.kind == "texture" and getattr(visual.material, "image", None) is None:
+        if path.suffix.lower() in EMBEDDED_TEXTURE_SUFFIXES:
+            texture, warnings = _embedded_texture(path, visual)
+        elif visual.kind == "texture" and getattr(visual.material, "image", None) is None:
             warnings.append(f"{path.name}: textured material without an image")
     if texture is not None and not has_uv:
         warnings.append(f"{path.name}: has a texture image but no UV coordinates; texture not used")
@@ -106,6 +116,29 @@ def inspect_mesh_file(path: str | Path) -> MeshLook:
     for w in warnings:
         log.warning("mesh colours: %s", w)
     return MeshLook(texture, has_uv, vertex_colors, tuple(warnings))
+
+
+def _material_image(visual) -> Image.Image | None:
+    """The colour image of a loaded mesh's material: glTF's base-colour texture, or a simple material's."""
+    material = getattr(visual, "material", None)
+    image = getattr(material, "baseColorTexture", None)
+    if image is None:
+        image = getattr(material, "image", None)
+    return image if isinstance(image, Image.Image) else None
+
+
+def _embedded_texture(path: Path, visual) -> tuple[str | None, list[str]]:
+    """``(<file>#embedded, [])`` when a GLB / glTF carries a readable colour image, else (None, warnings)."""
+    if visual.kind != "texture":
+        return None, []
+    image = _material_image(visual)
+    if image is None:
+        return None, [f"{path.name}: textured material without an image"]
+    try:
+        image.load()
+    except Exception as exc:  # noqa: BLE001 - any decoder failure means "unusable texture"
+        return None, [f"{path.name}: embedded texture cannot be read ({type(exc).__name__}: {exc})"]
+    return f"{path}{EMBEDDED_TEXTURE_TAG}", []
 
 
 def box_projected_uv(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -143,39 +176,89 @@ class RenderMesh:
     texture: str | None
 
 
+def atlas_path(out_obj: str | Path) -> Path:
+    """The baked vertex-colour atlas of the render mesh ``out_obj`` (``NNN_atlas.png``)."""
+    out_obj = Path(out_obj)
+    return out_obj.with_name(out_obj.stem + "_atlas.png")
+
+
+def embedded_texture_path(out_obj: str | Path) -> Path:
+    """Where the image embedded in a GLB / glTF is written beside its render mesh (``NNN_texture.png``)."""
+    out_obj = Path(out_obj)
+    return out_obj.with_name(out_obj.stem + "_texture.png")
+
+
+def uses_file_uvs(src) -> bool:
+    """The render mesh keeps the file's own vertices and UVs (else: the cleaned mesh, box-projected UVs)."""
+    return bool(src.has_uv) and not src.compound
+
+
+def render_texture(src, out_obj: str | Path) -> str | None:
+    """The image the render mesh ``out_obj`` of ``src`` (an ``ObjectSource``) is drawn with: the one rule.
+
+    A baked vertex-colour atlas beside it; else, when the file's UVs are kept, the source's own image
+    (a GLB / glTF's embedded image as written beside the mesh); else None (the object's colour or a
+    synthetic texture).
+    """
+    atlas = atlas_path(out_obj)
+    if atlas.is_file():
+        return str(atlas)
+    if src.texture is None or not uses_file_uvs(src):
+        return None
+    if src.texture.endswith(EMBEDDED_TEXTURE_TAG):
+        embedded = embedded_texture_path(out_obj)
+        return str(embedded) if embedded.is_file() else None
+    return src.texture
+
+
 def write_render_mesh(clean, out_obj: str | Path) -> RenderMesh:
     """Write the render mesh of a cleaned object (``synth.objects.CleanObject``) to ``out_obj``.
 
-    Returns the files; the texture is the source's image, a baked atlas for vertex colours, or None.
+    Returns the files; the texture (``render_texture``) is the source's image, a baked atlas for
+    vertex colours, or None.
     """
     src = clean.source
     out_obj = Path(out_obj)
     out_obj.parent.mkdir(parents=True, exist_ok=True)
     look = inspect_mesh_file(src.path) if Path(src.path).is_file() else MeshLook(None, False, False)
     offset = -np.asarray(clean.com, np.float64)
-    texture = None
-    if look.has_uv and not src.compound:
-        # geometry and UVs only: loading the material would decode (and crash on) a broken texture image
-        raw = trimesh.load(str(src.path), force="mesh", process=False, skip_materials=True)
-        vertices = np.asarray(raw.vertices, np.float64) * np.asarray(src.scale) + offset
-        faces = np.asarray(raw.faces)
-        uv = np.asarray(raw.visual.uv, np.float64) if getattr(raw.visual, "uv", None) is not None else None
-        if uv is None or len(uv) != len(vertices):
-            uv = None
-        corner_uv = uv[faces] if uv is not None else box_projected_uv(vertices, faces)
-        texture = look.texture if uv is not None else None
+    if uses_file_uvs(src):
+        vertices, faces, corner_uv = _file_uv_mesh(src, offset, out_obj)
     else:
         vertices = np.asarray(clean.mesh.vertices, np.float64)
         faces = np.asarray(clean.mesh.faces)
         corner_uv = box_projected_uv(vertices, faces)
         if look.vertex_colors and not src.compound:
-            texture, corner_uv, vertices, faces = _bake_vertex_colors(src, offset, out_obj)
+            corner_uv, vertices, faces = _bake_vertex_colors(src, offset, out_obj)
     write_text_atomic(out_obj, _obj_text(vertices, faces, corner_uv))
-    return RenderMesh(str(out_obj), texture)
+    return RenderMesh(str(out_obj), render_texture(src, out_obj))
+
+
+def _file_uv_mesh(src, offset: np.ndarray, out_obj: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, faces, corner UVs) of the file itself, in the model frame; a GLB / glTF's embedded
+    image is written beside ``out_obj``. Box-projected UVs where the loaded file has none per vertex."""
+    embedded = src.texture is not None and src.texture.endswith(EMBEDDED_TEXTURE_TAG)
+    # geometry and UVs only: loading an OBJ's material would decode (and crash on) a broken texture
+    # image; a GLB keeps its UVs only with its materials (its image is embedded and was read already)
+    raw = trimesh.load(str(src.path), force="mesh", process=False, skip_materials=not embedded)
+    vertices = np.asarray(raw.vertices, np.float64) * np.asarray(src.scale) + offset
+    faces = np.asarray(raw.faces)
+    uv = np.asarray(raw.visual.uv, np.float64) if getattr(raw.visual, "uv", None) is not None else None
+    if uv is None or len(uv) != len(vertices):
+        uv = None
+    if embedded and uv is not None:
+        image = _material_image(raw.visual)
+        if image is not None:
+            buf = io.BytesIO()
+            image.convert("RGB").save(buf, format="PNG")
+            write_bytes_atomic(embedded_texture_path(out_obj), buf.getvalue())
+    corner_uv = uv[faces] if uv is not None else box_projected_uv(vertices, faces)
+    return vertices, faces, corner_uv
 
 
 def _bake_vertex_colors(src, offset: np.ndarray, out_obj: Path):
-    """(atlas path, corner UVs, vertices, faces) of a vertex-coloured file: one texel per face."""
+    """(corner UVs, vertices, faces) of a vertex-coloured file, its atlas written to ``atlas_path``:
+    one texel per face."""
     raw = trimesh.load(str(src.path), force="mesh", process=False)
     vertices = np.asarray(raw.vertices, np.float64) * np.asarray(src.scale) + offset
     faces = np.asarray(raw.faces)
@@ -189,10 +272,7 @@ def _bake_vertex_colors(src, offset: np.ndarray, out_obj: Path):
     atlas = (atlas / np.maximum(counts, 1)).reshape(side, side, 3)
     row, col = texel // side, texel % side
     uv = np.stack([(col + 0.5) / side, 1.0 - (row + 0.5) / side], axis=1)  # OBJ v points up
-    path = out_obj.with_name(out_obj.stem + "_atlas.png")
-    import io
-
     buf = io.BytesIO()
     Image.fromarray(np.clip(atlas, 0, 255).astype(np.uint8)).save(buf, format="PNG")
-    write_bytes_atomic(path, buf.getvalue())
-    return str(path), np.repeat(uv[:, None, :], 3, axis=1), vertices, faces
+    write_bytes_atomic(atlas_path(out_obj), buf.getvalue())
+    return np.repeat(uv[:, None, :], 3, axis=1), vertices, faces

@@ -1,0 +1,299 @@
+"""Bad inputs to ``edgegrasp synth`` (issue 11, defects 5, 7 and 12): unreadable and mis-sized meshes,
+open meshes repaired or refused with the deviation, the end-of-run mesh table, ``--mesh-scale`` and
+``OUT_DIR`` checks, Ctrl-C, worker failures and a killed run's temporary files."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from edgegrasp.cli.main import main
+from edgegrasp.errors import InputError
+from edgegrasp.synth.objects import (
+    REPAIR_MAX_DEVIATION_M,
+    LibraryRequest,
+    MeshReport,
+    ObjectSource,
+    SkippedObject,
+    build_library,
+    clean_mesh,
+)
+from edgegrasp.synth.pipeline import (
+    SynthItemError,
+    _claim_dataset,
+    _run_items,
+    remove_stale_temp_files,
+    run_synth,
+)
+from edgegrasp.synth.presets import get_preset
+
+FAST = ["--scenes", "1", "--views", "1", "--resolution", "160x90", "--points-per-object", "16", "--quiet"]
+"""CLI options of a run that takes seconds."""
+
+
+# ---------------------------------------------------------------------------------------- helpers
+def _open_box(path: Path) -> None:
+    """A 5 cm box with one side missing (two triangles: a quad hole)."""
+    box = trimesh.creation.box((0.05, 0.05, 0.05))
+    trimesh.Trimesh(box.vertices, box.faces[2:], process=False).export(path)
+
+
+def _open_bottle(path: Path) -> None:
+    """Three open pieces, as robosuite's bottle.stl: a tube without caps, a cone open at its base above
+    it, and a thin disc below it."""
+    tube = trimesh.creation.cylinder(0.03, 0.1, sections=32)
+    tube = trimesh.Trimesh(tube.vertices, tube.faces[np.abs(tube.face_normals[:, 2]) < 0.5])
+    cap = trimesh.creation.cone(0.03, 0.03, sections=32)
+    cap.apply_translation([0, 0, 0.05])
+    cap = trimesh.Trimesh(cap.vertices, cap.faces[cap.face_normals[:, 2] > -0.5])
+    bottom = trimesh.creation.cylinder(0.03, 0.004, sections=32)
+    bottom.apply_translation([0, 0, -0.052])
+    trimesh.util.concatenate([tube, cap, bottom]).export(path)
+
+
+def _open_ring(path: Path) -> None:
+    """A torus with a patch of faces cut out: its convex hull would fill the 6 cm hole in the middle."""
+    ring = trimesh.creation.torus(major_radius=0.04, minor_radius=0.008)
+    centre = ring.triangles_center
+    keep = np.linalg.norm(centre - centre[0], axis=1) > 0.012
+    trimesh.Trimesh(ring.vertices, ring.faces[keep]).export(path)
+
+
+def _user(path: Path, scale: float = 1.0) -> ObjectSource:
+    return ObjectSource(path.stem, "user", str(path), (scale,) * 3)
+
+
+# -------------------------------------------------------------------------- unreadable and mis-sized
+def test_unreadable_files_are_skipped_with_their_reason_and_the_rest_is_used(tmp_path):
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(tmp_path / "good.obj")
+    (tmp_path / "notes.ply").write_text("this is a text file, not a PLY\n")
+    text = (tmp_path / "good.obj").read_text()
+    (tmp_path / "cut.obj").write_text(text[: len(text) // 2])  # truncated in the face list
+    (tmp_path / "empty.stl").write_bytes(b"")
+    report: list[MeshReport] = []
+    entries, skipped = build_library(LibraryRequest(mesh_dir=str(tmp_path)), seed=0, report=report)
+    assert [e.source.name for e in entries] == ["good"]
+    status = {r.name: (r.status, r.note) for r in report}
+    assert set(status) == {"good", "notes", "cut", "empty"}
+    assert status["good"] == ("used", "")
+    for name in ("notes", "cut", "empty"):
+        assert status[name][0] == "skipped"
+        assert name in status[name][1]  # the reason names the file
+    assert "cannot be read as a mesh" in status["notes"][1]
+    assert len(skipped) == 3
+
+
+def test_a_tiny_mesh_is_skipped_early_with_a_mesh_scale_hint(tmp_path):
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(tmp_path / "cube.stl")  # metres
+    src = _user(tmp_path / "cube.stl", scale=0.01)  # 0.5 mm: --mesh-scale given for a cm file
+    t0 = time.perf_counter()
+    with pytest.raises(SkippedObject, match=r"0\.5 mm long .*--mesh-scale 1\b"):
+        clean_mesh(src)
+    assert time.perf_counter() - t0 < 2.0
+    # a metre mesh given the millimetre scale: 0.05 mm, the hint undoes the factor
+    with pytest.raises(SkippedObject, match=r"--mesh-scale 1\)"):
+        clean_mesh(_user(tmp_path / "cube.stl", scale=0.001))
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "nan", "inf", "abc"])
+def test_mesh_scale_must_be_a_positive_number(tmp_path, value, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["synth", str(tmp_path / "out"), "--mesh-scale", value])
+    assert exc.value.code == 2
+    assert "--mesh-scale" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_library_request_refuses_a_non_positive_mesh_scale():
+    with pytest.raises(InputError, match="--mesh-scale must be a positive"):
+        LibraryRequest(mesh_dir="x", mesh_scale=-0.001)
+    with pytest.raises(InputError, match="--mesh-scale"):
+        get_preset("tiny").with_overrides(mesh_dir="x", mesh_scale=0.0)
+
+
+# ------------------------------------------------------------------------------------ open meshes
+def test_a_box_with_a_missing_side_is_repaired_by_filling_the_hole(tmp_path):
+    _open_box(tmp_path / "box.obj")
+    clean = clean_mesh(_user(tmp_path / "box.obj"))
+    assert clean.mesh.is_watertight and clean.mesh.is_volume
+    assert "small holes filled" in clean.repair
+    np.testing.assert_allclose(np.sort(clean.mesh.extents), [0.05, 0.05, 0.05], atol=1e-6)
+
+
+def test_three_open_pieces_are_repaired_by_their_hulls_with_the_deviation_reported(tmp_path):
+    _open_bottle(tmp_path / "bottle.stl")
+    clean = clean_mesh(_user(tmp_path / "bottle.stl"))
+    assert clean.mesh.is_watertight and clean.mesh.is_volume
+    assert len(clean.mesh.split(only_watertight=False)) == 1
+    assert "not watertight: 3 of 3 pieces open" in clean.repair and "convex hulls" in clean.repair
+    worst_mm = float(clean.repair.split("within ")[1].split(" mm")[0])
+    assert 0 <= worst_mm <= REPAIR_MAX_DEVIATION_M * 1000
+    np.testing.assert_allclose(clean.mesh.extents[2], 0.134, atol=0.002)  # -0.054 .. 0.08
+
+
+def test_an_open_mesh_whose_hull_would_change_its_shape_is_skipped_with_the_deviation(tmp_path):
+    _open_ring(tmp_path / "ring.obj")
+    with pytest.raises(SkippedObject, match=r"repaired \(not watertight: .* mm allowed"):
+        clean_mesh(_user(tmp_path / "ring.obj"))
+
+
+def test_packaged_open_meshes_are_still_skipped_not_repaired():
+    from edgegrasp.synth.objects import NAMED_MESHES, named_source
+
+    mug = named_source(next(n for n in NAMED_MESHES if n.name == "mug"))
+    with pytest.raises(SkippedObject, match="pieces are not watertight"):
+        clean_mesh(mug)
+
+
+def test_vhacd_prints_nothing(tmp_path, capfd):
+    from edgegrasp.synth.scene import physics_object_for
+
+    box = tmp_path / "box.obj"
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(box)
+    clean = clean_mesh(_user(box))
+    capfd.readouterr()
+    physics_object_for(clean, 0, box, tmp_path / "vhacd")
+    out, err = capfd.readouterr()
+    assert "V-HACD" not in out and "argv[0]" not in out and "pybullet build time" not in out
+    assert (tmp_path / "vhacd" / "000_vhacd.obj").is_file()
+    assert not [p for p in (tmp_path / "vhacd").iterdir() if p.name != "000_vhacd.obj"]
+
+
+# --------------------------------------------------------------------------- the run, end to end
+def test_a_mesh_dir_run_ends_with_a_table_of_every_mesh_and_warns_without_test_scenes(tmp_path, capfd):
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(meshes / "brick.obj")
+    _open_box(meshes / "openbox.obj")
+    (meshes / "notes.ply").write_text("not a mesh\n")
+    trimesh.creation.box((50.0, 40.0, 30.0)).export(meshes / "mm_part.stl")
+    out = tmp_path / "ds"
+    assert main(["synth", str(out), "--mesh-dir", str(meshes), *FAST]) == 0
+    stdout, stderr = capfd.readouterr()
+    assert "V-HACD" not in stdout and "argv[0]" not in stdout
+    assert "meshes: 1 used, 1 repaired, 2 skipped (of 4)" in stdout
+    rows = {line.split()[1]: line for line in stdout.splitlines() if line.startswith("  seen ")}
+    assert set(rows) == {"brick", "openbox", "notes", "mm_part"}
+    assert " used " in rows["brick"] + " " and "repaired" in rows["openbox"]
+    assert "cannot be read as a mesh" in rows["notes"] and "--mesh-scale 0.001" in rows["mm_part"]
+    assert "warning: no test scenes" in stderr and "Traceback" not in stderr
+    library = (out / "object_library.json").read_text()
+    assert '"meshes"' in library and '"repaired"' in library
+
+
+def test_help_says_mesh_dir_replaces_the_packaged_objects_and_how_files_map_to_splits(capsys):
+    with pytest.raises(SystemExit):
+        main(["synth", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "INSTEAD of the packaged objects" in text
+    assert "DIR/similar/ and DIR/novel/" in text and "seen objects" in text
+
+
+def test_missing_similar_objects_are_a_named_error_that_says_where_to_put_them(tmp_path):
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(meshes / "brick.obj")
+    config = get_preset("small").with_overrides(mesh_dir=str(meshes), scenes=20, views=1)
+    with pytest.raises(InputError, match=r"no similar objects .*similar/ subfolder"):
+        run_synth(tmp_path / "ds", config, progress=False)
+
+
+# ----------------------------------------------------------------------------------------- OUT_DIR
+def test_out_dir_that_is_a_file_or_under_a_file_is_a_named_error(tmp_path, capfd):
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    for out in (a_file, a_file / "sub"):
+        assert main(["synth", str(out), "--quiet"]) == 2
+        err = capfd.readouterr().err
+        assert "Traceback" not in err and "OUT_DIR" in err and str(a_file) in err
+    assert a_file.read_text() == "x"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_read_only_out_dir_is_a_named_error(tmp_path, capfd):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        assert main(["synth", str(ro / "ds"), "--quiet"]) == 2
+        err = capfd.readouterr().err
+        assert "not writable" in err and "Traceback" not in err
+    finally:
+        ro.chmod(0o755)
+
+
+# ------------------------------------------------------------------- interrupts and worker failures
+def test_an_item_that_fails_unexpectedly_is_one_named_error_naming_it(tmp_path):
+    for workers in (1, 2):
+        with pytest.raises(SynthItemError, match=r"object 007 \(sqrt\): ValueError: math domain error"):
+            _run_items(math.sqrt, [(-1.0,)], ["object 007 (sqrt)"], tmp_path, workers, "x", "x", False)
+        assert "Traceback" in (tmp_path / ".synth" / "errors" / "object_007.txt").read_text()
+
+
+def test_an_unexpected_item_failure_through_the_cli_is_one_line_and_exit_2(tmp_path, capfd, monkeypatch):
+    import edgegrasp.synth.pipeline as pipeline
+
+    def broken(*args):
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(pipeline, "make_object", broken)
+    assert main(["synth", str(tmp_path / "ds"), *FAST]) == 2
+    err = capfd.readouterr().err
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.startswith("edgegrasp synth: error:")]
+    assert len(lines) == 1 and "object 000" in lines[0] and "ZeroDivisionError: boom" in lines[0]
+
+
+def test_ctrl_c_prints_one_line_exits_130_and_the_run_resumes(tmp_path):
+    out = tmp_path / "ds"
+    cmd = [sys.executable, "-m", "edgegrasp.cli.main", "synth", str(out), "--workers", "2", *FAST]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+    )
+    deadline = time.time() + 120
+    while not (out / "object_library.json").is_file() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    time.sleep(2.0)  # the workers are labelling objects
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole foreground process group
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr
+    assert "interrupted" in stderr and "rerun the same command" in stderr
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (out / ".synth" / "scenes" / "scene_0000.json").is_file()
+    assert not list(out.rglob(".*.tmp*"))  # terminated workers' files: removed at the restart
+
+
+def test_a_killed_runs_temporary_files_are_removed_at_the_next_start(tmp_path):
+    root = tmp_path / "ds"
+    stale = [
+        root / "grasp_label" / ".000_labels.npz.k2j3h4.tmp",  # utils.atomic
+        root / ".synth" / "vhacd" / ".001_vhacd.obj.abc123.tmp.obj",  # V-HACD output in progress
+        root / ".synth" / "vhacd" / ".001_vhacd.obj.abc123.tmp.obj.log",
+        root / ".synth" / "vhacd" / "tmpq1w2e3.obj",  # V-HACD files of older versions
+        root / ".synth" / "vhacd" / "tmpq1w2e3.obj.log",
+    ]
+    keep = [root / "grasp_label" / "000_labels.npz", root / ".synth" / "config.json", root / "notes.tmp"]
+    with _claim_dataset(root):  # a run in progress, whose files these are: another start leaves them
+        for path in stale + keep:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(b"x")
+        with _claim_dataset(root):
+            assert all(p.is_file() for p in stale)
+    # the next start after it (killed: the lock is gone with it) removes them
+    with _claim_dataset(root):
+        pass
+    assert not any(p.exists() for p in stale)
+    assert all(p.is_file() for p in keep)
+    assert remove_stale_temp_files(root) == []
