@@ -175,8 +175,10 @@ class LoopConfig:
             detached, min-max normalised predicted view scores), ``label`` (argmax of the view-graspness
             label) or ``predicted`` (argmax of the prediction).
         teacher_masks_epochs: during the first this many epochs the voxelised interior of Eq. 2 (Ĝ > S1)
-            and the graspable points (Ĝ > S2) are both the ground-truth object mask (0 = never; the paper
-            does not say).
+            and the graspable points (Ĝ > S2) are both the ground-truth object mask, and so is the region
+            whose edge ESEA's d_edge measures (the object mask at the network image size), so that the
+            fused points and their edge distances come from one ground truth (0 = never; the paper does
+            not say).
         max_steps_per_epoch: stop an epoch after this many steps (0 = the whole loader).
         val_every: validate every this many epochs (0 = never).
         checkpoint_every_steps: also checkpoint within an epoch every this many steps (0 = only per epoch).

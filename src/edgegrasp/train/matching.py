@@ -141,7 +141,7 @@ def labels_at_views(
     Returns:
         friction: (B, M, A, D) float32 μ (0 = no grasp).  widths: (B, M, A, D) float32 metres.
     """
-    b, m = views.shape
+    _, m = views.shape
     a = match.object_angle.shape[-1]
     rows = torch.arange(m, device=views.device)
     friction, widths = [], []

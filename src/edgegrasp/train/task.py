@@ -86,8 +86,13 @@ class GraspTask(nn.Module):
         cfg, model = self.cfg, self.model
         heads = model.cfg.heads
         batch = batch.to(batch.inputs.points.device)  # grasp labels to tensors (no-op when already)
-        teacher = batch.objectness > 0 if self.teacher_masks else None
-        seeds = model.forward_seeds(batch.inputs, interior_mask=teacher, graspable_mask=teacher)
+        teacher = region = None
+        if self.teacher_masks:  # points and region from one ground truth: the objects (points, pixels)
+            teacher = batch.objectness > 0  # (B, N)
+            region = batch.graspable_mask[:, 0] > 0.5  # (B, H, W), the object mask at the network size
+        seeds = model.forward_seeds(
+            batch.inputs, interior_mask=teacher, graspable_mask=teacher, graspable_region=region
+        )
         match = match_seeds(
             seeds.seed_xyz, batch.grasp_labels, model.view_rotations, heads.num_angles, cfg.labels
         )
