@@ -1,0 +1,128 @@
+"""``edgegrasp simgrasp``: grasps executed in pybullet — clutter removal (paper Table IV) and ordered
+grasping (Table V) on a dataset's scenes.
+
+Example::
+
+    edgegrasp simgrasp --dataset DATA --split test_novel --predictor oracle --out sim_oracle
+    edgegrasp simgrasp --dataset DATA --scenes 190-192 --checkpoint run/best.pt --out sim_model
+    edgegrasp simgrasp --dataset DATA --split test_novel --order random --out sim_ordered
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.sim.predictors import PREDICTOR_NAMES
+
+SPLIT_CHOICES = ("test_seen", "test_similar", "test_novel", "test", "all", "train")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "simgrasp",
+        help="execute predicted grasps in pybullet (clutter removal / ordered grasping, SR and CR)",
+        description="Load each scene's objects into pybullet, render the camera frame (synth's renderer and "
+        "depth noise), predict, execute the best collision-free grasp with a free-floating "
+        "parallel-jaw gripper (approach, close, lift 15 cm, hold, shake), remove what was lifted, "
+        "repeat. Writes OUT/report.md (paper Tables IV/V layout), OUT/report.json, "
+        "OUT/contact_sheet.png and one JSON per scene (rerun the command to resume).",
+    )
+    p.add_argument("--dataset", required=True, type=Path, help="dataset root (GraspNet layout with models/)")
+    p.add_argument(
+        "--split", default="test_novel", choices=SPLIT_CHOICES, help="scenes (default: test_novel)"
+    )
+    p.add_argument("--scenes", default=None, help="scene ids instead of the split's: '190-192,195'")
+    p.add_argument("--max-scenes", type=int, default=None, help="only the first N scenes")
+    p.add_argument("--camera", default="realsense", help="camera folder (default: realsense)")
+    p.add_argument(
+        "--predictor",
+        choices=PREDICTOR_NAMES,
+        default="model",
+        help="model (--checkpoint), oracle (ground-truth label grasps) or random (default: model)",
+    )
+    p.add_argument(
+        "--order",
+        default=None,
+        help="ordered grasping: object ids or names, comma-separated, or 'random' (default: clutter removal)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
+    p.add_argument(
+        "--extra-attempts",
+        type=int,
+        default=2,
+        help="clutter removal: attempts allowed beyond the number of objects (default 2)",
+    )
+    p.add_argument("--target-attempts", type=int, default=2, help="ordered: tries per target (default 2)")
+    p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
+    add_predictor_arguments(p)
+    p.set_defaults(func=run)
+
+
+def _scene_ids(args: argparse.Namespace) -> tuple[int, ...]:
+    from edgegrasp.cli.eval import parse_scene_ids
+    from edgegrasp.data.graspnet import GraspNetDataset
+
+    if args.scenes is not None:
+        ids = parse_scene_ids(args.scenes)
+    else:
+        dataset = GraspNetDataset(args.dataset, args.camera)
+        on_disk = set(dataset.scenes_on_disk())
+        ids = [i for i in dataset.scene_ids(args.split) if i in on_disk]
+    if args.max_scenes is not None:
+        if args.max_scenes < 1:
+            raise ValueError(f"--max-scenes must be ≥ 1, got {args.max_scenes}")
+        ids = ids[: args.max_scenes]
+    return tuple(ids)
+
+
+def _predictor(args: argparse.Namespace):
+    from edgegrasp.data.graspnet import GraspNetDataset
+    from edgegrasp.sim.predictors import ModelPredictor, OraclePredictor, RandomPredictor
+
+    if args.predictor == "oracle":
+        return OraclePredictor(GraspNetDataset(args.dataset, args.camera)), {"name": "oracle"}
+    if args.predictor == "random":
+        return RandomPredictor(), {"name": "random"}
+    predictor = predictor_from_args(args)
+    info = run_info(predictor)
+    return ModelPredictor(predictor), {
+        "name": f"model ({info['model']})",
+        "checkpoint": info["checkpoint"],
+        "weights_sha256": predictor.weights_sha256()[:16],
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from edgegrasp.sim.episode import EpisodeConfig
+    from edgegrasp.sim.runner import RunSettings, parse_order, run_simgrasp
+
+    order = parse_order(args.order)
+    scene_ids = _scene_ids(args)
+    episode = EpisodeConfig(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts)
+    predictor, info = _predictor(args)
+    settings = RunSettings(
+        dataset=args.dataset,
+        scene_ids=scene_ids,
+        out=args.out,
+        predictor=info,
+        order=order,
+        camera=args.camera,
+        seed=args.seed,
+        episode=episode,
+        images=not args.no_images,
+        progress=not args.no_progress,
+    )
+    results, paths = run_simgrasp(settings, predictor)
+    attempts = sum(len(r.attempts) for r in results)
+    successes = sum(r.successes for r in results)
+    objects = sum(r.num_objects for r in results)
+    print(
+        f"{len(results)} scene(s), {attempts} attempts, {successes} successes: "
+        f"SR {successes / max(attempts, 1):.1%}, CR {min(1.0, successes / max(objects, 1)):.1%} (pooled)"
+    )
+    print(f"report: {paths['markdown']}")
+    return 0

@@ -1,0 +1,369 @@
+"""One scene's episode: clutter removal (paper Table IV) or ordered grasping (Table V).
+
+Loop: render the frame → predict → choose the first of the predictor's grasps (best first) that the
+observed cloud does not collide with (``ModelFreeCollisionDetector``, what a robot knows; the best one
+when none is free) → execute it in pybullet → take lifted objects out → repeat.
+
+- **clutter removal** (``targets`` None): until the table is clear, ``len(objects) + extra_attempts``
+  attempts, or ``max_consecutive_failures`` failures in a row; any lifted object is a success.
+- **ordered grasping** (``targets`` given): the targets in order, each with up to ``target_attempts``
+  tries; the predictor gets the target's mask; only lifting the target is a success (lifting another
+  object is ``missed``, and that object leaves the scene).
+
+Metrics (the paper's, after [17], [20]): SR = successful attempts / attempts, CR = successful attempts /
+objects (clutter) or targets (ordered). A predictor that returns no grasp costs an attempt (``no_grasp``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from edgegrasp.errors import InputError
+from edgegrasp.grasp.collision import COLLISION_THRESH, ModelFreeCollisionDetector
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.sim.gripper import GraspOutcome
+from edgegrasp.sim.predictors import Predictor
+from edgegrasp.sim.world import Observation, SimWorld
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Attempt limits and grasp choice.
+
+    Attributes:
+        extra_attempts: clutter removal may take this many attempts more than there are objects.
+        max_consecutive_failures: clutter removal stops after this many failures in a row.
+        target_attempts: tries per target in ordered grasping.
+        max_candidates: the predictor's best grasps examined by the collision check.
+        collision_thresh: occupied share of the gripper's voxels that still counts as collision-free
+            (``grasp.collision``; GSNet's 0.01).
+        stop_on_no_grasp: after a predictor returned no grasp (one failed attempt), end the clutter-removal
+            episode, or the current target's tries in ordered grasping (a
+            re-render of the same scene would mostly give the same answer).
+        repeat_translation, repeat_rotation_deg: a candidate this close (m, and degrees) to a grasp that
+            failed earlier in the episode is not tried again (for every predictor alike).
+    """
+
+    extra_attempts: int = 2
+    max_consecutive_failures: int = 3
+    target_attempts: int = 2
+    max_candidates: int = 50
+    collision_thresh: float = COLLISION_THRESH
+    stop_on_no_grasp: bool = True
+    repeat_translation: float = 0.01
+    repeat_rotation_deg: float = 15.0
+
+    def __post_init__(self) -> None:
+        for name in ("extra_attempts", "max_consecutive_failures", "target_attempts", "max_candidates"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < (0 if name == "extra_attempts" else 1):
+                raise InputError(
+                    f"EpisodeConfig.{name} must be an integer ≥ "
+                    f"{0 if name == 'extra_attempts' else 1}, got {value!r}"
+                )
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The grasp chosen from a prediction.
+
+    Attributes:
+        grasp: one grasp (camera frame) or None (the predictor returned none).
+        candidates: grasps the predictor returned.
+        collision_free: whether the chosen grasp passed the point-cloud check.
+    """
+
+    grasp: GraspSet | None
+    candidates: int
+    collision_free: bool
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One executed (or failed-before-execution) attempt.
+
+    Attributes:
+        index: attempt number in the scene, from 0.
+        target: the target object (ordered grasping) or None.
+        reason: ``success`` or the failure reason.
+        held_ids: objects lifted out.
+        left_table: objects that left the table during the attempt (removed, not counted).
+        grasp: the executed grasp as graspnetAPI's 17 numbers (camera frame) or None.
+        candidates: grasps the predictor returned.
+        collision_free: the grasp passed the point-cloud check.
+        detail: a line about what happened.
+        predict_s, sim_s: wall time of the prediction and of the simulation, s.
+        image: the attempt's picture, relative to the output folder ('' when none).
+    """
+
+    index: int
+    target: int | None
+    reason: str
+    held_ids: tuple[int, ...]
+    left_table: tuple[int, ...]
+    grasp: list[float] | None
+    candidates: int
+    collision_free: bool
+    detail: str
+    predict_s: float
+    sim_s: float
+    image: str = ""
+
+    @property
+    def success(self) -> bool:
+        return self.reason == "success"
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One scene's episode.
+
+    Attributes:
+        scene_id: dataset scene id.
+        mode: ``clutter`` or ``ordered``.
+        predictor: the predictor's name.
+        object_ids: objects on the table after loading.
+        targets: ordered grasping's targets (empty for clutter removal).
+        attempts: every attempt.
+        removed: objects lifted out (the targets only count for CR in ordered grasping).
+        left_table: objects that left the table (at loading or during attempts).
+        wall_s: wall time of the episode, s.
+    """
+
+    scene_id: int
+    mode: str
+    predictor: str
+    object_ids: tuple[int, ...]
+    targets: tuple[int, ...]
+    attempts: tuple[Attempt, ...]
+    removed: tuple[int, ...]
+    left_table: tuple[int, ...]
+    wall_s: float
+
+    @property
+    def num_objects(self) -> int:
+        """N_no: the objects (clutter) or targets (ordered) to remove."""
+        return len(self.targets) if self.mode == "ordered" else len(self.object_ids)
+
+    @property
+    def successes(self) -> int:
+        return sum(a.success for a in self.attempts)
+
+    @property
+    def success_rate(self) -> float:
+        """SR = N_sa / N_ta (0 without attempts)."""
+        return self.successes / len(self.attempts) if self.attempts else 0.0
+
+    @property
+    def completion_rate(self) -> float:
+        """CR = N_sa / N_no (0 without objects)."""
+        return min(1.0, self.successes / self.num_objects) if self.num_objects else 0.0
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out.update(
+            successes=self.successes,
+            success_rate=self.success_rate,
+            completion_rate=self.completion_rate,
+            num_objects=self.num_objects,
+        )
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> EpisodeResult:
+        attempts = tuple(
+            Attempt(**{**a, "held_ids": tuple(a["held_ids"]), "left_table": tuple(a["left_table"])})
+            for a in data["attempts"]
+        )
+        return cls(
+            scene_id=int(data["scene_id"]),
+            mode=data["mode"],
+            predictor=data["predictor"],
+            object_ids=tuple(data["object_ids"]),
+            targets=tuple(data["targets"]),
+            attempts=attempts,
+            removed=tuple(data["removed"]),
+            left_table=tuple(data["left_table"]),
+            wall_s=float(data["wall_s"]),
+        )
+
+
+def near_failed(grasps: GraspSet, failed: GraspSet, config: EpisodeConfig) -> np.ndarray:
+    """(N,) bool: the grasp lies within the repeat thresholds of one of the ``failed`` ones (same frame)."""
+    if len(failed) == 0 or len(grasps) == 0:
+        return np.zeros(len(grasps), bool)
+    dist = np.linalg.norm(grasps.translations[:, None] - failed.translations[None], axis=2)  # (N, F)
+    cos = (np.einsum("nij,fij->nf", grasps.rotations, failed.rotations) - 1) / 2
+    angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return ((dist < config.repeat_translation) & (angle < config.repeat_rotation_deg)).any(axis=1)
+
+
+def choose_grasp(
+    grasps: GraspSet,
+    observation: Observation,
+    config: EpisodeConfig,
+    failed: GraspSet | None = None,
+    exact_check=None,
+) -> Choice:
+    """The first of the predictor's best ``max_candidates`` grasps (not near an earlier ``failed`` one)
+    that the observed cloud does not collide with; the first one when all collide; None when none.
+
+    ``exact_check`` (``grasp -> bool``, the ground-truth oracle's privilege): the first candidate it
+    passes instead, before the cloud test.
+    """
+    n = len(grasps)
+    if failed is not None and n:
+        grasps = grasps[~near_failed(grasps, failed, config)]
+    if len(grasps) == 0:
+        return Choice(None, n, False)
+    top = grasps[: config.max_candidates]
+    if exact_check is not None:
+        for k in range(len(top)):
+            if exact_check(top[k : k + 1]):
+                return Choice(top[k : k + 1], n, True)
+    points = observation.scene_points()
+    if len(points) == 0:
+        return Choice(top[:1], n, False)
+    result = ModelFreeCollisionDetector(points).detect(top, collision_thresh=config.collision_thresh)
+    free = np.flatnonzero(~result.collision)
+    if len(free) == 0:
+        return Choice(top[:1], n, False)
+    return Choice(top[int(free[0]) : int(free[0]) + 1], n, True)
+
+
+@dataclass
+class _State:
+    """Mutable bookkeeping of a running episode."""
+
+    attempts: list[Attempt] = field(default_factory=list)
+    removed: list[int] = field(default_factory=list)
+    left_table: list[int] = field(default_factory=list)
+    failures_in_row: int = 0
+    failed: list[np.ndarray] = field(default_factory=list)
+    """Failed grasps as graspnetAPI 17-column rows, camera frame (the camera does not move)."""
+
+
+class Episode:
+    """Runs one scene.
+
+    Args:
+        world: the loaded scene.
+        predictor: the grasp source.
+        config: limits.
+        seed: the episode's seed (each attempt renders with ``[seed, attempt]``).
+        on_attempt: called with ``(attempt index, observation, choice, outcome)`` after each attempt; it
+            returns the picture's relative path (or '').
+    """
+
+    def __init__(
+        self, world: SimWorld, predictor: Predictor, config: EpisodeConfig, seed: int, on_attempt=None
+    ) -> None:
+        self.world = world
+        self.predictor = predictor
+        self.config = config
+        self.seed = seed
+        self.on_attempt = on_attempt
+        self.state = _State(left_table=list(world.left_table))
+
+    def _attempt(self, target: int | None) -> Attempt:
+        index = len(self.state.attempts)
+        rng = np.random.default_rng([self.seed, index])
+        observation = self.world.observe(rng, target)
+        t0 = time.perf_counter()
+        grasps = self.predictor.predict(observation, rng)
+        failed = GraspSet.from_array(np.array(self.state.failed).reshape(-1, 17))
+        exact = self.world.sweep_is_free if getattr(self.predictor, "privileged", False) else None
+        choice = choose_grasp(grasps, observation, self.config, failed, exact)
+        t1 = time.perf_counter()
+        if choice.grasp is None:
+            outcome, gone = GraspOutcome("no_grasp", detail="the predictor returned no grasp"), []
+        else:
+            outcome, gone = self.world.execute(choice.grasp, target)
+        t2 = time.perf_counter()
+        image = self.on_attempt(index, observation, choice, outcome) if self.on_attempt else ""
+        attempt = Attempt(
+            index=index,
+            target=target,
+            reason=outcome.reason,
+            held_ids=tuple(outcome.held_ids),
+            left_table=tuple(gone),
+            grasp=None if choice.grasp is None else [float(v) for v in choice.grasp.to_array(np.float64)[0]],
+            candidates=choice.candidates,
+            collision_free=choice.collision_free,
+            detail=outcome.detail,
+            predict_s=t1 - t0,
+            sim_s=t2 - t1,
+            image=image or "",
+        )
+        self.state.attempts.append(attempt)
+        self.state.removed.extend(outcome.held_ids)
+        self.state.left_table.extend(gone)
+        self.state.failures_in_row = 0 if attempt.success else self.state.failures_in_row + 1
+        if not attempt.success and attempt.grasp is not None:
+            self.state.failed.append(np.array(attempt.grasp))
+        return attempt
+
+    def run_clutter(self) -> None:
+        cfg = self.config
+        limit = len(self.world.object_ids) + cfg.extra_attempts
+        while (
+            self.world.object_ids
+            and len(self.state.attempts) < limit
+            and self.state.failures_in_row < cfg.max_consecutive_failures
+        ):
+            if self._attempt(None).reason == "no_grasp" and cfg.stop_on_no_grasp:
+                break
+
+    def run_ordered(self, targets: tuple[int, ...]) -> None:
+        for target in targets:
+            for _ in range(self.config.target_attempts):
+                if target not in self.world.object_ids:
+                    break
+                attempt = self._attempt(target)
+                if attempt.success or (attempt.reason == "no_grasp" and self.config.stop_on_no_grasp):
+                    break
+
+    def result(
+        self, mode: str, targets: tuple[int, ...], object_ids: tuple[int, ...], wall_s: float
+    ) -> EpisodeResult:
+        s = self.state
+        return EpisodeResult(
+            scene_id=self.world.spec.scene_id,
+            mode=mode,
+            predictor=self.predictor.name,
+            object_ids=object_ids,
+            targets=targets,
+            attempts=tuple(s.attempts),
+            removed=tuple(s.removed),
+            left_table=tuple(s.left_table),
+            wall_s=wall_s,
+        )
+
+
+def run_episode(
+    world: SimWorld,
+    predictor: Predictor,
+    config: EpisodeConfig,
+    seed: int,
+    targets: tuple[int, ...] | None = None,
+    on_attempt=None,
+) -> EpisodeResult:
+    """Clutter removal (``targets`` None) or ordered grasping of ``targets`` on a loaded world."""
+    t0 = time.perf_counter()
+    objects = world.object_ids
+    episode = Episode(world, predictor, config, seed, on_attempt)
+    if targets is None:
+        episode.run_clutter()
+        return episode.result("clutter", (), objects, time.perf_counter() - t0)
+    targets = tuple(t for t in targets if t in objects)
+    episode.run_ordered(targets)
+    return episode.result("ordered", targets, objects, time.perf_counter() - t0)
+
+
+def image_path(scene_id: int, index: int) -> Path:
+    """An attempt's picture, relative to the output folder."""
+    return Path("scenes") / f"scene_{scene_id:04d}" / f"attempt_{index:02d}.png"
