@@ -215,6 +215,57 @@ def test_jpeg_changes_bytes_but_keeps_the_mean():
     np.testing.assert_allclose(out.reshape(-1, 3).mean(0), img.reshape(-1, 3).mean(0), atol=3.0)
 
 
+# ========================================================================================= fast PNG
+@pytest.mark.parametrize("shape", [(1, 1), (3, 5), (37, 64), (90, 160)])
+def test_fast_rgb_png_reads_back_exactly_and_is_deterministic(shape, tmp_path):
+    from PIL import Image
+
+    from edgegrasp.data.images import read_rgb
+    from edgegrasp.synth.png import encode_rgb_png, write_rgb_fast
+
+    rng = np.random.default_rng(sum(shape))
+    smooth = np.broadcast_to(np.linspace(0, 255, shape[1], dtype=np.uint8)[None, :, None], (*shape, 3))
+    for img in (rng.integers(0, 256, (*shape, 3)).astype(np.uint8), np.ascontiguousarray(smooth)):
+        path = write_rgb_fast(tmp_path / "x.png", img)
+        np.testing.assert_array_equal(read_rgb(path), img)
+        with Image.open(path) as opened:
+            assert opened.mode == "RGB" and opened.size == (shape[1], shape[0])
+        assert encode_rgb_png(img) == path.read_bytes()
+    with pytest.raises(InputError, match="uint8"):
+        encode_rgb_png(np.zeros((4, 4, 3), np.float32))
+    with pytest.raises(InputError, match="3"):
+        encode_rgb_png(np.zeros((4, 4), np.uint8))
+
+
+def test_texture_files_render_like_the_png_ones(monkeypatch):
+    """Textures go to pybullet as uncompressed BMP files: the render is the one a PNG texture gives."""
+    from PIL import Image
+
+    from edgegrasp.synth.render import RenderLook, SceneRenderer, look_at
+
+    k = GRASPNET_REALSENSE.scaled(160, 90)
+    tex = make_texture("photo", 128, np.random.default_rng(1))
+    cam = look_at(np.array([0.3, 0.1, 0.5]), np.zeros(3))
+
+    def shot():
+        with SceneRenderer([], np.zeros((0, 4, 4)), look=RenderLook(textured_table=True)) as r:
+            r.set_table_texture(tex)
+            return r.render(cam, k, np.random.default_rng(0)).rgb
+
+    bmp = shot()
+
+    def png_texture(self, image):
+        path = str(Path(self._tmp.name) / f"tex_{self._textures}.png")
+        Image.fromarray(np.ascontiguousarray(image)).save(path)
+        self._textures += 1
+        return self._client.loadTexture(path)
+
+    monkeypatch.setattr(SceneRenderer, "_load_texture", png_texture)
+    png = shot()
+    assert bmp.std() > 5  # the texture is visible
+    np.testing.assert_array_equal(bmp, png)
+
+
 # ======================================================================================= depth dropout
 def test_surface_dropout_drops_dark_and_shiny_pixels_only():
     cfg = DepthNoiseConfig()
@@ -568,6 +619,67 @@ def test_fixture_pixels_are_labelled_background(datasets):
                 f"{np.unique(fixture_labels[fixture_labels != 0])}"
             )
     assert n_fixture_pixels > 2000, f"fixtures barely visible ({n_fixture_pixels} px)"
+
+
+def test_random_datasets_are_deterministic_by_seed(datasets, tmp_path):
+    """The same seed makes the same random-appearance files, byte for byte (the .mat header holds the
+    date); the colour PNGs (``synth.png``) are ordinary RGB PNGs."""
+    rnd, _ = datasets
+    again = tmp_path / "again"
+    again.mkdir()
+    for part in ("models", "grasp_label"):
+        shutil.copytree(rnd / part, again / part)
+    shutil.copytree(state_dir(rnd) / "objects", state_dir(again) / "objects")
+    assert run_synth(again, RANDOM_TINY, progress=False).scenes_made == 2
+    files = sorted(p.relative_to(rnd) for p in (rnd / "scenes").rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(again) for p in (again / "scenes").rglob("*") if p.is_file())
+    assert any(f.suffix == ".png" and "rgb" in f.parts for f in files)
+    for f in files:
+        a, b = (rnd / f).read_bytes(), (again / f).read_bytes()
+        if f.suffix == ".mat":  # MATLAB 5 header: 116 bytes of text with the creation date
+            a, b = a[116:], b[116:]
+        assert a == b, f"{f} differs between two runs with the same seed"
+    for p in sorted((state_dir(rnd) / "visual").glob("*")):
+        assert p.read_bytes() == (state_dir(again) / "visual" / p.name).read_bytes()
+
+
+def test_random_frames_hold_the_files_write_frame_writes(datasets, tmp_path):
+    """``write_frame`` with synth's fast colour encoder (random views) writes what the default writes: the
+    same files, the same bytes but for the colour PNG's encoding, which decodes to the same image."""
+    from edgegrasp.data.graspnet_writer import GraspNetWriter
+    from edgegrasp.data.images import read_depth, read_rgb
+    from edgegrasp.synth.png import write_rgb_fast
+
+    rnd, _ = datasets
+    ds = GraspNetDataset(rnd)
+    frame = ds.frame(0, 1)
+    k = ds.intrinsics(0, 1)
+    ids = ds.object_ids(0)
+    poses = {i: np.eye(4) for i in ids}
+    depth = read_depth(ds.layout.depth(0, 1))
+    label = frame.label
+    roots = {}
+    for how in ("write_frame", "random"):
+        root = tmp_path / how
+        writer = GraspNetWriter(root, "realsense")
+        writer.write_scene(0, ids, k.matrix, np.eye(4)[None].repeat(2, 0), np.eye(4))
+        args = (0, 1, frame.rgb, depth, label, poses, k, 1000.0)
+        if how == "random":
+            writer.write_frame(*args, object_names={i: f"obj{i}" for i in ids}, rgb_writer=write_rgb_fast)
+        else:
+            writer.write_frame(*args, object_names={i: f"obj{i}" for i in ids})
+        roots[how] = root
+    a, b = roots["write_frame"], roots["random"]
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    for f in files:
+        x, y = (a / f).read_bytes(), (b / f).read_bytes()
+        if "rgb" in f.parts:
+            np.testing.assert_array_equal(read_rgb(a / f), read_rgb(b / f))
+            continue
+        if f.suffix == ".mat":
+            x, y = x[116:], y[116:]
+        assert x == y, f
 
 
 def test_resuming_with_the_same_args_makes_nothing_new(datasets):

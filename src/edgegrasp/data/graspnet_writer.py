@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -135,6 +136,7 @@ class GraspNetWriter:
         intrinsics: CameraIntrinsics,
         factor_depth: float = GRASPNET_FACTOR_DEPTH,
         object_names: dict[int, str] | None = None,
+        rgb_writer: Callable[[Path, np.ndarray], object] | None = None,
     ) -> Path:
         """rgb/depth/label PNGs, ``meta/NNNN.mat`` and ``annotations/NNNN.xml`` of one frame.
 
@@ -147,6 +149,8 @@ class GraspNetWriter:
             intrinsics: camera of the images (size must match).
             factor_depth: depth units per metre.
             object_names: optional ``<obj_name>`` per id (default ``NNN``).
+            rgb_writer: ``(path, rgb)`` that writes the colour PNG (default ``images.write_rgb``; synth's
+                random look passes a faster encoder of the same image).
         Returns:
             The camera folder of the scene.
         """
@@ -166,7 +170,7 @@ class GraspNetWriter:
             if unknown:
                 raise InputError(f"write_frame: label image has object id(s) {unknown} without a pose")
         names = object_names or {}
-        write_rgb(self.layout.rgb(scene_id, ann_id), rgb)
+        (rgb_writer or write_rgb)(self.layout.rgb(scene_id, ann_id), rgb)
         write_depth(self.layout.depth(scene_id, ann_id), depth)
         write_label(self.layout.label(scene_id, ann_id), label)
         write_meta(self.layout.meta(scene_id, ann_id), ordered, intrinsics.matrix, factor_depth)

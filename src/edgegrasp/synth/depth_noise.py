@@ -192,12 +192,13 @@ def surface_dropout(
     rgb: np.ndarray, rng: np.random.Generator, config: DepthNoiseConfig, px: float
 ) -> np.ndarray:
     """(H, W) bool: dark or highlight pixels whose depth is lost (step 6 of the module docstring)."""
-    luma = np.asarray(rgb, np.float32) @ np.asarray(LUMA_WEIGHTS, np.float32) / 255.0
+    # Rec. 601 luminance in 0-255 (Pillow's "L" conversion, in C: R·299/1000 + G·587/1000 + B·114/1000)
+    luma = np.asarray(Image.fromarray(np.ascontiguousarray(rgb, np.uint8), mode="RGB").convert("L"))
     h, w = luma.shape
     cell = max(1, int(round(config.dropout_cell * px)))
     coarse = rng.random((h // cell + 2, w // cell + 2), dtype=np.float32)
     size = (coarse.shape[1] * cell, coarse.shape[0] * cell)  # bilinear upsampling by Pillow (fast, C)
     field = np.asarray(Image.fromarray(coarse, mode="F").resize(size, Image.Resampling.BILINEAR))[:h, :w]
-    dark = (luma < config.dark_luminance) & (field < config.dark_drop_prob)
-    shiny = (luma > config.shiny_luminance) & (field < config.shiny_drop_prob)
+    dark = (luma < config.dark_luminance * 255.0) & (field < config.dark_drop_prob)
+    shiny = (luma > config.shiny_luminance * 255.0) & (field < config.shiny_drop_prob)
     return dark | shiny

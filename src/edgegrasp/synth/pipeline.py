@@ -29,6 +29,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,7 @@ from edgegrasp.synth.appearance import (
 from edgegrasp.synth.depth_noise import add_depth_noise
 from edgegrasp.synth.fixtures import SceneFixtures, sample_fixtures
 from edgegrasp.synth.objects import LibraryEntry, MeshReport, build_library, clean_mesh, dense_mesh
+from edgegrasp.synth.png import write_rgb_fast
 from edgegrasp.synth.presets import SPLIT_OBJECTS, SynthConfig
 from edgegrasp.synth.render import GRASPNET_REALSENSE, RenderLook, SceneRenderer, sample_camera_poses
 from edgegrasp.synth.scene import VHACD_TMP_SUFFIX, drop_and_settle, physics_object_for
@@ -317,7 +319,9 @@ def _render_views(
             depth_units = np.clip(np.round(depth * DEPTH_UNITS_PER_M), 0, MAX_DEPTH_UNITS).astype(np.uint16)
             table_to_cam = invert_transform(cam)
             poses = {i: table_to_cam @ p for i, p in zip(scene.obj_ids, scene.obj_poses)}
-            writer.write_frame(
+            # a noisy random image costs Pillow's PNG encoder 4x a plain one: synth.png writes it instead
+            write = partial(writer.write_frame, rgb_writer=write_rgb_fast if look_cfg.random else None)
+            write(
                 scene.plan.scene_id,
                 view,
                 rgb,

@@ -282,8 +282,10 @@ class SceneRenderer:
         if isinstance(image, str):
             path = image
         else:
-            path = str(Path(self._tmp.name) / f"tex_{self._textures}.png")
-            Image.fromarray(np.ascontiguousarray(image)).save(path, compress_level=1)
+            # uncompressed BMP: 20x faster to write than a PNG and faster for pybullet (stb_image) to
+            # read; a temporary file, read once
+            path = str(Path(self._tmp.name) / f"tex_{self._textures}.bmp")
+            Image.fromarray(np.ascontiguousarray(image, np.uint8)).save(path)
         self._textures += 1
         return self._client.loadTexture(path)
 
