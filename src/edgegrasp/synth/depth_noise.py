@@ -184,10 +184,6 @@ def add_depth_noise(
     return np.clip(z, 0.0, None).astype(np.float32)
 
 
-LUMA_WEIGHTS = (0.299, 0.587, 0.114)
-"""Rec. 601 luminance weights of R, G, B."""
-
-
 def surface_dropout(
     rgb: np.ndarray, rng: np.random.Generator, config: DepthNoiseConfig, px: float
 ) -> np.ndarray:
