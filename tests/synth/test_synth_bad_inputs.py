@@ -255,15 +255,19 @@ def test_an_unexpected_item_failure_through_the_cli_is_one_line_and_exit_2(tmp_p
 
 def test_ctrl_c_prints_one_line_exits_130_and_the_run_resumes(tmp_path):
     out = tmp_path / "ds"
-    cmd = [sys.executable, "-m", "edgegrasp.cli.main", "synth", str(out), "--workers", "2", *FAST]
+    # enough label work (3 scenes of objects, 48 label points each) that the run is still busy when the
+    # first object is done, however fast the machine: the interrupt lands in the object stage
+    slower = [*FAST, "--scenes", "3", "--points-per-object", "48"]
+    cmd = [sys.executable, "-m", "edgegrasp.cli.main", "synth", str(out), "--workers", "2", *slower]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
     )
     deadline = time.time() + 120
-    while not (out / "object_library.json").is_file() and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
-    time.sleep(2.0)  # the workers are labelling objects
+    objects_done = out / ".synth" / "objects"
+    while time.time() < deadline and proc.poll() is None and not list(objects_done.glob("*.json")):
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be interrupted"
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole foreground process group
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
