@@ -261,7 +261,15 @@ def test_ctrl_c_prints_one_line_exits_130_and_the_run_resumes(tmp_path):
     cmd = [sys.executable, "-m", "edgegrasp.cli.main", "synth", str(out), "--workers", "2", *slower]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+        # a job started in the background by a non-interactive shell (nohup, CI) inherits SIGINT ignored,
+        # and Python then installs no KeyboardInterrupt handler: give the child Ctrl-C's default back
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.time() + 120
     objects_done = out / ".synth" / "objects"
