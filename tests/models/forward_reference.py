@@ -177,7 +177,7 @@ def training_outputs(model: EdgeGrasp, ref: dict, teacher: bool) -> tuple[dict[s
     task.teacher_masks = teacher
     out = task(train_batch(ref), generator=torch.Generator().manual_seed(0))
     out["loss"].backward()
-    result = {f"loss.{k}": v.detach() for k, v in out.items() if k != "seeds_valid"}
+    result = {f"loss.{k}": v.detach() for k, v in out.items()}
     grads = [(name, p.grad) for name, p in model.named_parameters() if p.grad is not None]
     result["grad_norms"] = torch.stack([g.detach().double().norm() for _, g in grads])
     return result, [recorded_name(name) for name, _ in grads]
