@@ -70,7 +70,6 @@ class SimGripperConfig:
         reach_tolerance: the gripper must end the approach within this distance of the grasp pose, m
             (further: something blocked it, ``collided``).
         success_lift_fraction: a held object must rise by this share of ``lift_height``.
-        time_step: simulation step, s.
     """
 
     spec: GripperSpec = GRASPNET_GRIPPER
@@ -94,7 +93,6 @@ class SimGripperConfig:
     sweep_step: float = 0.005
     reach_tolerance: float = 0.01
     success_lift_fraction: float = 0.5
-    time_step: float = 1.0 / 240.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -110,7 +108,6 @@ class SimGripperConfig:
             "constraint_force",
             "sweep_step",
             "reach_tolerance",
-            "time_step",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
@@ -288,6 +285,8 @@ class SimGripper:
 
         self.client = client
         self.config = config
+        self.time_step = float(client.getPhysicsEngineParameters()["fixedTimeStep"])
+        """The client's simulation step, s (the world sets it; the gripper's motions are timed by it)."""
         self._tmp = tempfile.TemporaryDirectory(prefix="edgegrasp_gripper_")
         urdf = Path(self._tmp.name) / "gripper.urdf"
         urdf.write_text(gripper_urdf(config.spec, config))
@@ -365,14 +364,14 @@ class SimGripper:
             run.steps += 1
 
     def _wait(self, seconds: float, run: _Run) -> None:
-        for _ in range(int(round(seconds / self.config.time_step))):
+        for _ in range(int(round(seconds / self.time_step))):
             self.client.stepSimulation()
             run.steps += 1
 
     def _segment(self, start: np.ndarray, end: np.ndarray, speed: float) -> np.ndarray:
         """(K, 4, 4) poses from ``start`` to ``end`` (same rotation) at ``speed`` m/s."""
         distance = float(np.linalg.norm(end[:3, 3] - start[:3, 3]))
-        k = max(1, int(np.ceil(distance / speed / self.config.time_step)))
+        k = max(1, int(np.ceil(distance / speed / self.time_step)))
         poses = np.repeat(start[None], k, axis=0)
         s = (np.arange(1, k + 1) / k)[:, None]
         poses[:, :3, 3] = start[:3, 3] + s * (end[:3, 3] - start[:3, 3])
@@ -382,7 +381,7 @@ class SimGripper:
         cfg = self.config
         if cfg.shake_cycles == 0 or cfg.shake_amplitude == 0 or cfg.shake_frequency == 0:
             return centre[None]
-        k = int(round(1.0 / cfg.shake_frequency / cfg.time_step))
+        k = int(round(1.0 / cfg.shake_frequency / self.time_step))
         phase = np.sin(2 * np.pi * np.arange(1, k + 1) / k)
         out = []
         for cycle in range(cfg.shake_cycles):
@@ -476,7 +475,7 @@ class SimGripper:
         self._follow(self._segment(end, top, cfg.lift_speed), run)
         self._wait(cfg.hold_s, run)
         self._follow(self._shake_poses(top), run)
-        self._follow(top[None].repeat(int(round(0.1 / cfg.time_step)), axis=0), run)
+        self._follow(top[None].repeat(int(round(0.1 / self.time_step)), axis=0), run)
         return self._judge(object_bodies, target, touched, run)
 
     def _judge(

@@ -36,7 +36,7 @@ from edgegrasp.sim.errors import MissingModelsError
 from edgegrasp.sim.gripper import GraspOutcome, SimGrasp, SimGripper, SimGripperConfig
 from edgegrasp.synth.depth_noise import DepthNoiseConfig, add_depth_noise
 from edgegrasp.synth.render import SceneRenderer
-from edgegrasp.synth.scene import PhysicsObject, add_table, connect
+from edgegrasp.synth.scene import PhysicsConfig, PhysicsObject, add_table, connect
 
 log = logging.getLogger(__name__)
 
@@ -62,29 +62,20 @@ class WorldConfig:
     """Physics and camera of the simulated scenes.
 
     Attributes:
-        object_mass: mass of every object, kg (``synth``'s 0.1).
-        object_friction: lateral friction of objects and table.
-        rolling_friction, spinning_friction: contact friction coefficients.
-        time_step: simulation step, s.
+        physics: ``synth``'s physics (object mass, friction coefficients, time step, and the table bounds
+            ``keep_radius`` / ``min_height`` past which an object left the table): the scenes are replayed
+            with the physics they were settled in.
         settle_s: simulated time after loading the scene (objects come to rest on the table), s.
         after_attempt_s: simulated time after each attempt, s.
-        keep_radius: an object farther than this from the table centre (x/y) left the table, m.
-        min_height: an object whose centre is below this fell through or off the table, m.
         vhacd_resolution: voxel resolution of pybullet's V-HACD for meshes without a cached decomposition.
         noise: the depth-noise model of the renders (``synth``'s).
         mask_dilation_px: the target mask (label image) grows by this many pixels.
         gripper: the simulated gripper.
     """
 
-    object_mass: float = 0.1
-    object_friction: float = 0.8
-    rolling_friction: float = 0.002
-    spinning_friction: float = 0.002
-    time_step: float = 1.0 / 240.0
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     settle_s: float = 1.0
     after_attempt_s: float = 0.5
-    keep_radius: float = 0.3
-    min_height: float = -0.01
     vhacd_resolution: int = 100_000
     noise: DepthNoiseConfig = field(default_factory=DepthNoiseConfig)
     mask_dilation_px: int = 2
@@ -262,9 +253,9 @@ class SimWorld:
         self.client = connect()
         c = self.client
         c.setGravity(0, 0, -9.81)
-        c.setTimeStep(config.time_step)
+        c.setTimeStep(config.physics.time_step)
         self.table = add_table(c)
-        c.changeDynamics(self.table, -1, lateralFriction=config.object_friction)
+        c.changeDynamics(self.table, -1, lateralFriction=config.physics.lateral_friction)
         self._com: dict[int, np.ndarray] = {}
         self.bodies: dict[int, int] = {}
         for obj_id in spec.object_ids:
@@ -277,12 +268,12 @@ class SimWorld:
     def _add_object(self, obj_id: int, cache_dir: Path) -> int:
         import pybullet
 
-        cfg, c = self.config, self.client
+        cfg, c = self.config.physics, self.client
         com = _centre_of_mass(self.spec.model_files[obj_id])
         self._com[obj_id] = com
         shape = c.createCollisionShape(
             pybullet.GEOM_MESH,
-            fileName=str(collision_file(self.spec, obj_id, cache_dir, cfg.vhacd_resolution)),
+            fileName=str(collision_file(self.spec, obj_id, cache_dir, self.config.vhacd_resolution)),
         )
         pose = self.spec.poses[obj_id] @ make_transform(np.eye(3), com)  # world pose of the COM frame
         body = c.createMultiBody(
@@ -295,7 +286,7 @@ class SimWorld:
         c.changeDynamics(
             body,
             -1,
-            lateralFriction=cfg.object_friction,
+            lateralFriction=cfg.lateral_friction,
             rollingFriction=cfg.rolling_friction,
             spinningFriction=cfg.spinning_friction,
         )
@@ -318,7 +309,7 @@ class SimWorld:
         return tuple(i for i in self.spec.object_ids if i in self.bodies)
 
     def step(self, seconds: float) -> None:
-        for _ in range(int(round(seconds / self.config.time_step))):
+        for _ in range(int(round(seconds / self.config.physics.time_step))):
             self.client.stepSimulation()
 
     def pose(self, obj_id: int) -> np.ndarray:
@@ -337,7 +328,7 @@ class SimWorld:
 
     def drop_fallen(self) -> list[int]:
         """Remove the objects that left the table (``keep_radius``, ``min_height``); their ids."""
-        cfg = self.config
+        cfg = self.config.physics
         gone = []
         for obj_id in self.object_ids:
             p = self.pose(obj_id)[:3, 3]
