@@ -44,6 +44,11 @@ def read_only(monkeypatch):
     return roots
 
 
+def _train_args(dataset, out) -> list[str]:
+    """``edgegrasp train`` of the tiny preset on ``dataset`` into ``out``, without progress bars."""
+    return ["train", "--config", "tiny", "--dataset", str(dataset), "--out", str(out), "--no-progress"]
+
+
 def test_read_only_dataset_without_cache_dir_is_a_named_error(dataset, read_only, tmp_path, capsys):
     read_only.append(dataset.resolve())
     with pytest.raises(OutputError, match="--cache-dir") as err:
@@ -51,16 +56,7 @@ def test_read_only_dataset_without_cache_dir_is_a_named_error(dataset, read_only
     assert str(dataset / GRASPNESS_DIR) in str(err.value) and "1 of 1 training frames" in str(err.value)
     keyed = load_train_config("tiny", [*CFG, f"data.cache_dir={tmp_path / 'keyed'}"])  # the config key
     assert GraspNetTrainDataset(dataset, keyed, "train", augment=False)[0].graspness.max() > 0
-    args = [
-        "train",
-        "--config",
-        "tiny",
-        "--dataset",
-        str(dataset),
-        "--out",
-        str(tmp_path / "r"),
-        "--no-progress",
-    ]
+    args = _train_args(dataset, tmp_path / "r")
     assert main([*args, "optim.epochs=1", *CFG]) == 2
     message = capsys.readouterr().err
     assert "edgegrasp train: error:" in message and "--cache-dir" in message and "Traceback" not in message
@@ -69,16 +65,7 @@ def test_read_only_dataset_without_cache_dir_is_a_named_error(dataset, read_only
 def test_read_only_dataset_trains_with_cache_dir(dataset, read_only, tmp_path, capsys):
     read_only.append(dataset.resolve())
     cache = tmp_path / "cache"
-    args = [
-        "train",
-        "--config",
-        "tiny",
-        "--dataset",
-        str(dataset),
-        "--out",
-        str(tmp_path / "r"),
-        "--no-progress",
-    ]
+    args = _train_args(dataset, tmp_path / "r")
     assert main([*args, "--cache-dir", str(cache), "optim.epochs=1", *CFG]) == 0
     assert "trained 1 epoch(s)" in capsys.readouterr().out
     assert not (dataset / GRASPNESS_DIR).exists()  # nothing written into the dataset
