@@ -82,7 +82,7 @@ def synthetic_sample(frame: RGBDFrame, cfg, rng: np.random.Generator) -> TrainSa
     on_obj = np.nonzero(objectness)[0]
     pick = rng.choice(on_obj, LABEL_POINTS, replace=len(on_obj) < LABEL_POINTS)
     grasp = rng.random((LABEL_POINTS, *grid)) < GRASP_SHARE
-    labels = GraspLabelSet(
+    labels = GraspLabelSet.from_arrays(
         points=prepared.points[pick],
         object_index=np.zeros(LABEL_POINTS, np.int64),
         rotations=np.eye(3, dtype=np.float32)[None],

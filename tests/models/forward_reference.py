@@ -136,7 +136,7 @@ def train_batch(ref: dict):
         pick = rng.choice(on_object, LABEL_POINTS, replace=False)
         friction = rng.choice([0.0, 0.2, 0.4, 0.6, 0.8, 1.0], size=(LABEL_POINTS, *grid)).astype(np.float16)
         labels.append(
-            GraspLabelSet(
+            GraspLabelSet.from_arrays(
                 points=inputs.points[i, pick].numpy().astype(np.float32),
                 object_index=np.zeros(LABEL_POINTS, np.int64),
                 rotations=np.eye(3, dtype=np.float32)[None],

@@ -36,8 +36,9 @@ def test_sample_labels_match_the_frame(box_dataset):
     assert s.graspable_mask.shape == (h, w) and s.graspable_mask.max() == 1
     g = s.grasp_labels
     assert len(g) == label_point_count(LABEL_POINTS, CFG.labels) == 16 and g.object_ids.tolist() == [0]
-    assert g.friction.dtype == np.float16 and g.friction.shape == (16, 300, 12, 4)
-    assert ((g.friction == 0) | (g.friction >= 0.2)).all()  # μ kept, collisions and non-grasps 0
+    friction = g.scene_friction()
+    assert friction.dtype == np.float16 and friction.shape == (16, 300, 12, 4)
+    assert ((friction == 0) | (friction >= 0.2)).all()  # μ kept, collisions and non-grasps 0
     assert np.allclose(g.rotations[0], box_pose_in_camera()[:3, :3], atol=1e-6)
     # label points are on the posed box
     local = (g.points - box_pose_in_camera()[:3, 3]) @ box_pose_in_camera()[:3, :3]

@@ -60,7 +60,7 @@ def _label_set(points, rotations, index):
     for i in range(p):
         friction[i, 7, 3, 1] = 0.2 + 0.2 * i  # point i: one grasp at object view 7, angle 3, depth 1
         vg[i, 7] = 1.0
-    return GraspLabelSet(
+    return GraspLabelSet.from_arrays(
         np.asarray(points, np.float32),
         np.asarray(index, np.int64),
         np.asarray(rotations, np.float32),

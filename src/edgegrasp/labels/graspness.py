@@ -99,8 +99,18 @@ def view_graspness(
         (Np, 300) float32: min-max normalised over each point's views, ``(v − min) / (max − min + 1e-5)``.
     """
     s = _check_label_arrays(scores, collision, 4, "view_graspness")
-    good = (s > 0) & (s <= mu_thresh) & ~np.asarray(collision)
-    share = good.reshape(s.shape[0], s.shape[1], -1).mean(axis=2)  # (Np, 300)
+    return view_graspness_of(view_grasps(s, mu_thresh) & ~np.asarray(collision))
+
+
+def view_grasps(scores: np.ndarray, mu_thresh: float = VIEW_MU_THRESH) -> np.ndarray:
+    """(Np, V, A, D) bool: the configurations that view graspness counts before collisions
+    (0 < μ ≤ ``mu_thresh``)."""
+    return (scores > 0) & (scores <= mu_thresh)
+
+
+def view_graspness_of(good: np.ndarray) -> np.ndarray:
+    """View graspness from the (Np, V, A, D) bool configurations that count (:func:`view_graspness`)."""
+    share = good.reshape(good.shape[0], good.shape[1], -1).mean(axis=2)  # (Np, V)
     lo = share.min(axis=1, keepdims=True)
     hi = share.max(axis=1, keepdims=True)
     return ((share - lo) / (hi - lo + VIEW_NORM_EPS)).astype(np.float32)
@@ -246,8 +256,11 @@ def is_complete_map(path: str | Path) -> bool:
     try:
         with path.open("rb") as f:
             version = np.lib.format.read_magic(f)
-            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                           else np.lib.format.read_array_header_2_0)
+            read_header = (
+                np.lib.format.read_array_header_1_0
+                if version == (1, 0)
+                else np.lib.format.read_array_header_2_0
+            )
             shape, _, dtype = read_header(f)
             data_start = f.tell()
     except NPY_READ_ERRORS:

@@ -124,6 +124,11 @@ class DataConfig:
             for one dataset only); None = ``<dataset>/graspness/``, which must then be writable unless
             every training frame is cached there already. Maps that ``edgegrasp graspness`` wrote into
             the dataset are read from there when ``cache_dir`` lacks them.
+        label_cache_objects: objects whose derived grasp labels each loader worker keeps in memory
+            (:mod:`edgegrasp.train.label_cache`; ~22 MB each at Np = 300, so the default holds a
+            synthetic dataset's ~60 objects in ~1.3 GB; lower it for GraspNet-1Billion's larger labels).
+        label_cache_scenes: scenes whose collision flags and view graspness each worker keeps
+            (~1.5 MB per object at Np = 300).
     """
 
     camera: str = "realsense"
@@ -132,10 +137,14 @@ class DataConfig:
     num_workers: int = 0
     max_train_frames: int = 0
     cache_dir: str | None = None
+    label_cache_objects: int = 128
+    label_cache_scenes: int = 256
 
     def __post_init__(self) -> None:
         if self.num_workers < 0 or self.max_train_frames < 0:
             raise ValueError("data: num_workers and max_train_frames must be ≥ 0")
+        if self.label_cache_objects < 1 or self.label_cache_scenes < 1:
+            raise ValueError("data: label_cache_objects and label_cache_scenes must be ≥ 1")
 
 
 @dataclass(frozen=True)

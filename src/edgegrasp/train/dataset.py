@@ -10,30 +10,31 @@ Per frame (reference C, D.1, D.6):
   (:class:`edgegrasp.train.graspness_cache.GraspnessCache`);
 * graspable mask: label image > 0, nearest-resized to the network image (supervises Ĝ);
 * grasp labels: for each object with at least ``labels.min_object_points`` sampled points, a random
-  subset of its label points (GSNet: max(Np/4, 300)), its friction with scene collisions set to 0, its
-  widths and its view graspness, posed into the camera frame;
+  subset of its label points (GSNet: max(Np/4, 300)), its friction, its scene collisions (packed bits,
+  applied where training gathers the labels), its widths and its view graspness, posed into the camera
+  frame; what is per object or per scene is derived once per worker
+  (:class:`edgegrasp.train.label_cache.LabelCache`, bounded by ``data.label_cache_objects`` /
+  ``data.label_cache_scenes``);
 * augmentation (training only): :mod:`edgegrasp.train.augment`.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import torch
 from torch.utils.data import Dataset
 
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError
 from edgegrasp.geometry.rotations import apply_transform as transform_points
 from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
-from edgegrasp.labels.graspness import view_graspness
 from edgegrasp.models.config import HeadsConfig, InputConfig
 from edgegrasp.models.inputs import prepare_frame
 from edgegrasp.train.augment import augment_sample
 from edgegrasp.train.config import LabelConfig, TrainConfig
 from edgegrasp.train.graspness_cache import GraspnessCache
-from edgegrasp.train.samples import GraspLabelSet, TrainSample
-
-WIDTH_OFFSET = 2
-"""Index of the width in the last axis of GraspNet's label ``offsets`` ([angle, depth, width])."""
+from edgegrasp.train.label_cache import LabelCache
+from edgegrasp.train.samples import GraspLabelSet, ObjectGraspArrays, TrainSample
 
 
 def nearest_resize(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -51,7 +52,7 @@ def label_point_count(num_points: int, cfg: LabelConfig) -> int:
 
 
 def frame_grasp_labels(
-    dataset: GraspNetDataset,
+    labels: LabelCache,
     scene_id: int,
     ann_id: int,
     point_segment: np.ndarray,
@@ -62,35 +63,34 @@ def frame_grasp_labels(
     """Grasp labels of the objects seen in a frame (camera frame, before augmentation).
 
     Args:
+        labels: the per-object and per-scene label arrays (:mod:`edgegrasp.train.label_cache`).
         point_segment: (N,) int label-image value at each sampled point (0 = background, k = object k−1).
     """
+    dataset = labels.dataset
     object_ids = dataset.object_ids(scene_id)
-    collisions = dataset.collision_labels(scene_id)
-    if len(collisions) != len(object_ids):
-        raise DatasetError(
-            f"scene {scene_id}: {len(collisions)} collision arrays for {len(object_ids)} objects"
-        )
+    scene = labels.scene_labels(int(scene_id))
     poses = dataset.object_poses(scene_id, ann_id)
     counts = np.bincount(point_segment, minlength=max(object_ids, default=0) + 2)
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("points", "index", "rot", "mu", "w", "vg", "ids")}
-    for obj_id, collision in zip(object_ids, collisions):
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("points", "index", "rot", "vg", "ids")}
+    arrays: list[ObjectGraspArrays] = []
+    for obj_id in object_ids:
         if counts[obj_id + 1] < cfg.min_object_points or obj_id not in poses:
             continue
-        labels = dataset.grasp_labels(obj_id)
-        rows = np.sort(
-            rng.choice(labels.num_points, label_point_count(labels.num_points, cfg), replace=False)
-        )
-        scores, coll = labels.scores[rows], collision[rows]
+        obj, in_scene = labels.object_labels(int(obj_id)), scene[int(obj_id)]
+        num_points = len(obj.points)
+        rows = np.sort(rng.choice(num_points, label_point_count(num_points, cfg), replace=False))
+        if len(rows) == num_points:  # rows = 0..Np-1: hand on the cached tensors themselves
+            arrays.append(ObjectGraspArrays(obj.friction, obj.widths, in_scene.collision_bits))
+        else:
+            picked = torch.from_numpy(rows)
+            arrays.append(
+                ObjectGraspArrays(obj.friction[picked], obj.widths[picked], in_scene.collision_bits[picked])
+            )
         pose = poses[obj_id]
-        parts["points"].append(transform_points(pose, labels.points[rows]).astype(np.float32))
+        parts["points"].append(transform_points(pose, obj.points[rows]).astype(np.float32))
         parts["index"].append(np.full(len(rows), len(parts["ids"]), dtype=np.int64))
         parts["rot"].append(pose[:3, :3].astype(np.float32))
-        parts["mu"].append(np.where((scores > 0) & ~coll, scores, 0.0).astype(np.float16))
-        # datasets written before the label fix hold -inf widths where no object lies between the
-        # fingers (never a grasp): make them 0 so no masked-out entry can turn a loss into NaN
-        widths = np.nan_to_num(labels.offsets[rows, ..., WIDTH_OFFSET], nan=0.0, posinf=0.0, neginf=0.0)
-        parts["w"].append(widths.astype(np.float16))
-        parts["vg"].append(view_graspness(scores, coll, cfg.view_mu_threshold))
+        parts["vg"].append(in_scene.view_graspness[rows])
         parts["ids"].append(np.int64(obj_id))
     if not parts["ids"]:
         return GraspLabelSet.empty((heads.num_views, heads.num_angles, heads.num_depths))
@@ -98,10 +98,9 @@ def frame_grasp_labels(
         points=np.concatenate(parts["points"]),
         object_index=np.concatenate(parts["index"]),
         rotations=np.stack(parts["rot"]),
-        friction=np.concatenate(parts["mu"]),
-        widths=np.concatenate(parts["w"]),
         view_graspness=np.concatenate(parts["vg"]),
         object_ids=np.array(parts["ids"], dtype=np.int64),
+        objects=tuple(arrays),
     )
 
 
@@ -113,10 +112,12 @@ def load_sample(
     rng: np.random.Generator,
     augment: bool,
     graspness_cache: GraspnessCache | None = None,
+    label_cache: LabelCache | None = None,
 ) -> TrainSample:
     """Read, sample, label and (optionally) augment one frame.
 
     ``graspness_cache``: where the frame's point-graspness map is cached (None: in the dataset).
+    ``label_cache``: the derived label arrays kept between frames (None: derived for this frame only).
     """
     frame = dataset.frame(scene_id, ann_id)
     cam_to_table = dataset.cam0_wrt_table(scene_id) @ dataset.camera_pose(scene_id, ann_id)
@@ -127,6 +128,8 @@ def load_sample(
     rows, cols = prepared.source_pixels[:, 0], prepared.source_pixels[:, 1]
     segment = frame.label[rows, cols].astype(np.int64)
     cache = graspness_cache if graspness_cache is not None else GraspnessCache(dataset)
+    if label_cache is None:
+        label_cache = LabelCache(dataset, cfg.labels.view_mu_threshold, max_objects=None, max_scenes=None)
     graspness = cache.load(scene_id, ann_id, frame.depth.shape)[rows, cols].astype(np.float32)
     graspable = nearest_resize(frame.label > 0, (input_cfg.image_height, input_cfg.image_width))
     sample = TrainSample(
@@ -134,7 +137,9 @@ def load_sample(
         objectness=(segment > 0).astype(np.int64),
         graspness=graspness,
         graspable_mask=graspable.astype(np.float32),
-        grasp_labels=frame_grasp_labels(dataset, scene_id, ann_id, segment, cfg.labels, cfg.model.heads, rng),
+        grasp_labels=frame_grasp_labels(
+            label_cache, scene_id, ann_id, segment, cfg.labels, cfg.model.heads, rng
+        ),
         scene_id=int(scene_id),
         ann_id=int(ann_id),
     )
@@ -175,6 +180,12 @@ class GraspNetTrainDataset(Dataset):
             )
         self.graspness_cache = GraspnessCache(self.dataset, cfg.data.cache_dir)
         self.graspness_cache.require_writable(self.frames)
+        self.label_cache = LabelCache(
+            self.dataset,
+            cfg.labels.view_mu_threshold,
+            max_objects=cfg.data.label_cache_objects,
+            max_scenes=cfg.data.label_cache_scenes,
+        )
         self.augment = augment
         self.epoch = 0
 
@@ -187,4 +198,13 @@ class GraspNetTrainDataset(Dataset):
     def __getitem__(self, index: int) -> TrainSample:
         scene_id, ann_id = self.frames[index]
         rng = np.random.default_rng([self.cfg.loop.seed, self.epoch, index])
-        return load_sample(self.dataset, scene_id, ann_id, self.cfg, rng, self.augment, self.graspness_cache)
+        return load_sample(
+            self.dataset,
+            scene_id,
+            ann_id,
+            self.cfg,
+            rng,
+            self.augment,
+            self.graspness_cache,
+            self.label_cache,
+        )

@@ -24,7 +24,7 @@ import torch
 
 from edgegrasp.models.sampling import knn
 from edgegrasp.train.config import LabelConfig
-from edgegrasp.train.samples import TorchGraspLabels
+from edgegrasp.train.samples import TorchGraspLabels, unpack_depth_bits
 
 
 @dataclass(frozen=True)
@@ -130,7 +130,7 @@ def match_seeds(
 
 
 def labels_at_views(
-    match: SeedMatch, labels: Sequence[TorchGraspLabels], views: torch.Tensor
+    match: SeedMatch, labels: Sequence[TorchGraspLabels], views: torch.Tensor, num_depths: int | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Friction and width labels of each seed's chosen camera view, in camera (angle, depth) bins.
 
@@ -138,25 +138,41 @@ def labels_at_views(
         match: from :func:`match_seeds`.
         labels: the same label sets.
         views: (B, M) int64 chosen camera view per seed.
+        num_depths: D; None = that of the labels (then at least one frame must have labels).
     Returns:
-        friction: (B, M, A, D) float32 μ (0 = no grasp).  widths: (B, M, A, D) float32 metres.
+        friction: (B, M, A, D) float32 μ (0 = no grasp or a scene collision).
+        widths: (B, M, A, D) float32 metres.
     """
     _, m = views.shape
     a = match.object_angle.shape[-1]
     rows = torch.arange(m, device=views.device)
+    if num_depths is None:
+        shapes = [o.friction.shape[-1] for lab in labels for o in lab.objects]
+        if not shapes:
+            raise ValueError("labels_at_views: no frame has labels; give num_depths")
+        num_depths = shapes[0]
+    d = num_depths
     friction, widths = [], []
     for i, lab in enumerate(labels):
-        d = lab.friction.shape[-1]
-        if len(lab.points) == 0:
-            friction.append(torch.zeros(m, a, d, device=views.device))
-            widths.append(torch.zeros(m, a, d, device=views.device))
-            continue
+        mu = torch.zeros(m, a, d, device=views.device)
+        w = torch.zeros(m, a, d, device=views.device)
         ov = match.object_view[i, rows, views[i]]  # (M,)
         oa = match.object_angle[i, rows, views[i]]  # (M, A)
         p = match.label_index[i]
+        obj = lab.object_index[p] if len(lab.points) else p
+        for k, arrays in enumerate(lab.objects):  # each object's labels are separate tensors
+            sel = torch.nonzero(obj == k)[:, 0]
+            if len(sel) == 0:
+                continue
+            local, sv, sa = (p[sel] - lab.first_point[k])[:, None], ov[sel, None], oa[sel]
+            gathered = arrays.friction[local, sv, sa].float()  # (S, A, D)
+            if arrays.collision_bits is not None:
+                gathered = gathered * ~unpack_depth_bits(arrays.collision_bits[local, sv, sa], d)
+            mu[sel] = gathered
+            w[sel] = arrays.widths[local, sv, sa].float()
         keep = match.has_label[i].view(m, 1, 1)
-        friction.append(lab.friction[p[:, None], ov[:, None], oa].float() * keep)  # (M, A, D)
-        widths.append(lab.widths[p[:, None], ov[:, None], oa].float() * keep)
+        friction.append(mu * keep)
+        widths.append(w * keep)
     return torch.stack(friction), torch.stack(widths)
 
 

@@ -99,7 +99,7 @@ class GraspTask(nn.Module):
         valid = seeds.seed_valid & match.has_label
         views = choose_views(seeds.view_logits, match.view_graspness, cfg.loop.view_choice, generator)
         grasps = model.forward_grasps(seeds, views)
-        friction, widths = labels_at_views(match, batch.grasp_labels, views)
+        friction, widths = labels_at_views(match, batch.grasp_labels, views, heads.num_depths)
         scores = score_labels(friction, widths, valid, cfg.labels)
         beta = cfg.loss.smooth_l1_beta
         terms = {
