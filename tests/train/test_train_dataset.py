@@ -90,3 +90,28 @@ def test_nearest_resize_by_hand():
     m = np.arange(16).reshape(4, 4)
     assert nearest_resize(m, (2, 2)).tolist() == [[5, 7], [13, 15]]
     assert nearest_resize(m, (8, 8))[::2, ::2].tolist() == m.tolist()
+
+
+def test_extra_datasets_join_the_training_frames(box_dataset, tmp_path):
+    from dataclasses import replace
+
+    from edgegrasp.train.dataset import MixedTrainDataset
+    from edgegrasp.train.run import DistInfo, build_data
+
+    extra = write_box_dataset(tmp_path / "extra", frames=3)
+    cfg = replace(CFG, data=replace(CFG.data, extra_train_datasets=(str(extra),)))
+    train_set, sampler, _ = build_data(cfg, box_dataset, DistInfo(rank=0, local_rank=0, world_size=1))
+    main = GraspNetTrainDataset(box_dataset, CFG, "train", augment=False)
+    assert isinstance(train_set, MixedTrainDataset) and len(train_set) == len(main) + 3 == len(sampler)
+    # the main dataset's frames are drawn exactly as without extras; the extra's from its own seed stream
+    assert np.array_equal(train_set[0].inputs.points, main[0].inputs.points)
+    alone = GraspNetTrainDataset(extra, CFG, "train", augment=False)
+    assert not np.array_equal(train_set[len(main)].inputs.points, alone[0].inputs.points)
+    train_set.set_epoch(1)
+    assert all(d.epoch == 1 for d in train_set.datasets)
+    with pytest.raises(IndexError):
+        train_set[len(train_set)]
+    # a cache_dir gives every extra dataset a folder of its own
+    cached = replace(cfg, data=replace(cfg.data, cache_dir=str(tmp_path / "cache")))
+    mixed, _, _ = build_data(cached, box_dataset, DistInfo(rank=0, local_rank=0, world_size=1))
+    assert mixed.datasets[1].graspness_cache.cache_dir == tmp_path / "cache" / "extra_1"

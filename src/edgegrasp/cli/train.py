@@ -32,6 +32,14 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--config", default="small", help="preset (tiny/small/paper), model name or YAML file")
     p.add_argument("--dataset", required=True, help="dataset root in the GraspNet-1Billion layout")
+    p.add_argument(
+        "--extra-dataset",
+        action="append",
+        default=[],
+        metavar="ROOT",
+        help="another dataset whose train split joins the training frames (repeatable; "
+        "config data.extra_train_datasets); validation stays on --dataset",
+    )
     p.add_argument("--out", required=True, help="run folder (checkpoints, scalars, loss curve, validation)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument(
@@ -56,6 +64,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = resolve_run_config(cfg, Path(args.out), args.resume, args.overrides if args.resume else [])
     if args.cache_dir is not None:  # not a key=value override: a path is not parsed as YAML
         cfg = replace(cfg, data=replace(cfg.data, cache_dir=str(Path(args.cache_dir).expanduser())))
+    if args.extra_dataset:
+        extra = tuple(str(Path(root).expanduser()) for root in args.extra_dataset)
+        cfg = replace(cfg, data=replace(cfg.data, extra_train_datasets=extra))
     main_process = int(os.environ.get("RANK", "0")) == 0  # under torchrun only the first one reports
     try:
         result = fit(

@@ -124,6 +124,10 @@ class DataConfig:
             for one dataset only); None = ``<dataset>/graspness/``, which must then be writable unless
             every training frame is cached there already. Maps that ``edgegrasp graspness`` wrote into
             the dataset are read from there when ``cache_dir`` lacks them.
+        extra_train_datasets: more dataset roots whose ``train_split`` frames join the training set
+            (``edgegrasp train --extra-dataset ROOT``, repeatable), e.g. plain-look scenes beside
+            appearance-randomised ones; validation stays on the main dataset. Each keeps its graspness
+            cache in its own folder, or in ``cache_dir/extra_K/`` (K = 1, 2, …) when ``cache_dir`` is set.
         label_cache_objects: objects whose derived grasp labels each loader worker keeps in memory
             (:mod:`edgegrasp.train.label_cache`; ~22 MB each at Np = 300, so the default holds a
             synthetic dataset's ~60 objects in ~1.3 GB; lower it for GraspNet-1Billion's larger labels).
@@ -137,6 +141,7 @@ class DataConfig:
     num_workers: int = 0
     max_train_frames: int = 0
     cache_dir: str | None = None
+    extra_train_datasets: tuple[str, ...] = ()
     label_cache_objects: int = 128
     label_cache_scenes: int = 256
 

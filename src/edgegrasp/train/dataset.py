@@ -37,6 +37,10 @@ from edgegrasp.train.label_cache import LabelCache
 from edgegrasp.train.samples import GraspLabelSet, ObjectGraspArrays, TrainSample
 
 
+class DEFAULT:
+    """Marker: use the config's value."""
+
+
 def nearest_resize(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """(H0, W0) array → (H, W) by nearest pixel centres (pixel-centre convention)."""
     h0, w0 = mask.shape
@@ -155,6 +159,9 @@ class GraspNetTrainDataset(Dataset):
         split: split whose scenes are used (only scenes present on disk).
         augment: apply the augmentation (training) or not (validation).
         max_frames: keep only the first this many frames (0 = all).
+        cache_dir: graspness cache folder (default: ``cfg.data.cache_dir``).
+        seed_key: appended to the sampling seed (distinct streams for the datasets of a
+            :class:`MixedTrainDataset`; empty for the main dataset).
 
     Raises:
         DatasetError: no frame of ``split`` on disk.
@@ -162,11 +169,21 @@ class GraspNetTrainDataset(Dataset):
             not every frame is cached in it (see :mod:`edgegrasp.train.graspness_cache`).
 
     Sampling is reproducible: frame ``i`` of epoch ``e`` uses the generator seeded with
-    ``(loop.seed, e, i)``; call :meth:`set_epoch` at the start of every epoch.
+    ``(loop.seed, e, i, *seed_key)``; call :meth:`set_epoch` at the start of every epoch.
     """
 
-    def __init__(self, root, cfg: TrainConfig, split: str, augment: bool, max_frames: int = 0) -> None:
+    def __init__(
+        self,
+        root,
+        cfg: TrainConfig,
+        split: str,
+        augment: bool,
+        max_frames: int = 0,
+        cache_dir: str | None | type[DEFAULT] = DEFAULT,
+        seed_key: tuple[int, ...] = (),
+    ) -> None:
         self.cfg = cfg
+        self.seed_key = tuple(int(k) for k in seed_key)
         self.dataset = GraspNetDataset(root, cfg.data.camera)
         on_disk = set(self.dataset.scenes_on_disk())
         scenes = [s for s in self.dataset.scene_ids(split) if s in on_disk]
@@ -178,7 +195,8 @@ class GraspNetTrainDataset(Dataset):
                 f"{self.dataset.root}: no frames of split {split!r} on disk "
                 f"(scenes on disk: {sorted(on_disk)[:10]})"
             )
-        self.graspness_cache = GraspnessCache(self.dataset, cfg.data.cache_dir)
+        cache_dir = cfg.data.cache_dir if cache_dir is DEFAULT else cache_dir
+        self.graspness_cache = GraspnessCache(self.dataset, cache_dir)
         self.graspness_cache.require_writable(self.frames)
         self.label_cache = LabelCache(
             self.dataset,
@@ -197,7 +215,7 @@ class GraspNetTrainDataset(Dataset):
 
     def __getitem__(self, index: int) -> TrainSample:
         scene_id, ann_id = self.frames[index]
-        rng = np.random.default_rng([self.cfg.loop.seed, self.epoch, index])
+        rng = np.random.default_rng([self.cfg.loop.seed, self.epoch, index, *self.seed_key])
         return load_sample(
             self.dataset,
             scene_id,
@@ -208,3 +226,32 @@ class GraspNetTrainDataset(Dataset):
             self.graspness_cache,
             self.label_cache,
         )
+
+
+class MixedTrainDataset(Dataset):
+    """The frames of several :class:`GraspNetTrainDataset` s, one dataset after the other
+    (``data.extra_train_datasets``).
+
+    Index ``i`` < len(first) is frame ``i`` of the first dataset, the next indices the second's, and so
+    on; :meth:`set_epoch` reaches all of them. ``datasets[0]`` is the main dataset (the run's
+    ``--dataset``).
+    """
+
+    def __init__(self, datasets: list[GraspNetTrainDataset]) -> None:
+        if not datasets:
+            raise ValueError("MixedTrainDataset: needs at least one dataset")
+        self.datasets = list(datasets)
+        self.offsets = np.cumsum([0] + [len(d) for d in self.datasets])
+
+    def set_epoch(self, epoch: int) -> None:
+        for d in self.datasets:
+            d.set_epoch(epoch)
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def __getitem__(self, index: int) -> TrainSample:
+        if not 0 <= index < len(self):
+            raise IndexError(f"frame {index} of {len(self)}")
+        k = int(np.searchsorted(self.offsets, index, side="right")) - 1
+        return self.datasets[k][index - int(self.offsets[k])]

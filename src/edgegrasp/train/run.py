@@ -44,7 +44,7 @@ from edgegrasp.train.checkpoint import (
     save_training_checkpoint,
 )
 from edgegrasp.train.config import TrainConfig
-from edgegrasp.train.dataset import GraspNetTrainDataset
+from edgegrasp.train.dataset import GraspNetTrainDataset, MixedTrainDataset
 from edgegrasp.train.interrupt import StopSignals, TrainingInterrupted, signal_name
 from edgegrasp.train.loop import (
     CSV_NAME,
@@ -204,15 +204,27 @@ def remove_stale_temporaries(run_dir: Path) -> list[Path]:
 
 def build_data(
     cfg: TrainConfig, dataset_root: str | Path, dist: DistInfo
-) -> tuple[GraspNetTrainDataset, EpochSampler, DataLoader]:
-    """The training frames, this rank's resumable sampler and the loader over them."""
-    train_set = GraspNetTrainDataset(
-        dataset_root,
-        cfg,
-        cfg.data.train_split,
-        augment=cfg.augment.enabled,
-        max_frames=cfg.data.max_train_frames,
-    )
+) -> tuple[GraspNetTrainDataset | MixedTrainDataset, EpochSampler, DataLoader]:
+    """The training frames (of ``dataset_root`` and ``data.extra_train_datasets``), this rank's
+    resumable sampler and the loader over them."""
+
+    def frames(root, k: int) -> GraspNetTrainDataset:
+        cache_dir = cfg.data.cache_dir
+        if k and cache_dir is not None:
+            cache_dir = str(Path(cache_dir) / f"extra_{k}")
+        return GraspNetTrainDataset(
+            root,
+            cfg,
+            cfg.data.train_split,
+            augment=cfg.augment.enabled,
+            max_frames=cfg.data.max_train_frames,
+            cache_dir=cache_dir,
+            seed_key=(k,) if k else (),
+        )
+
+    roots = [dataset_root, *cfg.data.extra_train_datasets]
+    parts = [frames(root, k) for k, root in enumerate(roots)]
+    train_set = parts[0] if len(parts) == 1 else MixedTrainDataset(parts)
     sampler = EpochSampler(
         len(train_set), cfg.loop.seed, shuffle=True, rank=dist.rank, world_size=dist.world_size
     )
@@ -281,7 +293,7 @@ class TrainingRun:
     dist: DistInfo
     device: torch.device
     progress: bool
-    train_set: GraspNetTrainDataset
+    train_set: GraspNetTrainDataset | MixedTrainDataset
     sampler: EpochSampler
     loader: DataLoader
     model: torch.nn.Module
