@@ -19,6 +19,11 @@ base depth). For each grasp:
   coefficient of an antipodal grasp is ``tan`` of the larger angle between a contact's inward normal
   and the closing line. It is rounded up to ``mu_step`` and stored as the score, or −1 when there are
   no two contacts, the grasp collides, or μ > ``mu_max``.
+
+Lines are cast in stages (:func:`_label_batch`): a depth whose slab is already wider than the gripper
+is final, so the lines that only deeper slabs contain are not cast for it, and the palm only where
+some depth is still a candidate. The labels are bit-identical to casting every line of every
+orientation (``tests/labels/test_labels_reference.py``; ``benchmarks/bench_labels.py`` compares both).
 """
 
 from __future__ import annotations
@@ -155,14 +160,29 @@ def farthest_point_indices(points: np.ndarray, k: int, seed: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _ProbeLines:
-    """Probing lines in the gripper frame: finger-slab lines then palm lines, each at every z level."""
+    """Probing lines in the gripper frame: finger-slab lines then palm lines, each at every z level.
 
-    x: np.ndarray  # (Lx,) x of every line column, m: finger columns (ascending) then palm columns
-    z: np.ndarray  # (Lz,) z levels, m
-    n_finger: int  # the first n_finger columns are in the finger slab
-    depth_cols: np.ndarray  # (D,) finger column of each depth (the closing line's x)
-    z_centre: int  # index of z = 0
-    reach: float  # rays start at y = ±reach, m
+    Attributes:
+        x: (Lx,) x of every line column, m: finger columns (ascending) then palm columns.
+        z: (Lz,) z levels, m.
+        n_finger: the first ``n_finger`` columns are in the finger slab.
+        depth_cols: (D,) finger column of each depth (the closing line's x).
+        z_centre: index of z = 0.
+        reach: rays start at y = ±reach, m.
+        cast_order: the finger columns in the order :func:`_label_batch` casts them: each depth's
+            closing-line column, then the other columns of its slab not yet cast, deepest first (the
+            deepest column of a slab is the likeliest to make it wider than the gripper).
+        first_depth: (n_finger,) the shallowest depth whose slab (``x <= depth``) contains each column.
+    """
+
+    x: np.ndarray
+    z: np.ndarray
+    n_finger: int
+    depth_cols: np.ndarray
+    z_centre: int
+    reach: float
+    cast_order: tuple[int, ...]
+    first_depth: np.ndarray
 
 
 def _probe_lines(config: AntipodalConfig, gripper: GripperSpec) -> _ProbeLines:
@@ -175,6 +195,12 @@ def _probe_lines(config: AntipodalConfig, gripper: GripperSpec) -> _ProbeLines:
     depth_cols = np.array([int(np.argmin(np.abs(finger_x - d))) for d in depths])
     palm_x = -gripper.base_depth - np.asarray(config.palm_levels) * gripper.finger_width
     z = np.asarray(config.height_levels, np.float64) * gripper.height / 2
+    first_depth = np.searchsorted(depth_cols, np.arange(len(finger_x)))  # depth_cols ascend with depths
+    order: list[int] = []
+    previous = -1
+    for col in depth_cols:  # the last depth is the last finger column: every column is listed once
+        order += [int(col), *range(int(col) - 1, previous, -1)]
+        previous = int(col)
     return _ProbeLines(
         x=np.concatenate([finger_x, palm_x]),
         z=z,
@@ -182,6 +208,8 @@ def _probe_lines(config: AntipodalConfig, gripper: GripperSpec) -> _ProbeLines:
         depth_cols=depth_cols,
         z_centre=int(np.argmin(np.abs(z))),
         reach=gripper.max_width / 2 + gripper.finger_width,
+        cast_order=tuple(order),
+        first_depth=first_depth,
     )
 
 
@@ -253,6 +281,108 @@ def label_object(
     return GraspLabels(pts, normals, offsets, scores.astype(np.float16), collision)
 
 
+def _saturated(slab: np.ndarray, config: AntipodalConfig, gripper: GripperSpec) -> np.ndarray:
+    """Where a (partial) slab half-extent already makes the grasp wider than the gripper opens.
+
+    The stored width ``2 · slab + width_margin`` only grows as more probing lines are added to the
+    slab (``max`` and rounding are monotone), so a saturated entry stays saturated: its label is final
+    (width ``max_width``, collision, score −1) whatever the remaining lines hit. Includes ``slab = inf``
+    (a ray started inside the object); an empty slab (``-inf``) is not saturated.
+    """
+    return ~(2 * slab + config.width_margin <= gripper.max_width)
+
+
+@dataclass(frozen=True)
+class _Frames:
+    """Per-batch gripper frames of B orientations, laid out for casting (every array C-contiguous).
+
+    Attributes:
+        centre: (B, 3) float32 grasp centres, m.
+        ax, ay: (B, 3) float32 approach and closing axes.
+        z_offset: (Lz, B, 3) float32 ``z · az`` of each z level, m.
+        step: (B, 3) float32 ``reach · ay``, m: from a line point at y = 0 to the +y ray origin.
+    """
+
+    centre: np.ndarray
+    ax: np.ndarray
+    ay: np.ndarray
+    z_offset: np.ndarray
+    step: np.ndarray
+
+    @classmethod
+    def of(cls, centre: np.ndarray, rot: np.ndarray, lines: _ProbeLines) -> _Frames:
+        ay = np.ascontiguousarray(rot[:, :, 1])
+        z = lines.z.astype(np.float32)
+        return cls(
+            centre=np.ascontiguousarray(centre),
+            ax=np.ascontiguousarray(rot[:, :, 0]),
+            ay=ay,
+            z_offset=z[:, None, None] * rot[None, :, :, 2],
+            step=lines.reach * ay,
+        )
+
+
+@dataclass(frozen=True)
+class _LineProbe:
+    """Both rays of Lx line columns × Lz z levels of R grasp orientations (line-major layout).
+
+    Attributes:
+        y_right: (Lx, Lz, R) float32 outermost object surface on the +y side, m (-inf: none).
+        y_left: (Lx, Lz, R) float32 outermost object surface on the -y side, m (+inf: none).
+        inside: (Lx, Lz, R) bool, a ray started inside the object.
+        normal_pos, normal_neg: (Lx, Lz, R, 3) float32 outward normals at the first hits of the rays
+            cast along -y (from +reach) and along +y (from -reach); zeros for a miss.
+    """
+
+    y_right: np.ndarray
+    y_left: np.ndarray
+    inside: np.ndarray
+    normal_pos: np.ndarray
+    normal_neg: np.ndarray
+
+    @property
+    def extent(self) -> np.ndarray:
+        """(Lx, Lz, R) float32 largest |y| of the object on each line, m (inf where a ray starts inside)."""
+        return np.where(self.inside, np.inf, np.maximum(self.y_right, -self.y_left))
+
+
+def _probe(
+    frames: _Frames, rows: np.ndarray, x: np.ndarray, lines: _ProbeLines, caster: MeshRayCaster
+) -> _LineProbe:
+    """Cast the probing lines at columns ``x`` ((Lx,) m) of the orientations ``rows`` ((R,) of B).
+
+    A line point is ``(centre + x·ax) + z·az`` and the rays start at ``± reach·ay`` from it, in float32
+    in this order, as when every line of every orientation is cast at once: a ray's result does not
+    depend on which other rays are cast with it. Rays are laid out (side, Lx, Lz, R, 3) so that every
+    array operation runs over contiguous (R, 3) blocks.
+    """
+    r, lx, lz = len(rows), len(x), len(lines.z)
+    if r == len(frames.centre):  # every orientation (a batch's first column): no gathers
+        centre, ax, ay, step, z_offset = frames.centre, frames.ax, frames.ay, frames.step, frames.z_offset
+    else:
+        centre, ax, ay, step = frames.centre[rows], frames.ax[rows], frames.ay[rows], frames.step[rows]
+        z_offset = frames.z_offset[:, rows]  # (Lz, R, 3)
+    origins = np.empty((2, lx, lz, r, 3), np.float32)
+    directions = np.empty((2, lx, lz, r, 3), np.float32)
+    for i, xi in enumerate(x.astype(np.float32)):
+        base = (centre + xi * ax)[None] + z_offset  # (Lz, R, 3) line points at y = 0
+        np.add(base, step, out=origins[0, i])
+        np.subtract(base, step, out=origins[1, i])
+    np.negative(ay, out=directions[0])  # broadcast over (Lx, Lz)
+    directions[1] = ay
+    hits = caster.first_hits(origins.reshape(-1, 3), directions.reshape(-1, 3), max_dist=2 * lines.reach)
+    t = hits.t.reshape(2, lx, lz, r)
+    backface = hits.backface.reshape(2, lx, lz, r)
+    normal = hits.normal.reshape(2, lx, lz, r, 3)
+    return _LineProbe(
+        y_right=lines.reach - t[0],
+        y_left=t[1] - lines.reach,
+        inside=backface[0] | backface[1],
+        normal_pos=normal[0],
+        normal_neg=normal[1],
+    )
+
+
 def _label_batch(
     centre: np.ndarray,
     rot: np.ndarray,
@@ -264,52 +394,61 @@ def _label_batch(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Widths, scores and object collision of B grasp orientations at all depths.
 
+    The finger-slab columns are cast one at a time in ``lines.cast_order``, each only for the
+    orientations whose slab it can still change: once a depth's slab is wider than the gripper
+    (:func:`_saturated`) that depth and every deeper one are final, and the columns that only they
+    contain are not cast. The palm lines are cast only where some depth is still a grasp candidate.
+    Every value that reaches the labels is computed from the same rays, with the same float32
+    operations, as when every line of every orientation is cast (the labels are bit-identical).
+
     Args:
         centre: (B, 3) float32 grasp centres (label points), model frame.
         rot: (B, 3, 3) float32 gripper axes (columns x approach, y closing, z height).
     Returns:
         widths (B, D) float32 m, scores (B, D) float32 μ or −1, collision (B, D) bool.
     """
-    b, lx, lz = len(centre), len(lines.x), len(lines.z)
-    ax, ay, az = rot[:, :, 0], rot[:, :, 1], rot[:, :, 2]
-    base = (
-        centre[:, None, None, :]
-        + lines.x[None, :, None, None].astype(np.float32) * ax[:, None, None, :]
-        + lines.z[None, None, :, None].astype(np.float32) * az[:, None, None, :]
-    )  # (B, Lx, Lz, 3) line points at y = 0
-    step = (lines.reach * ay)[:, None, None, :]
-    dirs = np.broadcast_to(ay[:, None, None, :], base.shape)
-    origins = np.concatenate([(base + step).reshape(-1, 3), (base - step).reshape(-1, 3)])
-    directions = np.concatenate([-dirs.reshape(-1, 3), dirs.reshape(-1, 3)])
-    hits = caster.first_hits(origins, directions, max_dist=2 * lines.reach)
-    n = b * lx * lz
-    t_pos, t_neg = hits.t[:n].reshape(b, lx, lz), hits.t[n:].reshape(b, lx, lz)
-    inside = (hits.backface[:n] | hits.backface[n:]).reshape(b, lx, lz)
-    y_right = lines.reach - t_pos  # outermost object surface on the +y side (-inf: none)
-    y_left = t_neg - lines.reach  # outermost on the -y side (+inf: none)
-    extent = np.where(inside, np.inf, np.maximum(y_right, -y_left))  # (B, Lx, Lz) max |y| on each line
+    b, n_d, zc = len(centre), len(lines.depth_cols), lines.z_centre
+    ay = rot[:, :, 1]
+    frames = _Frames.of(centre, rot, lines)
+    slab = np.full((b, n_d), -np.inf, np.float32)  # largest |y| in the slab x <= depth, m (so far)
+    # the closing line x = depth, z = 0 of each depth; orientations not cast there keep a miss
+    yr = np.full((b, n_d), -np.inf, np.float32)
+    yl = np.full((b, n_d), np.inf, np.float32)
+    inside_c = np.zeros((b, n_d), bool)
+    normal_pos = np.zeros((b, n_d, 3), np.float32)
+    normal_neg = np.zeros((b, n_d, 3), np.float32)
+    for col in lines.cast_order:
+        k0 = int(lines.first_depth[col])
+        rows = np.nonzero(~_saturated(slab[:, k0], config, gripper))[0]
+        if not len(rows):
+            continue
+        probe = _probe(frames, rows, lines.x[col : col + 1], lines, caster)
+        slab[rows, k0:] = np.maximum(slab[rows, k0:], probe.extent[0].max(axis=0)[:, None])
+        for k in np.nonzero(lines.depth_cols == col)[0]:
+            yr[rows, k] = probe.y_right[0, zc]
+            yl[rows, k] = probe.y_left[0, zc]
+            inside_c[rows, k] = probe.inside[0, zc]
+            normal_pos[rows, k] = probe.normal_pos[0, zc]
+            normal_neg[rows, k] = probe.normal_neg[0, zc]
 
-    # finger slab: cumulative extent over columns x <= depth
-    slab = np.maximum.accumulate(extent[:, : lines.n_finger].max(axis=2), axis=1)[
-        :, lines.depth_cols
-    ]  # (B, D)
     widths = 2 * slab + config.width_margin
     ok = np.isfinite(slab) & (widths <= gripper.max_width)
-    half_span = (widths / 2 + gripper.finger_width)[:, :, None, None]  # (B, D, 1, 1)
-    palm_in = inside[:, None, lines.n_finger :] | (
-        (y_right[:, None, lines.n_finger :] >= -half_span) & (y_left[:, None, lines.n_finger :] <= half_span)
-    )
-    ok &= ~palm_in.any(axis=(2, 3))
+    rows = np.nonzero(ok.any(axis=1))[0]
+    if len(rows):
+        palm = _probe(frames, rows, lines.x[lines.n_finger :], lines, caster)
+        n_lines = palm.inside.shape[0] * palm.inside.shape[1]
+        half_span = (widths[rows] / 2 + gripper.finger_width)[None]  # (1, R, D)
+        palm_in = palm.inside.reshape(n_lines, -1, 1) | (
+            (palm.y_right.reshape(n_lines, -1, 1) >= -half_span)
+            & (palm.y_left.reshape(n_lines, -1, 1) <= half_span)
+        )
+        ok[rows] &= ~palm_in.any(axis=0)
 
     # contacts on the closing line x = depth, z = 0
-    cols, zc = lines.depth_cols, lines.z_centre
-    yr, yl = y_right[:, cols, zc], y_left[:, cols, zc]
-    normal_pos = hits.normal[:n].reshape(b, lx, lz, 3)[:, cols, zc]
-    normal_neg = hits.normal[n:].reshape(b, lx, lz, 3)[:, cols, zc]
     cos_r = np.einsum("bdk,bk->bd", normal_pos, ay)  # right contact: inward normal · (-y)
     cos_l = -np.einsum("bdk,bk->bd", normal_neg, ay)  # left contact: inward normal · (+y)
     cos = np.minimum(cos_r, cos_l)
-    contact = (yr >= 0) & (yl <= 0) & (cos > 0) & ~inside[:, cols, zc]
+    contact = (yr >= 0) & (yl <= 0) & (cos > 0) & ~inside_c
     with np.errstate(divide="ignore", invalid="ignore"):
         mu = np.sqrt(np.clip(1 - cos**2, 0, None)) / cos
     mu_label = np.maximum(np.ceil(mu / config.mu_step - 1e-4), 1) * config.mu_step
@@ -328,6 +467,10 @@ def _label_batch(
     return widths.astype(np.float32), scores, ~ok
 
 
+INNER_CHUNK_ELEMENTS = 2_000_000
+"""(orientation, model point) pairs transformed per chunk by :func:`_inner_counts` (≈ 12 B each)."""
+
+
 def _inner_counts(
     centre: np.ndarray,
     rot: np.ndarray,
@@ -339,16 +482,27 @@ def _inner_counts(
     """(C, D) number of eval points between the fingers.
 
     Between the fingers: ``-base_depth < x < depth``, ``|y| < w/2``, ``|z| < h/2`` (graspnetAPI's inner mask).
+    A point's gripper-frame coordinate ``j`` is ``(d0·R0j + d1·R1j) + d2·R2j`` in float32 with
+    ``d = point − centre``, the rounding of ``einsum("cmk,ckj->cmj")``, computed on contiguous (C, M)
+    planes (one per axis) instead of (C, M, 3) triples.
+
+    Args:
+        centre: (C, 3) float32 grasp centres, m.
+        rot: (C, 3, 3) float32 gripper axes (columns x, y, z).
+        eval_pts: (M, 3) float32 model points, m.
+        widths: (C, D) float32 openings, m.
     """
     counts = np.zeros(widths.shape, np.int64)
-    chunk = max(1, 2_000_000 // max(len(eval_pts), 1))
+    chunk = max(1, INNER_CHUNK_ELEMENTS // max(len(eval_pts), 1))
+    ex, ey, ez = (np.ascontiguousarray(eval_pts[:, j]) for j in range(3))
     for s in range(0, len(centre), chunk):
-        local = np.einsum(
-            "cmk,ckj->cmj", eval_pts[None] - centre[s : s + chunk, None], rot[s : s + chunk]
-        )  # (C, M, 3)
-        x, ay, az = local[..., 0], np.abs(local[..., 1]), np.abs(local[..., 2])
+        r, c, w = rot[s : s + chunk], centre[s : s + chunk], widths[s : s + chunk]
+        dx, dy, dz = ex[None] - c[:, 0, None], ey[None] - c[:, 1, None], ez[None] - c[:, 2, None]
+        x = (dx * r[:, 0, 0, None] + dy * r[:, 1, 0, None]) + dz * r[:, 2, 0, None]
+        ay = np.abs((dx * r[:, 0, 1, None] + dy * r[:, 1, 1, None]) + dz * r[:, 2, 1, None])
+        az = np.abs((dx * r[:, 0, 2, None] + dy * r[:, 1, 2, None]) + dz * r[:, 2, 2, None])
         base = (x > -gripper.base_depth) & (az < gripper.height / 2)
-        for k, d in enumerate(config.grid.depths):
-            inner = base & (x < d) & (ay < widths[s : s + chunk, k, None] / 2)
-            counts[s : s + chunk, k] = inner.sum(axis=1)
+        for k, depth in enumerate(config.grid.depths):
+            inner = base & (x < depth) & (ay < w[:, k, None] / 2)
+            counts[s : s + chunk, k] = np.count_nonzero(inner, axis=1)
     return counts

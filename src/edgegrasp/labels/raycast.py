@@ -62,7 +62,10 @@ class MeshRayCaster:
             np.ascontiguousarray(mesh.vertices, np.float32),
             np.ascontiguousarray(mesh.faces, np.int32),
         )
-        self._face_normals = np.asarray(mesh.face_normals, np.float32)
+        # one zero row after the faces: ``face == NO_HIT`` (-1) gathers a miss's zero normal directly
+        self._face_normals = np.concatenate(
+            [np.asarray(mesh.face_normals, np.float32), np.zeros((1, 3), np.float32)]
+        )
 
     def first_hits(
         self, origins: np.ndarray, directions: np.ndarray, max_dist: float | np.ndarray = np.inf
@@ -89,11 +92,12 @@ class MeshRayCaster:
             )
         res = self._scene.run(o, d, output=1)
         face = res["primID"].astype(np.int64)
-        t = res["tfar"].astype(np.float32)
+        t = res["tfar"]  # float32, Embree's own buffer
         face[(face != NO_HIT) & ~(t <= np.asarray(max_dist, np.float32))] = NO_HIT
         hit = face != NO_HIT
         t = np.where(hit, t, np.float32(np.inf))
-        normal = np.zeros_like(o)
-        normal[hit] = self._face_normals[face[hit]]
-        backface = (normal * d).sum(axis=1) > 0
+        normal = np.take(self._face_normals, face, axis=0)  # misses (-1) read the zero row
+        # normal · direction summed in the order of ``(normal * d).sum(axis=1)``, without its slow
+        # length-3 reduction
+        backface = (normal[:, 0] * d[:, 0] + normal[:, 1] * d[:, 1]) + normal[:, 2] * d[:, 2] > 0
         return RayHits(t, face, normal, backface)
