@@ -14,28 +14,39 @@
   sampling, network, decode, collision filter, NMS, top-k) after ``--warmup`` untimed calls; the stage
   split comes from ``GraspPredictor.last_timings``. The machine's load average is printed with the
   numbers, because these CPUs are shared.
+* Old code path (issue 14), timed in the same run and interleaved run by run with the new one (so both
+  see the same load): farthest point sampling over every point (``farthest_point_sample_reference``),
+  F_ext's last upsampling in NCHW, the voxel grid of the collision detector by ``np.unique``. The
+  grasps of both paths are compared (``same_grasps``: bit for bit), and FPS alone is timed on the
+  frame's own inputs. ``--no-reference`` skips it.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
 import statistics
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from PIL import Image
 
+import edgegrasp.geometry.downsample as downsample
+import edgegrasp.models.edgegrasp as edgegrasp_model
 from edgegrasp.geometry.camera import CameraIntrinsics
+from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.build import create_model
 from edgegrasp.models.checkpoint import save_checkpoint
+from edgegrasp.models.sampling import farthest_point_sample, farthest_point_sample_reference
 from edgegrasp.prediction_outputs import OVERLAY_LINE_WIDTH
-from edgegrasp.predictor import GraspPredictor, default_checkpoint_path
+from edgegrasp.predictor import GraspPredictor, PredictionTimings, default_checkpoint_path
 from edgegrasp.viz.overlay import draw_grasps
 
 logging.getLogger("edgegrasp.predictor").setLevel(logging.ERROR)  # random weights: no per-run warnings
@@ -54,6 +65,108 @@ TABLE_MM = 700
 """Table depth of the synthetic frame, millimetres."""
 BOXES = ((200, 300, 400, 560, 640), (380, 520, 700, 820, 600), (150, 260, 850, 1000, 660))
 """Synthetic boxes: (row0, row1, col0, col1, top depth in mm)."""
+
+
+FPS_RUNS = 5
+"""Timed calls of each FPS implementation on the frame's own inputs."""
+
+
+@contextlib.contextmanager
+def reference_code_path(predictor: GraspPredictor):
+    """The code path before issue 14 (same grasps, slower): FPS over every point, F_ext's upsampling in
+    NCHW, the voxel grid by ``np.unique``."""
+    ext = predictor.model.external_edge
+    saved = (
+        edgegrasp_model.farthest_point_sample,
+        downsample.DENSE_GRID_CELLS_PER_POINT,
+        ext.channels_last_output if ext is not None else None,
+    )
+    edgegrasp_model.farthest_point_sample = farthest_point_sample_reference
+    downsample.DENSE_GRID_CELLS_PER_POINT = 0
+    if ext is not None:
+        ext.channels_last_output = False
+    try:
+        yield
+    finally:
+        edgegrasp_model.farthest_point_sample, downsample.DENSE_GRID_CELLS_PER_POINT = saved[:2]
+        if ext is not None:
+            ext.channels_last_output = saved[2]
+
+
+def fps_inputs(predictor: GraspPredictor, call: dict) -> tuple:
+    """(xyz, candidates, num_samples) of the frame's own FPS call."""
+    seen = []
+    original = edgegrasp_model.farthest_point_sample
+
+    def capture(xyz, candidates, num_samples):
+        seen.append((xyz.clone(), candidates.clone(), num_samples))
+        return original(xyz, candidates, num_samples)
+
+    edgegrasp_model.farthest_point_sample = capture
+    try:
+        predictor.predict(**call)
+    finally:
+        edgegrasp_model.farthest_point_sample = original
+    return seen[0]
+
+
+def time_fps(inputs: tuple, runs: int = FPS_RUNS) -> dict:
+    """Median seconds of the new and the reference FPS on ``inputs``, and whether they agree."""
+    times: dict[str, list[float]] = {"new": [], "reference": []}
+    results = {}
+    for _ in range(runs):
+        for name, fn in (("new", farthest_point_sample), ("reference", farthest_point_sample_reference)):
+            t = time.perf_counter()
+            results[name] = fn(*inputs)
+            times[name].append(time.perf_counter() - t)
+    same = all(torch.equal(a, b) for a, b in zip(results["new"], results["reference"]))
+    med = {name: statistics.median(ts) for name, ts in times.items()}
+    return {
+        "fps_s_median": med["new"],
+        "fps_reference_s_median": med["reference"],
+        "fps_speedup": med["reference"] / med["new"],
+        "fps_same_indices_and_valid": same,
+        "candidates": int(inputs[1].sum()),
+        "points": int(inputs[1].numel()),
+    }
+
+
+@dataclass
+class PredictTimes:
+    """``predict`` seconds per run on the new path and (when timed) on the reference path."""
+
+    grasps: GraspSet
+    totals: list[float]
+    stages: list[PredictionTimings]
+    ref_totals: list[float]
+    ref_stages: list[PredictionTimings]
+    same_grasps: bool | None
+
+
+def time_predict(
+    predictor: GraspPredictor, call: dict, runs: int, warmup: int, reference: bool
+) -> PredictTimes:
+    """``runs`` timed ``predict`` calls after ``warmup``, each followed by one on the reference path."""
+    for _ in range(warmup):
+        predictor.predict(**call)
+        if reference:
+            with reference_code_path(predictor):
+                predictor.predict(**call)
+    out = PredictTimes(GraspSet.empty(), [], [], [], [], None)
+    for _ in range(runs):
+        t = time.perf_counter()
+        out.grasps = predictor.predict(**call)
+        out.totals.append(time.perf_counter() - t)
+        out.stages.append(predictor.last_timings)
+        if reference:  # interleaved: both paths see the same load
+            with reference_code_path(predictor):
+                t = time.perf_counter()
+                ref_grasps = predictor.predict(**call)
+                out.ref_totals.append(time.perf_counter() - t)
+                out.ref_stages.append(predictor.last_timings)
+            same = np.array_equal(out.grasps.to_array(), ref_grasps.to_array())
+            out.same_grasps = same if out.same_grasps is None else out.same_grasps and same
+    return out
 
 
 def realsense_dir() -> Path:
@@ -76,8 +189,12 @@ def synthetic_frame(folder: Path) -> dict:
 
 def frame_files(folder: Path) -> dict:
     root = realsense_dir()
-    files = {"rgb": root / "color.png", "depth": root / "depth.png", "intrinsics": root / "meta.mat",
-             "mask": root / "workspace_mask.png"}
+    files = {
+        "rgb": root / "color.png",
+        "depth": root / "depth.png",
+        "intrinsics": root / "meta.mat",
+        "mask": root / "workspace_mask.png",
+    }
     if all(p.is_file() for p in files.values()):
         return {**files, "label": f"real RealSense frame ({root})"}
     return synthetic_frame(folder)
@@ -101,9 +218,18 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     parser.add_argument("--warmup", type=int, default=1)
     parser.add_argument("--overlay", type=Path, default=None, help="write the last run's overlay PNG here")
-    parser.add_argument("--overlay-scale", type=float, default=DOCS_OVERLAY_SCALE,
-                        help=f"resize factor of that PNG (default {DOCS_OVERLAY_SCALE:g}: small, for docs)")
+    parser.add_argument(
+        "--overlay-scale",
+        type=float,
+        default=DOCS_OVERLAY_SCALE,
+        help=f"resize factor of that PNG (default {DOCS_OVERLAY_SCALE:g}: small, for docs)",
+    )
     parser.add_argument("--json", type=Path, default=None, help="write the numbers here")
+    parser.add_argument(
+        "--no-reference",
+        action="store_true",
+        help="do not time the code path before issue 14 beside the new one",
+    )
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -115,14 +241,10 @@ def main() -> None:
         predictor = GraspPredictor.from_checkpoint(ckpt, device=args.device)
         load_s = time.perf_counter() - t0
         call = {key: files[key] for key in ("rgb", "depth", "intrinsics", "mask")}
-        for _ in range(args.warmup):
-            predictor.predict(**call)
-        totals, stages = [], []
-        for _ in range(args.runs):
-            t = time.perf_counter()
-            grasps = predictor.predict(**call)
-            totals.append(time.perf_counter() - t)
-            stages.append(predictor.last_timings)
+        load_before = os.getloadavg()[0]
+        timed = time_predict(predictor, call, args.runs, args.warmup, reference=not args.no_reference)
+        grasps, totals, stages = timed.grasps, timed.totals, timed.stages
+        fps = None if args.no_reference else time_fps(fps_inputs(predictor, call))
         if args.overlay:
             shown = grasps
             if not len(shown) and "RANDOM" in model_label:  # random widths always collide: show the plumbing
@@ -131,15 +253,16 @@ def main() -> None:
             args.overlay.parent.mkdir(parents=True, exist_ok=True)
             image = draw_grasps(frame.rgb, shown, frame.intrinsics, line_width=OVERLAY_LINE_WIDTH)
             size = (round(image.width * args.overlay_scale), round(image.height * args.overlay_scale))
-            image.resize(size, Image.Resampling.LANCZOS).quantize(DOCS_OVERLAY_COLORS).save(args.overlay,
-                                                                                            optimize=True)
+            image.resize(size, Image.Resampling.LANCZOS).quantize(DOCS_OVERLAY_COLORS).save(
+                args.overlay, optimize=True
+            )
 
     cfg = predictor.model.cfg
     result = {
         "frame": files["label"],
         "model": model_label,
         "architecture": f"{cfg.variant}_{cfg.size}: {cfg.input.num_points} points, {cfg.input.image_width}x"
-                        f"{cfg.input.image_height} network image, {cfg.heads.num_seeds} seeds",
+        f"{cfg.input.image_height} network image, {cfg.heads.num_seeds} seeds",
         "parameters": sum(p.numel() for p in predictor.model.parameters()),
         "device": str(predictor.device),
         "torch_threads": torch.get_num_threads(),
@@ -156,7 +279,20 @@ def main() -> None:
             "postprocess": statistics.median(s.postprocess_s for s in stages),
         },
         "grasps": len(grasps),
+        "load_average_1min_before": load_before,
     }
+    if timed.ref_totals:
+        ref_totals, ref_stages, same_grasps = timed.ref_totals, timed.ref_stages, timed.same_grasps
+        ref_median = statistics.median(ref_totals)
+        result["reference_code_path"] = {
+            "predict_s_min": min(ref_totals),
+            "predict_s_median": ref_median,
+            "network_s_median": statistics.median(s.forward_s for s in ref_stages),
+            "postprocess_s_median": statistics.median(s.postprocess_s for s in ref_stages),
+            "speedup_median": ref_median / result["predict_s_median"],
+            "same_grasps": same_grasps,
+            **(fps or {}),
+        }
     print(json.dumps(result, indent=1))
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")

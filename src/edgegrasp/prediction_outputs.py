@@ -38,6 +38,9 @@ SCENE_POINTS_SEED = 0
 """Seed of that random subset."""
 OVERLAY_LINE_WIDTH = 2
 """Gripper line width in the overlay, pixels."""
+OVERLAY_PNG_COMPRESS_LEVEL = 1
+"""zlib level of ``overlay.png``: 0.09 s and 1.2 MB for a 1280×720 overlay, where Pillow's
+``optimize=True`` took 2.2 s (under load) for 1.0 MB; the pixels are the same."""
 PRINT_TOP = 10
 """Grasps listed by :func:`format_grasps` by default."""
 STAGING_PREFIX = ".edgegrasp-staging-"
@@ -72,8 +75,9 @@ def scene_points(frame: RGBDFrame, max_points: int = SCENE_MAX_POINTS) -> tuple[
     return points, colors
 
 
-def write_prediction(out_dir: str | Path, frame: RGBDFrame, grasps: GraspSet, info: dict | None = None
-                     ) -> PredictionFiles:
+def write_prediction(
+    out_dir: str | Path, frame: RGBDFrame, grasps: GraspSet, info: dict | None = None
+) -> PredictionFiles:
     """Write the four output files of one frame into ``out_dir`` (created if needed), as a set.
 
     Args:
@@ -112,12 +116,15 @@ def write_prediction(out_dir: str | Path, frame: RGBDFrame, grasps: GraspSet, in
 def _write_files(files: PredictionFiles, frame: RGBDFrame, grasps: GraspSet, info: dict | None) -> None:
     grasps.save_npy(files.grasps_npy)
     k = frame.intrinsics
-    extra = {"image_size": [k.width, k.height],
-             "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}, **(info or {})}
+    extra = {
+        "image_size": [k.width, k.height],
+        "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
+        **(info or {}),
+    }
     save_json(grasps, files.grasps_json, frame="camera", extra=extra)
     overlay = draw_grasps(frame.rgb, grasps, k, line_width=OVERLAY_LINE_WIDTH)
     buffer = io.BytesIO()
-    overlay.save(buffer, format="PNG", optimize=True)
+    overlay.save(buffer, format="PNG", compress_level=OVERLAY_PNG_COMPRESS_LEVEL)
     write_bytes_atomic(files.overlay_png, buffer.getvalue())
     points, colors = scene_points(frame)
     export_scene(files.scene_glb, points, grasps, point_colors=colors)

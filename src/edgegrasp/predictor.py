@@ -52,6 +52,7 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.nms import grasp_nms
 from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.decode import decode_grasps
+from edgegrasp.models.edge_attention import EdgeSpatialAttention
 from edgegrasp.models.edgegrasp import EdgeGrasp
 from edgegrasp.models.inputs import collate_inputs, prepare_frame
 from edgegrasp.predictor_config import (
@@ -315,11 +316,20 @@ def postprocess_grasps(grasps: GraspSet, scene_points: np.ndarray, cfg: Predicto
 
 
 # ---------------------------------------------------------------------------------------------- predictor
+def external_features_only_gathered(model: EdgeGrasp) -> bool:
+    """Whether F_ext reaches nothing but ESEA's window keys, which gather (pixel, channel) rows: then its
+    memory layout cannot change a number, and ``ExternalEdgeNet.channels_last_output`` is safe."""
+    fusion = model.fusion
+    return isinstance(fusion, EdgeSpatialAttention) and fusion.cfg.keys == "window"
+
+
 class GraspPredictor:
     """Grasps for camera frames with one loaded model.
 
     Args:
-        model: an :class:`EdgeGrasp` network (any variant / size); it is put in eval mode on ``device``.
+        model: an :class:`EdgeGrasp` network (any variant / size); it is put in eval mode on ``device``
+            (and, where :func:`external_features_only_gathered`, its F_ext is let come back channels-last:
+            the same grasps, ~60 ms sooner on the CPU).
         device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or ``"auto"``.
         config: post-processing settings.
     """
@@ -331,6 +341,8 @@ class GraspPredictor:
                              f"{type(model).__name__}")
         self.device = resolve_device(device)
         self.model = model.to(self.device).eval()
+        if model.external_edge is not None and external_features_only_gathered(model):
+            model.external_edge.channels_last_output = True  # same numbers, faster (external_edge.py)
         self.config = config or PredictorConfig()
         self.checkpoint_path: Path | None = None
         self.last_timings = PredictionTimings()
@@ -545,6 +557,7 @@ __all__ = [
     "PredictorConfig",
     "WorkspaceBox",
     "check_intrinsics",
+    "external_features_only_gathered",
     "default_checkpoint_path",
     "postprocess_grasps",
     "resolve_checkpoint",

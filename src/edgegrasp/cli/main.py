@@ -20,7 +20,15 @@ SUBCOMMANDS = ("demo", "predict", "dump", "synth", "graspness", "train", "eval",
 """Modules under ``edgegrasp.cli``; a name whose module is not present yet is skipped."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def requested_command(argv: list[str]) -> str | None:
+    """The subcommand named in ``argv`` (its first word that is not an option), if it is one of ours."""
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in SUBCOMMANDS else None
+
+
+def build_parser(commands: tuple[str, ...] = SUBCOMMANDS) -> argparse.ArgumentParser:
+    """The parser with the subcommands ``commands`` (importing only their modules: ``edgegrasp predict``
+    does not pay for ``eval``'s dataset readers)."""
     parser = argparse.ArgumentParser(
         prog="edgegrasp",
         description="7-DoF parallel-jaw grasp detection from one RGB-D frame (EdgeGrasp).",
@@ -28,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"edgegrasp {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in SUBCOMMANDS:
+    for name in commands:
         try:
             module = importlib.import_module(f"edgegrasp.cli.{name}")
         except ModuleNotFoundError as exc:
@@ -40,7 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    command = requested_command(argv)
+    parser = build_parser((command,) if command else SUBCOMMANDS)
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s"

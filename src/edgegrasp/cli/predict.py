@@ -1,4 +1,5 @@
-"""``edgegrasp predict``: grasps for one RGB-D frame from your camera.
+"""``edgegrasp predict``: grasps for one RGB-D frame from your camera, or for every frame that arrives in
+a folder (``--watch``, the model loaded once).
 
 Example::
 
@@ -7,6 +8,11 @@ Example::
 
 writes ``out/grasps.npy`` (N × 17, graspnetAPI), ``out/grasps.json``, ``out/overlay.png`` and
 ``out/scene.glb``, all in the camera frame, metres (docs/frames.md: going to a robot base).
+
+    edgegrasp predict --watch frames/ --intrinsics meta.mat --out out/
+
+answers each complete frame folder ``frames/NAME/`` (colour, depth, a ``READY`` marker written last;
+:mod:`edgegrasp.cli.watch`) with the same four files in ``out/NAME/`` until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -16,6 +22,15 @@ import logging
 from pathlib import Path
 
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.cli.watch import (
+    DEFAULT_POLL_S,
+    READY_MARKER,
+    FrameResult,
+    WatchDefaults,
+    format_result,
+    watch_folder,
+)
+from edgegrasp.errors import InputError
 from edgegrasp.predictor_config import DEFAULT_DEPTH_SCALE, WorkspaceBox
 from edgegrasp.utils.outputs import check_output_dir
 
@@ -25,45 +40,148 @@ log = logging.getLogger(__name__)
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "predict",
-        help="grasps for one RGB-D frame",
-        description="7-DoF grasps for one RGB-D frame (depth aligned to colour), camera frame, metres.",
+        help="grasps for one RGB-D frame (or each frame arriving in a folder: --watch)",
+        description="7-DoF grasps for one RGB-D frame (depth aligned to colour), camera frame, metres. "
+        "With --watch, every complete frame folder arriving in a folder, the model loaded once.",
     )
-    p.add_argument("--rgb", required=True, type=Path, help="colour image (PNG/JPEG)")
-    p.add_argument("--depth", required=True, type=Path,
-                   help="depth aligned to the colour image (16-bit PNG or .npy)")
-    p.add_argument("--intrinsics", required=True, type=Path,
-                   help="camera intrinsics: K.json (fx, fy, cx, cy, width, height), GraspNet meta.mat "
-                        "or camK.npy")
-    p.add_argument("--depth-scale", type=float, default=None,
-                   help="raw depth units per metre (1000 = millimetres, 1 = metres; default: the "
-                        f"factor_depth of a meta.mat --intrinsics, else {DEFAULT_DEPTH_SCALE:g}); with a "
-                        "meta.mat it must match its factor_depth")
+    p.add_argument("--rgb", type=Path, default=None, help="colour image (PNG/JPEG); required without --watch")
+    p.add_argument(
+        "--depth",
+        type=Path,
+        default=None,
+        help="depth aligned to the colour image (16-bit PNG or .npy); required without --watch",
+    )
+    p.add_argument(
+        "--intrinsics",
+        type=Path,
+        default=None,
+        help="camera intrinsics: K.json (fx, fy, cx, cy, width, height), GraspNet meta.mat "
+        "or camK.npy; required without --watch (with it: for frames without their own)",
+    )
+    p.add_argument(
+        "--depth-scale",
+        type=float,
+        default=None,
+        help="raw depth units per metre (1000 = millimetres, 1 = metres; default: the "
+        f"factor_depth of a meta.mat --intrinsics, else {DEFAULT_DEPTH_SCALE:g}); with a "
+        "meta.mat it must match its factor_depth",
+    )
     p.add_argument("--mask", type=Path, default=None, help="workspace mask image (nonzero = inside)")
-    p.add_argument("--box", type=float, nargs=6, default=None, metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
-                   help="workspace box in the camera frame, metres (min corner, max corner)")
+    p.add_argument(
+        "--box",
+        type=float,
+        nargs=6,
+        default=None,
+        metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
+        help="workspace box in the camera frame, metres (min corner, max corner)",
+    )
     add_predictor_arguments(p)
-    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument(
+        "--out", required=True, type=Path, help="output folder (with --watch: one subfolder per frame)"
+    )
+    p.add_argument(
+        "--watch",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="keep the model loaded and answer each frame folder DIR/NAME/ (color.png, depth.png, "
+        f"optional meta.mat / K.json / camK.npy and workspace_mask.png, and a {READY_MARKER} "
+        "file written last) with OUT/NAME/; until Ctrl-C",
+    )
+    p.add_argument(
+        "--max-frames",
+        type=int,
+        default=None,
+        help="with --watch: stop after this many frames (default: run until Ctrl-C)",
+    )
+    p.add_argument(
+        "--poll",
+        type=float,
+        default=DEFAULT_POLL_S,
+        help=f"with --watch: seconds between looks at DIR (default {DEFAULT_POLL_S:g})",
+    )
     p.set_defaults(func=run)
 
 
+def _box(args: argparse.Namespace) -> WorkspaceBox | None:
+    return WorkspaceBox(tuple(args.box[:3]), tuple(args.box[3:])) if args.box else None
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.watch is not None:
+        return run_watch(args)
+    missing = [f"--{name}" for name in ("rgb", "depth", "intrinsics") if getattr(args, name) is None]
+    if missing:
+        raise InputError(f"{', '.join(missing)} required (or --watch DIR)")
     from edgegrasp.data.meta import resolve_depth_scale
     from edgegrasp.prediction_outputs import format_grasps, write_prediction
 
     check_output_dir(args.out, "--out")  # before loading the model and predicting
     predictor = predictor_from_args(args)
-    box = WorkspaceBox(tuple(args.box[:3]), tuple(args.box[3:])) if args.box else None
-    frame = predictor.make_frame(args.rgb, args.depth, args.intrinsics, mask=args.mask, workspace=box,
-                                 depth_scale=args.depth_scale)
+    frame = predictor.make_frame(
+        args.rgb,
+        args.depth,
+        args.intrinsics,
+        mask=args.mask,
+        workspace=_box(args),
+        depth_scale=args.depth_scale,
+    )
     grasps = predictor.predict_frame(frame)
     t = predictor.last_timings
-    info = {**run_info(predictor), "rgb": str(args.rgb), "depth": str(args.depth),
-            "intrinsics_file": str(args.intrinsics),
-            "depth_scale": resolve_depth_scale(args.depth_scale, args.intrinsics, DEFAULT_DEPTH_SCALE)}
+    info = {
+        **run_info(predictor),
+        "rgb": str(args.rgb),
+        "depth": str(args.depth),
+        "intrinsics_file": str(args.intrinsics),
+        "depth_scale": resolve_depth_scale(args.depth_scale, args.intrinsics, DEFAULT_DEPTH_SCALE),
+    }
     files = write_prediction(args.out, frame, grasps, info)
     model = f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}"
-    print(f"{len(grasps)} grasps ({model}, {t.total_s:.2f} s: "
-          f"prepare {t.prepare_s:.2f}, network {t.forward_s:.2f}, post {t.postprocess_s:.2f})")
+    print(
+        f"{len(grasps)} grasps ({model}, {t.total_s:.2f} s: "
+        f"prepare {t.prepare_s:.2f}, network {t.forward_s:.2f}, post {t.postprocess_s:.2f})"
+    )
     print(format_grasps(grasps))
     print("wrote " + ", ".join(str(f) for f in files.all()))
+    return 0
+
+
+def run_watch(args: argparse.Namespace) -> int:
+    """``--watch DIR``: the model loaded once, then one line per frame until Ctrl-C or ``--max-frames``."""
+    given = [f"--{name}" for name in ("rgb", "depth") if getattr(args, name) is not None]
+    if given:
+        raise InputError(
+            f"{' and '.join(given)} cannot be combined with --watch (each frame folder brings its own images)"
+        )
+    if not args.watch.is_dir():
+        raise InputError(f"--watch {args.watch}: not a folder")
+    out = check_output_dir(args.out, "--out")
+    predictor = predictor_from_args(args)
+    defaults = WatchDefaults(args.intrinsics, args.mask, _box(args), args.depth_scale)
+    print(
+        f"watching {args.watch} for frame folders with a {READY_MARKER} file; outputs in {out}/NAME/ "
+        "(Ctrl-C stops)",
+        flush=True,
+    )
+    answered = []
+
+    def report(result: FrameResult) -> None:
+        answered.append(result)
+        print(format_result(result), flush=True)
+
+    try:
+        watch_folder(
+            predictor,
+            args.watch,
+            out,
+            defaults,
+            info=run_info(predictor),
+            max_frames=args.max_frames,
+            poll_s=args.poll,
+            on_result=report,
+        )
+    except KeyboardInterrupt:  # the normal way to end a watcher: a summary line, exit code 0
+        print(f"stopped (Ctrl-C) after {len(answered)} frame(s)")
+        return 0
+    print(f"{len(answered)} frame(s) answered")
     return 0

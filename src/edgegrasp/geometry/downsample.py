@@ -6,6 +6,11 @@ import numpy as np
 
 from edgegrasp.errors import InputError
 
+DENSE_GRID_CELLS_PER_POINT = 8
+"""Grids of at most this many cells per point are counted with ``np.bincount`` over every cell (a dense
+array of that size, fast) instead of sorting the voxel keys with ``np.unique``; both give the same
+voxels in the same (ascending key) order and the same sums, point by point in input order."""
+
 
 def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
     """One point per occupied voxel: the mean of the points inside it.
@@ -31,11 +36,20 @@ def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
         return np.zeros((0, 3))
     grid_origin = p.min(axis=0) - 0.5 * voxel_size
     cells = np.floor((p - grid_origin) / voxel_size).astype(np.int64)  # (N, 3) ≥ 0
-    try:
-        keys = np.ravel_multi_index(cells.T, cells.max(axis=0) + 1)  # one int64 per voxel
-        _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    except ValueError:  # the grid has more cells than an int64 can index: compare rows instead
-        _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    dims = cells.max(axis=0) + 1
+    if float(np.prod(dims, dtype=np.float64)) <= DENSE_GRID_CELLS_PER_POINT * len(p):
+        keys = np.ravel_multi_index(cells.T, dims)  # one int64 per voxel
+        all_counts = np.bincount(keys, minlength=int(np.prod(dims)))  # (cells,)
+        occupied = np.flatnonzero(all_counts)  # ascending keys: np.unique's order
+        slot = np.zeros(len(all_counts), dtype=np.int64)
+        slot[occupied] = np.arange(len(occupied))
+        inverse, counts = slot[keys], all_counts[occupied]
+    else:
+        try:
+            keys = np.ravel_multi_index(cells.T, dims)  # one int64 per voxel
+            _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+        except ValueError:  # the grid has more cells than an int64 can index: compare rows instead
+            _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
     sums = np.stack([np.bincount(inverse, weights=p[:, i], minlength=len(counts)) for i in range(3)], axis=1)
     return sums / counts[:, None]

@@ -1,7 +1,8 @@
 """Sampling and neighbour search in pure torch (with a scipy KD-tree fast path on the CPU).
 
 * :func:`farthest_point_sample` — GSNet's seed sampling (reference D.3), robust to fewer candidates
-  than seeds and to none at all.
+  than seeds and to none at all; its running minimum kept over the candidates only, with the picks of
+  :func:`farthest_point_sample_reference` (every point, every pick) bit for bit.
 * :func:`knn` — k nearest neighbours within each batch element.
 * :func:`sample_pixels` — bilinear look-up of an image-shaped feature map at sub-pixel positions.
 """
@@ -12,19 +13,102 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from edgegrasp.errors import InputError
+
 KNN_CHUNK = 4096
 """Query rows per ``torch.cdist`` block in the pure-torch k-NN (bounds memory to chunk × refs)."""
 FPS_SAME_POSITION_M2 = (0.5e-3) ** 2
 """Squared distance, m², below which an FPS pick is taken to repeat a chosen position (0.5 mm; well above
 the ~1e-8 m² float32 rounding of the expanded-square distance on centred scenes)."""
+FPS_MIN_CANDIDATE_SHARE = 2
+""":func:`farthest_point_sample` keeps its running minimum over the candidates only when at most
+1 / this share of the points are candidates; with more, the gathers cost what they save."""
 BATCH_SEPARATION_M = 1.0e4
 """Offset, metres, that puts batch elements far apart in one KD-tree (scenes are < 10 m across)."""
+
+
+def _check_fps_inputs(xyz: torch.Tensor, candidates: torch.Tensor, num_samples: int) -> None:
+    """Raise :class:`InputError` unless ``xyz`` is (B, N, 3), ``candidates`` (B, N) bool, M ≥ 0."""
+    if xyz.ndim != 3 or xyz.shape[2] != 3:
+        raise InputError(f"farthest_point_sample: xyz must be (B, N, 3), got {tuple(xyz.shape)}")
+    if candidates.shape != xyz.shape[:2] or candidates.dtype != torch.bool:
+        raise InputError(
+            f"farthest_point_sample: candidates must be a (B, N) = {tuple(xyz.shape[:2])} bool tensor, got "
+            f"{tuple(candidates.shape)} {candidates.dtype}"
+        )
+    if num_samples < 0:
+        raise InputError(f"farthest_point_sample: num_samples must be ≥ 0, got {num_samples}")
 
 
 def farthest_point_sample(
     xyz: torch.Tensor, candidates: torch.Tensor, num_samples: int
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Farthest point sampling of ``num_samples`` points among the candidates of each batch element.
+
+    Starts from the first candidate (as the CUDA op GSNet uses) and then repeatedly takes the candidate
+    farthest from all points taken so far. When the candidates run out (fewer distinct candidate
+    positions than ``num_samples``, or none), the remaining slots repeat an already chosen point (or
+    point 0) and are marked invalid, so shapes stay fixed.
+
+    The picks of :func:`farthest_point_sample_reference`, bit for bit: each pick's squared distances
+    come from the very same ``baddbmm`` over all N points (its float32 rounding depends on the
+    problem's size, layout and threads, so a smaller problem would round some columns differently),
+    but the running minimum and the maximum are kept over the candidates only (padded to the batch's
+    largest count with point 0 at −1, which never wins over a candidate and is the reference's pick for
+    a row without any). Non-candidates stay at −1 in the reference and never change its maximum, and
+    ties go to the lowest index in both (the candidates keep their ascending order). On the real frame
+    (5,066 candidates of 25,000 points) this removes two of the four N-wide operations per pick.
+
+    Args:
+        xyz: (B, N, 3) float positions, metres.
+        candidates: (B, N) bool, which points may be chosen.
+        num_samples: M.
+    Returns:
+        indices: (B, M) int64 indices into N.
+        valid: (B, M) bool; True for each distinct candidate position chosen (positions closer than
+            sqrt(:data:`FPS_SAME_POSITION_M2`) to a chosen one count as the same).
+    Raises:
+        InputError: shapes or dtypes other than these.
+    """
+    _check_fps_inputs(xyz, candidates, num_samples)
+    b, n, _ = xyz.shape
+    counts = candidates.sum(dim=1)
+    width = max(int(counts.max()), 1) if b and n else n
+    if width * FPS_MIN_CANDIDATE_SHARE > n:  # little to leave out: the reference is as fast
+        return farthest_point_sample_reference(xyz, candidates, num_samples)
+    device = xyz.device
+    x = xyz.detach().float()
+    x = x - x.mean(dim=1, keepdim=True)  # the reference's centring and terms, unchanged
+    xt = x.transpose(1, 2)  # (B, 3, N)
+    sq = (x * x).sum(-1).unsqueeze(1)  # (B, 1, N)
+    # (B, W) candidate indices in ascending order, then point 0 as padding
+    slot = torch.arange(width, device=device)
+    is_candidate = slot < counts.unsqueeze(1)  # (B, W)
+    order = torch.sort((~candidates).to(torch.uint8), dim=1, stable=True).indices[:, :width]
+    order = torch.where(is_candidate, order, torch.zeros_like(order))
+    dist = torch.where(
+        is_candidate,
+        torch.full((b, width), float("inf"), device=device),
+        torch.full((b, width), -1.0, device=device),
+    )
+    far = torch.zeros(num_samples, b, dtype=torch.long, device=device)  # (M, B): one contiguous row a pick
+    picked = torch.zeros(num_samples, b, device=device)
+    rows = torch.arange(b, device=device)
+    for i in range(num_samples):
+        torch.max(dist, dim=1, out=(picked[i], far[i]))  # (B,) slots among the candidates
+        p = x[rows, order[rows, far[i]]].unsqueeze(1)  # (B, 1, 3)
+        # (B, N): the reference's very call
+        d = torch.baddbmm(sq + (p * p).sum(-1, keepdim=True), p, xt, alpha=-2.0)[:, 0]
+        torch.minimum(dist, torch.gather(d, 1, order), out=dist)
+    indices = torch.gather(order, 1, far.T)
+    return indices, picked.T > FPS_SAME_POSITION_M2
+
+
+def farthest_point_sample_reference(
+    xyz: torch.Tensor, candidates: torch.Tensor, num_samples: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Farthest point sampling over all N points per pick: the definition :func:`farthest_point_sample`
+    reproduces bit for bit (its path off the CPU, and the reference of its tests and benchmark).
 
     Starts from the first candidate (as the CUDA op GSNet uses) and then repeatedly takes the candidate
     farthest from all points taken so far. When the candidates run out (fewer distinct candidate

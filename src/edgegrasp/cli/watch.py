@@ -1,0 +1,262 @@
+"""``edgegrasp predict --watch DIR``: keep the model loaded and answer frames as they arrive in a folder.
+
+A robot's camera loop drops one **frame folder** per frame into ``DIR``::
+
+    DIR/frame_000123/color.png          colour image (color.jpg also read)
+    DIR/frame_000123/depth.png          depth aligned to colour (16-bit PNG, or depth.npy)
+    DIR/frame_000123/meta.mat           optional: its intrinsics (or K.json / camK.npy); else --intrinsics
+    DIR/frame_000123/workspace_mask.png optional: its workspace mask; else --mask (if given)
+    DIR/frame_000123/READY              empty marker, written LAST: the frame is complete
+
+A frame folder is taken once its ``READY`` marker exists, so files still being written are never read
+(write the images, then create ``READY``; or fill a hidden ``.frame_000123`` folder and rename it into
+place with the marker already inside: folders whose names start with ``.`` are ignored). Each frame is
+predicted once; its outputs are the four files of ``edgegrasp predict``, written as a set into
+``OUT/<frame name>/`` (a frame whose ``OUT/<name>/grasps.npy`` exists is skipped, so a restarted
+watcher does not redo frames). A frame with bad input gets ``OUT/<name>/error.txt`` and the watcher goes
+on (a restarted watcher tries such a frame again). Ctrl-C stops it at once: a frame being written then
+gets no outputs at all, never part of them (they are staged and moved into place as a set).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from edgegrasp.errors import EdgeGraspError, InputError
+from edgegrasp.predictor_config import WorkspaceBox
+
+if TYPE_CHECKING:
+    from edgegrasp.predictor import GraspPredictor
+
+log = logging.getLogger(__name__)
+
+READY_MARKER = "READY"
+"""File whose presence in a frame folder says that all its files are written."""
+COLOR_NAMES = ("color.png", "color.jpg", "color.jpeg")
+"""Colour image names in a frame folder, first found wins."""
+DEPTH_NAMES = ("depth.png", "depth.npy")
+"""Depth image names in a frame folder, first found wins."""
+INTRINSICS_NAMES = ("meta.mat", "K.json", "camK.npy")
+"""Per-frame intrinsics names (before ``--intrinsics``), first found wins."""
+MASK_NAME = "workspace_mask.png"
+"""Per-frame workspace mask name (before ``--mask``)."""
+ERROR_FILE = "error.txt"
+"""Written into ``OUT/<frame>/`` instead of the outputs when the frame's input is bad."""
+DONE_FILE = "grasps.npy"
+"""A frame whose output folder holds this file counts as done."""
+DEFAULT_POLL_S = 0.05
+"""Seconds between two looks at the watched folder (a listing of a few entries costs microseconds)."""
+
+
+@dataclass(frozen=True)
+class FrameFolder:
+    """The files of one complete frame in the watched folder.
+
+    Attributes:
+        name: the frame folder's name (also the name of its output folder).
+        rgb: colour image path.
+        depth: depth image path (raw units, ``depth_scale`` per metre).
+        intrinsics: intrinsics path (the frame's own, else the watcher's default).
+        mask: workspace mask path, or None for none.
+    """
+
+    name: str
+    rgb: Path
+    depth: Path
+    intrinsics: Path
+    mask: Path | None
+
+
+@dataclass(frozen=True)
+class WatchDefaults:
+    """What every frame gets unless its folder has its own file.
+
+    Attributes:
+        intrinsics: intrinsics file for frames without one (None = each frame must bring its own).
+        mask: workspace mask for frames without one (None = no mask).
+        workspace: optional workspace box (camera frame, metres) for every frame.
+        depth_scale: raw depth units per metre (None = the meta.mat's ``factor_depth``, else 1000).
+    """
+
+    intrinsics: Path | None = None
+    mask: Path | None = None
+    workspace: WorkspaceBox | None = None
+    depth_scale: float | None = None
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """What the watcher did with one frame.
+
+    Attributes:
+        frame: the frame's name.
+        out_dir: its output folder.
+        num_grasps: grasps written (0 on error).
+        latency_s: seconds from seeing the ``READY`` marker to the outputs being in place.
+        predict_s: of which reading, validation and prediction (``GraspPredictor.predict``).
+        error: the message when the frame's input was bad, else None.
+    """
+
+    frame: str
+    out_dir: Path
+    num_grasps: int
+    latency_s: float
+    predict_s: float
+    error: str | None = None
+
+
+def _first(folder: Path, names: tuple[str, ...]) -> Path | None:
+    return next((folder / n for n in names if (folder / n).is_file()), None)
+
+
+def frame_folder(folder: Path, defaults: WatchDefaults) -> FrameFolder:
+    """The files of the complete frame ``folder``.
+
+    Raises:
+        InputError: no colour or depth image, or no intrinsics (neither the frame's nor a default).
+    """
+    rgb, depth = _first(folder, COLOR_NAMES), _first(folder, DEPTH_NAMES)
+    intrinsics = _first(folder, INTRINSICS_NAMES) or defaults.intrinsics
+    missing = [
+        what
+        for what, path in (
+            ("colour image (" + " / ".join(COLOR_NAMES) + ")", rgb),
+            ("depth image (" + " / ".join(DEPTH_NAMES) + ")", depth),
+            ("intrinsics (" + " / ".join(INTRINSICS_NAMES) + " or --intrinsics)", intrinsics),
+        )
+        if path is None
+    ]
+    if missing:
+        raise InputError(f"frame folder {folder}: no {', no '.join(missing)}")
+    mask = folder / MASK_NAME if (folder / MASK_NAME).is_file() else defaults.mask
+    return FrameFolder(folder.name, rgb, depth, intrinsics, mask)  # type: ignore[arg-type]
+
+
+def ready_frames(watch_dir: Path) -> list[Path]:
+    """Frame folders of ``watch_dir`` whose ``READY`` marker exists, sorted by name (hidden ones left out)."""
+    try:
+        entries = sorted(watch_dir.iterdir())
+    except FileNotFoundError as exc:
+        raise InputError(f"--watch {watch_dir}: the folder does not exist (any more)") from exc
+    return [p for p in entries if not p.name.startswith(".") and p.is_dir() and (p / READY_MARKER).is_file()]
+
+
+def predict_folder_frame(
+    predictor: GraspPredictor,
+    folder: Path,
+    out_root: Path,
+    defaults: WatchDefaults,
+    info: dict,
+    seen_at: float,
+) -> FrameResult:
+    """Predict one complete frame folder and write its outputs into ``out_root/<name>/``.
+
+    Bad input (a named ``EdgeGraspError``) is written to ``out_root/<name>/error.txt`` and returned in
+    the result instead of being raised, so that one broken frame does not stop a camera loop.
+    """
+    from edgegrasp.prediction_outputs import write_prediction
+
+    out_dir = out_root / folder.name
+    t0 = time.perf_counter()
+    try:
+        files = frame_folder(folder, defaults)
+        frame = predictor.make_frame(
+            files.rgb,
+            files.depth,
+            files.intrinsics,
+            mask=files.mask,
+            workspace=defaults.workspace,
+            depth_scale=defaults.depth_scale,
+        )
+        grasps = predictor.predict_frame(frame)
+    except (EdgeGraspError, FileNotFoundError) as exc:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / ERROR_FILE).write_text(f"{type(exc).__name__}: {exc}\n")
+        now = time.perf_counter()
+        return FrameResult(folder.name, out_dir, 0, now - seen_at, now - t0, str(exc))
+    predict_s = time.perf_counter() - t0
+    frame_info = {
+        **info,
+        "rgb": str(files.rgb),
+        "depth": str(files.depth),
+        "intrinsics_file": str(files.intrinsics),
+    }
+    write_prediction(out_dir, frame, grasps, frame_info)
+    return FrameResult(folder.name, out_dir, len(grasps), time.perf_counter() - seen_at, predict_s)
+
+
+def watch_folder(
+    predictor: GraspPredictor,
+    watch_dir: Path,
+    out_root: Path,
+    defaults: WatchDefaults = WatchDefaults(),
+    info: dict | None = None,
+    stop: threading.Event | None = None,
+    max_frames: int | None = None,
+    poll_s: float = DEFAULT_POLL_S,
+    on_result: Callable[[FrameResult], None] | None = None,
+) -> list[FrameResult]:
+    """Answer the frames that appear in ``watch_dir`` until ``stop`` is set, ``max_frames`` were done, or
+    Ctrl-C (the KeyboardInterrupt reaches the caller; a frame cut short has no outputs).
+
+    Args:
+        predictor: the loaded predictor (its model stays loaded for every frame).
+        watch_dir: the folder the frames arrive in (module docstring: what a frame folder holds).
+        out_root: outputs go to ``out_root/<frame name>/``.
+        defaults: intrinsics / mask / box / depth scale for frames without their own.
+        info: provenance written into each ``grasps.json`` (``run_info``).
+        stop: set it (from another thread) to stop after the current poll or frame.
+        max_frames: stop after this many frames (None = run until stopped).
+        poll_s: seconds between looks at ``watch_dir``.
+        on_result: called with each frame's result as soon as its outputs are written.
+    Returns:
+        the results of the frames processed, in order.
+    Raises:
+        InputError: ``watch_dir`` is not a folder, or ``max_frames`` / ``poll_s`` are not positive.
+    """
+    if not watch_dir.is_dir():
+        raise InputError(f"--watch {watch_dir}: not a folder")
+    if max_frames is not None and max_frames < 1:
+        raise InputError(f"--max-frames must be ≥ 1, got {max_frames}")
+    if not poll_s > 0:
+        raise InputError(f"--poll must be > 0 s, got {poll_s}")
+    import edgegrasp.prediction_outputs  # noqa: F401  (its trimesh / Pillow imports: before the first frame)
+
+    stop = stop or threading.Event()
+    done: set[str] = set()
+    results: list[FrameResult] = []
+    while not stop.is_set():
+        for folder in ready_frames(watch_dir):
+            if folder.name in done:
+                continue
+            done.add(folder.name)
+            if (out_root / folder.name / DONE_FILE).is_file():
+                log.info("frame %s: outputs exist in %s, skipped", folder.name, out_root / folder.name)
+                continue
+            result = predict_folder_frame(
+                predictor, folder, out_root, defaults, info or {}, time.perf_counter()
+            )
+            results.append(result)
+            if on_result is not None:
+                on_result(result)
+            if (max_frames is not None and len(results) >= max_frames) or stop.is_set():
+                return results
+        stop.wait(poll_s)
+    return results
+
+
+def format_result(result: FrameResult) -> str:
+    """One line per frame for the terminal."""
+    if result.error is not None:
+        return f"{result.frame}: error ({result.error}); wrote {result.out_dir / ERROR_FILE}"
+    return (
+        f"{result.frame}: {result.num_grasps} grasps, latency {result.latency_s:.2f} s "
+        f"(read + predict {result.predict_s:.2f} s, write {result.latency_s - result.predict_s:.2f} s) "
+        f"-> {result.out_dir}"
+    )

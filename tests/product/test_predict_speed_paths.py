@@ -1,0 +1,46 @@
+"""Issue 14's faster paths give the grasps of the code path before them, bit for bit: FPS kept over the
+candidates only, F_ext's last upsampling channels-last, the collision voxel grid by ``np.bincount``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import edgegrasp.geometry.downsample as downsample
+import edgegrasp.models.edgegrasp as edgegrasp_model
+from edgegrasp.models.sampling import farthest_point_sample_reference
+from edgegrasp.predictor import GraspPredictor, external_features_only_gathered
+
+
+def _both_paths(predictor: GraspPredictor, monkeypatch, *args, **kwargs) -> tuple[np.ndarray, np.ndarray]:
+    new = predictor.predict(*args, **kwargs).to_array()
+    ext = predictor.model.external_edge
+    with monkeypatch.context() as m:
+        m.setattr(edgegrasp_model, "farthest_point_sample", farthest_point_sample_reference)
+        m.setattr(downsample, "DENSE_GRID_CELLS_PER_POINT", 0)
+        if ext is not None:
+            m.setattr(ext, "channels_last_output", False)
+        old = predictor.predict(*args, **kwargs).to_array()
+    return new, old
+
+
+def test_fast_paths_keep_the_real_frame_grasps(predictor, real_frame, monkeypatch):
+    new, old = _both_paths(
+        predictor, monkeypatch, real_frame.color, real_frame.depth, real_frame.meta, mask=real_frame.mask
+    )
+    assert len(new) > 0
+    np.testing.assert_array_equal(new, old)
+
+
+def test_fast_paths_keep_the_small_frame_grasps(predictor, small_frame, monkeypatch):
+    new, old = _both_paths(
+        predictor, monkeypatch, small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics
+    )
+    np.testing.assert_array_equal(new, old)
+
+
+def test_channels_last_f_ext_only_where_it_is_only_gathered(predictor):
+    ext = predictor.model.external_edge
+    if ext is None:
+        pytest.skip("the model under test has no external edge net")
+    assert ext.channels_last_output == external_features_only_gathered(predictor.model)
