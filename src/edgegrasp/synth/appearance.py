@@ -25,7 +25,7 @@ from typing import Literal
 import numpy as np
 from PIL import Image, ImageFilter
 
-from edgegrasp.synth.textures import TEXTURE_KINDS, ColorConfig, make_texture, pick_kind
+from edgegrasp.synth.textures import TEXTURE_KINDS, ColorConfig, MetalColorConfig, make_texture, pick_kind
 
 AppearanceMode = Literal["plain", "random"]
 PLAIN_TABLE_RGBA = (0.55, 0.45, 0.35, 1.0)
@@ -148,39 +148,200 @@ class ImageLookConfig:
     jpeg_quality: tuple[int, int] = (35, 95)
 
 
+FIXTURE_FLAT_KIND = "flat"
+"""Fixture texture kind without a texture: one flat colour (the first fixtures' look)."""
+
+
 @dataclass(frozen=True)
 class FixtureLookConfig:
-    """Clutter that is not an object to grasp (``synth.fixtures``).
+    """Clutter that is not an object to grasp (``synth.fixtures``): where it stands and how it looks.
 
-    Attributes:
-        plates: (min, max) raised flat plates at the image border per scene (robot bases, fixtures).
+    Geometry (m):
+        plates: (min, max) raised flat plates per scene (robot base plates, fixture plates).
         plate_size: (min, max) side of a plate, m.
         plate_height: (min, max) thickness of a plate, m.
         boxes: (min, max) tall boxes at the border per scene.
         box_size: (min, max) side of such a box, m.
         box_height: (min, max) height of such a box, m.
-        ring: (min, max) distance of plates and boxes from the table centre, m (outside the drop area).
+        ring: (min, max) distance of a plate's or box's centre from the table centre, m.
+        near_probability: share of plates and boxes placed near the objects instead, just outside
+            the keep-out square: centre at ``keepout_half_extent`` + 0.5–1 × the footprint's half
+            diagonal + a ``near_gap`` draw from the table centre.
+        near_gap: (min, max) extra centre distance of those, m.
+        keepout_half_extent: no plate or box footprint reaches into the square |x|, |y| < this, m
+            (the drop area, ``PhysicsConfig.drop_half_extent`` = 0.12 m, plus a margin).
+        placement_tries: positions drawn per plate or box before it is left out.
         wall_probability: share of scenes with a wall behind the table.
         wall_distance: (min, max) distance of the wall from the table centre, m.
         bin_probability: share of scenes of the bin type (objects dropped inside a box with walls).
         bin_half_extent: (min, max) inner half side of the bin, m.
         bin_wall_height: (min, max) bin wall height, m.
         bin_wall_thickness: bin wall thickness, m.
+
+    Look (one per fixture; the four walls of a bin share one):
+        texture_kinds, texture_weights: ``flat`` (one colour) or a texture kind of
+            ``synth.textures.TEXTURE_KINDS`` (``brushed`` and ``perforated`` drawn at metric sizes),
+            and their relative odds.
+        metal_probability: share of fixtures in the metal colour family (``metal``) rather than a
+            random colour (``AppearanceConfig.colors``); for ``flat``, ``brushed`` and ``perforated``.
+        metal: the metal colour family.
+        texture_m_per_px: texture resolution on the fixture, m per px.
+        texture_px: (min, max) texture side, px (the texture spans the fixture's longest side).
+        brushed_strength: (min, max) relative contrast of brushed-metal streaks.
+        brushed_streak: (min, max) streak length as a share of the texture side.
+        perforated_brushed_probability: share of perforated plates on brushed (not flat) metal.
+        hole_pitch: (min, max) spacing of the hole grid, m.
+        hole_radius: (min, max) hole radius, m.
+        hole_keep: (min, max) share of the grid's holes that are drilled (sparse bolt holes to
+            pegboards).
+        hole_bolt_share: (min, max) share of drilled holes holding a bolt head.
+        hole_stagger_probability: share of hole grids with staggered rows.
+        sheen_probability: share of textured metal fixtures with a baked soft reflection band.
+        sheen_strength: (min, max) peak relative brightening of that band.
+        shiny_probability: share of metal fixtures that are shiny: stronger sheen and missing depth.
+        shiny_drop_prob: (min, max) share of a shiny fixture's pixels without a depth reading
+            (blobs, ``depth_noise.surface_dropout``).
     """
 
-    plates: tuple[int, int] = (0, 2)
-    plate_size: tuple[float, float] = (0.08, 0.3)
-    plate_height: tuple[float, float] = (0.004, 0.04)
+    plates: tuple[int, int] = (0, 3)
+    plate_size: tuple[float, float] = (0.06, 0.35)
+    plate_height: tuple[float, float] = (0.002, 0.05)
     boxes: tuple[int, int] = (0, 2)
     box_size: tuple[float, float] = (0.05, 0.2)
     box_height: tuple[float, float] = (0.05, 0.25)
-    ring: tuple[float, float] = (0.3, 0.55)
+    ring: tuple[float, float] = (0.3, 0.6)
+    near_probability: float = 0.3
+    near_gap: tuple[float, float] = (0.0, 0.1)
+    keepout_half_extent: float = 0.16
+    placement_tries: int = 6
     wall_probability: float = 0.25
     wall_distance: tuple[float, float] = (0.45, 0.9)
     bin_probability: float = 0.25
     bin_half_extent: tuple[float, float] = (0.16, 0.22)
     bin_wall_height: tuple[float, float] = (0.05, 0.14)
     bin_wall_thickness: float = 0.012
+    texture_kinds: tuple[str, ...] = (
+        FIXTURE_FLAT_KIND,
+        "brushed",
+        "perforated",
+        "plain",
+        "value_noise",
+        "speckle",
+        "stripes",
+        "checker",
+        "wood",
+        "weave",
+        "photo",
+    )
+    texture_weights: tuple[float, ...] = (1.5, 2.5, 1.5, 1.5, 1.0, 0.8, 0.4, 0.3, 0.4, 0.3, 0.8)
+    metal_probability: float = 0.55
+    metal: MetalColorConfig = MetalColorConfig()
+    texture_m_per_px: float = 0.001
+    texture_px: tuple[int, int] = (128, 512)
+    brushed_strength: tuple[float, float] = (0.04, 0.25)
+    brushed_streak: tuple[float, float] = (0.05, 0.5)
+    perforated_brushed_probability: float = 0.5
+    hole_pitch: tuple[float, float] = (0.012, 0.06)
+    hole_radius: tuple[float, float] = (0.002, 0.007)
+    hole_keep: tuple[float, float] = (0.25, 1.0)
+    hole_bolt_share: tuple[float, float] = (0.0, 0.3)
+    hole_stagger_probability: float = 0.3
+    sheen_probability: float = 0.5
+    sheen_strength: tuple[float, float] = (0.05, 0.35)
+    shiny_probability: float = 0.35
+    shiny_drop_prob: tuple[float, float] = (0.1, 0.5)
+
+    def __post_init__(self) -> None:
+        self._check_geometry()
+        self._check_look()
+
+    def _check_geometry(self) -> None:
+        """ValueError naming the first geometry field out of its valid range."""
+        for name in (
+            "plate_size",
+            "plate_height",
+            "box_size",
+            "box_height",
+            "ring",
+            "wall_distance",
+            "bin_half_extent",
+            "bin_wall_height",
+            "hole_pitch",
+            "hole_radius",
+        ):
+            _check_range(f"fixtures.{name}", getattr(self, name), positive=True)
+        _check_range("fixtures.near_gap", self.near_gap)
+        for name in ("plates", "boxes", "texture_px"):
+            lo, hi = getattr(self, name)
+            if int(lo) != lo or int(hi) != hi or not 0 <= lo <= hi:
+                raise ValueError(
+                    f"appearance.fixtures.{name} must be integers 0 <= min <= max, got {(lo, hi)}"
+                )
+        if self.texture_px[0] < 2:
+            raise ValueError(f"appearance.fixtures.texture_px must be at least 2 px, got {self.texture_px}")
+        for name in (
+            "near_probability",
+            "wall_probability",
+            "bin_probability",
+            "metal_probability",
+            "perforated_brushed_probability",
+            "hole_stagger_probability",
+            "sheen_probability",
+            "shiny_probability",
+        ):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"appearance.fixtures.{name} must be a probability in [0, 1], got {value}")
+        for name in ("keepout_half_extent", "bin_wall_thickness", "texture_m_per_px"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"appearance.fixtures.{name} must be positive, got {getattr(self, name)}")
+        if self.placement_tries < 1:
+            raise ValueError(f"appearance.fixtures.placement_tries must be >= 1, got {self.placement_tries}")
+
+    def _check_look(self) -> None:
+        """ValueError naming the first look field out of its valid range."""
+        for name in ("brushed_strength", "brushed_streak", "sheen_strength"):
+            _check_range(f"fixtures.{name}", getattr(self, name))
+        for name in ("hole_keep", "hole_bolt_share", "shiny_drop_prob"):
+            _check_range(f"fixtures.{name}", getattr(self, name), upper=1.0)
+        unknown = set(self.texture_kinds) - set(TEXTURE_KINDS) - {FIXTURE_FLAT_KIND}
+        if unknown:
+            raise ValueError(
+                f"appearance.fixtures: unknown texture kinds {sorted(unknown)}; known "
+                f"{(FIXTURE_FLAT_KIND, *TEXTURE_KINDS)}"
+            )
+        w = self.texture_weights
+        if len(w) != len(self.texture_kinds) or not w or min(w) < 0 or sum(w) <= 0:
+            raise ValueError(
+                "appearance.fixtures.texture_weights must be one non-negative weight per texture kind "
+                f"with a positive sum, got {w} for {self.texture_kinds}"
+            )
+        mw = self.metal.weights
+        if len(mw) != 3 or min(mw) < 0 or sum(mw) <= 0:
+            raise ValueError(f"appearance.fixtures.metal.weights must be 3 non-negative odds, got {mw}")
+        for name in (
+            "aluminium_value",
+            "steel_value",
+            "dark_value",
+            "grey_saturation",
+            "anodised_saturation",
+        ):
+            _check_range(f"fixtures.metal.{name}", getattr(self.metal, name), upper=1.0)
+
+
+def _check_range(name: str, value, positive: bool = False, upper: float | None = None) -> None:
+    """Raise ValueError unless ``value`` is a (min, max) pair with 0 <= min <= max (0 < min when
+    ``positive``; max <= ``upper`` when given)."""
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"appearance.{name} must be a (min, max) pair, got {value!r}") from None
+    ok = (0.0 < lo if positive else 0.0 <= lo) and lo <= hi and (upper is None or hi <= upper)
+    if not ok:
+        bound = "0 < min <= max" if positive else "0 <= min <= max"
+        if upper is not None:
+            bound += f" <= {upper}"
+        raise ValueError(f"appearance.{name} must be a range {bound}, got {tuple(value)}")
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,11 @@ Applied in this order to a clean (H, W) depth map in metres (0 = no reading):
    random`` does): stereo matching fails on surfaces too dark to carry the projector's pattern and on
    specular highlights. Pixels darker than ``dark_luminance`` and brighter than ``shiny_luminance``
    are dropped in blobs (a coarse random field at ``dropout_cell`` px thresholded at
-   ``dark_drop_prob`` / ``shiny_drop_prob``), like the holes a D435 shows on black plastic and metal.
+   ``dark_drop_prob`` / ``shiny_drop_prob``), like the holes a D435 shows on black plastic and metal;
+7. **shiny materials** (when the renderer gives a per-pixel ``depth_drop`` share: shiny metal
+   fixtures, ``synth.fixtures.FixtureLook.depth_drop``): pixels where the same blob field is below
+   that share are dropped, whatever their brightness (a D435's patchy holes on polished or brushed
+   metal). Shares the field of step 6, so it draws no extra random numbers.
 """
 
 from __future__ import annotations
@@ -130,6 +134,7 @@ def add_depth_noise(
     rng: np.random.Generator,
     config: DepthNoiseConfig = DepthNoiseConfig(),
     rgb: np.ndarray | None = None,
+    depth_drop: np.ndarray | None = None,
 ) -> np.ndarray:
     """Noisy copy of a clean depth map.
 
@@ -139,6 +144,8 @@ def add_depth_noise(
         rng: noise source.
         config: constants.
         rgb: (H, W, 3) uint8 colour image of the same view; enables step 6 (dark / shiny dropout).
+        depth_drop: (H, W) float share of depth lost per pixel to its material (``RenderedView.
+            depth_drop``); enables step 7.
     Returns:
         (H, W) float32 noisy depth, m, 0 = no reading, quantised to ``config.quantum``.
     """
@@ -176,8 +183,8 @@ def add_depth_noise(
         r_px = max(1, int(round(r * px)))
         invalid |= ndimage.binary_dilation(share, iterations=r_px)
 
-    if rgb is not None:
-        invalid |= surface_dropout(rgb, rng, config, px)
+    if rgb is not None or depth_drop is not None:
+        invalid |= surface_dropout(rgb, rng, config, px, depth_drop=depth_drop, shape=z.shape)
 
     z = np.round(z / config.quantum) * config.quantum
     z[invalid | (np.asarray(depth) <= 0)] = 0.0
@@ -185,16 +192,27 @@ def add_depth_noise(
 
 
 def surface_dropout(
-    rgb: np.ndarray, rng: np.random.Generator, config: DepthNoiseConfig, px: float
+    rgb: np.ndarray | None,
+    rng: np.random.Generator,
+    config: DepthNoiseConfig,
+    px: float,
+    depth_drop: np.ndarray | None = None,
+    shape: tuple[int, int] | None = None,
 ) -> np.ndarray:
-    """(H, W) bool: dark or highlight pixels whose depth is lost (step 6 of the module docstring)."""
-    # Rec. 601 luminance in 0-255 (Pillow's "L" conversion, in C: R·299/1000 + G·587/1000 + B·114/1000)
-    luma = np.asarray(Image.fromarray(np.ascontiguousarray(rgb, np.uint8), mode="RGB").convert("L"))
-    h, w = luma.shape
+    """(H, W) bool: dark or highlight pixels (steps 6, from ``rgb`` (H, W, 3) uint8) and pixels of shiny
+    materials (step 7, ``depth_drop`` (H, W) share in 0–1) whose depth is lost. ``shape`` (H, W) is
+    needed only without ``rgb``."""
+    h, w = rgb.shape[:2] if rgb is not None else (shape if shape is not None else depth_drop.shape)
     cell = max(1, int(round(config.dropout_cell * px)))
     coarse = rng.random((h // cell + 2, w // cell + 2), dtype=np.float32)
     size = (coarse.shape[1] * cell, coarse.shape[0] * cell)  # bilinear upsampling by Pillow (fast, C)
     field = np.asarray(Image.fromarray(coarse, mode="F").resize(size, Image.Resampling.BILINEAR))[:h, :w]
-    dark = (luma < config.dark_luminance * 255.0) & (field < config.dark_drop_prob)
-    shiny = (luma > config.shiny_luminance * 255.0) & (field < config.shiny_drop_prob)
-    return dark | shiny
+    out = np.zeros((h, w), bool)
+    if rgb is not None:
+        # Rec. 601 luminance in 0-255 (Pillow's "L" conversion, in C: R·299/1000 + G·587/1000 + B·114/1000)
+        luma = np.asarray(Image.fromarray(np.ascontiguousarray(rgb, np.uint8), mode="RGB").convert("L"))
+        out |= (luma < config.dark_luminance * 255.0) & (field < config.dark_drop_prob)
+        out |= (luma > config.shiny_luminance * 255.0) & (field < config.shiny_drop_prob)
+    if depth_drop is not None:
+        out |= field < depth_drop
+    return out

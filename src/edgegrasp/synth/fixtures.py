@@ -6,6 +6,12 @@ physics (objects settle against bin walls), are drawn in every view with label 0
 graspable), and are part of the scene mesh of the collision labels, so no collision-free label grasp
 passes through a bin wall.
 
+Each fixture has a look (:class:`FixtureLook`, drawn from ``FixtureLookConfig``): one flat colour,
+or a texture as varied as the table's (``synth.textures``) plus machine-like ones: brushed metal,
+perforated / bolt-hole plates, in a metal colour family (aluminium, steel, dark anodised) or a random
+colour; metal fixtures can be shiny (a baked reflection band and missing depth). The look is drawn
+from its own generator, seeded by one draw of the scene's, so it never shifts the geometry draws.
+
 Frames: a fixture's pose is box frame → table frame (table top z = 0, z up), metres.
 """
 
@@ -17,8 +23,16 @@ import numpy as np
 import trimesh
 
 from edgegrasp.geometry.rotations import make_transform
-from edgegrasp.synth.appearance import AppearanceConfig
-from edgegrasp.synth.textures import random_color
+from edgegrasp.synth.appearance import FIXTURE_FLAT_KIND, AppearanceConfig
+from edgegrasp.synth.textures import (
+    brushed_metal,
+    hole_grid,
+    make_texture,
+    metal_color,
+    pick_kind,
+    random_color,
+    sheen,
+)
 
 WALL_HALF_WIDTH = 1.0
 """Half width of a wall behind the table, m."""
@@ -28,6 +42,35 @@ WALL_HALF_THICKNESS = 0.01
 """Half thickness of that wall, m."""
 
 
+SHINY_SHEEN_FACTOR = 1.5
+"""A shiny fixture's sheen strength is this times a draw of ``FixtureLookConfig.sheen_strength``."""
+NEAR_MIN_DIAGONAL_SHARE = 0.5
+"""A near fixture's centre is at least the keep-out half side plus this share of its footprint's half
+diagonal from the table centre (less always overlaps the keep-out square)."""
+LOOK_SEED_HIGH = 2**63
+"""Exclusive upper bound of the one draw from the scene generator that seeds the fixtures' looks."""
+
+
+@dataclass(frozen=True)
+class FixtureLook:
+    """How one fixture is drawn.
+
+    Attributes:
+        kind: ``flat`` or the texture kind (``synth.textures``).
+        texture: (S, S, 3) uint8 image spanning ``texture_side`` metres on every face (None = flat
+            ``rgba``); fixtures sharing a look share the array (one texture load).
+        texture_side: metres the texture's side spans on the fixture (≥ its longest side).
+        metal: drawn in the metal colour family.
+        depth_drop: share of the fixture's pixels without a depth reading (0 = none; shiny metal).
+    """
+
+    kind: str
+    texture: np.ndarray | None
+    texture_side: float
+    metal: bool
+    depth_drop: float
+
+
 @dataclass(frozen=True)
 class BoxFixture:
     """One static box.
@@ -35,14 +78,16 @@ class BoxFixture:
     Attributes:
         half_extents: (3,) half sides along the box axes, m.
         pose: (4, 4) box → table.
-        rgba: colour.
+        rgba: colour (the flat colour, or the mean of the texture).
         kind: ``bin_wall``, ``plate``, ``box`` or ``wall``.
+        look: its texture and material (None = the flat ``rgba``, as in the first fixtures).
     """
 
     half_extents: tuple[float, float, float]
     pose: np.ndarray
     rgba: tuple[float, float, float, float]
     kind: str
+    look: FixtureLook | None = None
 
     def mesh(self) -> trimesh.Trimesh:
         """The box as a watertight mesh in the table frame."""
@@ -120,14 +165,106 @@ def _overlaps_rectangle(corners: np.ndarray, half_x: float, half_y: float) -> bo
     return True
 
 
+def draw_fixture_look(
+    rng: np.random.Generator, cfg: AppearanceConfig, side: float
+) -> tuple[FixtureLook, np.ndarray]:
+    """One fixture look for a box whose longest side is ``side`` metres (see ``FixtureLookConfig``),
+    and its (3,) mean RGB in [0, 1] (the flat colour, or the texture's mean)."""
+    f = cfg.fixtures
+    kind = pick_kind(f.texture_kinds, f.texture_weights, rng)
+    metal = bool(rng.uniform() < f.metal_probability)
+    shiny = metal and bool(rng.uniform() < f.shiny_probability)
+    depth_drop = float(rng.uniform(*f.shiny_drop_prob)) if shiny else 0.0
+    base = metal_color(rng, f.metal) if metal else random_color(rng, cfg.colors)
+    if kind == FIXTURE_FLAT_KIND:
+        return FixtureLook(kind, None, side, metal, depth_drop), base
+    size = int(np.clip(round(side / f.texture_m_per_px), *f.texture_px))
+    px_per_m = size / side
+
+    def brushed() -> np.ndarray:
+        return brushed_metal(
+            size, rng, base, rng.uniform(*f.brushed_strength), rng.uniform(*f.brushed_streak)
+        )
+
+    if kind == "brushed":
+        img = brushed()
+    elif kind == "perforated":
+        if rng.uniform() < f.perforated_brushed_probability:
+            img = brushed()
+        else:
+            img = np.broadcast_to(np.asarray(base, np.float32), (size, size, 3)).copy()
+        img = hole_grid(
+            img,
+            rng,
+            rng.uniform(*f.hole_pitch) * px_per_m,
+            rng.uniform(*f.hole_radius) * px_per_m,
+            rng.uniform(*f.hole_keep),
+            rng.uniform(*f.hole_bolt_share),
+            bool(rng.uniform() < f.hole_stagger_probability),
+        )
+    else:
+        img = make_texture(kind, size, rng, cfg.colors).astype(np.float32) / np.float32(255.0)
+    if metal and (shiny or rng.uniform() < f.sheen_probability):
+        img = sheen(img, rng, rng.uniform(*f.sheen_strength) * (SHINY_SHEEN_FACTOR if shiny else 1.0))
+    texture = np.clip(img * np.float32(255.0) + np.float32(0.5), 0, 255).astype(np.uint8)
+    return FixtureLook(kind, texture, side, metal, depth_drop), texture.reshape(-1, 3).mean(0) / 255.0
+
+
+def _placed(
+    rng: np.random.Generator,
+    f,
+    half_xy: tuple[float, float],
+    hz: float,
+    table_half: float,
+    is_bin: bool,
+    bin_outer: tuple[float, float],
+) -> np.ndarray | None:
+    """(4, 4) pose of a plate or box of footprint half sides ``half_xy`` (m) standing on the table,
+    or None when ``f.placement_tries`` positions all failed: on the table, outside the keep-out
+    square around the drop area and outside the bin."""
+    sx, sy = half_xy
+    if rng.uniform() < f.near_probability:  # just outside the keep-out square (rejection does the rest)
+        diag = float(np.hypot(sx, sy))
+        ring = (
+            f.keepout_half_extent + NEAR_MIN_DIAGONAL_SHARE * diag + f.near_gap[0],
+            f.keepout_half_extent + diag + f.near_gap[1],
+        )
+    else:
+        ring = f.ring
+    inner = max(ring[0], (f.bin_half_extent[1] + f.bin_wall_thickness + max(sx, sy)) if is_bin else 0)
+    outer = min(ring[1], table_half - max(sx, sy))  # stays on the table
+    if outer < inner:
+        return None
+    for _ in range(f.placement_tries):
+        r = rng.uniform(inner, outer)
+        a = rng.uniform(0, 2 * np.pi)
+        pose = _yaw(rng.uniform(0, np.pi), (r * np.cos(a), r * np.sin(a), hz))
+        # the radial bounds above do not account for the yaw (a footprint reaches its half diagonal)
+        # nor for the bin's corners: a box that hangs over the table edge, reaches into the drop
+        # area or cuts into the bin is drawn again
+        corners = _footprint((sx, sy), pose)
+        if np.abs(corners).max() > table_half:
+            continue
+        if _overlaps_rectangle(corners, f.keepout_half_extent, f.keepout_half_extent):
+            continue
+        if is_bin and _overlaps_rectangle(corners, *bin_outer):
+            continue
+        return pose
+    return None
+
+
 def sample_fixtures(rng: np.random.Generator, cfg: AppearanceConfig) -> SceneFixtures:
     """One scene's fixtures drawn from ``cfg.fixtures`` (``no_fixtures()`` in plain mode)."""
     if not cfg.random:
         return no_fixtures()
     f = cfg.fixtures
+    look_rng = np.random.default_rng(int(rng.integers(LOOK_SEED_HIGH)))
 
-    def rgba() -> tuple[float, float, float, float]:
-        return (*(float(c) for c in random_color(rng, cfg.colors)), 1.0)
+    def looked(ext, pose, kind: str, look=None) -> BoxFixture:
+        if look is None:
+            look = draw_fixture_look(look_rng, cfg, 2 * max(ext))
+        fixture_look, rgb = look
+        return BoxFixture(ext, pose, (*(float(c) for c in rgb), 1.0), kind, fixture_look)
 
     if rng.uniform() < cfg.table.floor_probability:
         half = float(rng.uniform(*cfg.table.table_half_extent))
@@ -139,39 +276,26 @@ def sample_fixtures(rng: np.random.Generator, cfg: AppearanceConfig) -> SceneFix
     bin_outer = (0.0, 0.0)
     if is_bin:
         hx, hy = rng.uniform(*f.bin_half_extent, 2)
-        boxes += bin_walls(
-            float(hx), float(hy), float(rng.uniform(*f.bin_wall_height)), f.bin_wall_thickness, rgba()
+        walls = bin_walls(
+            float(hx), float(hy), float(rng.uniform(*f.bin_wall_height)), f.bin_wall_thickness, (0, 0, 0, 1)
         )
+        look = draw_fixture_look(look_rng, cfg, 2 * max(max(w.half_extents) for w in walls))
+        boxes += [looked(w.half_extents, w.pose, w.kind, look) for w in walls]
         bin_outer = (float(hx) + f.bin_wall_thickness, float(hy) + f.bin_wall_thickness)
     for kind, count, size, height in (
         ("plate", f.plates, f.plate_size, f.plate_height),
         ("box", f.boxes, f.box_size, f.box_height),
     ):
         for _ in range(int(rng.integers(count[0], count[1] + 1))):
-            sx, sy = rng.uniform(*size, 2) / 2
-            hz = rng.uniform(*height) / 2
-            ring = max(
-                f.ring[0], (f.bin_half_extent[1] + f.bin_wall_thickness + max(sx, sy)) if is_bin else 0
-            )
-            outer = min(f.ring[1], half - max(sx, sy))  # stays on the table
-            if outer < ring:
-                continue
-            r = rng.uniform(ring, outer)
-            a = rng.uniform(0, 2 * np.pi)
-            pose = _yaw(rng.uniform(0, np.pi), (r * np.cos(a), r * np.sin(a), hz))
-            color = rgba()
-            # the radial bounds above do not account for the yaw (a footprint reaches its half diagonal)
-            # nor for the bin's corners: drop a box that hangs over the table edge or cuts into the bin
-            corners = _footprint((float(sx), float(sy)), pose)
-            if np.abs(corners).max() > half or (is_bin and _overlaps_rectangle(corners, *bin_outer)):
-                continue
-            boxes.append(BoxFixture((float(sx), float(sy), float(hz)), pose, color, kind))
+            sx, sy = (float(v) for v in rng.uniform(*size, 2) / 2)
+            hz = float(rng.uniform(*height) / 2)
+            pose = _placed(rng, f, (sx, sy), hz, half, is_bin, bin_outer)
+            if pose is not None:
+                boxes.append(looked((sx, sy, hz), pose, kind))
     if rng.uniform() < f.wall_probability:
         a = rng.uniform(0, 2 * np.pi)
         d = rng.uniform(*f.wall_distance)
         z = WALL_HALF_HEIGHT - (floor or 0.0)  # stands on the floor, or on the table
         pose = _yaw(a + np.pi / 2, (d * np.cos(a), d * np.sin(a), z))
-        boxes.append(
-            BoxFixture((WALL_HALF_WIDTH, WALL_HALF_THICKNESS, WALL_HALF_HEIGHT), pose, rgba(), "wall")
-        )
+        boxes.append(looked((WALL_HALF_WIDTH, WALL_HALF_THICKNESS, WALL_HALF_HEIGHT), pose, "wall"))
     return SceneFixtures(tuple(boxes), is_bin, half, floor)

@@ -362,7 +362,9 @@ def _render_view(
     times["render_s"] += time.perf_counter() - t
     t = time.perf_counter()
     noise_rgb = shot.rgb if look_cfg.random else None
-    depth = add_depth_noise(shot.depth, intrinsics, rng, config.noise, rgb=noise_rgb)
+    depth = add_depth_noise(
+        shot.depth, intrinsics, rng, config.noise, rgb=noise_rgb, depth_drop=shot.depth_drop
+    )
     times["noise_s"] += time.perf_counter() - t
     rgb = shot.rgb
     if image_draw is not None:

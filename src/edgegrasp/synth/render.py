@@ -19,6 +19,7 @@ from PIL import Image
 
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.synth.scene import PhysicsObject, connect
+from edgegrasp.synth.visual_mesh import write_box_obj
 
 GRASPNET_REALSENSE = CameraIntrinsics(927.17, 927.37, 651.32, 349.62, 1280, 720)
 """GraspNet-1Billion's RealSense D435 intrinsics at 1280×720 (reference A.2)."""
@@ -132,11 +133,15 @@ class RenderedView:
         rgb: (H, W, 3) uint8.
         depth: (H, W) float32 z-depth, m, 0 = nothing.
         label: (H, W) int32, 0 = table/background, object id + 1 (GraspNet's label PNG).
+        depth_drop: (H, W) float32 share of each pixel's depth readings lost to its material (shiny
+            fixtures, ``FixtureLook.depth_drop``; for ``depth_noise.add_depth_noise``), None when no
+            drawn body has one.
     """
 
     rgb: np.ndarray
     depth: np.ndarray
     label: np.ndarray
+    depth_drop: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -246,15 +251,9 @@ class SceneRenderer:
                 rgbaColor=list(table_rgba),
             )
             self._table_bodies.append(c.createMultiBody(baseMass=0, baseVisualShapeIndex=table))
+        self._depth_drop: dict[int, float] = {}  # body -> FixtureLook.depth_drop
         if fixtures is not None:
-            for box in fixtures.boxes:
-                vis = c.createVisualShape(
-                    pybullet.GEOM_BOX, halfExtents=list(box.half_extents), rgbaColor=list(box.rgba)
-                )
-                pos, quat = _pose_to_pybullet(box.pose)
-                c.createMultiBody(
-                    baseMass=0, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=quat
-                )
+            self._add_fixtures(fixtures.boxes)
         self._body_to_label: dict[int, int] = {}
         self._object_body: dict[int, int] = {}
         self._own_texture: dict[int, str | None] = {}
@@ -277,6 +276,39 @@ class SceneRenderer:
             self._rgba[obj.obj_id] = tuple(obj.rgba)
             if mesh is not None and mesh.texture is not None:
                 self.set_object_texture(obj.obj_id, None)
+
+    def _add_fixtures(self, boxes) -> None:
+        """Static boxes (``synth.fixtures.BoxFixture``): flat ones as pybullet boxes in their colour,
+        textured ones as UV boxes (``visual_mesh.write_box_obj``) with their texture (one load per
+        shared texture array)."""
+        import pybullet
+
+        from edgegrasp.synth.scene import _pose_to_pybullet
+
+        c = self._client
+        loaded: dict[int, int] = {}
+        for k, box in enumerate(boxes):
+            look = getattr(box, "look", None)
+            if look is not None and look.texture is not None:
+                path = write_box_obj(
+                    Path(self._tmp.name) / f"fixture_{k}.obj", box.half_extents, look.texture_side
+                )
+                vis = c.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), rgbaColor=[1, 1, 1, 1])
+            else:
+                vis = c.createVisualShape(
+                    pybullet.GEOM_BOX, halfExtents=list(box.half_extents), rgbaColor=list(box.rgba)
+                )
+            pos, quat = _pose_to_pybullet(box.pose)
+            body = c.createMultiBody(
+                baseMass=0, baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=quat
+            )
+            if look is not None and look.texture is not None:
+                key = id(look.texture)
+                if key not in loaded:
+                    loaded[key] = self._load_texture(look.texture)
+                c.changeVisualShape(body, -1, textureUniqueId=loaded[key], rgbaColor=[1, 1, 1, 1])
+            if look is not None and look.depth_drop > 0:
+                self._depth_drop[body] = float(look.depth_drop)
 
     def _load_texture(self, image: np.ndarray | str) -> int:
         if isinstance(image, str):
@@ -364,7 +396,12 @@ class SceneRenderer:
         label = np.zeros((h, w), np.int32)
         for body, value in self._body_to_label.items():
             label[seg == body] = value
-        return RenderedView(rgb, depth, label)
+        drop = None
+        if self._depth_drop:
+            drop = np.zeros((h, w), np.float32)
+            for body, share in self._depth_drop.items():
+                drop[seg == body] = share
+        return RenderedView(rgb, depth, label, drop)
 
     def close(self) -> None:
         self._client.disconnect()

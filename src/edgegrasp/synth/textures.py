@@ -12,7 +12,12 @@ Kinds:
   * ``speckle``: a base colour with dots of one or two others (terrazzo, foam, granite);
   * ``label``: a printed product label: colour bands, a logo disc and rows of "text" bars;
   * ``photo``: a random crop of one of scikit-image's bundled photographs, colour-jittered
-    (grey ones get tinted).
+    (grey ones get tinted);
+  * ``brushed``: brushed metal, anisotropic streak noise along one texture axis (``brushed_metal``);
+  * ``perforated``: a plate with a grid of dark round holes, some with bolt heads (``hole_grid``).
+
+``brushed`` and ``perforated`` are drawn for fixtures (``synth.fixtures``) with metric sizes and a
+metal colour (``metal_color``); as kinds of their own they take sizes relative to the texture side.
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ TEXTURE_KINDS: tuple[str, ...] = (
     "speckle",
     "label",
     "photo",
+    "brushed",
+    "perforated",
 )
 PHOTO_NAMES: tuple[str, ...] = (
     "astronaut",
@@ -81,6 +88,27 @@ class ColorConfig:
     saturation: tuple[float, float] = (0.1, 1.0)
 
 
+@dataclass(frozen=True)
+class MetalColorConfig:
+    """Colours of metal and other machine surfaces (HSV): aluminium, steel, dark anodised.
+
+    Attributes:
+        weights: relative odds of (aluminium, steel, dark anodised).
+        aluminium_value: (min, max) value of bare or clear-anodised aluminium.
+        steel_value: (min, max) value of steel, zinc-plated and grey painted parts.
+        dark_value: (min, max) value of dark (black, blue, red) anodised parts.
+        grey_saturation: (min, max) saturation of aluminium and steel (a faint warm or cold cast).
+        anodised_saturation: (min, max) saturation of dark anodised parts.
+    """
+
+    weights: tuple[float, float, float] = (2.0, 1.5, 1.5)
+    aluminium_value: tuple[float, float] = (0.55, 0.9)
+    steel_value: tuple[float, float] = (0.3, 0.6)
+    dark_value: tuple[float, float] = (0.06, 0.25)
+    grey_saturation: tuple[float, float] = (0.0, 0.06)
+    anodised_saturation: tuple[float, float] = (0.0, 0.45)
+
+
 def hsv_to_rgb(h: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
     """HSV in [0, 1] (any broadcastable shapes) → RGB in [0, 1], last axis 3."""
     h, s, v = np.broadcast_arrays(np.asarray(h, float), np.asarray(s, float), np.asarray(v, float))
@@ -101,6 +129,19 @@ def random_color(rng: np.random.Generator, cfg: ColorConfig = ColorConfig()) -> 
     else:
         s = rng.uniform(*cfg.saturation)
     v = rng.uniform(*(cfg.dark_value if rng.uniform() < cfg.dark_probability else cfg.value))
+    return hsv_to_rgb(h, s, v)
+
+
+def metal_color(rng: np.random.Generator, cfg: MetalColorConfig = MetalColorConfig()) -> np.ndarray:
+    """(3,) float RGB in [0, 1] of a metal family drawn with ``cfg.weights``."""
+    p = np.asarray(cfg.weights, float)
+    family = int(rng.choice(3, p=p / p.sum()))
+    h = rng.uniform()
+    if family == 2:
+        s, v = rng.uniform(*cfg.anodised_saturation), rng.uniform(*cfg.dark_value)
+    else:
+        s = rng.uniform(*cfg.grey_saturation)
+        v = rng.uniform(*(cfg.aluminium_value if family == 0 else cfg.steel_value))
     return hsv_to_rgb(h, s, v)
 
 
@@ -255,6 +296,102 @@ def _photo(size, rng, colors):
     return crop * rng.uniform(0.7, 1.2, 3)[None, None]
 
 
+BRUSHED_FINE_CELL_PX = 1.5
+"""Streak spacing of the fine octave of brushed metal across the brushing direction, px."""
+BRUSHED_FINE_SHARE = 0.35
+"""Share of the brushed streak contrast in its fine, short octave (the rest in the long streaks)."""
+
+
+def brushed_metal(
+    size: int, rng: np.random.Generator, base: np.ndarray, strength: float, streak: float
+) -> np.ndarray:
+    """(size, size, 3) float brushed metal: ``base`` (3,) RGB modulated by streaks along texture u.
+
+    Each row is smooth noise of correlation length ``streak`` × size px along u, rows independent
+    (anisotropic value noise), plus a fine octave at a tenth of that length; ``strength`` is the
+    relative contrast (0.1 = ±10 % of the base value). Transposed with p = 0.5 (brushed along v).
+    """
+    cols = max(2, int(np.ceil(1.0 / max(streak, 1e-3))) + 1)
+    out = np.zeros((size, size), np.float32)
+    for share, n in ((1.0 - BRUSHED_FINE_SHARE, cols), (BRUSHED_FINE_SHARE, min(size, 10 * cols))):
+        grid = rng.random((size, n), dtype=np.float32) - np.float32(0.5)
+        img = Image.fromarray(grid, mode="F").resize((size, size), Image.Resampling.BILINEAR)
+        out += np.float32(share) * np.asarray(img, np.float32)
+    rows = max(2, int(size / BRUSHED_FINE_CELL_PX))
+    across = rng.random((rows, 1), dtype=np.float32) - np.float32(0.5)  # per-row brightness
+    out += np.float32(0.5) * np.asarray(
+        Image.fromarray(np.repeat(across, 2, 1), mode="F").resize((size, size), Image.Resampling.BILINEAR)
+    )
+    if rng.uniform() < 0.5:
+        out = out.T
+    return np.asarray(base, np.float32)[None, None] * (1.0 + np.float32(2.0 * strength) * out[..., None])
+
+
+def sheen(img: np.ndarray, rng: np.random.Generator, strength: float) -> np.ndarray:
+    """``img`` (S, S, 3) float with a baked soft reflection: a bright band across a random direction
+    (the room mirrored in a metal surface; TinyRenderer's specular is one exponent for every body).
+    ``strength`` is the band's peak relative brightening."""
+    size = img.shape[0]
+    u, _ = _coords(size, rng)
+    centre, width = rng.uniform(-0.2, 1.2) * size, rng.uniform(0.08, 0.4) * size
+    band = np.exp(-(((u - centre) / width) ** 2)) + np.float32(0.3) * (u / np.float32(size))
+    return img * (1.0 + np.float32(strength) * band[..., None].astype(np.float32))
+
+
+def hole_grid(
+    img: np.ndarray,
+    rng: np.random.Generator,
+    pitch_px: float,
+    radius_px: float,
+    keep: float,
+    bolt_share: float,
+    stagger: bool,
+) -> np.ndarray:
+    """``img`` (S, S, 3) float with a grid of round holes: dark holes of ``radius_px`` every
+    ``pitch_px`` px (odd rows shifted by half a pitch when ``stagger``), each drilled with probability
+    ``keep``; a ``bolt_share`` of the drilled ones hold a bolt head (a lighter disc with a dark socket).
+    Each hole has a thin bright chamfer ring. Returns a new image."""
+    size = img.shape[0]
+    pitch = max(float(pitch_px), 2.0)
+    radius = float(np.clip(radius_px, 0.7, 0.45 * pitch))
+    v, u = np.mgrid[0:size, 0:size].astype(np.float32)
+    u0, v0 = rng.uniform(0, pitch, 2)
+    row = np.floor((v - v0) / pitch)
+    shift = np.where((row % 2 == 1) & stagger, pitch / 2, 0.0).astype(np.float32)
+    col = np.floor((u - u0 - shift) / pitch)
+    du = (u - u0 - shift) - (col + 0.5) * pitch
+    dv = (v - v0) - (row + 0.5) * pitch
+    d = np.sqrt(du * du + dv * dv)
+    cells = int(np.ceil(size / pitch)) + 2
+    cell = ((row.astype(np.int64) + 1) % cells) * cells + (col.astype(np.int64) + 1) % cells
+    draw = rng.random(cells * cells)
+    drilled = (draw < keep)[cell]
+    bolt = (draw < keep * bolt_share)[cell]
+    hole_rgb = np.asarray(img.mean(axis=(0, 1)), np.float32) * np.float32(rng.uniform(0.02, 0.2))
+    out = img.copy()
+    ring = drilled & (d < radius * 1.25) & (d >= radius)
+    out[ring] = np.minimum(out[ring] * np.float32(1.25), 1.0)
+    out[drilled & (d < radius)] = hole_rgb
+    head = bolt & (d < radius * 0.95)
+    out[head] = img.mean(axis=(0, 1)) * np.float32(rng.uniform(0.6, 1.1))
+    out[head & (d < radius * 0.35)] = hole_rgb
+    return out
+
+
+def _brushed(size, rng, colors):
+    return brushed_metal(
+        size, rng, random_color(rng, colors), rng.uniform(0.04, 0.25), rng.uniform(0.05, 0.5)
+    )
+
+
+def _perforated(size, rng, colors):
+    base = np.broadcast_to(np.float32(random_color(rng, colors)), (size, size, 3)).copy()
+    pitch = rng.uniform(size / 24, size / 4)
+    return hole_grid(
+        base, rng, pitch, pitch * rng.uniform(0.1, 0.35), rng.uniform(0.3, 1.0), 0.2, rng.uniform() < 0.3
+    )
+
+
 _MAKERS = {
     "plain": _plain,
     "value_noise": _value_noise,
@@ -265,6 +402,8 @@ _MAKERS = {
     "speckle": _speckle,
     "label": _label,
     "photo": _photo,
+    "brushed": _brushed,
+    "perforated": _perforated,
 }
 
 

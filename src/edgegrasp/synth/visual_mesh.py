@@ -157,6 +157,42 @@ def box_projected_uv(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.clip(uv / (2 * half) + 0.5, 0.0, 1.0)
 
 
+def box_face_uv_mesh(half_extents, texture_side: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A box centred at the origin with per-face UVs at one metric scale (for textured fixtures).
+
+    Each face maps to a window of the texture ``texture_side`` metres across, centred on the
+    texture: u, v = 0.5 + (the face's two in-plane coordinates) / ``texture_side``, so a texture
+    keeps its aspect and size on every face (holes stay round on a long plate). Needs
+    ``texture_side`` ≥ the box's longest side for UVs inside [0, 1].
+
+    Args:
+        half_extents: (3,) half sides, m.
+        texture_side: metres spanned by the texture's side.
+    Returns:
+        vertices (8, 3) m, faces (12, 3) int (outward winding), corner UVs (12, 3, 2).
+    """
+    half = np.asarray(half_extents, np.float64)
+    if texture_side < 2 * half.max() - 1e-9:
+        raise ValueError(
+            f"texture_side {texture_side} m is shorter than the box's longest side {2 * half.max()} m"
+        )
+    box = trimesh.creation.box(extents=2 * half)
+    vertices, faces = np.asarray(box.vertices, np.float64), np.asarray(box.faces)
+    tri = vertices[faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    others = np.array([[1, 2], [0, 2], [0, 1]])[np.argmax(np.abs(normal), axis=1)]
+    coords = np.take_along_axis(tri, others[:, None, :].repeat(3, 1), axis=2)  # (F, 3, 2)
+    return vertices, faces, np.clip(0.5 + coords / texture_side, 0.0, 1.0)
+
+
+def write_box_obj(path: str | Path, half_extents, texture_side: float) -> Path:
+    """Write ``box_face_uv_mesh`` as an OBJ (m, box frame) to ``path``; returns the path."""
+    vertices, faces, corner_uv = box_face_uv_mesh(half_extents, texture_side)
+    path = Path(path)
+    path.write_text(_obj_text(vertices, faces, corner_uv))
+    return path
+
+
 def _obj_text(vertices: np.ndarray, faces: np.ndarray, corner_uv: np.ndarray) -> str:
     """OBJ with one ``vt`` per face corner (positions shared)."""
     lines = ["# edgegrasp render mesh: metres, model frame"]
