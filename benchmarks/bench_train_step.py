@@ -6,7 +6,9 @@ as they are after the first minutes of a real epoch), and takes
 
     step time = (wall(LONG) − wall(SHORT)) / (LONG − SHORT),
 
-which removes start-up, model building and the first visits of each scene. Both trees run on the same
+which removes start-up, model building and the first visits of each scene; where the tree's training
+loop logs every step's time (``time/step_s`` in ``scalars.csv``) the median over the long run's steps
+after the first SHORT is printed as well. Both trees run on the same
 dataset with the same config, one after the other in this process, and the ratio is printed. The
 reference tree is any source folder of the package, e.g. a git worktree of an older commit::
 
@@ -20,7 +22,9 @@ worker, two torch threads, no validation.
 from __future__ import annotations
 
 import argparse
+import csv
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -39,8 +43,24 @@ DEFAULT_OVERRIDES = (
 """Config overrides of every timed run (the shipped checkpoint's training setup, without validation)."""
 
 
-def run_training(src: Path, dataset: Path, frames: int, steps: int, overrides: list[str]) -> float:
-    """Wall-clock seconds of one ``edgegrasp train`` run of ``steps`` steps with the package in ``src``."""
+STEP_TIME_TAG = "time/step_s"
+"""Per-step time in ``scalars.csv`` (``edgegrasp.train.loop.STEP_TIME_TAG``; older trees lack it)."""
+
+
+def logged_step_times(scalars_csv: Path, skip: int) -> list[float]:
+    """The ``time/step_s`` values of steps after the first ``skip`` (empty if the tree does not log them)."""
+    if not scalars_csv.exists():
+        return []
+    with scalars_csv.open() as f:
+        rows = list(csv.DictReader(f))
+    return [float(r["value"]) for r in rows if r["tag"] == STEP_TIME_TAG and int(r["step"]) > skip]
+
+
+def run_training(
+    src: Path, dataset: Path, frames: int, steps: int, overrides: list[str], skip: int = 0
+) -> tuple[float, list[float]]:
+    """(wall-clock seconds, logged step times after the first ``skip``) of one ``edgegrasp train`` run of
+    ``steps`` steps with the package in ``src``."""
     with tempfile.TemporaryDirectory(prefix="bench_train_") as tmp:
         cmd = [
             sys.executable,
@@ -66,15 +86,16 @@ def run_training(src: Path, dataset: Path, frames: int, steps: int, overrides: l
         wall = time.perf_counter() - start
         if done.returncode != 0:
             raise SystemExit(f"training with {src} failed ({done.returncode}):\n{done.stderr[-3000:]}")
-        return wall
+        return wall, logged_step_times(Path(tmp) / "run" / "scalars.csv", skip)
 
 
-def step_time(src: Path, args: argparse.Namespace) -> tuple[float, float, float]:
-    """(step seconds, wall of the short run, wall of the long run) for the tree ``src``."""
+def step_time(src: Path, args: argparse.Namespace) -> tuple[float, float, float, list[float]]:
+    """(step seconds, wall of the short run, wall of the long run, the long run's logged step times
+    after its first SHORT steps) for the tree ``src``."""
     short, long = args.steps
-    t_short = run_training(src, args.dataset, args.frames, short, args.override)
-    t_long = run_training(src, args.dataset, args.frames, long, args.override)
-    return (t_long - t_short) / (long - short), t_short, t_long
+    t_short, _ = run_training(src, args.dataset, args.frames, short, args.override)
+    t_long, logged = run_training(src, args.dataset, args.frames, long, args.override, skip=short)
+    return (t_long - t_short) / (long - short), t_short, t_long, logged
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,11 +114,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.reference_src:
         trees.append(("reference", args.reference_src.resolve()))
     for name, src in trees:
-        per_step, t_short, t_long = step_time(src, args)
+        per_step, t_short, t_long, logged = step_time(src, args)
         rows.append((name, per_step))
+        median = f", logged median {statistics.median(logged):.3f} s of {len(logged)} steps" if logged else ""
         print(
-            f"{name:14s} {per_step:6.3f} s/step  (runs of {args.steps[0]} / {args.steps[1]} steps: "
-            f"{t_short:.1f} / {t_long:.1f} s; {src})"
+            f"{name:14s} {per_step:6.3f} s/step{median}  (runs of {args.steps[0]} / {args.steps[1]} "
+            f"steps: {t_short:.1f} / {t_long:.1f} s; {src})"
         )
     if len(rows) == 2:
         print(

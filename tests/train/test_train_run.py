@@ -40,6 +40,8 @@ def test_fit_writes_a_run_and_resumes_identically(box_dataset, tmp_path):
         r["tag"] for r in rows
     }
     assert "seeds_valid" not in straight.epoch_losses[0] and "seeds_valid" in straight.epoch_diagnostics[0]
+    step_times = [(int(r["step"]), float(r["value"])) for r in rows if r["tag"] == "time/step_s"]
+    assert [step for step, _ in step_times] == [1, 2, 3, 4] and all(t > 0 for _, t in step_times)
     # one epoch, then resume for the second: the same weights as training straight through
     fit(load_train_config("tiny", FAST + ["optim.epochs=1"]), box_dataset, tmp_path / "b", progress=False)
     cfg_b = resolve_run_config(None, tmp_path / "b", resume=True, overrides=["optim.epochs=2"])

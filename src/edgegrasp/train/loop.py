@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import logging
 import math
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +34,9 @@ LOSS_KEY = "loss"
 """Key of the total loss in the task's output."""
 NOT_LOSS_TAGS = ("train/lr", *(f"train/{name}" for name in DIAGNOSTICS))
 """``train/*`` scalars that are not loss terms: the learning rate and the task's diagnostics."""
+STEP_TIME_TAG = "time/step_s"
+"""Scalar written every step: wall seconds from the end of the previous step (or the epoch's start) to
+the end of this one, waiting for data included (``benchmarks/bench_train_step.py`` takes its median)."""
 CSV_NAME = "scalars.csv"
 TENSORBOARD_DIR = "tensorboard"
 
@@ -220,6 +224,7 @@ def train_one_epoch(
         total=end,
     )
     complete = state.epoch_step >= end
+    last_step_end = time.perf_counter()
     for batch in [] if complete else bar:
         batch: TrainBatch = batch.to(device)
         with torch.autocast(device_type=device.type, dtype=torch.float16, enabled=amp):
@@ -233,6 +238,9 @@ def train_one_epoch(
         losses.add(values)
         diagnostics.add(diag_values)
         bar.set_postfix({k: f"{v:.3g}" for k, v in values.items()})
+        now = time.perf_counter()
+        scalars.write(state.step, state.epoch, {STEP_TIME_TAG: now - last_step_end})
+        last_step_end = now
         if state.step % cfg.loop.log_every == 0:
             scalars.write(
                 state.step,
