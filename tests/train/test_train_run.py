@@ -96,6 +96,15 @@ def test_cli_train_with_validation(box_dataset, tmp_path, capsys):
     )
 
 
+def test_cli_train_refuses_an_out_that_is_a_file_before_any_work(box_dataset, tmp_path, capsys):
+    blocker = tmp_path / "run.txt"
+    blocker.write_text("not a folder")
+    args = ["train", "--config", "tiny", "--dataset", str(box_dataset), "--out", str(blocker / "run")]
+    assert main([*args, "--no-progress"]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+    assert blocker.read_text() == "not a folder"
+
+
 def test_non_finite_loss_stops_training(box_dataset, tmp_path, monkeypatch):
     from edgegrasp.train.loop import NonFiniteLossError
     from edgegrasp.train.task import GraspTask

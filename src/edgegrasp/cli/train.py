@@ -59,7 +59,9 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.train.config import load_train_config
     from edgegrasp.train.interrupt import TrainingInterrupted
     from edgegrasp.train.run import fit, resolve_run_config
+    from edgegrasp.utils.outputs import check_output_dir
 
+    check_output_dir(args.out, "--out")  # a file in the way or a read-only folder: a named error, now
     cfg = None if args.resume else load_train_config(args.config, args.overrides)
     cfg = resolve_run_config(cfg, Path(args.out), args.resume, args.overrides if args.resume else [])
     if args.cache_dir is not None:  # not a key=value override: a path is not parsed as YAML
