@@ -1,10 +1,13 @@
 """DINOv2 adapter: the only module that knows where the image backbone's weights come from.
 
-``transformers``' ``Dinov2Model`` is built either by ``from_pretrained(name_or_local_dir)`` (the paper's
-frozen ViT-B/14, ``facebook/dinov2-base``) or from a config (random-initialised small ViTs for machines
-without the weights). The image is resized so that the patch grid lands exactly on the stride-``s``
-grid of the network image (s = 16 for f3 of Eq. 1): a H×W image becomes (H/s·14)×(W/s·14) pixels for
-the ViT, whose tokens then form an (H/s)×(W/s) map.
+The backbone is our own :class:`~edgegrasp.models.vit.Dinov2ViT` (``transformers.Dinov2Model``'s
+architecture and state-dict names, without importing ``transformers``, which costs seconds). It is
+built either from a config (random-initialised small ViTs for machines without the weights; no
+``transformers`` import at all) or, for ``image.pretrained`` (the paper's frozen ViT-B/14,
+``facebook/dinov2-base``), by ``transformers``' ``Dinov2Model.from_pretrained(name_or_local_dir)`` whose
+weights are then moved into ours. The image is resized so that the patch grid lands exactly on the
+stride-``s`` grid of the network image (s = 16 for f3 of Eq. 1): a H×W image becomes (H/s·14)×(W/s·14)
+pixels for the ViT, whose tokens then form an (H/s)×(W/s) map.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from torch import nn
 
 from edgegrasp.errors import InputError
 from edgegrasp.models.config import ImageEncoderConfig
+from edgegrasp.models.vit import Dinov2ViT, ViTConfig
 
 
 @dataclass(frozen=True)
@@ -35,7 +39,8 @@ class ImageFeatures:
 
 
 def dinov2_config(cfg: ImageEncoderConfig):
-    """The ``transformers.Dinov2Config`` described by ``cfg`` (for random initialisation)."""
+    """The ``transformers.Dinov2Config`` described by ``cfg`` (imports ``transformers``; for comparisons
+    with ``transformers.Dinov2Model``)."""
     from transformers import Dinov2Config
 
     return Dinov2Config(
@@ -47,8 +52,37 @@ def dinov2_config(cfg: ImageEncoderConfig):
     )
 
 
-def load_dinov2(cfg: ImageEncoderConfig, use_pretrained: bool = True) -> nn.Module:
-    """``Dinov2Model.from_pretrained(cfg.pretrained)`` or a config-built random one.
+def vit_config(cfg: ImageEncoderConfig) -> ViTConfig:
+    """The :class:`ViTConfig` described by ``cfg`` (``Dinov2Config``'s defaults for everything else)."""
+    return ViTConfig(
+        hidden_size=cfg.hidden_size,
+        num_hidden_layers=cfg.num_layers,
+        num_attention_heads=cfg.num_heads,
+        mlp_ratio=cfg.mlp_ratio,
+        patch_size=cfg.patch_size,
+    )
+
+
+def pretrained_dinov2(name_or_dir: str) -> Dinov2ViT:
+    """``transformers.Dinov2Model.from_pretrained(name_or_dir)``'s weights in our :class:`Dinov2ViT`.
+
+    ``transformers`` is imported here only. The tensors are moved, not copied (``assign``): ours is
+    built on the meta device, so no random initialisation is drawn and thrown away.
+
+    Raises:
+        ValueError: the pretrained model uses an option :class:`ViTConfig` does not implement.
+    """
+    from transformers import Dinov2Model
+
+    reference = Dinov2Model.from_pretrained(name_or_dir)
+    with torch.device("meta"):
+        vit = Dinov2ViT(ViTConfig.from_hf(reference.config))
+    vit.load_state_dict(reference.state_dict(), strict=True, assign=True)
+    return vit
+
+
+def load_dinov2(cfg: ImageEncoderConfig, use_pretrained: bool = True) -> Dinov2ViT:
+    """The ``cfg.pretrained`` DINOv2 (via ``transformers``) or a config-built random one (without).
 
     Args:
         cfg: image encoder config.
@@ -57,28 +91,26 @@ def load_dinov2(cfg: ImageEncoderConfig, use_pretrained: bool = True) -> nn.Modu
     Raises:
         InputError: the pretrained model's architecture differs from ``cfg``.
     """
-    from transformers import Dinov2Model
-
-    if cfg.pretrained and use_pretrained:
-        model = Dinov2Model.from_pretrained(cfg.pretrained)
-        got = model.config
-        expected = dict(
-            hidden_size=cfg.hidden_size,
-            num_hidden_layers=cfg.num_layers,
-            num_attention_heads=cfg.num_heads,
-            patch_size=cfg.patch_size,
+    if not (cfg.pretrained and use_pretrained):
+        return Dinov2ViT(vit_config(cfg))
+    model = pretrained_dinov2(cfg.pretrained)
+    got = model.config
+    expected = dict(
+        hidden_size=cfg.hidden_size,
+        num_hidden_layers=cfg.num_layers,
+        num_attention_heads=cfg.num_heads,
+        patch_size=cfg.patch_size,
+    )
+    wrong = {k: (v, getattr(got, k)) for k, v in expected.items() if getattr(got, k) != v}
+    if wrong:
+        raise InputError(
+            f"image.pretrained={cfg.pretrained!r}: architecture differs from the config "
+            f"({', '.join(f'{k}: config {a}, weights {b}' for k, (a, b) in wrong.items())})"
         )
-        wrong = {k: (v, getattr(got, k)) for k, v in expected.items() if getattr(got, k) != v}
-        if wrong:
-            raise InputError(
-                f"image.pretrained={cfg.pretrained!r}: architecture differs from the config "
-                f"({', '.join(f'{k}: config {a}, weights {b}' for k, (a, b) in wrong.items())})"
-            )
-        return model
-    return Dinov2Model(dinov2_config(cfg))
+    return model
 
 
-def expand_patch_embedding(vit: nn.Module, in_channels: int) -> None:
+def expand_patch_embedding(vit: Dinov2ViT, in_channels: int) -> None:
     """Let a 3-channel ViT take ``in_channels`` ≥ 3 input channels (``input.image_channels``).
 
     The patch projection gets zero-initialised weights for the extra channels, so the network computes
