@@ -147,3 +147,18 @@ def test_cli_writes_every_frame_and_resumes(labelled_scene, tmp_path, capsys):
     assert "1 frame(s) written, 1 already cached" in capsys.readouterr().out
     expected = gr.compute_point_graspness_map(GraspNetDataset(root), SCENE, 1)
     np.testing.assert_array_equal(np.load(cached), expected)
+
+
+def test_cli_split_takes_the_scenes_on_disk(labelled_scene, tmp_path, capsys):
+    import json
+    import shutil
+
+    root = tmp_path / "ds"
+    shutil.copytree(labelled_scene.scene.root, root)
+    (root / "splits.json").write_text(json.dumps({"train": [SCENE, SCENE + 7]}))  # one scene not made yet
+    assert main(["graspness", "--dataset", str(root), "--split", "train", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "1 of the 2 scenes of split 'train' are on disk" in out and "2 frame(s) written" in out
+    (root / "splits.json").write_text(json.dumps({"train": [SCENE + 7]}))
+    assert main(["graspness", "--dataset", str(root), "--split", "train", "--no-progress"]) == 2
+    assert "no scene of split 'train' on disk" in capsys.readouterr().err

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from edgegrasp.cli.eval import parse_scene_ids
 from edgegrasp.data.graspnet import GraspNetDataset
+from edgegrasp.errors import DatasetError
 from edgegrasp.labels.graspness import GRASPNESS_DIR, generate_graspness
 
 
@@ -35,7 +36,16 @@ def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     dataset = GraspNetDataset(args.dataset, camera=args.camera)
-    scenes = parse_scene_ids(args.scenes) if args.scenes else dataset.scene_ids(args.split)
+    if args.scenes:
+        scenes = parse_scene_ids(args.scenes)  # asked for by id: a missing one is an error
+    else:  # a split: the scenes of it that are on disk (a partly generated dataset trains on those too)
+        on_disk = set(dataset.scenes_on_disk())
+        listed = dataset.scene_ids(args.split)
+        scenes = [s for s in listed if s in on_disk]
+        if not scenes:
+            raise DatasetError(f"{dataset.root}: no scene of split {args.split!r} on disk")
+        if len(scenes) < len(listed):
+            print(f"graspness: {len(scenes)} of the {len(listed)} scenes of split {args.split!r} are on disk")
     result = generate_graspness(dataset, scenes, args.workers, args.overwrite, not args.no_progress)
     print(
         f"graspness: {result.written} frame(s) written, {result.skipped} already cached, "
