@@ -68,6 +68,12 @@ def test_point_cloud_hand_computed():
     y = (2 - INTRINSICS.cy) * 0.5 / INTRINSICS.fy
     np.testing.assert_allclose(frame.point_cloud(), [[x, y, 0.5]], rtol=1e-6)
     assert frame.with_mask(None).point_cloud().shape == (2, 3)
+    # the point map is back-projected once, shared with masked copies, and cannot be written through
+    points = frame.point_map()
+    assert frame.point_map() is points and frame.with_mask(None).point_map() is points
+    np.testing.assert_allclose(points[2, 5], [x, y, 0.5], rtol=1e-6)
+    with pytest.raises(ValueError, match="read-only"):
+        points[0, 0] = 1.0
 
 
 # ----------------------------------------------------------------------------------------- read_frame

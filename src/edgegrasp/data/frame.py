@@ -74,8 +74,17 @@ class RGBDFrame:
         return valid if self.mask is None else valid & self.mask
 
     def point_map(self) -> np.ndarray:
-        """(H, W, 3) float32 organised points, metres, camera frame; (0, 0, 0) where depth is 0."""
-        return depth_to_points(self.depth, self.intrinsics)
+        """(H, W, 3) float32 organised points, metres, camera frame; (0, 0, 0) where depth is 0.
+
+        Computed once per frame and shared by :meth:`with_mask` copies (a read-only array: the workspace
+        mask, the point sampling and the geometric channels all back-project the same depth).
+        """
+        cached = self.__dict__.get("_point_map")
+        if cached is None:
+            cached = depth_to_points(self.depth, self.intrinsics)
+            cached.setflags(write=False)
+            object.__setattr__(self, "_point_map", cached)
+        return cached
 
     def valid_pixels(self) -> np.ndarray:
         """(N, 2) int64 ``(row, col)`` of the valid pixels, row-major order (the order of ``point_cloud``)."""
@@ -87,4 +96,7 @@ class RGBDFrame:
 
     def with_mask(self, mask: np.ndarray | None) -> RGBDFrame:
         """The same frame with another workspace mask."""
-        return RGBDFrame(self.rgb, self.depth, self.intrinsics, mask, self.label)
+        out = RGBDFrame(self.rgb, self.depth, self.intrinsics, mask, self.label)
+        if "_point_map" in self.__dict__:  # same depth and camera: the same points
+            object.__setattr__(out, "_point_map", self.__dict__["_point_map"])
+        return out
