@@ -135,3 +135,16 @@ def test_writable_dir_probe(tmp_path):
 
 def _never(*args, **kwargs):
     raise AssertionError("recomputed although cached")
+
+
+def test_training_set_reports_frames_without_maps(dataset, caplog):
+    import logging
+
+    cfg = load_train_config("tiny", CFG)
+    with caplog.at_level(logging.INFO, logger="edgegrasp.train.graspness_cache"):
+        train = GraspNetTrainDataset(dataset, cfg, "train", augment=True)
+    n = len(train)
+    assert any(f"{n} of {n} training frames have no graspness map" in r.getMessage() for r in caplog.records)
+    assert any("edgegrasp graspness --dataset" in r.getMessage() for r in caplog.records)
+    train[0]  # computes and caches frame 0's map
+    assert train.graspness_cache.report_missing(train.frames, "train") == n - 1

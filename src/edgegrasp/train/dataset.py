@@ -198,6 +198,8 @@ class GraspNetTrainDataset(Dataset):
         cache_dir = cfg.data.cache_dir if cache_dir is DEFAULT else cache_dir
         self.graspness_cache = GraspnessCache(self.dataset, cache_dir)
         self.graspness_cache.require_writable(self.frames)
+        if augment:  # the training set (validation frames do not use the maps)
+            self.graspness_cache.report_missing(self.frames, split)
         self.label_cache = LabelCache(
             self.dataset,
             cfg.labels.view_mu_threshold,

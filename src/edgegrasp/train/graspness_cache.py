@@ -96,6 +96,28 @@ class GraspnessCache:
     def is_cached(self, scene_id: int, ann_id: int) -> bool:
         return any(is_complete_map(p) for p in self.read_paths(scene_id, ann_id) if p.is_file())
 
+    def report_missing(self, frames: Iterable[tuple[int, int]], split: str) -> int:
+        """Log how many of ``frames`` (of ``split``) have no map yet — the loader computes each on first
+        use, about 1 s at 1280×720, which can make a first epoch loader-bound — and return that number."""
+        frames = list(frames)
+        missing = sum(not self.is_cached(s, a) for s, a in frames)
+        if missing:
+            ahead = (
+                f"; `edgegrasp graspness --dataset {self.dataset.root} --split {split} --workers N` makes "
+                "them ahead of training"
+                if self.cache_dir is None
+                else ""
+            )
+            log.info(
+                "%s: %d of %d training frames have no graspness map yet; the loader computes each on first "
+                "use (about 1 s at 1280x720)%s",
+                self.dataset.root,
+                missing,
+                len(frames),
+                ahead,
+            )
+        return missing
+
     def require_writable(self, frames: Iterable[tuple[int, int]]) -> None:
         """Refuse a cache that cannot be written unless every one of ``frames`` is cached already.
 
