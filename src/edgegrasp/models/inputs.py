@@ -17,6 +17,7 @@ import torch
 import torch.nn.functional as F
 
 from edgegrasp.errors import InputError
+from edgegrasp.geometry.camera import depth_to_points
 from edgegrasp.models.config import InputConfig
 
 RGB_MAX = 255.0
@@ -116,9 +117,7 @@ def geometry_image(depth: np.ndarray, intrinsics, cfg: InputConfig) -> np.ndarra
     zsum = F.interpolate(z0 * valid0, **area)[0, 0].numpy()
     valid = share >= MIN_VALID_SHARE
     z = np.where(valid, zsum / np.maximum(share, 1e-6), 0.0).astype(np.float32)
-    k = intrinsics.scaled(w, h)
-    v, u = np.indices((h, w), dtype=np.float32)
-    pts = np.stack([(u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z], axis=-1)  # (H, W, 3)
+    pts = depth_to_points(z, intrinsics.scaled(w, h))  # (H, W, 3) float32
     du = np.zeros_like(pts)
     dv = np.zeros_like(pts)
     du[:, 1:-1] = pts[:, 2:] - pts[:, :-2]
