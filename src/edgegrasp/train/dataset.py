@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import ConcatDataset, Dataset
 
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError
@@ -230,30 +230,15 @@ class GraspNetTrainDataset(Dataset):
         )
 
 
-class MixedTrainDataset(Dataset):
+class MixedTrainDataset(ConcatDataset):
     """The frames of several :class:`GraspNetTrainDataset` s, one dataset after the other
-    (``data.extra_train_datasets``).
-
-    Index ``i`` < len(first) is frame ``i`` of the first dataset, the next indices the second's, and so
-    on; :meth:`set_epoch` reaches all of them. ``datasets[0]`` is the main dataset (the run's
-    ``--dataset``).
+    (``data.extra_train_datasets``): torch's ``ConcatDataset`` (index ``i`` < len(first) is frame ``i``
+    of the first dataset, the next indices the second's, …) whose :meth:`set_epoch` reaches all of them.
+    ``datasets[0]`` is the main dataset (the run's ``--dataset``).
     """
 
-    def __init__(self, datasets: list[GraspNetTrainDataset]) -> None:
-        if not datasets:
-            raise ValueError("MixedTrainDataset: needs at least one dataset")
-        self.datasets = list(datasets)
-        self.offsets = np.cumsum([0] + [len(d) for d in self.datasets])
+    datasets: list[GraspNetTrainDataset]
 
     def set_epoch(self, epoch: int) -> None:
         for d in self.datasets:
             d.set_epoch(epoch)
-
-    def __len__(self) -> int:
-        return int(self.offsets[-1])
-
-    def __getitem__(self, index: int) -> TrainSample:
-        if not 0 <= index < len(self):
-            raise IndexError(f"frame {index} of {len(self)}")
-        k = int(np.searchsorted(self.offsets, index, side="right")) - 1
-        return self.datasets[k][index - int(self.offsets[k])]
