@@ -128,6 +128,32 @@ def test_tiny_study_end_to_end_then_rerun_does_nothing(tmp_path):
         run_study(_cfg(dataset, seeds=[1]), out, launcher=in_process_launcher, progress=False)
 
 
+def test_a_rerun_may_add_rows_and_seeds_but_not_change_the_budget(tmp_path):
+    dataset = write_box_dataset(tmp_path / "data", frames=2)
+    out = tmp_path / "study"
+    first = _cfg(dataset, variants=["gsnet"])
+    run_study(first, out, launcher=in_process_launcher, progress=False)
+    trained = (out / "runs" / "gsnet_seed0" / "checkpoints" / "last.pt").stat().st_mtime_ns
+
+    grown = _cfg(dataset, variants=["gsnet", "edgegrasp"], seeds=[0, 1])
+    tables, ran = run_study(grown, out, launcher=in_process_launcher, progress=False)
+    assert sorted(r.split()[1] for r in ran if r.startswith("train")) == [
+        "edgegrasp_seed0", "edgegrasp_seed1", "gsnet_seed1",
+    ]  # fmt: skip
+    assert (out / "runs" / "gsnet_seed0" / "checkpoints" / "last.pt").stat().st_mtime_ns == trained
+    assert load_study_config(out / "study.yaml").variants == ("gsnet", "edgegrasp")
+    assert "edgegrasp" in tables.read_text()
+
+    with pytest.raises(InputError, match=r"differs in \['budget'\]"):
+        run_study(
+            _cfg(dataset, variants=["gsnet", "edgegrasp"], seeds=[0, 1], budget={"epochs": 2}),
+            out, launcher=in_process_launcher, progress=False,
+        )  # fmt: skip
+    with pytest.raises(InputError, match="another config"):  # dropping a row is not growing
+        run_study(_cfg(dataset, variants=["edgegrasp"], seeds=[0, 1]), out,
+                  launcher=in_process_launcher, progress=False)  # fmt: skip
+
+
 def test_interrupted_training_resumes(tmp_path):
     dataset = write_box_dataset(tmp_path / "data", frames=2)
     cfg = _cfg(dataset, variants=["gsnet"], budget={"epochs": 2, "steps_per_epoch": 1})

@@ -3,7 +3,8 @@
 CONFIG is a study YAML or a shipped one (``small``: gsnet, gsnet_rgb, edgegrasp_no_esea, edgegrasp;
 ``full``: all six rows), see docs/study.md. Trains every (variant, seed) under the same budget, dumps
 and scores each on every test split, and writes STUDY_DIR/tables.md, results.json and ap_chart.png.
-Rerunning continues unfinished runs and skips finished ones; a finished study reruns nothing.
+Rerunning continues unfinished runs and skips finished ones; a finished study reruns nothing. A rerun
+may add variants, seeds or splits (``full`` after ``small`` on the same folder trains only the new rows).
 """
 
 from __future__ import annotations

@@ -124,8 +124,16 @@ class StudyPaths:
         return self.root / "logs" / f"{name}_{stage}.log"
 
 
+GROWABLE_KEYS = ("variants", "seeds", "splits")
+"""Study keys a rerun may extend (new rows, seeds or columns); finished runs stay valid for them."""
+
+
 def check_study_dir(cfg: StudyConfig, root: Path) -> None:
     """Write ``study.yaml`` on the first run; refuse a rerun whose config differs from it.
+
+    A rerun may *add* variants, seeds or splits (for example ``small`` first, then ``full`` on the
+    same folder): the finished runs were trained and scored exactly as the new ones will be, so the
+    study grows and ``study.yaml`` is rewritten. Anything else that differs is refused.
 
     Raises:
         InputError: the folder holds a study with another config (the message lists the keys).
@@ -134,13 +142,17 @@ def check_study_dir(cfg: StudyConfig, root: Path) -> None:
     current = cfg.to_dict()
     if saved_path.is_file():
         saved = load_yaml(saved_path)
-        if saved != current:
-            keys = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
+        if saved == current:
+            return
+        keys = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
+        grows = all(
+            k in GROWABLE_KEYS and set(saved.get(k) or ()) <= set(current.get(k) or ()) for k in keys
+        )
+        if not grows:
             raise InputError(
                 f"{root} holds a study with another config (differs in {keys}); use a new --out "
-                f"or restore {saved_path}'s settings"
+                f"or restore {saved_path}'s settings (a rerun may only add {list(GROWABLE_KEYS)})"
             )
-        return
     root.mkdir(parents=True, exist_ok=True)
     write_text_atomic(saved_path, dump_yaml(current))
 
