@@ -216,20 +216,21 @@ def depth_to_metres(depth: np.ndarray, depth_scale: float = 1000.0, name: str = 
         raise InputError(f"{name}: expected a single-channel (H, W) depth image, got shape {d.shape}")
     if not np.issubdtype(d.dtype, np.number) or np.iscomplexobj(d) or d.dtype == bool:
         raise InputError(f"{name}: expected a real numeric depth image, got dtype {d.dtype}")
-    if np.issubdtype(d.dtype, np.floating) and np.isnan(d).any():
+    floating = np.issubdtype(d.dtype, np.floating)  # integer images cannot hold NaN or inf
+    if floating and np.isnan(d).any():
         n_nan = int(np.isnan(d).sum())
         raise InputError(f"{name}: contains NaN depth ({n_nan} pixels); use 0 for 'no reading'")
-    if (d < 0).any():
+    if not np.issubdtype(d.dtype, np.unsignedinteger) and (d < 0).any():
         raise InputError(f"{name}: contains negative depth ({int((d < 0).sum())} pixels)")
-    if np.isinf(d).any():
+    if floating and np.isinf(d).any():
         raise InputError(f"{name}: contains infinite depth ({int(np.isinf(d).sum())} pixels); use 0 for "
                          "'no reading'")
     if not (np.isfinite(depth_scale) and depth_scale > 0):
         raise InputError(f"depth_scale must be a positive number of depth units per metre, got {depth_scale}")
-    metres = d.astype(np.float64) / float(depth_scale)
-    valid = metres[metres > 0]
+    metres = np.true_divide(d, float(depth_scale), dtype=np.float64)
+    valid = d[d > 0]  # the raw readings: a uint16 median is cheaper than a float64 one
     if valid.size:
-        median = float(np.median(valid))
+        median = float(np.median(valid)) / float(depth_scale)
         if median > MAX_PLAUSIBLE_DEPTH_M or (depth_scale > 1.0 and median < MIN_PLAUSIBLE_DEPTH_M):
             raise InputError(
                 f"{name}: median raw value {median * depth_scale:.4g} with depth_scale={depth_scale:g} gives "
@@ -275,10 +276,12 @@ def depth_to_points(depth_m: np.ndarray, intrinsics: CameraIntrinsics) -> np.nda
     """
     d = np.asarray(depth_m, dtype=np.float64)
     intrinsics.check_image(d.shape, "depth")
-    v, u = np.indices(d.shape, dtype=np.float64)
-    x = (u - intrinsics.cx) * d / intrinsics.fx
-    y = (v - intrinsics.cy) * d / intrinsics.fy
-    return np.stack([x, y, d], axis=-1).astype(np.float32)
+    h, w = d.shape
+    out = np.empty((h, w, 3), dtype=np.float32)  # the same float64 arithmetic per pixel, written in place
+    out[..., 0] = (np.arange(w, dtype=np.float64) - intrinsics.cx)[None, :] * d / intrinsics.fx
+    out[..., 1] = (np.arange(h, dtype=np.float64) - intrinsics.cy)[:, None] * d / intrinsics.fy
+    out[..., 2] = d
+    return out
 
 
 def points_to_pixels(points: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
