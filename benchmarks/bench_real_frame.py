@@ -124,6 +124,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="'u,v u,v u,v ...' pixels for every frame, or 'none' (default: the base plate "
         "of the shared frame, nothing for other frames)",
     )
+    parser.add_argument("--depth-preference", type=float, default=None, metavar="R",
+                        help="decode option of the predictor (default: the predictor's default)")
     parser.add_argument("--out", type=Path, default=None, help="folder for the JSON and the overlay PNGs")
     args = parser.parse_args(argv)
     if args.exclude_polygon is not None:
@@ -192,6 +194,8 @@ def evaluate(
     rows = []
     for ckpt, ckpt_name in zip(checkpoints, ckpt_names):
         predictor = GraspPredictor.from_checkpoint(ckpt, device=args.device).with_config(top_k=args.top_k)
+        if args.depth_preference is not None:
+            predictor = predictor.with_config(depth_preference=args.depth_preference)
         for name, files, frame, polygon, segmentation in frames:
             call = dict(
                 rgb=files.color,

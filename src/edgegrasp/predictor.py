@@ -492,7 +492,7 @@ class GraspPredictor:
         try:
             with torch.inference_mode():
                 seeds, outputs = self.model(inputs)
-                decoded = decode_grasps(seeds, outputs, self.model.cfg.heads)
+                decoded = decode_grasps(seeds, outputs, self.model.cfg.heads, self.config.depth_preference)
         except RuntimeError as exc:  # out of memory, device errors: a named error instead of torch's
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise PredictionError(

@@ -75,6 +75,10 @@ class WorkspaceBox:
                                        self.camera_to_box)
 
 
+PAPER_DEPTH_PREFERENCE = 1.0
+"""Decode each seed to its highest-scoring (angle, depth) bin, as GSNet and the paper do."""
+
+
 @dataclass(frozen=True)
 class PredictorConfig:
     """Everything the predictor does around the network.
@@ -96,6 +100,8 @@ class PredictorConfig:
             ``empty_scene_height`` from its dominant plane are an empty table and get no grasps (with a
             logged warning, without running the network); None turns the check off.
         empty_scene_height: see :data:`EMPTY_SCENE_HEIGHT`, m.
+        depth_preference: 1 = each seed's grasp is its highest-scoring (angle, depth) bin (the paper);
+            below 1 = the deepest depth scoring at least this share of that (``models.decode.pick_bins``).
     """
 
     top_k: int | None = DEFAULT_TOP_K
@@ -111,8 +117,13 @@ class PredictorConfig:
     principal_point_tolerance: float | None = PRINCIPAL_POINT_TOLERANCE
     empty_scene_fraction: float | None = EMPTY_SCENE_FRACTION
     empty_scene_height: float = EMPTY_SCENE_HEIGHT
+    depth_preference: float = PAPER_DEPTH_PREFERENCE
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.depth_preference) and 0 < self.depth_preference <= 1):
+            raise InputError(
+                f"PredictorConfig.depth_preference must be in (0, 1], got {self.depth_preference}"
+            )
         if self.top_k is not None and self.top_k < 0:
             raise InputError(f"PredictorConfig.top_k must be ≥ 0 or None, got {self.top_k}")
         if self.collision_thresh is not None and not (np.isfinite(self.collision_thresh)

@@ -8,7 +8,7 @@ import torch
 
 from edgegrasp.geometry.views import grasp_views, views_to_rotation
 from edgegrasp.models.config import HeadsConfig
-from edgegrasp.models.decode import angle_bins, decode_grasps, decode_widths, depth_bins
+from edgegrasp.models.decode import angle_bins, decode_grasps, decode_widths, depth_bins, pick_bins
 from edgegrasp.models.edgegrasp import GraspOutputs, SeedOutputs
 from edgegrasp.models.heads import CylinderGroup, ScoreWidthHead, cylinder_query
 
@@ -84,3 +84,34 @@ def test_decode_picks_the_best_bin_and_drops_invalid_seeds():
     expected = views_to_rotation(-grasp_views()[[7, 123]], np.array([5, 11]) * np.pi / 12)
     assert np.allclose(gs.rotations, expected, atol=1e-6)
     assert np.allclose(gs.translations, xyz[0, :2].numpy())
+
+
+def test_pick_bins_depth_preference_by_hand():
+    # two seeds, 2 angles x 4 depths; seed 0's best is (angle 1, 1 cm) = 1.0, its 2 cm bin scores 0.85
+    # (angle 0) and 3 cm 0.5; seed 1's scores are all <= 0 (its argmax stands whatever the preference)
+    scores = np.array(
+        [
+            [[0.2, 0.85, 0.1, 0.0], [1.0, 0.3, 0.5, 0.0]],
+            [[-0.5, -0.1, -0.2, -0.9], [-0.3, -0.4, -0.05, -0.6]],
+        ]
+    )
+    ai, di = pick_bins(scores)  # the paper: the highest bin
+    assert ai.tolist() == [1, 1] and di.tolist() == [0, 2]
+    ai, di = pick_bins(scores, 0.8)  # 2 cm reaches 0.85 >= 0.8 x 1.0; 3 cm (0.5) does not
+    assert ai.tolist() == [0, 1] and di.tolist() == [1, 2]
+    ai, di = pick_bins(scores, 0.5)  # 3 cm (0.5) now qualifies, at its best angle (1)
+    assert ai.tolist() == [1, 1] and di.tolist() == [2, 2]
+    ai, di = pick_bins(scores, 1e-3)  # 4 cm scores 0: never above a positive share of the best
+    assert di.tolist() == [2, 2]
+    empty_a, empty_d = pick_bins(np.zeros((0, 2, 4)), 0.8)
+    assert empty_a.shape == empty_d.shape == (0,)
+
+
+def test_depth_preference_is_checked_and_reaches_the_predictor_config():
+    from edgegrasp.errors import InputError
+    from edgegrasp.predictor_config import PredictorConfig
+
+    assert PredictorConfig().depth_preference == 1.0  # the paper's decode by default
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(InputError, match="depth_preference"):
+            PredictorConfig(depth_preference=bad)

@@ -14,6 +14,7 @@ from edgegrasp.predictor_config import (
     DEFAULT_TOP_K,
     EMPTY_SCENE_FRACTION,
     EMPTY_SCENE_HEIGHT,
+    PAPER_DEPTH_PREFERENCE,
     PredictorConfig,
 )
 
@@ -41,6 +42,10 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="predict even when the workspace looks like an empty table (fewer than "
                              f"{100 * EMPTY_SCENE_FRACTION:g} %% of its points more than "
                              f"{100 * EMPTY_SCENE_HEIGHT:g} cm off its dominant plane); default: no grasps")
+    parser.add_argument("--depth-preference", type=float, default=PAPER_DEPTH_PREFERENCE, metavar="R",
+                        help="per seed, take the deepest approach depth whose score is at least R x the "
+                             "seed's best (deeper fingers hold better); 1 = the best bin, as the paper "
+                             f"(default: {PAPER_DEPTH_PREFERENCE:g})")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: torch's; 1 is often faster on a busy machine)")
 
@@ -54,6 +59,7 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
         nms=not args.no_nms,
         collision_thresh=None if args.collision_thresh < 0 else args.collision_thresh,
         empty_scene_fraction=None if args.no_empty_check else EMPTY_SCENE_FRACTION,
+        depth_preference=args.depth_preference,
     )
 
 
@@ -79,5 +85,6 @@ def run_info(predictor: GraspPredictor) -> dict:
         "device": str(predictor.device),
         "predictor": {"top_k": cfg.top_k, "nms": cfg.nms, "collision_thresh": cfg.collision_thresh,
                       "collision_voxel_size": cfg.collision_voxel_size, "sampling_seed": cfg.sampling_seed,
-                      "empty_scene_fraction": cfg.empty_scene_fraction},
+                      "empty_scene_fraction": cfg.empty_scene_fraction,
+                      "depth_preference": cfg.depth_preference},
     }
