@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from functools import cache
+from importlib import resources
+
 import numpy as np
-from matplotlib import colormaps
 from PIL import Image, ImageDraw
 
 from edgegrasp.geometry.camera import CameraIntrinsics, points_to_pixels
@@ -12,9 +14,38 @@ from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.viz.gripper_geometry import gripper_skeleton
 
 SCORE_COLORMAP = "plasma"
-"""Matplotlib colour map for scores (dark = low, bright = high)."""
+"""Matplotlib colour map for scores (dark = low, bright = high), shipped as a lookup table in
+``edgegrasp/assets/colormaps/`` (``scripts/make_colormap_lut.py``; plasma is CC0) so that drawing needs no
+matplotlib import (~0.1 s of a ``predict`` run)."""
+COLORMAP_PARTS = ("assets", "colormaps")  # matplotlib's plasma is CC0 (public domain): shippable as data
 SKELETON_SEGMENTS = ((0, 1), (2, 3), (3, 4), (4, 5))
 """Point pairs of ``gripper_skeleton`` drawn as lines."""
+
+
+@cache
+def colormap_lut(name: str = SCORE_COLORMAP) -> np.ndarray:
+    """(256, 3) float64 RGB table of a shipped colour map (matplotlib's entries), read once."""
+    ref = resources.files("edgegrasp").joinpath(*COLORMAP_PARTS, f"{name}_rgb.npy")
+    with resources.as_file(ref) as path:
+        table = np.load(path)
+    table.setflags(write=False)
+    return table
+
+
+def colormap_rgb(x: np.ndarray, name: str = SCORE_COLORMAP) -> np.ndarray:
+    """Floats in [0, 1] → (..., 3) float64 RGB, exactly as matplotlib's ``Colormap.__call__`` indexes floats
+    (``x * N``, 1 → N - 1, out of range → the end colours, truncation to int; NaN → black, its "bad" colour
+    less alpha)."""
+    lut = colormap_lut(name)
+    n = len(lut)
+    xa = np.array(x, dtype=np.float64) * n
+    xa[xa == n] = n - 1
+    bad = np.isnan(xa)
+    with np.errstate(invalid="ignore"):
+        index = np.clip(xa, 0, n - 1).astype(int)
+    rgb = lut[np.where(bad, 0, index)]
+    rgb[bad] = 0.0
+    return rgb
 
 
 def score_colors(scores: np.ndarray) -> np.ndarray:
@@ -24,7 +55,7 @@ def score_colors(scores: np.ndarray) -> np.ndarray:
         return np.zeros((0, 3), np.uint8)
     span = s.max() - s.min()
     t = (s - s.min()) / span if span > 0 else np.ones_like(s)
-    return (colormaps[SCORE_COLORMAP](0.15 + 0.85 * t)[:, :3] * 255).astype(np.uint8)
+    return (colormap_rgb(0.15 + 0.85 * t) * 255).astype(np.uint8)
 
 
 def draw_grasps(
