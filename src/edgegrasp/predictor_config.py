@@ -77,6 +77,14 @@ class WorkspaceBox:
 
 PAPER_DEPTH_PREFERENCE = 1.0
 """Decode each seed to its highest-scoring (angle, depth) bin, as GSNet and the paper do."""
+DEFAULT_DEPTH_PREFERENCE = 0.8
+"""The predictor's default: per seed, the deepest depth scoring at least 0.8 x its best bin.
+
+Chosen from the shipped model's score ratios alone (for its top-10 % seeds the 2 cm bin scores a median
+0.85 of the best, 3 cm 0.48), then checked against a rule written down before the outcomes were seen
+(docs/training_log.md, "Decoding deeper grasps"): AP on the synthetic test splits, the real frame's
+on-object share and simulated clutter removal all had to hold or improve, and all improved.
+"""
 
 
 @dataclass(frozen=True)
@@ -101,7 +109,8 @@ class PredictorConfig:
             logged warning, without running the network); None turns the check off.
         empty_scene_height: see :data:`EMPTY_SCENE_HEIGHT`, m.
         depth_preference: 1 = each seed's grasp is its highest-scoring (angle, depth) bin (the paper);
-            below 1 = the deepest depth scoring at least this share of that (``models.decode.pick_bins``).
+            below 1 = the deepest depth scoring at least this share of that (``models.decode.pick_bins``);
+            see :data:`DEFAULT_DEPTH_PREFERENCE`.
     """
 
     top_k: int | None = DEFAULT_TOP_K
@@ -117,7 +126,7 @@ class PredictorConfig:
     principal_point_tolerance: float | None = PRINCIPAL_POINT_TOLERANCE
     empty_scene_fraction: float | None = EMPTY_SCENE_FRACTION
     empty_scene_height: float = EMPTY_SCENE_HEIGHT
-    depth_preference: float = PAPER_DEPTH_PREFERENCE
+    depth_preference: float = DEFAULT_DEPTH_PREFERENCE
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.depth_preference) and 0 < self.depth_preference <= 1):

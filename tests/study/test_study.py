@@ -154,6 +154,26 @@ def test_a_rerun_may_add_rows_and_seeds_but_not_change_the_budget(tmp_path):
                   launcher=in_process_launcher, progress=False)  # fmt: skip
 
 
+def test_a_study_yaml_written_before_a_key_existed_still_matches(tmp_path):
+    dataset = write_box_dataset(tmp_path / "data", frames=2)
+    out = tmp_path / "study"
+    cfg = _cfg(dataset, variants=["gsnet"])
+    calls = []
+
+    def recording(args, log):
+        calls.append(list(args))
+        return in_process_launcher(args, log)
+
+    run_study(cfg, out, launcher=recording, progress=False)
+    (dump,) = [c for c in calls if c[0] == "dump"]
+    assert dump[dump.index("--depth-preference") + 1] == "1.0"  # the paper's decode for every row
+    saved = (out / "study.yaml").read_text()
+    assert "depth_preference: 1.0" in saved
+    (out / "study.yaml").write_text(saved.replace("  depth_preference: 1.0\n", ""))  # an older version's file
+    _, ran = run_study(cfg, out, launcher=in_process_launcher, progress=False)
+    assert ran == []
+
+
 def test_interrupted_training_resumes(tmp_path):
     dataset = write_box_dataset(tmp_path / "data", frames=2)
     cfg = _cfg(dataset, variants=["gsnet"], budget={"epochs": 2, "steps_per_epoch": 1})

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 from edgegrasp.grasp.collision import COLLISION_THRESH
 from edgegrasp.predictor_config import (
+    DEFAULT_DEPTH_PREFERENCE,
     DEFAULT_TOP_K,
     EMPTY_SCENE_FRACTION,
     EMPTY_SCENE_HEIGHT,
@@ -42,10 +43,10 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="predict even when the workspace looks like an empty table (fewer than "
                              f"{100 * EMPTY_SCENE_FRACTION:g} %% of its points more than "
                              f"{100 * EMPTY_SCENE_HEIGHT:g} cm off its dominant plane); default: no grasps")
-    parser.add_argument("--depth-preference", type=float, default=PAPER_DEPTH_PREFERENCE, metavar="R",
+    parser.add_argument("--depth-preference", type=float, default=DEFAULT_DEPTH_PREFERENCE, metavar="R",
                         help="per seed, take the deepest approach depth whose score is at least R x the "
-                             "seed's best (deeper fingers hold better); 1 = the best bin, as the paper "
-                             f"(default: {PAPER_DEPTH_PREFERENCE:g})")
+                             f"seed's best (deeper fingers hold better); {PAPER_DEPTH_PREFERENCE:g} = the "
+                             f"best bin, as the paper (default: {DEFAULT_DEPTH_PREFERENCE:g})")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: torch's; 1 is often faster on a busy machine)")
 

@@ -14,6 +14,7 @@ from typing import Any
 
 from edgegrasp.errors import InputError
 from edgegrasp.models.registry import SIZES, VARIANTS
+from edgegrasp.predictor_config import PAPER_DEPTH_PREFERENCE
 from edgegrasp.utils.config import config_from_dict, config_to_dict, load_yaml, merge_dicts
 
 TEST_SPLITS = ("test_seen", "test_similar", "test_novel")
@@ -81,18 +82,23 @@ class EvalSettings:
         edge_px: the edge band of the edge-only AP, pixels (``edgegrasp eval --edge-px``).
         collision_thresh: ``edgegrasp dump --collision-thresh`` (negative = no collision filter).
         threads: torch CPU threads of the dump (1 is often fastest on a busy machine).
+        depth_preference: ``edgegrasp dump --depth-preference``; the paper's argmax decode (1) by
+            default, so that the rows compare the networks as the paper does.
     """
 
     edge_only: bool = True
     edge_px: float = 10.0
     collision_thresh: float = 0.01
     threads: int = 1
+    depth_preference: float = PAPER_DEPTH_PREFERENCE
 
     def __post_init__(self) -> None:
         if self.edge_px <= 0:
             raise ValueError(f"eval.edge_px must be > 0, got {self.edge_px}")
         if self.threads < 1:
             raise ValueError(f"eval.threads must be >= 1, got {self.threads}")
+        if not 0 < self.depth_preference <= 1:
+            raise ValueError(f"eval.depth_preference must be in (0, 1], got {self.depth_preference}")
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ from tqdm import tqdm
 from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.study.config import StudyConfig, check_dataset
 from edgegrasp.utils.atomic import write_text_atomic
-from edgegrasp.utils.config import dump_yaml, load_yaml
+from edgegrasp.utils.config import config_from_dict, dump_yaml, load_yaml
 
 CHILD_STOP_TIMEOUT_S = 120.0
 """How long an interrupted stage may take to stop by itself (a training step, its checkpoint)."""
@@ -141,7 +141,8 @@ def check_study_dir(cfg: StudyConfig, root: Path) -> None:
     saved_path = root / "study.yaml"
     current = cfg.to_dict()
     if saved_path.is_file():
-        saved = load_yaml(saved_path)
+        # through the dataclass: keys a newer version added compare at their defaults
+        saved = config_from_dict(StudyConfig, load_yaml(saved_path)).to_dict()
         if saved == current:
             return
         keys = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
@@ -215,6 +216,7 @@ class StudyRunner:
             "dump", "--dataset", self.cfg.dataset, "--split", split,
             "--checkpoint", str(self.paths.run(name) / "checkpoints" / "last.pt"),
             "--threads", str(ev.threads), "--collision-thresh", str(ev.collision_thresh),
+            "--depth-preference", str(ev.depth_preference),
             "--out", str(self.paths.dump(name)), "--no-progress",
         ]  # fmt: skip
         _launch(self.launcher, args, self.paths.log(name, f"dump_{split}"), f"dump {name} {split}")
