@@ -116,6 +116,8 @@ def test_tiny_study_end_to_end_then_rerun_does_nothing(tmp_path):
     assert [r["steps"] for r in results["runs"]] == [1, 1]
     for run in results["runs"]:
         assert 0.0 <= run["ap"]["test_seen"]["AP"] <= 100.0 and run["train_s"] > 0
+        assert run["losses"]["loss"] > 0 and {"score", "width", "view"} <= set(run["losses"])
+    assert "## Training losses" in md
 
     before = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*") if p.is_file()}
     tables_bytes, chart_bytes = md, (out / "ap_chart.png").read_bytes()
@@ -229,3 +231,19 @@ def test_interrupted_child_is_waited_for_and_stops_the_study(tmp_path, monkeypat
     assert sent == [signal.SIGINT]
     with pytest.raises(KeyboardInterrupt, match="interrupted"):
         runner._launch(lambda args, log: 143, ["train"], tmp_path / "l2", "training x")
+
+
+def test_last_epoch_losses_reads_the_last_epoch_and_skips_a_torn_line(tmp_path):
+    from edgegrasp.study.tables import last_epoch_losses
+
+    csv_path = tmp_path / "scalars.csv"
+    csv_path.write_text(
+        "step,epoch,tag,value\n"
+        "1,0,train/loss,9.0\n"
+        "2,0,epoch/loss,2.0\n2,0,epoch/score,0.5\n"
+        "4,1,epoch/loss,1.5\n4,1,epoch/score,0.25\n"
+        "4,1,epoch/width,0.1"  # no newline, no further fields: written while the run was killed
+        "\n5,1,epoch/view,"
+    )
+    assert last_epoch_losses(csv_path) == {"loss": 1.5, "score": 0.25, "width": 0.1}
+    assert last_epoch_losses(tmp_path / "missing.csv") == {}

@@ -34,6 +34,8 @@ class RunResult:
         ap: split -> metric (``AP``, ``AP0.8``, ``AP0.4``) -> value, percent.
         edge_ap: split -> edge-only AP, percent (empty without edge-only evaluation).
         train_s: training wall time, seconds.  steps: optimizer steps trained.
+        losses: loss term -> its mean over the last training epoch (``epoch/<term>`` of the run's
+            ``scalars.csv``; empty when the run logged none).
     """
 
     variant: str
@@ -42,6 +44,29 @@ class RunResult:
     edge_ap: dict[str, float] = field(default_factory=dict)
     train_s: float = 0.0
     steps: int = 0
+    losses: dict[str, float] = field(default_factory=dict)
+
+
+EPOCH_TAG = "epoch/"
+"""Prefix of the per-epoch means in a run's ``scalars.csv`` (``epoch/loss``, ``epoch/score``, ...)."""
+
+
+def last_epoch_losses(scalars_csv: Path) -> dict[str, float]:
+    """term -> value of the last epoch's ``epoch/<term>`` rows of ``scalars.csv`` ({} if absent)."""
+    import csv
+
+    if not scalars_csv.is_file():
+        return {}
+    rows: dict[int, dict[str, float]] = {}
+    with open(scalars_csv, newline="") as f:
+        for row in csv.DictReader(f):
+            tag = row.get("tag") or ""
+            if tag.startswith(EPOCH_TAG):
+                try:
+                    rows.setdefault(int(row["epoch"]), {})[tag[len(EPOCH_TAG):]] = float(row["value"])
+                except (KeyError, TypeError, ValueError):
+                    continue  # a torn last line of an interrupted run
+    return rows[max(rows)] if rows else {}
 
 
 def _summary(path: Path, split: str) -> dict[str, float]:
@@ -62,7 +87,8 @@ def collect_results(cfg: StudyConfig, paths: StudyPaths) -> list[RunResult]:
         edge = {}
         if cfg.eval.edge_only:
             edge = {s: _summary(paths.eval(name, s, edge=True), s)["AP"] for s in cfg.splits}
-        results.append(RunResult(variant, seed, ap, edge, state.train_s, state.steps))
+        losses = last_epoch_losses(paths.run(name) / "scalars.csv")
+        results.append(RunResult(variant, seed, ap, edge, state.train_s, state.steps, losses))
     return results
 
 
@@ -90,6 +116,8 @@ def aggregate(results: list[RunResult]) -> dict[str, dict[str, Stat]]:
     for variant, runs in by_variant.items():
         stats = {f"{s}/{m}": Stat.of([r.ap[s][m] for r in runs]) for s in runs[0].ap for m in METRICS}
         stats.update({f"{s}/edge": Stat.of([r.edge_ap[s] for r in runs]) for s in runs[0].edge_ap})
+        terms = sorted({t for r in runs for t in r.losses})
+        stats.update({f"loss/{t}": Stat.of([r.losses[t] for r in runs if t in r.losses]) for t in terms})
         stats["train_s"] = Stat.of([r.train_s for r in runs])
         stats["steps"] = Stat.of([float(r.steps) for r in runs])
         out[variant] = stats
@@ -154,6 +182,12 @@ def render_tables(cfg: StudyConfig, results: list[RunResult]) -> str:
             for v in variants
         ]
         lines += _table(header, rows)
+    terms = sorted({k[len("loss/"):] for v in variants for k in stats[v] if k.startswith("loss/")})
+    if terms:
+        lines += ["", "## Training losses — each term's mean over the last epoch (seeds_valid: valid seeds per frame)", ""]
+        rows = [[v] + [stats[v][f"loss/{t}"].cell() if f"loss/{t}" in stats[v] else "—" for t in terms]
+                for v in variants]  # fmt: skip
+        lines += _table(["Method", *terms], rows)
     lines += ["", "## Runs", ""]
     header = ["Run", "steps", "train time"] + [f"{t} AP" for t in titles]
     rows = [
