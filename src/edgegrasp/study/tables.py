@@ -184,7 +184,7 @@ def render_tables(cfg: StudyConfig, results: list[RunResult]) -> str:
         lines += _table(header, rows)
     terms = sorted({k[len("loss/"):] for v in variants for k in stats[v] if k.startswith("loss/")})
     if terms:
-        title = "## Training losses — each term's mean over the last epoch (seeds_valid: valid seeds per frame)"
+        title = "## Training losses — each term's last-epoch mean (seeds_valid: valid seeds per frame)"
         lines += ["", title, ""]
         rows = [[v] + [stats[v][f"loss/{t}"].cell() if f"loss/{t}" in stats[v] else "—" for t in terms]
                 for v in variants]  # fmt: skip
