@@ -18,14 +18,16 @@ def test_ratios_by_hand():
     truth = np.array([1, 0, 1, 0, 1], bool)  # tp 2, fp 1, fn 1
     r = seed_stage_accuracy._ratios(pred, truth)
     assert r == {"precision": 2 / 3, "recall": 2 / 3, "iou": 2 / 4}
-    assert all(math.isnan(v) for v in seed_stage_accuracy._ratios(np.zeros(3, bool), np.zeros(3, bool)).values())
+    empty = seed_stage_accuracy._ratios(np.zeros(3, bool), np.zeros(3, bool))
+    assert all(math.isnan(v) for v in empty.values())
 
 
 def test_runs_on_a_dataset_and_writes_json(tmp_path, capsys):
     dataset = write_box_dataset(tmp_path / "data", frames=2)
     ckpt = save_checkpoint(tmp_path / "tiny.pt", fallback_model())
     out = tmp_path / "acc.json"
-    args = ["--dataset", str(dataset), "--split", "test_seen", "--checkpoint", str(ckpt), "--views-every", "1"]
+    args = ["--dataset", str(dataset), "--split", "test_seen", "--checkpoint", str(ckpt)]
+    args += ["--views-every", "1"]
     assert seed_stage_accuracy.main([*args, "--json", str(out)]) == 0
     (result,) = json.loads(out.read_text()).values()
     seen = result["test_seen"]
