@@ -247,3 +247,28 @@ def test_last_epoch_losses_reads_the_last_epoch_and_skips_a_torn_line(tmp_path):
     )
     assert last_epoch_losses(csv_path) == {"loss": 1.5, "score": 0.25, "width": 0.1}
     assert last_epoch_losses(tmp_path / "missing.csv") == {}
+
+
+def test_sigterm_stops_the_study_and_keeps_the_time_of_the_stage_in_progress(tmp_path):
+    import os
+    import signal
+    import time
+
+    from edgegrasp.study.runner import RunState
+
+    dataset = write_box_dataset(tmp_path / "data", frames=2)
+    cfg = _cfg(dataset, variants=["gsnet"])
+    out = tmp_path / "study"
+
+    def stopped(args, log):
+        time.sleep(0.05)
+        os.kill(os.getpid(), signal.SIGTERM)  # what a session's end sends
+        time.sleep(1.0)  # the handler raises here
+        raise AssertionError("SIGTERM did not interrupt the stage")
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+        run_study(cfg, out, launcher=stopped, progress=False)
+    assert signal.getsignal(signal.SIGTERM) is before  # restored
+    state = RunState.load(out / "state" / "gsnet_seed0.json")
+    assert not state.train_done and state.train_s >= 0.05

@@ -23,8 +23,10 @@ import json
 import signal
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -240,6 +242,25 @@ class StudyRunner:
         self.ran.append(f"{stage} {name}")
 
 
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM (a scheduler's or a session's stop) raises ``KeyboardInterrupt`` in this
+    process as Ctrl-C does, so that the stage in progress stops its child and records the time it spent
+    (Python's default SIGTERM ends the process without running ``finally``). Main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt("study stopped by SIGTERM")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _valid_json(path: Path) -> bool:
     if not path.is_file():
         return False
@@ -279,7 +300,7 @@ def run_study(
     check_study_dir(cfg, root)
     runner = StudyRunner(cfg, StudyPaths(root), launcher)
     bar = tqdm(total=stage_count(cfg), unit="stage", desc="study", disable=not progress)
-    with bar:
+    with bar, sigterm_as_interrupt():
         for variant, seed, name in cfg.run_names():
             state = RunState.load(runner.paths.state(name))
             bar.set_postfix_str(f"train {name}")
