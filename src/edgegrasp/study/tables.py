@@ -103,8 +103,9 @@ class Stat:
     def of(cls, values: list[float]) -> Stat:
         return cls(statistics.fmean(values), statistics.stdev(values) if len(values) > 1 else None)
 
-    def cell(self) -> str:
-        return f"{self.mean:.2f}" if self.std is None else f"{self.mean:.2f} ± {self.std:.2f}"
+    def cell(self, fmt: str = ".2f") -> str:
+        """``mean ± std`` in ``fmt`` (``.2f`` for AP; ``.3g`` for losses spanning 1e-3 to 1e3)."""
+        return f"{self.mean:{fmt}}" if self.std is None else f"{self.mean:{fmt}} ± {self.std:{fmt}}"
 
 
 def aggregate(results: list[RunResult]) -> dict[str, dict[str, Stat]]:
@@ -186,7 +187,7 @@ def render_tables(cfg: StudyConfig, results: list[RunResult]) -> str:
     if terms:
         title = "## Training losses — each term's last-epoch mean (seeds_valid: valid seeds per frame)"
         lines += ["", title, ""]
-        rows = [[v] + [stats[v][f"loss/{t}"].cell() if f"loss/{t}" in stats[v] else "—" for t in terms]
+        rows = [[v] + [stats[v][f"loss/{t}"].cell(".3g") if f"loss/{t}" in stats[v] else "—" for t in terms]
                 for v in variants]  # fmt: skip
         lines += _table(["Method", *terms], rows)
     lines += ["", "## Runs", ""]
