@@ -181,6 +181,21 @@ def test_depth_to_metres_detects_wrong_units():
         depth_to_metres(np.full((4, 4), 0.8, dtype=np.float32))
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_depth_to_metres_median_of_huge_or_integer_readings_does_not_overflow():
+    # two middle float32 readings near the float32 maximum: their float32 sum would overflow
+    huge = np.full((2, 2), 3.0e38, dtype=np.float32)
+    with pytest.raises(InputError, match="median depth"):
+        depth_to_metres(huge)
+    # every integer dtype (an even count: the median is the mean of the two middle readings)
+    for dtype in (np.uint16, np.int32, np.int64):
+        raw = np.array([[0, 600], [800, 1000]], dtype=dtype)
+        np.testing.assert_allclose(depth_to_metres(raw), [[0, 0.6], [0.8, 1.0]], rtol=1e-6)
+    wide = np.array([[65535, 65535]], dtype=np.uint16)  # sum of the two middle values > uint16 max
+    with pytest.raises(InputError, match="median raw value 6.554e\\+04"):
+        depth_to_metres(wide, depth_scale=1.0)
+
+
 def test_depth_to_metres_bad_values():
     d = np.ones((3, 3), dtype=np.float32)
     d[1, 1] = np.nan

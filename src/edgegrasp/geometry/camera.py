@@ -228,9 +228,13 @@ def depth_to_metres(depth: np.ndarray, depth_scale: float = 1000.0, name: str = 
     if not (np.isfinite(depth_scale) and depth_scale > 0):
         raise InputError(f"depth_scale must be a positive number of depth units per metre, got {depth_scale}")
     metres = np.true_divide(d, float(depth_scale), dtype=np.float64)
-    valid = d[d > 0]  # the raw readings: a uint16 median is cheaper than a float64 one
+    # integer images: the median of the raw readings (cheaper than of their float64 copy; numpy's mean
+    # of the two middle values accumulates integers in float64); float images: of the float64 metres,
+    # which cannot overflow where a float32 or float16 sum of two huge readings would
+    integer = np.issubdtype(d.dtype, np.integer)
+    valid = d[d > 0] if integer else metres[metres > 0]
     if valid.size:
-        median = float(np.median(valid)) / float(depth_scale)
+        median = float(np.median(valid)) / (float(depth_scale) if integer else 1.0)
         if median > MAX_PLAUSIBLE_DEPTH_M or (depth_scale > 1.0 and median < MIN_PLAUSIBLE_DEPTH_M):
             raise InputError(
                 f"{name}: median raw value {median * depth_scale:.4g} with depth_scale={depth_scale:g} gives "
