@@ -28,7 +28,6 @@ import torch
 from tqdm import tqdm
 
 from edgegrasp.data.graspnet import GraspNetDataset
-from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
 from edgegrasp.models.inputs import collate_inputs, prepare_frame
 from edgegrasp.predictor import GraspPredictor
 from edgegrasp.train.dataset import nearest_resize
@@ -54,8 +53,7 @@ def evaluate(predictor: GraspPredictor, dataset: GraspNetDataset, frames: list[t
     obj_pred, obj_true, g2, g1, g_true = [], [], [], [], []
     for scene, ann in tqdm(frames, unit="frame", leave=False):
         frame = dataset.frame(scene, ann)
-        cam_to_table = dataset.cam0_wrt_table(scene) @ dataset.camera_pose(scene, ann)
-        workspace = workspace_mask_from_segmentation(frame.point_map(), frame.label, cam_to_table)
+        workspace = dataset.workspace_mask(scene, ann, frame)
         frame = frame.with_mask(workspace if workspace.any() else None)
         prepared = prepare_frame(frame, cfg.input, np.random.default_rng(SAMPLING_SEED))
         with torch.inference_mode():

@@ -84,7 +84,8 @@ def run_demo(predictor: GraspPredictor, out_dir: str | Path, sample_root: str | 
         raise DatasetError(f"{dataset.root}: the demo sample holds no frame")
     scene_id, ann_id = scenes[0], dataset.ann_ids(scenes[0])[0]
     t0 = time.perf_counter()
-    frame = dataset.frame(scene_id, ann_id).with_mask(dataset.workspace_mask(scene_id, ann_id))
+    frame = dataset.frame(scene_id, ann_id)
+    frame = frame.with_mask(dataset.workspace_mask(scene_id, ann_id, frame))
     grasps = predictor.predict_frame(frame)
     t1 = time.perf_counter()
     ground_truth = FrameGroundTruth(dataset, EvalSettings(protocol=GRASPNET_PROTOCOL)).scene(scene_id, ann_id)

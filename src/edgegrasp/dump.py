@@ -160,7 +160,7 @@ def _check_provenance(root: Path, info: dict, overwrite: bool) -> None:
 def _frame_with_workspace(dataset: GraspNetDataset, scene_id: int, ann_id: int, use_workspace: bool
                           ) -> RGBDFrame:
     frame = dataset.frame(scene_id, ann_id)
-    return frame.with_mask(dataset.workspace_mask(scene_id, ann_id)) if use_workspace else frame
+    return frame.with_mask(dataset.workspace_mask(scene_id, ann_id, frame)) if use_workspace else frame
 
 
 def dump_split(

@@ -28,7 +28,7 @@ from edgegrasp.data.meta import FrameMeta, read_meta, resolve_depth_scale
 from edgegrasp.data.sdf_file import SdfGrid, read_sdf
 from edgegrasp.data.splits import default_splits, read_splits, select_split
 from edgegrasp.errors import DatasetError, InputError
-from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres, depth_to_points
+from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres
 from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.utils.npy import read_npy
@@ -177,13 +177,16 @@ class GraspNetDataset:
             return {a.obj_id: a.pose for a in read_annotations(self.layout.annotation(scene_id, ann_id))}
         raise InputError(f"pose source must be 'meta' or 'xml', got {source!r}")
 
-    def workspace_mask(self, scene_id: int, ann_id: int) -> np.ndarray:
+    def workspace_mask(self, scene_id: int, ann_id: int, frame: RGBDFrame | None = None) -> np.ndarray:
         """(H, W) bool GraspNet workspace mask of one frame (``geometry.workspace``; foreground box from
-        pixels with depth, grown by 2 cm in the table frame, AND depth > 0)."""
-        frame = self.frame(scene_id, ann_id)
+        pixels with depth, grown by 2 cm in the table frame, AND depth > 0).
+
+        ``frame``: that frame as the caller has read it already (``self.frame(scene_id, ann_id)``), so
+        that its images are not read again; None reads it.
+        """
+        frame = self.frame(scene_id, ann_id) if frame is None else frame
         cam_to_table = self.cam0_wrt_table(scene_id) @ self.camera_pose(scene_id, ann_id)
-        points = depth_to_points(frame.depth, frame.intrinsics)
-        return workspace_mask_from_segmentation(points, frame.label, cam_to_table)
+        return workspace_mask_from_segmentation(frame.point_map(), frame.label, cam_to_table)
 
     # ------------------------------------------------------------------ per scene
     def camera_poses(self, scene_id: int) -> np.ndarray:

@@ -27,7 +27,6 @@ from torch.utils.data import ConcatDataset, Dataset
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError
 from edgegrasp.geometry.rotations import apply_transform as transform_points
-from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
 from edgegrasp.models.config import HeadsConfig, InputConfig
 from edgegrasp.models.inputs import prepare_frame
 from edgegrasp.train.augment import augment_sample
@@ -124,8 +123,7 @@ def load_sample(
     ``label_cache``: the derived label arrays kept between frames (None: derived for this frame only).
     """
     frame = dataset.frame(scene_id, ann_id)
-    cam_to_table = dataset.cam0_wrt_table(scene_id) @ dataset.camera_pose(scene_id, ann_id)
-    workspace = workspace_mask_from_segmentation(frame.point_map(), frame.label, cam_to_table)
+    workspace = dataset.workspace_mask(scene_id, ann_id, frame)
     frame = frame.with_mask(workspace if workspace.any() else None)  # no object: the whole depth image
     input_cfg: InputConfig = cfg.model.input
     prepared = prepare_frame(frame, input_cfg, rng)
