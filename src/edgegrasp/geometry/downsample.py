@@ -12,6 +12,20 @@ array of that size, fast) instead of sorting the voxel keys with ``np.unique``; 
 voxels in the same (ascending key) order and the same sums, point by point in input order."""
 
 
+def column_min(values: np.ndarray) -> np.ndarray:
+    """(K,) minimum of each column of an (N, K) array, N ≥ 1: the values of ``values.min(axis=0)``.
+
+    Column by column, because numpy reduces a C-ordered (N, 3) array over axis 0 three elements at a
+    time (12 ms for 0.5 M points, against 1.5 ms for three strided 1-D reductions).
+    """
+    return np.array([values[:, k].min() for k in range(values.shape[1])], dtype=values.dtype)
+
+
+def column_max(values: np.ndarray) -> np.ndarray:
+    """(K,) maximum of each column of an (N, K) array, N ≥ 1 (see :func:`column_min`)."""
+    return np.array([values[:, k].max() for k in range(values.shape[1])], dtype=values.dtype)
+
+
 def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
     """One point per occupied voxel: the mean of the points inside it.
 
@@ -34,9 +48,11 @@ def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
         raise InputError("voxel_downsample: points contain NaN or inf")
     if len(p) == 0:
         return np.zeros((0, 3))
-    grid_origin = p.min(axis=0) - 0.5 * voxel_size
-    cells = np.floor((p - grid_origin) / voxel_size).astype(np.int64)  # (N, 3) ≥ 0
-    dims = cells.max(axis=0) + 1
+    grid_origin = column_min(p) - 0.5 * voxel_size
+    scaled = np.subtract(p, grid_origin)  # the same three float64 operations as floor((p − o) / v),
+    np.divide(scaled, voxel_size, out=scaled)  # in place: one temporary instead of three
+    cells = np.floor(scaled, out=scaled).astype(np.int64)  # (N, 3) ≥ 0
+    dims = column_max(cells) + 1
     if float(np.prod(dims, dtype=np.float64)) <= DENSE_GRID_CELLS_PER_POINT * len(p):
         keys = np.ravel_multi_index(cells.T, dims)  # one int64 per voxel
         all_counts = np.bincount(keys, minlength=int(np.prod(dims)))  # (cells,)
