@@ -16,7 +16,8 @@
   numbers, because these CPUs are shared.
 * Old code path (issue 14), timed in the same run and interleaved run by run with the new one (so both
   see the same load): farthest point sampling over every point (``farthest_point_sample_reference``),
-  F_ext's last upsampling in NCHW, the voxel grid of the collision detector by ``np.unique``. The
+  F_ext's last upsampling in NCHW, the voxel grid of the collision detector by ``np.unique``, every
+  numpy stage in the calling thread (``PredictorConfig.parallel_numpy=False``). The
   grasps of both paths are compared (``same_grasps``: bit for bit), and FPS alone is timed on the
   frame's own inputs. ``--no-reference`` skips it.
 """
@@ -31,7 +32,7 @@ import os
 import statistics
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -74,21 +75,24 @@ FPS_RUNS = 5
 @contextlib.contextmanager
 def reference_code_path(predictor: GraspPredictor):
     """The code path before issue 14 (same grasps, slower): FPS over every point, F_ext's upsampling in
-    NCHW, the voxel grid by ``np.unique``."""
+    NCHW, the voxel grid by ``np.unique``, all numpy work in the calling thread (``parallel_numpy``)."""
     ext = predictor.model.external_edge
     saved = (
         edgegrasp_model.farthest_point_sample,
         downsample.DENSE_GRID_CELLS_PER_POINT,
         ext.channels_last_output if ext is not None else None,
     )
+    config = predictor.config
     edgegrasp_model.farthest_point_sample = farthest_point_sample_reference
     downsample.DENSE_GRID_CELLS_PER_POINT = 0
+    predictor.config = replace(config, parallel_numpy=False)
     if ext is not None:
         ext.channels_last_output = False
     try:
         yield
     finally:
         edgegrasp_model.farthest_point_sample, downsample.DENSE_GRID_CELLS_PER_POINT = saved[:2]
+        predictor.config = config
         if ext is not None:
             ext.channels_last_output = saved[2]
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +29,7 @@ from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.checkpoint import CODE_VERSION_KEY
 from edgegrasp.predictor import GraspPredictor
+from edgegrasp.predictor_config import grasp_settings
 from edgegrasp.utils.atomic import write_text_atomic
 from edgegrasp.utils.jsonfile import read_json
 from edgegrasp.utils.outputs import check_output_dir, output_errors
@@ -81,7 +82,7 @@ def dump_provenance(predictor: GraspPredictor, dataset: GraspNetDataset, use_wor
         "model": f"{cfg.variant}_{cfg.size}",
         "weights_sha256": predictor.weights_sha256(),
         "checkpoint": str(Path(ckpt).resolve()) if ckpt else None,
-        "predictor": asdict(predictor.config),
+        "predictor": grasp_settings(predictor.config),
         "workspace": bool(use_workspace),
         "dataset": str(Path(dataset.root).resolve()),
         CODE_VERSION_KEY: code_version(),

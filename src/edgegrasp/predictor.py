@@ -64,6 +64,7 @@ from edgegrasp.predictor_config import (
     PredictorConfig,
     WorkspaceBox,
 )
+from edgegrasp.utils.background import BackgroundCall
 from edgegrasp.utils.npy import read_npy
 
 log = logging.getLogger(__name__)
@@ -293,19 +294,34 @@ workspace=None, depth_scale=None)``: the six-argument signature is written once,
 
 
 # ---------------------------------------------------------------------------------------------- post
-def postprocess_grasps(grasps: GraspSet, scene_points: np.ndarray, cfg: PredictorConfig) -> GraspSet:
+def collision_detector(scene_points: np.ndarray, cfg: PredictorConfig) -> ModelFreeCollisionDetector | None:
+    """The collision filter of :func:`postprocess_grasps` for one scene cloud (None where it is off or the
+    cloud is empty); it needs no grasps, so the predictor builds it while the network runs.
+
+    Args:
+        scene_points: (M, 3) the masked scene cloud, metres, camera frame.
+    """
+    if cfg.collision_thresh is None or len(scene_points) == 0:
+        return None
+    return ModelFreeCollisionDetector(scene_points, cfg.collision_voxel_size, cfg.gripper)
+
+
+def postprocess_grasps(grasps: GraspSet, scene: np.ndarray | ModelFreeCollisionDetector | None,
+                       cfg: PredictorConfig, workers: int = 1) -> GraspSet:
     """Decoded grasps → the predictor's output: collision filter, NMS, top-k, sorted by score.
 
     Args:
         grasps: decoded grasps, camera frame, metres.
-        scene_points: (M, 3) the masked scene cloud, metres, camera frame (collision filter).
+        scene: (M, 3) the masked scene cloud, metres, camera frame, or its :func:`collision_detector`
+            (None: no collision filter).
         cfg: predictor settings.
+        workers: threads of the collision filter's KD-tree queries (the predictor: torch's CPU threads).
     Returns:
         GraspSet sorted by descending score.
     """
-    if len(grasps) and cfg.collision_thresh is not None and len(scene_points):
-        detector = ModelFreeCollisionDetector(scene_points, cfg.collision_voxel_size, cfg.gripper)
-        result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh)
+    detector = collision_detector(scene, cfg) if isinstance(scene, np.ndarray) else scene
+    if len(grasps) and cfg.collision_thresh is not None and detector is not None:
+        result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh, workers=workers)
         keep = result.valid if cfg.drop_empty else ~result.collision
         log.debug("collision filter: %d of %d grasps kept", int(keep.sum()), len(grasps))
         grasps = grasps[keep]
@@ -313,6 +329,11 @@ def postprocess_grasps(grasps: GraspSet, scene_points: np.ndarray, cfg: Predicto
         grasps = grasp_nms(grasps, cfg.nms_translation_thresh, cfg.nms_rotation_thresh)
     grasps = grasps.sort_by_score()
     return grasps if cfg.top_k is None else grasps[: cfg.top_k]
+
+
+def _frame_collision_detector(frame: RGBDFrame, cfg: PredictorConfig) -> ModelFreeCollisionDetector | None:
+    """:func:`collision_detector` of a frame's masked cloud."""
+    return collision_detector(frame.point_cloud(), cfg)
 
 
 # ---------------------------------------------------------------------------------------------- predictor
@@ -407,8 +428,11 @@ class GraspPredictor:
         if depth_scale is not None and not (np.isfinite(depth_scale) and depth_scale > 0):
             raise InputError("depth_scale must be a positive number of depth units per metre, got "
                              f"{depth_scale}")
-        colour = _load_rgb(rgb)
-        raw, depth_name = _load_depth_raw(depth)
+        colour_job = BackgroundCall(_load_rgb, rgb, inline=not self.config.parallel_numpy)
+        try:
+            raw, depth_name = _load_depth_raw(depth)
+        finally:  # the colour image's error first where both fail, as when they were read in turn
+            colour = colour_job.result()
         if raw.ndim != 2:
             raise InputError(f"{depth_name}: expected a single-channel (H, W) depth image, "
                              f"got shape {raw.shape}")
@@ -488,6 +512,9 @@ class GraspPredictor:
         prepared = [prepare_frame(f, self.model.cfg.input, np.random.default_rng(self.config.sampling_seed))
                     for f in frames]
         inputs = collate_inputs(prepared).to(self.device)
+        # the collision filter's voxel grid needs only the frame: built beside the network
+        detectors = [BackgroundCall(_frame_collision_detector, f, self.config,
+                                    inline=not self.config.parallel_numpy) for f in frames]
         t1 = time.perf_counter()
         try:
             with torch.inference_mode():
@@ -499,15 +526,18 @@ class GraspPredictor:
                 f"the model failed on {len(frames)} frame(s) of {frames[0].shape[1]}x{frames[0].shape[0]} px "
                 f"with {self.model.cfg.input.num_points} points each on {self.device}: {first}"
             ) from exc
+        finally:
+            scenes = [job.result() for job in detectors]  # no thread outlives the call, errors or not
         t2 = time.perf_counter()
         results = []
-        for i, frame, grasps in zip(indices, frames, decoded):
+        for i, frame, grasps, scene in zip(indices, frames, decoded, scenes):
             if len(grasps) == 0:
                 log.warning("frame %d: the model found no graspable point in the workspace (%d points); "
                             "returning no grasps", i, int(frame.valid_mask().sum()))
                 results.append(GraspSet.empty())
                 continue
-            out = postprocess_grasps(grasps, frame.point_cloud(), self.config)
+            workers = torch.get_num_threads() if self.config.parallel_numpy else 1
+            out = postprocess_grasps(grasps, scene, self.config, workers=workers)
             if len(out) == 0:
                 log.warning("frame %d: all %d predicted grasps collide with the scene; returning no grasps",
                             i, len(grasps))

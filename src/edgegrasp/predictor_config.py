@@ -3,7 +3,7 @@ command line can show these defaults without loading the network stack)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -111,6 +111,10 @@ class PredictorConfig:
         depth_preference: 1 = each seed's grasp is its highest-scoring (angle, depth) bin (the paper);
             below 1 = the deepest depth scoring at least this share of that (``models.decode.pick_bins``);
             see :data:`DEFAULT_DEPTH_PREFERENCE`.
+        parallel_numpy: spread the numpy work of a frame over the CPU cores: the colour image is decoded
+            beside the depth image, the collision filter's voxel grid is built beside the network (one
+            more thread), and the filter's KD-tree queries use torch's CPU thread count. The grasps are
+            the same; False keeps all of it in the calling thread, on one core.
     """
 
     top_k: int | None = DEFAULT_TOP_K
@@ -127,6 +131,7 @@ class PredictorConfig:
     empty_scene_fraction: float | None = EMPTY_SCENE_FRACTION
     empty_scene_height: float = EMPTY_SCENE_HEIGHT
     depth_preference: float = DEFAULT_DEPTH_PREFERENCE
+    parallel_numpy: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.depth_preference) and 0 < self.depth_preference <= 1):
@@ -155,3 +160,13 @@ class PredictorConfig:
         if not (np.isfinite(self.empty_scene_height) and self.empty_scene_height > 0):
             raise InputError("PredictorConfig.empty_scene_height must be > 0 m, got "
                              f"{self.empty_scene_height}")
+
+
+GRASP_NEUTRAL_SETTINGS = ("parallel_numpy",)
+"""Settings of :class:`PredictorConfig` that change how a frame is computed, never its grasps."""
+
+
+def grasp_settings(config: PredictorConfig) -> dict:
+    """The settings that decide a frame's grasps (``asdict`` less :data:`GRASP_NEUTRAL_SETTINGS`): what a
+    dump records and compares on resume."""
+    return {k: v for k, v in asdict(config).items() if k not in GRASP_NEUTRAL_SETTINGS}

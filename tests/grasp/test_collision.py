@@ -202,6 +202,10 @@ def test_matches_brute_force_on_random_scenes(monkeypatch, budget):
     np.testing.assert_array_equal(result.collision, iou > 0.02)
     np.testing.assert_array_equal(result.empty, inner_ratio < 0.05)
     assert 0 < result.collision.sum() < n and 0 < result.empty.sum() < n  # both outcomes occur
+    for workers in (2, -1):  # threaded KD-tree queries: the same numbers, bit for bit
+        threaded = detector.detect(grasps, collision_thresh=0.02, empty_thresh=0.05, workers=workers)
+        np.testing.assert_array_equal(threaded.global_iou, result.global_iou)
+        np.testing.assert_array_equal(threaded.empty, result.empty)
 
 
 def test_scene_is_voxel_downsampled():

@@ -43,6 +43,13 @@ def test_missing_and_unreadable_files(predictor, small_frame, tmp_path):
     corrupt.write_bytes(b"MATLAB 5.0 MAT-file, then garbage" * 8)
     with pytest.raises(DatasetError, match="meta.mat"):
         predictor.predict(small_frame.rgb, small_frame.depth_mm, corrupt)
+    # both images missing: the colour image is named, as when they were read one after the other
+    # (the colour image is decoded in a second thread beside the depth image)
+    for p in (predictor, predictor.with_config(parallel_numpy=False)):
+        with pytest.raises(DatasetError, match="nope.png"):
+            p.predict(missing, tmp_path / "no_depth.png", small_frame.intrinsics)
+        with pytest.raises(DatasetError, match="no_depth.png"):
+            p.predict(small_frame.rgb, tmp_path / "no_depth.png", small_frame.intrinsics)
 
 
 def test_rgb_and_depth_of_different_sizes(predictor, small_frame):

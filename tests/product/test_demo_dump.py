@@ -122,6 +122,12 @@ def test_dump_resume_compares_weights_and_every_setting(model_under_test, sample
     with pytest.raises(InputError, match="checkpoint weights: .*last.pt"):
         dump_split(retrained, sample, dump, split="all", progress=False)
     assert json.loads((dump / DUMP_INFO).read_text()) == info  # a refused resume changes nothing
+    # a setting that changes how, never what, is not recorded: the resume goes on
+    assert "parallel_numpy" not in info["predictor"]
+    original = GraspPredictor.from_checkpoint(model_under_test.checkpoint, config=predictor.config)
+    as_dumped = original.with_config(top_k=info["predictor"]["top_k"], parallel_numpy=False)  # CLI: all
+    summary = dump_split(as_dumped, sample, dump, split="all", progress=False)
+    assert summary.written == 0
 
 
 @pytest.mark.parametrize("content, words", [("{not json", "cannot be read"), ("[1, 2]", "got a list"),

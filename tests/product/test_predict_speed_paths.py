@@ -1,5 +1,6 @@
 """Issue 14's faster paths give the grasps of the code path before them, bit for bit: FPS kept over the
-candidates only, F_ext's last upsampling channels-last, the collision voxel grid by ``np.bincount``."""
+candidates only, F_ext's last upsampling channels-last, the collision voxel grid by ``np.bincount``, the
+colour image and the collision voxel grid in a second thread."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ def _both_paths(predictor: GraspPredictor, monkeypatch, *args, **kwargs) -> tupl
         m.setattr(downsample, "DENSE_GRID_CELLS_PER_POINT", 0)
         if ext is not None:
             m.setattr(ext, "channels_last_output", False)
-        old = predictor.predict(*args, **kwargs).to_array()
+        old = predictor.with_config(parallel_numpy=False).predict(*args, **kwargs).to_array()
     return new, old
 
 
@@ -44,3 +45,11 @@ def test_channels_last_f_ext_only_where_it_is_only_gathered(predictor):
     if ext is None:
         pytest.skip("the model under test has no external edge net")
     assert ext.channels_last_output == external_features_only_gathered(predictor.model)
+
+
+def test_batched_frames_with_the_parallel_numpy(predictor, small_frame, real_frame):
+    frames = [predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics),
+              predictor.make_frame(real_frame.color, real_frame.depth, real_frame.meta, mask=real_frame.mask)]
+    inline = predictor.with_config(parallel_numpy=False)
+    for new, old in zip(predictor.predict_frames(frames), inline.predict_frames(frames)):
+        np.testing.assert_array_equal(new.to_array(), old.to_array())

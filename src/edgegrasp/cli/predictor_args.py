@@ -17,6 +17,7 @@ from edgegrasp.predictor_config import (
     EMPTY_SCENE_HEIGHT,
     PAPER_DEPTH_PREFERENCE,
     PredictorConfig,
+    grasp_settings,
 )
 
 if TYPE_CHECKING:
@@ -29,7 +30,7 @@ ALL_GRASPS = 0
 def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAULT_TOP_K,
                             collision_thresh: float = COLLISION_THRESH) -> None:
     """``--checkpoint``, ``--device``, ``--top-k``, ``--collision-thresh``, ``--no-nms``,
-    ``--no-empty-check``, ``--threads``."""
+    ``--no-empty-check``, ``--depth-preference``, ``--threads``, ``--serial-numpy``."""
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="model checkpoint (default: the shipped edgegrasp_small.pt)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default: cpu)")
@@ -49,6 +50,11 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                              f"best bin, as the paper (default: {DEFAULT_DEPTH_PREFERENCE:g})")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: torch's; 1 is often faster on a busy machine)")
+    parser.add_argument("--serial-numpy", action="store_true",
+                        help="keep a frame's numpy work in one thread (default: the colour image is decoded "
+                             "and the collision filter's voxel grid built in a second thread, beside the "
+                             "depth image and the network, and its KD-tree queries use --threads; the "
+                             "grasps are the same)")
 
 
 def predictor_config(args: argparse.Namespace) -> PredictorConfig:
@@ -61,6 +67,7 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
         collision_thresh=None if args.collision_thresh < 0 else args.collision_thresh,
         empty_scene_fraction=None if args.no_empty_check else EMPTY_SCENE_FRACTION,
         depth_preference=args.depth_preference,
+        parallel_numpy=not args.serial_numpy,
     )
 
 
@@ -78,14 +85,11 @@ def predictor_from_args(args: argparse.Namespace) -> GraspPredictor:
 
 
 def run_info(predictor: GraspPredictor) -> dict:
-    """Provenance written next to outputs: checkpoint, model, device and settings."""
-    cfg = predictor.config
+    """Provenance written next to outputs: checkpoint, model, device and every setting that decides the
+    grasps (``predictor_config.grasp_settings``, as a dump records them)."""
     return {
         "checkpoint": str(predictor.checkpoint_path) if predictor.checkpoint_path else None,
         "model": f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}",
         "device": str(predictor.device),
-        "predictor": {"top_k": cfg.top_k, "nms": cfg.nms, "collision_thresh": cfg.collision_thresh,
-                      "collision_voxel_size": cfg.collision_voxel_size, "sampling_seed": cfg.sampling_seed,
-                      "empty_scene_fraction": cfg.empty_scene_fraction,
-                      "depth_preference": cfg.depth_preference},
+        "predictor": grasp_settings(predictor.config),
     }

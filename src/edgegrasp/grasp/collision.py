@@ -93,6 +93,7 @@ class ModelFreeCollisionDetector:
         approach_dist: float | None = None,
         collision_thresh: float = COLLISION_THRESH,
         empty_thresh: float = EMPTY_THRESH,
+        workers: int = 1,
     ) -> CollisionResult:
         """Check every grasp.
 
@@ -101,6 +102,7 @@ class ModelFreeCollisionDetector:
             approach_dist: length of the approach box behind the bottom, metres (None: the gripper's).
             collision_thresh: see :data:`COLLISION_THRESH`.
             empty_thresh: see :data:`EMPTY_THRESH`.
+            workers: threads of the KD-tree queries (-1 = all cores); the result does not depend on it.
         Returns:
             CollisionResult with (N,) arrays.
         """
@@ -116,9 +118,10 @@ class ModelFreeCollisionDetector:
         hits = np.zeros(n)  # points in fingers ∪ bottom ∪ approach box
         inner = np.zeros(n)  # points between the fingers
         centres, radii = self._crop_spheres(grasps, a)
-        counts = self._tree.query_ball_point(centres, radii, return_length=True) if n else np.zeros(0, int)
+        counts = (self._tree.query_ball_point(centres, radii, return_length=True, workers=workers) if n
+                  else np.zeros(0, int))
         for chunk in _chunks(np.asarray(counts), COLLISION_PAIR_BUDGET):
-            g_local, idx = radius_pairs(self._tree, centres[chunk], radii[chunk])
+            g_local, idx = radius_pairs(self._tree, centres[chunk], radii[chunk], workers)
             g, in_parts, in_between = self._classify(grasps, chunk[g_local], self.points[idx], a)
             hits += np.bincount(g, weights=in_parts, minlength=n)
             inner += np.bincount(g, weights=in_between, minlength=n)
