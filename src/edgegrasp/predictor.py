@@ -18,6 +18,10 @@ A frame where the model finds no graspable point gives an empty ``GraspSet`` and
 does an empty table (a workspace that is one plane, ``PredictorConfig.empty_scene_fraction``), which is
 recognised before the network runs.
 
+With ``PredictorConfig.parallel_numpy`` (the default) the numpy stages that do not wait for each other
+overlap in a second thread (colour ∥ depth decoding, network image ∥ empty-table check and point
+sampling, the collision filter's voxel grid ∥ the network): the same grasps, sooner on two or more cores.
+
 Example::
 
     predictor = GraspPredictor.from_checkpoint()            # the shipped edgegrasp_small.pt
@@ -54,7 +58,7 @@ from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.decode import decode_grasps
 from edgegrasp.models.edge_attention import EdgeSpatialAttention
 from edgegrasp.models.edgegrasp import EdgeGrasp
-from edgegrasp.models.inputs import collate_inputs, prepare_frame
+from edgegrasp.models.inputs import collate_inputs, network_image, prepare_frame
 from edgegrasp.predictor_config import (
     DEFAULT_DEPTH_SCALE,
     DEFAULT_SAMPLING_SEED,
@@ -495,26 +499,38 @@ class GraspPredictor:
             if not frame.valid_mask().any():
                 raise EmptyWorkspaceError(f"frame {i}: no pixel with a depth reading inside the workspace")
         t0 = time.perf_counter()
-        occupied = [i for i, frame in enumerate(frames) if not self._is_empty_table(frame, i)]
-        results = dict.fromkeys(range(len(frames)), GraspSet.empty())
-        check_s = time.perf_counter() - t0
-        if occupied:
-            results.update(zip(occupied, self._predict_occupied([frames[i] for i in occupied], occupied)))
-        else:
-            self.last_timings = PredictionTimings()
+        # the network image needs only the frame: made beside the empty-table check and the point sampling
+        images = ([BackgroundCall(network_image, f, self.model.cfg.input) for f in frames]
+                  if self.config.parallel_numpy else [None] * len(frames))
+        try:
+            occupied = [i for i, frame in enumerate(frames) if not self._is_empty_table(frame, i)]
+            results = dict.fromkeys(range(len(frames)), GraspSet.empty())
+            check_s = time.perf_counter() - t0
+            if occupied:
+                results.update(zip(occupied, self._predict_occupied(
+                    [frames[i] for i in occupied], occupied, [images[i] for i in occupied])))
+            else:
+                self.last_timings = PredictionTimings()
+        finally:
+            for job in images:  # no thread outlives the call (the empty tables' images are not used)
+                if job is not None:
+                    job.wait()
         self.last_timings = replace(self.last_timings, prepare_s=self.last_timings.prepare_s + check_s)
         return [results[i] for i in range(len(frames))]
 
-    def _predict_occupied(self, frames: Sequence[RGBDFrame], indices: Sequence[int]) -> list[GraspSet]:
-        """The network and post-processing for validated frames (``indices``: their places, for messages)."""
+    def _predict_occupied(self, frames: Sequence[RGBDFrame], indices: Sequence[int],
+                          images: Sequence[BackgroundCall[np.ndarray] | None]) -> list[GraspSet]:
+        """The network and post-processing for validated frames (``indices``: their places, for messages;
+        ``images``: their network images, being made in a second thread, or None: made here)."""
         t0 = time.perf_counter()
         # a fresh generator per frame: a frame's grasps do not depend on its place in the batch
-        prepared = [prepare_frame(f, self.model.cfg.input, np.random.default_rng(self.config.sampling_seed))
-                    for f in frames]
+        prepared = [prepare_frame(f, self.model.cfg.input, np.random.default_rng(self.config.sampling_seed),
+                                  image=None if job is None else job.result())
+                    for f, job in zip(frames, images)]
         inputs = collate_inputs(prepared).to(self.device)
         # the collision filter's voxel grid needs only the frame: built beside the network
-        detectors = [BackgroundCall(_frame_collision_detector, f, self.config,
-                                    inline=not self.config.parallel_numpy) for f in frames]
+        detectors = ([BackgroundCall(_frame_collision_detector, f, self.config) for f in frames]
+                     if self.config.parallel_numpy else [])
         t1 = time.perf_counter()
         try:
             with torch.inference_mode():
@@ -527,7 +543,9 @@ class GraspPredictor:
                 f"with {self.model.cfg.input.num_points} points each on {self.device}: {first}"
             ) from exc
         finally:
-            scenes = [job.result() for job in detectors]  # no thread outlives the call, errors or not
+            for job in detectors:  # no thread outlives the call, errors or not
+                job.wait()
+        scenes = [job.result() for job in detectors] or [None] * len(frames)
         t2 = time.perf_counter()
         results = []
         for i, frame, grasps, scene in zip(indices, frames, decoded, scenes):
@@ -536,8 +554,10 @@ class GraspPredictor:
                             "returning no grasps", i, int(frame.valid_mask().sum()))
                 results.append(GraspSet.empty())
                 continue
-            workers = torch.get_num_threads() if self.config.parallel_numpy else 1
-            out = postprocess_grasps(grasps, scene, self.config, workers=workers)
+            if self.config.parallel_numpy:
+                out = postprocess_grasps(grasps, scene, self.config, workers=torch.get_num_threads())
+            else:  # the filter is built here, from the cloud, only for frames with grasps
+                out = postprocess_grasps(grasps, frame.point_cloud(), self.config)
             if len(out) == 0:
                 log.warning("frame %d: all %d predicted grasps collide with the scene; returning no grasps",
                             i, len(grasps))

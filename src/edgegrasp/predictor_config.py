@@ -111,10 +111,11 @@ class PredictorConfig:
         depth_preference: 1 = each seed's grasp is its highest-scoring (angle, depth) bin (the paper);
             below 1 = the deepest depth scoring at least this share of that (``models.decode.pick_bins``);
             see :data:`DEFAULT_DEPTH_PREFERENCE`.
-        parallel_numpy: spread the numpy work of a frame over the CPU cores: the colour image is decoded
-            beside the depth image, the collision filter's voxel grid is built beside the network (one
-            more thread), and the filter's KD-tree queries use torch's CPU thread count. The grasps are
-            the same; False keeps all of it in the calling thread, on one core.
+        parallel_numpy: spread the numpy work of a frame over the CPU cores, each in one more thread:
+            the colour image is decoded beside the depth image, the network image made beside the
+            empty-table check and the point sampling, the collision filter's voxel grid built beside the
+            network; and the filter's KD-tree queries use torch's CPU thread count. The grasps are the
+            same; False keeps all of it in the calling thread, on one core.
     """
 
     top_k: int | None = DEFAULT_TOP_K

@@ -29,3 +29,13 @@ def test_exception_is_raised_in_the_caller(inline):
 def test_inline_runs_in_the_calling_thread():
     job = BackgroundCall(threading.current_thread, inline=True)
     assert job.result() is threading.current_thread()
+
+
+def test_wait_neither_returns_nor_raises():
+    def fail():
+        raise ValueError("bad frame")
+
+    job = BackgroundCall(fail)
+    assert job.wait() is None
+    with pytest.raises(ValueError, match="bad frame"):  # the error is kept for result()
+        job.result()

@@ -51,10 +51,10 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: torch's; 1 is often faster on a busy machine)")
     parser.add_argument("--serial-numpy", action="store_true",
-                        help="keep a frame's numpy work in one thread (default: the colour image is decoded "
-                             "and the collision filter's voxel grid built in a second thread, beside the "
-                             "depth image and the network, and its KD-tree queries use --threads; the "
-                             "grasps are the same)")
+                        help="keep a frame's numpy work in one thread (default: the colour image, the "
+                             "network image and the collision filter's voxel grid are made in a second "
+                             "thread, beside the depth image, the point sampling and the network, and the "
+                             "filter's KD-tree queries use --threads; the grasps are the same)")
 
 
 def predictor_config(args: argparse.Namespace) -> PredictorConfig:

@@ -156,13 +156,16 @@ def source_to_network_pixels(
     return np.stack([u, v], axis=1).astype(np.float32)
 
 
-def prepare_frame(frame, cfg: InputConfig, rng: np.random.Generator) -> PreparedFrame:
+def prepare_frame(frame, cfg: InputConfig, rng: np.random.Generator,
+                  image: np.ndarray | None = None) -> PreparedFrame:
     """An ``RGBDFrame`` → the network inputs of that frame.
 
     Args:
         frame: ``edgegrasp.data.frame.RGBDFrame`` (its ``mask`` is the workspace; None = everything).
         cfg: input config (N, network image size, normalisation).
         rng: random generator for the point sampling.
+        image: the frame's :func:`network_image`, where the caller has computed it already (the
+            predictor does, in a second thread); None computes it here.
     Raises:
         InputError: no pixel has depth inside the workspace.
     """
@@ -178,7 +181,7 @@ def prepare_frame(frame, cfg: InputConfig, rng: np.random.Generator) -> Prepared
         points=points.astype(np.float32),
         pixels=source_to_network_pixels(rows_cols, frame.shape, cfg),
         colors=colors,
-        image=network_image(frame, cfg),
+        image=network_image(frame, cfg) if image is None else image,
         source_pixels=rows_cols.astype(np.int64),
     )
 

@@ -37,10 +37,14 @@ class BackgroundCall(Generic[_T]):
         except BaseException as exc:  # handed to the caller by result()
             self._error = exc
 
-    def result(self) -> _T:
-        """The call's return value (waits for it); re-raises the call's exception."""
+    def wait(self) -> None:
+        """Wait for the call to end, without its value or exception (cleanup after another error)."""
         if self._thread is not None:
             self._thread.join()
+
+    def result(self) -> _T:
+        """The call's return value (waits for it); re-raises the call's exception."""
+        self.wait()
         if self._error is not None:
             error, self._error = self._error, None
             raise error
