@@ -53,3 +53,15 @@ def test_batched_frames_with_the_parallel_numpy(predictor, small_frame, real_fra
     inline = predictor.with_config(parallel_numpy=False)
     for new, old in zip(predictor.predict_frames(frames), inline.predict_frames(frames)):
         np.testing.assert_array_equal(new.to_array(), old.to_array())
+
+
+def test_no_thread_outlives_a_prediction(predictor, small_frame):
+    import threading
+
+    from edgegrasp.errors import InputError
+
+    before = threading.active_count()
+    predictor.predict(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
+    with pytest.raises(InputError, match="align the depth"):  # a failing call joins its threads too
+        predictor.predict(small_frame.rgb, small_frame.depth_mm[:10], small_frame.intrinsics)
+    assert threading.active_count() == before
