@@ -59,7 +59,8 @@ def test_equals_textbook_formula_bit_for_bit(dtype):
     boxes = rng.uniform([-0.1, -0.1, 0.7], [0.1, 0.1, 0.85], (20_000, 3))
     points = np.concatenate([table, boxes]).astype(dtype)
     for voxel in (0.01, 0.005, 0.0137):
-        np.testing.assert_array_equal(voxel_downsample(points, voxel), _textbook_voxel_downsample(points, voxel))
+        expected = _textbook_voxel_downsample(points, voxel)
+        np.testing.assert_array_equal(voxel_downsample(points, voxel), expected)
     before = points.copy()
     voxel_downsample(points, 0.01)
     np.testing.assert_array_equal(points, before)  # the in-place steps work on a copy
@@ -67,7 +68,9 @@ def test_equals_textbook_formula_bit_for_bit(dtype):
 
 def test_column_extremes_equal_axis0_reductions():
     rng = np.random.default_rng(4)
-    for values in (rng.normal(size=(1001, 3)), rng.integers(-5, 5, (7, 4)), rng.normal(size=(1, 3)).astype(np.float32)):
+    cases = (rng.normal(size=(1001, 3)), rng.integers(-5, 5, (7, 4)),
+             rng.normal(size=(1, 3)).astype(np.float32))
+    for values in cases:
         np.testing.assert_array_equal(column_min(values), values.min(axis=0))
         np.testing.assert_array_equal(column_max(values), values.max(axis=0))
         assert column_min(values).dtype == values.dtype
