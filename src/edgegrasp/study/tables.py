@@ -223,10 +223,12 @@ def draw_chart(cfg: StudyConfig, results: list[RunResult], path: Path) -> Path:
     ax.set_xticks(x, [SPLIT_TITLES[s] for s in splits])
     ax.set_ylabel("AP (%)")
     ax.set_title(f"{cfg.size} models, {len(cfg.seeds)} seed(s)")
-    ax.legend(fontsize=7, ncol=2)
+    # below the axes: inside, it covers the error bars of whichever group lies under it
+    ax.legend(fontsize=7, ncol=min(3, len(variants)), loc="upper center", bbox_to_anchor=(0.5, -0.1),
+              frameon=False)
     fig.tight_layout()
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, metadata={"Software": None})
+    fig.savefig(tmp, metadata={"Software": None}, bbox_inches="tight")
     plt.close(fig)
     tmp.replace(path)
     return path
