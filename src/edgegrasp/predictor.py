@@ -607,6 +607,7 @@ __all__ = [
     "PredictorConfig",
     "WorkspaceBox",
     "check_intrinsics",
+    "collision_detector",
     "external_features_only_gathered",
     "default_checkpoint_path",
     "postprocess_grasps",
