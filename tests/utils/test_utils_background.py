@@ -24,6 +24,8 @@ def test_exception_is_raised_in_the_caller(inline):
     job = BackgroundCall(fail, inline=inline)
     with pytest.raises(ValueError, match="bad frame"):
         job.result()
+    with pytest.raises(ValueError, match="bad frame"):  # asked again: the same error, not a None value
+        job.result()
 
 
 def test_inline_runs_in_the_calling_thread():

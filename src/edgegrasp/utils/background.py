@@ -46,6 +46,5 @@ class BackgroundCall(Generic[_T]):
         """The call's return value (waits for it); re-raises the call's exception."""
         self.wait()
         if self._error is not None:
-            error, self._error = self._error, None
-            raise error
+            raise self._error
         return self._value  # type: ignore[return-value]
