@@ -237,9 +237,195 @@ def write_reference(path: Path = REFERENCE_PATH) -> Path:
     return path
 
 
+# ------------------------------------------------------------------ comparing a case with its reference
+FLOAT_REL = 2e-5
+"""Float outputs: max |got − want| ≤ this × max |want| per tensor. Measured spread: 3.4e-7 between the
+AVX-512 machine that recorded the old reference and an AVX2-only AMD EPYC (the inputs of FPS equal), and
+below that between 1 and 2 threads here; ~60× margin. A one-weight change of 1e-3 moves them ≥ 1e-4."""
+LOSS_REL = 2e-5
+"""Losses (means over many terms): |got − want| ≤ this × |want| (measured cross-CPU: ≤ 1.1e-7)."""
+GRAD_REL = 1e-4
+"""Gradient norms: |got − want| ≤ this × (|want| + 1e-2 max |want|): autograd sums in its own order,
+and tiny norms are the rounding's relative worst case."""
+SEED_MATCH_MIN = 0.95
+"""FPS is exact (float64 elementwise, lowest-index ties) but its candidates are thresholds on network
+outputs, so a value at 0.1 ± 1 ulp may flip one: at least this share of the reference's valid seeds must
+be chosen again; every per-seed output is compared on the seeds chosen in both."""
+VIEW_MATCH_MIN = 0.98
+"""Matched seeds whose argmax view must be the reference's; a different one must be a near-tie (its
+logit within the float tolerance of the reference's best)."""
+PER_SEED = {
+    # name: axis of the seed dimension
+    "seeds.seed_xyz": 1,
+    "seeds.seed_features": 2,
+    "seeds.view_logits": 1,
+    "grasps.rotations": 1,
+    "grasps.scores": 1,
+    "grasps.widths": 1,
+}
+VIEW_DEPENDENT = ("grasps.rotations", "grasps.scores", "grasps.widths")
+"""Per-seed outputs of the chosen view: compared where the view is the reference's."""
+
+
+def _max_rel_error(got: torch.Tensor, want: torch.Tensor) -> float:
+    """max |got − want| / max |want| (float64; 0 for two empty or two zero tensors)."""
+    if want.numel() == 0:
+        return 0.0
+    err = float((got.double() - want.double()).abs().max())
+    scale = float(want.double().abs().max())
+    return err / scale if scale > 0 else err
+
+
+def _seed_slots(actual: dict, expected: dict) -> tuple[list[torch.Tensor], list[torch.Tensor], float]:
+    """Per batch element, the slots of the seeds valid in both (reference slots, actual slots: the same
+    point index), and the share of the reference's valid seeds found again."""
+    a_idx, w_idx = actual["seeds.seed_indices"], expected["seeds.seed_indices"]
+    a_ok, w_ok = actual["seeds.seed_valid"], expected["seeds.seed_valid"]
+    w_slots, a_slots, found, total = [], [], 0, 0
+    for b in range(w_idx.shape[0]):
+        where = {int(i): s for s, i in enumerate(a_idx[b].tolist()) if a_ok[b, s]}
+        pairs = [
+            (s, where[int(i)]) for s, i in enumerate(w_idx[b].tolist()) if w_ok[b, s] and int(i) in where
+        ]
+        found += len(pairs)
+        total += int(w_ok[b].sum())
+        w_slots.append(torch.tensor([p[0] for p in pairs], dtype=torch.long))
+        a_slots.append(torch.tensor([p[1] for p in pairs], dtype=torch.long))
+    return w_slots, a_slots, found / total if total else 1.0
+
+
+def _per_seed(t: torch.Tensor, axis: int, b: int, slots: torch.Tensor) -> torch.Tensor:
+    """Batch element ``b`` of ``t`` at the given seed slots (``axis``: the seed axis of ``t``)."""
+    return t[b].index_select(axis - 1, slots)
+
+
+SEED_KEYS = ("seeds.seed_indices", "seeds.seed_valid", "grasps.view_indices", *PER_SEED)
+"""Compared seed by seed (:func:`_seed_mismatches`), not as whole tensors."""
+
+
+def _tensor_mismatch(key: str, got: torch.Tensor, want: torch.Tensor) -> str | None:
+    """One whole tensor against its reference (floats by scale, losses and gradient norms relative)."""
+    if key == "grad_names":
+        return None if got == want else "the parameters that get a gradient changed"
+    if got.shape != want.shape or got.dtype != want.dtype:
+        return f"{key}: {tuple(got.shape)} {got.dtype}, reference {tuple(want.shape)} {want.dtype}"
+    if key == "grad_norms":
+        off = (got - want).abs() > GRAD_REL * (want.abs() + 1e-2 * want.abs().max())
+        return f"grad_norms: {int(off.sum())} of {len(want)} off" if off.any() else None
+    if key.startswith("loss."):
+        if abs(float(got) - float(want)) > LOSS_REL * abs(float(want)):
+            return f"{key}: {float(got):.7g}, reference {float(want):.7g}"
+        return None
+    if want.is_floating_point():
+        rel = _max_rel_error(got, want)
+        return None if rel <= FLOAT_REL else f"{key}: max error {rel:.2e} of its scale (> {FLOAT_REL:.0e})"
+    return None if torch.equal(got, want) else f"{key}: differs"
+
+
+def _view_mismatch(actual: dict, expected: dict, b: int, ws, as_) -> tuple[torch.Tensor, str | None]:
+    """(S,) bool: matched seeds whose argmax view is the reference's, and a line where a changed view is
+    not a near-tie."""
+    if "grasps.view_indices" not in expected:
+        return torch.ones(len(ws), dtype=torch.bool), None
+    wv, av = expected["grasps.view_indices"][b, ws], actual["grasps.view_indices"][b, as_]
+    logits = actual["seeds.view_logits"][b, as_]  # (S, V)
+    gap = logits.gather(1, av[:, None]) - logits.gather(1, wv[:, None])
+    scale = float(expected["seeds.view_logits"].abs().max())
+    same = wv == av
+    tie_broken = bool((gap[~same] > FLOAT_REL * scale).any())
+    return same, (f"batch {b}: a seed's view changed beyond a near-tie" if tie_broken else None)
+
+
+def _seed_mismatches(actual: dict, expected: dict) -> list[str]:
+    """The seeds as a matched set, their views up to near-ties, every per-seed output on matched seeds."""
+    bad: list[str] = []
+    w_slots, a_slots, share = _seed_slots(actual, expected)
+    if share < SEED_MATCH_MIN:
+        bad.append(f"seeds: {share:.1%} of the reference's seeds chosen again (need {SEED_MATCH_MIN:.0%})")
+    views_same, views_total = 0, 0
+    for b, (ws, as_) in enumerate(zip(w_slots, a_slots)):
+        same_view, line = _view_mismatch(actual, expected, b, ws, as_)
+        bad += [line] if line else []
+        views_same, views_total = views_same + int(same_view.sum()), views_total + len(ws)
+        for key, axis in PER_SEED.items():
+            if key not in expected:
+                continue
+            keep = same_view if key in VIEW_DEPENDENT else torch.ones(len(ws), dtype=torch.bool)
+            want = _per_seed(expected[key], axis, b, ws[keep])
+            got = _per_seed(actual[key], axis, b, as_[keep])
+            err = float((got.double() - want.double()).abs().max()) if want.numel() else 0.0
+            rel = err / max(float(expected[key].abs().max()), 1e-30)  # of the whole tensor's scale
+            if rel > FLOAT_REL:
+                bad.append(f"{key} (batch {b}, matched seeds): max error {rel:.2e} of its scale")
+    if views_total and views_same / views_total < VIEW_MATCH_MIN:
+        bad.append(f"views: {views_same / views_total:.1%} of the matched seeds keep theirs")
+    return bad
+
+
+def reference_mismatches(actual: dict, expected: dict) -> list[str]:
+    """What differs between a case and its reference beyond what another CPU's rounding explains.
+
+    Criteria that a one-ulp change cannot flip: floats by :data:`FLOAT_REL` of the tensor's scale,
+    losses and gradient norms relative to themselves, the seeds as a matched set (:data:`SEED_MATCH_MIN`),
+    argmax views up to near-ties (:data:`VIEW_MATCH_MIN`). Returns one line per mismatch (empty: equal).
+    """
+    if sorted(actual) != sorted(expected):
+        return [f"recorded tensors differ: {sorted(set(actual) ^ set(expected))}"]
+    bad = [
+        line
+        for key, want in expected.items()
+        if key not in SEED_KEYS and (line := _tensor_mismatch(key, actual[key], want))
+    ]
+    if "seeds.seed_indices" in expected:
+        bad += _seed_mismatches(actual, expected)
+    return bad
+
+
 # ------------------------------------------------------------------ the shipped checkpoint on the real frame
 REAL_FRAME_GRASPS_PATH = REFERENCE_PATH.parent / "shipped_realsense_grasps.npy"
 """(50, 17) float64 graspnetAPI array: the shipped checkpoint's grasps on the real RealSense frame."""
+
+
+CENTRE_TOL_M = 1e-3
+"""Real-frame grasps: a recorded grasp is found again when a grasp's centre is within 1 mm of it, ..."""
+ROTATION_TOL_DEG = 1.0
+"""... its rotation within 1° (geodesic angle), ..."""
+WIDTH_TOL_M = 1e-3
+"""... its width within 1 mm, its depth within 1 mm ..."""
+SCORE_REL = 1e-3
+"""... and its score within this share of the best recorded score (measured across CPUs: 5e-8 on scores
+of 0.05, i.e. 1e-6 of it)."""
+BOUNDARY_MISSES = 2
+"""Recorded grasps that may be missing, each only where its score is within :data:`SCORE_REL` of the
+lowest recorded score (a top-k or NMS boundary that another CPU's rounding may swap)."""
+
+
+def grasp_mismatches(actual: np.ndarray, expected: np.ndarray) -> list[str]:
+    """(K, 17) graspnetAPI arrays matched by pose (graspnetAPI columns: score, width, height, depth,
+    rotation 3×3 row-major, translation, object id). One line per recorded grasp not found again."""
+    from edgegrasp.geometry.rotations import rotation_angle
+
+    if actual.ndim != 2 or actual.shape[1] != 17:
+        return [f"grasps: shape {actual.shape}, expected (K, 17)"]
+    if abs(len(actual) - len(expected)) > BOUNDARY_MISSES:
+        return [f"grasps: {len(actual)} found, {len(expected)} recorded"]
+    cut = float(expected[:, 0].min()) if len(expected) else 0.0
+    score_tol = SCORE_REL * float(np.abs(expected[:, 0]).max()) if len(expected) else 0.0
+    bad, misses = [], 0
+    for k, want in enumerate(expected):
+        near = np.linalg.norm(actual[:, 13:16] - want[13:16], axis=1) <= CENTRE_TOL_M
+        near &= np.abs(actual[:, 1] - want[1]) <= WIDTH_TOL_M
+        near &= np.abs(actual[:, 3] - want[3]) <= WIDTH_TOL_M
+        near &= np.abs(actual[:, 0] - want[0]) <= score_tol
+        angle = np.degrees(rotation_angle(actual[:, 4:13].reshape(-1, 3, 3), want[4:13].reshape(3, 3)))
+        near &= angle <= ROTATION_TOL_DEG
+        if near.any():
+            continue
+        if want[0] - cut <= score_tol and misses < BOUNDARY_MISSES:
+            misses += 1
+            continue
+        bad.append(f"recorded grasp {k} (score {want[0]:.4f}, centre {np.round(want[13:16], 4)}) not found")
+    return bad
 
 
 def shipped_real_frame_grasps(root: Path) -> np.ndarray:

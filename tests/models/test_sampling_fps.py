@@ -6,11 +6,7 @@ import pytest
 import torch
 
 from edgegrasp.errors import InputError
-from edgegrasp.models.sampling import (
-    FPS_MIN_CANDIDATE_SHARE,
-    farthest_point_sample,
-    farthest_point_sample_reference,
-)
+from edgegrasp.models.sampling import farthest_point_sample, farthest_point_sample_reference
 
 RANDOM_CASES = {1: 16, 2: 6}
 """Random (B, N, share of candidates, M) problems per thread count (two threads on a busy 2-core
@@ -19,6 +15,8 @@ MM = 1e-3
 """Coordinate quantum of the depth-like cases, metres: many exactly equal distances (ties)."""
 SCENE_M = 0.6
 """Extent of the random scenes, metres."""
+MAX_CANDIDATE_SHARE = 0.5
+"""Largest share of candidates among the points in the random cases (the real frame has 0.2)."""
 
 
 def _assert_same(xyz: torch.Tensor, candidates: torch.Tensor, m: int) -> None:
@@ -38,7 +36,7 @@ def _random_case(g: torch.Generator, case: int) -> tuple[torch.Tensor, torch.Ten
     if case % 5 == 0:
         half = n // 2
         xyz[:, half : 2 * half] = xyz[:, :half].clone()  # every point twice
-    share = float(torch.rand(1, generator=g)) ** 2 / FPS_MIN_CANDIDATE_SHARE
+    share = float(torch.rand(1, generator=g)) ** 2 * MAX_CANDIDATE_SHARE
     candidates = torch.rand(b, n, generator=g) < share
     if case % 7 == 0:
         candidates[-1] = False  # a batch element without candidates beside others with some
@@ -108,6 +106,34 @@ def test_float64_input_and_gradient_carrying_input():
     xyz = torch.rand(1, 1000, 3, generator=g, dtype=torch.float64).requires_grad_()
     candidates = torch.rand(1, 1000, generator=g) < 0.2
     _assert_same(xyz, candidates, 100)
+
+
+def test_ties_go_to_the_lowest_index():
+    """A square's corners: after corner 0 both neighbours are 1 away, corner 2 is √2: then 1 and 3 tie
+    (both at 1 from the chosen set) and the lower index wins, whatever the CPU."""
+    xyz = torch.tensor([[[0.0, 0, 0], [1.0, 0, 0], [1.0, 1, 0], [0.0, 1, 0]]])
+    idx, valid = farthest_point_sample(xyz, torch.ones(1, 4, dtype=torch.bool), 4)
+    assert idx.tolist() == [[0, 2, 1, 3]] and valid.all()
+    cand = torch.tensor([[False, True, True, True]])
+    assert farthest_point_sample(xyz, cand, 3)[0].tolist() == [[1, 3, 2]]  # 3 is √2 from 1; then 2
+
+
+def test_distances_are_the_exact_float64_ones():
+    """The picked distances equal numpy's float64 (dx² + dy²) + dz², elementwise: nothing a BLAS or a
+    SIMD reduction could round differently on another CPU (hand-checkable on a 3-4-12 box)."""
+    import numpy as np
+
+    from edgegrasp.models.sampling import _squared_distances
+
+    pts = torch.tensor([[[0.0, 0.0, 0.0], [3.0, 4.0, 12.0], [0.1, 0.2, 0.3]]], dtype=torch.float64)
+    d = _squared_distances(pts, pts[:, :1])
+    assert d.tolist() == [[0.0, 169.0, (0.1**2 + 0.2**2) + 0.3**2]]
+    g = torch.Generator().manual_seed(8)
+    x = torch.rand(1, 2000, 3, generator=g).double()
+    got = _squared_distances(x, x[:, 5:6])[0].numpy()
+    diff = x[0].numpy() - x[0, 5].numpy()
+    sq = diff * diff
+    assert np.array_equal(got, (sq[:, 0] + sq[:, 1]) + sq[:, 2])
 
 
 @pytest.mark.parametrize(

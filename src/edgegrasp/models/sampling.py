@@ -1,8 +1,8 @@
 """Sampling and neighbour search in pure torch (with a scipy KD-tree fast path on the CPU).
 
 * :func:`farthest_point_sample` — GSNet's seed sampling (reference D.3), robust to fewer candidates
-  than seeds and to none at all; its running minimum kept over the candidates only, with the picks of
-  :func:`farthest_point_sample_reference` (every point, every pick) bit for bit.
+  than seeds and to none at all; float64 elementwise distances with lowest-index ties, so its picks are
+  the same on every CPU (and those of :func:`farthest_point_sample_reference`, every point every pick).
 * :func:`knn` — k nearest neighbours within each batch element.
 * :func:`sample_pixels` — bilinear look-up of an image-shaped feature map at sub-pixel positions.
 """
@@ -18,11 +18,7 @@ from edgegrasp.errors import InputError
 KNN_CHUNK = 4096
 """Query rows per ``torch.cdist`` block in the pure-torch k-NN (bounds memory to chunk × refs)."""
 FPS_SAME_POSITION_M2 = (0.5e-3) ** 2
-"""Squared distance, m², below which an FPS pick is taken to repeat a chosen position (0.5 mm; well above
-the ~1e-8 m² float32 rounding of the expanded-square distance on centred scenes)."""
-FPS_MIN_CANDIDATE_SHARE = 2
-""":func:`farthest_point_sample` keeps its running minimum over the candidates only when at most
-1 / this share of the points are candidates; with more, the gathers cost what they save."""
+"""Squared distance, m², below which an FPS pick is taken to repeat a chosen position (0.5 mm)."""
 BATCH_SEPARATION_M = 1.0e4
 """Offset, metres, that puts batch elements far apart in one KD-tree (scenes are < 10 m across)."""
 
@@ -40,6 +36,20 @@ def _check_fps_inputs(xyz: torch.Tensor, candidates: torch.Tensor, num_samples: 
         raise InputError(f"farthest_point_sample: num_samples must be ≥ 0, got {num_samples}")
 
 
+def _squared_distances(points: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
+    """(B, W, 3) float64 points, (B, 1, 3) float64 pick → (B, W) float64 squared distances.
+
+    Written as three elementwise squares added in a fixed order (no matmul, no reduction kernel), so
+    every CPU rounds every element the same way: the differences of float32 coordinates and their
+    squares are exact in float64, and the two additions are IEEE-rounded in one order. This is what
+    makes the picks the same on every machine (a BLAS ``baddbmm`` rounds by its kernel's blocking,
+    which differs between AVX2 and AVX-512 and flipped a near-tie on another CPU).
+    """
+    d = points - p
+    d = d * d
+    return (d[..., 0] + d[..., 1]) + d[..., 2]
+
+
 def farthest_point_sample(
     xyz: torch.Tensor, candidates: torch.Tensor, num_samples: int
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -50,14 +60,12 @@ def farthest_point_sample(
     positions than ``num_samples``, or none), the remaining slots repeat an already chosen point (or
     point 0) and are marked invalid, so shapes stay fixed.
 
-    The picks of :func:`farthest_point_sample_reference`, bit for bit: each pick's squared distances
-    come from the very same ``baddbmm`` over all N points (its float32 rounding depends on the
-    problem's size, layout and threads, so a smaller problem would round some columns differently),
-    but the running minimum and the maximum are kept over the candidates only (padded to the batch's
-    largest count with point 0 at −1, which never wins over a candidate and is the reference's pick for
-    a row without any). Non-candidates stay at −1 in the reference and never change its maximum, and
-    ties go to the lowest index in both (the candidates keep their ascending order). On the real frame
-    (5,066 candidates of 25,000 points) this removes two of the four N-wide operations per pick.
+    The picks are the same on every CPU (and equal to :func:`farthest_point_sample_reference`'s, which
+    works over all N points): distances are float64 and elementwise (:func:`_squared_distances`), and
+    ties go to the lowest point index (the candidates are kept in ascending order, and ``torch.max``
+    returns the first maximum). Only the candidates are kept in the running minimum (padded to the
+    batch's largest count with point 0 at −1, which never wins over a candidate and is the reference's
+    pick for a row without any).
 
     Args:
         xyz: (B, N, 3) float positions, metres.
@@ -72,34 +80,30 @@ def farthest_point_sample(
     """
     _check_fps_inputs(xyz, candidates, num_samples)
     b, n, _ = xyz.shape
-    counts = candidates.sum(dim=1)
-    width = max(int(counts.max()), 1) if b and n else n
-    if width * FPS_MIN_CANDIDATE_SHARE > n:  # little to leave out: the reference is as fast
-        return farthest_point_sample_reference(xyz, candidates, num_samples)
     device = xyz.device
-    x = xyz.detach().float()
-    x = x - x.mean(dim=1, keepdim=True)  # the reference's centring and terms, unchanged
-    xt = x.transpose(1, 2)  # (B, 3, N)
-    sq = (x * x).sum(-1).unsqueeze(1)  # (B, 1, N)
+    counts = candidates.sum(dim=1)
+    width = max(int(counts.max()), 1) if b and n else max(n, 1)
+    if n == 0:
+        return (torch.zeros(b, num_samples, dtype=torch.long, device=device),
+                torch.zeros(b, num_samples, dtype=torch.bool, device=device))
     # (B, W) candidate indices in ascending order, then point 0 as padding
     slot = torch.arange(width, device=device)
     is_candidate = slot < counts.unsqueeze(1)  # (B, W)
     order = torch.sort((~candidates).to(torch.uint8), dim=1, stable=True).indices[:, :width]
     order = torch.where(is_candidate, order, torch.zeros_like(order))
+    rows = torch.arange(b, device=device)
+    pts = xyz.detach().double()[rows[:, None], order]  # (B, W, 3)
     dist = torch.where(
         is_candidate,
-        torch.full((b, width), float("inf"), device=device),
-        torch.full((b, width), -1.0, device=device),
+        torch.full((b, width), float("inf"), dtype=torch.float64, device=device),
+        torch.full((b, width), -1.0, dtype=torch.float64, device=device),
     )
     far = torch.zeros(num_samples, b, dtype=torch.long, device=device)  # (M, B): one contiguous row a pick
-    picked = torch.zeros(num_samples, b, device=device)
-    rows = torch.arange(b, device=device)
-    for i in range(num_samples):
+    picked = torch.zeros(num_samples, b, dtype=torch.float64, device=device)
+    for i in range(num_samples):  # inherent to FPS: each pick depends on the previous ones
         torch.max(dist, dim=1, out=(picked[i], far[i]))  # (B,) slots among the candidates
-        p = x[rows, order[rows, far[i]]].unsqueeze(1)  # (B, 1, 3)
-        # (B, N): the reference's very call
-        d = torch.baddbmm(sq + (p * p).sum(-1, keepdim=True), p, xt, alpha=-2.0)[:, 0]
-        torch.minimum(dist, torch.gather(d, 1, order), out=dist)
+        p = pts[rows, far[i]].unsqueeze(1)  # (B, 1, 3)
+        torch.minimum(dist, _squared_distances(pts, p), out=dist)
     indices = torch.gather(order, 1, far.T)
     return indices, picked.T > FPS_SAME_POSITION_M2
 
@@ -107,45 +111,29 @@ def farthest_point_sample(
 def farthest_point_sample_reference(
     xyz: torch.Tensor, candidates: torch.Tensor, num_samples: int
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Farthest point sampling over all N points per pick: the definition :func:`farthest_point_sample`
-    reproduces bit for bit (its path off the CPU, and the reference of its tests and benchmark).
+    """Farthest point sampling over all N points per pick, the textbook form: the definition that
+    :func:`farthest_point_sample` reproduces bit for bit (the reference of its tests and benchmark).
 
-    Starts from the first candidate (as the CUDA op GSNet uses) and then repeatedly takes the candidate
-    farthest from all points taken so far. When the candidates run out (fewer distinct candidate
-    positions than ``num_samples``, or none), the remaining slots repeat an already chosen point (or
-    point 0) and are marked invalid, so shapes stay fixed.
-
-    Args:
-        xyz: (B, N, 3) float positions, metres.
-        candidates: (B, N) bool, which points may be chosen.
-        num_samples: M.
-    Returns:
-        indices: (B, M) int64 indices into N.
-        valid: (B, M) bool; True for each distinct candidate position chosen (positions closer than
-            sqrt(:data:`FPS_SAME_POSITION_M2`) to a chosen one count as the same).
+    Same arguments, returns and distances (:func:`_squared_distances`) as :func:`farthest_point_sample`;
+    non-candidates sit at −1 in the running minimum, which never changes its maximum.
     """
+    _check_fps_inputs(xyz, candidates, num_samples)
     b, n, _ = xyz.shape
     device = xyz.device
-    x = xyz.detach().float()
-    x = x - x.mean(dim=1, keepdim=True)  # centred: smaller rounding in the expanded square below
-    xt = x.transpose(1, 2)  # (B, 3, N)
-    sq = (x * x).sum(-1).unsqueeze(1)  # (B, 1, N)
-    # Squared distance to the chosen set; -1 marks points that can never be chosen (minimum keeps it).
+    x = xyz.detach().double()
     dist = torch.where(
-        candidates, torch.full((b, n), float("inf"), device=device), torch.full((b, n), -1.0, device=device)
+        candidates,
+        torch.full((b, n), float("inf"), dtype=torch.float64, device=device),
+        torch.full((b, n), -1.0, dtype=torch.float64, device=device),
     )
     indices = torch.zeros(b, num_samples, dtype=torch.long, device=device)
-    picked = torch.zeros(b, num_samples, device=device)
+    picked = torch.zeros(b, num_samples, dtype=torch.float64, device=device)
     rows = torch.arange(b, device=device)
-    # The loop over M is inherent to FPS (each pick depends on the previous ones); it is vectorised over
-    # the batch and the N points: |x − p|² = |x|² − 2 x·p + |p|² in one batched matmul per pick.
     for i in range(num_samples):
-        far_dist, far = dist.max(dim=1)  # (B,), (B,)
+        far_dist, far = dist.max(dim=1)  # (B,), (B,): the first maximum
         indices[:, i] = far
         picked[:, i] = far_dist
-        p = x[rows, far].unsqueeze(1)  # (B, 1, 3)
-        d = torch.baddbmm(sq + (p * p).sum(-1, keepdim=True), p, xt, alpha=-2.0)[:, 0]  # (B, N)
-        torch.minimum(dist, d, out=dist)
+        torch.minimum(dist, _squared_distances(x, x[rows, far].unsqueeze(1)), out=dist)
     return indices, picked > FPS_SAME_POSITION_M2
 
 
