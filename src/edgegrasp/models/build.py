@@ -8,18 +8,37 @@ from __future__ import annotations
 
 from typing import Any
 
+from edgegrasp.errors import InputError
 from edgegrasp.models.config import EdgeGraspConfig
 from edgegrasp.models.edge_attention import EdgeSpatialAttention, SumFusion
 from edgegrasp.models.edgegrasp import EdgeGrasp
 from edgegrasp.models.external_edge import ExternalEdgeNet
 from edgegrasp.models.graspable_head import GraspableHead
 from edgegrasp.models.heads import ApproachHead, CylinderGroup, GraspablePointHead, ScoreWidthHead
+from edgegrasp.models.image_checkpoint import is_image_checkpoint, read_image_checkpoint
 from edgegrasp.models.image_cnn import ImageCNN
 from edgegrasp.models.image_encoder import Dinov2Encoder
 from edgegrasp.models.point_encoder import PointEncoder
 from edgegrasp.models.point_features import OnesPointFeatures, RGBCNNPointFeatures, RGBPointFeatures
 from edgegrasp.models.registry import model_config
 from edgegrasp.models.spconv_backend import install as install_spconv_fixes
+
+
+def load_pretrained_graspable_head(head: GraspableHead, cfg: EdgeGraspConfig) -> None:
+    """Load the Graspable Head of the ``image.pretrained`` pretrain checkpoint into ``head``.
+
+    Raises:
+        InputError: the file's head has another shape (``graspable.channels`` / ``num_blocks``).
+    """
+    saved = read_image_checkpoint(cfg.image.pretrained)["graspable_head"]
+    want = {"channels": cfg.graspable.channels, "num_blocks": cfg.graspable.num_blocks}
+    got = {k: saved[k] for k in want}
+    if got != want:
+        raise InputError(
+            f"image.pretrained={cfg.image.pretrained!r}: its Graspable Head is {got}, the model's {want} "
+            "(set graspable.from_pretrained=false to train a new one)"
+        )
+    head.load_state_dict(saved["state_dict"], strict=True)
 
 
 def build_model(cfg: EdgeGraspConfig, use_pretrained: bool = True) -> EdgeGrasp:
@@ -39,6 +58,7 @@ def build_model(cfg: EdgeGraspConfig, use_pretrained: bool = True) -> EdgeGrasp:
             token_stride=cfg.external.strides[-1],
             use_pretrained=use_pretrained,
             in_channels=cfg.input.num_image_channels,
+            inputs=cfg.input,
         )
         d = image_encoder.feature_info[-1]["num_chs"]
         graspable_head = GraspableHead(
@@ -48,6 +68,8 @@ def build_model(cfg: EdgeGraspConfig, use_pretrained: bool = True) -> EdgeGrasp:
             token_stride=cfg.external.strides[-1],
             out_stride=cfg.external.strides[0],
         )
+        if use_pretrained and cfg.graspable.from_pretrained and is_image_checkpoint(cfg.image.pretrained):
+            load_pretrained_graspable_head(graspable_head, cfg)
         if cfg.fusion.mode != "none":
             external = ExternalEdgeNet(d, cfg.external.f_channels, cfg.external.strides, c)
             fusion = EdgeSpatialAttention(c, cfg.fusion) if cfg.fusion.mode == "attention" else SumFusion()

@@ -89,7 +89,8 @@ class ImageEncoderConfig:
     Attributes:
         pretrained: hub name (``facebook/dinov2-base``) or a local directory written by
             ``save_pretrained``; ``None`` builds a random-initialised ViT from the fields below.
-        freeze: keep the ViT's weights fixed (paper: yes) and run it without gradients.
+        freeze: keep the ViT's weights fixed (paper: yes) and run it without gradients; ``None`` (the
+            default) freezes it exactly when ``pretrained`` is set (:attr:`frozen`).
         hidden_size: token channels D (ViT-B: 768).
         num_layers: transformer blocks (ViT-B: 12).
         num_heads: attention heads (ViT-B: 12).
@@ -99,7 +100,7 @@ class ImageEncoderConfig:
     """
 
     pretrained: str | None = None
-    freeze: bool = True
+    freeze: bool | None = None
     hidden_size: int = 768
     num_layers: int = 12
     num_heads: int = 12
@@ -125,6 +126,11 @@ class ImageEncoderConfig:
                 f"image.intermediate_layers {self.intermediate_layers} must lie in 1..{self.num_layers}"
             )
 
+    @property
+    def frozen(self) -> bool:
+        """Whether the ViT is frozen: ``freeze``, or when unset, whether it is pretrained."""
+        return self.freeze if self.freeze is not None else self.pretrained is not None
+
 
 @dataclass(frozen=True)
 class GraspableHeadConfig:
@@ -135,12 +141,16 @@ class GraspableHeadConfig:
         num_blocks: residual blocks at the token resolution (another one after each ×2 upsampling).
         interior_threshold: S1; points with Ĝ > S1 are the object interior, voxelised for Eq. 2 (0.98).
         graspable_threshold: S2; points with Ĝ > S2 are graspable points (seeds, F'_ext, edges) (0.1).
+        from_pretrained: when ``image.pretrained`` is an ``edgegrasp pretrain`` checkpoint, start this
+            head from the one trained there on Ĝ's own label (the paper trains it on a frozen encoder
+            from scratch: ``false``). A head of another shape than the file's is an error.
     """
 
     channels: int = 256
     num_blocks: int = 2
     interior_threshold: float = 0.98
     graspable_threshold: float = 0.1
+    from_pretrained: bool = True
 
     def __post_init__(self) -> None:
         _positive("graspable", channels=self.channels, num_blocks=self.num_blocks)
@@ -364,7 +374,7 @@ class EdgeGraspConfig:
     seeds_on_graspable_map: bool = True
     input: InputConfig = field(default_factory=InputConfig)
     image: ImageEncoderConfig = field(
-        default_factory=lambda: ImageEncoderConfig(pretrained=PAPER_IMAGE_ENCODER)
+        default_factory=lambda: ImageEncoderConfig(pretrained=PAPER_IMAGE_ENCODER, freeze=True)
     )
     graspable: GraspableHeadConfig = field(default_factory=GraspableHeadConfig)
     external: ExternalEdgeConfig = field(default_factory=ExternalEdgeConfig)

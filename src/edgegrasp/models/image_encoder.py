@@ -19,7 +19,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from edgegrasp.errors import InputError
-from edgegrasp.models.config import ImageEncoderConfig
+from edgegrasp.models.config import ImageEncoderConfig, InputConfig
+from edgegrasp.models.image_checkpoint import check_compatible, is_image_checkpoint, read_image_checkpoint
 from edgegrasp.models.vit import Dinov2ViT, ViTConfig
 
 
@@ -81,18 +82,42 @@ def pretrained_dinov2(name_or_dir: str) -> Dinov2ViT:
     return vit
 
 
-def load_dinov2(cfg: ImageEncoderConfig, use_pretrained: bool = True) -> Dinov2ViT:
-    """The ``cfg.pretrained`` DINOv2 (via ``transformers``) or a config-built random one (without).
+def load_pretrained_here(cfg: ImageEncoderConfig, inputs: InputConfig | None) -> Dinov2ViT:
+    """The ViT of an ``edgegrasp pretrain`` checkpoint (``cfg.pretrained`` names the file), its patch
+    embedding with the input channels it was trained on.
+
+    Raises:
+        InputError: the file's architecture or input (size, channels, normalisation) differs from the
+            model's config.
+    """
+    payload = read_image_checkpoint(cfg.pretrained)
+    if inputs is not None:
+        check_compatible(payload, cfg, inputs, cfg.pretrained)
+    vit = Dinov2ViT(vit_config(cfg))
+    channels = payload["vit"]["embeddings.patch_embeddings.projection.weight"].shape[1]
+    expand_patch_embedding(vit, channels)
+    vit.load_state_dict(payload["vit"], strict=True)
+    return vit
+
+
+def load_dinov2(
+    cfg: ImageEncoderConfig, use_pretrained: bool = True, inputs: InputConfig | None = None
+) -> Dinov2ViT:
+    """The ``cfg.pretrained`` encoder — a DINOv2 (hub name or folder, via ``transformers``) or an
+    ``edgegrasp pretrain`` checkpoint (a ``.pt`` file) — or a config-built random one.
 
     Args:
         cfg: image encoder config.
         use_pretrained: False builds the same architecture randomly initialised even when
             ``cfg.pretrained`` is set (used when a checkpoint will overwrite the weights anyway).
+        inputs: the model's input config, checked against a pretrain checkpoint's.
     Raises:
         InputError: the pretrained model's architecture differs from ``cfg``.
     """
     if not (cfg.pretrained and use_pretrained):
         return Dinov2ViT(vit_config(cfg))
+    if is_image_checkpoint(cfg.pretrained):
+        return load_pretrained_here(cfg, inputs)
     model = pretrained_dinov2(cfg.pretrained)
     got = model.config
     expected = dict(
@@ -150,17 +175,28 @@ class Dinov2Encoder(nn.Module):
     """
 
     def __init__(
-        self, cfg: ImageEncoderConfig, token_stride: int, use_pretrained: bool = True, in_channels: int = 3
+        self,
+        cfg: ImageEncoderConfig,
+        token_stride: int,
+        use_pretrained: bool = True,
+        in_channels: int = 3,
+        inputs: InputConfig | None = None,
     ) -> None:
         super().__init__()
         self.cfg = cfg
         self.token_stride = token_stride
-        self.vit = load_dinov2(cfg, use_pretrained)
+        self.vit = load_dinov2(cfg, use_pretrained, inputs)
+        # channels the weights do not know yet (a 3-channel DINOv2 on rgb_geometry): new, zero patch
+        # weights that must learn even in a frozen ViT; a pretrain checkpoint knows all of its channels
+        expanded = in_channels > self.vit.embeddings.patch_embeddings.projection.in_channels
+        if use_pretrained or not cfg.pretrained or not is_image_checkpoint(cfg.pretrained):
+            self._trainable_patch = bool(cfg.frozen and expanded)
+        else:  # rebuilt from a full checkpoint: the pretrain checkpoint's ViT had every channel
+            self._trainable_patch = False
         expand_patch_embedding(self.vit, in_channels)
-        self._trainable_patch = bool(cfg.freeze and in_channels > 3)
-        if cfg.freeze:
+        if cfg.frozen:
             self.vit.requires_grad_(False)
-            if in_channels > 3:  # the new channels' patch weights must learn even in a frozen ViT
+            if self._trainable_patch:
                 self.vit.embeddings.patch_embeddings.projection.requires_grad_(True)
         mask_token = getattr(self.vit.embeddings, "mask_token", None)
         if mask_token is not None:  # only used for masked-image pre-training, never here
@@ -170,7 +206,7 @@ class Dinov2Encoder(nn.Module):
 
     def train(self, mode: bool = True) -> Dinov2Encoder:
         super().train(mode)
-        if self.cfg.freeze:  # a frozen backbone stays in inference mode (no dropout)
+        if self.cfg.frozen:  # a frozen backbone stays in inference mode (no dropout)
             self.vit.eval()
         return self
 
@@ -183,7 +219,7 @@ class Dinov2Encoder(nn.Module):
         gh, gw = h // s, w // s
         x = F.interpolate(image, size=(gh * p, gw * p), mode="bilinear", align_corners=False, antialias=True)
         with torch.set_grad_enabled(
-            torch.is_grad_enabled() and (not self.cfg.freeze or self._trainable_patch)
+            torch.is_grad_enabled() and (not self.cfg.frozen or self._trainable_patch)
         ):
             out = self.vit(pixel_values=x, output_hidden_states=True)
         norm = self.vit.layernorm

@@ -122,13 +122,17 @@ def plan_scenes(config: SynthConfig, library: list[LibraryEntry]) -> list[SceneP
                 f"--mesh-dir, put {kind} meshes in its {kind}/ subfolder, or use a preset or --scenes "
                 "without such scenes)"
             )
-        for scene_id in ids:
-            rng = np.random.default_rng([config.seed, _STREAM_SCENE_OBJECTS, scene_id])
-            lo, hi = config.objects_per_scene
-            n = min(int(rng.integers(lo, hi + 1)), len(pool))
-            chosen = sorted(int(i) for i in rng.choice(pool, size=n, replace=False))
-            plans.append(ScenePlan(scene_id, split, tuple(chosen)))
+        plans += [plan_scene(config, pool, scene_id, split) for scene_id in ids]
     return plans
+
+
+def plan_scene(config: SynthConfig, pool: list[int], scene_id: int, split: str) -> ScenePlan:
+    """One scene's objects: ``objects_per_scene`` of ``pool``, drawn with the scene's own seed."""
+    rng = np.random.default_rng([config.seed, _STREAM_SCENE_OBJECTS, scene_id])
+    lo, hi = config.objects_per_scene
+    n = min(int(rng.integers(lo, hi + 1)), len(pool))
+    chosen = sorted(int(i) for i in rng.choice(pool, size=n, replace=False))
+    return ScenePlan(scene_id, split, tuple(chosen))
 
 
 def object_complete(writer: GraspNetWriter, obj_id: int) -> bool:
@@ -235,6 +239,72 @@ def make_scene(
     }
     write_text_atomic(scene_marker(root_path, plan.scene_id), json.dumps(timings, indent=1))
     return timings
+
+
+@dataclass(frozen=True)
+class RenderedFrame:
+    """One rendered view of a settled scene, as ``synth`` would write it (no labels).
+
+    Attributes:
+        rgb: (H, W, 3) uint8 after the appearance pipeline.
+        depth: (H, W) float32 noisy depth, metres (0 = no reading).
+        label: (H, W) int32, 0 = background (table, fixtures), k = object k − 1 (GraspNet's label image).
+        intrinsics: the view's camera.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    label: np.ndarray
+    intrinsics: object
+
+
+def make_object_model(root: str, camera: str, entry: LibraryEntry) -> dict:
+    """The part of an object item that rendering needs: ``models/NNN/{nontextured.ply, textured.obj}``
+    and the physics body (V-HACD cached in ``.synth/vhacd``); no SDF, no grasp labels. Idempotent."""
+    t0 = time.perf_counter()
+    writer = GraspNetWriter(root, camera)
+    if not writer.layout.model_obj(entry.obj_id).is_file():
+        clean = clean_mesh(entry.source)
+        writer.write_model(entry.obj_id, dense_mesh(clean.mesh), textured=clean.mesh)
+    else:
+        clean = clean_mesh(entry.source)
+    physics_object_for(
+        clean, entry.obj_id, writer.layout.model_obj(entry.obj_id), state_dir(Path(root)) / "vhacd"
+    )
+    return {"obj_id": entry.obj_id, "model_s": time.perf_counter() - t0}
+
+
+def render_scene_frames(
+    root: str, camera: str, config: SynthConfig, library: list[LibraryEntry], plan: ScenePlan
+) -> Iterator[RenderedFrame]:
+    """Settle a scene and render its ``config.views`` views exactly as :func:`make_scene` does (same
+    seeds, appearance, noise), without collision labels or files: the render-only path of image corpora
+    (``edgegrasp pretrain-corpus``). Needs :func:`make_object_model` of the plan's objects first."""
+    root_path = Path(root)
+    writer = GraspNetWriter(root, camera)
+    by_id = {e.obj_id: e for e in library}
+    cleans = {i: clean_mesh(by_id[i].source) for i in plan.object_ids}
+    physics = {
+        i: physics_object_for(c, i, writer.layout.model_obj(i), state_dir(root_path) / "vhacd")
+        for i, c in cleans.items()
+    }
+    scene_rng = np.random.default_rng(_seed(config.seed, _STREAM_SCENE_LOOK, plan.scene_id))
+    fixtures = sample_fixtures(scene_rng, config.appearance)
+    _, obj_ids, obj_poses = _settle(config, plan, physics, fixtures)
+    intrinsics = _scene_intrinsics(config, scene_rng)
+    cam_rng = np.random.default_rng(_seed(config.seed, _STREAM_CAMERAS, plan.scene_id))
+    cams = sample_camera_poses(config.views, cam_rng, config.cameras)
+    scene = _PosedScene(plan, obj_ids, obj_poses, by_id, fixtures)
+    meshes = _render_meshes(root_path, config.appearance, scene, cleans)
+    look_cfg = config.appearance
+    render_look = RenderLook(
+        meshes=meshes, fixtures=fixtures, textured_table=look_cfg.random, table_tiles=look_cfg.table.tiles
+    )
+    times = {"render_s": 0.0, "noise_s": 0.0, "appearance_s": 0.0}
+    with SceneRenderer([physics[i] for i in obj_ids], obj_poses, PLAIN_TABLE_RGBA, render_look) as renderer:
+        for view, cam in enumerate(cams):
+            rgb, depth, label = _render_view(renderer, config, scene, view, cam, intrinsics, times)
+            yield RenderedFrame(rgb, depth.astype(np.float32), label, intrinsics)
 
 
 @dataclass(frozen=True)
@@ -508,10 +578,11 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
         proc.join(timeout=10)
 
 
-def _run_items(
+def run_items(
     fn, items: list[tuple], labels: list[str], root: Path, workers: int, desc: str, unit: str, progress: bool
 ) -> list[dict]:
-    """Run ``fn(*item)`` for every item, in-process (workers ≤ 1) or in a spawn process pool; tqdm bar.
+    """Run ``fn(*item)`` for every item, in-process (workers ≤ 1) or in a spawn process pool; tqdm bar
+    (rate, ETA); a failing item's traceback goes to ``root/.synth/errors``. Also ``pretrain.corpus``'s.
 
     Raises:
         SynthItemError: an item failed unexpectedly, or a worker process died.
@@ -662,7 +733,7 @@ def _run_claimed(
 
     t0 = time.perf_counter()
     todo_obj = [i for i in needed if not object_complete(writer, i)]
-    obj_results = _run_items(
+    obj_results = run_items(
         make_object,
         [(str(root), config.camera, config, by_id[i]) for i in todo_obj],
         [f"object {i:03d} ({by_id[i].source.name})" for i in todo_obj],
@@ -674,7 +745,7 @@ def _run_claimed(
     )
     t1 = time.perf_counter()
     todo_scenes = [p for p in plans if not scene_marker(root, p.scene_id).is_file()]
-    scene_results = _run_items(
+    scene_results = run_items(
         make_scene,
         [(str(root), config.camera, config, library, p) for p in todo_scenes],
         [f"scene {p.scene_id:04d}" for p in todo_scenes],

@@ -8,7 +8,7 @@ input:
   image_width: 400           # 25 x 16 (16:9 like GraspNet frames)
 image:
   pretrained: null
-  freeze: false
+  freeze: null               # auto: frozen exactly when pretrained is set (a pretrain checkpoint)
   hidden_size: 192
   num_layers: 4
   num_heads: 3

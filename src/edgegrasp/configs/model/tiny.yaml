@@ -8,7 +8,7 @@ input:
   image_width: 112           # 7 x 16
 image:
   pretrained: null
-  freeze: false
+  freeze: null               # auto: frozen exactly when pretrained is set (a pretrain checkpoint)
   hidden_size: 32
   num_layers: 2
   num_heads: 2

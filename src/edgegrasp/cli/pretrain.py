@@ -1,0 +1,118 @@
+"""``edgegrasp pretrain``: image-only pretraining of the image branch (corpus, then training).
+
+Example::
+
+    edgegrasp pretrain corpus /data/corpus --scenes 400 --views 24 --workers 2
+    edgegrasp pretrain train --corpus /data/corpus --out runs/pre --steps 2000
+    edgegrasp train --config small --dataset /data/synth --out runs/full \\
+        model.input.image_channels=rgb_geometry model.image.pretrained=runs/pre/image_encoder.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from edgegrasp.pretrain.config import CorpusConfig, PretrainConfig
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "pretrain",
+        help="pretrain the image encoder on rendered views (then freeze it in a full model)",
+        description="Image-only pretraining of the image branch: render a corpus, train the encoder.",
+    )
+    sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+    c = sub.add_parser("corpus", help="render a corpus of settled scenes' views (sharded, resumable)")
+    d = CorpusConfig()
+    c.add_argument("out", type=Path, help="corpus folder")
+    c.add_argument("--scenes", type=int, default=d.scenes, help=f"scenes / shards (default {d.scenes})")
+    c.add_argument("--views", type=int, default=d.views, help=f"views per scene (default {d.views})")
+    c.add_argument(
+        "--resolution", default=f"{d.width}x{d.height}", help="render size WxH (default %(default)s)"
+    )
+    c.add_argument("--synth-preset", default=d.synth_preset, help="synth recipe (default %(default)s)")
+    c.add_argument("--appearance", default=d.appearance, choices=("random", "plain"))
+    c.add_argument(
+        "--model", default=d.model, help="model whose network images are stored (default %(default)s)"
+    )
+    c.add_argument("--channels", default=d.image_channels, choices=("rgb", "rgb_geometry"))
+    c.add_argument("--household-dir", default=None, help="extra meshes, as synth --household-dir")
+    c.add_argument("--mesh-dir", default=None, help="other meshes, as synth --mesh-dir")
+    c.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    c.add_argument("--no-progress", action="store_true")
+    c.set_defaults(func=run_corpus)
+
+    t = sub.add_parser("train", help="train the encoder + dense heads on a corpus (resumable)")
+    e = PretrainConfig()
+    t.add_argument("--corpus", required=True, type=Path)
+    t.add_argument("--out", required=True, type=Path, help="run folder (image_encoder.pt, last.pt, metrics)")
+    t.add_argument("--steps", type=int, default=e.steps)
+    t.add_argument("--batch-size", type=int, default=e.batch_size)
+    t.add_argument("--lr", type=float, default=e.lr)
+    t.add_argument("--checkpoint-every", type=int, default=e.checkpoint_every)
+    t.add_argument("--val-images", type=int, default=e.val_images)
+    t.add_argument("--threads", type=int, default=e.threads, help="torch threads (0: default)")
+    t.add_argument("--seed", type=int, default=e.seed)
+    t.add_argument("--resume", action="store_true", help="continue the run in --out")
+    t.add_argument("--no-progress", action="store_true")
+    t.set_defaults(func=run_train)
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--resolution must be WxH (e.g. 640x360), got {text!r}") from None
+    return w, h
+
+
+def run_corpus(args: argparse.Namespace) -> int:
+    from edgegrasp.pretrain.corpus import make_corpus
+
+    if args.workers < 1:
+        raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
+    w, h = _resolution(args.resolution)
+    cfg = CorpusConfig(
+        synth_preset=args.synth_preset,
+        appearance=args.appearance,
+        scenes=args.scenes,
+        views=args.views,
+        width=w,
+        height=h,
+        model=args.model,
+        image_channels=args.channels,
+        household_dir=args.household_dir,
+        mesh_dir=args.mesh_dir,
+    )
+    r = make_corpus(args.out, cfg, workers=args.workers, progress=not args.no_progress)
+    print(
+        f"corpus: {r['scenes_made']} scene(s) made ({r['views_made']} views, "
+        f"{r['views_per_s']:.2f} views/s), {r['scenes_skipped']} already there, {r['objects']} objects; "
+        f"{args.out}"
+    )
+    return 0
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from edgegrasp.pretrain.loop import ENCODER_FILE, pretrain
+
+    cfg = PretrainConfig(
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        checkpoint_every=args.checkpoint_every,
+        val_images=args.val_images,
+        threads=args.threads,
+        seed=args.seed,
+    )
+    m = pretrain(args.corpus, args.out, cfg, resume=args.resume, progress=not args.no_progress)
+    nan = float("nan")
+    s1, s2 = m.get("s1", {}), m.get("s2", {})
+    print(
+        f"pretrain: step {m.get('step')}; validation Ĝ: ECE {m.get('ece', nan):.4f}, "
+        f"> S1 precision {s1.get('precision', nan):.3f} recall {s1.get('recall', nan):.3f}, "
+        f"> S2 precision {s2.get('precision', nan):.3f} recall {s2.get('recall', nan):.3f}; "
+        f"encoder: {args.out / ENCODER_FILE}"
+    )
+    return 0

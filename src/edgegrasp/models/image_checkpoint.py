@@ -1,0 +1,111 @@
+"""Pretrained image encoders made here (``edgegrasp pretrain``): the file format and how a full model
+takes one as its ``image.pretrained``, as it would take a DINOv2 folder.
+
+Layout (a ``torch.save`` dict, read with ``weights_only=True``): ``kind`` (:data:`IMAGE_CHECKPOINT_KIND`),
+``format``, ``image`` (the :class:`ImageEncoderConfig` fields of the ViT, as a dict), ``input`` (the
+:class:`InputConfig` fields the encoder was trained on: image size, channels, normalisation),
+``vit`` (the ViT's state dict, its patch embedding with every input channel), ``graspable_head``
+(the Graspable Head's state dict and its ``channels`` / ``num_blocks``, trained on Ĝ's own label, the
+object masks), and whatever the pretraining adds (``step``, ``metrics``, ``code_version``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from edgegrasp.errors import InputError
+from edgegrasp.models.config import ImageEncoderConfig, InputConfig
+from edgegrasp.utils.atomic import atomic_write
+
+IMAGE_CHECKPOINT_KIND = "edgegrasp-image-encoder"
+IMAGE_CHECKPOINT_FORMAT = 1
+IMAGE_CHECKPOINT_SUFFIX = ".pt"
+"""A ``image.pretrained`` value ending in this (and naming a file) is read as one of these files."""
+ARCHITECTURE_FIELDS = ("hidden_size", "num_layers", "num_heads", "mlp_ratio", "patch_size")
+"""The encoder fields a model's config must share with the file it loads."""
+INPUT_FIELDS = (
+    "image_height",
+    "image_width",
+    "image_channels",
+    "image_mean",
+    "image_std",
+    "depth_channel_scale",
+)
+"""The input fields a model must share with the file (the encoder only knows images made this way)."""
+
+
+def is_image_checkpoint(name_or_path: str | None) -> bool:
+    """True when ``image.pretrained`` names a file of this format (by suffix; a hub name or a
+    ``save_pretrained`` folder is not)."""
+    return bool(name_or_path) and str(name_or_path).endswith(IMAGE_CHECKPOINT_SUFFIX)
+
+
+def save_image_checkpoint(
+    path: str | Path,
+    image: ImageEncoderConfig,
+    inputs: InputConfig,
+    vit_state: dict[str, torch.Tensor],
+    graspable_state: dict[str, torch.Tensor],
+    graspable_shape: dict[str, int],
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write an image-encoder checkpoint atomically."""
+    payload = {
+        "kind": IMAGE_CHECKPOINT_KIND,
+        "format": IMAGE_CHECKPOINT_FORMAT,
+        "image": {k: getattr(image, k) for k in (*ARCHITECTURE_FIELDS, "intermediate_layers")},
+        "input": {k: _plain(v) for k, v in asdict(inputs).items() if k in INPUT_FIELDS},
+        "vit": vit_state,
+        "graspable_head": {"state_dict": graspable_state, **graspable_shape},
+        **(extra or {}),
+    }
+    with atomic_write(path, "wb") as f:
+        torch.save(payload, f)
+    return Path(path)
+
+
+def read_image_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The checked dict of an image-encoder checkpoint.
+
+    Raises:
+        FileNotFoundError: no such file.
+        InputError: not an image-encoder checkpoint, or another format version.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"image.pretrained: image-encoder checkpoint not found: {path}")
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(payload, dict) or payload.get("kind") != IMAGE_CHECKPOINT_KIND:
+        raise InputError(
+            f"image.pretrained={str(path)!r}: not an image-encoder checkpoint of `edgegrasp pretrain` "
+            f"(a full model checkpoint goes to --checkpoint or loop.init_checkpoint)"
+        )
+    if payload.get("format") != IMAGE_CHECKPOINT_FORMAT:
+        raise InputError(f"{path}: image checkpoint format {payload.get('format')}, this version reads 1")
+    return payload
+
+
+def _plain(value):
+    """Tuples as lists (what the file stores and compares)."""
+    return list(value) if isinstance(value, tuple) else value
+
+
+def check_compatible(
+    payload: dict[str, Any], image: ImageEncoderConfig, inputs: InputConfig, where: str
+) -> None:
+    """Raise :class:`InputError` naming every architecture or input field that differs."""
+    wrong = [
+        f"image.{k}: config {getattr(image, k)}, file {payload['image'][k]}"
+        for k in ARCHITECTURE_FIELDS
+        if getattr(image, k) != payload["image"][k]
+    ]
+    for k in INPUT_FIELDS:
+        mine = _plain(getattr(inputs, k))
+        if mine != payload["input"][k]:
+            wrong.append(f"input.{k}: config {mine}, file {payload['input'][k]}")
+    if wrong:
+        raise InputError(f"image.pretrained={where!r} does not fit this model: " + "; ".join(wrong))

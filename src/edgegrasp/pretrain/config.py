@@ -1,0 +1,108 @@
+"""Configs of the pretraining stage: the corpus recipe and the training loop."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from edgegrasp.errors import InputError
+
+CORPUS_SCENE_OFFSET = 100_000
+"""Corpus scene ids start here, so that their seeded objects, drops and cameras never repeat a
+dataset scene made with the same synth recipe (``synth`` numbers its scenes from 0)."""
+
+
+def _positive(where: str, **values: float) -> None:
+    bad = {k: v for k, v in values.items() if not v > 0}
+    if bad:
+        raise InputError(f"{where}: must be > 0: {bad}")
+
+
+@dataclass(frozen=True)
+class CorpusConfig:
+    """What ``edgegrasp pretrain corpus`` renders.
+
+    Attributes:
+        synth_preset: the synth recipe whose object library (same seed: its seen objects, so the
+            test splits' similar and novel objects stay unseen), physics, cameras, light, noise and
+            appearance the corpus uses.
+        appearance: ``random`` (textures, light, fixtures, bins) or ``plain``.
+        scenes: settled scenes; every one is a shard.
+        views: camera views per scene (a view of an already-settled scene costs only its render).
+        width, height: render size, px (then resized to the network image, as a camera frame is).
+        model: the model whose ``input`` config makes the network images (size, channels).
+        image_channels: ``rgb`` or ``rgb_geometry`` (RGB plus normals and relative depth from depth).
+        val_every: every this-th scene is held out for validation.
+        household_dir, mesh_dir: extra / other meshes, as ``synth --household-dir / --mesh-dir``.
+    """
+
+    synth_preset: str = "small"
+    appearance: str = "random"
+    scenes: int = 400
+    views: int = 24
+    width: int = 640
+    height: int = 360
+    model: str = "edgegrasp_small"
+    image_channels: str = "rgb_geometry"
+    val_every: int = 20
+    household_dir: str | None = None
+    mesh_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        _positive(
+            "corpus",
+            scenes=self.scenes,
+            views=self.views,
+            width=self.width,
+            height=self.height,
+            val_every=self.val_every,
+        )
+        if self.image_channels not in ("rgb", "rgb_geometry"):
+            raise InputError(
+                f"corpus.image_channels must be rgb or rgb_geometry, got {self.image_channels!r}"
+            )
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """The pretraining loop.
+
+    Attributes:
+        steps: optimiser steps.
+        batch_size: images per step.
+        lr, weight_decay: AdamW.
+        warmup_steps: linear warm-up, then cosine decay to ``lr · min_lr_ratio``.
+        boundary_weight: weight of the boundary loss beside the graspable-map loss (weight 1).
+        boundary_pos_weight: BCE weight of boundary pixels (they are few).
+        hflip_probability: mirror an image left–right (the normal's x channel negated).
+        color_jitter: brightness / contrast factors drawn in 1 ± this, per image.
+        val_images: held-out images scored at every checkpoint.
+        checkpoint_every: steps between checkpoints (resume points).
+        seed: sampling and initialisation seed.
+        threads: torch threads (0: torch's default).
+    """
+
+    steps: int = 2000
+    batch_size: int = 16
+    lr: float = 1e-3
+    weight_decay: float = 0.05
+    warmup_steps: int = 100
+    min_lr_ratio: float = 0.05
+    boundary_weight: float = 0.5
+    boundary_pos_weight: float = 4.0
+    hflip_probability: float = 0.5
+    color_jitter: float = 0.25
+    val_images: int = 96
+    checkpoint_every: int = 200
+    seed: int = 0
+    threads: int = 0
+
+    def __post_init__(self) -> None:
+        _positive(
+            "pretrain",
+            steps=self.steps,
+            batch_size=self.batch_size,
+            lr=self.lr,
+            checkpoint_every=self.checkpoint_every,
+        )
+        if not 0 <= self.hflip_probability <= 1 or not 0 <= self.color_jitter < 1:
+            raise InputError("pretrain: hflip_probability in [0, 1], color_jitter in [0, 1)")

@@ -1,0 +1,122 @@
+"""Pretraining end to end on the tiny corpus; the full model takes the encoder frozen, as the paper does."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import TINY_PRETRAIN
+from edgegrasp.errors import InputError
+from edgegrasp.models.build import build_model
+from edgegrasp.models.checkpoint import load_checkpoint, save_checkpoint
+from edgegrasp.models.image_checkpoint import read_image_checkpoint
+from edgegrasp.models.registry import model_config
+from edgegrasp.pretrain.loop import ENCODER_FILE, LAST_CHECKPOINT, SCALARS_FILE, pretrain
+from edgegrasp.pretrain.targets import boundary_target, graspable_target
+
+
+def _losses(out):
+    with open(out / SCALARS_FILE) as f:
+        return [float(r["loss"]) for r in csv.DictReader(f)]
+
+
+def test_pretraining_loss_falls_and_writes_its_files(tiny_run):
+    out, metrics = tiny_run
+    losses = _losses(out)
+    assert len(losses) == TINY_PRETRAIN.steps // 10
+    assert losses[-1] < 0.8 * losses[0], f"loss did not fall: {losses}"
+    assert (out / LAST_CHECKPOINT).is_file() and (out / ENCODER_FILE).is_file()
+    assert metrics["step"] == TINY_PRETRAIN.steps and 0 <= metrics["ece"] <= 1
+    assert set(metrics["s1"]) == {"threshold", "precision", "recall", "coverage"}
+
+
+def test_a_run_is_not_overwritten_and_resumes(tiny_corpus, tiny_run, tmp_path):
+    out, _ = tiny_run
+    with pytest.raises(InputError, match="--resume"):
+        pretrain(tiny_corpus[0], out, TINY_PRETRAIN, progress=False)
+    with pytest.raises(InputError, match="own settings"):
+        pretrain(tiny_corpus[0], out, replace(TINY_PRETRAIN, lr=1e-4), resume=True, progress=False)
+    half = tmp_path / "half"
+    pretrain(tiny_corpus[0], half, replace(TINY_PRETRAIN, steps=20), progress=False)
+    state = torch.load(half / LAST_CHECKPOINT, weights_only=True)
+    assert state["step"] == 20
+    done = pretrain(tiny_corpus[0], half, replace(TINY_PRETRAIN, steps=20), resume=True, progress=False)
+    assert done == {}  # nothing left to do: no step, no new checkpoint
+
+
+def _frozen_model(encoder_path, **overrides):
+    over = ["input.image_channels=rgb_geometry", f"image.pretrained={encoder_path}"]
+    over += [f"{k}={v}" for k, v in overrides.items()]
+    return build_model(model_config("edgegrasp_tiny", over))
+
+
+def test_full_model_loads_the_encoder_and_head_and_keeps_the_encoder_frozen(tiny_run):
+    from helpers.box_frames import box_frame, train_batch_from_frames
+
+    out, _ = tiny_run
+    saved = read_image_checkpoint(out / ENCODER_FILE)
+    model = _frozen_model(out / ENCODER_FILE)
+    assert model.cfg.image.frozen
+    for name, value in saved["vit"].items():
+        torch.testing.assert_close(model.image_encoder.vit.state_dict()[name], value, rtol=0, atol=0)
+    for name, value in saved["graspable_head"]["state_dict"].items():
+        torch.testing.assert_close(model.graspable_head.state_dict()[name], value, rtol=0, atol=0)
+    assert not any(p.requires_grad for p in model.image_encoder.parameters())
+
+    from edgegrasp.train.config import TrainConfig
+    from edgegrasp.train.task import GraspTask
+
+    before = {k: v.clone() for k, v in model.image_encoder.state_dict().items()}
+    head_before = {k: v.clone() for k, v in model.graspable_head.state_dict().items()}
+    model.train()
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-2)
+    batch = train_batch_from_frames(model.cfg, [box_frame(seed=0), box_frame(seed=1)])
+    loss = GraspTask(model, TrainConfig(model=model.cfg))(batch, generator=torch.Generator().manual_seed(0))[
+        "loss"
+    ]
+    loss.backward()
+    assert all(p.grad is None for p in model.image_encoder.parameters())
+    opt.step()
+    for k, v in model.image_encoder.state_dict().items():  # no arithmetic touches them: bit-identical
+        assert torch.equal(v, before[k]), f"frozen {k} changed in a training step"
+    assert any(not torch.equal(v, head_before[k]) for k, v in model.graspable_head.state_dict().items())
+
+
+def test_a_model_saved_with_the_encoder_loads_without_the_file(tiny_run, tmp_path):
+    out, _ = tiny_run
+    model = _frozen_model(out / ENCODER_FILE).eval()
+    path = save_checkpoint(tmp_path / "full.pt", model)
+    moved = tmp_path / "elsewhere.pt"
+    (out / ENCODER_FILE).replace(moved)
+    try:
+        loaded, _ = load_checkpoint(path)
+    finally:
+        moved.replace(out / ENCODER_FILE)
+    for k, v in model.state_dict().items():
+        assert torch.equal(loaded.state_dict()[k], v)
+
+
+def test_mismatches_are_named(tiny_run, tmp_path):
+    out, _ = tiny_run
+    with pytest.raises(InputError, match="input.image_channels"):
+        build_model(model_config("edgegrasp_tiny", [f"image.pretrained={out / ENCODER_FILE}"]))
+    with pytest.raises(InputError, match="Graspable Head"):
+        _frozen_model(out / ENCODER_FILE, **{"graspable.channels": 8})
+    _frozen_model(out / ENCODER_FILE, **{"graspable.channels": 8, "graspable.from_pretrained": "false"})
+    with pytest.raises(InputError, match="not an image-encoder checkpoint"):
+        torch.save({"x": 1}, tmp_path / "bad.pt")
+        _frozen_model(tmp_path / "bad.pt")
+
+
+def test_targets_by_hand():
+    label = torch.zeros(1, 6, 6, dtype=torch.long)
+    label[0, 2:4, 2:4] = 3
+    assert graspable_target(label).sum() == 4
+    edge = boundary_target(label)[0, 0]
+    # the 4 object pixels and their 8 outer 4-neighbours are edge pixels; dilated by 1 px: rows/cols 0..5
+    assert edge[2:4, 2:4].all() and edge[0, 0] == 0 and edge[1, 2] == 1 and edge[0, 2] == 1
+    assert np.isclose(float(boundary_target(torch.zeros(1, 4, 4, dtype=torch.long)).sum()), 0.0)
