@@ -120,3 +120,14 @@ def test_targets_by_hand():
     # the 4 object pixels and their 8 outer 4-neighbours are edge pixels; dilated by 1 px: rows/cols 0..5
     assert edge[2:4, 2:4].all() and edge[0, 0] == 0 and edge[1, 2] == 1 and edge[0, 2] == 1
     assert np.isclose(float(boundary_target(torch.zeros(1, 4, 4, dtype=torch.long)).sum()), 0.0)
+
+
+def test_rgb_alone_from_a_geometry_corpus(tiny_corpus, tmp_path):
+    """The same views, RGB channels only: a 3-channel encoder that an RGB model takes."""
+    cfg = replace(TINY_PRETRAIN, steps=10, checkpoint_every=10, image_channels="rgb")
+    pretrain(tiny_corpus[0], tmp_path, cfg, progress=False)
+    saved = read_image_checkpoint(tmp_path / ENCODER_FILE)
+    assert saved["input"]["image_channels"] == "rgb"
+    assert saved["vit"]["embeddings.patch_embeddings.projection.weight"].shape[1] == 3
+    model = build_model(model_config("edgegrasp_tiny", [f"image.pretrained={tmp_path / ENCODER_FILE}"]))
+    assert model.cfg.image.frozen and not model.image_encoder._trainable_patch

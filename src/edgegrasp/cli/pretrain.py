@@ -54,6 +54,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--val-images", type=int, default=e.val_images)
     t.add_argument("--threads", type=int, default=e.threads, help="torch threads (0: default)")
     t.add_argument("--seed", type=int, default=e.seed)
+    t.add_argument(
+        "--channels",
+        default=None,
+        choices=("rgb", "rgb_geometry"),
+        help="train on these channels of the corpus (default: all of them)",
+    )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=run_train)

@@ -79,6 +79,8 @@ class PretrainConfig:
         checkpoint_every: steps between checkpoints (resume points).
         seed: sampling and initialisation seed.
         threads: torch threads (0: torch's default).
+        image_channels: ``None`` trains on the corpus's channels; ``rgb`` on the RGB channels of an
+            ``rgb_geometry`` corpus alone (the same views: RGB against RGB + geometry, measured alike).
     """
 
     steps: int = 2000
@@ -95,8 +97,11 @@ class PretrainConfig:
     checkpoint_every: int = 200
     seed: int = 0
     threads: int = 0
+    image_channels: str | None = None
 
     def __post_init__(self) -> None:
+        if self.image_channels not in (None, "rgb", "rgb_geometry"):
+            raise InputError(f"pretrain.image_channels: rgb or rgb_geometry, got {self.image_channels!r}")
         _positive(
             "pretrain",
             steps=self.steps,

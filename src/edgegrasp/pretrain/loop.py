@@ -15,7 +15,7 @@ import json
 import logging
 import math
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -52,10 +52,10 @@ class ShardStream:
     """Endless shuffled (image (C, H, W) float16, label (H, W) uint8) pairs from corpus shards: a
     seeded shuffle of the shards per pass, :data:`SHUFFLE_SHARDS` of them loaded and shuffled together."""
 
-    def __init__(self, shards: list[Path], rng: np.random.Generator) -> None:
+    def __init__(self, shards: list[Path], rng: np.random.Generator, channels: int) -> None:
         if not shards:
             raise InputError("pretrain: no training shards in the corpus")
-        self.shards, self.rng = shards, rng
+        self.shards, self.rng, self.channels = shards, rng, channels
         self._images: np.ndarray | None = None
         self._labels: np.ndarray | None = None
         self._order: list[int] = []
@@ -66,7 +66,7 @@ class ShardStream:
             self._queue += [self.shards[i] for i in self.rng.permutation(len(self.shards))]
         take, self._queue = self._queue[:SHUFFLE_SHARDS], self._queue[SHUFFLE_SHARDS:]
         parts = [np.load(p) for p in take]
-        self._images = np.concatenate([d["image"] for d in parts])
+        self._images = np.concatenate([d["image"][:, : self.channels] for d in parts])
         self._labels = np.concatenate([d["label"] for d in parts])
         self._order = list(self.rng.permutation(len(self._images)))
 
@@ -117,6 +117,18 @@ def learning_rate(step: int, cfg: PretrainConfig) -> float:
     return cfg.lr * (cfg.min_lr_ratio + (1 - cfg.min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * min(t, 1.0))))
 
 
+def training_inputs(corpus_cfg, cfg: PretrainConfig):
+    """The input config the encoder is trained for: the corpus's, or its RGB channels alone."""
+    inputs = corpus_input_config(corpus_cfg)
+    if cfg.image_channels is None or cfg.image_channels == inputs.image_channels:
+        return inputs
+    if cfg.image_channels == "rgb_geometry":
+        raise InputError(
+            "pretrain: an rgb corpus has no geometric channels (make it with --channels rgb_geometry)"
+        )
+    return replace(inputs, image_channels="rgb")
+
+
 @torch.no_grad()
 def validate(net: ImagePretrainNet, shards: list[Path], max_images: int, mcfg: EdgeGraspConfig) -> dict:
     """Ĝ on held-out images: ECE and precision / recall / coverage of Ĝ > S1 and Ĝ > S2."""
@@ -127,7 +139,7 @@ def validate(net: ImagePretrainNet, shards: list[Path], max_images: int, mcfg: E
     for path in shards:
         d = np.load(path)
         for k in range(0, len(d["image"]), 8):
-            images = torch.from_numpy(d["image"][k : k + 8]).float()
+            images = torch.from_numpy(d["image"][k : k + 8, : mcfg.input.num_image_channels]).float()
             labels = torch.from_numpy(d["label"][k : k + 8]).long()
             probs.append(torch.sigmoid(net(images)["graspable"]).numpy().ravel())
             truths.append(graspable_target(labels).numpy().ravel() > 0)
@@ -242,7 +254,7 @@ def pretrain(
         out.mkdir(parents=True, exist_ok=True)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    inputs = corpus_input_config(corpus_cfg)
+    inputs = training_inputs(corpus_cfg, cfg)
     mcfg = model_config(corpus_cfg.model, [f"input.image_channels={inputs.image_channels}"])
     torch.manual_seed(cfg.seed)
     net = ImagePretrainNet(mcfg)
@@ -250,7 +262,7 @@ def pretrain(
     step = _resume(out, net, opt, cfg, resume)
     rng = np.random.default_rng([cfg.seed, step])  # a resumed stream is a new seeded one
     gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
-    stream = ShardStream(train_shards, rng)
+    stream = ShardStream(train_shards, rng, inputs.num_image_channels)
     _write_run_info(out, corpus_dir, corpus_cfg, cfg, len(train_shards), len(val_shards))
     scalars = out / SCALARS_FILE
     if not scalars.is_file():
