@@ -1,4 +1,4 @@
-"""The object labeller reproduces the labels of its first (un-staged) implementation, bit for bit.
+"""The object labeller reproduces the labels of its first (un-staged) implementation, on any CPU.
 
 ``data/antipodal_reference.npz`` holds the labels that ``label_object`` wrote before the staged ray
 casting of issue #14 (commit 81ae241) for :data:`REFERENCE_POINTS` label points on each of the
@@ -6,11 +6,16 @@ casting of issue #14 (commit 81ae241) for :data:`REFERENCE_POINTS` label points 
 the object, palm contacts) and a box (flat faces, grazing rays), each with the evaluator points of its
 dense mesh. Regenerate it only on purpose, with ``python tests/labels/test_labels_reference.py`` run on
 the implementation the labels must match.
+
+The file was recorded on one machine; Embree's SIMD kernels, BLAS (face normals, view cosines) and
+numpy's trigonometry may round differently on another CPU, so the labels are compared by criteria that
+such rounding cannot break (issue 26): the same label points, widths within one float16 step, and at
+most :data:`LABEL_FLIPS_MAX` entries per object whose score or collision differs. Bit-identity of the
+staged and the first labeller is checked where both run on one machine: ``benchmarks/bench_labels.py``.
 """
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +34,18 @@ REFERENCE_SEED = 3
 """Seed of the label-point sampling."""
 REFERENCE_BATCH = 1000
 """Orientations per batch: smaller than the default so that batches split points and views."""
+POINT_TOL_M = 1e-6
+"""Label points are float32 surface samples (float32 step 4e-9 m here): 1 µm lets the sampling round
+to the neighbouring float32 and still fails any other choice of points."""
+WIDTH_TOL_M = 1e-4
+"""Widths are stored in float16, whose step is 6.1e-5 m at 0.06-0.1 m: a ray hit moved by rounding can
+round a width to the neighbouring float16 (an 8-ulp perturbation of every rotation, or of every hit
+distance and normal, moved up to 16 of 57,600 widths by exactly one step); a real change moves mm."""
+LABEL_FLIPS_MAX = 8
+"""Entries (of 57,600 per object) whose score or collision may differ, or whose width is off by more
+than :data:`WIDTH_TOL_M`: rounding flips only an entry whose μ sits on a 0.1 step or whose slab sits on
+the gripper's opening (none did under those 8-ulp perturbations); real changes flip more (one probing
+column left out: 130-190 per object; one more evaluator point needed for "empty": 44 on the box)."""
 
 
 def reference_objects() -> dict[str, trimesh.Trimesh]:
@@ -55,16 +72,25 @@ def label_arrays(name: str, labels: GraspLabels) -> dict[str, np.ndarray]:
         f"{name}_widths": labels.offsets[..., 2],
         f"{name}_scores": labels.scores,
         f"{name}_collision": np.packbits(labels.collision),
-        f"{name}_sha256": np.frombuffer(label_digest(labels), np.uint8),
     }
 
 
-def label_digest(labels: GraspLabels) -> bytes:
-    """SHA-256 of the bytes of every label array (points, normals, offsets, scores, collision)."""
-    h = hashlib.sha256()
-    for a in (labels.points, labels.normals, labels.offsets, labels.scores, labels.collision):
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.digest()
+def label_mismatches(got: dict[str, np.ndarray], want: dict[str, np.ndarray], name: str) -> list[str]:
+    """What differs between two :func:`label_arrays` of object ``name`` beyond cross-CPU rounding."""
+    p, w, s, c = (f"{name}_{k}" for k in ("points", "widths", "scores", "collision"))
+    if got[p].shape != want[p].shape or got[s].shape != want[s].shape:
+        return [f"{name}: shapes {got[p].shape}, {got[s].shape}; recorded {want[p].shape}, {want[s].shape}"]
+    bad = []
+    moved = float(np.abs(got[p] - want[p]).max(initial=0.0))
+    if moved > POINT_TOL_M:
+        bad.append(f"{name}: label points moved by {moved:.2e} m")
+    n = got[s].size
+    collision_flips = (np.unpackbits(got[c])[:n] != np.unpackbits(want[c])[:n]).reshape(got[s].shape)
+    flips = (got[s] != want[s]) | collision_flips
+    flips |= np.abs(got[w].astype(np.float32) - want[w].astype(np.float32)) > WIDTH_TOL_M
+    if flips.sum() > LABEL_FLIPS_MAX:
+        bad.append(f"{name}: {flips.sum()} of {n} label entries differ (at most {LABEL_FLIPS_MAX})")
+    return bad
 
 
 @pytest.fixture(scope="module")
@@ -76,14 +102,30 @@ def reference():
 @pytest.mark.parametrize("name", sorted(reference_objects()))
 def test_labels_equal_the_recorded_reference(reference, name):
     labels = reference_labels(reference_objects()[name])
-    np.testing.assert_array_equal(labels.points, reference[f"{name}_points"])
-    np.testing.assert_array_equal(labels.offsets[..., 2], reference[f"{name}_widths"])
-    np.testing.assert_array_equal(labels.scores, reference[f"{name}_scores"])
-    np.testing.assert_array_equal(np.packbits(labels.collision), reference[f"{name}_collision"])
-    assert label_digest(labels) == reference[f"{name}_sha256"].tobytes()
+    assert label_mismatches(label_arrays(name, labels), reference, name) == []
     # the reference is not trivial: it has grasps, collisions of both kinds and several μ levels
     assert labels.good.any() and labels.collision.any()
     assert len(np.unique(labels.scores[labels.good])) >= 3
+
+
+def test_the_criterion_bites(reference):
+    """Rounding-sized differences pass; widths moved by 0.2 mm, a few more flipped scores or collisions
+    than allowed, or other label points fail."""
+    name = "box"
+    got = {k: v.copy() for k, v in reference.items() if k.startswith(name)}
+    w = got[f"{name}_widths"]
+    w.flat[:20] = np.nextafter(w.flat[:20], np.float16(1))  # one float16 step
+    assert label_mismatches(got, reference, name) == []
+    wider = (w.astype(np.float32) + 2e-4).astype(np.float16)
+    assert len(label_mismatches({**got, f"{name}_widths": wider}, reference, name)) == 1
+    scores = got[f"{name}_scores"].copy()
+    scores.flat[: LABEL_FLIPS_MAX + 1] += np.float16(0.1)
+    assert len(label_mismatches({**got, f"{name}_scores": scores}, reference, name)) == 1
+    collision = got[f"{name}_collision"].copy()
+    collision[: LABEL_FLIPS_MAX + 1] ^= 1  # one entry in each of 9 bytes
+    assert len(label_mismatches({**got, f"{name}_collision": collision}, reference, name)) == 1
+    points = got[f"{name}_points"][::-1].copy()
+    assert len(label_mismatches({**got, f"{name}_points": points}, reference, name)) == 1
 
 
 if __name__ == "__main__":

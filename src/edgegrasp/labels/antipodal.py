@@ -23,7 +23,8 @@ base depth). For each grasp:
 Lines are cast in stages (:func:`_label_batch`): a depth whose slab is already wider than the gripper
 is final, so the lines that only deeper slabs contain are not cast for it, and the palm only where
 some depth is still a candidate. The labels are bit-identical to casting every line of every
-orientation (``tests/labels/test_labels_reference.py``; ``benchmarks/bench_labels.py`` compares both).
+orientation (``benchmarks/bench_labels.py`` compares both on one machine;
+``tests/labels/test_labels_reference.py`` compares with recorded labels by cross-CPU criteria).
 """
 
 from __future__ import annotations
