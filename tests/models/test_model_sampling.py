@@ -6,6 +6,11 @@ import torch
 
 from edgegrasp.models.sampling import farthest_point_sample, gather_pixels, knn, knn_torch, sample_pixels
 
+KNN_DIST_ATOL = 1e-6
+"""k-NN distances (m, in a unit cube) of the KD-tree (float64) and of the float32 ``cdist`` reference: a
+float32 distance is off by up to ~1e-7; two neighbours closer than that in distance may come in either
+order, so the paths are compared by the distances of the neighbours they find, not by their indices."""
+
 
 def test_fps_on_a_line_takes_the_far_ends_first():
     x = torch.tensor([0.0, 0.1, 0.2, 0.5, 1.0])
@@ -40,7 +45,11 @@ def test_knn_kdtree_matches_torch_reference_within_batches():
     d1, i1 = knn(query, ref, 3, qb, rb)
     d2, i2 = knn_torch(query, ref, 3, qb, rb)
     has = qb < 2
-    assert torch.allclose(d1[has], d2[has], atol=1e-6) and torch.equal(i1[has], i2[has])
+    assert torch.allclose(d1[has], d2[has], atol=KNN_DIST_ATOL)
+    # the neighbours each path names lie at the distances the other measured (exact, float64)
+    for idx in (i1, i2):
+        true = (query[has, None].double() - ref[idx[has]].double()).norm(dim=2)
+        assert torch.allclose(true, d1[has].double(), atol=KNN_DIST_ATOL)
     assert torch.isinf(d1[~has]).all() and torch.isinf(d2[~has]).all()
     assert (rb[i1[has]] == qb[has, None]).all()  # neighbours come from the same batch element
     brute = (
