@@ -46,6 +46,11 @@ def test_image_border_counts_as_an_edge():
     assert d[0, 3].item() == pytest.approx(1 / 8) and d[3, 3].item() == pytest.approx(4 / 8)
 
 
+EDGE_DISTANCE_RTOL = 2.0**-23
+"""One float32 step: both sides form the distance in float64 and round it to float32, but scipy picks the
+nearest outside pixel in its own C code (compiled with or without fused multiply-adds by platform), so a
+near-tie between two pixels may round to the neighbouring float32 on another CPU."""
+
 def _regions(h: int, w: int, seed: int) -> list[torch.Tensor]:
     """Noise, blobs of several sizes, all-in and all-out regions (B = 2 each)."""
     rng = np.random.default_rng(seed)
@@ -58,20 +63,26 @@ def _regions(h: int, w: int, seed: int) -> list[torch.Tensor]:
 
 
 @pytest.mark.parametrize(("h", "w"), [(8, 8), (20, 40), (64, 112), (17, 5), (1, 9), (224, 400)])
-def test_torch_edge_distance_equals_scipy_exactly(h, w):
-    """The accelerator's d_edge (torch) and the CPU's (scipy) are the same float32 numbers."""
+def test_torch_edge_distance_equals_scipy(h, w):
+    """The accelerator's d_edge (torch) and the CPU's (scipy) are the same float32 numbers (bit for bit on
+    the machine this was written on), up to :data:`EDGE_DISTANCE_RTOL` on any CPU."""
     for i, region in enumerate(_regions(h, w, seed=h * w)):
         every = torch.arange(region.numel())
         expected = edge_distance_map_scipy(region)
-        assert torch.equal(edge_distance_at_torch(region, every).view_as(expected), expected), f"region {i}"
+        torch.testing.assert_close(
+            edge_distance_at_torch(region, every).view_as(expected), expected,
+            rtol=EDGE_DISTANCE_RTOL, atol=0.0, msg=f"region {i}",
+        )
 
 
 def test_edge_distance_at_reads_the_queried_pixels():
     region = _regions(20, 40, seed=1)[2]
     index = torch.tensor([0, 5, 799, 800, 1599, 333, 333])
     full = edge_distance_map(region).reshape(-1)
-    assert torch.equal(edge_distance_at(region, index), full[index])
-    assert torch.equal(edge_distance_at_torch(region, index), full[index])
+    assert torch.equal(edge_distance_at(region, index), full[index])  # the same function
+    torch.testing.assert_close(
+        edge_distance_at_torch(region, index), full[index], rtol=EDGE_DISTANCE_RTOL, atol=0.0
+    )
 
 
 def test_positional_encoding_eq4_by_hand():
