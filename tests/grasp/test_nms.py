@@ -124,9 +124,30 @@ def test_no_symmetry_handling():
     assert len(grasp_nms(g)) == 2
 
 
+NMS_TIE_MARGIN = 1e-9
+"""Metres and radians. The fast path (squared distance, trace) and the reference (norm, arccos) decide a
+pair by different float operations, and the random poses themselves round by CPU (sin, cos, matmul), so
+survivors are compared exactly only on inputs where no pair sits within this of a threshold (float64
+rounding of these quantities is ~1e-16): there no rounding can flip a decision, on any CPU."""
+
+
+def near_threshold_pairs(t: np.ndarray, r: np.ndarray, t_thresh: float, r_thresh: float) -> int:
+    """Pairs whose suppression a change of :data:`NMS_TIE_MARGIN` in distance or angle could flip."""
+    from scipy.spatial import cKDTree
+
+    m = NMS_TIE_MARGIN
+    i, j = cKDTree(t).query_pairs(t_thresh + m, output_type="ndarray").T  # only these can suppress
+    dist = np.linalg.norm(t[i] - t[j], axis=1)
+    angle = rotation_angle(r[i], r[j])
+    near = (np.abs(dist - t_thresh) < m) & (angle < r_thresh + m)
+    near |= (np.abs(angle - r_thresh) < m) & (dist < t_thresh + m)
+    return int(near.sum())
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_matches_plain_greedy_reference(seed):
     t, r, s = clustered(1200, seed)
+    assert near_threshold_pairs(t, r, NMS_TRANSLATION_THRESH, NMS_ROTATION_THRESH) == 0
     got = nms_indices(t, r, s)
     want = reference_nms(t, r, s, NMS_TRANSLATION_THRESH, NMS_ROTATION_THRESH)
     assert 50 < len(want) < 1100  # the clusters really suppress, and not everything
@@ -140,6 +161,7 @@ def test_matches_reference_across_small_blocks(monkeypatch):
     monkeypatch.setattr(nms_module, "NMS_PAIR_BUDGET", 50)
     t, r, s = clustered(400, seed=11, n_clusters=2)
     s[::5] = 0.5  # ties keep input order
+    assert near_threshold_pairs(t, r, 0.05, np.pi / 4) == 0
     np.testing.assert_array_equal(
         nms_indices(t, r, s, 0.05, np.deg2rad(45)), reference_nms(t, r, s, 0.05, np.pi / 4)
     )
