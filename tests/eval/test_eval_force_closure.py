@@ -36,7 +36,10 @@ def cylinder():
 
 
 def test_min_friction_coefficient_hand_computed():
-    a02, a12 = np.arctan(0.2), np.arctan(1.2)
+    # the cone edge as min_friction_coefficient computes it (arctan of the whole array): a scalar np.arctan
+    # may take another SIMD or libm path and differ by an ulp on some CPUs, and the edge case is exact
+    cone = np.arctan(np.asarray(FRICTION_COEFFICIENTS, dtype=np.float64))
+    a02, a12 = np.arctan(0.2), cone[FRICTION_COEFFICIENTS.index(1.2)]
     angles = np.array([0.0, a02 - 1e-9, a02 + 1e-6, a12, a12 + 1e-6, np.inf])
     np.testing.assert_array_equal(min_friction_coefficient(angles), [0.2, 0.2, 0.4, 1.2, -1.0, -1.0])
 
