@@ -364,7 +364,8 @@ def axis_aligned_fraction(mesh: trimesh.Trimesh, tol_deg: float = AXIS_TOL_DEG) 
     """
     normals, areas = mesh.face_normals, mesh.area_faces
     cos_tol = np.cos(np.deg2rad(tol_deg))
-    order = np.argsort(-areas)[:AXIS_CANDIDATES]
+    # stable: equal-area faces keep mesh order (numpy's default sort orders ties by CPU: SIMD sorts)
+    order = np.argsort(-areas, kind="stable")[:AXIS_CANDIDATES]
 
     def explained(axis: np.ndarray) -> float:
         return float(areas[np.abs(normals @ axis) >= cos_tol].sum())
