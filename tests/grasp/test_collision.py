@@ -150,8 +150,17 @@ def test_random_rigid_motions_give_the_same_result():
         np.testing.assert_allclose(result.global_iou, reference.global_iou, rtol=1e-9)
 
 
+TIE_MARGIN_M = 1e-12
+"""The detector and :func:`brute_force` place points against the gripper boxes with different float
+operations (cropping, another transform) on inputs that round by CPU; their results are compared exactly
+only where no point lies within this of a box face or a ratio within this of its threshold (float64
+rounding of coordinates below 0.3 m is ~1e-16 m; the closest point here is 1.3e-9 m from a face), so
+that no rounding can move one across, on any CPU."""
+
+
 def brute_force(points: np.ndarray, grasps: GraspSet, voxel: float, approach: float):
-    """D.7 written out directly on every (grasp, point) pair, no cropping."""
+    """D.7 written out directly on every (grasp, point) pair, no cropping → (global IoU, inner ratio,
+    the smallest distance of any point to a plane of the boxes in any grasp's frame, m)."""
     g = GRASPNET_GRIPPER
     local = (
         np.einsum("mk,nkj->nmj", points, grasps.rotations)
@@ -168,6 +177,9 @@ def brute_force(points: np.ndarray, grasps: GraspSet, voxel: float, approach: fl
     bottom = height & outer & (x <= x_bottom) & (x > x_bottom - g.finger_width)
     shift = height & outer & (x <= x_bottom - g.finger_width) & (x > x_bottom - g.finger_width - approach)
     hits = (left | right | bottom | shift).sum(axis=1)
+    planes = [(x, [d, x_bottom, x_bottom - g.finger_width, x_bottom - g.finger_width - approach]),
+              (y, [w / 2, -w / 2, w / 2 + g.finger_width, -(w / 2 + g.finger_width)]), (z, [h / 2, -h / 2])]
+    margin = min(float(np.abs(c - p).min()) for c, ps in planes for p in ps)
     inner = (height & finger_x & (y >= -w / 2) & (y <= w / 2)).sum(axis=1)
     h, w = grasps.heights, grasps.widths
     volume = (
@@ -176,7 +188,7 @@ def brute_force(points: np.ndarray, grasps: GraspSet, voxel: float, approach: fl
         + h * (w + 2 * g.finger_width) * approach
     ) / voxel**3
     inner_volume = h * g.finger_length * w / voxel**3
-    return hits / volume, inner / inner_volume
+    return hits / volume, inner / inner_volume, margin
 
 
 @pytest.mark.parametrize("budget", [None, 500])
@@ -197,8 +209,10 @@ def test_matches_brute_force_on_random_scenes(monkeypatch, budget):
     )
     detector = ModelFreeCollisionDetector(points, voxel_size=0.008)
     result = detector.detect(grasps, collision_thresh=0.02, empty_thresh=0.05)
-    iou, inner_ratio = brute_force(detector.points, grasps, 0.008, GRASPNET_GRIPPER.approach_dist)
+    iou, inner_ratio, margin = brute_force(detector.points, grasps, 0.008, GRASPNET_GRIPPER.approach_dist)
     np.testing.assert_allclose(result.global_iou, iou, rtol=1e-12)
+    assert margin > TIE_MARGIN_M
+    assert np.abs(iou - 0.02).min() > TIE_MARGIN_M and np.abs(inner_ratio - 0.05).min() > TIE_MARGIN_M
     np.testing.assert_array_equal(result.collision, iou > 0.02)
     np.testing.assert_array_equal(result.empty, inner_ratio < 0.05)
     assert 0 < result.collision.sum() < n and 0 < result.empty.sum() < n  # both outcomes occur
