@@ -35,7 +35,7 @@ from edgegrasp.models.image_checkpoint import read_image_checkpoint
 from edgegrasp.models.inputs import network_image
 from edgegrasp.models.registry import model_config
 from edgegrasp.predictor import default_checkpoint_path
-from edgegrasp.pretrain.corpus import corpus_shards
+from edgegrasp.pretrain.corpus import corpus_shards, shard_images
 from edgegrasp.pretrain.targets import graspable_target
 from edgegrasp.train.dataset import nearest_resize
 
@@ -70,8 +70,8 @@ def synthetic(model, corpus: Path, max_images: int) -> dict:
     probs, truths = [], []
     for path in val:
         d = np.load(path)
-        for image, label in zip(d["image"], d["label"]):
-            probs.append(graspable_map(model, image.astype(np.float32)).ravel())
+        for image, label in zip(shard_images(d, cfg.input), d["label"]):
+            probs.append(graspable_map(model, image).ravel())
             truths.append(graspable_target(torch.from_numpy(label[None]).long()).numpy().ravel() > 0)
             if len(probs) >= max_images:
                 break
@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
     for path, model in models:
         row: dict = {"model": str(path)}
-        if args.corpus and model.cfg.input.image_channels == read_corpus_channels(args.corpus):
+        if args.corpus:
             row["synthetic"] = synthetic(model, args.corpus, args.max_images)
         row["real"] = {}
         for folder in frames:
@@ -163,11 +163,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         (args.out / "calibration.json").write_text(json.dumps(results, indent=1))
     return 0
-
-
-def read_corpus_channels(corpus: Path) -> str:
-    cfg, _, _ = corpus_shards(corpus)
-    return cfg.image_channels
 
 
 if __name__ == "__main__":

@@ -127,3 +127,26 @@ def test_mirror_negates_the_normal_x_channel():
     # the mirrored image's normals are those of the mirrored plane z = 0.5 − 0.5 x
     mirrored_plane = geometry_image(_frame(-0.5).depth, K, CFG)
     np.testing.assert_allclose(mirrored[3:6, 55, 17], mirrored_plane[:3, 55, 17], atol=2e-3)
+
+
+def test_plane_channel_is_the_height_above_the_table_by_hand():
+    """rgb_geometry_plane on the box frame: the table (0.60 m, facing the camera) is the dominant plane,
+    so the table reads 0 and the box top (0.55 m) 0.05 m / depth_channel_scale; the first 4 channels
+    are those of rgb_geometry."""
+    from dataclasses import replace
+
+    from helpers.box_frames import box_frame
+
+    from edgegrasp.models.inputs import geometry_image
+    from edgegrasp.models.registry import model_config
+
+    cfg = replace(model_config("edgegrasp_tiny").input, image_channels="rgb_geometry_plane")
+    frame = box_frame()
+    g = geometry_image(frame.depth, frame.intrinsics, cfg)
+    assert g.shape == (5, cfg.image_height, cfg.image_width)
+    four = geometry_image(frame.depth, frame.intrinsics, replace(cfg, image_channels="rgb_geometry"))
+    np.testing.assert_array_equal(g[:4], four)
+    h = g[4] * cfg.depth_channel_scale
+    assert abs(float(h[2, 2])) < 1e-6  # a table corner
+    centre = h[cfg.image_height // 2, cfg.image_width // 2]  # on the box top
+    assert abs(float(centre) - 0.05) < 1e-5

@@ -7,8 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from pretrain_recipes import TINY_CORPUS
 
-from conftest import TINY_CORPUS
 from edgegrasp.errors import InputError
 from edgegrasp.pretrain.config import CORPUS_SCENE_OFFSET
 from edgegrasp.pretrain.corpus import CONFIG_FILE, corpus_shards, make_corpus, network_label, shard_path
@@ -22,9 +22,17 @@ def test_corpus_shards_hold_network_images_and_labels(tiny_corpus):
     assert [p.name for p in val] == [f"scene_{CORPUS_SCENE_OFFSET + 2:06d}.npz"]  # every 3rd scene held out
     assert len(train) == 2
     d = np.load(train[0])
-    assert d["image"].shape == (3, 7, 64, 112) and d["image"].dtype == np.float16
+    assert d["rgb"].shape == (3, 3, 64, 112) and d["rgb"].dtype == np.uint8
+    assert d["geometry"].shape == (3, 5, 64, 112) and d["geometry"].dtype == np.float16
+    assert d["depth"].shape == (3, 64, 112) and d["intrinsics"].shape == (3, 4)
     assert d["label"].shape == (3, 64, 112) and d["label"].dtype == np.uint8
-    assert np.isfinite(d["image"].astype(np.float32)).all()
+    assert np.isfinite(d["geometry"].astype(np.float32)).all()
+    # the plane channel: the table at ~0, objects above it (labelled pixels with depth, mostly > 1 cm)
+    height = d["geometry"][:, 4].astype(np.float32) * 0.1
+    table = (d["label"] == 0) & (d["depth"] > 0)
+    assert np.median(np.abs(height[table])) < 0.005
+    objects = (d["label"] > 0) & (d["depth"] > 0)
+    assert np.mean(height[objects] > 0.01) > 0.5
     assert (d["label"] > 0).any(), "no object pixel in a scene's views"
     assert (d["label"] == 0).any(), "no background pixel"
 
@@ -38,12 +46,9 @@ def test_corpus_resumes_and_remakes_a_lost_shard_identically(tiny_corpus, tmp_pa
     one = replace(TINY_CORPUS, scenes=1)
     make_corpus(other, one, progress=False)
     first = shard_path(root, CORPUS_SCENE_OFFSET)
-    np.testing.assert_array_equal(
-        np.load(shard_path(other, CORPUS_SCENE_OFFSET))["label"], np.load(first)["label"]
-    )
-    np.testing.assert_array_equal(
-        np.load(shard_path(other, CORPUS_SCENE_OFFSET))["image"], np.load(first)["image"]
-    )
+    again, before = np.load(shard_path(other, CORPUS_SCENE_OFFSET)), np.load(first)
+    for key in ("rgb", "geometry", "depth", "intrinsics", "label"):
+        np.testing.assert_array_equal(again[key], before[key])
 
 
 def test_corpus_refuses_another_recipe_in_its_folder(tiny_corpus):
@@ -56,6 +61,19 @@ def test_corpus_refuses_another_recipe_in_its_folder(tiny_corpus):
 def test_not_a_corpus_is_named(tmp_path):
     with pytest.raises(InputError, match="not a pretraining corpus"):
         corpus_shards(tmp_path)
+
+
+def test_shard_images_assemble_every_channel_set(tiny_corpus):
+    from edgegrasp.pretrain.corpus import corpus_input_config, shard_images
+
+    root, _ = tiny_corpus
+    cfg, train, _ = corpus_shards(root)
+    d = np.load(train[0])
+    for channels, c in (("rgb", 3), ("rgb_geometry", 7), ("rgb_geometry_plane", 8)):
+        images = shard_images(d, corpus_input_config(cfg, channels))
+        assert images.shape == (3, c, 64, 112) and images.dtype == np.float32
+    # the stored pieces give the network image of the frame within the uint8 / float16 storage steps
+    assert images[:, 3:].max() == d["geometry"].astype(np.float32).max()
 
 
 def test_network_label_takes_the_nearest_pixel_centre():

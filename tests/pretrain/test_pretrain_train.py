@@ -8,8 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
+from pretrain_recipes import TINY_PRETRAIN
 
-from conftest import TINY_PRETRAIN
 from edgegrasp.errors import InputError
 from edgegrasp.models.build import build_model
 from edgegrasp.models.checkpoint import load_checkpoint, save_checkpoint
@@ -49,7 +49,7 @@ def test_a_run_is_not_overwritten_and_resumes(tiny_corpus, tiny_run, tmp_path):
 
 
 def _frozen_model(encoder_path, **overrides):
-    over = ["input.image_channels=rgb_geometry", f"image.pretrained={encoder_path}"]
+    over = ["input.image_channels=rgb_geometry_plane", f"image.pretrained={encoder_path}"]
     over += [f"{k}={v}" for k, v in overrides.items()]
     return build_model(model_config("edgegrasp_tiny", over))
 

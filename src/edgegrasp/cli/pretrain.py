@@ -5,7 +5,7 @@ Example::
     edgegrasp pretrain corpus /data/corpus --scenes 400 --views 24 --workers 2
     edgegrasp pretrain train --corpus /data/corpus --out runs/pre --steps 2000
     edgegrasp train --config small --dataset /data/synth --out runs/full \\
-        model.input.image_channels=rgb_geometry model.image.pretrained=runs/pre/image_encoder.pt
+        model.input.image_channels=rgb_geometry_plane model.image.pretrained=runs/pre/image_encoder.pt
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from edgegrasp.models.config import IMAGE_CHANNEL_SETS
 from edgegrasp.pretrain.config import CorpusConfig, PretrainConfig
 
 
@@ -36,7 +37,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument(
         "--model", default=d.model, help="model whose network images are stored (default %(default)s)"
     )
-    c.add_argument("--channels", default=d.image_channels, choices=("rgb", "rgb_geometry"))
     c.add_argument("--household-dir", default=None, help="extra meshes, as synth --household-dir")
     c.add_argument("--mesh-dir", default=None, help="other meshes, as synth --mesh-dir")
     c.add_argument("--workers", type=int, default=1, help="processes (default 1)")
@@ -56,9 +56,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--seed", type=int, default=e.seed)
     t.add_argument(
         "--channels",
-        default=None,
-        choices=("rgb", "rgb_geometry"),
-        help="train on these channels of the corpus (default: all of them)",
+        default=e.image_channels,
+        choices=tuple(IMAGE_CHANNEL_SETS),
+        help="the network image's channels, input.image_channels (default %(default)s)",
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument("--no-progress", action="store_true")

@@ -25,13 +25,21 @@ RGB_IMAGE_CHANNELS = 3
 """Colour channels of the network image."""
 GEOMETRY_CHANNELS = 4
 """Extra channels of ``image_channels = rgb_geometry``: normal x, y, z and relative depth."""
+PLANE_CHANNELS = 1
+"""Further channel of ``rgb_geometry_plane``: height above the frame's dominant plane (the table)."""
 
 ImageBranch = Literal["none", "dinov2", "cnn"]
 Voxelize = Literal["all", "interior"]
 PointFeatures = Literal["ones", "rgb", "rgb_cnn"]
 FusionMode = Literal["none", "sum", "attention"]
 AttentionKeys = Literal["window", "point"]
-ImageChannels = Literal["rgb", "rgb_geometry"]
+ImageChannels = Literal["rgb", "rgb_geometry", "rgb_geometry_plane"]
+IMAGE_CHANNEL_SETS = {
+    "rgb": 0,
+    "rgb_geometry": GEOMETRY_CHANNELS,
+    "rgb_geometry_plane": GEOMETRY_CHANNELS + PLANE_CHANNELS,
+}
+"""Geometric channels after the RGB ones, per ``input.image_channels``."""
 
 
 def _positive(owner: str, **values: float) -> None:
@@ -52,8 +60,11 @@ class InputConfig:
         image_std: RGB standard deviation divided out after subtracting the mean.
         image_channels: what the image branch sees: ``rgb`` (the paper) or ``rgb_geometry`` (RGB plus
             four channels computed from the depth image: surface normal x, y, z in the camera frame and
-            depth relative to the frame's median, see ``models.inputs.geometry_image``).
-        depth_channel_scale: the relative-depth channel is (z − median z) / this, metres.
+            depth relative to the frame's median, see ``models.inputs.geometry_image``), or
+            ``rgb_geometry_plane`` (those and the height above the frame's dominant plane, the table:
+            what makes an object an object on a table or in a bin, whatever it looks like).
+        depth_channel_scale: the relative-depth channel is (z − median z) / this, metres; the
+            plane-height channel is height / this.
     """
 
     num_points: int = 25_000
@@ -66,8 +77,8 @@ class InputConfig:
 
     @property
     def num_image_channels(self) -> int:
-        """Channels of the network image: 3, or 3 + ``GEOMETRY_CHANNELS``."""
-        return RGB_IMAGE_CHANNELS + (GEOMETRY_CHANNELS if self.image_channels == "rgb_geometry" else 0)
+        """Channels of the network image: 3, plus the geometric ones (:data:`IMAGE_CHANNEL_SETS`)."""
+        return RGB_IMAGE_CHANNELS + IMAGE_CHANNEL_SETS[self.image_channels]
 
     def __post_init__(self) -> None:
         _positive(
@@ -75,9 +86,9 @@ class InputConfig:
         )
         if any(s <= 0 for s in self.image_std):
             raise ValueError(f"input.image_std must be > 0, got {self.image_std}")
-        if self.image_channels not in ("rgb", "rgb_geometry"):
+        if self.image_channels not in IMAGE_CHANNEL_SETS:
             raise ValueError(
-                f"input.image_channels must be 'rgb' or 'rgb_geometry', got {self.image_channels!r}"
+                f"input.image_channels must be one of {list(IMAGE_CHANNEL_SETS)}, got {self.image_channels!r}"
             )
         _positive("input", depth_channel_scale=self.depth_channel_scale)
 

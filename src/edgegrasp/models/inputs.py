@@ -96,19 +96,10 @@ def normalise_image(rgb: np.ndarray, cfg: InputConfig) -> np.ndarray:
     return ((image - mean) / std).numpy()
 
 
-def geometry_image(depth: np.ndarray, intrinsics, cfg: InputConfig) -> np.ndarray:
-    """(H0, W0) depth in metres (0 = none) → (4, H, W) float32 geometric channels of the network image.
-
-    The depth is averaged over valid pixels down to the network size (area resize of z·valid and of
-    valid), back-projected with the scaled intrinsics, and differentiated:
-
-    * channels 0–2: the unit surface normal (camera frame, facing the camera), from the cross product of
-      central differences along u and v; 0 where the pixel or a neighbour has no depth;
-    * channel 3: (z − median z) / ``cfg.depth_channel_scale``, 0 where there is no depth.
-
-    Independent of the image's colours, so the image branch can tell a flat table from what lies on it
-    whatever the table looks like.
-    """
+def network_depth(depth: np.ndarray, cfg: InputConfig) -> np.ndarray:
+    """(H0, W0) depth in metres (0 = none) → (H, W) float32 depth of the network image: the mean over
+    each network pixel's valid source pixels (area resize of z·valid and of valid); 0 where fewer than
+    :data:`MIN_VALID_SHARE` of them have a reading."""
     h, w = cfg.image_height, cfg.image_width
     z0 = torch.from_numpy(np.ascontiguousarray(depth, np.float32))[None, None]
     valid0 = (z0 > 0).float()
@@ -116,8 +107,25 @@ def geometry_image(depth: np.ndarray, intrinsics, cfg: InputConfig) -> np.ndarra
     share = F.interpolate(valid0, **area)[0, 0].numpy()
     zsum = F.interpolate(z0 * valid0, **area)[0, 0].numpy()
     valid = share >= MIN_VALID_SHARE
-    z = np.where(valid, zsum / np.maximum(share, 1e-6), 0.0).astype(np.float32)
-    pts = depth_to_points(z, intrinsics.scaled(w, h))  # (H, W, 3) float32
+    return np.where(valid, zsum / np.maximum(share, 1e-6), 0.0).astype(np.float32)
+
+
+def geometry_channels(z: np.ndarray, intrinsics, cfg: InputConfig) -> np.ndarray:
+    """(H, W) network-size depth (:func:`network_depth`) and the network image's intrinsics → the
+    geometric channels of ``cfg.image_channels`` (4 or 5, H, W) float32:
+
+    * 0–2: the unit surface normal (camera frame, facing the camera), from the cross product of central
+      differences along u and v; 0 where the pixel or a neighbour has no depth;
+    * 3: (z − median z) / ``cfg.depth_channel_scale``, 0 where there is no depth;
+    * 4 (``rgb_geometry_plane``): the height above the dominant plane (seeded RANSAC over the valid
+      pixels, :func:`edgegrasp.geometry.plane.fit_plane_ransac`; positive towards the camera) /
+      ``cfg.depth_channel_scale``, 0 where there is no depth or fewer than 3 points.
+
+    Independent of the image's colours, so the image branch can tell a flat table from what lies on it
+    whatever the table looks like.
+    """
+    valid = z > 0
+    pts = depth_to_points(z, intrinsics)  # (H, W, 3) float32
     du = np.zeros_like(pts)
     dv = np.zeros_like(pts)
     du[:, 1:-1] = pts[:, 2:] - pts[:, :-2]
@@ -134,14 +142,52 @@ def geometry_image(depth: np.ndarray, intrinsics, cfg: InputConfig) -> np.ndarra
     n = np.where((np.sum(n * pts, axis=-1, keepdims=True) > 0), -n, n)  # face the camera
     med = float(np.median(z[valid])) if valid.any() else 0.0
     rel = np.where(valid, (z - med) / cfg.depth_channel_scale, 0.0)
-    return np.concatenate([n.transpose(2, 0, 1), rel[None]], axis=0).astype(np.float32)
+    channels = [n.transpose(2, 0, 1), rel[None]]
+    if cfg.image_channels == "rgb_geometry_plane":
+        channels.append(plane_height(pts, valid, cfg)[None])
+    return np.concatenate(channels, axis=0).astype(np.float32)
+
+
+def plane_height(points: np.ndarray, valid: np.ndarray, cfg: InputConfig) -> np.ndarray:
+    """(H, W, 3) points and (H, W) validity → (H, W) height above the dominant plane / scale (0 where
+    invalid, or everywhere when fewer than 3 valid points)."""
+    from edgegrasp.geometry.plane import MIN_PLANE_POINTS, fit_plane_ransac
+
+    out = np.zeros(valid.shape, np.float32)
+    if valid.sum() < MIN_PLANE_POINTS:
+        return out
+    plane = fit_plane_ransac(points[valid]).plane
+    out[valid] = plane.height(points[valid]) / cfg.depth_channel_scale
+    return out
+
+
+def geometry_image(depth: np.ndarray, intrinsics, cfg: InputConfig) -> np.ndarray:
+    """(H0, W0) depth in metres (0 = none) and its camera → the geometric channels of the network image
+    (:func:`geometry_channels` of :func:`network_depth`, with the intrinsics scaled to the network size)."""
+    h, w = cfg.image_height, cfg.image_width
+    return geometry_channels(network_depth(depth, cfg), intrinsics.scaled(w, h), cfg)
+
+
+def network_rgb(rgb: np.ndarray, cfg: InputConfig) -> np.ndarray:
+    """(H0, W0, 3) uint8 → (3, H, W) float32 0–1, antialiased bilinear resize (before normalisation)."""
+    image = torch.from_numpy(np.array(rgb, copy=True)).permute(2, 0, 1)[None].float() / RGB_MAX
+    return F.interpolate(
+        image, size=(cfg.image_height, cfg.image_width), mode="bilinear", align_corners=False, antialias=True
+    )[0].numpy()
+
+
+def normalise_rgb(rgb01: np.ndarray, cfg: InputConfig) -> np.ndarray:
+    """(3, H, W) 0–1 colours → minus mean, over std (float32)."""
+    mean = np.asarray(cfg.image_mean, np.float32).reshape(3, 1, 1)
+    std = np.asarray(cfg.image_std, np.float32).reshape(3, 1, 1)
+    return ((rgb01 - mean) / std).astype(np.float32)
 
 
 def network_image(frame, cfg: InputConfig) -> np.ndarray:
     """The network image of a frame: (3, H, W) normalised RGB, plus the geometric channels of
-    :func:`geometry_image` when ``cfg.image_channels == "rgb_geometry"``."""
+    :func:`geometry_image` for ``rgb_geometry`` / ``rgb_geometry_plane``."""
     image = normalise_image(frame.rgb, cfg)
-    if cfg.image_channels == "rgb_geometry":
+    if cfg.image_channels != "rgb":
         image = np.concatenate([image, geometry_image(frame.depth, frame.intrinsics, cfg)], axis=0)
     return image
 

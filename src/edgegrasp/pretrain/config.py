@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from edgegrasp.errors import InputError
+from edgegrasp.models.config import IMAGE_CHANNEL_SETS
 
 CORPUS_SCENE_OFFSET = 100_000
 """Corpus scene ids start here, so that their seeded objects, drops and cameras never repeat a
@@ -29,8 +30,8 @@ class CorpusConfig:
         scenes: settled scenes; every one is a shard.
         views: camera views per scene (a view of an already-settled scene costs only its render).
         width, height: render size, px (then resized to the network image, as a camera frame is).
-        model: the model whose ``input`` config makes the network images (size, channels).
-        image_channels: ``rgb`` or ``rgb_geometry`` (RGB plus normals and relative depth from depth).
+        model: the model whose ``input`` config makes the network images (size, normalisation); a
+            shard holds every channel, the training picks its set.
         val_every: every this-th scene is held out for validation.
         household_dir, mesh_dir: extra / other meshes, as ``synth --household-dir / --mesh-dir``.
     """
@@ -42,7 +43,6 @@ class CorpusConfig:
     width: int = 640
     height: int = 360
     model: str = "edgegrasp_small"
-    image_channels: str = "rgb_geometry"
     val_every: int = 20
     household_dir: str | None = None
     mesh_dir: str | None = None
@@ -56,10 +56,6 @@ class CorpusConfig:
             height=self.height,
             val_every=self.val_every,
         )
-        if self.image_channels not in ("rgb", "rgb_geometry"):
-            raise InputError(
-                f"corpus.image_channels must be rgb or rgb_geometry, got {self.image_channels!r}"
-            )
 
 
 @dataclass(frozen=True)
@@ -79,8 +75,9 @@ class PretrainConfig:
         checkpoint_every: steps between checkpoints (resume points).
         seed: sampling and initialisation seed.
         threads: torch threads (0: torch's default).
-        image_channels: ``None`` trains on the corpus's channels; ``rgb`` on the RGB channels of an
-            ``rgb_geometry`` corpus alone (the same views: RGB against RGB + geometry, measured alike).
+        image_channels: the network image's channel set (``input.image_channels``): ``rgb``,
+            ``rgb_geometry`` or ``rgb_geometry_plane`` — the same views either way, so the sets are
+            measured alike.
     """
 
     steps: int = 2000
@@ -97,11 +94,13 @@ class PretrainConfig:
     checkpoint_every: int = 200
     seed: int = 0
     threads: int = 0
-    image_channels: str | None = None
+    image_channels: str = "rgb_geometry_plane"
 
     def __post_init__(self) -> None:
-        if self.image_channels not in (None, "rgb", "rgb_geometry"):
-            raise InputError(f"pretrain.image_channels: rgb or rgb_geometry, got {self.image_channels!r}")
+        if self.image_channels not in IMAGE_CHANNEL_SETS:
+            raise InputError(
+                f"pretrain.image_channels: one of {list(IMAGE_CHANNEL_SETS)}, got {self.image_channels!r}"
+            )
         _positive(
             "pretrain",
             steps=self.steps,

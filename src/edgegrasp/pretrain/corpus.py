@@ -4,12 +4,18 @@
 each object's render model and physics body once (``models/``, ``.synth/``), then per scene — a shard —
 settles it and renders ``views`` views through synth's own render path
 (:func:`edgegrasp.synth.pipeline.render_scene_frames`: the same appearance randomisation, fixtures,
-bins, depth noise), turns every view into the network image exactly as a camera frame is at inference
-(:func:`edgegrasp.models.inputs.network_image`) and writes ``shards/scene_NNNNNN.npz``:
+bins, depth noise), turns every view into the pieces of the network image exactly as a camera frame
+is at inference (:mod:`edgegrasp.models.inputs`) and writes ``shards/scene_NNNNNN.npz``:
 
-* ``image``: (V, C, H, W) float16 network images (C = 3, or 7 with geometric channels);
+* ``rgb``: (V, 3, H, W) uint8, the antialiased resize to the network size (before normalisation);
+* ``geometry``: (V, 5, H, W) float16, every geometric channel (normals, relative depth, height above the
+  dominant plane: ``rgb_geometry_plane``; ``rgb_geometry`` takes the first 4, ``rgb`` none);
+* ``depth``: (V, H, W) float32 network-size depth, metres, and ``intrinsics`` (V, 4) fx, fy, cx, cy of
+  the network image (so other channels can be derived later without rendering again);
 * ``label``: (V, H, W) uint8 object labels at the network size (nearest pixel; 0 = background, table,
   fixtures; k = object k − 1).
+
+:func:`shard_images` assembles the network images of any channel set from a shard.
 
 Every shard is written atomically and skipped when present, so a killed run resumes; ``corpus.json``
 holds the recipe, and a rerun with another recipe in the same folder is refused. Scene ids start at
@@ -28,8 +34,8 @@ import numpy as np
 
 from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.errors import InputError
-from edgegrasp.models.config import InputConfig
-from edgegrasp.models.inputs import network_image
+from edgegrasp.models.config import IMAGE_CHANNEL_SETS, InputConfig
+from edgegrasp.models.inputs import geometry_channels, network_depth, network_rgb, normalise_rgb
 from edgegrasp.models.registry import model_config
 from edgegrasp.pretrain.config import CORPUS_SCENE_OFFSET, CorpusConfig
 from edgegrasp.synth.objects import build_library
@@ -49,9 +55,25 @@ CORPUS_SPLIT = "seen"
 """The library pool the corpus draws from (the synth recipe's training objects)."""
 
 
-def corpus_input_config(cfg: CorpusConfig) -> InputConfig:
-    """The network-image recipe of the corpus: the model's input config with the corpus's channels."""
-    return replace(model_config(cfg.model).input, image_channels=cfg.image_channels)
+STORED_CHANNELS = "rgb_geometry_plane"
+"""The channel set whose geometric channels a shard stores (every other set takes a prefix of them)."""
+RGB_MAX = 255.0
+
+
+def corpus_input_config(cfg: CorpusConfig, channels: str = STORED_CHANNELS) -> InputConfig:
+    """The network-image recipe of the corpus: the model's input config with ``channels``."""
+    return replace(model_config(cfg.model).input, image_channels=channels)
+
+
+def shard_images(shard, inputs: InputConfig, index=slice(None)) -> np.ndarray:
+    """(V, C, H, W) float32 network images of ``inputs.image_channels`` from a loaded shard (the views
+    ``index``): normalised RGB, then the first geometric channels."""
+    rgb = shard["rgb"][index].astype(np.float32) / RGB_MAX
+    rgb = np.stack([normalise_rgb(v, inputs) for v in rgb])
+    k = IMAGE_CHANNEL_SETS[inputs.image_channels]
+    if not k:
+        return rgb
+    return np.concatenate([rgb, shard["geometry"][index, :k].astype(np.float32)], axis=1)
 
 
 def corpus_synth_config(cfg: CorpusConfig) -> SynthConfig:
@@ -91,15 +113,21 @@ def make_corpus_scene(root: str, cfg: CorpusConfig, synth: SynthConfig, library,
     """One shard: settle, render every view, network images + labels, written atomically."""
     t0 = time.perf_counter()
     inputs = corpus_input_config(cfg)
-    images, labels = [], []
+    size = (inputs.image_height, inputs.image_width)
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("rgb", "geometry", "depth", "intrinsics", "label")}
     for frame in render_scene_frames(root, synth.camera, synth, library, plan):
-        rgbd = RGBDFrame(frame.rgb, frame.depth, frame.intrinsics)
-        images.append(network_image(rgbd, inputs).astype(np.float16))
-        labels.append(network_label(frame.label, (inputs.image_height, inputs.image_width)))
+        rgbd = RGBDFrame(frame.rgb, frame.depth, frame.intrinsics)  # validates what the render made
+        z = network_depth(rgbd.depth, inputs)
+        k = rgbd.intrinsics.scaled(size[1], size[0])
+        parts["rgb"].append(np.round(network_rgb(rgbd.rgb, inputs) * RGB_MAX).astype(np.uint8))
+        parts["geometry"].append(geometry_channels(z, k, inputs).astype(np.float16))
+        parts["depth"].append(z)
+        parts["intrinsics"].append(np.array([k.fx, k.fy, k.cx, k.cy], np.float64))
+        parts["label"].append(network_label(frame.label, size))
     buf = io.BytesIO()
-    np.savez(buf, image=np.stack(images), label=np.stack(labels))
+    np.savez(buf, **{name: np.stack(v) for name, v in parts.items()})
     write_bytes_atomic(shard_path(Path(root), plan.scene_id), buf.getvalue())
-    return {"scene_id": plan.scene_id, "views": len(images), "scene_s": time.perf_counter() - t0}
+    return {"scene_id": plan.scene_id, "views": len(parts["label"]), "scene_s": time.perf_counter() - t0}
 
 
 def _check_recipe(root: Path, cfg: CorpusConfig) -> None:

@@ -15,7 +15,7 @@ import json
 import logging
 import math
 import time
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +30,7 @@ from edgegrasp.models.image_checkpoint import save_image_checkpoint
 from edgegrasp.models.inputs import NORMAL_X_CHANNEL
 from edgegrasp.models.registry import model_config
 from edgegrasp.pretrain.config import PretrainConfig
-from edgegrasp.pretrain.corpus import corpus_input_config, corpus_shards
+from edgegrasp.pretrain.corpus import corpus_input_config, corpus_shards, shard_images
 from edgegrasp.pretrain.model import ImagePretrainNet
 from edgegrasp.pretrain.targets import boundary_target, graspable_target
 from edgegrasp.utils.atomic import atomic_write, write_text_atomic
@@ -49,13 +49,14 @@ RGB_CHANNELS = 3
 
 
 class ShardStream:
-    """Endless shuffled (image (C, H, W) float16, label (H, W) uint8) pairs from corpus shards: a
-    seeded shuffle of the shards per pass, :data:`SHUFFLE_SHARDS` of them loaded and shuffled together."""
+    """Endless shuffled (network image (C, H, W) of ``inputs``' channels, label (H, W) uint8) pairs from
+    corpus shards: a seeded shuffle of the shards per pass, :data:`SHUFFLE_SHARDS` of them loaded,
+    assembled (:func:`shard_images`, kept as float16) and shuffled together."""
 
-    def __init__(self, shards: list[Path], rng: np.random.Generator, channels: int) -> None:
+    def __init__(self, shards: list[Path], rng: np.random.Generator, inputs) -> None:
         if not shards:
             raise InputError("pretrain: no training shards in the corpus")
-        self.shards, self.rng, self.channels = shards, rng, channels
+        self.shards, self.rng, self.inputs = shards, rng, inputs
         self._images: np.ndarray | None = None
         self._labels: np.ndarray | None = None
         self._order: list[int] = []
@@ -66,7 +67,7 @@ class ShardStream:
             self._queue += [self.shards[i] for i in self.rng.permutation(len(self.shards))]
         take, self._queue = self._queue[:SHUFFLE_SHARDS], self._queue[SHUFFLE_SHARDS:]
         parts = [np.load(p) for p in take]
-        self._images = np.concatenate([d["image"][:, : self.channels] for d in parts])
+        self._images = np.concatenate([shard_images(d, self.inputs).astype(np.float16) for d in parts])
         self._labels = np.concatenate([d["label"] for d in parts])
         self._order = list(self.rng.permutation(len(self._images)))
 
@@ -118,15 +119,8 @@ def learning_rate(step: int, cfg: PretrainConfig) -> float:
 
 
 def training_inputs(corpus_cfg, cfg: PretrainConfig):
-    """The input config the encoder is trained for: the corpus's, or its RGB channels alone."""
-    inputs = corpus_input_config(corpus_cfg)
-    if cfg.image_channels is None or cfg.image_channels == inputs.image_channels:
-        return inputs
-    if cfg.image_channels == "rgb_geometry":
-        raise InputError(
-            "pretrain: an rgb corpus has no geometric channels (make it with --channels rgb_geometry)"
-        )
-    return replace(inputs, image_channels="rgb")
+    """The input config the encoder is trained for: the corpus model's, with the run's channel set."""
+    return corpus_input_config(corpus_cfg, cfg.image_channels)
 
 
 @torch.no_grad()
@@ -138,8 +132,8 @@ def validate(net: ImagePretrainNet, shards: list[Path], max_images: int, mcfg: E
     probs, truths, seen = [], [], 0
     for path in shards:
         d = np.load(path)
-        for k in range(0, len(d["image"]), 8):
-            images = torch.from_numpy(d["image"][k : k + 8, : mcfg.input.num_image_channels]).float()
+        for k in range(0, len(d["label"]), 8):
+            images = torch.from_numpy(shard_images(d, mcfg.input, slice(k, k + 8)))
             labels = torch.from_numpy(d["label"][k : k + 8]).long()
             probs.append(torch.sigmoid(net(images)["graspable"]).numpy().ravel())
             truths.append(graspable_target(labels).numpy().ravel() > 0)
@@ -262,7 +256,7 @@ def pretrain(
     step = _resume(out, net, opt, cfg, resume)
     rng = np.random.default_rng([cfg.seed, step])  # a resumed stream is a new seeded one
     gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
-    stream = ShardStream(train_shards, rng, inputs.num_image_channels)
+    stream = ShardStream(train_shards, rng, inputs)
     _write_run_info(out, corpus_dir, corpus_cfg, cfg, len(train_shards), len(val_shards))
     scalars = out / SCALARS_FILE
     if not scalars.is_file():
