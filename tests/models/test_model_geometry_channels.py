@@ -135,10 +135,9 @@ def test_plane_channel_is_the_height_above_the_table_by_hand():
     are those of rgb_geometry."""
     from dataclasses import replace
 
-    from helpers.box_frames import box_frame
-
     from edgegrasp.models.inputs import geometry_image
     from edgegrasp.models.registry import model_config
+    from helpers.box_frames import box_frame
 
     cfg = replace(model_config("edgegrasp_tiny").input, image_channels="rgb_geometry_plane")
     frame = box_frame()
