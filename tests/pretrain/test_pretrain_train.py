@@ -131,3 +131,20 @@ def test_rgb_alone_from_a_geometry_corpus(tiny_corpus, tmp_path):
     assert saved["vit"]["embeddings.patch_embeddings.projection.weight"].shape[1] == 3
     model = build_model(model_config("edgegrasp_tiny", [f"image.pretrained={tmp_path / ENCODER_FILE}"]))
     assert model.cfg.image.frozen and not model.image_encoder._trainable_patch
+
+
+def test_command_line_corpus_then_train(tmp_path, capsys):
+    from edgegrasp.cli.main import main
+
+    corpus, run = tmp_path / "corpus", tmp_path / "run"
+    args = ["pretrain", "corpus", str(corpus), "--synth-preset", "tiny", "--model", "edgegrasp_tiny"]
+    args += ["--scenes", "2", "--views", "2", "--resolution", "224x126", "--no-progress"]
+    assert main(args) == 0
+    assert "2 scene(s) made (4 views" in capsys.readouterr().out
+    train = ["pretrain", "train", "--corpus", str(corpus), "--out", str(run), "--steps", "4"]
+    train += ["--batch-size", "2", "--checkpoint-every", "4", "--channels", "rgb_geometry", "--no-progress"]
+    assert main(train) == 0
+    assert "pretrain: step 4" in capsys.readouterr().out
+    assert read_image_checkpoint(run / ENCODER_FILE)["input"]["image_channels"] == "rgb_geometry"
+    assert main(train) == 2  # a second run into the same folder without --resume: a named error
+    assert "--resume" in capsys.readouterr().err

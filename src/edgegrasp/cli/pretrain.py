@@ -87,7 +87,6 @@ def run_corpus(args: argparse.Namespace) -> int:
         width=w,
         height=h,
         model=args.model,
-        image_channels=args.channels,
         household_dir=args.household_dir,
         mesh_dir=args.mesh_dir,
     )
@@ -111,6 +110,7 @@ def run_train(args: argparse.Namespace) -> int:
         val_images=args.val_images,
         threads=args.threads,
         seed=args.seed,
+        image_channels=args.channels,
     )
     m = pretrain(args.corpus, args.out, cfg, resume=args.resume, progress=not args.no_progress)
     nan = float("nan")
