@@ -165,7 +165,9 @@ def test_vhacd_prints_nothing(tmp_path, capfd):
     out, err = capfd.readouterr()
     assert "V-HACD" not in out and "argv[0]" not in out and "pybullet build time" not in out
     assert (tmp_path / "vhacd" / "000_vhacd.obj").is_file()
-    assert not [p for p in (tmp_path / "vhacd").iterdir() if p.name != "000_vhacd.obj"]
+    # beside it only the decomposition kept by the file's hash (``synth.vhacd``), no temporary files
+    others = [p.name for p in (tmp_path / "vhacd").iterdir() if p.name != "000_vhacd.obj"]
+    assert len(others) == 1 and others[0].endswith(".obj") and not others[0].startswith("."), others
 
 
 # --------------------------------------------------------------------------- the run, end to end
@@ -309,3 +311,75 @@ def test_a_killed_runs_temporary_files_are_removed_at_the_next_start(tmp_path):
     assert not any(p.exists() for p in stale)
     assert all(p.is_file() for p in keep)
     assert remove_stale_temp_files(root) == []
+
+
+# ---------------------------------------------------------------- bounded V-HACD (issue 25, flat meshes)
+def _flat_square(path: Path) -> None:
+    """A 10 cm square of zero thickness: the repair makes it a 0.4 mm slab, on which V-HACD asked for
+    ~20 GB and aborted the whole run with ``std::bad_alloc``."""
+    v = np.array([[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0]], float)
+    trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]], process=False).export(path)
+
+
+def _limit_memory(limit: int) -> None:
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
+def _synth_cli(out: Path, meshes: Path) -> subprocess.CompletedProcess:
+    """The issue's command in a child process held to 6 GB (the unbounded V-HACD aborts it instead of
+    taking the machine's memory)."""
+    cmd = [sys.executable, "-m", "edgegrasp.cli.main", "synth", str(out), "--preset", "tiny", "--views", "1"]
+    cmd += ["--points-per-object", "32", "--mesh-dir", str(meshes), "--resolution", "160x90", "--quiet"]
+    return subprocess.run(
+        cmd, capture_output=True, text=True, timeout=300, preexec_fn=lambda: _limit_memory(6 * 1024**3)
+    )
+
+
+def test_a_flat_mesh_alone_is_a_named_error_naming_vhacd_and_leaves_no_folder(tmp_path):
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    _flat_square(meshes / "square.obj")
+    out = tmp_path / "ds"
+    t0 = time.perf_counter()
+    done = _synth_cli(out, meshes)
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert "Traceback" not in done.stderr and "bad_alloc" not in done.stderr
+    assert "no usable objects" in done.stderr and "square" in done.stderr and "V-HACD" in done.stderr
+    assert "GB" in done.stderr and "thinnest" in done.stderr
+    assert not out.exists()  # refused before the dataset began: no half-built folder
+    assert time.perf_counter() - t0 < 60
+
+
+def test_a_flat_mesh_beside_a_good_one_is_skipped_in_the_table_and_the_run_finishes(tmp_path, capfd):
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    _flat_square(meshes / "square.obj")
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(meshes / "brick.obj")
+    out = tmp_path / "ds"
+    assert main(["synth", str(out), "--mesh-dir", str(meshes), *FAST]) == 0
+    stdout = capfd.readouterr().out
+    rows = {line.split()[1]: line for line in stdout.splitlines() if line.startswith("  seen ")}
+    assert "skipped" in rows["square"] and "V-HACD" in rows["square"], rows
+    assert " used " in rows["brick"] + " "
+    vhacd = out / ".synth" / "vhacd"
+    assert (vhacd / "000_vhacd.obj").is_file()  # the brick: copied from the vetting's decomposition
+    assert len(list(vhacd.glob("*.failed.txt"))) == 1  # the square's reason, not tried again on resume
+    assert not list(vhacd.glob(".*"))  # no temporary files left
+
+
+def test_vhacd_runs_bounded_in_a_child_and_a_limit_is_a_named_error(tmp_path):
+    from edgegrasp.synth.vhacd import PhysicsShapeError, run_vhacd
+
+    plate = tmp_path / "plate.obj"  # 10 x 10 x 1 cm: V-HACD peaks at 0.4 GB, pybullet alone at 0.18 GB
+    trimesh.creation.box((0.1, 0.1, 0.01)).export(plate)
+    with pytest.raises(PhysicsShapeError, match=r"V-HACD .*more than 0\.3 GB of memory"):
+        run_vhacd(plate, tmp_path / "a.obj", memory_limit=int(0.3 * 1024**3))
+    with pytest.raises(PhysicsShapeError, match=r"V-HACD .*more than 0\.01 s"):
+        run_vhacd(plate, tmp_path / "b.obj", time_limit=0.01)
+    box = tmp_path / "box.obj"
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(box)
+    assert run_vhacd(box, tmp_path / "c.obj").stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["box.obj", "c.obj", "plate.obj"]  # no temp files
+

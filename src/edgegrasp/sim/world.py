@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,6 +35,7 @@ from edgegrasp.sim.gripper import GraspOutcome, SimGrasp, SimGripper, SimGripper
 from edgegrasp.synth.depth_noise import DepthNoiseConfig, add_depth_noise
 from edgegrasp.synth.render import SceneRenderer
 from edgegrasp.synth.scene import PhysicsConfig, PhysicsObject, add_table, connect
+from edgegrasp.synth.vhacd import PhysicsShapeError, run_vhacd
 
 log = logging.getLogger(__name__)
 
@@ -212,16 +211,10 @@ def collision_file(spec: SceneSpec, obj_id: int, cache_dir: Path, resolution: in
     if out.is_file():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
-    client = connect()
-    try:
-        fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".obj")
-        os.close(fd)
-        client.vhacd(str(spec.model_files[obj_id]), tmp, tmp + ".log", resolution=resolution)
-        os.replace(tmp, out)
-        Path(tmp + ".log").unlink(missing_ok=True)
-    finally:
-        client.disconnect()
-    return out
+    try:  # a bounded child process: a flat mesh fails alone with a named error (``synth.vhacd``)
+        return run_vhacd(spec.model_files[obj_id], out, resolution)
+    except PhysicsShapeError as exc:
+        raise PhysicsShapeError(f"object {obj_id:03d} ({spec.model_files[obj_id]}): {exc}") from None
 
 
 def _centre_of_mass(path: Path) -> np.ndarray:

@@ -598,9 +598,10 @@ class _Vetting:
     """Cleans candidate sources, keeping every rejection's reason (``skipped``) and, for user and
     household meshes, one ``MeshReport`` each."""
 
-    def __init__(self, report: list[MeshReport] | None) -> None:
+    def __init__(self, report: list[MeshReport] | None, physics_dir: Path | None = None) -> None:
         self.skipped: list[str] = []
         self.report = report if report is not None else []
+        self.physics_dir = physics_dir
 
     def usable(self, src: ObjectSource, split: Split | None = None) -> ObjectSource | None:
         """``src`` (with its family when it was unknown), or None when it cannot be used."""
@@ -612,6 +613,10 @@ class _Vetting:
             if not repairable(src):
                 raise
             return self._skip(src, split, f"{src.name} ({src.path}): {type(exc).__name__}: {exc}")
+        if self.physics_dir is not None and repairable(src) and not src.compound:
+            reason = physics_shape_problem(obj, self.physics_dir)
+            if reason is not None:
+                return self._skip(src, split, reason)
         if split is not None:
             status = "repaired" if obj.repair else "used"
             self.report.append(MeshReport(src.name, src.path, split, status, obj.repair or ""))
@@ -628,8 +633,28 @@ class _Vetting:
         return None
 
 
+def physics_shape_problem(obj: CleanObject, physics_dir: str | Path) -> str | None:
+    """Why physics cannot use a cleaned user mesh (V-HACD fails within its limits), None when it can.
+
+    Decomposes the ``textured.obj`` the dataset will hold, in a bounded child process, into
+    ``physics_dir`` by the file's hash (``synth.vhacd``): making the object later reuses it.
+    """
+    from edgegrasp.synth.vhacd import PhysicsShapeError, decomposition_for
+
+    text = trimesh.exchange.obj.export_obj(obj.mesh, include_texture=False)  # as GraspNetWriter writes it
+    try:
+        decomposition_for(text.encode("utf-8"), physics_dir)
+    except PhysicsShapeError as exc:
+        thinnest = float(np.min(trimesh.bounds.oriented_bounds(obj.mesh)[1]))
+        return f"{obj.source.name} ({obj.source.path}): {exc} ({thinnest * 1000:.2g} mm at its thinnest)"
+    return None
+
+
 def build_library(
-    request: LibraryRequest, seed: int, report: list[MeshReport] | None = None
+    request: LibraryRequest,
+    seed: int,
+    report: list[MeshReport] | None = None,
+    physics_dir: str | Path | None = None,
 ) -> tuple[list[LibraryEntry], list[str]]:
     """Choose and validate the objects of a dataset, deterministically for a seed.
 
@@ -640,10 +665,12 @@ def build_library(
         request: what to build.
         seed: master seed.
         report: when given, one ``MeshReport`` per user / household mesh is appended to it.
+        physics_dir: when given, user / household meshes are also decomposed for physics there
+            (bounded, ``physics_shape_problem``): one that V-HACD cannot do is skipped.
     Returns:
         (entries, skipped) where skipped lists one human-readable reason per rejected source.
     """
-    vetting = _Vetting(report)
+    vetting = _Vetting(report, None if physics_dir is None else Path(physics_dir))
     chosen: dict[Split, list[ObjectSource]] = {"seen": [], "similar": [], "novel": []}
     if request.mesh_dir is not None:
         _add_user_objects(chosen, vetting, user_sources(request.mesh_dir, request.mesh_scale))
@@ -660,7 +687,8 @@ def build_library(
         for src in chosen[split]:
             entries.append(LibraryEntry(len(entries), split, src))
     if not entries:
-        raise InputError("build_library: no usable objects (see the logged reasons)")
+        reasons = "; ".join(vetting.skipped[:3]) + ("; ..." if len(vetting.skipped) > 3 else "")
+        raise InputError(f"build_library: no usable objects ({reasons or 'none given'})")
     return entries, vetting.skipped
 
 

@@ -22,6 +22,7 @@ import json
 import logging
 import multiprocessing
 import os
+import shutil
 import signal
 import time
 from collections.abc import Iterator
@@ -635,10 +636,17 @@ def run_synth(
         SynthItemError: an item failed unexpectedly (finished items are kept).
     """
     root = check_output_dir(out_dir, "OUT_DIR")
+    new = not root.exists()
     with output_errors(root):
         root.mkdir(parents=True, exist_ok=True)
-    with _claim_dataset(root):
-        return _run_claimed(root, config, scene_range, workers, progress)
+    try:
+        with _claim_dataset(root):
+            return _run_claimed(root, config, scene_range, workers, progress)
+    except EdgeGraspError:
+        if new and not (root / LIBRARY_FILE).exists():
+            # refused before the dataset began (no usable mesh, a bad recipe): leave no folder behind
+            shutil.rmtree(root, ignore_errors=True)
+        raise
 
 
 def _run_claimed(
@@ -647,7 +655,9 @@ def _run_claimed(
     _check_config(root, config)
     writer = GraspNetWriter(root, config.camera)
     meshes: list[MeshReport] = []
-    library, skipped = build_library(config.library, config.seed, report=meshes)
+    library, skipped = build_library(
+        config.library, config.seed, report=meshes, physics_dir=state_dir(root) / "vhacd"
+    )
     _write_library(root, library, skipped, meshes)
     plans = plan_scenes(config, library)
     warnings = _split_warnings(config)

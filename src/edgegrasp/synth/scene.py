@@ -18,6 +18,12 @@ import numpy as np
 
 from edgegrasp.errors import InputError
 from edgegrasp.geometry.rotations import make_transform, random_rotations
+from edgegrasp.synth.vhacd import (  # noqa: F401 - VHACD_* re-exported (pipeline, sim)
+    VHACD_RESOLUTION,
+    VHACD_TMP_SUFFIX,
+    copy_decomposition,
+    decomposition_for,
+)
 
 
 @dataclass(frozen=True)
@@ -254,17 +260,14 @@ def _pybullet_to_pose(pos, quat) -> np.ndarray:
     return make_transform(Rotation.from_quat(quat).as_matrix(), np.asarray(pos))
 
 
-VHACD_RESOLUTION = 100_000
-"""Voxel resolution of pybullet's V-HACD for meshes that are not convex decompositions already."""
-VHACD_TMP_SUFFIX = ".tmp.obj"
-"""Suffix of V-HACD's output while it runs (renamed into place when done)."""
-
-
 def physics_object_for(clean, obj_id: int, visual_file: str | Path, cache_dir: str | Path) -> PhysicsObject:
     """Physics description of a cleaned object (``synth.objects.CleanObject``).
 
     Convex decompositions (random_urdfs) keep their own pieces as the collision compound; other meshes
     are decomposed once with pybullet's V-HACD into ``cache_dir/NNN_vhacd.obj`` (reused when present).
+
+    Raises:
+        PhysicsShapeError: V-HACD cannot decompose the mesh within its memory and time limits.
     """
     src = clean.source
     if src.compound:
@@ -278,22 +281,9 @@ def physics_object_for(clean, obj_id: int, visual_file: str | Path, cache_dir: s
         )
     out = Path(cache_dir) / f"{obj_id:03d}_vhacd.obj"
     if not out.is_file():
-        import tempfile
-
-        out.parent.mkdir(parents=True, exist_ok=True)
-        client = connect()
-        try:
-            # a hidden ``.NNN_vhacd.obj.XXXX.tmp.obj`` (+ ``.log``): a killed run's leftovers are
-            # recognised and removed at the next start (``pipeline.remove_stale_temp_files``)
-            fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=VHACD_TMP_SUFFIX)
-            os.close(fd)
-            log_file = tmp + ".log"
-            with native_output_silenced():  # V-HACD prints its usage text and progress bars
-                client.vhacd(str(visual_file), tmp, log_file, resolution=VHACD_RESOLUTION)
-            os.replace(tmp, out)
-            Path(log_file).unlink(missing_ok=True)
-        finally:
-            client.disconnect()
+        # bounded child process, kept by the file's hash: the vetting's run is reused (``synth.vhacd``)
+        made = decomposition_for(Path(visual_file).read_bytes(), cache_dir)
+        copy_decomposition(made, out)
     return PhysicsObject(
         obj_id, str(out), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), str(visual_file), tuple(src.rgba)
     )
