@@ -383,3 +383,27 @@ def test_vhacd_runs_bounded_in_a_child_and_a_limit_is_a_named_error(tmp_path):
     assert run_vhacd(box, tmp_path / "c.obj").stat().st_size > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["box.obj", "c.obj", "plate.obj"]  # no temp files
 
+
+# ------------------------------------------------------------- scene counts (issue 25, silent or unnamed)
+def test_a_scene_range_beyond_the_recipe_is_a_named_error_before_any_work(tmp_path, capfd):
+    out = tmp_path / "ds"
+    assert main(["synth", str(out), "--preset", "tiny", "--scene-range", "5:9", "--quiet"]) == 2
+    err = capfd.readouterr().err
+    assert "--scene-range 5:9" in err and "2 scene(s), ids 0:2" in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_the_no_test_scenes_warning_names_the_least_scene_count_that_gives_every_split_a_scene():
+    from edgegrasp.synth.pipeline import _split_warnings, least_scenes_for_every_split
+    from edgegrasp.synth.presets import SCENE_SPLITS
+
+    assert least_scenes_for_every_split("tiny") == 2
+    least = least_scenes_for_every_split("small")
+    assert least == 11  # 5 % of 10 rounds to 0 (half to even)
+    for n, has_all in ((least - 1, False), (least, True)):
+        counts = get_preset("small").with_overrides(scenes=n).scenes
+        assert all(getattr(counts, s) > 0 for s in SCENE_SPLITS) == has_all
+    (warning,) = _split_warnings(get_preset("small").with_overrides(scenes=2, views=2))
+    assert "all 2 scenes are train scenes" in warning and "use --scenes 11 or more" in warning
+    (warning,) = _split_warnings(get_preset("tiny").with_overrides(scenes=1))
+    assert "use --scenes 2 or more" in warning

@@ -636,6 +636,7 @@ def run_synth(
         SynthItemError: an item failed unexpectedly (finished items are kept).
     """
     root = check_output_dir(out_dir, "OUT_DIR")
+    _check_scene_range(config, scene_range)
     new = not root.exists()
     with output_errors(root):
         root.mkdir(parents=True, exist_ok=True)
@@ -711,15 +712,49 @@ def _run_claimed(
     )
 
 
+def _check_scene_range(config: SynthConfig, scene_range: tuple[int, int] | None) -> None:
+    """Refuse a ``--scene-range`` that holds none of the recipe's scenes (it would make nothing)."""
+    if scene_range is None:
+        return
+    a, b = scene_range
+    total = config.scenes.total
+    if a >= total:
+        raise InputError(
+            f"--scene-range {a}:{b} holds none of the recipe's scenes: the {config.preset} preset with these "
+            f"options has {total} scene(s), ids 0:{total}; give a range that starts below {total}"
+        )
+
+
 def _split_warnings(config: SynthConfig) -> list[str]:
     """A warning when the dataset has no test scene (``dump``/``eval`` of ``test`` find nothing)."""
     counts = config.scenes
     if counts.test_seen + counts.test_similar + counts.test_novel == 0:
+        least = least_scenes_for_every_split(config.preset)
+        hint = f"use --scenes {least} or more" if least is not None else "use more --scenes"
         return [
             f"no test scenes: all {counts.total} scenes are train scenes, so the test splits are empty "
-            "(dump and eval need --split train or all); use --scenes 2 or more, or another preset"
+            f"(dump and eval need --split train or all); {hint} (the least that gives each of the "
+            f"{config.preset} preset's splits a scene), or another preset"
         ]
     return []
+
+
+def least_scenes_for_every_split(preset: str) -> int | None:
+    """The smallest ``--scenes`` that gives every split of ``preset`` (those it has) a scene, None when
+    the preset is unknown or has no test split."""
+    from edgegrasp.synth.presets import PRESETS, rescale_scenes
+
+    if preset not in PRESETS:
+        return None
+    counts = PRESETS[preset].scenes
+    splits = [name for name, r in counts.split_ranges().items() if len(r)]
+    if splits == ["train"]:
+        return None
+    for n in range(2, counts.total + 1):
+        ranges = rescale_scenes(counts, n).split_ranges()
+        if all(len(ranges[name]) for name in splits):
+            return n
+    return counts.total
 
 
 def _label_warnings(root: Path, library: list[LibraryEntry], needed: list[int]) -> list[str]:

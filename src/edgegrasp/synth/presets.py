@@ -120,7 +120,7 @@ class SynthConfig:
         """
         cfg = self
         if scenes is not None:
-            cfg = replace(cfg, scenes=_rescale_scenes(cfg.scenes, scenes))
+            cfg = replace(cfg, scenes=rescale_scenes(cfg.scenes, scenes))
         if views is not None:
             cfg = replace(cfg, views=views)
         if resolution is not None:
@@ -166,7 +166,7 @@ def _library_overrides(
     return lib
 
 
-def _rescale_scenes(counts: SceneCounts, total: int) -> SceneCounts:
+def rescale_scenes(counts: SceneCounts, total: int) -> SceneCounts:
     if total <= 0:
         raise InputError(f"--scenes must be positive, got {total}")
     tests = [counts.test_seen, counts.test_similar, counts.test_novel]
