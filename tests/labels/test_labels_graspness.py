@@ -162,3 +162,40 @@ def test_cli_split_takes_the_scenes_on_disk(labelled_scene, tmp_path, capsys):
     (root / "splits.json").write_text(json.dumps({"train": [SCENE + 7]}))
     assert main(["graspness", "--dataset", str(root), "--split", "train", "--no-progress"]) == 2
     assert "no scene of split 'train' on disk" in capsys.readouterr().err
+
+
+def test_cli_split_without_frames_is_a_named_error(labelled_scene, tmp_path, capsys):
+    import shutil
+
+    root = tmp_path / "ds"
+    shutil.copytree(labelled_scene.scene.root, root)
+    cam = root / "scenes" / f"scene_{SCENE:04d}" / "realsense"
+    for kind in ("meta", "depth", "rgb"):
+        shutil.rmtree(cam / kind, ignore_errors=True)
+    assert main(["graspness", "--dataset", str(root), "--scenes", str(SCENE), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "hold no frames" in err and "Traceback" not in err
+    assert not (root / gr.GRASPNESS_DIR).exists()
+
+
+def test_cli_cache_path_that_cannot_be_written_is_a_named_error(labelled_scene, tmp_path, capsys):
+    import os
+    import shutil
+
+    root = tmp_path / "ds"
+    shutil.copytree(labelled_scene.scene.root, root)
+    argv = ["graspness", "--dataset", str(root), "--scenes", str(SCENE), "--no-progress"]
+    (root / gr.GRASPNESS_DIR).write_text("a file where the cache goes")
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "the graspness cache" in err and "is a file" in err and "Traceback" not in err
+    (root / gr.GRASPNESS_DIR).unlink()
+    if os.geteuid() == 0:  # root writes into read-only folders: the rest cannot be seen
+        return
+    root.chmod(0o555)
+    try:
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "not writable" in err and "Traceback" not in err
+    finally:
+        root.chmod(0o755)

@@ -14,6 +14,7 @@ from edgegrasp.cli.eval import parse_scene_ids
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError
 from edgegrasp.labels.graspness import GRASPNESS_DIR, generate_graspness
+from edgegrasp.utils.outputs import check_output_dir, output_errors
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -46,7 +47,16 @@ def run(args: argparse.Namespace) -> int:
             raise DatasetError(f"{dataset.root}: no scene of split {args.split!r} on disk")
         if len(scenes) < len(listed):
             print(f"graspness: {len(scenes)} of the {len(listed)} scenes of split {args.split!r} are on disk")
-    result = generate_graspness(dataset, scenes, args.workers, args.overwrite, not args.no_progress)
+    if sum(len(dataset.ann_ids(s)) for s in scenes) == 0:
+        what = f"split {args.split!r}" if not args.scenes else f"--scenes {args.scenes}"
+        raise DatasetError(
+            f"{dataset.root}: the {len(scenes)} scene(s) of {what} hold no frames for camera "
+            f"{args.camera!r} (no meta/*.mat, depth/*.png or rgb/*.png in scenes/scene_XXXX/{args.camera}/)"
+        )
+    # a read-only dataset, or a file where the cache goes: one named error before any work
+    cache = check_output_dir(dataset.root / GRASPNESS_DIR, "the graspness cache")
+    with output_errors(cache):
+        result = generate_graspness(dataset, scenes, args.workers, args.overwrite, not args.no_progress)
     print(
         f"graspness: {result.written} frame(s) written, {result.skipped} already cached, "
         f"under {dataset.root / GRASPNESS_DIR}"
