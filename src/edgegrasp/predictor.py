@@ -49,7 +49,7 @@ from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.data.images import read_depth, read_mask, read_rgb
 from edgegrasp.data.meta import resolve_depth_scale
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError
-from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres
+from edgegrasp.geometry.camera import CameraIntrinsics, check_depth_scale, depth_to_metres
 from edgegrasp.geometry.support_plane import FRACTION_SAMPLE, off_plane_fraction
 from edgegrasp.grasp.collision import ModelFreeCollisionDetector
 from edgegrasp.grasp.grasp_set import GraspSet
@@ -429,9 +429,8 @@ class GraspPredictor:
                 (:class:`EmptyWorkspaceError` when the workspace leaves no depth pixel).
         """
         rgb, depth, intrinsics, mask, workspace, depth_scale = _field_values(inputs)
-        if depth_scale is not None and not (np.isfinite(depth_scale) and depth_scale > 0):
-            raise InputError("depth_scale must be a positive number of depth units per metre, got "
-                             f"{depth_scale}")
+        if depth_scale is not None:
+            depth_scale = check_depth_scale(depth_scale)  # "1000": a named error, not numpy's TypeError
         colour_job = BackgroundCall(_load_rgb, rgb, inline=not self.config.parallel_numpy)
         try:
             raw, depth_name = _load_depth_raw(depth)
@@ -451,7 +450,7 @@ class GraspPredictor:
         scale = resolve_depth_scale(depth_scale, intrinsics, DEFAULT_DEPTH_SCALE)
         if depth_scale is None and scale != DEFAULT_DEPTH_SCALE:
             log.info("depth scale %g units per metre: factor_depth of %s", scale, intrinsics)
-        depth_m = depth_to_metres(raw, scale, name=depth_name)
+        depth_m = depth_to_metres(raw, scale, name=depth_name, warn=True)
         if not (depth_m > 0).any():
             raise EmptyWorkspaceError(f"{depth_name}: no pixel has a depth reading (all zero)")
         workspace_mask = _load_mask(mask, shape)

@@ -241,6 +241,25 @@ def test_implausible_focal_length_is_a_warning(predictor, small_frame, caplog):
     assert caplog.text.count("field of view") == 1
 
 
+@pytest.mark.parametrize("scale", ["1000", b"1000", True, [1000], 1000j])
+def test_a_depth_scale_that_is_not_a_number_is_a_named_error(predictor, small_frame, scale):
+    with pytest.raises(InputError, match=r"depth_scale must be a positive number .*got"):
+        predictor.predict(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics, depth_scale=scale)
+
+
+def test_a_depth_scale_that_puts_the_scene_out_of_range_is_a_warning(predictor, small_frame, caplog):
+    # millimetres read as centimetres: the 60 cm table at 6 m, still "possible" (< 20 m): a warning
+    # that names the unit to use, as a focal length x10 warns
+    with caplog.at_level(logging.WARNING):
+        predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics, depth_scale=100)
+    assert caplog.text.count("outside the 0.2–3 m of a tabletop depth camera") == 1
+    assert "use depth_scale=1000" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics, depth_scale=1000)
+    assert "tabletop depth camera" not in caplog.text
+
+
 def _out_path(tmp_path, where, monkeypatch):
     blocker = tmp_path / "blocker"
     blocker.write_text("a file")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import numbers
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -199,13 +200,35 @@ def _json_int(value: object, name: str) -> int:
     return int(value)
 
 
-def depth_to_metres(depth: np.ndarray, depth_scale: float = 1000.0, name: str = "depth") -> np.ndarray:
+def check_depth_scale(depth_scale: object) -> float:
+    """``depth_scale`` as a float, or a named error: a positive, finite real number (not a string).
+
+    Raises:
+        InputError: anything else (``"1000"``, ``True``, NaN, 0, -1, ...).
+    """
+    if isinstance(depth_scale, (bool, np.bool_)) or not isinstance(depth_scale, numbers.Real):
+        raise InputError(
+            "depth_scale must be a positive number of depth units per metre (1000 for millimetres), got "
+            f"{depth_scale!r} (a {type(depth_scale).__name__})"
+        )
+    if not (np.isfinite(depth_scale) and depth_scale > 0):
+        raise InputError(f"depth_scale must be a positive number of depth units per metre, got {depth_scale}")
+    return float(depth_scale)
+
+
+def depth_to_metres(
+    depth: np.ndarray, depth_scale: float = 1000.0, name: str = "depth", warn: bool = False
+) -> np.ndarray:
     """Raw depth image → float32 metres, with unit and value checks.
 
     Args:
         depth: (H, W) raw depth: integer units (``depth_scale`` units per metre, e.g. uint16 mm) or float.
         depth_scale: units per metre (GraspNet's ``factor_depth`` = 1000). Pass 1.0 for metric floats.
         name: what to call the array in error messages (e.g. the file name).
+        warn: log a warning when the median depth is possible but outside the
+            :data:`TYPICAL_MEDIAN_DEPTH_M` of a tabletop camera (a unit mistake such as millimetres given
+            as centimetres puts a 45 cm scene at 4.5 m), as a focal length ×10 warns
+            (``CameraIntrinsics.check_field_of_view``).
     Returns:
         (H, W) float32 depth in metres; 0 where there is no reading.
     Raises:
@@ -225,8 +248,7 @@ def depth_to_metres(depth: np.ndarray, depth_scale: float = 1000.0, name: str = 
     if floating and np.isinf(d).any():
         raise InputError(f"{name}: contains infinite depth ({int(np.isinf(d).sum())} pixels); use 0 for "
                          "'no reading'")
-    if not (np.isfinite(depth_scale) and depth_scale > 0):
-        raise InputError(f"depth_scale must be a positive number of depth units per metre, got {depth_scale}")
+    depth_scale = check_depth_scale(depth_scale)
     metres = np.true_divide(d, float(depth_scale), dtype=np.float64)
     # integer images: the median of the raw readings (cheaper than of their float64 copy; numpy's mean
     # of the two middle values accumulates integers in float64); float images: of the float64 metres,
@@ -240,6 +262,15 @@ def depth_to_metres(depth: np.ndarray, depth_scale: float = 1000.0, name: str = 
                 f"{name}: median raw value {median * depth_scale:.4g} with depth_scale={depth_scale:g} gives "
                 f"a median depth of {_show_metres(median)}, outside {MIN_PLAUSIBLE_DEPTH_M:g}–"
                 f"{MAX_PLAUSIBLE_DEPTH_M:g} m; {_unit_hint(median * depth_scale, depth_scale)}"
+            )
+        lo, hi = TYPICAL_MEDIAN_DEPTH_M
+        if warn and not lo <= median <= hi:
+            hint = _unit_hint(median * depth_scale, depth_scale)
+            if suggest_depth_scale(median * depth_scale) == depth_scale:
+                hint = "check the depth_scale"
+            log.warning(
+                "%s: median depth %s with depth_scale=%g, outside the %g–%g m of a tabletop depth camera; %s",
+                name, _show_metres(median), depth_scale, lo, hi, hint,
             )
     return metres.astype(np.float32)
 
