@@ -322,3 +322,31 @@ def test_load_dump_is_load_npy_with_dump_error_and_clipped_widths(tmp_path):
     assert str(plain.value) == str(dump.value)  # one implementation: the same checks and words
     with pytest.raises(DatasetError, match="absent.npy"):  # a FileNotFoundError too
         load_dump(tmp_path / "absent.npy")
+
+
+@pytest.mark.parametrize("saver", ["save_npy", "save_json"])
+def test_saving_onto_a_folder_under_a_file_or_into_a_read_only_folder_is_a_named_error(
+    tmp_path, monkeypatch, saver
+):
+    from edgegrasp.errors import OutputError
+    from edgegrasp.grasp.export import save_json
+    from helpers.outputs import read_only_folder
+
+    grasps = GraspSet.from_array(random_array(3))
+    save = grasps.save_npy if saver == "save_npy" else lambda p: save_json(grasps, p)
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file")
+    (tmp_path / "folder").mkdir()
+    locked = read_only_folder(tmp_path / "locked", monkeypatch)
+    try:
+        for path, says in (
+            (tmp_path / "folder", "is a folder; give a file name"),
+            (blocker / "g.out", f"{blocker} is a file"),
+            (locked / "g.out", "not writable"),
+        ):
+            with pytest.raises(OutputError, match=says) as exc:
+                save(path)
+            assert ".tmp" not in str(exc.value)  # the target is named, not the temporary file
+        assert blocker.read_text() == "a file" and not list(tmp_path.rglob(".*tmp"))
+    finally:
+        locked.chmod(0o755)

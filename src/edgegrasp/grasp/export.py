@@ -10,8 +10,8 @@ from scipy.spatial.transform import Rotation
 
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.grasp_set import GraspSet
-from edgegrasp.utils.atomic import atomic_write
 from edgegrasp.utils.jsonfile import read_json
+from edgegrasp.utils.outputs import open_output_file
 
 JSON_FORMAT_VERSION = 1
 
@@ -39,7 +39,11 @@ def grasps_to_records(grasps: GraspSet) -> list[dict]:
 
 
 def save_json(grasps: GraspSet, path: str | Path, frame: str = "camera", extra: dict | None = None) -> Path:
-    """Write ``{"format_version", "frame", "units", "grasps": [...]}`` atomically."""
+    """Write ``{"format_version", "frame", "units", "grasps": [...]}`` atomically.
+
+    Raises:
+        OutputError: ``path`` is a folder or under a file, or cannot be written (it is left as it was).
+    """
     path = Path(path)
     payload = {
         "format_version": JSON_FORMAT_VERSION,
@@ -49,7 +53,7 @@ def save_json(grasps: GraspSet, path: str | Path, frame: str = "camera", extra: 
         **(extra or {}),
         "grasps": grasps_to_records(grasps),
     }
-    with atomic_write(path, "w") as f:
+    with open_output_file(path, "w", "save_json path") as f:
         json.dump(payload, f, indent=1)
     return path
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from edgegrasp.errors import DatasetError, InputError
-from edgegrasp.utils.atomic import atomic_write
 from edgegrasp.utils.npy import read_npy
+from edgegrasp.utils.outputs import open_output_file
 
 GRASP_ARRAY_LEN = 17
 """Columns of graspnetAPI's GraspGroup array."""
@@ -176,9 +176,13 @@ class GraspSet:
         return out.astype(dtype)
 
     def save_npy(self, path: str | Path) -> Path:
-        """Write the (N, 17) float32 array atomically (a temp file renamed into place)."""
+        """Write the (N, 17) float32 array atomically (a temp file renamed into place).
+
+        Raises:
+            OutputError: ``path`` is a folder or under a file, or cannot be written (it is left as it was).
+        """
         path = Path(path)
-        with atomic_write(path, "wb") as f:
+        with open_output_file(path, "wb", "GraspSet.save_npy path") as f:
             np.save(f, self.to_array())
         return path
 

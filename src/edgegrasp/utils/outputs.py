@@ -13,6 +13,7 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import IO
 
 from edgegrasp.errors import OutputError
 
@@ -83,3 +84,24 @@ def output_errors(what: str | Path) -> Iterator[None]:
     except OSError as exc:
         target = exc.filename or what
         raise OutputError(f"cannot write {target}: {describe_os_error(exc)}") from exc
+
+
+@contextmanager
+def open_output_file(path: str | Path, mode: str = "wb", what: str = "output file") -> Iterator[IO]:
+    """:func:`~edgegrasp.utils.atomic.atomic_write` with the target checked first and every write
+    failure one :class:`OutputError` that names ``path`` (not the temporary file beside it).
+
+    Raises:
+        OutputError: ``path`` is a folder or under a file, its folder is read-only, or the write fails
+            (disk full, ...); ``path`` is then left as it was.
+    """
+    from edgegrasp.utils.atomic import atomic_write
+
+    path = check_output_file(path, what)
+    try:
+        with atomic_write(path, mode) as f:
+            yield f
+    except OutputError:
+        raise
+    except OSError as exc:
+        raise OutputError(f"cannot write {what} {path}: {describe_os_error(exc)}") from exc
