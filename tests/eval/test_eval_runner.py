@@ -236,6 +236,28 @@ def test_cli_output_in_a_read_only_folder(primitive_scene, tmp_path, capsys, mon
     assert code == 2 and "not writable" in err and "Traceback" not in err
 
 
+def test_cli_dump_that_is_a_file_names_dump_not_out(tmp_path, capsys, monkeypatch):
+    dump = tmp_path / "dump.npy"
+    dump.write_text("a file")
+    monkeypatch.setattr("edgegrasp.cli.eval.evaluate_dump", lambda *a, **k: pytest.fail("evaluated"))
+    code = main(["eval", "--dataset", str(tmp_path), "--dump", str(dump), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and f"--dump {dump} is a file, not a dump folder" in err, err
+    assert "--out" not in err and "Traceback" not in err
+
+
+def test_cli_default_report_in_a_read_only_dump_names_dump(tmp_path, capsys, monkeypatch):
+    locked = read_only_folder(tmp_path / "dump", monkeypatch)
+    monkeypatch.setattr("edgegrasp.cli.eval.evaluate_dump", lambda *a, **k: pytest.fail("evaluated"))
+    try:
+        code = main(["eval", "--dataset", str(tmp_path), "--dump", str(locked), "--no-progress"])
+    finally:
+        locked.chmod(0o755)
+    err = capsys.readouterr().err
+    assert code == 2 and f"the report in --dump {locked}" in err and "not writable" in err, err
+    assert "--out" not in err
+
+
 def test_report_save_failure_is_a_named_error(primitive_scene, primitive_dataset, tmp_path, monkeypatch):
     from edgegrasp.errors import OutputError
 

@@ -97,9 +97,16 @@ def format_table(report: EvalReport) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
+    if args.dump.exists() and not args.dump.is_dir():
+        raise InputError(
+            f"--dump {args.dump} is a file, not a dump folder (scene_XXXX/<camera>/NNNN.npy, as "
+            "edgegrasp dump writes)"
+        )
     out = args.out or args.dump / f"eval_{args.split}_{args.camera}.json"
-    check_output_file(out, "--out")  # before the evaluation, not after it
-    check_output_file(accuracy_path(out), "--out's per-frame arrays")
+    # name the argument the user gave: --out, or --dump whose folder holds the default report
+    what = "--out" if args.out else f"the report in --dump {args.dump}"
+    check_output_file(out, what)  # before the evaluation, not after it
+    check_output_file(accuracy_path(out), f"the per-frame arrays of {what}")
     dataset = GraspNetDataset(args.dataset, camera=args.camera)
     settings = EvalSettings(
         pose_source=args.poses,
