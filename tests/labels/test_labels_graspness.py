@@ -178,7 +178,7 @@ def test_cli_split_without_frames_is_a_named_error(labelled_scene, tmp_path, cap
     assert not (root / gr.GRASPNESS_DIR).exists()
 
 
-def test_cli_cache_path_that_cannot_be_written_is_a_named_error(labelled_scene, tmp_path, capsys):
+def test_cli_cache_that_cannot_be_written_is_a_named_error(labelled_scene, tmp_path, capsys, monkeypatch):
     import os
     import shutil
 
@@ -190,9 +190,10 @@ def test_cli_cache_path_that_cannot_be_written_is_a_named_error(labelled_scene, 
     err = capsys.readouterr().err
     assert "the graspness cache" in err and "is a file" in err and "Traceback" not in err
     (root / gr.GRASPNESS_DIR).unlink()
-    if os.geteuid() == 0:  # root writes into read-only folders: the rest cannot be seen
-        return
     root.chmod(0o555)
+    if os.access(root, os.W_OK):  # root ignores the mode bits: report the dataset not writable
+        real_access = os.access
+        monkeypatch.setattr(os, "access", lambda p, mode: str(p) != str(root) and real_access(p, mode))
     try:
         assert main(argv) == 2
         err = capsys.readouterr().err
