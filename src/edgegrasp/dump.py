@@ -6,7 +6,8 @@ interrupted run resumes by skipping the frames already on disk. ``DUMP/dump_info
 decides a frame's grasps — the model, a SHA-256 of its weights (so a retrained checkpoint at the same
 path differs, and the same checkpoint given by another path does not), every predictor setting, the
 workspace choice and the dataset — and a resume that differs in any of them is refused with a message
-that lists the differences (``--overwrite`` predicts every frame again instead).
+that lists the differences. ``--overwrite`` with other provenance deletes the whole folder's frames
+(all scenes, splits and cameras) before it predicts, so a dump never holds two models' frames.
 
 The workspace of a frame is GraspNet's (``GraspNetDataset.workspace_mask``: the objects' box in the
 table frame + 2 cm), as GSNet and graspnet-baseline use at test time.
@@ -16,6 +17,10 @@ from __future__ import annotations
 
 import json
 import logging
+import os
+import re
+import shutil
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -138,24 +143,69 @@ def provenance_differences(old: dict, new: dict) -> list[str]:
     return out
 
 
+OLD_DUMP_PREFIX = ".old-dump."
+"""Hidden folder under the dump root where an ``--overwrite`` with other provenance moves the old
+frames before it records the new provenance; removed then, or by the next run if that one was killed."""
+
+
+def _old_frames(root: Path) -> list[Path]:
+    """What belongs to the provenance of the dump at ``root``: its ``scene_XXXX`` folders (every
+    camera) and the reports ``edgegrasp eval`` wrote there (``eval_*.json`` and their ``_acc.npz``)."""
+    return sorted(
+        p for p in root.iterdir()
+        if (p.is_dir() and re.fullmatch(r"scene_\d+", p.name))
+        or (p.is_file() and p.name.startswith("eval_") and p.suffix in (".json", ".npz"))
+    )
+
+
+def remove_old_dumps(root: Path) -> None:
+    """Delete the ``OLD_DUMP_PREFIX`` folders a killed ``--overwrite`` left under ``root``."""
+    for trash in root.glob(OLD_DUMP_PREFIX + "*"):
+        if trash.is_dir():
+            shutil.rmtree(trash, ignore_errors=True)
+
+
 def _check_provenance(root: Path, info: dict, overwrite: bool) -> None:
-    """Refuse a resume whose model or settings differ from the folder's; then record ``info``."""
+    """Refuse a resume whose model or settings differ from the folder's; then record ``info``.
+
+    ``overwrite`` with other provenance clears the whole folder's frames first (every scene, split and
+    camera, not only those this run writes), so no frame of the old model stays beside the new ones:
+    they are moved into a hidden folder, the new provenance is recorded, then that folder is deleted. A
+    run killed in between leaves the old frames with the old record, or no frame with the new one.
+    """
     path = root / DUMP_INFO
-    if path.exists() and not overwrite:
-        old = read_dump_info(path)
-        differences = provenance_differences(old, info)
-        if differences:
+    remove_old_dumps(root)
+    if path.exists():
+        try:
+            old = read_dump_info(path)
+        except DatasetError:
+            if not overwrite:
+                raise
+            old = {}  # unreadable: nothing of the old dump can be trusted to match
+        differences = provenance_differences(old, info) if old else [f"{DUMP_INFO} unreadable"]
+        if differences and not overwrite:
             raise InputError(
                 f"{root}: holds a dump made with another model or settings ({path}); "
                 + "; ".join(differences)
                 + ". Resume with the same checkpoint and options, use another folder, or --overwrite to "
-                "predict every frame again"
+                "predict again (the folder's other frames are then deleted)"
             )
-        for key in ACCUMULATED_KEYS:
-            previous = old.get(key) if isinstance(old.get(key), list) else []
-            info[key] = sorted({str(v) for v in previous} | set(info.get(key, [])))
+        if differences:
+            stale = _old_frames(root)
+            if stale:
+                log.warning("--overwrite with another model or settings: deleting the %d scene folder(s) and "
+                            "reports of the old dump in %s (%s)", len(stale), root, "; ".join(differences))
+                with output_errors(root):
+                    trash = Path(tempfile.mkdtemp(dir=root, prefix=OLD_DUMP_PREFIX))
+                    for entry in stale:
+                        os.replace(entry, trash / entry.name)
+        else:
+            for key in ACCUMULATED_KEYS:
+                previous = old.get(key) if isinstance(old.get(key), list) else []
+                info[key] = sorted({str(v) for v in previous} | set(info.get(key, [])))
     with output_errors(path):
         write_text_atomic(path, json.dumps(info, indent=1))
+    remove_old_dumps(root)
 
 
 def _frame_with_workspace(dataset: GraspNetDataset, scene_id: int, ann_id: int, use_workspace: bool
@@ -186,7 +236,8 @@ def dump_split(
         scene_ids: explicit scenes.
         use_workspace: restrict each frame to GraspNet's workspace mask (False: the whole frame).
         batch_size: frames per forward pass.
-        overwrite: predict frames again even when their file exists (and record new provenance).
+        overwrite: predict frames again even when their file exists (and record new provenance); with
+            other provenance than the folder's, every old frame of the folder is deleted first.
         info: extra provenance written to ``dump_info.json`` (device, ...); the compared entries
             (:func:`dump_provenance`) are always computed here.
         progress: tqdm bar over frames.

@@ -211,3 +211,45 @@ def test_dump_write_that_fails_is_an_output_error(predictor, sample, tmp_path):
     dump_path(dump, scene, DEMO_CAMERA, sample.ann_ids(scene)[0]).mkdir(parents=True)  # a folder in the way
     with pytest.raises(OutputError, match="0000.npy"):
         dump_split(predictor, sample, dump, split="all", progress=False)
+
+
+def test_overwrite_with_other_settings_clears_the_whole_dump_not_only_the_subset(predictor, sample, tmp_path):
+    """Issue 25: ``--overwrite`` of a subset with another checkpoint rewrote the subset only, recorded the
+    new provenance, and left the old model's frames of the other scenes beside it (eval scored the mix)."""
+    dump = tmp_path / "dump"
+    (scene,) = sample.scenes_on_disk()
+    old_model = predictor.with_config(top_k=5)
+    dump_split(old_model, sample, dump, split="all", progress=False)
+    # the old dump's frames this run does not cover: another scene, another camera; and its eval report
+    others = [dump_path(dump, scene + 99, DEMO_CAMERA, 0), dump_path(dump, scene, "kinect", 0)]
+    for path in others:
+        path.parent.mkdir(parents=True)
+        np.save(path, np.zeros((0, GRASP_ARRAY_LEN), np.float32))
+    (dump / "eval_all_realsense.json").write_text("{}")
+    (dump / "notes.txt").write_text("the user's own file")
+    (dump / ".old-dump.killed").mkdir()  # what a killed --overwrite leaves: removed by the next run
+
+    same = dump_split(old_model, sample, dump, scene_ids=[scene], split="all", overwrite=True, progress=False)
+    assert same.written == 1 and all(p.is_file() for p in others)  # same provenance: the others stay
+
+    summary = dump_split(predictor, sample, dump, scene_ids=[scene], split="all", overwrite=True,
+                         progress=False)
+    assert summary.written == 1
+    assert not any(p.exists() for p in others) and not (dump / "eval_all_realsense.json").exists()
+    assert (dump / "notes.txt").read_text() == "the user's own file"
+    assert not list(dump.glob(".old-dump.*"))
+    info = json.loads((dump / DUMP_INFO).read_text())
+    assert info["predictor"]["top_k"] == predictor.config.top_k and info["cameras"] == [DEMO_CAMERA]
+    again = dump_split(predictor, sample, dump, split="all", progress=False)
+    assert (again.written, again.skipped) == (0, 1)  # only the new model's frame is there
+
+
+def test_overwrite_replaces_an_unreadable_dump_info(predictor, sample, tmp_path):
+    dump = tmp_path / "dump"
+    dump.mkdir()
+    (dump / DUMP_INFO).write_text("{not json")
+    stale = dump_path(dump, 99, DEMO_CAMERA, 0)
+    stale.parent.mkdir(parents=True)
+    np.save(stale, np.zeros((0, GRASP_ARRAY_LEN), np.float32))
+    assert dump_split(predictor, sample, dump, split="all", overwrite=True, progress=False).written == 1
+    assert not stale.exists() and json.loads((dump / DUMP_INFO).read_text())["model"]

@@ -42,7 +42,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-workspace", action="store_true",
                    help="use the whole frame instead of GraspNet's workspace mask")
     p.add_argument("--batch-size", type=int, default=1, help="frames per forward pass (default 1)")
-    p.add_argument("--overwrite", action="store_true", help="predict frames again even if already dumped")
+    p.add_argument("--overwrite", action="store_true",
+                   help="predict frames again even if already dumped; with another checkpoint or settings, "
+                        "the folder's other frames (every scene and camera) are deleted first")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_predictor_arguments(p, top_k=ALL_GRASPS)
     p.add_argument("--out", required=True, type=Path, help="dump folder")
