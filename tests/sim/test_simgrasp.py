@@ -151,3 +151,42 @@ def test_shipped_checkpoint_end_to_end(sim_dataset, tmp_path):
     data = json.loads((out / "report.json").read_text())
     assert data["settings"]["predictor"].startswith("model")
     assert len(data["scenes"][0]["attempts"]) >= 1
+
+
+@pytest.mark.parametrize("where", ["file", "under a file", "read-only"])
+def test_an_out_that_cannot_be_written_is_a_named_error_before_any_work(tmp_path, capsys, monkeypatch, where):
+    from helpers.outputs import read_only_folder
+
+    blocker, locked = tmp_path / "blocker", tmp_path / "locked"
+    blocker.write_text("a file")
+    out = {"file": blocker, "under a file": blocker / "out"}.get(where)
+    if out is None:
+        out = read_only_folder(locked, monkeypatch) / "out"
+    try:
+        assert _run(tmp_path / "no_dataset", out, "--predictor", "oracle") == 2
+    finally:
+        if locked.exists():
+            locked.chmod(0o755)
+    err = capsys.readouterr().err
+    assert "--out" in err and "Traceback" not in err
+    assert ("not writable" in err) == (where == "read-only")
+    assert blocker.read_text() == "a file"
+
+
+def test_a_flat_mesh_without_synth_decomposition_is_a_named_error(tmp_path):
+    from types import SimpleNamespace
+
+    import trimesh
+
+    from edgegrasp.sim.world import collision_file
+    from edgegrasp.synth.vhacd import PhysicsShapeError
+
+    flat = tmp_path / "textured.obj"  # a 10 cm square, 0.4 mm thick: V-HACD asks for ~20 GB
+    trimesh.creation.box((0.1, 0.1, 0.0004)).export(flat)
+    spec = SimpleNamespace(vhacd_dir=tmp_path / "none", model_files={7: flat})
+    with pytest.raises(PhysicsShapeError, match=r"object 007 .*V-HACD"):
+        collision_file(spec, 7, tmp_path / "cache", 100_000)
+    box = tmp_path / "box.obj"
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(box)
+    spec = SimpleNamespace(vhacd_dir=tmp_path / "none", model_files={8: box})
+    assert collision_file(spec, 8, tmp_path / "cache", 100_000) == tmp_path / "cache" / "008_vhacd.obj"

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
 from edgegrasp.sim.predictors import PREDICTOR_NAMES
+from edgegrasp.utils.outputs import check_output_dir
 
 SPLIT_CHOICES = ("test_seen", "test_similar", "test_novel", "test", "all", "train")
 
@@ -100,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.sim.episode import EpisodeConfig
     from edgegrasp.sim.runner import RunSettings, parse_order, run_simgrasp
 
+    check_output_dir(args.out, "--out")  # before the model is loaded, not after the first scene
     order = parse_order(args.order)
     scene_ids = _scene_ids(args)
     episode = EpisodeConfig(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts)

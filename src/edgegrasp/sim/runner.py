@@ -23,6 +23,7 @@ from edgegrasp.sim.predictors import Predictor
 from edgegrasp.sim.report import attempt_picture, write_reports
 from edgegrasp.sim.world import SceneSpec, SimWorld, WorldConfig, load_scene_spec
 from edgegrasp.utils.atomic import write_text_atomic
+from edgegrasp.utils.outputs import check_output_dir, output_errors
 
 log = logging.getLogger(__name__)
 
@@ -194,9 +195,9 @@ def run_simgrasp(settings: RunSettings, predictor: Predictor) -> tuple[list[Epis
         MissingModelsError: the dataset has no meshes.
         TargetNotInSceneError: an ``order`` entry is not in one of the scenes (checked before any run).
         InputError: the output folder holds a run with other settings.
+        OutputError: ``--out`` is a file, under a file or read-only, or a write fails.
     """
-    from tqdm import tqdm
-
+    out = check_output_dir(settings.out, "--out")
     dataset = GraspNetDataset(settings.dataset, settings.camera)
     check_dataset(dataset, settings.scene_ids)
     targets = {}
@@ -205,7 +206,15 @@ def run_simgrasp(settings: RunSettings, predictor: Predictor) -> tuple[list[Epis
             targets[scene_id] = resolve_targets(
                 settings.order, load_scene_spec(dataset, scene_id), settings.seed
             )
-    out = Path(settings.out)
+    with output_errors(out):  # read-only, a file in the way, disk full: one named error
+        return _run_scenes(settings, dataset, predictor, targets, out)
+
+
+def _run_scenes(
+    settings: RunSettings, dataset: GraspNetDataset, predictor: Predictor, targets: dict, out: Path
+) -> tuple[list[EpisodeResult], dict[str, Path]]:
+    from tqdm import tqdm
+
     out.mkdir(parents=True, exist_ok=True)
     _check_settings(out, settings.record())
     results = []
