@@ -5,7 +5,10 @@ record per grasp for robot code), ``OUT/overlay.png`` (grippers on the RGB image
 and ``OUT/scene.glb`` (coloured scene points + gripper meshes). Everything is in the camera frame, in
 metres. The four files are written as a set: into a staging folder inside ``OUT`` first, and moved into
 place only when all four were written, so a failure (disk full, ...) leaves the previous run's files
-untouched instead of mixing new and old ones.
+untouched instead of mixing new and old ones. The move itself is all or nothing too
+(:func:`replace_as_a_set`): the previous files are kept aside first, and when one of them cannot be
+replaced the ones already moved are put back. Other files in ``OUT`` are never touched, and no staging
+folder is left after a failure.
 """
 
 from __future__ import annotations
@@ -102,8 +105,7 @@ def write_prediction(
         staged = PredictionFiles.in_folder(staging)
         with output_errors(out):
             _write_files(staged, frame, grasps, info)
-            for source, target in zip(staged.all(), files.all()):
-                os.replace(source, target)
+            replace_as_a_set(list(zip(staged.all(), files.all())), staging / "previous")
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         if created:
@@ -111,6 +113,45 @@ def write_prediction(
         raise
     shutil.rmtree(staging, ignore_errors=True)
     return files
+
+
+def replace_as_a_set(moves: list[tuple[Path, Path]], backup_dir: Path) -> None:
+    """``os.replace(new, target)`` for every pair, all or none: each existing target is first kept in
+    ``backup_dir`` (a hard link, else a copy; same file system), and when one replace fails the targets
+    already replaced get their previous file back (or are removed when there was none) before the error
+    is raised. ``backup_dir`` is left for the caller to delete.
+
+    Raises:
+        OSError: the replace that failed (the targets are then as they were).
+    """
+    backup_dir.mkdir()
+    backups: dict[Path, Path | None] = {}
+    for _, target in moves:
+        if target.is_file() or target.is_symlink():
+            kept = backup_dir / target.name
+            try:
+                os.link(target, kept, follow_symlinks=False)
+            except OSError:
+                shutil.copy2(target, kept, follow_symlinks=False)
+            backups[target] = kept
+        else:
+            backups[target] = None
+    done: list[Path] = []
+    try:
+        for source, target in moves:
+            os.replace(source, target)
+            done.append(target)
+    except BaseException:
+        for target in reversed(done):
+            kept = backups[target]
+            try:
+                if kept is None:
+                    target.unlink(missing_ok=True)
+                else:
+                    os.replace(kept, target)
+            except OSError:  # pragma: no cover - the file system changed under us: keep the first error
+                pass
+        raise
 
 
 def _write_files(files: PredictionFiles, frame: RGBDFrame, grasps: GraspSet, info: dict | None) -> None:

@@ -6,6 +6,7 @@ import io
 import json
 import logging
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -316,6 +317,38 @@ def test_outputs_are_replaced_as_a_set_or_not_at_all(predictor, small_frame, tmp
     with pytest.raises(OutputError):
         prediction_outputs.write_prediction(tmp_path / "new", frame, grasps, {"run": 3})
     assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.parametrize("step", range(8))
+def test_a_failure_at_any_write_or_swap_leaves_the_previous_set_whole(predictor, small_frame, tmp_path,
+                                                                      monkeypatch, step):
+    """Issue 25: one file that could not be replaced left grasps.npy / grasps.json new and overlay.png /
+    scene.glb old. Steps 0-3 fail the staged write of each file, 4-7 the swap of each into place."""
+    from edgegrasp import prediction_outputs as po
+    from edgegrasp.errors import OutputError
+
+    frame = predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
+    grasps = predictor.predict_frame(frame)
+    out = tmp_path / "out"
+    po.write_prediction(out, frame, grasps, {"run": 1})
+    (out / "notes.txt").write_text("the user's own file")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    names = [po.GRASPS_NPY, po.GRASPS_JSON, po.OVERLAY_PNG, po.SCENE_GLB]
+    real_replace = os.replace
+
+    def failing_replace(source, target, *args, **kwargs):
+        target = Path(target)
+        staged = step < 4 and target.parent.name.startswith(po.STAGING_PREFIX) and target.name == names[step]
+        swapped = step >= 4 and target.parent == out and target.name == names[step - 4]
+        if staged or swapped:
+            raise PermissionError(13, "Permission denied", str(target))
+        return real_replace(source, target, *args, **kwargs)
+
+    monkeypatch.setattr(os, "replace", failing_replace)
+    with pytest.raises(OutputError, match="permission denied"):
+        po.write_prediction(out, frame, grasps[:1], {"run": 2})
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # whole, and no staging folder left
 
 
 def test_output_files_respect_the_umask(predictor, small_frame, tmp_path):
