@@ -102,6 +102,37 @@ def test_bad_frame_gets_an_error_file_and_done_frames_are_skipped(predictor, sma
     assert [r.frame for r in again] == ["a_bad"]
 
 
+def test_a_fixed_frame_that_succeeds_removes_its_old_error_file(predictor, small_frame, tmp_path):
+    watch_dir, out = tmp_path / "frames", tmp_path / "out"
+    bad = _write_frame(watch_dir / "f", small_frame)
+    (bad / "depth.png").rename(tmp_path / "depth.png")
+    assert watch_folder(predictor, watch_dir, out, max_frames=1, poll_s=POLL_S)[0].error is not None
+    assert (out / "f" / ERROR_FILE).is_file()
+    (tmp_path / "depth.png").rename(bad / "depth.png")  # fixed and dropped again
+    (fixed,) = watch_folder(predictor, watch_dir, out, max_frames=1, poll_s=POLL_S)
+    assert fixed.error is None and (out / "f" / DONE_FILE).is_file()
+    assert not (out / "f" / ERROR_FILE).exists()  # was left beside the new grasps.npy
+
+
+def test_a_frame_whose_output_name_is_a_file_gets_an_error_and_the_watcher_goes_on(
+    predictor, small_frame, tmp_path, capsys
+):
+    from edgegrasp.cli.watch import format_result
+
+    watch_dir, out = tmp_path / "frames", tmp_path / "out"
+    _write_frame(watch_dir / "a_blocked", small_frame)
+    _write_frame(watch_dir / "b_good", small_frame)
+    out.mkdir()
+    (out / "a_blocked").write_text("a file where the frame's outputs go")
+    results = watch_folder(predictor, watch_dir, out, max_frames=2, poll_s=POLL_S)  # FileExistsError before
+    assert [r.frame for r in results] == ["a_blocked", "b_good"]
+    blocked, good = results
+    assert "is a file" in blocked.error and str(out / "a_blocked") in blocked.error
+    assert blocked.error_file is None and "no error.txt written" in format_result(blocked)
+    assert (out / "a_blocked").read_text() == "a file where the frame's outputs go"
+    assert good.error is None and (out / "b_good" / DONE_FILE).is_file()
+
+
 def test_frames_may_take_the_watchers_default_intrinsics(predictor, small_frame, tmp_path):
     watch_dir, out = tmp_path / "frames", tmp_path / "out"
     folder = _write_frame(watch_dir / "f", small_frame)

@@ -13,9 +13,11 @@ A frame folder is taken once its ``READY`` marker exists, so files still being w
 place with the marker already inside: folders whose names start with ``.`` are ignored). Each frame is
 predicted once; its outputs are the four files of ``edgegrasp predict``, written as a set into
 ``OUT/<frame name>/`` (a frame whose ``OUT/<name>/grasps.npy`` exists is skipped, so a restarted
-watcher does not redo frames). A frame with bad input gets ``OUT/<name>/error.txt`` and the watcher goes
-on (a restarted watcher tries such a frame again). Ctrl-C stops it at once: a frame being written then
-gets no outputs at all, never part of them (they are staged and moved into place as a set).
+watcher does not redo frames). A frame with bad input, or whose outputs cannot be written (``OUT/<name>``
+is a file, ...), gets ``OUT/<name>/error.txt`` where that can be written and the watcher goes on (a
+restarted watcher tries such a frame again; when it succeeds, the old ``error.txt`` is removed).
+Ctrl-C stops it at once: a frame being written then gets no outputs at all, never part of them (they
+are staged and moved into place as a set).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from edgegrasp.errors import EdgeGraspError, InputError
+from edgegrasp.errors import EdgeGraspError, InputError, OutputError
 from edgegrasp.predictor_config import WorkspaceBox
 
 if TYPE_CHECKING:
@@ -100,7 +102,10 @@ class FrameResult:
         num_grasps: grasps written (0 on error).
         latency_s: seconds from seeing the ``READY`` marker to the outputs being in place.
         predict_s: of which reading, validation and prediction (``GraspPredictor.predict``).
-        error: the message when the frame's input was bad, else None.
+        error: the message when the frame's input was bad or its outputs could not be written, else
+            None.
+        error_file: where the error was written (``OUT/<name>/error.txt``), None when it could not be
+            (``OUT/<name>`` is a file, read-only, ...) or there was no error.
     """
 
     frame: str
@@ -109,6 +114,7 @@ class FrameResult:
     latency_s: float
     predict_s: float
     error: str | None = None
+    error_file: Path | None = None
 
 
 def _first(folder: Path, names: tuple[str, ...]) -> Path | None:
@@ -157,8 +163,10 @@ def predict_folder_frame(
 ) -> FrameResult:
     """Predict one complete frame folder and write its outputs into ``out_root/<name>/``.
 
-    Bad input (a named ``EdgeGraspError``) is written to ``out_root/<name>/error.txt`` and returned in
-    the result instead of being raised, so that one broken frame does not stop a camera loop.
+    Bad input (a named ``EdgeGraspError``) and outputs that cannot be written (``OUT/<name>`` is a file,
+    read-only, disk full: an ``OutputError``) are written to ``out_root/<name>/error.txt`` where that is
+    possible and returned in the result instead of being raised, so that one broken frame does not
+    stop a camera loop. A frame that succeeds removes the ``error.txt`` of an earlier failed try.
     """
     from edgegrasp.prediction_outputs import write_prediction
 
@@ -175,11 +183,8 @@ def predict_folder_frame(
             depth_scale=defaults.depth_scale,
         )
         grasps = predictor.predict_frame(frame)
-    except (EdgeGraspError, FileNotFoundError) as exc:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / ERROR_FILE).write_text(f"{type(exc).__name__}: {exc}\n")
-        now = time.perf_counter()
-        return FrameResult(folder.name, out_dir, 0, now - seen_at, now - t0, str(exc))
+    except (EdgeGraspError, OSError) as exc:  # OSError: an input file unreadable (permissions, ...)
+        return _failed(folder.name, out_dir, exc, seen_at, t0)
     predict_s = time.perf_counter() - t0
     frame_info = {
         **info,
@@ -187,8 +192,31 @@ def predict_folder_frame(
         "depth": str(files.depth),
         "intrinsics_file": str(files.intrinsics),
     }
-    write_prediction(out_dir, frame, grasps, frame_info)
+    try:
+        write_prediction(out_dir, frame, grasps, frame_info)
+    except OutputError as exc:
+        return _failed(folder.name, out_dir, exc, seen_at, t0)
+    try:
+        (out_dir / ERROR_FILE).unlink(missing_ok=True)  # the error of an earlier try is no longer true
+    except OSError as exc:
+        log.warning("frame %s: the old %s could not be removed (%s)", folder.name, out_dir / ERROR_FILE, exc)
     return FrameResult(folder.name, out_dir, len(grasps), time.perf_counter() - seen_at, predict_s)
+
+
+def _failed(name: str, out_dir: Path, exc: BaseException, seen_at: float, t0: float) -> FrameResult:
+    """The result of a frame that failed, with its error written to ``out_dir/error.txt`` if possible."""
+    from edgegrasp.utils.atomic import write_text_atomic
+    from edgegrasp.utils.outputs import check_output_dir
+
+    error_file: Path | None = out_dir / ERROR_FILE
+    try:
+        check_output_dir(out_dir, f"the output folder of frame {name}")
+        write_text_atomic(error_file, f"{type(exc).__name__}: {exc}\n")
+    except (OSError, OutputError) as why:
+        log.warning("frame %s: its error could not be written to %s (%s)", name, error_file, why)
+        error_file = None
+    now = time.perf_counter()
+    return FrameResult(name, out_dir, 0, now - seen_at, now - t0, str(exc), error_file)
 
 
 def watch_folder(
@@ -254,7 +282,8 @@ def watch_folder(
 def format_result(result: FrameResult) -> str:
     """One line per frame for the terminal."""
     if result.error is not None:
-        return f"{result.frame}: error ({result.error}); wrote {result.out_dir / ERROR_FILE}"
+        where = f"wrote {result.error_file}" if result.error_file else "no error.txt written"
+        return f"{result.frame}: error ({result.error}); {where}"
     return (
         f"{result.frame}: {result.num_grasps} grasps, latency {result.latency_s:.2f} s "
         f"(read + predict {result.predict_s:.2f} s, write {result.latency_s - result.predict_s:.2f} s) "
