@@ -37,9 +37,9 @@ def _full_state(path) -> dict[str, torch.Tensor]:
     return out
 
 
-def _train_rows(run_dir) -> list[tuple[str, str, str]]:
+def _train_rows(run_dir, prefix: str = "train/") -> list[tuple[str, str, str]]:
     rows = csv.DictReader((run_dir / "scalars.csv").open())
-    return [(r["step"], r["tag"], r["value"]) for r in rows if r["tag"].startswith("train/")]
+    return [(r["step"], r["tag"], r["value"]) for r in rows if r["tag"].startswith(prefix)]
 
 
 def _assert_same_run(reference, resumed) -> None:
@@ -49,6 +49,9 @@ def _assert_same_run(reference, resumed) -> None:
     differing = [k for k in a if not torch.equal(a[k], b[k])]
     assert not differing, f"{len(differing)} of {len(a)} tensors differ, e.g. {differing[:5]}"
     assert _train_rows(reference) == _train_rows(resumed)  # every step's losses and diagnostics
+    # ... and every epoch's averages, the interrupted epoch's included (issue 25: it averaged only the
+    # steps run after the resume)
+    assert _train_rows(reference, "epoch/") == _train_rows(resumed, "epoch/")
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +95,13 @@ def test_signal_stops_at_a_step_boundary_and_resumes_identically(
         fit(load_train_config("tiny", FAST), box_dataset, run_dir, progress=False)
     assert stopped.value.signal_number == signum and stopped.value.exit_code == 128 + signum
     assert stopped.value.saved and stopped.value.step == state["step"]
-    assert torch.load(run_dir / "checkpoints/last.pt", weights_only=False)["state"] == state
+    saved = torch.load(run_dir / "checkpoints/last.pt", weights_only=False)["state"]
+    assert {k: saved[k] for k in state} == state
+    # the interrupted epoch's running sums travel in the checkpoint (empty at an epoch boundary)
+    if state["epoch_step"]:
+        assert "loss" in saved["loss_sums"] and saved["diagnostic_sums"]
+    else:
+        assert saved["loss_sums"] == {} == saved["diagnostic_sums"]
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == handlers  # given back
     monkeypatch.undo()
     cfg = resolve_run_config(None, run_dir, resume=True, overrides=[])

@@ -9,7 +9,7 @@ Extra keys: ``train_config`` (the resolved :class:`TrainConfig` as a dict), ``op
 from __future__ import annotations
 
 import random
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,11 +32,17 @@ class TrainState:
         epoch: the current epoch (0-based); equals the number of finished epochs at an epoch boundary.
         step: optimiser steps done in total.
         epoch_step: optimiser steps done in the current epoch (0 at an epoch boundary).
+        loss_sums: sum of each loss term over the current epoch's steps so far (its ``epoch/*`` means
+            are these over ``epoch_step``): a run resumed part-way through an epoch logs the same
+            epoch averages as one never stopped. Empty at an epoch boundary and in older checkpoints.
+        diagnostic_sums: the same for the task's diagnostics.
     """
 
     epoch: int = 0
     step: int = 0
     epoch_step: int = 0
+    loss_sums: dict[str, float] = field(default_factory=dict)
+    diagnostic_sums: dict[str, float] = field(default_factory=dict)
 
 
 def epoch_checkpoint_name(epoch: int) -> str:

@@ -140,11 +140,11 @@ class EpochOutcome:
 
 
 class _Means:
-    """Running sums of per-step scalars."""
+    """Running sums of per-step scalars (``sums`` over ``count`` steps: a resumed epoch's so far)."""
 
-    def __init__(self) -> None:
-        self.sums: dict[str, float] = {}
-        self.count = 0
+    def __init__(self, sums: dict[str, float] | None = None, count: int = 0) -> None:
+        self.sums: dict[str, float] = dict(sums or {})
+        self.count = count if self.sums else 0
 
     def add(self, values: dict[str, float]) -> None:
         self.count += 1
@@ -210,7 +210,9 @@ def train_one_epoch(
     """
     task.train()
     amp = cfg.loop.amp and device.type == "cuda"
-    losses, diagnostics = _Means(), _Means()
+    # the steps of this epoch run before a resume count in its averages (``TrainState.loss_sums``)
+    losses = _Means(state.loss_sums, state.epoch_step)
+    diagnostics = _Means(state.diagnostic_sums, state.epoch_step)
     end = epoch_end_step(state, loader, cfg)
     batches = iter(loader)
     if restore_rng is not None:
@@ -237,6 +239,7 @@ def train_one_epoch(
         values, diag_values = _scalars(out), _scalars(diag)
         losses.add(values)
         diagnostics.add(diag_values)
+        state.loss_sums, state.diagnostic_sums = dict(losses.sums), dict(diagnostics.sums)
         bar.set_postfix({k: f"{v:.3g}" for k, v in values.items()})
         now = time.perf_counter()
         scalars.write(state.step, state.epoch, {STEP_TIME_TAG: now - last_step_end})

@@ -427,6 +427,7 @@ class TrainingRun:
         finished = state.epoch
         self.scheduler.step()
         state.epoch, state.epoch_step = finished + 1, 0
+        state.loss_sums, state.diagnostic_sums = {}, {}
         self.result.epoch_losses[finished] = outcome.losses
         self.result.epoch_diagnostics[finished] = outcome.diagnostics
         if self.dist.is_main:
