@@ -17,6 +17,15 @@ through ``load_dump``, ``GraspSet.load_npy``, ``read_dump_info`` and ``dump_spli
 A few cases run through the command line (``edgegrasp predict --threads 1``): exit code 0 or 2, no
 traceback. Anything but success or an :class:`~edgegrasp.errors.EdgeGraspError` fails, with the case
 and its seed.
+
+Output paths (issue 25): every command that writes (``predict``, ``--watch``, ``dump``, ``eval``,
+``synth``, ``simgrasp``, ``train``, ``study``, ``demo``) and the API's ``GraspSet.save_npy`` /
+``save_json`` get an output that is a file (a folder, for file outputs), lies under a file, or is in a
+read-only folder: exit 2 with one line naming the path, nothing created, no temporary or staging file
+left; ``graspness`` a cache path that is a file and a read-only dataset; ``predict`` writes beside
+unrelated files and over its own earlier outputs; and a watcher restarted after its failed frames were
+fixed answers them without their stale ``error.txt``, while a frame whose output name is a file is an
+error of its own and the watcher goes on.
 """
 
 from __future__ import annotations
@@ -452,3 +461,177 @@ def test_corrupt_dump_files_in_eval_exit_0_or_2(sample, tmp_path, capsys):
         err = capsys.readouterr().err
         assert code in (0, 2) and "Traceback" not in err, (seed, code, err)
         assert code == 0 or "edgegrasp eval: error:" in err, (seed, err)
+
+
+# ------------------------------------------------------------------------- output paths (issue 25)
+FOLDER_FAULTS = ("a file", "under a file", "read-only")
+"""What is wrong with an output folder: a file in its place, a file above it, a read-only parent."""
+FILE_FAULTS = ("a folder", "under a file", "read-only")
+"""What is wrong with an output file: a folder in its place, a file above it, a read-only folder."""
+API_SAVERS = ("GraspSet.save_npy", "save_json")
+"""Entries of ``_output_commands`` that are API calls, not command lines."""
+
+
+def _blocked(tmp_path: Path, fault: str, name: str) -> Path:
+    """An output path under ``tmp_path`` with ``fault`` (the blocker and the locked folder exist)."""
+    if fault == "a file":
+        path = tmp_path / "blocker" / name
+        path.parent.mkdir(exist_ok=True)
+        path.write_text("a file in the way")
+        return path
+    if fault == "a folder":
+        path = tmp_path / "folders" / name
+        path.mkdir(parents=True)
+        return path
+    if fault == "under a file":
+        return tmp_path / "blocker_file" / name
+    return tmp_path / "locked" / name
+
+
+def _output_commands(tmp_path: Path, sample_root: Path, checkpoint: Path) -> list[tuple[str, str, Callable]]:
+    """(name, kind, make) of every command that writes, and of the API's savers: ``make(out)`` is the
+    command line for an output path (a list) or, for the API, a call that writes there."""
+    frame = write_files(tmp_path / "frame", clean_files())
+    (tmp_path / "watch").mkdir()
+    (tmp_path / "dump_in").mkdir()
+    ckpt = ["--checkpoint", str(checkpoint), "--threads", "1"]
+    inputs = ["--rgb", str(frame / RGB), "--depth", str(frame / DEPTH), "--intrinsics", str(frame / K_JSON)]
+    grasps = GraspSet.from_array(good_rows(np.random.default_rng(0)))
+    from edgegrasp.grasp.export import save_json
+
+    return [
+        ("predict", "folder", lambda out: ["predict", *inputs, *ckpt, "--out", str(out)]),
+        ("predict --watch", "folder",
+         lambda out: ["predict", "--watch", str(tmp_path / "watch"), *ckpt, "--out", str(out)]),
+        ("dump", "folder", lambda out: ["dump", "--dataset", str(sample_root), *ckpt, "--out", str(out)]),
+        ("eval --out", "file", lambda out: ["eval", "--dataset", str(sample_root), "--dump",
+                                            str(tmp_path / "dump_in"), "--out", str(out)]),
+        ("eval --dump", "folder", lambda out: ["eval", "--dataset", str(sample_root), "--dump", str(out)]),
+        ("synth", "folder", lambda out: ["synth", str(out), "--quiet"]),
+        ("simgrasp", "folder", lambda out: ["simgrasp", "--dataset", str(sample_root), "--out", str(out)]),
+        ("train", "folder", lambda out: ["train", "--dataset", str(sample_root), "--out", str(out)]),
+        ("study", "folder", lambda out: ["study", "small", "--dataset", str(sample_root), "--out", str(out)]),
+        ("demo", "folder", lambda out: ["demo", *ckpt, "--out", str(out)]),
+        ("GraspSet.save_npy", "file", grasps.save_npy),
+        ("save_json", "file", lambda out: save_json(grasps, out)),
+    ]
+
+
+def _run_output_case(name: str, make: Callable, out: Path, what: str, capsys) -> None:
+    """A named error (CLI: exit 2, one ``error:`` line naming ``out``, no traceback), nothing else."""
+    try:
+        if name not in API_SAVERS:
+            code = main(make(out))
+            err = capsys.readouterr().err
+            assert code == 2 and "Traceback" not in err, (what, code, err)
+            assert "error:" in err and str(out) in err, (what, err)
+            return
+        with pytest.raises(EdgeGraspError) as exc:
+            make(out)
+        assert str(out) in str(exc.value) and ".tmp" not in str(exc.value), (what, exc.value)
+    except AssertionError:
+        raise
+    except pytest.fail.Exception:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the point of the test
+        fail(what, 0, exc)
+
+
+def test_every_command_refuses_a_bad_output_path_with_a_named_error(tmp_path, capsys, monkeypatch):
+    import os
+    import shutil
+
+    sample_copy = tmp_path / "sample"
+    shutil.copytree(demo_sample_root(), sample_copy)
+    checkpoint = save_checkpoint(tmp_path / "tiny.pt", fallback_model())
+    (tmp_path / "blocker_file").write_text("a file above the output")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    real_access = os.access  # root ignores the mode bits: report the folder read-only, as its mode says
+    monkeypatch.setattr(os, "access", lambda p, mode: str(p) != str(locked) and real_access(p, mode))
+    cases = 0
+    try:
+        for name, kind, make in _output_commands(tmp_path, sample_copy, checkpoint):
+            for fault in FOLDER_FAULTS if kind == "folder" else FILE_FAULTS:
+                out = _blocked(tmp_path, fault, name.replace(" ", "_").replace("-", ""))
+                _run_output_case(name, make, out, f"{name} with an output that is {fault}", capsys)
+                cases += 1
+    finally:
+        locked.chmod(0o755)
+    assert not list(locked.iterdir()) and (tmp_path / "blocker_file").read_text() == "a file above the output"
+    assert not list(tmp_path.rglob(".*tmp*")) and not list(tmp_path.rglob(".edgegrasp-staging-*"))
+    assert cases == 12 * 3
+
+
+def test_graspness_on_a_dataset_whose_cache_cannot_be_written_is_a_named_error(tmp_path, capsys, monkeypatch):
+    import os
+    import shutil
+
+    root = tmp_path / "sample"
+    shutil.copytree(demo_sample_root(), root)
+    argv = ["graspness", "--dataset", str(root), "--split", "all", "--camera", DEMO_CAMERA, "--no-progress"]
+    (root / "graspness").write_text("a file where the cache goes")
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "the graspness cache" in err and "Traceback" not in err
+    (root / "graspness").unlink()
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: str(p) != str(root) and real_access(p, mode))
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "not writable" in err and "Traceback" not in err
+
+
+def test_outputs_beside_unrelated_files_leave_them_and_no_staging_folder(tmp_path, capsys):
+    checkpoint = save_checkpoint(tmp_path / "tiny.pt", fallback_model())
+    frame = write_files(tmp_path / "frame", clean_files())
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("the user's own file")
+    (out / "grasps.json.bak").write_text("another")
+    args = ["predict", "--rgb", str(frame / RGB), "--depth", str(frame / DEPTH), "--intrinsics",
+            str(frame / K_JSON), "--checkpoint", str(checkpoint), "--threads", "1",
+            "--collision-thresh", "-1"]
+    for _ in range(2):  # a first prediction, then one over it
+        assert main([*args, "--out", str(out)]) == 0, capsys.readouterr().err
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(["notes.txt", "grasps.json.bak", "grasps.npy", "grasps.json", "overlay.png",
+                            "scene.glb"])
+    assert (out / "notes.txt").read_text() == "the user's own file"
+
+
+def test_watch_restarts_answer_fixed_frames_without_their_old_errors(tiny_predictor, tmp_path):
+    """Corrupt frames dropped into a watched folder, the failed ones fixed, the watcher restarted: every
+    frame ends with outputs and no stale error.txt; a frame whose output name is a file is its own error."""
+    from edgegrasp.cli.watch import DONE_FILE, ERROR_FILE, READY_MARKER, watch_folder
+
+    watch_dir, out = tmp_path / "frames", tmp_path / "out"
+    seeds = case_seeds(12, 4)
+    for seed in seeds:
+        _, files, depth_file, k_file = frame_case(np.random.default_rng(seed))
+        files = {n: files[n] for n in (RGB, depth_file, k_file) if n in files}
+        folder = write_files(watch_dir / f"f{seed}", files)
+        (folder / READY_MARKER).touch()
+    out.mkdir()
+    (out / "blocked").write_text("a file where a frame's outputs go")
+    write_files(watch_dir / "blocked", {RGB: clean_files()[RGB], DEPTH: clean_files()[DEPTH],
+                                        K_JSON: clean_files()[K_JSON], READY_MARKER: b""})
+    first = watch_folder(tiny_predictor, watch_dir, out, max_frames=len(seeds) + 1, poll_s=0.01)
+    assert len(first) == len(seeds) + 1  # the watcher never died
+    failed = [r.frame for r in first if r.error is not None]
+    assert "blocked" in failed and 0 < len(failed) < len(first), failed
+    blocked = next(r for r in first if r.frame == "blocked")
+    assert blocked.error_file is None and "is a file" in blocked.error
+    for name in failed:  # fix the inputs (and clear the way) and restart the watcher
+        if name == "blocked":
+            (out / "blocked").unlink()
+        folder = watch_dir / name
+        for p in folder.iterdir():
+            p.unlink()
+        write_files(folder, {RGB: clean_files()[RGB], DEPTH: clean_files()[DEPTH],
+                             K_JSON: clean_files()[K_JSON], READY_MARKER: b""})
+    again = watch_folder(tiny_predictor, watch_dir, out, max_frames=len(failed), poll_s=0.01)
+    assert sorted(r.frame for r in again) == sorted(failed) and all(r.error is None for r in again)
+    for folder in watch_dir.iterdir():
+        assert (out / folder.name / DONE_FILE).is_file() and not (out / folder.name / ERROR_FILE).exists()
