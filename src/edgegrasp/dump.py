@@ -195,17 +195,37 @@ def _check_provenance(root: Path, info: dict, overwrite: bool) -> None:
             if stale:
                 log.warning("--overwrite with another model or settings: deleting the %d scene folder(s) and "
                             "reports of the old dump in %s (%s)", len(stale), root, "; ".join(differences))
-                with output_errors(root):
-                    trash = Path(tempfile.mkdtemp(dir=root, prefix=OLD_DUMP_PREFIX))
-                    for entry in stale:
-                        os.replace(entry, trash / entry.name)
+                _replace_dump(root, stale, info)
+                return
         else:
             for key in ACCUMULATED_KEYS:
                 previous = old.get(key) if isinstance(old.get(key), list) else []
                 info[key] = sorted({str(v) for v in previous} | set(info.get(key, [])))
     with output_errors(path):
         write_text_atomic(path, json.dumps(info, indent=1))
-    remove_old_dumps(root)
+
+
+def _replace_dump(root: Path, stale: list[Path], info: dict) -> None:
+    """Move ``stale`` (the old dump's frames and reports) aside, record ``info``, delete them; on any
+    failure the moved entries go back, so the old dump stays whole with its own record."""
+    moved: list[Path] = []
+    with output_errors(root):
+        trash = Path(tempfile.mkdtemp(dir=root, prefix=OLD_DUMP_PREFIX))
+        try:
+            for entry in stale:
+                os.replace(entry, trash / entry.name)
+                moved.append(entry)
+            write_text_atomic(root / DUMP_INFO, json.dumps(info, indent=1))
+        except BaseException:
+            for entry in reversed(moved):
+                try:
+                    os.replace(trash / entry.name, entry)
+                except OSError:  # pragma: no cover - keep the first error; this one stays in the trash
+                    log.warning("could not put %s back from %s", entry, trash)
+            if not any(trash.iterdir()):
+                trash.rmdir()
+            raise
+    shutil.rmtree(trash, ignore_errors=True)
 
 
 def _frame_with_workspace(dataset: GraspNetDataset, scene_id: int, ann_id: int, use_workspace: bool

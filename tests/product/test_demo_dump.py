@@ -253,3 +253,47 @@ def test_overwrite_replaces_an_unreadable_dump_info(predictor, sample, tmp_path)
     np.save(stale, np.zeros((0, GRASP_ARRAY_LEN), np.float32))
     assert dump_split(predictor, sample, dump, split="all", overwrite=True, progress=False).written == 1
     assert not stale.exists() and json.loads((dump / DUMP_INFO).read_text())["model"]
+
+
+@pytest.mark.parametrize("fail_at", range(4))
+def test_a_failure_at_any_write_of_an_overwrite_leaves_the_old_dump_whole(predictor, sample, tmp_path,
+                                                                        monkeypatch, fail_at):
+    """Moving the old scene folders (0-1), recording the new provenance (2), writing the new frame (3):
+    a failure at any of them leaves either the old dump whole with its record, or the new record with
+    only new frames; never a mix, never a staging folder."""
+    import os
+    from pathlib import Path
+
+    from edgegrasp.errors import OutputError
+
+    dump = tmp_path / "dump"
+    (scene,) = sample.scenes_on_disk()
+    old_model = predictor.with_config(top_k=5)
+    dump_split(old_model, sample, dump, split="all", progress=False)
+    other = dump_path(dump, scene + 99, DEMO_CAMERA, 0)
+    other.parent.mkdir(parents=True)
+    np.save(other, np.zeros((0, GRASP_ARRAY_LEN), np.float32))
+    before = {p.relative_to(dump): p.read_bytes() for p in dump.rglob("*") if p.is_file()}
+    real_replace, calls = os.replace, []
+
+    def failing_replace(source, target, *args, **kwargs):
+        target = Path(target)
+        step = (0 if target.parent.name.startswith(".old-dump.") else 2 if target.name == DUMP_INFO
+                else 3 if target.suffix == ".npy" else None)
+        if step is not None:
+            calls.append(step)
+            if step == fail_at or (fail_at == 1 and calls.count(0) == 2):
+                raise PermissionError(13, "Permission denied", str(target))
+        return real_replace(source, target, *args, **kwargs)
+
+    monkeypatch.setattr(os, "replace", failing_replace)
+    with pytest.raises(OutputError, match="permission denied"):
+        dump_split(predictor, sample, dump, scene_ids=[scene], split="all", overwrite=True, progress=False)
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert not list(dump.glob(".old-dump.*")) and not list(dump.rglob(".*.tmp"))
+    after = {p.relative_to(dump): p.read_bytes() for p in dump.rglob("*") if p.is_file()}
+    if fail_at < 3:
+        assert after == before  # the old dump, whole
+    else:  # the new record, and none of the old frames
+        assert json.loads((dump / DUMP_INFO).read_text())["predictor"]["top_k"] == predictor.config.top_k
+        assert set(after) == {Path(DUMP_INFO)}
