@@ -2,8 +2,11 @@
 ``RLIMIT_AS`` limits) of one bounded child run per mesh, for the packaged named meshes, a household
 folder (YCB: ``--household DIR``, loaded merged, the safe path) and flat plates of 10, 4, 2 and 1 mm.
 The limits in ``edgegrasp.synth.vhacd`` are set well above the worst legit row (``docs/synth.md``).
+``--open-spheres 5,6,7`` also times ``clean_mesh`` (the in-process repair) on 5 cm icospheres of those
+subdivisions with a small hole, each in a child process (wall time, peak RSS), for
+``objects.MAX_USER_MESH_FACES``.
 
-    python benchmarks/bench_vhacd_limits.py --household /work/shared/data/ycb_objects
+    python benchmarks/bench_vhacd_limits.py --household /work/shared/data/ycb_objects --open-spheres 5,6,7
 """
 
 from __future__ import annotations
@@ -59,9 +62,27 @@ def measure(name: str, mesh: trimesh.Trimesh, work: Path) -> None:
     print(f"{name:22s} {len(mesh.faces):6d} faces  {wall:6.2f} s  {what}", flush=True)
 
 
+OPEN_SPHERE = """
+import resource, sys, time
+import numpy as np, trimesh
+import edgegrasp.synth.objects as objects
+objects.MAX_USER_MESH_FACES = 10**9  # measure past the limit
+sub, path = int(sys.argv[1]), sys.argv[2]
+m = trimesh.creation.icosphere(subdivisions=sub, radius=0.05)
+c = m.triangles_center
+trimesh.Trimesh(m.vertices, m.faces[np.linalg.norm(c - c[0], axis=1) > 0.004]).export(path)
+t = time.perf_counter()
+clean = objects.clean_mesh(objects.ObjectSource("sphere", "user", path, (1.0, 1.0, 1.0)))
+rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024
+print(f"open sphere, subdivisions {sub}: {len(clean.mesh.faces)} faces after repair, "
+      f"{time.perf_counter() - t:.1f} s, peak RSS {rss} MB")
+"""
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--household", help="a household mesh folder (YCB)")
+    ap.add_argument("--open-spheres", default="", help="icosphere subdivisions to time clean_mesh on")
     args = ap.parse_args()
     sources = [named_source(n) for n in NAMED_MESHES]
     if args.household:
@@ -76,6 +97,9 @@ def main() -> None:
                 print(f"{src.name:22s} skipped by the library: {str(exc)[:60]}")
         for mm in (10, 4, 2, 1):
             measure(f"plate_100x100x{mm}mm", trimesh.creation.box((0.1, 0.1, mm / 1000)), work)
+        for sub in filter(None, args.open_spheres.split(",")):
+            path = str(work / f"open_sphere_{sub}.ply")
+            subprocess.run([sys.executable, "-c", OPEN_SPHERE, sub, path], check=False)
 
 
 if __name__ == "__main__":

@@ -407,3 +407,18 @@ def test_the_no_test_scenes_warning_names_the_least_scene_count_that_gives_every
     assert "all 2 scenes are train scenes" in warning and "use --scenes 11 or more" in warning
     (warning,) = _split_warnings(get_preset("tiny").with_overrides(scenes=1))
     assert "use --scenes 2 or more" in warning
+
+
+def test_a_user_mesh_with_too_many_faces_is_skipped_before_any_repair(tmp_path, monkeypatch):
+    import edgegrasp.synth.objects as objects
+
+    ball = trimesh.creation.icosphere(3, 0.04)  # 1,280 faces, open
+    trimesh.Trimesh(ball.vertices, ball.faces[1:]).export(tmp_path / "scan.ply")
+    monkeypatch.setattr(objects, "MAX_USER_MESH_FACES", 1000)
+
+    def no_repair(*args, **kwargs):
+        raise AssertionError("repaired a mesh over the face limit")
+
+    monkeypatch.setattr(objects, "repair_open_pieces", no_repair)
+    with pytest.raises(SkippedObject, match=r"scan .*1,279 faces, more than the 1,000 .*simplify it"):
+        clean_mesh(_user(tmp_path / "scan.ply"))

@@ -195,11 +195,18 @@ def clean_mesh(source: ObjectSource) -> CleanObject:
     """Rebuild one object from its source as a watertight single body centred at its centre of mass.
 
     Raises:
-        SkippedObject: unreadable, NaN vertices, not object-sized, not watertight (and not repairable),
-            several bodies (floating parts), or zero volume.
+        SkippedObject: unreadable, NaN vertices, not object-sized, a user mesh of more than
+            ``MAX_USER_MESH_FACES`` faces, not watertight (and not repairable), several bodies (floating
+            parts), or zero volume.
     """
     raw = load_raw_mesh(source.path, source.scale, merge=not source.compound)
     check_object_size(source, float(raw.extents.max()))
+    if repairable(source) and len(raw.faces) > MAX_USER_MESH_FACES:
+        raise SkippedObject(
+            f"{source.name} ({source.path}): {len(raw.faces):,} faces, more than the {MAX_USER_MESH_FACES:,} "
+            "a user mesh may have (cleaning, repair and labels take time and memory in proportion: "
+            "~25 s and ~2 GB at the limit); simplify it first (e.g. quadric decimation)"
+        )
     mesh, repair = _outer_surface(source, raw)
     trimesh.repair.fix_normals(mesh)
     n_bodies = len(mesh.split(only_watertight=False))
@@ -443,6 +450,10 @@ REPAIR_MAX_DEVIATION_M = 0.005
 """A repaired user mesh is kept when the file's surface lies within this distance of the repaired one
 (m): a hull over a deep concavity moves it further and is refused. Patches over holes are reported,
 not limited."""
+MAX_USER_MESH_FACES = 1_000_000
+"""A user / household mesh with more faces is skipped before any repair: cleaning an open mesh costs
+~24 µs and ~2 KB per face (an open 327 k-face sphere: 7.8 s, 690 MB), so the limit bounds it to ~25 s
+and ~2 GB; the YCB meshes have 15,728 faces (0.15 s). Measured in docs/synth.md."""
 REPAIR_SAMPLES = 20_000
 """Seeded surface samples of the original and of the repaired mesh (``repair_deviation``)."""
 FOLDER_MESH_PREFERENCE = ("textured", "visual", "model", "mesh")
