@@ -350,6 +350,10 @@ def test_a_flat_mesh_alone_is_a_named_error_naming_vhacd_and_leaves_no_folder(tm
     assert "GB" in done.stderr and "thinnest" in done.stderr
     assert not out.exists()  # refused before the dataset began: no half-built folder
     assert time.perf_counter() - t0 < 60
+    out.mkdir()  # an empty folder given: left empty
+    done = _synth_cli(out, meshes)
+    assert done.returncode == 2 and "no usable objects" in done.stderr
+    assert out.is_dir() and not list(out.iterdir())
 
 
 def test_a_flat_mesh_beside_a_good_one_is_skipped_in_the_table_and_the_run_finishes(tmp_path, capfd):

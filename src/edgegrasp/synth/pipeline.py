@@ -637,17 +637,31 @@ def run_synth(
     """
     root = check_output_dir(out_dir, "OUT_DIR")
     _check_scene_range(config, scene_range)
-    new = not root.exists()
+    existed = root.exists()
     with output_errors(root):
+        fresh = not existed or not any(root.iterdir())  # nothing of ours (or anyone's) in it yet
         root.mkdir(parents=True, exist_ok=True)
     try:
         with _claim_dataset(root):
             return _run_claimed(root, config, scene_range, workers, progress)
     except EdgeGraspError:
-        if new and not (root / LIBRARY_FILE).exists():
-            # refused before the dataset began (no usable mesh, a bad recipe): leave no folder behind
-            shutil.rmtree(root, ignore_errors=True)
+        if fresh and not (root / LIBRARY_FILE).exists():
+            # refused before the dataset began (no usable mesh, a bad recipe): leave the folder as it
+            # was, not a half-built dataset (.synth/ with its config)
+            _remove_new_folder(root, existed)
         raise
+
+
+def _remove_new_folder(root: Path, existed: bool) -> None:
+    """Delete what this run made in ``root``, which was empty or absent before it."""
+    if not existed:
+        shutil.rmtree(root, ignore_errors=True)
+        return
+    for entry in root.iterdir():
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
 
 
 def _run_claimed(
