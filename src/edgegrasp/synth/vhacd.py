@@ -7,8 +7,8 @@ slab) it asks for ever more memory, ~20 GB after 200 s, and aborts the whole pro
 slab) and the caller gets ``PhysicsShapeError``, a named error: ``synth`` skips the mesh in its table.
 
 Decompositions are kept by the SHA-256 of the input file's bytes (``decomposition_for``), so the one
-made while the library is vetted is reused when the object is made, and a mesh that failed is not
-tried again (its failure is kept beside them).
+made while the library is vetted is reused when the object is made, and a mesh that failed within the
+limits is not tried again under the same limits (its failure is kept beside them).
 
 Measured (``docs/synth.md``): the worst legit mesh of the shipped libraries and YCB needs 1.3 s and a
 210 MB address space (YcbScissors); a 10 cm × 4 mm plate 37 s and 1.6 GB.
@@ -37,11 +37,16 @@ VHACD_MEMORY_LIMIT_BYTES = 4 * 1024**3
 VHACD_TIME_LIMIT_S = 120.0
 """Wall time of one V-HACD run: 90x the 1.3 s of the worst legit mesh, 3x the 37 s of a 4 mm plate."""
 FAILED_SUFFIX = ".failed.txt"
-"""A decomposition that failed leaves ``<sha>.failed.txt`` (its reason) instead of ``<sha>.obj``."""
+"""A decomposition that failed leaves ``<sha>.<limits>.failed.txt`` (its reason) instead of ``<sha>.obj``."""
 
 _CHILD = """
 import os, sys
 inp, out, log, resolution, limit = sys.argv[1:6]
+try:  # Linux: die with the caller (a synth worker stopped by Ctrl-C) instead of running on alone
+    import ctypes, signal
+    ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+except (OSError, AttributeError, TypeError):
+    pass
 if int(limit) > 0:
     try:
         import resource
@@ -55,7 +60,16 @@ pybullet.vhacd(inp, out, log, resolution=int(resolution), physicsClientId=client
 
 
 class PhysicsShapeError(InputError):
-    """V-HACD cannot decompose a mesh within the limits (or at all); the message says which and why."""
+    """V-HACD cannot decompose a mesh within the limits (or at all); the message says which and why.
+
+    Attributes:
+        of_the_mesh: the failure is the mesh's (a limit hit, no pieces), not the environment's (the
+            child could not start, pybullet missing): only such a failure is kept and not retried.
+    """
+
+    def __init__(self, message: str, of_the_mesh: bool = True) -> None:
+        super().__init__(message)
+        self.of_the_mesh = of_the_mesh
 
 
 def run_vhacd(
@@ -104,7 +118,8 @@ def run_vhacd(
                 if out_of_memory
                 else f"failed (exit {done.returncode}: {err.strip().splitlines()[-1] if err.strip() else ''})"
             )
-            raise PhysicsShapeError(f"V-HACD (the physics shape) {why}: a flat or very thin mesh?")
+            hint = ": a flat or very thin mesh?" if out_of_memory else ""
+            raise PhysicsShapeError(f"V-HACD (the physics shape) {why}{hint}", of_the_mesh=out_of_memory)
         if not os.path.isfile(tmp) or os.path.getsize(tmp) == 0:
             raise PhysicsShapeError(
                 "V-HACD (the physics shape) made no convex pieces: a flat or degenerate mesh?"
@@ -129,7 +144,9 @@ def decomposition_for(data: bytes, cache_dir: str | Path, resolution: int = VHAC
     """
     cache = Path(cache_dir)
     key = file_key(data, resolution)
-    done, failed = cache / f"{key}.obj", cache / f"{key}{FAILED_SUFFIX}"
+    # a failure holds for these limits only: raised limits try the mesh again
+    limits = f"{VHACD_MEMORY_LIMIT_BYTES // 1024**2}MB-{VHACD_TIME_LIMIT_S:g}s"
+    done, failed = cache / f"{key}.obj", cache / f"{key}.{limits}{FAILED_SUFFIX}"
     if done.is_file():
         return done
     if failed.is_file():
@@ -145,7 +162,8 @@ def decomposition_for(data: bytes, cache_dir: str | Path, resolution: int = VHAC
         Path(tmp_in).write_bytes(data)
         run_vhacd(tmp_in, done, resolution)
     except PhysicsShapeError as exc:
-        write_text_atomic(failed, str(exc) + "\n")
+        if exc.of_the_mesh:
+            write_text_atomic(failed, str(exc) + "\n")
         raise
     finally:
         Path(tmp_in).unlink(missing_ok=True)
