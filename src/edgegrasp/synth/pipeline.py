@@ -22,6 +22,7 @@ import json
 import logging
 import multiprocessing
 import os
+import shutil
 import signal
 import time
 from collections.abc import Iterator
@@ -706,10 +707,32 @@ def run_synth(
         SynthItemError: an item failed unexpectedly (finished items are kept).
     """
     root = check_output_dir(out_dir, "OUT_DIR")
+    _check_scene_range(config, scene_range)
+    existed = root.exists()
     with output_errors(root):
+        fresh = not existed or not any(root.iterdir())  # nothing of ours (or anyone's) in it yet
         root.mkdir(parents=True, exist_ok=True)
-    with _claim_dataset(root):
-        return _run_claimed(root, config, scene_range, workers, progress)
+    try:
+        with _claim_dataset(root):
+            return _run_claimed(root, config, scene_range, workers, progress)
+    except EdgeGraspError:
+        if fresh and not (root / LIBRARY_FILE).exists():
+            # refused before the dataset began (no usable mesh, a bad recipe): leave the folder as it
+            # was, not a half-built dataset (.synth/ with its config)
+            _remove_new_folder(root, existed)
+        raise
+
+
+def _remove_new_folder(root: Path, existed: bool) -> None:
+    """Delete what this run made in ``root``, which was empty or absent before it."""
+    if not existed:
+        shutil.rmtree(root, ignore_errors=True)
+        return
+    for entry in root.iterdir():
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
 
 
 def _run_claimed(
@@ -718,7 +741,9 @@ def _run_claimed(
     _check_config(root, config)
     writer = GraspNetWriter(root, config.camera)
     meshes: list[MeshReport] = []
-    library, skipped = build_library(config.library, config.seed, report=meshes)
+    library, skipped = build_library(
+        config.library, config.seed, report=meshes, physics_dir=state_dir(root) / "vhacd"
+    )
     _write_library(root, library, skipped, meshes)
     plans = plan_scenes(config, library)
     warnings = _split_warnings(config)
@@ -772,15 +797,49 @@ def _run_claimed(
     )
 
 
+def _check_scene_range(config: SynthConfig, scene_range: tuple[int, int] | None) -> None:
+    """Refuse a ``--scene-range`` that holds none of the recipe's scenes (it would make nothing)."""
+    if scene_range is None:
+        return
+    a, b = scene_range
+    total = config.scenes.total
+    if a >= total:
+        raise InputError(
+            f"--scene-range {a}:{b} holds none of the recipe's scenes: the {config.preset} preset with these "
+            f"options has {total} scene(s), ids 0:{total}; give a range that starts below {total}"
+        )
+
+
 def _split_warnings(config: SynthConfig) -> list[str]:
     """A warning when the dataset has no test scene (``dump``/``eval`` of ``test`` find nothing)."""
     counts = config.scenes
     if counts.test_seen + counts.test_similar + counts.test_novel == 0:
+        least = least_scenes_for_every_split(config.preset)
+        hint = f"use --scenes {least} or more" if least is not None else "use more --scenes"
         return [
             f"no test scenes: all {counts.total} scenes are train scenes, so the test splits are empty "
-            "(dump and eval need --split train or all); use --scenes 2 or more, or another preset"
+            f"(dump and eval need --split train or all); {hint} (the least that gives each of the "
+            f"{config.preset} preset's splits a scene), or another preset"
         ]
     return []
+
+
+def least_scenes_for_every_split(preset: str) -> int | None:
+    """The smallest ``--scenes`` that gives every split of ``preset`` (those it has) a scene, None when
+    the preset is unknown or has no test split."""
+    from edgegrasp.synth.presets import PRESETS, rescale_scenes
+
+    if preset not in PRESETS:
+        return None
+    counts = PRESETS[preset].scenes
+    splits = [name for name, r in counts.split_ranges().items() if len(r)]
+    if splits == ["train"]:
+        return None
+    for n in range(2, counts.total + 1):
+        ranges = rescale_scenes(counts, n).split_ranges()
+        if all(len(ranges[name]) for name in splits):
+            return n
+    return counts.total
 
 
 def _label_warnings(root: Path, library: list[LibraryEntry], needed: list[int]) -> list[str]:
