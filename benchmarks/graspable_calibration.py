@@ -2,12 +2,13 @@
 real frames (issue 21's floors).
 
     python benchmarks/graspable_calibration.py [--encoder RUN/image_encoder.pt ...] [--checkpoint A.pt ...] \
-        [--corpus DIR] [--frame DIR ...] [--out DIR]
+        [--corpus DIR ...] [--frame DIR ...] [--out DIR]
 
 * Models: ``--encoder`` (an ``edgegrasp pretrain`` image-encoder checkpoint: its ViT and Graspable Head),
   ``--checkpoint`` (a full model: its own image branch); default the shipped checkpoint.
-* Synthetic: the validation shards of ``--corpus`` (scenes the pretraining never saw): the truth is the
-  object mask (Ĝ's own label); ECE (15 bins), precision / recall / coverage of Ĝ > S1 and Ĝ > S2.
+* Synthetic: the validation shards of each ``--corpus`` (scenes the pretraining never saw; every shard of
+  a held-out corpus, ``pretrain corpus --objects similar|novel``: objects it never saw either, as the
+  test splits'): the truth is the object mask (Ĝ's own label); ECE (15 bins), precision / recall / coverage of Ĝ > S1 and Ĝ > S2.
 * Real: every ``--frame`` (GraspNet layout; default the shared RealSense frame). "Object" is what
   ``bench_real_frame.py`` counts: depth inside the workspace more than 1 cm above the RANSAC table plane,
   the robot's base plate excluded (``edgegrasp.eval.real_frame.segment_objects``); "other" is every
@@ -65,7 +66,7 @@ def scores(prob: np.ndarray, truth: np.ndarray, s1: float, s2: float) -> dict:
 
 
 def synthetic(model, corpus: Path, max_images: int) -> dict:
-    _, _, val = corpus_shards(corpus)
+    corpus_cfg, _, val = corpus_shards(corpus)
     cfg = model.cfg
     probs, truths = [], []
     for path in val:
@@ -79,7 +80,11 @@ def synthetic(model, corpus: Path, max_images: int) -> dict:
             break
     p, t = np.concatenate(probs), np.concatenate(truths)
     g = cfg.graspable
-    return {"images": len(probs), **scores(p, t, g.interior_threshold, g.graspable_threshold)}
+    return {
+        "objects": corpus_cfg.objects,
+        "images": len(probs),
+        **scores(p, t, g.interior_threshold, g.graspable_threshold),
+    }
 
 
 def real(model, folder: Path) -> tuple[dict, np.ndarray, np.ndarray]:
@@ -128,7 +133,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--encoder", type=Path, action="append", default=[], help="pretrain image_encoder.pt")
     ap.add_argument("--checkpoint", type=Path, action="append", default=[], help="full model checkpoint")
-    ap.add_argument("--corpus", type=Path, default=None, help="corpus whose validation shards are scored")
+    ap.add_argument(
+        "--corpus",
+        type=Path,
+        action="append",
+        default=[],
+        help="corpus whose validation shards are scored (a held-out corpus of similar / novel objects: all)",
+    )
     ap.add_argument("--max-images", type=int, default=240, help="validation images at most")
     ap.add_argument("--frame", type=Path, action="append", default=[], help="real frame folder(s)")
     ap.add_argument("--out", type=Path, default=None, help="calibration.json and PNGs")
@@ -145,8 +156,10 @@ def main(argv: list[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
     for path, model in models:
         row: dict = {"model": str(path)}
-        if args.corpus:
-            row["synthetic"] = synthetic(model, args.corpus, args.max_images)
+        row["synthetic"] = {}
+        for corpus in args.corpus:
+            scored = synthetic(model, corpus, args.max_images)
+            row["synthetic"][f"{corpus.name} ({scored['objects']} objects)"] = scored
         row["real"] = {}
         for folder in frames:
             r, prob, rgb = real(model, folder)

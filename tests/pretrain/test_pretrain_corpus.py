@@ -80,3 +80,41 @@ def test_network_label_takes_the_nearest_pixel_centre():
     label = np.arange(16, dtype=np.int32).reshape(4, 4)
     assert network_label(label, (2, 2)).tolist() == [[5, 7], [13, 15]]  # centres 1.0 and 3.0 of 0..3
     assert network_label(np.full((3, 3), 300), (1, 1)).tolist() == [[255]]
+
+
+def test_held_out_corpus_is_scored_whole_and_refused_for_training(tiny_corpus, tmp_path):
+    import shutil
+
+    from pretrain_recipes import TINY_PRETRAIN
+
+    from edgegrasp.pretrain.loop import pretrain
+
+    root, _ = tiny_corpus
+    # the tiny library holds seen objects only: a held-out pool it lacks is named
+    with pytest.raises(InputError, match="no similar objects"):
+        make_corpus(tmp_path / "none", replace(TINY_CORPUS, objects="similar"), progress=False)
+    held = tmp_path / "similar"
+    shutil.copytree(root, held)
+    recipe = json.loads((held / CONFIG_FILE).read_text())
+    (held / CONFIG_FILE).write_text(json.dumps({**recipe, "objects": "similar"}))
+    cfg, train, val = corpus_shards(held)
+    assert cfg.objects == "similar" and train == [] and len(val) == 3  # every shard is for scoring
+    with pytest.raises(InputError, match="held-out corpus of similar objects"):
+        pretrain(held, tmp_path / "run", TINY_PRETRAIN, progress=False)
+
+
+def test_a_recipe_written_before_a_field_existed_still_resumes(tiny_corpus):
+    root, _ = tiny_corpus
+    path = root / CONFIG_FILE
+    stored = json.loads(path.read_text())
+    old = {k: v for k, v in stored.items() if k != "objects"}
+    path.write_text(json.dumps(old))
+    try:
+        assert make_corpus(root, TINY_CORPUS, progress=False)["scenes_made"] == 0
+    finally:
+        path.write_text(json.dumps(stored))
+
+
+def test_unknown_object_pool_is_named():
+    with pytest.raises(InputError, match="corpus.objects"):
+        replace(TINY_CORPUS, objects="test")

@@ -14,7 +14,7 @@ import argparse
 from pathlib import Path
 
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS
-from edgegrasp.pretrain.config import CorpusConfig, PretrainConfig
+from edgegrasp.pretrain.config import CORPUS_OBJECT_POOLS, CorpusConfig, PretrainConfig
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -39,6 +39,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     c.add_argument("--household-dir", default=None, help="extra meshes, as synth --household-dir")
     c.add_argument("--mesh-dir", default=None, help="other meshes, as synth --mesh-dir")
+    c.add_argument(
+        "--objects",
+        default=d.objects,
+        choices=CORPUS_OBJECT_POOLS,
+        help="library pool: seen (training corpus, default) or similar / novel (held-out, calibration only)",
+    )
     c.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     c.add_argument("--no-progress", action="store_true")
     c.set_defaults(func=run_corpus)
@@ -89,6 +95,7 @@ def run_corpus(args: argparse.Namespace) -> int:
         model=args.model,
         household_dir=args.household_dir,
         mesh_dir=args.mesh_dir,
+        objects=args.objects,
     )
     r = make_corpus(args.out, cfg, workers=args.workers, progress=not args.no_progress)
     print(

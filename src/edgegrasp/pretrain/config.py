@@ -12,6 +12,12 @@ CORPUS_SCENE_OFFSET = 100_000
 dataset scene made with the same synth recipe (``synth`` numbers its scenes from 0)."""
 
 
+TRAINING_OBJECTS = "seen"
+"""The library pool of a training corpus (the synth recipe's training objects)."""
+CORPUS_OBJECT_POOLS = (TRAINING_OBJECTS, "similar", "novel")
+"""Pools a corpus may draw from; the other two are held out for calibration on unseen objects."""
+
+
 def _positive(where: str, **values: float) -> None:
     bad = {k: v for k, v in values.items() if not v > 0}
     if bad:
@@ -34,6 +40,9 @@ class CorpusConfig:
             shard holds every channel, the training picks its set.
         val_every: every this-th scene is held out for validation.
         household_dir, mesh_dir: extra / other meshes, as ``synth --household-dir / --mesh-dir``.
+        objects: the library pool the scenes draw from: ``seen`` (a training corpus) or ``similar`` /
+            ``novel`` (a held-out corpus of the test splits' objects, for calibration only: ``pretrain
+            train`` refuses it).
     """
 
     synth_preset: str = "small"
@@ -46,8 +55,11 @@ class CorpusConfig:
     val_every: int = 20
     household_dir: str | None = None
     mesh_dir: str | None = None
+    objects: str = TRAINING_OBJECTS
 
     def __post_init__(self) -> None:
+        if self.objects not in CORPUS_OBJECT_POOLS:
+            raise InputError(f"corpus.objects: one of {list(CORPUS_OBJECT_POOLS)}, got {self.objects!r}")
         _positive(
             "corpus",
             scenes=self.scenes,

@@ -37,7 +37,7 @@ from edgegrasp.errors import InputError
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS, InputConfig
 from edgegrasp.models.inputs import geometry_channels, network_depth, network_rgb, normalise_rgb
 from edgegrasp.models.registry import model_config
-from edgegrasp.pretrain.config import CORPUS_SCENE_OFFSET, CorpusConfig
+from edgegrasp.pretrain.config import CORPUS_SCENE_OFFSET, TRAINING_OBJECTS, CorpusConfig
 from edgegrasp.synth.objects import build_library
 from edgegrasp.synth.pipeline import (
     make_object_model,
@@ -51,10 +51,6 @@ from edgegrasp.utils.outputs import check_output_dir, output_errors
 
 CONFIG_FILE = "corpus.json"
 SHARD_DIR = "shards"
-CORPUS_SPLIT = "seen"
-"""The library pool the corpus draws from (the synth recipe's training objects)."""
-
-
 STORED_CHANNELS = "rgb_geometry_plane"
 """The channel set whose geometric channels a shard stores (every other set takes a prefix of them)."""
 RGB_MAX = 255.0
@@ -134,7 +130,7 @@ def _check_recipe(root: Path, cfg: CorpusConfig) -> None:
     path = root / CONFIG_FILE
     mine = asdict(cfg)
     if path.is_file():
-        stored = json.loads(path.read_text())
+        stored = asdict(CorpusConfig(**json.loads(path.read_text())))  # fields added since take defaults
         if stored != mine:
             diff = {k: (stored.get(k), v) for k, v in mine.items() if stored.get(k) != v}
             raise InputError(
@@ -149,7 +145,7 @@ def make_corpus(out_dir: str | Path, cfg: CorpusConfig, workers: int = 1, progre
 
     Raises:
         OutputError: ``out_dir`` cannot be created or written.
-        InputError: a folder holding a corpus of another recipe; a library without seen objects.
+        InputError: a folder holding a corpus of another recipe; a library without objects of its pool.
         SynthItemError: a scene failed unexpectedly (finished shards are kept; rerun to resume).
     """
     root = check_output_dir(out_dir, "OUT")
@@ -158,10 +154,10 @@ def make_corpus(out_dir: str | Path, cfg: CorpusConfig, workers: int = 1, progre
     _check_recipe(root, cfg)
     synth = corpus_synth_config(cfg)
     library, skipped = build_library(synth.library, synth.seed)
-    pool = [e.obj_id for e in library if e.split == CORPUS_SPLIT]
+    used = [e for e in library if e.split == cfg.objects]
+    pool = [e.obj_id for e in used]
     if not pool:
-        raise InputError(f"corpus: the library has no {CORPUS_SPLIT} objects ({len(skipped)} skipped)")
-    used = [e for e in library if e.split == CORPUS_SPLIT]
+        raise InputError(f"corpus: the library has no {cfg.objects} objects ({len(skipped)} skipped)")
     plans = [plan_scene(synth, pool, i, "train") for i in scene_ids(cfg)]
     todo = [p for p in plans if not shard_path(root, p.scene_id).is_file()]
     t0 = time.perf_counter()
@@ -201,7 +197,8 @@ def make_corpus(out_dir: str | Path, cfg: CorpusConfig, workers: int = 1, progre
 
 
 def corpus_shards(root: str | Path) -> tuple[CorpusConfig, list[Path], list[Path]]:
-    """(recipe, training shards, validation shards) of a corpus folder, sorted.
+    """(recipe, training shards, validation shards) of a corpus folder, sorted. A held-out corpus
+    (``objects`` not ``seen``) has no training shards: every shard is a validation one.
 
     Raises:
         InputError: no corpus there, or no shard yet.
@@ -217,6 +214,8 @@ def corpus_shards(root: str | Path) -> tuple[CorpusConfig, list[Path], list[Path
     if not shards:
         raise InputError(f"{root}: the corpus has no shards yet (run `edgegrasp pretrain corpus {root}`)")
     ids = [int(p.stem.split("_")[1]) for p in shards]
+    if cfg.objects != TRAINING_OBJECTS:
+        return cfg, [], shards
     train = [p for p, i in zip(shards, ids) if not is_validation(cfg, i)]
     val = [p for p, i in zip(shards, ids) if is_validation(cfg, i)]
     return cfg, train, val

@@ -29,7 +29,7 @@ from edgegrasp.models.config import EdgeGraspConfig
 from edgegrasp.models.image_checkpoint import save_image_checkpoint
 from edgegrasp.models.inputs import NORMAL_X_CHANNEL
 from edgegrasp.models.registry import model_config
-from edgegrasp.pretrain.config import PretrainConfig
+from edgegrasp.pretrain.config import TRAINING_OBJECTS, PretrainConfig
 from edgegrasp.pretrain.corpus import corpus_input_config, corpus_shards, shard_images
 from edgegrasp.pretrain.model import ImagePretrainNet
 from edgegrasp.pretrain.targets import boundary_target, graspable_target
@@ -243,6 +243,13 @@ def pretrain(
     from tqdm import tqdm
 
     corpus_cfg, train_shards, val_shards = corpus_shards(corpus_dir)
+    if corpus_cfg.objects != TRAINING_OBJECTS:
+        raise InputError(
+            f"{corpus_dir}: a held-out corpus of {corpus_cfg.objects} objects (for calibration only); "
+            f"pretrain on a corpus of {TRAINING_OBJECTS} objects"
+        )
+    if not train_shards:
+        raise InputError(f"{corpus_dir}: no training shard yet (every shard so far is a validation one)")
     out = check_output_dir(out_dir, "--out")
     with output_errors(out):
         out.mkdir(parents=True, exist_ok=True)
