@@ -8,7 +8,8 @@ real frames (issue 21's floors).
   ``--checkpoint`` (a full model: its own image branch); default the shipped checkpoint.
 * Synthetic: the validation shards of each ``--corpus`` (scenes the pretraining never saw; every shard of
   a held-out corpus, ``pretrain corpus --objects similar|novel``: objects it never saw either, as the
-  test splits'): the truth is the object mask (Ĝ's own label); ECE (15 bins), precision / recall / coverage of Ĝ > S1 and Ĝ > S2.
+  test splits'): the truth is the object mask (Ĝ's own label); ECE (15 bins), precision / recall /
+  coverage of Ĝ > S1 and Ĝ > S2.
 * Real: every ``--frame`` (GraspNet layout; default the shared RealSense frame). "Object" is what
   ``bench_real_frame.py`` counts: depth inside the workspace more than 1 cm above the RANSAC table plane,
   the robot's base plate excluded (``edgegrasp.eval.real_frame.segment_objects``); "other" is every

@@ -58,6 +58,22 @@ def test_corpus_refuses_another_recipe_in_its_folder(tiny_corpus):
     assert json.loads((root / CONFIG_FILE).read_text())["views"] == TINY_CORPUS.views
 
 
+def test_a_corpus_grows_by_its_scene_count(tiny_corpus, tmp_path):
+    import shutil
+
+    root, _ = tiny_corpus
+    grown = tmp_path / "grown"
+    shutil.copytree(root, grown)
+    r = make_corpus(grown, replace(TINY_CORPUS, scenes=4), progress=False)
+    assert r["scenes_made"] == 1 and r["scenes_skipped"] == 3
+    assert json.loads((grown / CONFIG_FILE).read_text())["scenes"] == 4
+    # fewer scenes asked: nothing made, the record keeps the larger count
+    assert make_corpus(grown, TINY_CORPUS, progress=False)["scenes_made"] == 0
+    assert json.loads((grown / CONFIG_FILE).read_text())["scenes"] == 4
+    _, train, val = corpus_shards(grown)
+    assert len(train) == 3 and len(val) == 1
+
+
 def test_not_a_corpus_is_named(tmp_path):
     with pytest.raises(InputError, match="not a pretraining corpus"):
         corpus_shards(tmp_path)

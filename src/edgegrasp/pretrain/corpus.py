@@ -18,8 +18,9 @@ is at inference (:mod:`edgegrasp.models.inputs`) and writes ``shards/scene_NNNNN
 :func:`shard_images` assembles the network images of any channel set from a shard.
 
 Every shard is written atomically and skipped when present, so a killed run resumes; ``corpus.json``
-holds the recipe, and a rerun with another recipe in the same folder is refused. Scene ids start at
-:data:`CORPUS_SCENE_OFFSET` (no scene repeats a synth dataset's scene of the same recipe).
+holds the recipe, and a rerun with another recipe in the same folder is refused — except for the scene
+count: scene k is the same whatever the count, so a corpus may grow (or a run stop early and go on).
+Scene ids start at :data:`CORPUS_SCENE_OFFSET` (no scene repeats a synth dataset's scene of the same recipe).
 """
 
 from __future__ import annotations
@@ -131,12 +132,13 @@ def _check_recipe(root: Path, cfg: CorpusConfig) -> None:
     mine = asdict(cfg)
     if path.is_file():
         stored = asdict(CorpusConfig(**json.loads(path.read_text())))  # fields added since take defaults
-        if stored != mine:
+        if {**stored, "scenes": cfg.scenes} != mine:  # a scene is the same whatever the count: it may grow
             diff = {k: (stored.get(k), v) for k, v in mine.items() if stored.get(k) != v}
             raise InputError(
                 f"{root}: a corpus of another recipe is here (stored vs. given: {diff}); use another folder"
             )
-        return
+        if stored["scenes"] >= cfg.scenes:
+            return  # the record keeps the largest count asked for
     write_text_atomic(path, json.dumps(mine, indent=1))
 
 
