@@ -5,14 +5,13 @@ Public API (stable names):
     GraspPredictor, PredictorConfig, WorkspaceBox (imported on first use; the predictor pulls in torch)
 """
 
+from edgegrasp._version import __version__
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError, SplitError
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.geometry.views import grasp_views, views_to_rotation
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.grasp.nms import grasp_nms
-
-__version__ = "0.1.0"
 
 _LAZY = {"GraspPredictor": "edgegrasp.predictor", "PredictorConfig": "edgegrasp.predictor_config",
          "WorkspaceBox": "edgegrasp.predictor_config"}
@@ -28,6 +27,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "__version__",
     "CameraIntrinsics",
     "DatasetError",
     "EdgeGraspError",

@@ -28,7 +28,7 @@ def code_version() -> dict[str, str | bool | None]:
     ``git_sha`` is the HEAD commit of the checkout the package is imported from (None for an installed
     wheel or without git); ``git_dirty`` is True when tracked files differ from it (None without a SHA).
     """
-    from edgegrasp import __version__
+    from edgegrasp._version import __version__
 
     sha = _git("rev-parse", "HEAD")
     status = _git("status", "--porcelain", "--untracked-files=no") if sha else None
