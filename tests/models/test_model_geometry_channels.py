@@ -149,3 +149,34 @@ def test_plane_channel_is_the_height_above_the_table_by_hand():
     assert abs(float(h[2, 2])) < 1e-6  # a table corner
     centre = h[cfg.image_height // 2, cfg.image_width // 2]  # on the box top
     assert abs(float(centre) - 0.05) < 1e-5
+
+
+def test_plane_channel_clips_below_and_above_the_range():
+    """A floor far below the table and a tall box: clipped to ``plane_height_range`` (metres), the table
+    and a box inside the range unchanged; bad ranges are named."""
+    from dataclasses import replace
+
+    import pytest
+
+    from edgegrasp.models.config import InputConfig
+    from edgegrasp.models.inputs import clip_plane_channel, geometry_image
+    from edgegrasp.models.registry import model_config
+    from helpers.box_frames import box_frame
+
+    cfg = replace(model_config("edgegrasp_tiny").input, image_channels="rgb_geometry_plane")
+    frame = box_frame()
+    depth = frame.depth.copy()
+    h0, w0 = depth.shape
+    depth[: h0 // 8, : w0 // 8] = 1.4  # a floor 0.8 m below the 0.60 m table
+    g = geometry_image(depth, frame.intrinsics, cfg)[4] * cfg.depth_channel_scale
+    low, high = cfg.plane_height_range
+    assert abs(float(g[1, 1]) - low) < 1e-6  # the floor reads "below", not -0.8 m
+    assert abs(float(g[cfg.image_height // 2, cfg.image_width // 2]) - 0.05) < 1e-5  # the box top
+    tight = replace(cfg, plane_height_range=(-0.05, 0.03))
+    top = geometry_image(depth, frame.intrinsics, tight)[4, cfg.image_height // 2, cfg.image_width // 2]
+    assert abs(float(top) * cfg.depth_channel_scale - 0.03) < 1e-6
+    once = clip_plane_channel(np.array([-9.0, 0.2, 9.0], np.float32), cfg)
+    np.testing.assert_array_equal(clip_plane_channel(once, cfg), once)  # idempotent, as shards rely on
+    for bad in ((0.0, 0.4), (-0.05, -0.01), (0.1, 0.05)):
+        with pytest.raises(ValueError, match="plane_height_range"):
+            InputConfig(plane_height_range=bad)

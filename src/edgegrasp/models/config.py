@@ -65,6 +65,10 @@ class InputConfig:
             what makes an object an object on a table or in a bin, whatever it looks like).
         depth_channel_scale: the relative-depth channel is (z − median z) / this, metres; the
             plane-height channel is height / this.
+        plane_height_range: (low, high) metres the height above the plane is clipped to before scaling:
+            what lies below the table (a floor beyond its edge, 0.8 m down in a real frame) is "below",
+            however far, and nothing on a table stands higher than ``high``; so a real frame's
+            background cannot give the image branch values no synthetic view has.
     """
 
     num_points: int = 25_000
@@ -74,6 +78,7 @@ class InputConfig:
     image_std: tuple[float, float, float] = IMAGENET_STD
     image_channels: ImageChannels = "rgb"
     depth_channel_scale: float = 0.1
+    plane_height_range: tuple[float, float] = (-0.05, 0.40)
 
     @property
     def num_image_channels(self) -> int:
@@ -91,6 +96,9 @@ class InputConfig:
                 f"input.image_channels must be one of {list(IMAGE_CHANNEL_SETS)}, got {self.image_channels!r}"
             )
         _positive("input", depth_channel_scale=self.depth_channel_scale)
+        low, high = self.plane_height_range
+        if not low < 0 < high:
+            raise ValueError(f"input.plane_height_range must hold low < 0 < high, metres; got {(low, high)}")
 
 
 @dataclass(frozen=True)

@@ -118,8 +118,9 @@ def geometry_channels(z: np.ndarray, intrinsics, cfg: InputConfig) -> np.ndarray
       differences along u and v; 0 where the pixel or a neighbour has no depth;
     * 3: (z − median z) / ``cfg.depth_channel_scale``, 0 where there is no depth;
     * 4 (``rgb_geometry_plane``): the height above the dominant plane (seeded RANSAC over the valid
-      pixels, :func:`edgegrasp.geometry.plane.fit_plane_ransac`; positive towards the camera) /
-      ``cfg.depth_channel_scale``, 0 where there is no depth or fewer than 3 points.
+      pixels, :func:`edgegrasp.geometry.plane.fit_plane_ransac`; positive towards the camera), clipped to
+      ``cfg.plane_height_range``, / ``cfg.depth_channel_scale``; 0 where there is no depth or fewer than
+      3 points.
 
     Independent of the image's colours, so the image branch can tell a flat table from what lies on it
     whatever the table looks like.
@@ -158,7 +159,14 @@ def plane_height(points: np.ndarray, valid: np.ndarray, cfg: InputConfig) -> np.
         return out
     plane = fit_plane_ransac(points[valid]).plane
     out[valid] = plane.height(points[valid]) / cfg.depth_channel_scale
-    return out
+    return clip_plane_channel(out, cfg)
+
+
+def clip_plane_channel(channel: np.ndarray, cfg: InputConfig) -> np.ndarray:
+    """The plane-height channel (height / ``depth_channel_scale``) clipped to ``cfg.plane_height_range``
+    (idempotent: applying it to a clipped channel changes nothing)."""
+    low, high = (v / cfg.depth_channel_scale for v in cfg.plane_height_range)
+    return np.clip(channel, low, high).astype(np.float32, copy=False)
 
 
 def geometry_image(depth: np.ndarray, intrinsics, cfg: InputConfig) -> np.ndarray:

@@ -35,8 +35,14 @@ import numpy as np
 
 from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.errors import InputError
-from edgegrasp.models.config import IMAGE_CHANNEL_SETS, InputConfig
-from edgegrasp.models.inputs import geometry_channels, network_depth, network_rgb, normalise_rgb
+from edgegrasp.models.config import GEOMETRY_CHANNELS, IMAGE_CHANNEL_SETS, InputConfig
+from edgegrasp.models.inputs import (
+    clip_plane_channel,
+    geometry_channels,
+    network_depth,
+    network_rgb,
+    normalise_rgb,
+)
 from edgegrasp.models.registry import model_config
 from edgegrasp.pretrain.config import CORPUS_SCENE_OFFSET, TRAINING_OBJECTS, CorpusConfig
 from edgegrasp.synth.objects import build_library
@@ -70,7 +76,10 @@ def shard_images(shard, inputs: InputConfig, index=slice(None)) -> np.ndarray:
     k = IMAGE_CHANNEL_SETS[inputs.image_channels]
     if not k:
         return rgb
-    return np.concatenate([rgb, shard["geometry"][index, :k].astype(np.float32)], axis=1)
+    geometry = shard["geometry"][index, :k].astype(np.float32)
+    if k > GEOMETRY_CHANNELS:  # the plane channel, clipped as at inference (shards may hold it unclipped)
+        geometry[:, GEOMETRY_CHANNELS] = clip_plane_channel(geometry[:, GEOMETRY_CHANNELS], inputs)
+    return np.concatenate([rgb, geometry], axis=1)
 
 
 def corpus_synth_config(cfg: CorpusConfig) -> SynthConfig:
