@@ -429,13 +429,19 @@ class SimGripper:
         table_body: int,
         target: int | None = None,
         park: bool = True,
+        fixtures: dict[int, str] | None = None,
     ) -> GraspOutcome:
         """Run one grasp (world frame) on the objects ``{object id: body id}``; see the module docstring.
+        ``fixtures`` ({body id: name}) are static obstacles of the sweep, as the table is.
 
         The objects are left where the grasp put them: held ones still between the fingers, lifted, for the
         caller to remove before it parks the gripper (``park=False``; :meth:`park`).
         """
-        obstacles = {table_body: "the table", **{b: f"object {i}" for i, b in object_bodies.items()}}
+        obstacles = {
+            table_body: "the table",
+            **{b: f"the fixture {name}" for b, name in (fixtures or {}).items()},
+            **{b: f"object {i}" for i, b in object_bodies.items()},
+        }
         blocked = self.sweep(grasp, obstacles)
         if blocked is not None:
             self.park()

@@ -10,8 +10,10 @@ Renders use ``synth``'s renderer and depth-noise model through their public API 
 ``edgegrasp.synth.render.SceneRenderer`` (TinyRenderer RGB, depth, label image),
 ``edgegrasp.synth.depth_noise.add_depth_noise`` / ``DepthNoiseConfig`` (RealSense-like noise) and
 ``edgegrasp.synth.scene.PhysicsObject`` / ``connect`` / ``add_table``. The look is ``synth``'s plain one
-(one colour per object, from ``object_library.json`` when the dataset has it); fixtures such as bins are
-not part of the dataset files and are not simulated.
+(one colour per object, from ``object_library.json`` when the dataset has it). A scene's fixtures (bin
+walls, plates, boxes, a wall: ``scenes/scene_XXXX/fixtures.json``, which ``synth`` writes) are replayed as
+static boxes: objects rest against them, the camera sees them (their flat colour, label 0), and the
+gripper's sweep and its motion collide with them. A dataset without that file is the plain table.
 """
 
 from __future__ import annotations
@@ -33,8 +35,9 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.sim.errors import MissingModelsError
 from edgegrasp.sim.gripper import GraspOutcome, SimGrasp, SimGripper, SimGripperConfig
 from edgegrasp.synth.depth_noise import DepthNoiseConfig, add_depth_noise
-from edgegrasp.synth.render import SceneRenderer
-from edgegrasp.synth.scene import PhysicsConfig, PhysicsObject, add_table, connect
+from edgegrasp.synth.fixtures import SceneFixtures, read_scene_fixtures
+from edgegrasp.synth.render import RenderLook, SceneRenderer
+from edgegrasp.synth.scene import PhysicsConfig, PhysicsObject, add_static_box, add_table, connect
 from edgegrasp.synth.vhacd import PhysicsShapeError, run_vhacd
 
 log = logging.getLogger(__name__)
@@ -95,6 +98,8 @@ class SceneSpec:
         intrinsics: frame 0's camera.
         colors: object id → RGBA render colour.
         vhacd_dir: the dataset's V-HACD folder (may not exist).
+        fixtures: the scene's static boxes (``synth.fixtures.SceneFixtures``, table frame = world frame),
+            None when the dataset did not save them.
     """
 
     scene_id: int
@@ -106,6 +111,7 @@ class SceneSpec:
     intrinsics: CameraIntrinsics
     colors: dict[int, tuple[float, float, float, float]]
     vhacd_dir: Path
+    fixtures: SceneFixtures | None = None
 
 
 @dataclass(frozen=True)
@@ -199,6 +205,7 @@ def load_scene_spec(dataset: GraspNetDataset, scene_id: int) -> SceneSpec:
         intrinsics=dataset.intrinsics(scene_id, 0),
         colors=colors,
         vhacd_dir=root.joinpath(*SYNTH_VHACD),
+        fixtures=read_scene_fixtures(layout.scene_dir(scene_id)),
     )
 
 
@@ -249,6 +256,11 @@ class SimWorld:
         c.setTimeStep(config.physics.time_step)
         self.table = add_table(c)
         c.changeDynamics(self.table, -1, lateralFriction=config.physics.lateral_friction)
+        self.fixture_bodies: dict[int, str] = {}  # body -> "bin_wall 0", ...: static obstacles
+        boxes = spec.fixtures.boxes if spec.fixtures is not None else ()
+        for k, box in enumerate(boxes):
+            body = add_static_box(c, box.half_extents, box.pose, config.physics)
+            self.fixture_bodies[body] = f"{box.kind} {k}"
         self._com: dict[int, np.ndarray] = {}
         self.bodies: dict[int, int] = {}
         for obj_id in spec.object_ids:
@@ -348,7 +360,9 @@ class SimWorld:
             for i in ids
         ]
         poses = np.array([self.pose(i) for i in ids]).reshape(-1, 4, 4)
-        with SceneRenderer(objects, poses, TABLE_RGBA) as renderer:
+        fixtures = spec.fixtures if spec.fixtures is not None and spec.fixtures.boxes else None
+        look = RenderLook(fixtures=fixtures) if fixtures is not None else None  # flat colours, label 0
+        with SceneRenderer(objects, poses, TABLE_RGBA, look=look) as renderer:
             shot = renderer.render(spec.camera_pose, spec.intrinsics, rng)
         depth = add_depth_noise(shot.depth, spec.intrinsics, rng, self.config.noise)
         points = depth_to_points(depth, spec.intrinsics)
@@ -379,7 +393,11 @@ class SimWorld:
     def sweep_is_free(self, grasp: GraspSet) -> bool:
         """Whether the first grasp (camera frame) passes the gripper's exact kinematic sweep now (the
         ground-truth collision test; the gripper is parked again afterwards)."""
-        obstacles = {self.table: "the table", **{b: f"object {i}" for i, b in self.bodies.items()}}
+        obstacles = {
+            self.table: "the table",
+            **{b: f"the fixture {name}" for b, name in self.fixture_bodies.items()},
+            **{b: f"object {i}" for i, b in self.bodies.items()},
+        }
         try:
             return self.gripper.sweep(self._sim_grasp(grasp), obstacles) is None
         finally:
@@ -389,7 +407,12 @@ class SimWorld:
         """Execute the first grasp of ``grasp`` (camera frame): lifted objects are taken out of the scene,
         the rest settles. Returns the outcome and the ids of objects that left the table meanwhile."""
         outcome = self.gripper.execute(
-            self._sim_grasp(grasp), dict(self.bodies), self.table, target, park=False
+            self._sim_grasp(grasp),
+            dict(self.bodies),
+            self.table,
+            target,
+            park=False,
+            fixtures=self.fixture_bodies,
         )
         self.remove(outcome.held_ids)
         self.gripper.park()

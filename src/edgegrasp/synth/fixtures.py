@@ -13,15 +13,21 @@ colour; metal fixtures can be shiny (a baked reflection band and missing depth).
 from its own generator, seeded by one draw of the scene's, so it never shifts the geometry draws.
 
 Frames: a fixture's pose is box frame → table frame (table top z = 0, z up), metres.
+
+Every scene's fixtures are saved beside its files (``scenes/scene_XXXX/fixtures.json``,
+:func:`write_scene_fixtures`): their geometry and flat colours, which ``simgrasp`` replays.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from edgegrasp.errors import DatasetError
 from edgegrasp.geometry.rotations import make_transform
 from edgegrasp.synth.appearance import FIXTURE_FLAT_KIND, AppearanceConfig
 from edgegrasp.synth.textures import (
@@ -33,6 +39,7 @@ from edgegrasp.synth.textures import (
     random_color,
     sheen,
 )
+from edgegrasp.utils.atomic import write_text_atomic
 
 WALL_HALF_WIDTH = 1.0
 """Half width of a wall behind the table, m."""
@@ -299,3 +306,91 @@ def sample_fixtures(rng: np.random.Generator, cfg: AppearanceConfig) -> SceneFix
         pose = _yaw(a + np.pi / 2, (d * np.cos(a), d * np.sin(a), z))
         boxes.append(looked((WALL_HALF_WIDTH, WALL_HALF_THICKNESS, WALL_HALF_HEIGHT), pose, "wall"))
     return SceneFixtures(tuple(boxes), is_bin, half, floor)
+
+
+FIXTURES_FILE = "fixtures.json"
+"""Per scene folder (``scenes/scene_XXXX/``): the scene's fixtures as geometry, so the simulator can replay
+bins and walls. graspnetAPI's loaders read fixed file names only and ignore it."""
+FIXTURES_FORMAT = 1
+"""Version of the ``fixtures.json`` layout."""
+FIXTURE_KINDS = ("bin_wall", "plate", "box", "wall")
+
+
+def fixtures_to_dict(fixtures: SceneFixtures) -> dict:
+    """The fixtures' geometry as JSON-ready data (half extents and box → table poses in metres, the flat
+    colour, the kind); the looks' textures are not kept (a replay draws the flat colour)."""
+    return {
+        "format": FIXTURES_FORMAT,
+        "frame": "table (z up, table top z = 0), metres",
+        "is_bin": bool(fixtures.is_bin),
+        "table_half_extent": float(fixtures.table_half_extent),
+        "floor_depth": None if fixtures.floor_depth is None else float(fixtures.floor_depth),
+        "boxes": [
+            {
+                "kind": b.kind,
+                "half_extents": [float(v) for v in b.half_extents],
+                "pose": np.asarray(b.pose, np.float64).tolist(),
+                "rgba": [float(v) for v in b.rgba],
+            }
+            for b in fixtures.boxes
+        ],
+    }
+
+
+def fixtures_from_dict(data: dict, where: str = "fixtures") -> SceneFixtures:
+    """Inverse of :func:`fixtures_to_dict` (geometry and flat colours; ``look`` None).
+
+    Raises:
+        ValueError: a field is missing or malformed (named with ``where``).
+    """
+    try:
+        if data.get("format") != FIXTURES_FORMAT:
+            raise ValueError(f"format {data.get('format')!r}, expected {FIXTURES_FORMAT}")
+        boxes = []
+        for k, b in enumerate(data["boxes"]):
+            ext = tuple(float(v) for v in b["half_extents"])
+            pose = np.asarray(b["pose"], np.float64)
+            rgba = tuple(float(v) for v in b["rgba"])
+            if len(ext) != 3 or not all(np.isfinite(ext)) or min(ext) <= 0:
+                raise ValueError(f"box {k}: half_extents must be 3 finite values > 0 m, got {ext}")
+            if pose.shape != (4, 4) or not np.isfinite(pose).all():
+                raise ValueError(f"box {k}: pose must be a finite 4 x 4 matrix, got shape {pose.shape}")
+            if len(rgba) != 4 or b["kind"] not in FIXTURE_KINDS:
+                raise ValueError(f"box {k}: rgba must have 4 values and kind be one of {FIXTURE_KINDS}")
+            boxes.append(BoxFixture(ext, pose, rgba, str(b["kind"])))
+        floor = data["floor_depth"]
+        return SceneFixtures(
+            tuple(boxes),
+            bool(data["is_bin"]),
+            float(data["table_half_extent"]),
+            None if floor is None else float(floor),
+        )
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ValueError(f"{where}: malformed fixtures ({type(exc).__name__}: {exc})") from None
+
+
+def write_scene_fixtures(scene_dir: str | Path, fixtures: SceneFixtures) -> Path:
+    """Write ``scene_dir/fixtures.json`` atomically; returns its path."""
+    path = Path(scene_dir) / FIXTURES_FILE
+    write_text_atomic(path, json.dumps(fixtures_to_dict(fixtures), indent=1))
+    return path
+
+
+def read_scene_fixtures(scene_dir: str | Path) -> SceneFixtures | None:
+    """The fixtures of a scene folder, or None when it has no ``fixtures.json`` (a dataset made before
+    fixtures were saved, or by another tool).
+
+    Raises:
+        DatasetError: the file is unreadable or malformed.
+    """
+    path = Path(scene_dir) / FIXTURES_FILE
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise DatasetError(f"{path}: unreadable ({exc})") from None
+    try:
+        return fixtures_from_dict(data, str(path))
+    except ValueError as exc:
+        raise DatasetError(str(exc)) from None

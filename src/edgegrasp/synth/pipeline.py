@@ -52,7 +52,7 @@ from edgegrasp.synth.appearance import (
     draw_table_texture,
 )
 from edgegrasp.synth.depth_noise import add_depth_noise
-from edgegrasp.synth.fixtures import SceneFixtures, sample_fixtures
+from edgegrasp.synth.fixtures import SceneFixtures, sample_fixtures, write_scene_fixtures
 from edgegrasp.synth.objects import LibraryEntry, MeshReport, build_library, clean_mesh, dense_mesh
 from edgegrasp.synth.png import write_rgb_fast
 from edgegrasp.synth.presets import SPLIT_OBJECTS, SynthConfig
@@ -238,6 +238,7 @@ def make_scene(
         "total_s": t_end - t0,
         "collision_free_grasps": int(sum((~c).sum() for c in collisions)),
     }
+    write_scene_fixtures(writer.layout.scene_dir(plan.scene_id), fixtures)  # what simgrasp replays
     write_text_atomic(scene_marker(root_path, plan.scene_id), json.dumps(timings, indent=1))
     return timings
 
