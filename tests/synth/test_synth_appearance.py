@@ -870,3 +870,27 @@ def test_close_bin_walls_only_turn_free_grasps_into_colliding_ones():
     assert not (free["far"] & ~free["none"]).any() and not (free["close"] & ~free["far"]).any()
     assert (free["none"] & ~free["close"]).sum() > 0.1 * free["none"].sum()  # close walls block many
     assert free["close"].sum() > 0  # ...but not every grasp (straight down between the walls)
+
+
+def test_fixtures_are_saved_and_a_resume_restores_a_missing_file(datasets):
+    """Every random-look scene saves its fixtures (what simgrasp replays); the file is the scene's own
+    draw (``scene_fixtures``), and rerunning the command on a dataset that lacks it (made before it was
+    written) writes it back byte for byte without rendering a scene again."""
+    from edgegrasp.synth.fixtures import FIXTURES_FILE, fixtures_to_dict, read_scene_fixtures
+    from edgegrasp.synth.pipeline import scene_fixtures
+
+    rnd, _ = datasets
+    ds = GraspNetDataset(rnd)
+    kinds = []
+    for scene_id in ds.scenes_on_disk():
+        saved = read_scene_fixtures(ds.layout.scene_dir(scene_id))
+        assert saved is not None
+        drawn = fixtures_to_dict(scene_fixtures(RANDOM_TINY, scene_id))
+        assert fixtures_to_dict(saved) == drawn
+        kinds += [b.kind for b in saved.boxes]
+    assert kinds, "the tiny random scenes have no fixture at all"
+    path = ds.layout.scene_dir(0) / FIXTURES_FILE
+    before = path.read_bytes()
+    path.unlink()
+    summary = run_synth(rnd, RANDOM_TINY, progress=False)
+    assert summary.scenes_made == 0 and path.read_bytes() == before

@@ -52,7 +52,7 @@ from edgegrasp.synth.appearance import (
     draw_table_texture,
 )
 from edgegrasp.synth.depth_noise import add_depth_noise
-from edgegrasp.synth.fixtures import SceneFixtures, sample_fixtures, write_scene_fixtures
+from edgegrasp.synth.fixtures import FIXTURES_FILE, SceneFixtures, sample_fixtures, write_scene_fixtures
 from edgegrasp.synth.objects import LibraryEntry, MeshReport, build_library, clean_mesh, dense_mesh
 from edgegrasp.synth.png import write_rgb_fast
 from edgegrasp.synth.presets import SPLIT_OBJECTS, SynthConfig
@@ -210,7 +210,7 @@ def make_scene(
         for i, c in cleans.items()
     }
     scene_rng = np.random.default_rng(_seed(config.seed, _STREAM_SCENE_LOOK, plan.scene_id))
-    fixtures = sample_fixtures(scene_rng, config.appearance)
+    fixtures = sample_fixtures(scene_rng, config.appearance)  # the stream's first draw: scene_fixtures
     settled, obj_ids, obj_poses = _settle(config, plan, physics, fixtures)
     t_physics = time.perf_counter()
 
@@ -495,6 +495,26 @@ def write_or_reuse_render_mesh(root: Path, obj_id: int, clean) -> RenderMesh:
     return write_render_mesh(clean, path)
 
 
+def scene_fixtures(config: SynthConfig, scene_id: int) -> SceneFixtures:
+    """The fixtures ``make_scene`` draws for a scene: the first draw of its look stream, so a dataset
+    made before ``fixtures.json`` was written gets its scenes' fixtures back without rendering again."""
+    return sample_fixtures(
+        np.random.default_rng(_seed(config.seed, _STREAM_SCENE_LOOK, scene_id)), config.appearance
+    )
+
+
+def restore_missing_fixtures(root: Path, writer: GraspNetWriter, config: SynthConfig, plans) -> int:
+    """Write ``fixtures.json`` for finished scenes without one (datasets made before it existed);
+    returns how many were written."""
+    written = 0
+    for plan in plans:
+        scene_dir = writer.layout.scene_dir(plan.scene_id)
+        if scene_marker(root, plan.scene_id).is_file() and not (scene_dir / FIXTURES_FILE).is_file():
+            write_scene_fixtures(scene_dir, scene_fixtures(config, plan.scene_id))
+            written += 1
+    return written
+
+
 def _seed(*parts: int) -> list[int]:
     return [int(p) for p in parts]
 
@@ -771,6 +791,9 @@ def _run_claimed(
     )
     t1 = time.perf_counter()
     todo_scenes = [p for p in plans if not scene_marker(root, p.scene_id).is_file()]
+    restored = restore_missing_fixtures(root, writer, config, plans)
+    if restored:
+        log.info("fixtures.json restored for %d finished scene(s) made before it was written", restored)
     scene_results = run_items(
         make_scene,
         [(str(root), config.camera, config, library, p) for p in todo_scenes],
