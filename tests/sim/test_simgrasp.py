@@ -49,7 +49,11 @@ def test_oracle_clutter_removal_end_to_end_and_resume(sim_dataset, tmp_path):
     data = json.loads((out / "report.json").read_text())
     scene = data["scenes"][0]
     assert scene["mode"] == "clutter" and len(scene["attempts"]) >= 1
-    assert data["summary"]["pooled_sr"] >= 0.5, data["summary"]  # the upper bound grasps most objects
+    summary = data["summary"]
+    assert summary["pooled_sr"] >= 0.5, summary  # the upper bound grasps most objects
+    lo, hi = summary["pooled_sr_ci95"]  # Wilson: around the pooled SR, inside [0, 1]
+    assert 0.0 <= lo <= summary["pooled_sr"] <= hi <= 1.0 and hi - lo > 0
+    assert "| Pooled |" in report and f"[{100 * lo:.1f}, {100 * hi:.1f}]" in report
     assert (out / "contact_sheet.png").is_file()
     assert all((out / a["image"]).is_file() for a in scene["attempts"])
     scene_json = out / "scenes" / f"scene_{scene['scene_id']:04d}.json"

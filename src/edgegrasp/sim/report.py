@@ -3,7 +3,7 @@ contact sheet of every attempt (``contact_sheet.png``), plus each attempt's pict
 
 Table layout (paper Tables IV / V): ``Scene | Number of objects | Attempt | SR | CR`` per scene and an
 ``Average`` row (means over the scenes, as the paper's), then a ``Pooled`` row (Σ successes / Σ attempts,
-Σ successes / Σ objects) and the failure reasons.
+Σ successes / Σ objects, each with its 95 % Wilson score interval) and the failure reasons.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from edgegrasp.sim.episode import Choice, EpisodeResult
 from edgegrasp.sim.gripper import FAILURE_REASONS, GraspOutcome
 from edgegrasp.sim.world import Observation
 from edgegrasp.utils.atomic import write_text_atomic
+from edgegrasp.utils.stats import wilson_interval
 
 THUMB_WIDTH = 320
 """Width of an attempt's picture, px."""
@@ -93,6 +94,8 @@ def summary(results: list[EpisodeResult]) -> dict:
         "objects": objects,
         "pooled_sr": successes / attempts if attempts else 0.0,
         "pooled_cr": min(1.0, successes / objects) if objects else 0.0,
+        "pooled_sr_ci95": list(wilson_interval(successes, attempts)),
+        "pooled_cr_ci95": list(wilson_interval(min(successes, objects), objects)),
         "failures": {k: int(reasons.get(k, 0)) for k in FAILURE_REASONS},
         "left_table": int(sum(len(r.left_table) for r in results)),
         "mean_wall_s": float(np.mean([r.wall_s for r in results])),
@@ -101,6 +104,10 @@ def summary(results: list[EpisodeResult]) -> dict:
 
 def _pct(x: float) -> str:
     return f"{100 * x:.2f}%"
+
+
+def _ci(interval) -> str:
+    return f"[{100 * interval[0]:.1f}, {100 * interval[1]:.1f}]"
 
 
 def markdown(results: list[EpisodeResult], header: dict) -> str:
@@ -122,7 +129,9 @@ def markdown(results: list[EpisodeResult], header: dict) -> str:
             f"{_pct(s['mean_sr'])} | {_pct(s['mean_cr'])} |"
         )
         lines.append(
-            f"| Pooled | {s['objects']} | {s['attempts']} | {_pct(s['pooled_sr'])} | {_pct(s['pooled_cr'])} |"
+            f"| Pooled | {s['objects']} | {s['attempts']} "
+            f"| {_pct(s['pooled_sr'])} {_ci(s['pooled_sr_ci95'])} "
+            f"| {_pct(s['pooled_cr'])} {_ci(s['pooled_cr_ci95'])} |"
         )
         failures = ", ".join(f"{k} {v}" for k, v in s["failures"].items())
         lines += [
@@ -134,7 +143,8 @@ def markdown(results: list[EpisodeResult], header: dict) -> str:
         lines += [
             "SR = successful attempts / attempts; CR = successful attempts / objects (targets in "
             "ordered grasping), as in the paper. Average = mean over scenes (the paper's row); "
-            "Pooled = sums over all scenes."
+            "Pooled = sums over all scenes, with its 95 % Wilson score interval in brackets (attempts "
+            "counted as independent trials)."
         ]
     return "\n".join(lines) + "\n"
 
