@@ -254,7 +254,7 @@ def test_sigterm_stops_the_study_and_keeps_the_time_of_the_stage_in_progress(tmp
     import signal
     import time
 
-    from edgegrasp.study.runner import RunState
+    from edgegrasp.study.state import RunState
 
     dataset = write_box_dataset(tmp_path / "data", frames=2)
     cfg = _cfg(dataset, variants=["gsnet"])

@@ -5,6 +5,7 @@
 """
 
 from edgegrasp.study.config import StudyConfig, load_study_config
-from edgegrasp.study.runner import StudyError, run_study
+from edgegrasp.study.runner import run_study
+from edgegrasp.study.state import StudyError
 
 __all__ = ["StudyConfig", "StudyError", "load_study_config", "run_study"]

@@ -32,8 +32,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from edgegrasp.errors import EdgeGraspError, InputError
+from edgegrasp.errors import InputError
 from edgegrasp.study.config import StudyConfig, check_dataset
+from edgegrasp.study.state import RunState, StudyError, StudyPaths
+from edgegrasp.study.tables import collect_results, write_outputs
 from edgegrasp.utils.atomic import write_text_atomic
 from edgegrasp.utils.config import config_from_dict, dump_yaml, load_yaml
 
@@ -46,10 +48,6 @@ LOG_TAIL_LINES = 15
 
 Launcher = Callable[[Sequence[str], Path], int]
 """Runs ``edgegrasp ARGS`` with its output going to a log file; returns the exit code."""
-
-
-class StudyError(EdgeGraspError):
-    """A stage of the study failed; the message names the stage and its log."""
 
 
 def subprocess_launcher(args: Sequence[str], log: Path) -> int:
@@ -72,58 +70,6 @@ def subprocess_launcher(args: Sequence[str], log: Path) -> int:
                 child.kill()
                 child.wait()
             raise
-
-
-@dataclass
-class RunState:
-    """What is finished for one (variant, seed), persisted in ``state/<run>.json``.
-
-    Attributes:
-        train_done: the training run completed its budget.
-        train_s: wall time of the training commands, seconds (summed over resumes).
-        steps: optimizer steps of the finished run (from its last checkpoint).
-        dumped: test splits whose dump completed.
-    """
-
-    train_done: bool = False
-    train_s: float = 0.0
-    steps: int = 0
-    dumped: list[str] = field(default_factory=list)
-
-    @classmethod
-    def load(cls, path: Path) -> RunState:
-        if not path.is_file():
-            return cls()
-        try:
-            data = json.loads(path.read_text())
-            return cls(**data)
-        except (json.JSONDecodeError, TypeError) as exc:
-            raise StudyError(f"{path}: unreadable study state ({exc}); delete it to redo that run") from exc
-
-    def save(self, path: Path) -> None:
-        write_text_atomic(path, json.dumps(self.__dict__, indent=1, sort_keys=True) + "\n")
-
-
-@dataclass(frozen=True)
-class StudyPaths:
-    """Where one study keeps each of its parts (see the module docstring)."""
-
-    root: Path
-
-    def run(self, name: str) -> Path:
-        return self.root / "runs" / name
-
-    def dump(self, name: str) -> Path:
-        return self.root / "dumps" / name
-
-    def eval(self, name: str, split: str, edge: bool) -> Path:
-        return self.root / "evals" / name / (f"{split}_edge.json" if edge else f"{split}.json")
-
-    def state(self, name: str) -> Path:
-        return self.root / "state" / f"{name}.json"
-
-    def log(self, name: str, stage: str) -> Path:
-        return self.root / "logs" / f"{name}_{stage}.log"
 
 
 GROWABLE_KEYS = ("variants", "seeds", "splits")
@@ -293,8 +239,6 @@ def run_study(
         InputError: bad dataset folder or a config that differs from the study already in ``out``.
         StudyError: a stage failed (the message quotes its log).
     """
-    from edgegrasp.study.tables import collect_results, write_outputs
-
     check_dataset(cfg)
     root = Path(out)
     check_study_dir(cfg, root)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from edgegrasp.study.config import BASELINE_VARIANT, StudyConfig
-from edgegrasp.study.runner import RunState, StudyError, StudyPaths
+from edgegrasp.study.state import RunState, StudyError, StudyPaths
 from edgegrasp.utils.atomic import write_text_atomic
 
 METRICS = ("AP", "AP0.8", "AP0.4")
