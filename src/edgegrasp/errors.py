@@ -11,6 +11,11 @@ class InputError(EdgeGraspError, ValueError):
     """An argument has the wrong shape, dtype, units or value (NaN, negative width, ...)."""
 
 
+class ConfigError(InputError):
+    """A config field holds a value its dataclass rejects (out of range, at odds with another field); the
+    message names the field and the value. An ``InputError``, so a ``ValueError`` too."""
+
+
 class DatasetError(EdgeGraspError, FileNotFoundError):
     """A dataset file is missing or malformed; the message names the path."""
 

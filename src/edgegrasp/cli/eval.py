@@ -16,7 +16,7 @@ from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import InputError
 from edgegrasp.eval.edge import EDGE_PX
 from edgegrasp.eval.force_closure import NORMAL_METHOD
-from edgegrasp.eval.runner import EvalReport, EvalSettings, accuracy_path, evaluate_dump
+from edgegrasp.eval.runner import EvalSettings, accuracy_path, evaluate_dump, format_table
 from edgegrasp.utils.outputs import check_output_file
 
 SPLIT_CHOICES = ("test_seen", "test_similar", "test_novel", "test", "all", "train")
@@ -73,25 +73,6 @@ def parse_scene_ids(text: str, option: str = "--scenes") -> list[int]:
     if not out:
         raise InputError(f"{option}: no scene id in {text!r}")
     return list(dict.fromkeys(out))
-
-
-def format_table(report: EvalReport) -> str:
-    """Rows per split: frames scored and expected, AP, AP0.8, AP0.4 (percent), like the paper's Table I."""
-    title = "edge-only AP" if report.settings.edge_px is not None else "AP"
-    lines = [f"{'split':<14}{'frames':>8}{'of':>6}{title:>14}{'AP0.8':>9}{'AP0.4':>9}"]
-    for name, scenes in report.split_scenes().items():
-        s = report.summary(scenes)
-        lines.append(f"{name:<14}{s.num_frames:>8d}{report.expected_frames(scenes):>6d}"
-                     f"{s.ap:>14.2f}{s.ap08:>9.2f}{s.ap04:>9.2f}")
-    lines.append(f"scored {report.scored_frames()} of the {report.expected_frames()} frames of split "
-                 f"{report.split!r}")
-    if report.missing_ground_truth:
-        lines.append(f"({len(report.missing_ground_truth)} frame(s) have no ground truth in the dataset and "
-                     "were left out: --allow-missing; see missing_ground_truth in the JSON)")
-    missing = sum(f.status == "missing" for f in report.frames)
-    if missing:
-        lines.append(f"({missing} frame(s) had no dump file and count as zero)")
-    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
         return stop.exit_code
     if not main_process:
         return 0
-    print(f"trained {result.state.epoch} epoch(s), {result.state.step} steps -> {result.last_checkpoint}")
+    print(result.summary())
     for epoch, aps in sorted(result.validation.items()):
         print(f"epoch {epoch} validation: {json.dumps({s: round(r['AP'], 2) for s, r in aps.items()})}")
     return 0

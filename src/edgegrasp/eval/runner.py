@@ -527,3 +527,22 @@ def evaluate_dump(
         expected=expected,
         missing_ground_truth=tuple(missing),
     )
+
+
+def format_table(report: EvalReport) -> str:
+    """Rows per split: frames scored and expected, AP, AP0.8, AP0.4 (percent), like the paper's Table I."""
+    title = "edge-only AP" if report.settings.edge_px is not None else "AP"
+    lines = [f"{'split':<14}{'frames':>8}{'of':>6}{title:>14}{'AP0.8':>9}{'AP0.4':>9}"]
+    for name, scenes in report.split_scenes().items():
+        s = report.summary(scenes)
+        lines.append(f"{name:<14}{s.num_frames:>8d}{report.expected_frames(scenes):>6d}"
+                     f"{s.ap:>14.2f}{s.ap08:>9.2f}{s.ap04:>9.2f}")
+    lines.append(f"scored {report.scored_frames()} of the {report.expected_frames()} frames of split "
+                 f"{report.split!r}")
+    if report.missing_ground_truth:
+        lines.append(f"({len(report.missing_ground_truth)} frame(s) have no ground truth in the dataset and "
+                     "were left out: --allow-missing; see missing_ground_truth in the JSON)")
+    missing = sum(f.status == "missing" for f in report.frames)
+    if missing:
+        lines.append(f"({missing} frame(s) had no dump file and count as zero)")
+    return "\n".join(lines)

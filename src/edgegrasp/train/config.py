@@ -8,6 +8,7 @@ dotted path) overrides a field. The resolved config is stored in every checkpoin
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -279,9 +280,13 @@ def resolve_train_config(data: dict[str, Any]) -> TrainConfig:
     return config_from_dict(TrainConfig, data)
 
 
-def load_train_config(name_or_path: str | Path, overrides: list[str] | None = None) -> TrainConfig:
+def load_train_config(
+    name_or_path: str | Path, overrides: Mapping[str, Any] | Sequence[str] | None = None
+) -> TrainConfig:
     """``tiny`` / ``small`` / ``paper``, a registry model name (its size's preset with that model), or a
-    YAML file (optionally with ``base: <preset or model name>``), then ``a.b=value`` overrides."""
+    YAML file (optionally with ``base: <preset or model name>``), then the overrides: a nested mapping of
+    typed values (``{"optim": {"epochs": 3}}``, what a library caller passes) or the command line's
+    ``a.b=value`` strings (parsed as YAML scalars)."""
     text = str(name_or_path)
     if text.endswith((".yaml", ".yml")):
         data = load_yaml(name_or_path)
@@ -289,7 +294,9 @@ def load_train_config(name_or_path: str | Path, overrides: list[str] | None = No
         data = merge_dicts(_named_preset(base), data) if base else data
     else:
         data = _named_preset(text)
-    data = merge_dicts(data, parse_overrides(overrides or []))
+    if not isinstance(overrides, Mapping):
+        overrides = parse_overrides(list(overrides or []))
+    data = merge_dicts(data, overrides)
     return resolve_train_config(data)
 
 

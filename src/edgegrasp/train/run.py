@@ -24,8 +24,10 @@ import logging
 import os
 import random
 import signal
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -94,6 +96,10 @@ class FitResult:
     epoch_losses: dict[int, dict[str, float]] = field(default_factory=dict)
     epoch_diagnostics: dict[int, dict[str, float]] = field(default_factory=dict)
 
+    def summary(self) -> str:
+        """One line: the epochs and steps trained and the last checkpoint."""
+        return f"trained {self.state.epoch} epoch(s), {self.state.step} steps -> {self.last_checkpoint}"
+
 
 def init_distributed() -> DistInfo:
     """Join the process group when ``WORLD_SIZE`` > 1 (set by ``torchrun``)."""
@@ -161,9 +167,10 @@ def plot_loss_curve(csv_path: Path, png_path: Path) -> Path | None:
 
 
 def resolve_run_config(
-    cfg: TrainConfig | None, run_dir: Path, resume: bool, overrides: list[str]
+    cfg: TrainConfig | None, run_dir: Path, resume: bool, overrides: Mapping[str, Any] | Sequence[str] = ()
 ) -> TrainConfig:
-    """The config of a run: on ``resume`` the one stored in ``last.pt`` (plus ``overrides``), else ``cfg``.
+    """The config of a run: on ``resume`` the one stored in ``last.pt`` (plus ``overrides``: a nested
+    mapping of typed values or ``a.b=value`` strings), else ``cfg``.
 
     Raises:
         InputError: resuming without a checkpoint, or starting over an existing run.

@@ -9,6 +9,7 @@ Unknown keys are errors, so a typo fails at load time and names the full dotted 
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import types
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -16,7 +17,7 @@ from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_
 
 import yaml
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import ConfigError, InputError
 
 T = TypeVar("T")
 
@@ -134,8 +135,58 @@ def config_from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T
         kwargs[name] = _check_value(hints[name], value, f"{path}.{name}" if path else name)
     try:
         return cls(**kwargs)
+    except ConfigError as exc:  # keep the named error: only say where in the config it stands
+        raise ConfigError(f"config {path or cls.__name__}: {exc}") from exc
     except (TypeError, ValueError) as exc:
         raise InputError(f"config {path or cls.__name__}: {exc}") from exc
+
+
+def _bound_text(gt: float | None, ge: float | None, lt: float | None, le: float | None) -> str:
+    """``> 0``, ``≥ 1``, ``in (0, 1]``: the bounds of :func:`check_bounds` as its messages print them."""
+    low = (f"({gt:g}", gt) if gt is not None else (f"[{ge:g}", ge) if ge is not None else None
+    high = (f"{lt:g})", lt) if lt is not None else (f"{le:g}]", le) if le is not None else None
+    if low and high:
+        return f"in {low[0]}, {high[0]}"
+    parts = [f"> {gt:g}" if gt is not None else None, f"≥ {ge:g}" if ge is not None else None,
+             f"< {lt:g}" if lt is not None else None, f"≤ {le:g}" if le is not None else None]
+    return " and ".join(p for p in parts if p)
+
+
+def check_bounds(
+    name: str,
+    value: float | Sequence[float],
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+) -> None:
+    """The check of a number field in a config's ``__post_init__``: ``value`` (or every item of a tuple
+    ``value``) must be > ``gt``, ≥ ``ge``, < ``lt`` and ≤ ``le``, for each bound given. NaN meets no
+    bound; ``True`` / ``False`` are not numbers here.
+
+    Args:
+        name: the field as a user writes it (``optim.lr``), named in the message.
+        value: the number, or a tuple of numbers that must each meet the bounds.
+        gt, ge, lt, le: the bounds (at least one).
+    Raises:
+        ConfigError: ``"optim.lr must be > 0, got -1.0"``, ``"optim.lr_decay must be in (0, 1], got 2"``,
+            ``"input.image_std must be > 0 (each value), got (0.2, 0.0, 0.2)"``; a value that is no number
+            says so.
+    """
+    if gt is None and ge is None and lt is None and le is None:
+        raise TypeError("check_bounds: give at least one of gt, ge, lt, le")
+    is_seq = isinstance(value, Sequence) and not isinstance(value, str)
+    items = tuple(value) if is_seq else (value,)
+    bounds = _bound_text(gt, ge, lt, le)
+    for item in items:
+        if isinstance(item, bool) or not isinstance(item, numbers.Real):
+            raise ConfigError(f"{name} must be a number {bounds}, got {value!r}")
+        ok = ((gt is None or item > gt) and (ge is None or item >= ge)
+              and (lt is None or item < lt) and (le is None or item <= le))
+        if not ok:
+            each = " (each value)" if is_seq else ""
+            raise ConfigError(f"{name} must be {bounds}{each}, got {value}")
 
 
 def config_to_dict(obj: Any) -> Any:
