@@ -29,3 +29,14 @@ def test_no_library_module_imports_the_cli():
         if "cli" not in p.relative_to(PACKAGE).parts
     }
     assert not {k: v for k, v in offenders.items() if v}
+
+
+def test_no_library_module_names_the_cli_even_in_a_string():
+    """An ``edgegrasp.cli`` in a string (``python -m edgegrasp.cli.main`` run as a child, say) is a
+    dependency on the command line that no import shows; the library calls typed functions instead."""
+    offenders = [
+        str(p.relative_to(PACKAGE))
+        for p in PACKAGE.rglob("*.py")
+        if "cli" not in p.relative_to(PACKAGE).parts and "edgegrasp.cli" in p.read_text(encoding="utf-8")
+    ]
+    assert not offenders

@@ -47,6 +47,17 @@ def test_boundary_distance_and_band():
         edge_grasp_mask(pts, k, label, -1)
 
 
+def test_eval_settings_check_the_edge_band_once_for_every_caller():
+    from edgegrasp.errors import ConfigError
+    from edgegrasp.eval.edge import check_edge_px
+
+    assert EvalSettings(edge_px=0.0).edge_px == 0.0  # a band of 0 px (centres on a boundary pixel) is valid
+    with pytest.raises(ConfigError, match=r"EvalSettings.edge_px must be ≥ 0, got -1"):
+        EvalSettings(edge_px=-1.0)
+    with pytest.raises(ConfigError, match="study.edge_px must be ≥ 0, got nan"):
+        check_edge_px(float("nan"), "study.edge_px")
+
+
 def test_runner_edge_filter_equals_filtering_by_hand(primitive_scene, primitive_dataset, tmp_path):
     rows = np.stack([good_box_grasp(1.0), cylinder_offset_grasp(0.0, 0.9), cylinder_offset_grasp(0.025, 0.8)])
     array = to_camera(rows, primitive_scene.table_to_camera(0))

@@ -3,25 +3,25 @@ leaves untouched."""
 
 from __future__ import annotations
 
-import contextlib
 import json
+import pickle
+from dataclasses import replace
 
 import pytest
 
 from edgegrasp.cli.main import main
-from edgegrasp.errors import InputError
+from edgegrasp.errors import ConfigError, InputError
+from edgegrasp.eval.runner import EvalSettings
 from edgegrasp.study.config import StudyConfig, load_study_config
 from edgegrasp.study.runner import run_study, stage_count
+from edgegrasp.study.stages import DumpStage, EvalStage, TrainStage, run_stage
 from edgegrasp.study.tables import RunResult, Stat, aggregate, render_tables
-from edgegrasp.utils.config import config_from_dict
+from edgegrasp.train.config import load_train_config
+from edgegrasp.utils.config import apply_overrides, config_from_dict
 from train.box_graspnet import write_box_dataset
 
-
-def in_process_launcher(args, log) -> int:
-    """The stage's command in this process (no interpreter start-up); the library itself runs each
-    stage as a child process and never imports the command line."""
-    with open(log, "a") as out, contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
-        return main(list(args))
+in_process_launcher = run_stage
+"""The stages in this process (no interpreter start-up); the library runs each in a child process."""
 
 
 def _cfg(root, **kw) -> StudyConfig:
@@ -48,11 +48,28 @@ def _cfg(root, **kw) -> StudyConfig:
         ({"budget": {"epochs": 0}}, "epochs"),
         ({"budget": {"overrides": ["optim.lr"]}}, "key=value"),
         ({"dataset": ""}, "dataset is not set"),
+        ({"eval": {"edge_px": -1}}, "eval.edge_px must be ≥ 0, got -1"),
+        ({"eval": {"threads": 0}}, "eval.threads must be ≥ 1, got 0"),
+        ({"eval": {"depth_preference": 0}}, "depth_preference must be in"),
     ],
 )
 def test_bad_study_configs_name_the_field(tmp_path, change, message):
     with pytest.raises(InputError, match=message):
         _cfg(tmp_path, **change)
+
+
+def test_study_config_errors_are_config_errors_and_defaults_are_the_named_constants(tmp_path):
+    from edgegrasp.eval.edge import EDGE_PX
+    from edgegrasp.grasp.collision import COLLISION_THRESH
+    from edgegrasp.study.config import BudgetConfig, EvalSettings
+
+    with pytest.raises(ConfigError, match="budget.epochs must be ≥ 1, got 0"):
+        BudgetConfig(epochs=0)
+    with pytest.raises(ConfigError, match="variants is empty"):
+        StudyConfig(dataset=str(tmp_path), variants=())
+    assert EvalSettings().edge_px == EDGE_PX and EvalSettings().collision_thresh == COLLISION_THRESH
+    assert EvalSettings(edge_px=0).edge_px == 0  # eval accepts a band of 0 px, so the study does
+    assert EvalSettings(collision_thresh=-1).predictor_config().collision_thresh is None  # filter off
 
 
 def test_rows_follow_the_paper_and_budget_reaches_train(tmp_path):
@@ -61,9 +78,9 @@ def test_rows_follow_the_paper_and_budget_reaches_train(tmp_path):
         "gsnet_seed3", "gsnet_seed4", "edgegrasp_seed3", "edgegrasp_seed4"
     ]  # fmt: skip
     assert cfg.model_name("gsnet") == "gsnet_tiny"
-    overrides = cfg.budget.train_overrides(4)
-    assert "optim.epochs=1" in overrides and "loop.max_steps_per_epoch=1" in overrides
-    assert "loop.seed=4" in overrides
+    train = load_train_config(cfg.model_name("gsnet"), cfg.budget.train_overrides(4))
+    assert (train.optim.epochs, train.loop.max_steps_per_epoch, train.loop.seed) == (1, 1, 4)
+    assert train.data.val_splits == () and train.model_name == "gsnet_tiny"
     assert stage_count(cfg) == 4 * (1 + 3)  # train + dump, AP and edge AP of one split
 
 
@@ -162,13 +179,14 @@ def test_a_study_yaml_written_before_a_key_existed_still_matches(tmp_path):
     cfg = _cfg(dataset, variants=["gsnet"])
     calls = []
 
-    def recording(args, log):
-        calls.append(list(args))
-        return in_process_launcher(args, log)
+    def recording(stage, log):
+        calls.append(stage)
+        return in_process_launcher(stage, log)
 
     run_study(cfg, out, launcher=recording, progress=False)
-    (dump,) = [c for c in calls if c[0] == "dump"]
-    assert dump[dump.index("--depth-preference") + 1] == "1.0"  # the paper's decode for every row
+    assert all(pickle.loads(pickle.dumps(c)) == c for c in calls)  # what a child process is sent
+    (dump,) = [c for c in calls if isinstance(c, DumpStage)]
+    assert dump.predictor.depth_preference == 1.0  # the paper's decode for every row
     saved = (out / "study.yaml").read_text()
     assert "depth_preference: 1.0" in saved
     (out / "study.yaml").write_text(saved.replace("  depth_preference: 1.0\n", ""))  # an older version's file
@@ -182,13 +200,14 @@ def test_interrupted_training_resumes(tmp_path):
     out = tmp_path / "study"
     calls = []
 
-    def flaky(args, log):
-        calls.append(args[0])
-        if args[0] == "train" and "--resume" not in args:  # first run: stop after epoch 1
-            code = in_process_launcher([*args, "optim.epochs=1"], log)
+    def flaky(stage, log):
+        calls.append(type(stage).__name__)
+        if isinstance(stage, TrainStage) and not stage.resume:  # first run: stop after epoch 1
+            one_epoch = apply_overrides(stage.config, {"optim": {"epochs": 1}})
+            code = in_process_launcher(replace(stage, config=one_epoch), log)
             assert code == 0
             raise KeyboardInterrupt
-        return in_process_launcher(args, log)
+        return in_process_launcher(stage, log)
 
     with pytest.raises(KeyboardInterrupt):
         run_study(cfg, out, launcher=flaky, progress=False)
@@ -203,34 +222,71 @@ def test_interrupted_training_resumes(tmp_path):
 def test_interrupted_child_is_waited_for_and_stops_the_study(tmp_path, monkeypatch):
     """Ctrl-C while a stage runs: the child gets SIGINT and time to save; exit 130/143 is an interrupt."""
     import signal
-    import subprocess
 
-    from edgegrasp.study import runner
+    from edgegrasp.study import runner, stages
 
-    sent = []
+    sent, joins = [], []
 
     class Child:
+        pid, exitcode = 4242, None
+
         def __init__(self, *a, **k):
-            self.waits = 0
+            self.alive = False
 
-        def wait(self, timeout=None):
-            self.waits += 1
-            if self.waits == 1:
+        def start(self):
+            self.alive = True
+
+        def join(self, timeout=None):
+            joins.append(timeout)
+            if len(joins) == 1:
                 raise KeyboardInterrupt
-            return 130
+            self.alive, self.exitcode = False, 130
 
-        def send_signal(self, sig):
-            sent.append(sig)
+        def is_alive(self):
+            return self.alive
 
         def kill(self):
             raise AssertionError("the child stopped by itself; it must not be killed")
 
-    monkeypatch.setattr(subprocess, "Popen", Child)
+    class Context:
+        Process = Child
+
+    monkeypatch.setattr(stages, "SPAWN", Context)
+    monkeypatch.setattr(stages.os, "kill", lambda pid, sig: sent.append((pid, sig)))
+    stage = EvalStage("data", "dump", "test_seen", str(tmp_path / "r.json"), EvalSettings())
     with pytest.raises(KeyboardInterrupt):
-        runner.subprocess_launcher(["train"], tmp_path / "log")
-    assert sent == [signal.SIGINT]
+        stages.child_process_launcher(stage, tmp_path / "log")
+    assert sent == [(4242, signal.SIGINT)] and joins == [None, stages.CHILD_STOP_TIMEOUT_S]
     with pytest.raises(KeyboardInterrupt, match="interrupted"):
-        runner._launch(lambda args, log: 143, ["train"], tmp_path / "l2", "training x")
+        runner._launch(lambda stage, log: 143, stage, tmp_path / "l2", "training x")
+
+
+def test_a_stage_in_a_child_process_writes_its_log_and_exit_code(tmp_path):
+    """The real child: a fresh interpreter runs the typed stage; a named error is exit 2, in the log."""
+    from edgegrasp.study.stages import child_process_launcher
+
+    log = tmp_path / "eval.log"
+    stage = EvalStage(str(tmp_path), str(tmp_path / "no_dump"), "test_seen", str(tmp_path / "r.json"),
+                      EvalSettings())
+    assert child_process_launcher(stage, log) == 2
+    assert "error: dump folder not found" in log.read_text()
+    assert run_stage(stage, tmp_path / "inline.log") == 2  # the same in this process
+    assert (tmp_path / "inline.log").read_text() == log.read_text()
+
+
+def test_typed_budget_gives_the_config_the_command_line_gave(tmp_path):
+    """Before, the study passed the budget to ``edgegrasp train`` as text; the typed overrides give the
+    same TrainConfig, for a new run and for a resumed one."""
+    cfg = _cfg(tmp_path, budget={"epochs": 3, "steps_per_epoch": 6, "max_train_frames": 9,
+                                 "overrides": ["optim.lr=5e-4", "loop.seed=7"]})
+    text = ["optim.epochs=3", "loop.max_steps_per_epoch=6", "data.max_train_frames=9", "loop.seed=2",
+            "data.val_splits=[]", "optim.lr=5e-4", "loop.seed=7"]
+    typed = load_train_config("gsnet_tiny", cfg.budget.train_overrides(2))
+    assert typed == load_train_config("gsnet_tiny", text) and typed.loop.seed == 7
+    stored = load_train_config("gsnet_tiny")
+    assert apply_overrides(stored, cfg.budget.resume_overrides()) == apply_overrides(
+        stored, ["optim.epochs=3", "loop.max_steps_per_epoch=6"]
+    )
 
 
 def test_last_epoch_losses_reads_the_last_epoch_and_skips_a_torn_line(tmp_path):

@@ -22,11 +22,21 @@ from scipy.ndimage import distance_transform_edt
 
 from edgegrasp.errors import InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, points_to_pixels
+from edgegrasp.utils.config import check_bounds
 
 EDGE_PX = 10.0
 """Default edge band half-width, pixels (see the module docstring)."""
 BACKGROUND_LABEL = 0
 """Label value of background pixels in GraspNet label images (object id k is stored as k + 1)."""
+
+
+def check_edge_px(edge_px: float, name: str = "edge_px") -> None:
+    """The edge band's check, wherever a config or a call takes one: a number of pixels ≥ 0.
+
+    Raises:
+        ConfigError: ``edge_px`` is negative, NaN or not a number (the message names ``name``).
+    """
+    check_bounds(name, edge_px, ge=0)
 
 
 def boundary_pixels(label: np.ndarray) -> np.ndarray:
@@ -74,8 +84,7 @@ def edge_grasp_mask(
     Returns:
         (N,) bool; centres behind the camera or outside the image are not edge grasps.
     """
-    if not edge_px >= 0:
-        raise InputError(f"edge_grasp_mask: edge_px must be ≥ 0 pixels, got {edge_px}")
+    check_edge_px(edge_px, "edge_grasp_mask: edge_px")
     intrinsics.check_image(np.shape(label), "label image")
     t = np.asarray(translations, dtype=np.float64).reshape(-1, 3)
     if len(t) == 0:

@@ -32,7 +32,7 @@ from edgegrasp.data.graspnet import GraspNetDataset, dump_path
 from edgegrasp.data.images import read_label
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.eval.ap import APSummary, EvalObject, FrameScene, evaluate_frame
-from edgegrasp.eval.edge import edge_grasp_mask
+from edgegrasp.eval.edge import check_edge_px, edge_grasp_mask
 from edgegrasp.eval.force_closure import NORMAL_METHOD, ContactFinder, NormalMethod
 from edgegrasp.eval.model_points import TableGrid, voxel_sample_points
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL, EvalProtocol
@@ -127,6 +127,10 @@ class EvalSettings:
     pose_source: PoseSource = "meta"
     edge_px: float | None = None
     normal_method: NormalMethod = NORMAL_METHOD
+
+    def __post_init__(self) -> None:
+        if self.edge_px is not None:
+            check_edge_px(self.edge_px, "EvalSettings.edge_px")
 
 
 @dataclass(frozen=True)

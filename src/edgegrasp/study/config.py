@@ -12,10 +12,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import ConfigError, InputError
+from edgegrasp.eval.edge import EDGE_PX, check_edge_px
+from edgegrasp.grasp.collision import COLLISION_THRESH
 from edgegrasp.models.registry import SIZES, VARIANTS
-from edgegrasp.predictor_config import PAPER_DEPTH_PREFERENCE
-from edgegrasp.utils.config import config_from_dict, config_to_dict, load_yaml, merge_dicts
+from edgegrasp.predictor_config import PAPER_DEPTH_PREFERENCE, PredictorConfig
+from edgegrasp.utils.config import (
+    check_bounds,
+    config_from_dict,
+    config_to_dict,
+    load_yaml,
+    merge_dicts,
+    parse_overrides,
+)
 
 TEST_SPLITS = ("test_seen", "test_similar", "test_novel")
 """The splits of the paper's tables, in their column order."""
@@ -49,28 +58,27 @@ class BudgetConfig:
     overrides: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.epochs < 1:
-            raise ValueError(f"budget.epochs must be >= 1, got {self.epochs}")
-        if self.steps_per_epoch < 0 or self.max_train_frames < 0:
-            raise ValueError("budget.steps_per_epoch and budget.max_train_frames must be >= 0")
+        check_bounds("budget.epochs", self.epochs, ge=1)
+        check_bounds("budget.steps_per_epoch", self.steps_per_epoch, ge=0)
+        check_bounds("budget.max_train_frames", self.max_train_frames, ge=0)
         for item in self.overrides:
             if "=" not in item:
-                raise ValueError(f"budget.overrides: {item!r} is not key=value")
+                raise ConfigError(f"budget.overrides: {item!r} is not key=value")
 
-    def resume_overrides(self) -> list[str]:
-        """What ``edgegrasp train --resume`` is given: the step budget (the rest lives in the run)."""
-        return [f"optim.epochs={self.epochs}", f"loop.max_steps_per_epoch={self.steps_per_epoch}"]
+    def resume_overrides(self) -> dict[str, Any]:
+        """What a resumed run is continued to, as typed overrides of its stored config (the rest of
+        its config lives in the run): the step budget."""
+        return {"optim": {"epochs": self.epochs}, "loop": {"max_steps_per_epoch": self.steps_per_epoch}}
 
-    def train_overrides(self, seed: int) -> list[str]:
-        """The ``key=value`` list passed to ``edgegrasp train`` for one seed."""
-        return [
-            f"optim.epochs={self.epochs}",
-            f"loop.max_steps_per_epoch={self.steps_per_epoch}",
-            f"data.max_train_frames={self.max_train_frames}",
-            f"loop.seed={seed}",
-            "data.val_splits=[]",  # the study evaluates every split itself, once, after training
-            *self.overrides,
-        ]
+    def train_overrides(self, seed: int) -> dict[str, Any]:
+        """The typed overrides of a new run's preset for one seed (``load_train_config``): the budget, the
+        seed, no validation (the study evaluates every split itself, once, after training), then
+        :attr:`overrides`, which win."""
+        budget = merge_dicts(
+            self.resume_overrides(),
+            {"data": {"max_train_frames": self.max_train_frames, "val_splits": []}, "loop": {"seed": seed}},
+        )
+        return merge_dicts(budget, parse_overrides(self.overrides))
 
 
 @dataclass(frozen=True)
@@ -79,26 +87,33 @@ class EvalSettings:
 
     Attributes:
         edge_only: also score edge-only AP (Table III; needs the label images).
-        edge_px: the edge band of the edge-only AP, pixels (``edgegrasp eval --edge-px``).
-        collision_thresh: ``edgegrasp dump --collision-thresh`` (negative = no collision filter).
+        edge_px: the edge band of the edge-only AP, pixels ≥ 0 (``edgegrasp.eval.edge.EDGE_PX`` by default).
+        collision_thresh: the dump's collision filter, the largest occupied share of the gripper's voxels
+            (``edgegrasp.grasp.collision.COLLISION_THRESH`` by default; negative = no collision filter).
         threads: torch CPU threads of the dump (1 is often fastest on a busy machine).
-        depth_preference: ``edgegrasp dump --depth-preference``; the paper's argmax decode (1) by
-            default, so that the rows compare the networks as the paper does.
+        depth_preference: the dump's decode; the paper's argmax decode (1) by default, so that the rows
+            compare the networks as the paper does.
     """
 
     edge_only: bool = True
-    edge_px: float = 10.0
-    collision_thresh: float = 0.01
+    edge_px: float = EDGE_PX
+    collision_thresh: float = COLLISION_THRESH
     threads: int = 1
     depth_preference: float = PAPER_DEPTH_PREFERENCE
 
     def __post_init__(self) -> None:
-        if self.edge_px <= 0:
-            raise ValueError(f"eval.edge_px must be > 0, got {self.edge_px}")
-        if self.threads < 1:
-            raise ValueError(f"eval.threads must be >= 1, got {self.threads}")
-        if not 0 < self.depth_preference <= 1:
-            raise ValueError(f"eval.depth_preference must be in (0, 1], got {self.depth_preference}")
+        check_edge_px(self.edge_px, "eval.edge_px")  # eval's own check: what it accepts, the study does
+        check_bounds("eval.threads", self.threads, ge=1)
+        self.predictor_config()  # the predictor's own checks of the threshold and the decode
+
+    def predictor_config(self) -> PredictorConfig:
+        """The dump's predictor settings: every grasp (no top-k), the collision filter, the decode; the
+        rest at the predictor's defaults (NMS, the empty-table check)."""
+        return PredictorConfig(
+            top_k=None,
+            collision_thresh=None if self.collision_thresh < 0 else self.collision_thresh,
+            depth_preference=self.depth_preference,
+        )
 
 
 @dataclass(frozen=True)
@@ -113,7 +128,7 @@ class StudyConfig:
         splits: test splits (columns).
         budget: the training budget shared by every run.
         eval: dump and scoring settings.
-        device: ``edgegrasp train --device`` (``None``: CUDA when available).
+        device: the training device (``None``: CUDA when available); the dump runs on the CPU.
     """
 
     dataset: str = ""
@@ -127,20 +142,20 @@ class StudyConfig:
 
     def __post_init__(self) -> None:
         if not self.dataset:
-            raise ValueError("dataset is not set (a dataset root, or --dataset on the command line)")
+            raise ConfigError("dataset is not set (a dataset root, or --dataset on the command line)")
         if self.size not in SIZES:
-            raise ValueError(f"size {self.size!r} is not one of {list(SIZES)}")
+            raise ConfigError(f"size {self.size!r} is not one of {list(SIZES)}")
         unknown = [v for v in self.variants if v not in VARIANTS]
         if unknown:
-            raise ValueError(f"unknown variant(s) {unknown}; registered: {list(VARIANTS)}")
+            raise ConfigError(f"unknown variant(s) {unknown}; registered: {list(VARIANTS)}")
         for name, values in (("variants", self.variants), ("seeds", self.seeds), ("splits", self.splits)):
             if not values:
-                raise ValueError(f"{name} is empty")
+                raise ConfigError(f"{name} is empty")
             if len(set(values)) != len(values):
-                raise ValueError(f"{name} has repeats: {list(values)}")
+                raise ConfigError(f"{name} has repeats: {list(values)}")
         bad = [s for s in self.splits if s not in TEST_SPLITS]
         if bad:
-            raise ValueError(f"split(s) {bad} are not test splits {list(TEST_SPLITS)}")
+            raise ConfigError(f"split(s) {bad} are not test splits {list(TEST_SPLITS)}")
 
     @property
     def ordered_variants(self) -> list[str]:

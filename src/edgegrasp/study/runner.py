@@ -3,29 +3,27 @@
 Layout of ``STUDY_DIR``::
 
     study.yaml                 the resolved config (a rerun with another config is refused)
-    runs/<variant>_seed<s>/    edgegrasp train run folders (checkpoints, scalars, loss curve)
-    dumps/<variant>_seed<s>/   edgegrasp dump folders (every split of the study)
+    runs/<variant>_seed<s>/    training run folders (checkpoints, scalars, loss curve)
+    dumps/<variant>_seed<s>/   dump folders (every split of the study)
     evals/<variant>_seed<s>/   <split>.json (AP) and <split>_edge.json (edge-only AP)
     state/<variant>_seed<s>.json  which stages finished, training wall time and steps
-    logs/<variant>_seed<s>_<stage>.log  what each command printed
+    logs/<variant>_seed<s>_<stage>.log  what each stage printed and logged
     results.json, tables.md, ap_chart.png
 
-Every stage is one ``edgegrasp`` command (a subprocess by default, so that a long study holds no
-memory between runs and one crash costs one stage). Each is skipped when its output is complete and
-resumed when it is not: ``train --resume`` continues a run from its last checkpoint, ``dump`` skips the
-frames it has, an evaluation JSON is written atomically. Rerunning a finished study runs nothing and
-rewrites the same tables.
+Every stage is a typed call of the library function the command line calls too (:mod:`edgegrasp.study.
+stages`), in a child process by default, so that a long study holds no memory between runs and one
+crash costs one stage. Each is skipped when its output is complete and resumed when it is not: a
+training run continues from its last checkpoint, a dump skips the frames it has, an evaluation JSON is
+written atomically. Rerunning a finished study runs nothing and rewrites the same tables.
 """
 
 from __future__ import annotations
 
 import json
 import signal
-import subprocess
-import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,43 +31,22 @@ from pathlib import Path
 from tqdm import tqdm
 
 from edgegrasp.errors import InputError
+from edgegrasp.eval.runner import EvalSettings as ScoringSettings
+from edgegrasp.models.checkpoint import read_checkpoint
 from edgegrasp.study.config import StudyConfig, check_dataset
+from edgegrasp.study.stages import DumpStage, EvalStage, Launcher, Stage, TrainStage, child_process_launcher
 from edgegrasp.study.state import RunState, StudyError, StudyPaths
 from edgegrasp.study.tables import collect_results, write_outputs
+from edgegrasp.train.checkpoint import LAST
+from edgegrasp.train.config import load_train_config
+from edgegrasp.train.run import CHECKPOINT_DIR, resolve_run_config
 from edgegrasp.utils.atomic import write_text_atomic
 from edgegrasp.utils.config import config_from_dict, dump_yaml, load_yaml
 
-CHILD_STOP_TIMEOUT_S = 120.0
-"""How long an interrupted stage may take to stop by itself (a training step, its checkpoint)."""
 INTERRUPTED_EXIT_CODES = (130, 143)
-"""Exit codes of a command stopped by SIGINT / SIGTERM: the study stops as interrupted, not failed."""
+"""Exit codes of a stage stopped by SIGINT / SIGTERM: the study stops as interrupted, not failed."""
 LOG_TAIL_LINES = 15
-"""Lines of a failed command's log quoted in the error."""
-
-Launcher = Callable[[Sequence[str], Path], int]
-"""Runs ``edgegrasp ARGS`` with its output going to a log file; returns the exit code."""
-
-
-def subprocess_launcher(args: Sequence[str], log: Path) -> int:
-    """``python -m edgegrasp.cli.main ARGS`` in a child process, stdout and stderr into ``log``.
-
-    On Ctrl-C the child is given ``CHILD_STOP_TIMEOUT_S`` to stop by itself (``train`` finishes its
-    step and saves there) before it is killed; then the interrupt goes on up.
-    """
-    with open(log, "a") as out:
-        child = subprocess.Popen(
-            [sys.executable, "-m", "edgegrasp.cli.main", *args], stdout=out, stderr=subprocess.STDOUT
-        )
-        try:
-            return child.wait()
-        except KeyboardInterrupt:
-            child.send_signal(signal.SIGINT)  # a terminal's Ctrl-C reached it already: one request
-            try:
-                child.wait(timeout=CHILD_STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                child.kill()
-                child.wait()
-            raise
+"""Lines of a failed stage's log quoted in the error."""
 
 
 GROWABLE_KEYS = ("variants", "seeds", "splits")
@@ -106,53 +83,55 @@ def check_study_dir(cfg: StudyConfig, root: Path) -> None:
     write_text_atomic(saved_path, dump_yaml(current))
 
 
-def _launch(launcher: Launcher, args: Sequence[str], log: Path, stage: str) -> None:
+def _launch(launcher: Launcher, stage: Stage, log: Path, what: str) -> None:
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "a") as out:
-        out.write(f"$ edgegrasp {' '.join(args)}\n")
-    code = launcher(args, log)
+        out.write(f"== {stage.describe()}\n")
+    code = launcher(stage, log)
     if code in INTERRUPTED_EXIT_CODES:
-        raise KeyboardInterrupt(f"{stage} was interrupted (exit {code})")
+        raise KeyboardInterrupt(f"{what} was interrupted (exit {code})")
     if code != 0:
         tail = "\n".join(log.read_text(errors="replace").splitlines()[-LOG_TAIL_LINES:])
-        raise StudyError(f"{stage} failed (exit {code}); log {log}:\n{tail}")
+        raise StudyError(f"{what} failed (exit {code}); log {log}:\n{tail}")
 
 
 def _checkpoint_steps(path: Path) -> int:
-    from edgegrasp.models.checkpoint import read_checkpoint
-
     return int(read_checkpoint(path)["state"]["step"])
 
 
 @dataclass
 class StudyRunner:
-    """Runs the stages of one study in order; each ``run_*`` method skips finished work."""
+    """Runs the stages of one study in order; each method skips finished work."""
 
     cfg: StudyConfig
     paths: StudyPaths
-    launcher: Launcher = subprocess_launcher
+    launcher: Launcher = child_process_launcher
     ran: list[str] = field(default_factory=list)
     """Stages this call actually ran (empty on a rerun of a finished study)."""
+
+    def train_stage(self, variant: str, seed: int, name: str) -> TrainStage:
+        """A new run of the variant's preset under the study's budget, or the continuation of the run
+        already in the folder to that budget."""
+        run_dir = self.paths.run(name)
+        resume = (run_dir / CHECKPOINT_DIR / LAST).is_file()
+        if resume:
+            config = resolve_run_config(None, run_dir, True, self.cfg.budget.resume_overrides())
+        else:
+            config = load_train_config(self.cfg.model_name(variant), self.cfg.budget.train_overrides(seed))
+        return TrainStage(config, self.cfg.dataset, str(run_dir), resume=resume, device=self.cfg.device)
 
     def train(self, variant: str, seed: int, name: str, state: RunState) -> None:
         if state.train_done:
             return
-        run_dir = self.paths.run(name)
-        args = ["train", "--dataset", self.cfg.dataset, "--out", str(run_dir), "--no-progress"]
-        if self.cfg.device:
-            args += ["--device", self.cfg.device]
-        if (run_dir / "checkpoints" / "last.pt").is_file():  # continue to this study's budget
-            args += ["--resume", *self.cfg.budget.resume_overrides()]
-        else:
-            args += ["--config", self.cfg.model_name(variant), *self.cfg.budget.train_overrides(seed)]
+        stage = self.train_stage(variant, seed, name)
         start = time.perf_counter()
         try:
-            _launch(self.launcher, args, self.paths.log(name, "train"), f"training {name}")
+            _launch(self.launcher, stage, self.paths.log(name, "train"), f"training {name}")
         finally:  # an interrupted run keeps the time it spent, for the resumed total
             state.train_s += time.perf_counter() - start
             state.save(self.paths.state(name))
         state.train_done = True
-        state.steps = _checkpoint_steps(run_dir / "checkpoints" / "last.pt")
+        state.steps = _checkpoint_steps(self.paths.run(name) / CHECKPOINT_DIR / LAST)
         state.save(self.paths.state(name))
         self.ran.append(f"train {name}")
 
@@ -160,14 +139,15 @@ class StudyRunner:
         if split in state.dumped:
             return
         ev = self.cfg.eval
-        args = [
-            "dump", "--dataset", self.cfg.dataset, "--split", split,
-            "--checkpoint", str(self.paths.run(name) / "checkpoints" / "last.pt"),
-            "--threads", str(ev.threads), "--collision-thresh", str(ev.collision_thresh),
-            "--depth-preference", str(ev.depth_preference),
-            "--out", str(self.paths.dump(name)), "--no-progress",
-        ]  # fmt: skip
-        _launch(self.launcher, args, self.paths.log(name, f"dump_{split}"), f"dump {name} {split}")
+        stage = DumpStage(
+            checkpoint=str(self.paths.run(name) / CHECKPOINT_DIR / LAST),
+            dataset=self.cfg.dataset,
+            split=split,
+            out=str(self.paths.dump(name)),
+            predictor=ev.predictor_config(),
+            threads=ev.threads,
+        )
+        _launch(self.launcher, stage, self.paths.log(name, f"dump_{split}"), f"dump {name} {split}")
         state.dumped.append(split)
         state.save(self.paths.state(name))
         self.ran.append(f"dump {name} {split}")
@@ -177,15 +157,11 @@ class StudyRunner:
         if _valid_json(out):
             return
         out.parent.mkdir(parents=True, exist_ok=True)
-        args = [
-            "eval", "--dataset", self.cfg.dataset, "--dump", str(self.paths.dump(name)),
-            "--split", split, "--out", str(out), "--no-progress",
-        ]  # fmt: skip
-        if edge:
-            args += ["--edge-only", "--edge-px", str(self.cfg.eval.edge_px)]
-        stage = f"eval_{split}{'_edge' if edge else ''}"
-        _launch(self.launcher, args, self.paths.log(name, stage), f"{stage} {name}")
-        self.ran.append(f"{stage} {name}")
+        settings = ScoringSettings(edge_px=self.cfg.eval.edge_px if edge else None)
+        stage = EvalStage(self.cfg.dataset, str(self.paths.dump(name)), split, str(out), settings)
+        what = f"eval_{split}{'_edge' if edge else ''}"
+        _launch(self.launcher, stage, self.paths.log(name, what), f"{what} {name}")
+        self.ran.append(f"{what} {name}")
 
 
 @contextmanager
@@ -218,7 +194,7 @@ def _valid_json(path: Path) -> bool:
 
 
 def stage_count(cfg: StudyConfig) -> int:
-    """Commands a study runs from scratch: per run, train + a dump and 1-2 evaluations per split."""
+    """Stages a study runs from scratch: per run, train + a dump and 1-2 evaluations per split."""
     per_split = 2 + int(cfg.eval.edge_only)
     return len(cfg.run_names()) * (1 + per_split * len(cfg.splits))
 
@@ -227,10 +203,15 @@ def run_study(
     cfg: StudyConfig,
     out: str | Path,
     *,
-    launcher: Launcher = subprocess_launcher,
+    launcher: Launcher = child_process_launcher,
     progress: bool = True,
 ) -> tuple[Path, list[str]]:
     """Run (or continue) the study in ``out`` and write its tables.
+
+    With the default launcher every stage runs in a ``spawn`` child process, which imports the
+    caller's main module again: a script calling this needs ``if __name__ == "__main__":`` (as any
+    ``multiprocessing`` program does; the ``edgegrasp`` command has it). ``launcher=run_stage``
+    (:mod:`edgegrasp.study.stages`) runs the stages in this process instead.
 
     Returns:
         (path of tables.md, the stages run by this call — empty when everything was done already).
