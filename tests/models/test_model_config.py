@@ -80,6 +80,26 @@ def test_inconsistent_variant_switches_fail_at_load():
         config_from_dict(FusionConfig, {"window_size": 4})
 
 
+def test_bad_model_fields_are_config_errors_naming_field_and_value():
+    from edgegrasp.errors import ConfigError
+    from edgegrasp.models.config import HeadsConfig, InputConfig, PointEncoderConfig
+
+    with pytest.raises(ConfigError, match="input.num_points must be > 0, got 0"):
+        InputConfig(num_points=0)
+    with pytest.raises(ConfigError, match=r"input.image_std must be > 0 \(each value\), got \(0.2, 0.0"):
+        InputConfig(image_std=(0.2, 0.0, 0.2))
+    with pytest.raises(ConfigError, match="point.planes"):
+        PointEncoderConfig(planes=(32, 64, 128, 256, 192, 192, 192, -1))
+    with pytest.raises(ConfigError, match="heads.hidden_channels must be ≥ 0, got -1"):
+        HeadsConfig(hidden_channels=-1)
+    with pytest.raises(ConfigError, match="fusion.window_size must be odd"):  # a check of another shape
+        FusionConfig(window_size=4)
+    with pytest.raises(ValueError, match="fusion.num_heads must be > 0"):  # still a ValueError
+        FusionConfig(num_heads=0)
+    with pytest.raises(ConfigError, match=r"config heads: heads.num_seeds must be > 0, got 0"):
+        model_config("gsnet_tiny", ["heads.num_seeds=0"])
+
+
 def test_dict_and_yaml_round_trip(tmp_path):
     cfg = model_config("edgegrasp_small", ["fusion.window_stride_px=3"])
     again = config_from_dict(EdgeGraspConfig, config_to_dict(cfg))

@@ -13,7 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from edgegrasp.errors import ConfigError
 from edgegrasp.grasp.grid import GRASPNET_GRID, GraspGrid
+from edgegrasp.utils.config import check_bounds
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 """Per-channel RGB mean (0–1 scale) that DINOv2 was trained with."""
@@ -43,9 +45,9 @@ IMAGE_CHANNEL_SETS = {
 
 
 def _positive(owner: str, **values: float) -> None:
+    """Each of ``values`` must be > 0 (``ConfigError`` naming ``owner.name`` and the value otherwise)."""
     for name, value in values.items():
-        if not value > 0:
-            raise ValueError(f"{owner}.{name} must be > 0, got {value}")
+        check_bounds(f"{owner}.{name}", value, gt=0)
 
 
 @dataclass(frozen=True)
@@ -84,10 +86,9 @@ class InputConfig:
         _positive(
             "input", num_points=self.num_points, image_height=self.image_height, image_width=self.image_width
         )
-        if any(s <= 0 for s in self.image_std):
-            raise ValueError(f"input.image_std must be > 0, got {self.image_std}")
+        check_bounds("input.image_std", self.image_std, gt=0)
         if self.image_channels not in IMAGE_CHANNEL_SETS:
-            raise ValueError(
+            raise ConfigError(
                 f"input.image_channels must be one of {list(IMAGE_CHANNEL_SETS)}, got {self.image_channels!r}"
             )
         _positive("input", depth_channel_scale=self.depth_channel_scale)
@@ -129,11 +130,11 @@ class ImageEncoderConfig:
             patch_size=self.patch_size,
         )
         if self.hidden_size % self.num_heads:
-            raise ValueError(
+            raise ConfigError(
                 f"image.hidden_size {self.hidden_size} is not divisible by num_heads {self.num_heads}"
             )
         if any(not 1 <= i <= self.num_layers for i in self.intermediate_layers):
-            raise ValueError(
+            raise ConfigError(
                 f"image.intermediate_layers {self.intermediate_layers} must lie in 1..{self.num_layers}"
             )
 
@@ -166,7 +167,7 @@ class GraspableHeadConfig:
     def __post_init__(self) -> None:
         _positive("graspable", channels=self.channels, num_blocks=self.num_blocks)
         if not 0.0 <= self.graspable_threshold <= self.interior_threshold <= 1.0:
-            raise ValueError(
+            raise ConfigError(
                 "graspable: need 0 ≤ graspable_threshold (S2) ≤ interior_threshold (S1) ≤ 1, got "
                 f"S2={self.graspable_threshold}, S1={self.interior_threshold}"
             )
@@ -189,7 +190,7 @@ class ExternalEdgeConfig:
         _positive("external", f1=self.f_channels[0], f2=self.f_channels[1], f3=self.f_channels[2])
         s = self.strides
         if not (s[0] < s[1] < s[2]) or any(x & (x - 1) or x < 1 for x in s) or s[2] % s[0]:
-            raise ValueError(f"external.strides must be increasing powers of two, got {s}")
+            raise ConfigError(f"external.strides must be increasing powers of two, got {s}")
 
 
 @dataclass(frozen=True)
@@ -205,8 +206,9 @@ class ImageCNNConfig:
     out_channels: int = 64
 
     def __post_init__(self) -> None:
-        if not self.channels or any(c <= 0 for c in self.channels):
-            raise ValueError(f"cnn.channels must be non-empty and positive, got {self.channels}")
+        if not self.channels:
+            raise ConfigError(f"cnn.channels must be non-empty and positive, got {self.channels}")
+        check_bounds("cnn.channels", self.channels, gt=0)
         _positive("cnn", out_channels=self.out_channels)
 
 
@@ -243,8 +245,7 @@ class PointEncoderConfig:
             conv0_kernel=self.conv0_kernel,
             propagation_neighbors=self.propagation_neighbors,
         )
-        if any(p <= 0 for p in self.planes):
-            raise ValueError(f"point.planes must be positive, got {self.planes}")
+        check_bounds("point.planes", self.planes, gt=0)
 
 
 @dataclass(frozen=True)
@@ -283,7 +284,7 @@ class FusionConfig:
             mlp_ratio=self.mlp_ratio,
         )
         if self.window_size % 2 == 0:
-            raise ValueError(f"fusion.window_size must be odd, got {self.window_size}")
+            raise ConfigError(f"fusion.window_size must be odd, got {self.window_size}")
 
 
 @dataclass(frozen=True)
@@ -350,11 +351,13 @@ class HeadsConfig:
             grasp_height=self.grasp_height,
         )
         if not self.cylinder_hmin < self.cylinder_hmax:
-            raise ValueError(f"heads: cylinder_hmin {self.cylinder_hmin} must be < hmax {self.cylinder_hmax}")
-        if not self.crop_channels or any(c <= 0 for c in self.crop_channels):
-            raise ValueError(f"heads.crop_channels must be non-empty and positive, got {self.crop_channels}")
-        if self.hidden_channels < 0:
-            raise ValueError(f"heads.hidden_channels must be ≥ 0, got {self.hidden_channels}")
+            raise ConfigError(
+                f"heads: cylinder_hmin {self.cylinder_hmin} must be < hmax {self.cylinder_hmax}"
+            )
+        if not self.crop_channels:
+            raise ConfigError(f"heads.crop_channels must be non-empty and positive, got {self.crop_channels}")
+        check_bounds("heads.crop_channels", self.crop_channels, gt=0)
+        check_bounds("heads.hidden_channels", self.hidden_channels, ge=0)
         self.grid.require(GRASPNET_GRID, "the heads' grid (model.heads)")
 
     @property
@@ -398,23 +401,23 @@ class EdgeGraspConfig:
         _positive("model", feature_channels=self.feature_channels)
         dino = self.image_branch == "dinov2"
         if self.point.voxelize == "interior" and not dino:
-            raise ValueError("model: point.voxelize='interior' needs Ĝ, i.e. image_branch='dinov2'")
+            raise ConfigError("model: point.voxelize='interior' needs Ĝ, i.e. image_branch='dinov2'")
         if self.fusion.mode != "none" and not dino:
-            raise ValueError(f"model: fusion.mode={self.fusion.mode!r} needs image_branch='dinov2'")
+            raise ConfigError(f"model: fusion.mode={self.fusion.mode!r} needs image_branch='dinov2'")
         if self.seeds_on_graspable_map and not dino:
-            raise ValueError("model: seeds_on_graspable_map needs Ĝ, i.e. image_branch='dinov2'")
+            raise ConfigError("model: seeds_on_graspable_map needs Ĝ, i.e. image_branch='dinov2'")
         if (self.point.input_features == "rgb_cnn") != (self.image_branch == "cnn"):
-            raise ValueError(
+            raise ConfigError(
                 "model: point.input_features='rgb_cnn' goes with image_branch='cnn' (and only with it)"
             )
         if self.fusion.mode == "attention" and self.feature_channels % self.fusion.num_heads:
-            raise ValueError(
+            raise ConfigError(
                 f"model: feature_channels {self.feature_channels} not divisible by fusion.num_heads "
                 f"{self.fusion.num_heads}"
             )
         largest = self.external.strides[-1]
         if self.input.image_height % largest or self.input.image_width % largest:
-            raise ValueError(
+            raise ConfigError(
                 f"model: the network image {self.input.image_width}x{self.input.image_height} must be a "
                 f"multiple of the largest feature stride {largest}"
             )
