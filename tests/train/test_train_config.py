@@ -51,3 +51,23 @@ def test_score_max_width_is_the_grid_max_width():
         TrainConfig(labels=LabelConfig(score_max_width=0.08))
     with pytest.raises(InputError, match="score_max_width"):  # the config loader names it too
         load_train_config("tiny", ["labels.score_max_width=0.08"])
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("optim.lr=0", "optim.lr must be > 0, got 0"),
+        ("optim.lr_decay=1.5", r"optim.lr_decay must be in \(0, 1\], got 1.5"),
+        ("optim.batch_size=0", "optim.batch_size must be ≥ 1, got 0"),
+        ("loss.view=-1", "loss.view must be ≥ 0, got -1"),
+        ("labels.grasp_point_fraction=0", r"labels.grasp_point_fraction must be in \(0, 1\], got 0"),
+        ("augment.flip_probability=2", r"augment.flip_probability must be in \[0, 1\], got 2"),
+        ("data.label_cache_scenes=0", "data.label_cache_scenes must be ≥ 1, got 0"),
+        ("loop.num_threads=-2", "loop.num_threads must be ≥ 0, got -2"),
+    ],
+)
+def test_bad_training_fields_are_config_errors_naming_field_and_value(override, message):
+    from edgegrasp.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        load_train_config("tiny", [override])

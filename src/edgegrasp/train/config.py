@@ -18,7 +18,14 @@ from edgegrasp.errors import InputError
 from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
 from edgegrasp.models.config import EdgeGraspConfig
 from edgegrasp.models.registry import SIZES, model_config, split_name
-from edgegrasp.utils.config import apply_overrides, config_from_dict, load_yaml, merge_dicts, parse_overrides
+from edgegrasp.utils.config import (
+    apply_overrides,
+    check_bounds,
+    config_from_dict,
+    load_yaml,
+    merge_dicts,
+    parse_overrides,
+)
 
 ViewChoice = Literal["sample", "label", "predicted"]
 DEFAULT_MODEL_NAME = "edgegrasp_small"
@@ -51,10 +58,8 @@ class LossConfig:
 
     def __post_init__(self) -> None:
         for name in ("objectness", "graspness", "view", "score", "width", "graspable_map"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"loss.{name} must be ≥ 0, got {getattr(self, name)}")
-        if self.smooth_l1_beta <= 0:
-            raise ValueError(f"loss.smooth_l1_beta must be > 0, got {self.smooth_l1_beta}")
+            check_bounds(f"loss.{name}", getattr(self, name), ge=0)
+        check_bounds("loss.smooth_l1_beta", self.smooth_l1_beta, gt=0)
 
 
 @dataclass(frozen=True)
@@ -83,12 +88,9 @@ class LabelConfig:
     match_max_distance: float | None = None
 
     def __post_init__(self) -> None:
-        if not 0 < self.grasp_point_fraction <= 1:
-            raise ValueError(
-                f"labels.grasp_point_fraction must be in (0, 1], got {self.grasp_point_fraction}"
-            )
-        if self.min_object_points < 0 or self.min_grasp_points < 1:
-            raise ValueError("labels: min_object_points must be ≥ 0 and min_grasp_points ≥ 1")
+        check_bounds("labels.grasp_point_fraction", self.grasp_point_fraction, gt=0, le=1)
+        check_bounds("labels.min_object_points", self.min_object_points, ge=0)
+        check_bounds("labels.min_grasp_points", self.min_grasp_points, ge=1)
 
 
 @dataclass(frozen=True)
@@ -107,8 +109,8 @@ class AugmentConfig:
     max_rotation_deg: float = 30.0
 
     def __post_init__(self) -> None:
-        if not 0 <= self.flip_probability <= 1 or self.max_rotation_deg < 0:
-            raise ValueError("augment: flip_probability must be in [0, 1] and max_rotation_deg ≥ 0")
+        check_bounds("augment.flip_probability", self.flip_probability, ge=0, le=1)
+        check_bounds("augment.max_rotation_deg", self.max_rotation_deg, ge=0)
 
 
 @dataclass(frozen=True)
@@ -147,10 +149,10 @@ class DataConfig:
     label_cache_scenes: int = 256
 
     def __post_init__(self) -> None:
-        if self.num_workers < 0 or self.max_train_frames < 0:
-            raise ValueError("data: num_workers and max_train_frames must be ≥ 0")
-        if self.label_cache_objects < 1 or self.label_cache_scenes < 1:
-            raise ValueError("data: label_cache_objects and label_cache_scenes must be ≥ 1")
+        check_bounds("data.num_workers", self.num_workers, ge=0)
+        check_bounds("data.max_train_frames", self.max_train_frames, ge=0)
+        check_bounds("data.label_cache_objects", self.label_cache_objects, ge=1)
+        check_bounds("data.label_cache_scenes", self.label_cache_scenes, ge=1)
 
 
 @dataclass(frozen=True)
@@ -174,8 +176,10 @@ class OptimConfig:
     batch_size: int = 4
 
     def __post_init__(self) -> None:
-        if self.lr <= 0 or not 0 < self.lr_decay <= 1 or self.epochs < 1 or self.batch_size < 1:
-            raise ValueError("optim: need lr > 0, 0 < lr_decay ≤ 1, epochs ≥ 1, batch_size ≥ 1")
+        check_bounds("optim.lr", self.lr, gt=0)
+        check_bounds("optim.lr_decay", self.lr_decay, gt=0, le=1)
+        check_bounds("optim.epochs", self.epochs, ge=1)
+        check_bounds("optim.batch_size", self.batch_size, ge=1)
 
 
 @dataclass(frozen=True)
@@ -215,9 +219,7 @@ class LoopConfig:
     init_checkpoint: str | None = None
 
     def __post_init__(self) -> None:
-        for name in ("log_every",):
-            if getattr(self, name) < 1:
-                raise ValueError(f"loop.{name} must be ≥ 1")
+        check_bounds("loop.log_every", self.log_every, ge=1)
         for name in (
             "teacher_masks_epochs",
             "max_steps_per_epoch",
@@ -225,8 +227,7 @@ class LoopConfig:
             "checkpoint_every_steps",
             "num_threads",
         ):
-            if getattr(self, name) < 0:
-                raise ValueError(f"loop.{name} must be ≥ 0")
+            check_bounds(f"loop.{name}", getattr(self, name), ge=0)
 
 
 @dataclass(frozen=True)
