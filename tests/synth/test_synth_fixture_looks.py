@@ -150,6 +150,26 @@ def test_bad_fixture_ranges_are_a_named_value_error(field, value, match):
         replace(FixtureLookConfig(), **{field: value})
 
 
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("plate_height", (0.0, 0.05), r"fixtures.plate_height must be > 0 \(each value\), got \(0.0, 0.05\)"),
+        ("plate_size", (0.3, 0.1), r"fixtures.plate_size must be a range with min <= max, got \(0.3, 0.1\)"),
+        ("hole_keep", (0.5, 1.5), r"appearance.fixtures.hole_keep must be in \[0, 1\] \(each value\)"),
+        ("metal_probability", 1.5, r"appearance.fixtures.metal_probability must be in \[0, 1\], got 1.5"),
+        ("placement_tries", 0, "appearance.fixtures.placement_tries must be ≥ 1, got 0"),
+        ("plates", (3, 1), "appearance.fixtures.plates must be integers"),
+    ],
+)
+def test_fixture_config_errors_are_config_errors_naming_field_and_value(field, value, message):
+    from edgegrasp.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        replace(FixtureLookConfig(), **{field: value})
+    with pytest.raises(ConfigError, match="appearance.mode"):
+        AppearanceConfig(mode="fancy")
+
+
 # =========================================================================================== placement
 def test_plates_are_varied_and_never_reach_into_the_drop_area():
     f = RANDOM.fixtures

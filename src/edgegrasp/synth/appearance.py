@@ -25,7 +25,9 @@ from typing import Literal
 import numpy as np
 from PIL import Image, ImageFilter
 
+from edgegrasp.errors import ConfigError
 from edgegrasp.synth.textures import TEXTURE_KINDS, ColorConfig, MetalColorConfig, make_texture, pick_kind
+from edgegrasp.utils.config import check_bounds
 
 AppearanceMode = Literal["plain", "random"]
 PLAIN_TABLE_RGBA = (0.55, 0.45, 0.35, 1.0)
@@ -256,7 +258,7 @@ class FixtureLookConfig:
         self._check_look()
 
     def _check_geometry(self) -> None:
-        """ValueError naming the first geometry field out of its valid range."""
+        """ConfigError naming the first geometry field out of its valid range."""
         for name in (
             "plate_size",
             "plate_height",
@@ -274,11 +276,11 @@ class FixtureLookConfig:
         for name in ("plates", "boxes", "texture_px"):
             lo, hi = getattr(self, name)
             if int(lo) != lo or int(hi) != hi or not 0 <= lo <= hi:
-                raise ValueError(
+                raise ConfigError(
                     f"appearance.fixtures.{name} must be integers 0 <= min <= max, got {(lo, hi)}"
                 )
         if self.texture_px[0] < 2:
-            raise ValueError(f"appearance.fixtures.texture_px must be at least 2 px, got {self.texture_px}")
+            raise ConfigError(f"appearance.fixtures.texture_px must be at least 2 px, got {self.texture_px}")
         for name in (
             "near_probability",
             "wall_probability",
@@ -289,36 +291,32 @@ class FixtureLookConfig:
             "sheen_probability",
             "shiny_probability",
         ):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"appearance.fixtures.{name} must be a probability in [0, 1], got {value}")
+            check_bounds(f"appearance.fixtures.{name}", getattr(self, name), ge=0, le=1)  # a probability
         for name in ("keepout_half_extent", "bin_wall_thickness", "texture_m_per_px"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"appearance.fixtures.{name} must be positive, got {getattr(self, name)}")
-        if self.placement_tries < 1:
-            raise ValueError(f"appearance.fixtures.placement_tries must be >= 1, got {self.placement_tries}")
+            check_bounds(f"appearance.fixtures.{name}", getattr(self, name), gt=0)
+        check_bounds("appearance.fixtures.placement_tries", self.placement_tries, ge=1)
 
     def _check_look(self) -> None:
-        """ValueError naming the first look field out of its valid range."""
+        """ConfigError naming the first look field out of its valid range."""
         for name in ("brushed_strength", "brushed_streak", "sheen_strength"):
             _check_range(f"fixtures.{name}", getattr(self, name))
         for name in ("hole_keep", "hole_bolt_share", "shiny_drop_prob"):
             _check_range(f"fixtures.{name}", getattr(self, name), upper=1.0)
         unknown = set(self.texture_kinds) - set(TEXTURE_KINDS) - {FIXTURE_FLAT_KIND}
         if unknown:
-            raise ValueError(
+            raise ConfigError(
                 f"appearance.fixtures: unknown texture kinds {sorted(unknown)}; known "
                 f"{(FIXTURE_FLAT_KIND, *TEXTURE_KINDS)}"
             )
         w = self.texture_weights
         if len(w) != len(self.texture_kinds) or not w or min(w) < 0 or sum(w) <= 0:
-            raise ValueError(
+            raise ConfigError(
                 "appearance.fixtures.texture_weights must be one non-negative weight per texture kind "
                 f"with a positive sum, got {w} for {self.texture_kinds}"
             )
         mw = self.metal.weights
         if len(mw) != 3 or min(mw) < 0 or sum(mw) <= 0:
-            raise ValueError(f"appearance.fixtures.metal.weights must be 3 non-negative odds, got {mw}")
+            raise ConfigError(f"appearance.fixtures.metal.weights must be 3 non-negative odds, got {mw}")
         for name in (
             "aluminium_value",
             "steel_value",
@@ -330,18 +328,16 @@ class FixtureLookConfig:
 
 
 def _check_range(name: str, value, positive: bool = False, upper: float | None = None) -> None:
-    """Raise ValueError unless ``value`` is a (min, max) pair with 0 <= min <= max (0 < min when
-    ``positive``; max <= ``upper`` when given)."""
+    """Raise ConfigError unless ``value`` is a (min, max) pair with min <= max, both ends ≥ 0 (> 0 when
+    ``positive``) and ≤ ``upper`` when given."""
     try:
         lo, hi = (float(v) for v in value)
     except (TypeError, ValueError):
-        raise ValueError(f"appearance.{name} must be a (min, max) pair, got {value!r}") from None
-    ok = (0.0 < lo if positive else 0.0 <= lo) and lo <= hi and (upper is None or hi <= upper)
-    if not ok:
-        bound = "0 < min <= max" if positive else "0 <= min <= max"
-        if upper is not None:
-            bound += f" <= {upper}"
-        raise ValueError(f"appearance.{name} must be a range {bound}, got {tuple(value)}")
+        raise ConfigError(f"appearance.{name} must be a (min, max) pair, got {value!r}") from None
+    bounds = {"gt": 0.0} if positive else {"ge": 0.0}
+    check_bounds(f"appearance.{name}", (lo, hi), le=upper, **bounds)
+    if not lo <= hi:
+        raise ConfigError(f"appearance.{name} must be a range with min <= max, got {tuple(value)}")
 
 
 @dataclass(frozen=True)
@@ -367,11 +363,11 @@ class AppearanceConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in ("plain", "random"):
-            raise ValueError(f"appearance.mode must be 'plain' or 'random', got {self.mode!r}")
+            raise ConfigError(f"appearance.mode must be 'plain' or 'random', got {self.mode!r}")
         for kinds in (self.table.kinds, self.objects.kinds):
             unknown = set(kinds) - set(TEXTURE_KINDS)
             if unknown:
-                raise ValueError(
+                raise ConfigError(
                     f"appearance: unknown texture kinds {sorted(unknown)}; known {TEXTURE_KINDS}"
                 )
 
