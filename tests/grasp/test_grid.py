@@ -117,3 +117,16 @@ def test_graspnet_gripper_is_a_shipped_data_file(tmp_path):
         GripperSpec.from_yaml(path)
     with pytest.raises(ValueError, match="unknown gripper"):
         load_gripper("robotiq")
+
+
+def test_bad_gripper_and_protocol_fields_are_config_errors():
+    from dataclasses import replace
+
+    from edgegrasp.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"GripperSpec.finger_width \(metres\) must be > 0, got 0"):
+        replace(GRASPNET_GRIPPER, finger_width=0.0)
+    with pytest.raises(ConfigError, match="EvalProtocol.top_k must be ≥ 1, got 0"):
+        EvalProtocol(top_k=0)
+    with pytest.raises(ConfigError, match="ascending"):
+        EvalProtocol(friction_coefficients=(0.4, 0.2))

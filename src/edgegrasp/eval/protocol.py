@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+from edgegrasp.errors import ConfigError
 from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH
+from edgegrasp.utils.config import check_bounds
 
 FRICTION_COEFFICIENTS = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
 """Friction coefficients μ of the force-closure test, ascending (graspnetAPI ``list_coe_of_friction``)."""
@@ -66,11 +68,10 @@ class EvalProtocol:
     def __post_init__(self) -> None:
         mus = tuple(float(m) for m in self.friction_coefficients)
         if not mus or any(b <= a for a, b in zip(mus, mus[1:])) or mus[0] <= 0:
-            raise ValueError(f"EvalProtocol.friction_coefficients must be positive and ascending, got {mus}")
+            raise ConfigError(f"EvalProtocol.friction_coefficients must be positive and ascending, got {mus}")
         object.__setattr__(self, "friction_coefficients", mus)
         for name in ("top_k", "top_k_per_object", "empty_points_thresh"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"EvalProtocol.{name} must be ≥ 1, got {getattr(self, name)}")
+            check_bounds(f"EvalProtocol.{name}", getattr(self, name), ge=1)
         if abs(self.max_width - self.gripper.max_width) > 1e-9:
             raise GridMismatchError(
                 f"EvalProtocol.max_width {self.max_width:g} m differs from its gripper's opening "

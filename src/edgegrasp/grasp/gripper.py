@@ -11,6 +11,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from edgegrasp.errors import ConfigError
+from edgegrasp.utils.config import check_bounds
+
 SHIPPED_GRIPPERS = ("graspnet",)
 """Gripper files shipped in ``edgegrasp/configs/gripper``."""
 
@@ -43,15 +46,14 @@ class GripperSpec:
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if not (value > 0):
-                raise ValueError(f"GripperSpec.{name} must be > 0 m, got {value}")
+            check_bounds(f"GripperSpec.{name} (metres)", value, gt=0)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GripperSpec:
         fields = set(cls.__dataclass_fields__)
         unknown, missing = set(data) - fields, fields - set(data)
         if unknown or missing:
-            raise ValueError(f"GripperSpec: unknown field(s) {sorted(unknown)}, missing {sorted(missing)}")
+            raise ConfigError(f"GripperSpec: unknown field(s) {sorted(unknown)}, missing {sorted(missing)}")
         return cls(**{k: float(v) for k, v in data.items()})
 
     @classmethod

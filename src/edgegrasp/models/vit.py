@@ -27,6 +27,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from edgegrasp.errors import ConfigError
+from edgegrasp.utils.config import check_bounds
+
 SUPPORTED_ACTIVATIONS = ("gelu",)
 """``hidden_act`` values of the MLP that are implemented (DINOv2's only one: exact, erf-based GELU)."""
 POSITION_INTERPOLATION_MODE = "bicubic"
@@ -97,21 +100,20 @@ class ViTConfig:
 
     def __post_init__(self) -> None:
         if self.hidden_act not in SUPPORTED_ACTIVATIONS:
-            raise ValueError(
+            raise ConfigError(
                 f"ViT: hidden_act={self.hidden_act!r} is not implemented (supported: {SUPPORTED_ACTIVATIONS})"
             )
         for name in ("hidden_size", "num_hidden_layers", "num_attention_heads", "num_channels"):
-            if int(getattr(self, name)) <= 0:
-                raise ValueError(f"ViT: {name} must be positive, got {getattr(self, name)}")
+            check_bounds(f"ViT: {name}", getattr(self, name), gt=0)
         if self.hidden_size % self.num_attention_heads:
-            raise ValueError(
+            raise ConfigError(
                 f"ViT: hidden_size {self.hidden_size} is not divisible by "
                 f"num_attention_heads {self.num_attention_heads}"
             )
         ph, pw = _pair(self.patch_size)
         ih, iw = _pair(self.image_size)
         if (ih // ph) * (iw // pw) != math.isqrt((ih // ph) * (iw // pw)) ** 2:
-            raise ValueError(
+            raise ConfigError(
                 f"ViT: image_size {self.image_size} / patch_size {self.patch_size} does not give a square "
                 "grid of position embeddings"
             )
@@ -133,7 +135,7 @@ class ViTConfig:
         head_dim = getattr(config, "head_dim", None)
         out = cls(**values)
         if head_dim is not None and head_dim != out.head_dim:
-            raise ValueError(f"ViT: head_dim={head_dim} other than hidden_size / heads is not implemented")
+            raise ConfigError(f"ViT: head_dim={head_dim} other than hidden_size / heads is not implemented")
         return out
 
 
