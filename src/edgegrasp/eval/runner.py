@@ -32,7 +32,7 @@ from edgegrasp.data.graspnet import GraspNetDataset, dump_path
 from edgegrasp.data.images import read_label
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.eval.ap import APSummary, EvalObject, FrameScene, evaluate_frame
-from edgegrasp.eval.edge import edge_grasp_mask
+from edgegrasp.eval.edge import check_edge_px, edge_grasp_mask
 from edgegrasp.eval.force_closure import NORMAL_METHOD, ContactFinder, NormalMethod
 from edgegrasp.eval.model_points import TableGrid, voxel_sample_points
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL, EvalProtocol
@@ -127,6 +127,10 @@ class EvalSettings:
     pose_source: PoseSource = "meta"
     edge_px: float | None = None
     normal_method: NormalMethod = NORMAL_METHOD
+
+    def __post_init__(self) -> None:
+        if self.edge_px is not None:
+            check_edge_px(self.edge_px, "EvalSettings.edge_px")
 
 
 @dataclass(frozen=True)
@@ -527,3 +531,22 @@ def evaluate_dump(
         expected=expected,
         missing_ground_truth=tuple(missing),
     )
+
+
+def format_table(report: EvalReport) -> str:
+    """Rows per split: frames scored and expected, AP, AP0.8, AP0.4 (percent), like the paper's Table I."""
+    title = "edge-only AP" if report.settings.edge_px is not None else "AP"
+    lines = [f"{'split':<14}{'frames':>8}{'of':>6}{title:>14}{'AP0.8':>9}{'AP0.4':>9}"]
+    for name, scenes in report.split_scenes().items():
+        s = report.summary(scenes)
+        lines.append(f"{name:<14}{s.num_frames:>8d}{report.expected_frames(scenes):>6d}"
+                     f"{s.ap:>14.2f}{s.ap08:>9.2f}{s.ap04:>9.2f}")
+    lines.append(f"scored {report.scored_frames()} of the {report.expected_frames()} frames of split "
+                 f"{report.split!r}")
+    if report.missing_ground_truth:
+        lines.append(f"({len(report.missing_ground_truth)} frame(s) have no ground truth in the dataset and "
+                     "were left out: --allow-missing; see missing_ground_truth in the JSON)")
+    missing = sum(f.status == "missing" for f in report.frames)
+    if missing:
+        lines.append(f"({missing} frame(s) had no dump file and count as zero)")
+    return "\n".join(lines)

@@ -8,6 +8,7 @@ dotted path) overrides a field. The resolved config is stored in every checkpoin
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -17,7 +18,14 @@ from edgegrasp.errors import InputError
 from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
 from edgegrasp.models.config import EdgeGraspConfig
 from edgegrasp.models.registry import SIZES, model_config, split_name
-from edgegrasp.utils.config import apply_overrides, config_from_dict, load_yaml, merge_dicts, parse_overrides
+from edgegrasp.utils.config import (
+    apply_overrides,
+    check_bounds,
+    config_from_dict,
+    load_yaml,
+    merge_dicts,
+    parse_overrides,
+)
 
 ViewChoice = Literal["sample", "label", "predicted"]
 DEFAULT_MODEL_NAME = "edgegrasp_small"
@@ -50,10 +58,8 @@ class LossConfig:
 
     def __post_init__(self) -> None:
         for name in ("objectness", "graspness", "view", "score", "width", "graspable_map"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"loss.{name} must be ≥ 0, got {getattr(self, name)}")
-        if self.smooth_l1_beta <= 0:
-            raise ValueError(f"loss.smooth_l1_beta must be > 0, got {self.smooth_l1_beta}")
+            check_bounds(f"loss.{name}", getattr(self, name), ge=0)
+        check_bounds("loss.smooth_l1_beta", self.smooth_l1_beta, gt=0)
 
 
 @dataclass(frozen=True)
@@ -82,12 +88,9 @@ class LabelConfig:
     match_max_distance: float | None = None
 
     def __post_init__(self) -> None:
-        if not 0 < self.grasp_point_fraction <= 1:
-            raise ValueError(
-                f"labels.grasp_point_fraction must be in (0, 1], got {self.grasp_point_fraction}"
-            )
-        if self.min_object_points < 0 or self.min_grasp_points < 1:
-            raise ValueError("labels: min_object_points must be ≥ 0 and min_grasp_points ≥ 1")
+        check_bounds("labels.grasp_point_fraction", self.grasp_point_fraction, gt=0, le=1)
+        check_bounds("labels.min_object_points", self.min_object_points, ge=0)
+        check_bounds("labels.min_grasp_points", self.min_grasp_points, ge=1)
 
 
 @dataclass(frozen=True)
@@ -106,8 +109,8 @@ class AugmentConfig:
     max_rotation_deg: float = 30.0
 
     def __post_init__(self) -> None:
-        if not 0 <= self.flip_probability <= 1 or self.max_rotation_deg < 0:
-            raise ValueError("augment: flip_probability must be in [0, 1] and max_rotation_deg ≥ 0")
+        check_bounds("augment.flip_probability", self.flip_probability, ge=0, le=1)
+        check_bounds("augment.max_rotation_deg", self.max_rotation_deg, ge=0)
 
 
 @dataclass(frozen=True)
@@ -146,10 +149,10 @@ class DataConfig:
     label_cache_scenes: int = 256
 
     def __post_init__(self) -> None:
-        if self.num_workers < 0 or self.max_train_frames < 0:
-            raise ValueError("data: num_workers and max_train_frames must be ≥ 0")
-        if self.label_cache_objects < 1 or self.label_cache_scenes < 1:
-            raise ValueError("data: label_cache_objects and label_cache_scenes must be ≥ 1")
+        check_bounds("data.num_workers", self.num_workers, ge=0)
+        check_bounds("data.max_train_frames", self.max_train_frames, ge=0)
+        check_bounds("data.label_cache_objects", self.label_cache_objects, ge=1)
+        check_bounds("data.label_cache_scenes", self.label_cache_scenes, ge=1)
 
 
 @dataclass(frozen=True)
@@ -173,8 +176,10 @@ class OptimConfig:
     batch_size: int = 4
 
     def __post_init__(self) -> None:
-        if self.lr <= 0 or not 0 < self.lr_decay <= 1 or self.epochs < 1 or self.batch_size < 1:
-            raise ValueError("optim: need lr > 0, 0 < lr_decay ≤ 1, epochs ≥ 1, batch_size ≥ 1")
+        check_bounds("optim.lr", self.lr, gt=0)
+        check_bounds("optim.lr_decay", self.lr_decay, gt=0, le=1)
+        check_bounds("optim.epochs", self.epochs, ge=1)
+        check_bounds("optim.batch_size", self.batch_size, ge=1)
 
 
 @dataclass(frozen=True)
@@ -214,9 +219,7 @@ class LoopConfig:
     init_checkpoint: str | None = None
 
     def __post_init__(self) -> None:
-        for name in ("log_every",):
-            if getattr(self, name) < 1:
-                raise ValueError(f"loop.{name} must be ≥ 1")
+        check_bounds("loop.log_every", self.log_every, ge=1)
         for name in (
             "teacher_masks_epochs",
             "max_steps_per_epoch",
@@ -224,8 +227,7 @@ class LoopConfig:
             "checkpoint_every_steps",
             "num_threads",
         ):
-            if getattr(self, name) < 0:
-                raise ValueError(f"loop.{name} must be ≥ 0")
+            check_bounds(f"loop.{name}", getattr(self, name), ge=0)
 
 
 @dataclass(frozen=True)
@@ -279,9 +281,13 @@ def resolve_train_config(data: dict[str, Any]) -> TrainConfig:
     return config_from_dict(TrainConfig, data)
 
 
-def load_train_config(name_or_path: str | Path, overrides: list[str] | None = None) -> TrainConfig:
+def load_train_config(
+    name_or_path: str | Path, overrides: Mapping[str, Any] | Sequence[str] | None = None
+) -> TrainConfig:
     """``tiny`` / ``small`` / ``paper``, a registry model name (its size's preset with that model), or a
-    YAML file (optionally with ``base: <preset or model name>``), then ``a.b=value`` overrides."""
+    YAML file (optionally with ``base: <preset or model name>``), then the overrides: a nested mapping of
+    typed values (``{"optim": {"epochs": 3}}``, what a library caller passes) or the command line's
+    ``a.b=value`` strings (parsed as YAML scalars)."""
     text = str(name_or_path)
     if text.endswith((".yaml", ".yml")):
         data = load_yaml(name_or_path)
@@ -289,7 +295,9 @@ def load_train_config(name_or_path: str | Path, overrides: list[str] | None = No
         data = merge_dicts(_named_preset(base), data) if base else data
     else:
         data = _named_preset(text)
-    data = merge_dicts(data, parse_overrides(overrides or []))
+    if not isinstance(overrides, Mapping):
+        overrides = parse_overrides(list(overrides or []))
+    data = merge_dicts(data, overrides)
     return resolve_train_config(data)
 
 
