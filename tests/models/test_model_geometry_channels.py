@@ -158,6 +158,7 @@ def test_plane_channel_clips_below_and_above_the_range():
 
     import pytest
 
+    from edgegrasp.errors import ConfigError
     from edgegrasp.models.config import InputConfig
     from edgegrasp.models.inputs import clip_plane_channel, geometry_image
     from edgegrasp.models.registry import model_config
@@ -178,5 +179,5 @@ def test_plane_channel_clips_below_and_above_the_range():
     once = clip_plane_channel(np.array([-9.0, 0.2, 9.0], np.float32), cfg)
     np.testing.assert_array_equal(clip_plane_channel(once, cfg), once)  # idempotent, as shards rely on
     for bad in ((0.0, 0.4), (-0.05, -0.01), (0.1, 0.05)):
-        with pytest.raises(ValueError, match="plane_height_range"):
+        with pytest.raises(ConfigError, match="plane_height_range"):
             InputConfig(plane_height_range=bad)

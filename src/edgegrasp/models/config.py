@@ -98,8 +98,8 @@ class InputConfig:
             )
         _positive("input", depth_channel_scale=self.depth_channel_scale)
         low, high = self.plane_height_range
-        if not low < 0 < high:
-            raise ValueError(f"input.plane_height_range must hold low < 0 < high, metres; got {(low, high)}")
+        check_bounds("input.plane_height_range[0]", low, lt=0)
+        check_bounds("input.plane_height_range[1]", high, gt=0)
 
 
 @dataclass(frozen=True)
