@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import ConfigError
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS
+from edgegrasp.utils.config import check_bounds
 
 CORPUS_SCENE_OFFSET = 100_000
 """Corpus scene ids start here, so that their seeded objects, drops and cameras never repeat a
@@ -19,9 +20,9 @@ CORPUS_OBJECT_POOLS = (TRAINING_OBJECTS, "similar", "novel")
 
 
 def _positive(where: str, **values: float) -> None:
-    bad = {k: v for k, v in values.items() if not v > 0}
-    if bad:
-        raise InputError(f"{where}: must be > 0: {bad}")
+    """Each of ``values`` must be > 0 (``ConfigError`` naming ``where.name`` and the value otherwise)."""
+    for name, value in values.items():
+        check_bounds(f"{where}.{name}", value, gt=0)
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class CorpusConfig:
 
     def __post_init__(self) -> None:
         if self.objects not in CORPUS_OBJECT_POOLS:
-            raise InputError(f"corpus.objects: one of {list(CORPUS_OBJECT_POOLS)}, got {self.objects!r}")
+            raise ConfigError(f"corpus.objects: one of {list(CORPUS_OBJECT_POOLS)}, got {self.objects!r}")
         _positive(
             "corpus",
             scenes=self.scenes,
@@ -110,7 +111,7 @@ class PretrainConfig:
 
     def __post_init__(self) -> None:
         if self.image_channels not in IMAGE_CHANNEL_SETS:
-            raise InputError(
+            raise ConfigError(
                 f"pretrain.image_channels: one of {list(IMAGE_CHANNEL_SETS)}, got {self.image_channels!r}"
             )
         _positive(
@@ -121,4 +122,4 @@ class PretrainConfig:
             checkpoint_every=self.checkpoint_every,
         )
         if not 0 <= self.hflip_probability <= 1 or not 0 <= self.color_jitter < 1:
-            raise InputError("pretrain: hflip_probability in [0, 1], color_jitter in [0, 1)")
+            raise ConfigError("pretrain: hflip_probability in [0, 1], color_jitter in [0, 1)")
