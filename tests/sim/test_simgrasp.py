@@ -54,6 +54,10 @@ def test_oracle_clutter_removal_end_to_end_and_resume(sim_dataset, tmp_path):
     lo, hi = summary["pooled_sr_ci95"]  # Wilson: around the pooled SR, inside [0, 1]
     assert 0.0 <= lo <= summary["pooled_sr"] <= hi <= 1.0 and hi - lo > 0
     assert "| Pooled |" in report and f"[{100 * lo:.1f}, {100 * hi:.1f}]" in report
+    executed = [a for a in scene["attempts"] if a["grasp"] is not None]
+    assert executed and all(0 <= a["geometry"]["com_distance_m"] < 0.2 for a in executed)
+    assert summary["failure_geometry"]["success"]["count"] >= 1
+    assert "Where the grasps closed" in report and "| success |" in report
     assert (out / "contact_sheet.png").is_file()
     assert all((out / a["image"]).is_file() for a in scene["attempts"])
     scene_json = out / "scenes" / f"scene_{scene['scene_id']:04d}.json"

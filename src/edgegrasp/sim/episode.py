@@ -98,6 +98,9 @@ class Attempt:
         detail: a line about what happened.
         predict_s, sim_s: wall time of the prediction and of the simulation, s.
         image: the attempt's picture, relative to the output folder ('' when none).
+        geometry: the executed grasp against the scene before it ran (``sim.failures.grasp_geometry``:
+            nearest object, centre–COM offsets, width against the object's extent, approach, depth,
+            score rank); {} without a grasp (and in reports written before it was measured).
     """
 
     index: int
@@ -112,6 +115,7 @@ class Attempt:
     predict_s: float
     sim_s: float
     image: str = ""
+    geometry: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -279,9 +283,12 @@ class Episode:
         exact = self.world.sweep_is_free if getattr(self.predictor, "privileged", False) else None
         choice = choose_grasp(grasps, observation, self.config, failed, exact)
         t1 = time.perf_counter()
+        geometry: dict = {}
         if choice.grasp is None:
             outcome, gone = GraspOutcome("no_grasp", detail="the predictor returned no grasp"), []
         else:
+            rank = int(np.sum(grasps.scores > float(choice.grasp.scores[0]))) if len(grasps) else 0
+            geometry = self.world.grasp_geometry(choice.grasp, rank)  # before the grasp moves anything
             outcome, gone = self.world.execute(choice.grasp, target)
         t2 = time.perf_counter()
         image = self.on_attempt(index, observation, choice, outcome) if self.on_attempt else ""
@@ -298,6 +305,7 @@ class Episode:
             predict_s=t1 - t0,
             sim_s=t2 - t1,
             image=image or "",
+            geometry=geometry,
         )
         self.state.attempts.append(attempt)
         self.state.removed.extend(outcome.held_ids)

@@ -17,6 +17,7 @@ from PIL import Image, ImageDraw
 
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.sim.episode import Choice, EpisodeResult
+from edgegrasp.sim.failures import failure_markdown, failure_table
 from edgegrasp.sim.gripper import FAILURE_REASONS, GraspOutcome
 from edgegrasp.sim.world import Observation
 from edgegrasp.utils.atomic import write_text_atomic
@@ -98,6 +99,7 @@ def summary(results: list[EpisodeResult]) -> dict:
         "pooled_cr_ci95": list(wilson_interval(min(successes, objects), objects)),
         "failures": {k: int(reasons.get(k, 0)) for k in FAILURE_REASONS},
         "left_table": int(sum(len(r.left_table) for r in results)),
+        "failure_geometry": failure_table([a for r in results for a in r.attempts]),
         "mean_wall_s": float(np.mean([r.wall_s for r in results])),
     }
 
@@ -140,6 +142,17 @@ def markdown(results: list[EpisodeResult], header: dict) -> str:
             f"Mean episode wall time {s['mean_wall_s']:.1f} s.",
             "",
         ]
+        geometry = failure_markdown(s["failure_geometry"])
+        if any(row.get("com_distance_m", {}).get("n") for row in s["failure_geometry"].values()):
+            lines += [
+                "Where the grasps closed, per outcome: median [quartiles] of the grasp centre's distance "
+                "from the nearest object's centre of mass, the COM's offset from the grasp plane, the "
+                "opening width minus the object's extent between the fingers, the approach's angle from "
+                "straight down, the depth and the score rank (`sim/failures.py`).",
+                "",
+                *geometry,
+                "",
+            ]
         lines += [
             "SR = successful attempts / attempts; CR = successful attempts / objects (targets in "
             "ordered grasping), as in the paper. Average = mean over scenes (the paper's row); "

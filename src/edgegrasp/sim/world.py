@@ -262,6 +262,7 @@ class SimWorld:
             body = add_static_box(c, box.half_extents, box.pose, config.physics)
             self.fixture_bodies[body] = f"{box.kind} {k}"
         self._com: dict[int, np.ndarray] = {}
+        self._surface: dict[int, np.ndarray] = {}  # object id -> (S, 3) model-frame surface samples
         self.bodies: dict[int, int] = {}
         for obj_id in spec.object_ids:
             self.bodies[obj_id] = self._add_object(obj_id, cache_dir)
@@ -389,6 +390,22 @@ class SimWorld:
         return SimGrasp(
             world.rotations[0], world.translations[0], float(world.widths[0]), float(world.depths[0])
         )
+
+    def grasp_geometry(self, grasp: GraspSet, score_rank: int) -> dict:
+        """The first grasp (camera frame) against the objects as they stand now
+        (:func:`edgegrasp.sim.failures.grasp_geometry`: nearest object, centre–COM offsets, extent between
+        the fingers, approach from straight down, depth, height, ``score_rank``)."""
+        from edgegrasp.sim.failures import grasp_geometry, surface_samples
+
+        g = self._sim_grasp(grasp)
+        objects = {}
+        for obj_id in self.object_ids:
+            if obj_id not in self._surface:
+                self._surface[obj_id] = surface_samples(str(self.spec.model_files[obj_id]))
+            pose = self.pose(obj_id)
+            world = self._surface[obj_id] @ pose[:3, :3].T + pose[:3, 3]
+            objects[obj_id] = (world, pose[:3, :3] @ self._com[obj_id] + pose[:3, 3])
+        return grasp_geometry(g.rotation, g.translation, g.width, g.depth, objects, score_rank)
 
     def sweep_is_free(self, grasp: GraspSet) -> bool:
         """Whether the first grasp (camera frame) passes the gripper's exact kinematic sweep now (the
