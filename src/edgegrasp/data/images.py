@@ -45,6 +45,57 @@ def _open(path: str | Path, what: str) -> Image.Image:
     return img
 
 
+def open_image_bytes(data: bytes, name: str, max_pixels: int | None = None) -> Image.Image:
+    """An image decoded from memory (an upload), with Pillow's decompression-bomb guard and, when given,
+    a stricter ``max_pixels`` checked from the header before any pixel is decoded.
+
+    Raises:
+        InputError: not an image, corrupt or truncated, or more pixels than allowed (``name`` is named).
+    """
+    try:
+        img = Image.open(io.BytesIO(data))
+        if max_pixels is not None and img.size[0] * img.size[1] > max_pixels:
+            raise InputError(f"{name}: a {img.size[0]}x{img.size[1]} image has more than the "
+                             f"{max_pixels} pixels this server accepts")
+        img.load()
+    except PILLOW_READ_ERRORS as exc:
+        reason = "not a PNG, JPEG or other image Pillow reads" if "cannot identify" in str(exc) else exc
+        raise InputError(f"{name}: cannot be read as an image ({reason})") from exc
+    return img
+
+
+def rgb_from_image(img: Image.Image, name: str | Path) -> np.ndarray:
+    """(H, W, 3) uint8 RGB of an opened image (see :func:`read_rgb`)."""
+    if img.mode in _INT_MODES or img.mode == "F":
+        raise InputError(f"{name}: a {img.mode} (16/32-bit single-channel) image is not 8-bit RGB colour")
+    if img.mode != "RGB":
+        img = img.convert("RGB")
+    return np.asarray(img, dtype=np.uint8).copy()
+
+
+def depth_from_image(img: Image.Image, name: str | Path) -> np.ndarray:
+    """(H, W) uint16 raw depth of an opened 16-bit image (see :func:`read_depth`)."""
+    if img.mode not in _INT_MODES:
+        raise InputError(
+            f"{name}: depth must be a 16-bit single-channel PNG (uint16 millimetres), "
+            f"got Pillow mode {img.mode!r}"
+        )
+    raw = np.asarray(img)
+    if raw.dtype != np.uint16:
+        if raw.min() < 0 or raw.max() > UINT16_MAX:
+            raise InputError(f"{name}: depth values outside the uint16 range [0, {UINT16_MAX}]")
+        raw = raw.astype(np.uint16)
+    return raw.copy()
+
+
+def mask_from_image(img: Image.Image) -> np.ndarray:
+    """(H, W) bool of an opened mask image (see :func:`read_mask`)."""
+    a = np.asarray(img)
+    if a.ndim == 3:
+        a = a[..., :3].max(axis=-1)
+    return a != 0
+
+
 def image_size(path: str | Path) -> tuple[int, int]:
     """``(width, height)`` of an image file, reading only its header."""
     path = Path(path)
@@ -59,12 +110,7 @@ def image_size(path: str | Path) -> tuple[int, int]:
 
 def read_rgb(path: str | Path) -> np.ndarray:
     """(H, W, 3) uint8 RGB. RGBA drops alpha; grey and palette images are expanded to RGB."""
-    img = _open(path, "RGB")
-    if img.mode in _INT_MODES or img.mode == "F":
-        raise InputError(f"{path}: a {img.mode} (16/32-bit single-channel) image is not 8-bit RGB colour")
-    if img.mode != "RGB":
-        img = img.convert("RGB")
-    return np.asarray(img, dtype=np.uint8).copy()
+    return rgb_from_image(_open(path, "RGB"), path)
 
 
 def read_depth(path: str | Path) -> np.ndarray:
@@ -72,18 +118,7 @@ def read_depth(path: str | Path) -> np.ndarray:
 
     8-bit images are rejected: they cannot carry millimetre depth.
     """
-    img = _open(path, "depth")
-    if img.mode not in _INT_MODES:
-        raise InputError(
-            f"{path}: depth must be a 16-bit single-channel PNG (uint16 millimetres), "
-            f"got Pillow mode {img.mode!r}"
-        )
-    raw = np.asarray(img)
-    if raw.dtype != np.uint16:
-        if raw.min() < 0 or raw.max() > UINT16_MAX:
-            raise InputError(f"{path}: depth values outside the uint16 range [0, {UINT16_MAX}]")
-        raw = raw.astype(np.uint16)
-    return raw.copy()
+    return depth_from_image(_open(path, "depth"), path)
 
 
 def read_label(path: str | Path) -> np.ndarray:
@@ -96,11 +131,7 @@ def read_label(path: str | Path) -> np.ndarray:
 
 def read_mask(path: str | Path) -> np.ndarray:
     """(H, W) bool mask: nonzero pixels are True (1-bit, 8-bit or 16-bit PNG; RGB uses any channel)."""
-    img = _open(path, "mask")
-    a = np.asarray(img)
-    if a.ndim == 3:
-        a = a[..., :3].max(axis=-1)
-    return a != 0
+    return mask_from_image(_open(path, "mask"))
 
 
 PNG_COMPRESS_LEVEL = 6

@@ -59,11 +59,11 @@ MAX_INFLATED_BYTES = 1 << 30
 """A compressed element inflating beyond this (1 GiB) is refused (a GraspNet meta file is a few kB)."""
 
 
-def _fail(error: type[EdgeGraspError], path: Path, where: int, text: str) -> EdgeGraspError:
+def _fail(error: type[EdgeGraspError], path: Path | str, where: int, text: str) -> EdgeGraspError:
     return error(f"{path}: corrupt .mat file (element at byte {where}: {text})")
 
 
-def _inflate(data: bytes, where: int, path: Path, error: type[EdgeGraspError]) -> bytes:
+def _inflate(data: bytes, where: int, path: Path | str, error: type[EdgeGraspError]) -> bytes:
     inflater = zlib.decompressobj()
     try:
         inner = inflater.decompress(data, MAX_INFLATED_BYTES)
@@ -74,7 +74,7 @@ def _inflate(data: bytes, where: int, path: Path, error: type[EdgeGraspError]) -
     return inner
 
 
-def _check_tag(data: bytes, order: str, pos: int, end: int, path: Path, error: type[EdgeGraspError],
+def _check_tag(data: bytes, order: str, pos: int, end: int, path: Path | str, error: type[EdgeGraspError],
                flags_expected: bool | None) -> tuple[int, int, int, int]:
     """Check the element whose tag is at ``pos``; return (type, bytes, payload offset, end of body).
 
@@ -110,7 +110,7 @@ def _expected_parts(mx_class: int, imaginary: bool) -> int | None:
     return None
 
 
-def _check_array(subs: list[tuple[int, int, int]], data: bytes, order: str, where: int, path: Path,
+def _check_array(subs: list[tuple[int, int, int]], data: bytes, order: str, where: int, path: Path | str,
                  error: type[EdgeGraspError]) -> None:
     """Check an array's sub-elements ``(type, bytes, payload offset)`` against its class and dimensions:
     scipy's C reader takes the complex flag and the dimensions on trust too."""
@@ -135,7 +135,7 @@ def _check_array(subs: list[tuple[int, int, int]], data: bytes, order: str, wher
             raise _fail(error, path, where, f"{nbytes} data bytes of type {kind} for dimensions {list(dims)}")
 
 
-def _check_elements(data: bytes, start: int, end: int, order: str, path: Path,
+def _check_elements(data: bytes, start: int, end: int, order: str, path: Path | str,
                     error: type[EdgeGraspError], depth: int, in_array: bool) -> None:
     """Check that the elements in ``data[start:end]`` each fit in it; recurse into arrays."""
     if depth > MAX_NESTING:
@@ -162,7 +162,7 @@ def _check_elements(data: bytes, start: int, end: int, order: str, path: Path,
         _check_array(subs, data, order, start, path, error)
 
 
-def check_mat5(data: bytes, path: Path, error: type[EdgeGraspError] = DatasetError) -> None:
+def check_mat5(data: bytes, path: Path | str, error: type[EdgeGraspError] = DatasetError) -> None:
     """Refuse a MAT 5 file whose element sizes are inconsistent (other versions are left to scipy).
 
     Raises:
@@ -186,8 +186,14 @@ def load_mat(path: str | Path, keys: list[str] | None = None, error: type[EdgeGr
         data = path.read_bytes()
     except OSError as exc:
         raise error(f"{path}: cannot be read ({exc.strerror or exc})") from exc
-    check_mat5(data, path, error)
+    return load_mat_bytes(data, str(path), keys, error)
+
+
+def load_mat_bytes(data: bytes, name: str, keys: list[str] | None = None,
+                   error: type[EdgeGraspError] = DatasetError) -> dict:
+    """:func:`load_mat` of a file's bytes (an upload); ``name`` is what messages call it."""
+    check_mat5(data, name, error)
     try:
         return scipy.io.loadmat(io.BytesIO(data), variable_names=keys)  # the bytes checked, not a re-read
     except Exception as exc:  # scipy raises ValueError, TypeError, MatReadError, ... on a corrupt file
-        raise error(f"{path}: cannot be read as a .mat file ({type(exc).__name__}: {exc})") from exc
+        raise error(f"{name}: cannot be read as a .mat file ({type(exc).__name__}: {exc})") from exc
