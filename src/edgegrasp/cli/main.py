@@ -16,7 +16,8 @@ from edgegrasp.errors import EdgeGraspError
 
 INTERRUPTED_EXIT_CODE = 130
 """Exit code after Ctrl-C (128 + SIGINT), as shells report it."""
-SUBCOMMANDS = ("demo", "predict", "dump", "synth", "graspness", "train", "eval", "study", "simgrasp")
+SUBCOMMANDS = ("demo", "predict", "serve", "dump", "synth", "graspness", "train", "eval", "study",
+               "simgrasp")
 """Modules under ``edgegrasp.cli``; a name whose module is not present yet is skipped."""
 
 

@@ -1,0 +1,109 @@
+"""``edgegrasp serve``: grasps over HTTP, the model loaded once (docs/serve.md).
+
+Example::
+
+    edgegrasp serve --port 8765                       # loopback only: http://127.0.0.1:8765/docs
+    EDGEGRASP_TOKEN=$(python -c "import secrets; print(secrets.token_urlsafe())") \\
+        edgegrasp serve --host 0.0.0.0                # another address needs a bearer token
+
+Needs the optional extra: ``pip install 'edgegrasp[serve]'`` (FastAPI, uvicorn, python-multipart).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import logging
+import os
+
+from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
+from edgegrasp.errors import InputError
+
+log = logging.getLogger(__name__)
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8765
+TOKEN_ENV = "EDGEGRASP_TOKEN"
+"""Environment variable holding the bearer token (kept out of ``ps`` and shell history)."""
+MIN_TOKEN_CHARS = 16
+"""Shortest token accepted on a non-loopback address."""
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is a loopback address (``localhost``, 127.0.0.0/8, ``::1``); any other name or
+    address (``0.0.0.0``, a LAN address, a host name) is not."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def resolve_token(host: str, token: str | None) -> str | None:
+    """The token to require (``--token``, else ``$EDGEGRASP_TOKEN``); refuses a non-loopback ``host``
+    without one, or with one shorter than :data:`MIN_TOKEN_CHARS`."""
+    token = token if token is not None else os.environ.get(TOKEN_ENV) or None
+    if token is not None and not token.strip():
+        raise InputError("--token: empty")
+    if is_loopback(host):
+        return token
+    if token is None:
+        raise InputError(f"--host {host} is not a loopback address: anyone who reaches it could use the "
+                         f"server, so a token is required (--token, or the environment variable {TOKEN_ENV}; "
+                         "clients send 'Authorization: Bearer TOKEN')")
+    if len(token) < MIN_TOKEN_CHARS:
+        raise InputError(f"the token must have at least {MIN_TOKEN_CHARS} characters on a non-loopback "
+                         "address (python -c \"import secrets; print(secrets.token_urlsafe())\" makes one)")
+    return token
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    from edgegrasp.serve.limits import ServeLimits
+
+    d = ServeLimits()
+    p = subparsers.add_parser(
+        "serve",
+        help="grasps over HTTP (POST /v1/grasps), the model loaded once",
+        description="Serve the predictor over HTTP: POST /v1/grasps (multipart frame → graspnetAPI's 17 "
+        "columns as JSON or .npy), GET /v1/health, GET /v1/model, the OpenAPI schema at /docs. Binds "
+        "loopback by default; any other address requires a bearer token. Needs edgegrasp[serve].",
+    )
+    p.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default {DEFAULT_HOST}: this "
+                   "machine only; any other requires a token)")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT})")
+    p.add_argument("--token", default=None, help=f"bearer token clients must send (default: ${TOKEN_ENV}; "
+                   "prefer the variable, a command line is visible to other users)")
+    p.add_argument("--max-body-mb", type=float, default=d.max_body_bytes / 2**20,
+                   help=f"largest request body, MiB (default {d.max_body_bytes / 2**20:g})")
+    p.add_argument("--queue", type=int, default=d.max_pending,
+                   help="requests admitted at once, running + waiting; more get 503 "
+                   f"(default {d.max_pending})")
+    p.add_argument("--timeout", type=float, default=d.request_timeout_s,
+                   help=f"seconds a request may wait + run before a 504 (default {d.request_timeout_s:g})")
+    add_predictor_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from edgegrasp.serve.limits import ServeLimits
+
+    token = resolve_token(args.host, args.token)  # before loading anything
+    if not 0 < args.port < 65536:
+        raise InputError(f"--port must be in 1..65535, got {args.port}")
+    limits = ServeLimits(max_body_bytes=int(args.max_body_mb * 2**20), max_pending=args.queue,
+                         request_timeout_s=args.timeout)
+    try:
+        import uvicorn
+
+        from edgegrasp.serve.app import create_app
+    except ModuleNotFoundError as exc:
+        raise InputError(f"edgegrasp serve needs the optional extra: pip install 'edgegrasp[serve]' "
+                         f"({exc.name} is missing)") from exc
+    predictor = predictor_from_args(args)
+    app = create_app(predictor, token=token, limits=limits)
+    print(f"serving {predictor.model.cfg.variant}_{predictor.model.cfg.size} on http://{args.host}:{args.port}"
+          f" (API docs at /docs{', bearer token required' if token else ''}; Ctrl-C stops)", flush=True)
+    uvicorn.run(app, host=args.host, port=args.port, log_level="info", server_header=False,
+                limit_concurrency=limits.max_pending + 32, timeout_keep_alive=5)
+    return 0

@@ -1,0 +1,165 @@
+"""What a ``POST /v1/grasps`` carries, decoded from bytes: images (PNG / JPEG, Pillow with its
+decompression-bomb guard and a pixel limit), ``.npy`` arrays (header checked against the bytes, no
+pickles), intrinsics (JSON or a GraspNet ``meta.mat``), a 4×4 transform and a workspace box.
+
+Nothing here opens a file: a client names no path on the server. Every bad value is an
+:class:`~edgegrasp.errors.InputError` naming the form field, with the predictor's own wording where the
+predictor checks it (NaN depth, sizes, units: :meth:`GraspPredictor.make_frame`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from edgegrasp.data.images import depth_from_image, mask_from_image, open_image_bytes, rgb_from_image
+from edgegrasp.data.meta import DEPTH_SCALE_RTOL, check_rigid
+from edgegrasp.errors import EdgeGraspError, InputError
+from edgegrasp.geometry.camera import CameraIntrinsics
+from edgegrasp.predictor_config import WorkspaceBox
+from edgegrasp.utils.matfile import load_mat_bytes
+from edgegrasp.utils.npy import NPY_MAGIC, decode_npy
+
+MAX_JSON_CHARS = 65536
+"""Longest JSON form field (intrinsics, transform, box) accepted."""
+
+
+@dataclass(frozen=True)
+class Upload:
+    """One uploaded file: its form field and its bytes (the client's file name is never used)."""
+
+    field: str
+    data: bytes
+
+    @property
+    def is_npy(self) -> bool:
+        return self.data[: len(NPY_MAGIC)] == NPY_MAGIC
+
+
+def _npy(upload: Upload, what: str) -> np.ndarray:
+    return decode_npy(upload.data, upload.field, InputError, what)
+
+
+def decode_color(upload: Upload, max_pixels: int) -> np.ndarray:
+    """(H, W, 3) uint8 colour from a PNG / JPEG or an ``.npy`` (checked by the predictor)."""
+    if upload.is_npy:
+        return _npy(upload, "an (H, W, 3) uint8 colour array")
+    return rgb_from_image(open_image_bytes(upload.data, upload.field, max_pixels), upload.field)
+
+
+def decode_depth(upload: Upload, max_pixels: int) -> np.ndarray:
+    """(H, W) raw depth from a 16-bit PNG or an ``.npy`` (any numeric dtype; units checked later)."""
+    if upload.is_npy:
+        return _npy(upload, "an (H, W) depth array")
+    return depth_from_image(open_image_bytes(upload.data, upload.field, max_pixels), upload.field)
+
+
+def decode_mask(upload: Upload, max_pixels: int) -> np.ndarray:
+    """(H, W) workspace mask from an image (nonzero = inside) or an ``.npy`` of bool / integers."""
+    if upload.is_npy:
+        return _npy(upload, "an (H, W) mask array")
+    return mask_from_image(open_image_bytes(upload.data, upload.field, max_pixels))
+
+
+def decode_cloud(upload: Upload) -> np.ndarray:
+    """(H, W, 3) organized point cloud, metres, from an ``.npy``."""
+    if not upload.is_npy:
+        raise InputError(f"{upload.field}: expected an .npy file holding an (H, W, 3) organized point cloud")
+    return _npy(upload, "an (H, W, 3) organized point cloud")
+
+
+def parse_json(text: str, field: str) -> object:
+    if len(text) > MAX_JSON_CHARS:
+        raise InputError(f"{field}: longer than {MAX_JSON_CHARS} characters")
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise InputError(f"{field}: not valid JSON ({exc})") from exc
+
+
+def _number(value: object, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise InputError(f"intrinsics: field {name!r} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _pixels(value: object, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
+        raise InputError(f"intrinsics: field {name!r} must be a whole number of pixels, got {value!r}")
+    return int(value)
+
+
+def parse_intrinsics(text: str, width: int, height: int) -> CameraIntrinsics:
+    """``{"fx", "fy", "cx", "cy"}`` or ``{"K": 3x3}``, with optional ``width`` / ``height`` (default: the
+    image's; given, they must match it: the predictor checks)."""
+    data = parse_json(text, "intrinsics")
+    if not isinstance(data, dict):
+        raise InputError('intrinsics: expected a JSON object {"fx", "fy", "cx", "cy"} or {"K": 3x3}')
+    size = (_pixels(data.get("width", width), "width"), _pixels(data.get("height", height), "height"))
+    if "K" in data:
+        try:
+            k = np.asarray(data["K"], dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"intrinsics: 'K' is not a 3x3 matrix of numbers ({exc})") from exc
+        return CameraIntrinsics.from_matrix(k, *size)
+    missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
+    if missing:
+        raise InputError(f"intrinsics: missing field(s) {missing}; expected fx, fy, cx, cy (or K)")
+    return CameraIntrinsics(*(_number(data[k], k) for k in ("fx", "fy", "cx", "cy")), *size)
+
+
+def read_meta_upload(upload: Upload, width: int, height: int) -> tuple[CameraIntrinsics, float | None]:
+    """Intrinsics and ``factor_depth`` (None where absent) of an uploaded GraspNet ``meta.mat``."""
+    meta = load_mat_bytes(upload.data, upload.field, ["intrinsic_matrix", "factor_depth"], InputError)
+    if "intrinsic_matrix" not in meta:
+        raise InputError(f"{upload.field}: no 'intrinsic_matrix' key")
+    try:
+        k = CameraIntrinsics.from_matrix(meta["intrinsic_matrix"], width, height)
+    except InputError as exc:
+        raise InputError(f"{upload.field}: key 'intrinsic_matrix': {exc}") from exc
+    if "factor_depth" not in meta:
+        return k, None
+    factor = np.asarray(meta["factor_depth"]).reshape(-1)
+    if factor.shape != (1,) or not np.issubdtype(factor.dtype, np.number) or not factor[0] > 0:
+        raise InputError(f"{upload.field}: key 'factor_depth' must be one positive number (depth units "
+                         f"per metre), got {factor.tolist()}")
+    return k, float(factor[0])
+
+
+def reconcile_depth_scale(given: float | None, factor: float | None) -> float | None:
+    """The depth scale of a request: the one given, else the ``meta.mat``'s ``factor_depth`` (None =
+    the predictor's default); both given, they must agree (as ``edgegrasp predict``)."""
+    if given is None or factor is None:
+        return factor if given is None else given
+    if abs(given - factor) > DEPTH_SCALE_RTOL * factor:
+        raise InputError(f"depth_scale {given:g} differs from factor_depth {factor:g} in meta; give no depth "
+                         "scale to use the meta file's, or the matching one")
+    return given
+
+
+def parse_transform(text: str, field: str) -> np.ndarray:
+    """A (4, 4) rigid transform from JSON (a nested list)."""
+    data = parse_json(text, field)
+    try:
+        t = np.asarray(data, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{field}: expected a 4x4 matrix of numbers ({exc})") from exc
+    return check_rigid(t, field)
+
+
+def parse_workspace(text: str) -> WorkspaceBox:
+    """``{"min": [x, y, z], "max": [x, y, z], "camera_to_box": 4x4 (optional)}``, metres."""
+    data = parse_json(text, "workspace")
+    if not isinstance(data, dict) or "min" not in data or "max" not in data:
+        raise InputError('workspace: expected {"min": [x, y, z], "max": [x, y, z]} (metres), optionally '
+                         'with "camera_to_box": 4x4')
+    transform = data.get("camera_to_box")
+    try:
+        return WorkspaceBox(tuple(data["min"]), tuple(data["max"]),
+                            None if transform is None else np.asarray(transform, dtype=np.float64))
+    except EdgeGraspError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"workspace: corners must be 3 numbers each ({exc})") from exc
