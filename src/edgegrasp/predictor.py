@@ -465,6 +465,66 @@ class GraspPredictor:
             )
         return frame
 
+    def make_cloud_frame(self, points: np.ndarray | str | Path, colors: np.ndarray | str | Path | None = None,
+                         mask: np.ndarray | str | Path | None = None,
+                         intrinsics: CameraIntrinsics | np.ndarray | str | Path | None = None,
+                         workspace: WorkspaceBox | None = None) -> RGBDFrame:
+        """Validate an organized point cloud and build the frame :meth:`predict_cloud` answers.
+
+        Args:
+            points: (H, W, 3) points, metres, camera frame (x right, y down, z forward), or its ``.npy``;
+                NaN or z ≤ 0 = no reading (as ROS ``PointCloud2`` and the RealSense SDK mark them).
+            colors: optional (H, W, 3) colours (uint8, or floats in [0, 1]) or a colour image file; without
+                them the network sees a grey image (and its grasps are worse: a warning is logged).
+            mask: optional (H, W) workspace mask (nonzero = inside), or its image file.
+            intrinsics: the camera's (as for :meth:`predict`); None = recovered from the cloud's grid
+                (:func:`~edgegrasp.geometry.cloud.intrinsics_from_cloud`).
+            workspace: optional box the grasped points must lie in.
+        Raises:
+            InputError: not an (H, W, 3) cloud, infinite values, colours or mask of another shape, points
+                that are not a camera-frame grid (under the given or the recovered intrinsics), and every
+                error of :meth:`make_frame` (depth in millimetres, an empty workspace, ...).
+        """
+        from edgegrasp.geometry.cloud import (
+            check_cloud,
+            check_cloud_grid,
+            cloud_colours,
+            cloud_depth,
+            intrinsics_from_cloud,
+        )
+
+        if isinstance(points, (str, Path)):
+            path = Path(points)
+            if not path.is_file():
+                raise DatasetError(f"cloud file not found: {path}")
+            points = read_npy(path, DatasetError, "an (H, W, 3) organized point cloud")
+        p = check_cloud(points)
+        shape = (int(p.shape[0]), int(p.shape[1]))
+        if intrinsics is None:
+            k = intrinsics_from_cloud(p)
+        else:
+            k = _load_intrinsics(intrinsics, width=shape[1], height=shape[0])
+            check_intrinsics(k, shape, self.config.principal_point_tolerance, "cloud")
+            check_cloud_grid(p, k)
+        if colors is None:
+            log.warning("cloud without colours: the network sees a grey image, and its grasps are worse than "
+                        "with the camera's colour image")
+            rgb = np.full((*shape, 3), 128, np.uint8)
+        elif isinstance(colors, (str, Path)):
+            rgb = read_rgb(colors)
+        else:
+            rgb = cloud_colours(colors, shape)
+        return self.make_frame(rgb, cloud_depth(p), k, mask=mask, workspace=workspace, depth_scale=1.0)
+
+    def predict_cloud(self, points: np.ndarray | str | Path, colors: np.ndarray | str | Path | None = None,
+                      mask: np.ndarray | str | Path | None = None,
+                      intrinsics: CameraIntrinsics | np.ndarray | str | Path | None = None,
+                      workspace: WorkspaceBox | None = None) -> GraspSet:
+        """Grasps for an organized point cloud (arguments of :meth:`make_cloud_frame`), camera frame,
+        metres, sorted by descending score: the grasps :meth:`predict` gives for the depth image the cloud
+        was made from."""
+        return self.predict_frame(self.make_cloud_frame(points, colors, mask, intrinsics, workspace))
+
     # ------------------------------------------------------------------ prediction
     @takes_frame_inputs
     def predict(self, inputs: FrameInputs) -> GraspSet:

@@ -66,6 +66,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         f"factor_depth of a meta.mat --intrinsics, else {DEFAULT_DEPTH_SCALE:g}); with a "
         "meta.mat it must match its factor_depth",
     )
+    p.add_argument(
+        "--cloud",
+        type=Path,
+        default=None,
+        metavar="FILE.npy",
+        help="an organized (H, W, 3) point cloud, metres, camera frame (NaN or z <= 0 = no reading) instead "
+        "of --depth; --rgb gives its colours, --intrinsics are recovered from its grid when not given",
+    )
     p.add_argument("--mask", type=Path, default=None, help="workspace mask image (nonzero = inside)")
     p.add_argument(
         "--box",
@@ -110,31 +118,45 @@ def _box(args: argparse.Namespace) -> WorkspaceBox | None:
 def run(args: argparse.Namespace) -> int:
     if args.watch is not None:
         return run_watch(args)
-    missing = [f"--{name}" for name in ("rgb", "depth", "intrinsics") if getattr(args, name) is None]
-    if missing:
-        raise InputError(f"{', '.join(missing)} required (or --watch DIR)")
+    if args.cloud is not None:
+        given = [f"--{name.replace('_', '-')}" for name in ("depth", "depth_scale")
+                 if getattr(args, name) is not None]
+        if given:
+            raise InputError(f"{' and '.join(given)} cannot be combined with --cloud (its z is the depth, in "
+                             "metres)")
+    else:
+        missing = [f"--{name}" for name in ("rgb", "depth", "intrinsics") if getattr(args, name) is None]
+        if missing:
+            raise InputError(f"{', '.join(missing)} required (or --cloud FILE.npy, or --watch DIR)")
     from edgegrasp.data.meta import resolve_depth_scale
     from edgegrasp.prediction_outputs import format_grasps, write_prediction
 
     check_output_dir(args.out, "--out")  # before loading the model and predicting
     predictor = predictor_from_args(args)
-    frame = predictor.make_frame(
-        args.rgb,
-        args.depth,
-        args.intrinsics,
-        mask=args.mask,
-        workspace=_box(args),
-        depth_scale=args.depth_scale,
-    )
+    if args.cloud is not None:
+        frame = predictor.make_cloud_frame(args.cloud, args.rgb, mask=args.mask, intrinsics=args.intrinsics,
+                                           workspace=_box(args))
+        inputs = {"cloud": str(args.cloud), "rgb": None if args.rgb is None else str(args.rgb),
+                  "intrinsics_file": None if args.intrinsics is None else str(args.intrinsics),
+                  "intrinsics": None if args.intrinsics is not None else vars(frame.intrinsics)}
+    else:
+        frame = predictor.make_frame(
+            args.rgb,
+            args.depth,
+            args.intrinsics,
+            mask=args.mask,
+            workspace=_box(args),
+            depth_scale=args.depth_scale,
+        )
+        inputs = {
+            "rgb": str(args.rgb),
+            "depth": str(args.depth),
+            "intrinsics_file": str(args.intrinsics),
+            "depth_scale": resolve_depth_scale(args.depth_scale, args.intrinsics, DEFAULT_DEPTH_SCALE),
+        }
     grasps = predictor.predict_frame(frame)
     t = predictor.last_timings
-    info = {
-        **run_info(predictor),
-        "rgb": str(args.rgb),
-        "depth": str(args.depth),
-        "intrinsics_file": str(args.intrinsics),
-        "depth_scale": resolve_depth_scale(args.depth_scale, args.intrinsics, DEFAULT_DEPTH_SCALE),
-    }
+    info = {**run_info(predictor), **inputs}
     files = write_prediction(args.out, frame, grasps, info)
     model = f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}"
     print(
