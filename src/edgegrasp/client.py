@@ -212,6 +212,20 @@ class GraspClient:
         _intrinsics_fields(intrinsics, files, fields)
         return self._predict(files, fields, mask, workspace, depth_scale, settings)
 
+    def predict_cloud(self, points: np.ndarray | str | Path, colors: np.ndarray | str | Path | None = None,
+                      mask: np.ndarray | str | Path | None = None,
+                      intrinsics: CameraIntrinsics | np.ndarray | str | Path | None = None,
+                      workspace: WorkspaceBox | None = None, **settings) -> GraspSet:
+        """Grasps for an organized (H, W, 3) point cloud: :meth:`GraspPredictor.predict_cloud`'s arguments
+        and the settings of :meth:`predict` (intrinsics None: the server recovers them from the grid)."""
+        files = {"cloud": _file_or_npy(points, "cloud")}
+        if colors is not None:
+            files["color"] = _file_or_npy(colors, "color")
+        fields: dict[str, str] = {}
+        if intrinsics is not None:
+            _intrinsics_fields(intrinsics, files, fields)
+        return self._predict(files, fields, mask, workspace, None, settings)
+
     def _predict(self, files: dict, fields: dict, mask, workspace, depth_scale, settings: dict) -> GraspSet:
         if mask is not None:
             files["mask"] = _file_or_npy(mask, "mask")

@@ -156,3 +156,18 @@ def test_half_sent_and_stalled_uploads_cost_nothing(server, client):
     assert answer.startswith(b"HTTP/1.1 413") and b"BodyTooLarge" in answer
     f = small_frame()
     assert len(client.predict(f.rgb, f.depth_mm, f.intrinsics, top_k=1)) == 1
+
+
+def test_client_cloud_gives_the_grasps_of_its_depth(client, tiny_predictor):
+    from edgegrasp.geometry.camera import depth_to_metres, depth_to_points
+
+    f = small_frame()
+    cloud = depth_to_points(depth_to_metres(f.depth_mm), f.intrinsics)
+    expected = tiny_predictor.predict(f.rgb, f.depth_mm, f.intrinsics)
+    _same(client.predict_cloud(cloud, f.rgb), expected, atol=1e-5)  # intrinsics recovered by the server
+    _same(client.predict_cloud(cloud, f.rgb, intrinsics=f.intrinsics), expected)
+    top4 = tiny_predictor.with_config(top_k=4).predict(f.rgb, f.depth_mm, f.intrinsics)
+    _same(client.predict_cloud(cloud, f.rgb, top_k=4, camera_to_base=T_BASE_CAM),
+          top4.transformed(T_BASE_CAM), atol=1e-5)
+    with pytest.raises(InputError, match="another frame"):
+        client.predict_cloud(cloud[..., ::-1], f.rgb)

@@ -33,12 +33,13 @@ from pydantic import BaseModel
 from starlette.exceptions import HTTPException
 
 from edgegrasp import __version__
-from edgegrasp.errors import EdgeGraspError
+from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.predictor import GraspPredictor, PredictionError
 from edgegrasp.predictor_config import grasp_settings
 from edgegrasp.serve.inputs import (
     Upload,
+    decode_cloud,
     decode_color,
     decode_depth,
     decode_mask,
@@ -261,6 +262,8 @@ def answer(predictor: GraspPredictor, request: GraspRequest, limits: ServeLimits
 def _frame(p: GraspPredictor, request: GraspRequest, limits: ServeLimits):
     up = request.uploads
     workspace = parse_workspace(request.workspace) if request.workspace is not None else None
+    if "cloud" in up:
+        return _cloud_frame(p, request, workspace, limits)
     for name in ("color", "depth"):
         if name not in up:
             raise _missing(name)
@@ -272,15 +275,27 @@ def _frame(p: GraspPredictor, request: GraspRequest, limits: ServeLimits):
     return p.make_frame(rgb, depth, intrinsics, mask=mask, workspace=workspace, depth_scale=depth_scale)
 
 
-def _missing(name: str) -> EdgeGraspError:
-    from edgegrasp.errors import InputError
+def _cloud_frame(p: GraspPredictor, request: GraspRequest, workspace, limits: ServeLimits):
+    """The frame of an organized point cloud (``cloud``; ``color`` optional; intrinsics optional:
+    recovered from the grid)."""
+    up = request.uploads
+    for name, value in (("depth", "depth" in up), ("depth_scale", request.depth_scale is not None)):
+        if value:
+            raise InputError(f"{name} cannot be combined with cloud (its z is the depth, in metres)")
+    points = decode_cloud(up["cloud"])
+    colors = decode_color(up["color"], limits.max_pixels) if "color" in up else None
+    mask = decode_mask(up["mask"], limits.max_pixels) if "mask" in up else None
+    intrinsics = None
+    if "meta" in up or request.intrinsics is not None:
+        intrinsics, _factor = _intrinsics(request, points.shape)
+    return p.make_cloud_frame(points, colors, mask=mask, intrinsics=intrinsics, workspace=workspace)
 
+
+def _missing(name: str) -> EdgeGraspError:
     return InputError(f"{name}: required (a multipart file field)")
 
 
 def _intrinsics(request: GraspRequest, shape: tuple[int, ...]):
-    from edgegrasp.errors import InputError
-
     height, width = (int(shape[0]), int(shape[1])) if len(shape) >= 2 else (0, 0)
     if "meta" in request.uploads and request.intrinsics is not None:
         raise InputError("give intrinsics either as the 'intrinsics' JSON field or as a 'meta' .mat file, "
@@ -376,6 +391,9 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
                                                  ".npy")] = None,
         depth: Annotated[UploadFile | None, File(description="depth aligned to colour: 16-bit PNG or (H, W) "
                                                  ".npy, in depth_scale units per metre")] = None,
+        cloud: Annotated[UploadFile | None, File(description="instead of depth: an organized (H, W, 3) point "
+                                                 "cloud .npy, metres, camera frame (NaN = no reading); "
+                                                 "color optional, intrinsics recovered when absent")] = None,
         meta: Annotated[UploadFile | None, File(description="GraspNet meta.mat (intrinsic_matrix, "
                                                 "factor_depth)")] = None,
         mask: Annotated[UploadFile | None, File(description="workspace mask: image or .npy, nonzero = "
@@ -396,7 +414,7 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
                                                         f"array, timings in {TIMINGS_HEADER}")] = "json",
     ):
         t0 = time.perf_counter()
-        files = {"color": color, "depth": depth, "meta": meta, "mask": mask}
+        files = {"color": color, "depth": depth, "cloud": cloud, "meta": meta, "mask": mask}
         uploads = {name: Upload(name, await f.read()) for name, f in files.items() if f is not None}
         request = GraspRequest(uploads, intrinsics, depth_scale,
                                {"top_k": top_k, "collision_thresh": collision_thresh,
