@@ -16,6 +16,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
+import ctypes.util
+import functools
 import hmac
 import json
 import logging
@@ -70,6 +73,24 @@ class ServerBusy(HTTPException):
                          headers={"Retry-After": str(retry_after_s)})
 
 
+@functools.cache
+def _malloc_trim():
+    """glibc's ``malloc_trim`` (None elsewhere)."""
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+def release_freed_memory() -> None:
+    """Give the memory a frame's arrays held back to the system (glibc keeps freed blocks of up to 32 MB
+    in its heaps: a served real frame then left the RSS ~150 MB higher, and wandering by ±60 MB between
+    requests; trimmed, it stays flat). ~20 ms, run after the answer has been sent."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
 class AnswerTimeout(HTTPException):
     def __init__(self, seconds: float) -> None:
         super().__init__(504, f"no answer within {seconds:g} s (the server is busy or the frame is too "
@@ -93,6 +114,10 @@ class RequestQueue:
     def _release(self, _future) -> None:
         with self._lock:
             self.pending -= 1
+        try:  # after the answer is out, before the next job: hand the frame's freed memory back
+            self._executor.submit(release_freed_memory)
+        except RuntimeError:  # shut down
+            pass
 
     async def run(self, job, retry_after_s: int):
         """``job()`` in the worker thread; :class:`ServerBusy` when full, 504 after the timeout."""
