@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -40,24 +41,45 @@ def _big_frame():
     return rgb, depth, CameraIntrinsics(631.5, 631.2, 639.5, 359.5, BIG_W, BIG_H)
 
 
-@pytest.mark.skipif(sys.platform == "win32", reason="SIGTERM")
-def test_sigterm_finishes_requests_in_flight_then_exits(tiny_checkpoint):
+def _start(checkpoint: Path, *options: str) -> tuple[subprocess.Popen, GraspClient]:
+    """``edgegrasp serve`` on a free loopback port, once it answers ``/v1/health``."""
     port = _free_port()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")])}
     command = [sys.executable, "-m", "edgegrasp.cli.main", "serve", "--port", str(port), "--checkpoint",
-               str(tiny_checkpoint), "--collision-thresh", "-1", "--threads", "1"]
-    proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+               str(checkpoint), "--collision-thresh", "-1", "--threads", "1", *options]
+    log = tempfile.TemporaryFile()  # not a pipe: uvicorn's access log must never block on a full one
+    proc = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT)
+    client = GraspClient(f"http://127.0.0.1:{port}", timeout_s=120, busy_retries=0)
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while True:
+        if proc.poll() is not None:
+            log.seek(0)
+            raise AssertionError(log.read().decode(errors="replace"))
+        try:
+            client.health()
+            return proc, client
+        except ServerUnreachableError:
+            if time.monotonic() > deadline:
+                proc.kill()
+                raise AssertionError("the server did not start") from None
+            time.sleep(0.2)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """SIGTERM first (uvicorn's supervisor then stops its workers), SIGKILL if it hangs."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(30)
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGTERM")
+def test_sigterm_finishes_requests_in_flight_then_exits(tiny_checkpoint):
+    proc, client = _start(tiny_checkpoint)
     try:
-        client = GraspClient(f"http://127.0.0.1:{port}", timeout_s=120, busy_retries=0)
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while True:
-            assert proc.poll() is None, proc.stdout.read().decode(errors="replace")
-            try:
-                client.health()
-                break
-            except ServerUnreachableError:
-                assert time.monotonic() < deadline, "the server did not start"
-                time.sleep(0.2)
         frame = _big_frame()
         results: list = []
 
@@ -88,6 +110,22 @@ def test_sigterm_finishes_requests_in_flight_then_exits(tiny_checkpoint):
         with pytest.raises(ServerUnreachableError):
             client.health()
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(30)
+        _stop(proc)
+
+
+def test_workers_each_load_a_model_and_answer(tiny_checkpoint):
+    proc, client = _start(tiny_checkpoint, "--workers", "2")
+    try:
+        pids = set()
+        for _ in range(60):  # the kernel hands connections to either worker
+            pids.add(client.model()["worker_pid"])
+            if len(pids) == 2:
+                break
+        assert len(pids) == 2 and proc.pid not in pids
+        rgb, depth, k = _big_frame()
+        small = (rgb[::4, ::4].copy(), depth[::4, ::4].copy(), k.scaled(320, 180))
+        assert len(client.predict(*small, top_k=3)) == 3
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(60) in (0, -signal.SIGTERM)
+    finally:
+        _stop(proc)

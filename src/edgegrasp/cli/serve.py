@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import argparse
 import ipaddress
+import json
 import logging
 import os
+from dataclasses import asdict
+from pathlib import Path
 
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
 from edgegrasp.errors import InputError
@@ -79,10 +82,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--queue", type=int, default=d.max_pending,
                    help="requests admitted at once, running + waiting; more get 503 "
                    f"(default {d.max_pending})")
+    p.add_argument("--workers", type=int, default=1,
+                   help="worker processes, each with its own model and queue (default 1; more only help with "
+                   "cores or GPU memory to spare)")
     p.add_argument("--timeout", type=float, default=d.request_timeout_s,
                    help=f"seconds a request may wait + run before a 504 (default {d.request_timeout_s:g})")
     add_predictor_arguments(p)
     p.set_defaults(func=run)
+
+
+PREDICTOR_OPTIONS = ("checkpoint", "device", "top_k", "collision_thresh", "no_nms", "no_empty_check",
+                     "depth_preference", "threads", "serial_numpy")
+"""The options of :func:`add_predictor_arguments`, handed to each worker process."""
+WORKER_CONFIG_ENV = "EDGEGRASP_SERVE_CONFIG"
+"""Environment variable through which ``--workers N`` hands the options to its worker processes (the
+environment of a process is readable by its user only)."""
 
 
 def run(args: argparse.Namespace) -> int:
@@ -91,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
     token = resolve_token(args.host, args.token)  # before loading anything
     if not 0 < args.port < 65536:
         raise InputError(f"--port must be in 1..65535, got {args.port}")
+    if args.workers < 1:
+        raise InputError(f"--workers must be ≥ 1, got {args.workers}")
     limits = ServeLimits(max_body_bytes=int(args.max_body_mb * 2**20), max_pending=args.queue,
                          request_timeout_s=args.timeout)
     try:
@@ -100,10 +116,39 @@ def run(args: argparse.Namespace) -> int:
     except ModuleNotFoundError as exc:
         raise InputError(f"edgegrasp serve needs the optional extra: pip install 'edgegrasp[serve]' "
                          f"({exc.name} is missing)") from exc
+    server_options = {"host": args.host, "port": args.port, "log_level": "info", "server_header": False,
+                      "limit_concurrency": args.workers * (limits.max_pending + 32), "timeout_keep_alive": 5}
+    auth = ", bearer token required" if token else ""
+    if args.workers > 1:
+        from edgegrasp.predictor import resolve_checkpoint
+
+        resolve_checkpoint(args.checkpoint)  # a missing file is named here, not in N workers
+        options = {name: str(v) if isinstance(v := getattr(args, name), Path) else v
+                   for name in PREDICTOR_OPTIONS}
+        os.environ[WORKER_CONFIG_ENV] = json.dumps({"predictor": options, "token": token,
+                                                    "limits": asdict(limits)})
+        print(f"serving on http://{args.host}:{args.port} with {args.workers} worker processes, one model "
+              f"each (API docs at /docs{auth}; Ctrl-C stops)", flush=True)
+        uvicorn.run("edgegrasp.cli.serve:worker_app", factory=True, workers=args.workers, **server_options)
+        return 0
     predictor = predictor_from_args(args)
     app = create_app(predictor, token=token, limits=limits)
     print(f"serving {predictor.model.cfg.variant}_{predictor.model.cfg.size} on http://{args.host}:{args.port}"
-          f" (API docs at /docs{', bearer token required' if token else ''}; Ctrl-C stops)", flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level="info", server_header=False,
-                limit_concurrency=limits.max_pending + 32, timeout_keep_alive=5)
+          f" (API docs at /docs{auth}; Ctrl-C stops)", flush=True)
+    uvicorn.run(app, **server_options)
     return 0
+
+
+def worker_app():
+    """The app of one ``--workers`` process: its own model, from the options in
+    ``$EDGEGRASP_SERVE_CONFIG``."""
+    from edgegrasp.serve.app import create_app
+    from edgegrasp.serve.limits import ServeLimits
+
+    config = json.loads(os.environ[WORKER_CONFIG_ENV])
+    options = dict(config["predictor"])
+    if options["checkpoint"] is not None:
+        options["checkpoint"] = Path(options["checkpoint"])
+    predictor = predictor_from_args(argparse.Namespace(**options))
+    log.info("worker %d: %s loaded", os.getpid(), predictor)
+    return create_app(predictor, token=config["token"], limits=ServeLimits(**config["limits"]))

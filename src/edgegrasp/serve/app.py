@@ -22,6 +22,7 @@ import functools
 import hmac
 import json
 import logging
+import os
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -361,6 +362,7 @@ def model_info(predictor: GraspPredictor, sha256: str, limits: ServeLimits) -> d
         "settings": settings,
         "limits": asdict(limits),
         "version": __version__,
+        "worker_pid": os.getpid(),
     }
 
 
