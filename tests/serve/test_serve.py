@@ -231,6 +231,16 @@ def test_limits_on_body_and_pixels(tiny_predictor, frame):
     with TestClient(create_app(tiny_predictor, limits=ServeLimits(max_pixels=100 * 100))) as c:
         r = _post(c, files, data)
         assert r.status_code == 400 and "more than the 10000 pixels" in r.json()["message"]
+        # .npy arrays too: each field in turn is the large one, the others small enough to pass decoding
+        small = {"color": np.zeros((8, 8, 3), np.uint8), "depth": np.ones((8, 8), np.uint16)}
+        large = {"color": frame.rgb, "depth": frame.depth_mm, "cloud": np.zeros((120, 160, 3), np.float32)}
+        for field, array in large.items():
+            as_npy = {name: (f"{name}.npy", npy_bytes(small[name])) for name in ("color", "depth")}
+            as_npy = {k: v for k, v in as_npy.items() if not (field == "cloud" and k == "depth")}
+            as_npy[field] = (f"{field}.npy", npy_bytes(array))
+            r = _post(c, as_npy, data)
+            assert r.status_code == 400, r.text
+            assert f"{field}: a 160x120 array has more than the 10000 pixels" in r.json()["message"]
 
 
 def test_token_missing_or_wrong_is_refused(tiny_predictor, frame):

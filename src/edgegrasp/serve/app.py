@@ -115,7 +115,7 @@ class RequestQueue:
     def _release(self, _future) -> None:
         with self._lock:
             self.pending -= 1
-        try:  # after the answer is out, before the next job: hand the frame's freed memory back
+        try:  # after the job (its answer goes out meanwhile), before the next: hand freed memory back
             self._executor.submit(release_freed_memory)
         except RuntimeError:  # shut down
             pass
@@ -308,7 +308,7 @@ def _cloud_frame(p: GraspPredictor, request: GraspRequest, workspace, limits: Se
     for name, value in (("depth", "depth" in up), ("depth_scale", request.depth_scale is not None)):
         if value:
             raise InputError(f"{name} cannot be combined with cloud (its z is the depth, in metres)")
-    points = decode_cloud(up["cloud"])
+    points = decode_cloud(up["cloud"], limits.max_pixels)
     colors = decode_color(up["color"], limits.max_pixels) if "color" in up else None
     mask = decode_mask(up["mask"], limits.max_pixels) if "mask" in up else None
     intrinsics = None

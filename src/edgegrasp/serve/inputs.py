@@ -38,36 +38,42 @@ class Upload:
         return self.data[: len(NPY_MAGIC)] == NPY_MAGIC
 
 
-def _npy(upload: Upload, what: str) -> np.ndarray:
-    return decode_npy(upload.data, upload.field, InputError, what)
+def _npy(upload: Upload, what: str, max_pixels: int) -> np.ndarray:
+    """The upload's array; one whose first two axes (the image grid) hold more than ``max_pixels`` is
+    refused as an image of that size would be (the frame's float64 point maps grow with it)."""
+    array = decode_npy(upload.data, upload.field, InputError, what)
+    if array.ndim >= 2 and array.shape[0] * array.shape[1] > max_pixels:
+        raise InputError(f"{upload.field}: a {array.shape[1]}x{array.shape[0]} array has more than the "
+                         f"{max_pixels} pixels this server accepts")
+    return array
 
 
 def decode_color(upload: Upload, max_pixels: int) -> np.ndarray:
     """(H, W, 3) uint8 colour from a PNG / JPEG or an ``.npy`` (checked by the predictor)."""
     if upload.is_npy:
-        return _npy(upload, "an (H, W, 3) uint8 colour array")
+        return _npy(upload, "an (H, W, 3) uint8 colour array", max_pixels)
     return rgb_from_image(open_image_bytes(upload.data, upload.field, max_pixels), upload.field)
 
 
 def decode_depth(upload: Upload, max_pixels: int) -> np.ndarray:
     """(H, W) raw depth from a 16-bit PNG or an ``.npy`` (any numeric dtype; units checked later)."""
     if upload.is_npy:
-        return _npy(upload, "an (H, W) depth array")
+        return _npy(upload, "an (H, W) depth array", max_pixels)
     return depth_from_image(open_image_bytes(upload.data, upload.field, max_pixels), upload.field)
 
 
 def decode_mask(upload: Upload, max_pixels: int) -> np.ndarray:
     """(H, W) workspace mask from an image (nonzero = inside) or an ``.npy`` of bool / integers."""
     if upload.is_npy:
-        return _npy(upload, "an (H, W) mask array")
+        return _npy(upload, "an (H, W) mask array", max_pixels)
     return mask_from_image(open_image_bytes(upload.data, upload.field, max_pixels))
 
 
-def decode_cloud(upload: Upload) -> np.ndarray:
+def decode_cloud(upload: Upload, max_pixels: int) -> np.ndarray:
     """(H, W, 3) organized point cloud, metres, from an ``.npy``."""
     if not upload.is_npy:
         raise InputError(f"{upload.field}: expected an .npy file holding an (H, W, 3) organized point cloud")
-    return _npy(upload, "an (H, W, 3) organized point cloud")
+    return _npy(upload, "an (H, W, 3) organized point cloud", max_pixels)
 
 
 def parse_json(text: str, field: str) -> object:
