@@ -1,18 +1,29 @@
 """Parallel-jaw gripper geometry as data (reference B.2, D.7, E.3d).
 
 A gripper is a YAML file of the six :class:`GripperSpec` fields; the shipped ones live in
-``edgegrasp/configs/gripper/<name>.yaml`` (:func:`load_gripper`), GraspNet's is :data:`GRASPNET_GRIPPER`.
+``edgegrasp/configs/gripper/<name>.yaml`` (:func:`load_gripper`; each file says where its numbers come
+from), GraspNet's is :data:`GRASPNET_GRIPPER`. :func:`resolve_gripper` takes what ``--gripper NAME|FILE``
+names.
 """
 
 from __future__ import annotations
 
+import functools
+import math
+import numbers
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-SHIPPED_GRIPPERS = ("graspnet",)
+from edgegrasp.errors import InputError
+
+SHIPPED_GRIPPERS = ("graspnet", "franka_hand", "robotiq_2f_85", "robotiq_2f_140")
 """Gripper files shipped in ``edgegrasp/configs/gripper``."""
+MAX_SPEC_BYTES = 64 * 1024
+"""Largest gripper spec file read (six numbers and their comments fit in a few kB)."""
+MAX_SPEC_METRES = 1.0
+"""Largest value of any field, m: a spec in millimetres (``max_width: 80``) is refused, not obeyed."""
 
 
 @dataclass(frozen=True)
@@ -43,37 +54,95 @@ class GripperSpec:
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if not (value > 0):
-                raise ValueError(f"GripperSpec.{name} must be > 0 m, got {value}")
+            number = isinstance(value, numbers.Real) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and value > 0):
+                raise InputError(f"GripperSpec.{name} must be a number > 0 m, got {value!r}")
+            if value > MAX_SPEC_METRES:
+                raise InputError(f"GripperSpec.{name} = {value} m is over {MAX_SPEC_METRES:g} m: the spec "
+                                 "is in metres (0.08, not 80 mm)")
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> GripperSpec:
+    def from_dict(cls, data: dict[str, Any], source: str = "GripperSpec") -> GripperSpec:
+        """A spec from its six fields (numbers, metres); ``source`` names it in errors.
+
+        Raises:
+            InputError: not a mapping, unknown or missing fields, a value that is not a number > 0 m.
+        """
+        if not isinstance(data, dict):
+            raise InputError(f"{source}: expected a mapping of the six GripperSpec fields, got "
+                             f"{type(data).__name__}")
         fields = set(cls.__dataclass_fields__)
         unknown, missing = set(data) - fields, fields - set(data)
         if unknown or missing:
-            raise ValueError(f"GripperSpec: unknown field(s) {sorted(unknown)}, missing {sorted(missing)}")
+            raise InputError(f"{source}: unknown field(s) {sorted(map(str, unknown))}, missing "
+                             f"{sorted(missing)} (the fields: {sorted(fields)})")
+        bad = {k: v for k, v in data.items() if isinstance(v, bool) or not isinstance(v, numbers.Real)}
+        if bad:
+            raise InputError(f"{source}: fields must be numbers in metres, got {bad}")
         return cls(**{k: float(v) for k, v in data.items()})
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> GripperSpec:
+        """A spec from a YAML file of the six fields.
+
+        Raises:
+            FileNotFoundError: no such file.
+            InputError: not YAML, too large, or not a valid spec (:meth:`from_dict`).
+        """
         import yaml
 
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"gripper spec file not found: {path}")
-        return cls.from_dict(yaml.safe_load(path.read_text()) or {})
+        if path.stat().st_size > MAX_SPEC_BYTES:
+            raise InputError(f"{path}: {path.stat().st_size} bytes is too large for a gripper spec "
+                             f"(at most {MAX_SPEC_BYTES})")
+        try:
+            data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except (yaml.YAMLError, UnicodeDecodeError) as exc:
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise InputError(f"{path}: not a YAML gripper spec ({first})") from exc
+        return cls.from_dict(data or {}, source=str(path))
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
 
 
+@functools.cache
 def load_gripper(name: str) -> GripperSpec:
-    """A shipped gripper by name (``graspnet``), read from ``edgegrasp/configs/gripper/<name>.yaml``."""
+    """A shipped gripper by name (one of :data:`SHIPPED_GRIPPERS`), read from
+    ``edgegrasp/configs/gripper/<name>.yaml``.
+
+    Raises:
+        InputError: not a shipped name.
+    """
     if name not in SHIPPED_GRIPPERS:
-        raise ValueError(f"unknown gripper {name!r}; shipped grippers: {list(SHIPPED_GRIPPERS)}")
+        raise InputError(f"unknown gripper {name!r}; shipped grippers: {list(SHIPPED_GRIPPERS)}")
     ref = resources.files("edgegrasp").joinpath("configs", "gripper", f"{name}.yaml")
     with resources.as_file(ref) as path:
         return GripperSpec.from_yaml(path)
+
+
+def resolve_gripper(gripper: GripperSpec | str | Path) -> GripperSpec:
+    """What ``--gripper NAME|FILE`` names: a spec as it is, a shipped name, or a YAML file's path.
+
+    Raises:
+        InputError: neither a shipped name nor an existing file, or a file that is not a valid spec.
+    """
+    if isinstance(gripper, GripperSpec):
+        return gripper
+    if isinstance(gripper, str) and gripper in SHIPPED_GRIPPERS:
+        return load_gripper(gripper)
+    path = Path(gripper)
+    if not path.is_file():
+        raise InputError(f"gripper {str(gripper)!r}: neither a shipped gripper {list(SHIPPED_GRIPPERS)} nor "
+                         "a spec file (YAML of the six GripperSpec fields)")
+    return GripperSpec.from_yaml(path)
+
+
+def shipped_gripper_name(spec: GripperSpec) -> str | None:
+    """The name of the shipped gripper equal to ``spec``, else None."""
+    return next((name for name in SHIPPED_GRIPPERS if load_gripper(name) == spec), None)
 
 
 GRASPNET_GRIPPER = load_gripper("graspnet")
