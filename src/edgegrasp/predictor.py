@@ -53,6 +53,7 @@ from edgegrasp.geometry.camera import CameraIntrinsics, check_depth_scale, depth
 from edgegrasp.geometry.support_plane import FRACTION_SAMPLE, off_plane_fraction
 from edgegrasp.grasp.collision import ModelFreeCollisionDetector
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import GripperSpec
 from edgegrasp.grasp.nms import grasp_nms
 from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.decode import decode_grasps
@@ -310,9 +311,36 @@ def collision_detector(scene_points: np.ndarray, cfg: PredictorConfig) -> ModelF
     return ModelFreeCollisionDetector(scene_points, cfg.collision_voxel_size, cfg.gripper)
 
 
+GRIPPER_WIDTH_TOL = 1e-9
+"""Grasps up to this much wider than the gripper's opening, m, still fit (float rounding)."""
+
+
+def fit_to_gripper(grasps: GraspSet, gripper: GripperSpec) -> GraspSet:
+    """The grasps the gripper can make: those wider than its ``max_width`` dropped, the rest given its
+    finger ``height`` (graspnetAPI's height column, and the height of the collision filter's boxes).
+
+    Args:
+        grasps: N grasps, metres (widths (N,) as decoded: at most the grasp grid's 0.10 m).
+        gripper: the user's gripper.
+    Returns:
+        GraspSet of the M ≤ N grasps that fit, in their order.
+    """
+    fits = grasps.widths <= gripper.max_width + GRIPPER_WIDTH_TOL
+    if not fits.all():
+        log.debug("gripper: %d of %d grasps wider than its %.3f m opening dropped", int((~fits).sum()),
+                  len(grasps), gripper.max_width)
+        grasps = grasps[fits]
+    if len(grasps) and not np.all(grasps.heights == gripper.height):
+        grasps = replace(grasps, heights=np.full(len(grasps), gripper.height))
+    return grasps
+
+
 def postprocess_grasps(grasps: GraspSet, scene: np.ndarray | ModelFreeCollisionDetector | None,
                        cfg: PredictorConfig, workers: int = 1) -> GraspSet:
     """Decoded grasps → the predictor's output: collision filter, NMS, top-k, sorted by score.
+
+    The grasps are first fitted to ``cfg.gripper`` (:func:`fit_to_gripper`); the collision filter's boxes
+    are that gripper's.
 
     Args:
         grasps: decoded grasps, camera frame, metres.
@@ -324,6 +352,7 @@ def postprocess_grasps(grasps: GraspSet, scene: np.ndarray | ModelFreeCollisionD
         GraspSet sorted by descending score.
     """
     detector = collision_detector(scene, cfg) if isinstance(scene, np.ndarray) else scene
+    grasps = fit_to_gripper(grasps, cfg.gripper)
     if len(grasps) and cfg.collision_thresh is not None and detector is not None:
         result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh, workers=workers)
         keep = result.valid if cfg.drop_empty else ~result.collision
@@ -409,8 +438,16 @@ class GraspPredictor:
         return digest.hexdigest()
 
     def with_config(self, **changes) -> GraspPredictor:
-        """A predictor sharing this model with some settings changed (``top_k=10``, ...)."""
-        other = GraspPredictor(self.model, self.device, replace(self.config, **changes))
+        """A predictor sharing this model with some settings changed (``top_k=10``, ...).
+
+        ``gripper`` may be a :class:`GripperSpec`, a shipped name (``"franka_hand"``) or a spec file: see
+        :meth:`PredictorConfig.with_gripper` (the collision filter's approach box follows it unless
+        ``collision_approach_dist`` is given too).
+        """
+        config = self.config
+        if "gripper" in changes:
+            config = config.with_gripper(changes.pop("gripper"))
+        other = GraspPredictor(self.model, self.device, replace(config, **changes))
         other.checkpoint_path = self.checkpoint_path
         return other
 
@@ -668,6 +705,7 @@ __all__ = [
     "check_intrinsics",
     "collision_detector",
     "external_features_only_gathered",
+    "fit_to_gripper",
     "default_checkpoint_path",
     "postprocess_grasps",
     "resolve_checkpoint",

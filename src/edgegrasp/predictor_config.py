@@ -3,7 +3,8 @@ command line can show these defaults without loading the network stack)."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -11,7 +12,7 @@ from edgegrasp.errors import InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_points
 from edgegrasp.geometry.workspace import workspace_mask_from_box
 from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE
-from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec, resolve_gripper
 from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH
 
 DEFAULT_TOP_K = 50
@@ -99,9 +100,13 @@ class PredictorConfig:
         collision_thresh: drop grasps whose gripper boxes hold more than this fraction of occupied voxels
             of the masked scene cloud (GSNet test time: 0.01); None turns the filter off.
         collision_voxel_size: scene down-sampling voxel of the collision filter, metres (GSNet: 0.01).
-        collision_approach_dist: length of the approach box behind the gripper, metres (GSNet: 0.05).
+        collision_approach_dist: length of the approach box behind the gripper, metres (GSNet: 0.05;
+            :meth:`with_gripper` sets it to the gripper's ``approach_dist``).
         drop_empty: also drop grasps with (almost) no scene points between the fingers.
-        gripper: gripper boxes used by the collision filter.
+        gripper: the user's gripper (:meth:`with_gripper`): grasps wider than its ``max_width`` are
+            dropped, the others get its finger ``height``, and the collision filter's boxes are its. The
+            model's own width bound stays the grasp grid's 0.10 m: a gripper that opens wider gets no
+            wider grasps.
         sampling_seed: seed of the model's random point sampling (fixed → repeatable predictions).
         principal_point_tolerance: see :data:`PRINCIPAL_POINT_TOLERANCE`; None skips the check.
         empty_scene_fraction: frames whose workspace has fewer than this share of points more than
@@ -135,6 +140,9 @@ class PredictorConfig:
     parallel_numpy: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.gripper, GripperSpec):
+            raise InputError(f"PredictorConfig.gripper must be a GripperSpec (resolve a name or file with "
+                             f"with_gripper), got {type(self.gripper).__name__}")
         if not (np.isfinite(self.depth_preference) and 0 < self.depth_preference <= 1):
             raise InputError(
                 f"PredictorConfig.depth_preference must be in (0, 1], got {self.depth_preference}"
@@ -149,6 +157,10 @@ class PredictorConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise InputError(f"PredictorConfig.{name} must be > 0, got {value}")
+        self._check_scene_settings()
+
+    def _check_scene_settings(self) -> None:
+        """The checks of the approach box, the principal point and the empty-table settings."""
         if not (np.isfinite(self.collision_approach_dist) and self.collision_approach_dist >= 0):
             raise InputError(f"PredictorConfig.collision_approach_dist must be ≥ 0 m, got "
                              f"{self.collision_approach_dist}")
@@ -161,6 +173,16 @@ class PredictorConfig:
         if not (np.isfinite(self.empty_scene_height) and self.empty_scene_height > 0):
             raise InputError("PredictorConfig.empty_scene_height must be > 0 m, got "
                              f"{self.empty_scene_height}")
+
+    def with_gripper(self, gripper: GripperSpec | str | Path) -> PredictorConfig:
+        """These settings for another gripper: a :class:`GripperSpec`, a shipped name (``franka_hand``,
+        ``robotiq_2f_85``, ...) or a spec file's path; the collision filter's approach box follows it.
+
+        Raises:
+            InputError: neither a shipped name nor a valid spec file.
+        """
+        spec = resolve_gripper(gripper)
+        return replace(self, gripper=spec, collision_approach_dist=spec.approach_dist)
 
 
 GRASP_NEUTRAL_SETTINGS = ("parallel_numpy",)
