@@ -92,5 +92,6 @@ def run_demo(predictor: GraspPredictor, out_dir: str | Path, sample_root: str | 
     evaluation = evaluate_frame(grasps, ground_truth, GRASPNET_PROTOCOL)
     t2 = time.perf_counter()
     files = write_prediction(out_dir, frame, grasps, {**(info or {}), "sample": str(dataset.root),
-                                                      "scene": scene_id, "ann": ann_id, "AP": evaluation.ap})
+                                                      "scene": scene_id, "ann": ann_id, "AP": evaluation.ap},
+                             gripper=predictor.config.gripper)
     return DemoResult(scene_id, ann_id, grasps, evaluation, files, t1 - t0, t2 - t1)

@@ -26,6 +26,7 @@ from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.errors import OutputError
 from edgegrasp.grasp.export import save_json
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.utils.atomic import write_bytes_atomic
 from edgegrasp.utils.outputs import check_output_dir, output_errors
 from edgegrasp.viz.overlay import draw_grasps
@@ -79,7 +80,8 @@ def scene_points(frame: RGBDFrame, max_points: int = SCENE_MAX_POINTS) -> tuple[
 
 
 def write_prediction(
-    out_dir: str | Path, frame: RGBDFrame, grasps: GraspSet, info: dict | None = None
+    out_dir: str | Path, frame: RGBDFrame, grasps: GraspSet, info: dict | None = None,
+    gripper: GripperSpec = GRASPNET_GRIPPER,
 ) -> PredictionFiles:
     """Write the four output files of one frame into ``out_dir`` (created if needed), as a set.
 
@@ -88,6 +90,7 @@ def write_prediction(
         frame: the frame the grasps were predicted on (its mask = the workspace shown in 3D).
         grasps: camera frame, metres.
         info: extra JSON fields (checkpoint, model, settings, ...).
+        gripper: the gripper drawn in ``overlay.png`` and ``scene.glb`` (the predictor's).
     Raises:
         OutputError: ``out_dir`` is a file, lies under a file or is not writable, an output name is a
             folder, or a write fails; the files of a previous run are then left as they were.
@@ -104,7 +107,7 @@ def write_prediction(
     try:
         staged = PredictionFiles.in_folder(staging)
         with output_errors(out):
-            _write_files(staged, frame, grasps, info)
+            _write_files(staged, frame, grasps, info, gripper)
             replace_as_a_set(list(zip(staged.all(), files.all())), staging / "previous")
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
@@ -154,7 +157,8 @@ def replace_as_a_set(moves: list[tuple[Path, Path]], backup_dir: Path) -> None:
         raise
 
 
-def _write_files(files: PredictionFiles, frame: RGBDFrame, grasps: GraspSet, info: dict | None) -> None:
+def _write_files(files: PredictionFiles, frame: RGBDFrame, grasps: GraspSet, info: dict | None,
+                 gripper: GripperSpec = GRASPNET_GRIPPER) -> None:
     grasps.save_npy(files.grasps_npy)
     k = frame.intrinsics
     extra = {
@@ -163,12 +167,12 @@ def _write_files(files: PredictionFiles, frame: RGBDFrame, grasps: GraspSet, inf
         **(info or {}),
     }
     save_json(grasps, files.grasps_json, frame="camera", extra=extra)
-    overlay = draw_grasps(frame.rgb, grasps, k, line_width=OVERLAY_LINE_WIDTH)
+    overlay = draw_grasps(frame.rgb, grasps, k, gripper, line_width=OVERLAY_LINE_WIDTH)
     buffer = io.BytesIO()
     overlay.save(buffer, format="PNG", compress_level=OVERLAY_PNG_COMPRESS_LEVEL)
     write_bytes_atomic(files.overlay_png, buffer.getvalue())
     points, colors = scene_points(frame)
-    export_scene(files.scene_glb, points, grasps, point_colors=colors)
+    export_scene(files.scene_glb, points, grasps, point_colors=colors, gripper=gripper)
 
 
 def format_grasps(grasps: GraspSet, top: int = PRINT_TOP) -> str:

@@ -157,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
     grasps = predictor.predict_frame(frame)
     t = predictor.last_timings
     info = {**run_info(predictor), **inputs}
-    files = write_prediction(args.out, frame, grasps, info)
+    files = write_prediction(args.out, frame, grasps, info, gripper=predictor.config.gripper)
     model = f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}"
     print(
         f"{len(grasps)} grasps ({model}, {t.total_s:.2f} s: "

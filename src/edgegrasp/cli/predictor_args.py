@@ -1,4 +1,5 @@
-"""Command-line options shared by ``predict``, ``dump`` and ``demo``: checkpoint, device, filters.
+"""Command-line options shared by ``predict``, ``serve``, ``dump``, ``demo`` and ``simgrasp``: checkpoint,
+device, gripper, filters.
 
 torch and the model are imported only when a command runs, so that ``edgegrasp --help`` stays fast.
 """
@@ -10,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from edgegrasp.grasp.collision import COLLISION_THRESH
+from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS, shipped_gripper_name
 from edgegrasp.predictor_config import (
     DEFAULT_DEPTH_PREFERENCE,
     DEFAULT_TOP_K,
@@ -29,11 +31,16 @@ ALL_GRASPS = 0
 
 def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAULT_TOP_K,
                             collision_thresh: float = COLLISION_THRESH) -> None:
-    """``--checkpoint``, ``--device``, ``--top-k``, ``--collision-thresh``, ``--no-nms``,
+    """``--checkpoint``, ``--device``, ``--gripper``, ``--top-k``, ``--collision-thresh``, ``--no-nms``,
     ``--no-empty-check``, ``--depth-preference``, ``--threads``, ``--serial-numpy``."""
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="model checkpoint (default: the shipped edgegrasp_small.pt)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default: cpu)")
+    parser.add_argument("--gripper", default="graspnet", metavar="NAME|FILE",
+                        help=f"your gripper: a shipped spec ({', '.join(SHIPPED_GRIPPERS)}) or a YAML file "
+                             "of the six GripperSpec fields, metres; grasps wider than its opening are "
+                             "dropped and the collision filter uses its fingers (default: graspnet, "
+                             "GraspNet's box gripper, 0.10 m)")
     parser.add_argument("--top-k", type=int, default=top_k,
                         help=f"grasps kept per frame after NMS, {ALL_GRASPS} = all (default: {top_k})")
     parser.add_argument("--collision-thresh", type=float, default=collision_thresh,
@@ -68,7 +75,7 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
         empty_scene_fraction=None if args.no_empty_check else EMPTY_SCENE_FRACTION,
         depth_preference=args.depth_preference,
         parallel_numpy=not args.serial_numpy,
-    )
+    ).with_gripper(getattr(args, "gripper", "graspnet"))
 
 
 def predictor_from_args(args: argparse.Namespace) -> GraspPredictor:
@@ -91,5 +98,6 @@ def run_info(predictor: GraspPredictor) -> dict:
         "checkpoint": str(predictor.checkpoint_path) if predictor.checkpoint_path else None,
         "model": f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}",
         "device": str(predictor.device),
+        "gripper": shipped_gripper_name(predictor.config.gripper),
         "predictor": grasp_settings(predictor.config),
     }

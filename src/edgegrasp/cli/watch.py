@@ -193,7 +193,7 @@ def predict_folder_frame(
         "intrinsics_file": str(files.intrinsics),
     }
     try:
-        write_prediction(out_dir, frame, grasps, frame_info)
+        write_prediction(out_dir, frame, grasps, frame_info, gripper=predictor.config.gripper)
     except OutputError as exc:
         return _failed(folder.name, out_dir, exc, seen_at, t0)
     try:
