@@ -31,6 +31,7 @@ import numpy as np
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN, GraspSet
+from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS, GripperSpec, resolve_gripper
 from edgegrasp.predictor_config import EmptyWorkspaceError, WorkspaceBox
 
 DEFAULT_URL = "http://127.0.0.1:8765"
@@ -113,15 +114,26 @@ def _workspace_json(box: WorkspaceBox) -> str:
     return json.dumps(data)
 
 
+def _gripper_field(gripper: GripperSpec | str | Path) -> str:
+    """The ``gripper`` form field: a shipped name as it is; a spec, or a spec file on *this* machine (read
+    here), as the JSON of its six fields (the server opens no file a client names)."""
+    if isinstance(gripper, str) and gripper in SHIPPED_GRIPPERS:
+        return gripper
+    return json.dumps(resolve_gripper(gripper).to_dict())
+
+
 def _settings_fields(settings: dict, fields: dict) -> None:
-    unknown = sorted(set(settings) - {*SETTINGS, "camera_to_base"})
+    extra = ("camera_to_base", "gripper")
+    unknown = sorted(set(settings) - {*SETTINGS, *extra})
     if unknown:
-        raise InputError(f"unknown setting(s) {unknown}; the server takes {[*SETTINGS, 'camera_to_base']}")
+        raise InputError(f"unknown setting(s) {unknown}; the server takes {[*SETTINGS, *extra]}")
     for name in SETTINGS:
         if settings.get(name) is not None:
             fields[name] = str(settings[name])
     if settings.get("camera_to_base") is not None:
         fields["camera_to_base"] = json.dumps(np.asarray(settings["camera_to_base"], float).tolist())
+    if settings.get("gripper") is not None:
+        fields["gripper"] = _gripper_field(settings["gripper"])
 
 
 def encode_multipart(files: dict[str, tuple[str, bytes]], fields: dict[str, str]) -> tuple[bytes, str]:
@@ -206,7 +218,8 @@ class GraspClient:
                 depth_scale: float | None = None, **settings) -> GraspSet:
         """Grasps for one frame: :meth:`GraspPredictor.predict`'s arguments (see ``FrameInputs``), and the
         settings ``top_k``, ``collision_thresh``, ``depth_preference``, ``camera_to_base`` (4×4: the grasps
-        come back in the base frame)."""
+        come back in the base frame) and ``gripper`` (a shipped name, a :class:`GripperSpec` or a spec file
+        on this machine: as :meth:`GraspPredictor.with_config`'s)."""
         files = {"color": _file_or_npy(rgb, "color"), "depth": _file_or_npy(depth, "depth")}
         fields: dict[str, str] = {}
         _intrinsics_fields(intrinsics, files, fields)

@@ -17,6 +17,7 @@ from edgegrasp.client import GraspClient, ServerBusyError, ServerError, ServerUn
 from edgegrasp.data.images import write_depth, write_rgb
 from edgegrasp.data.meta import write_meta
 from edgegrasp.errors import InputError
+from edgegrasp.grasp.gripper import GripperSpec, load_gripper
 from edgegrasp.predictor_config import EmptyWorkspaceError, WorkspaceBox
 from edgegrasp.serve import app as serve_app
 from edgegrasp.serve.app import create_app
@@ -73,6 +74,23 @@ def test_client_sends_files_as_the_cli_takes_them(client, tiny_predictor, tmp_pa
     for intrinsics in (tmp_path / "meta.mat", tmp_path / "K.json", f.intrinsics.matrix):
         _same(client.predict(*args, intrinsics, mask=tmp_path / "m.png"),
               tiny_predictor.predict(*args, intrinsics, mask=tmp_path / "m.png"))
+
+
+def test_client_gripper_by_name_spec_or_local_file(client, tiny_predictor, tmp_path):
+    f = small_frame()
+    args = (f.rgb, f.depth_mm, f.intrinsics)
+    _same(client.predict(*args, gripper="robotiq_2f_85"),
+          tiny_predictor.with_config(gripper="robotiq_2f_85").predict(*args))
+    narrow = GripperSpec(**{**load_gripper("robotiq_2f_85").to_dict(), "max_width": 0.03})
+    assert (tiny_predictor.with_config(top_k=None).predict(*args).widths > 0.03).any()
+    expected = tiny_predictor.with_config(gripper=narrow).predict(*args)
+    assert expected.widths.max() <= 0.03 + 1e-9
+    _same(client.predict(*args, gripper=narrow), expected)
+    path = tmp_path / "narrow.yaml"  # read here, on the client's machine; its numbers are sent
+    path.write_text("".join(f"{k}: {v}\n" for k, v in narrow.to_dict().items()))
+    _same(client.predict(*args, gripper=path), expected)
+    with pytest.raises(InputError, match="neither a shipped gripper"):
+        client.predict(*args, gripper=tmp_path / "missing.yaml")
 
 
 def test_client_on_the_real_frame(client, tiny_predictor, realsense_example):

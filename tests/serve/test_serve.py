@@ -27,6 +27,7 @@ from edgegrasp.cli.main import main
 from edgegrasp.cli.serve import TOKEN_ENV, is_loopback, resolve_token
 from edgegrasp.data.meta import write_meta
 from edgegrasp.errors import InputError
+from edgegrasp.grasp.gripper import GripperSpec, load_gripper
 from edgegrasp.serve import app as serve_app
 from edgegrasp.serve.app import GRASP_COLUMNS, create_app
 from edgegrasp.serve.limits import ServeLimits
@@ -219,6 +220,33 @@ def test_wrong_content_types_and_malformed_bodies(client, frame):
     assert 400 <= r.status_code < 500 and "error" in r.json()
     r = client.post("/v1/grasps", content=b"\x00" * 100, headers={"content-type": "multipart/form-data"})
     assert 400 <= r.status_code < 500 and "error" in r.json()
+    _still_answers(client, frame)
+
+
+def test_per_request_gripper_by_name_or_numbers_never_a_path(client, tiny_predictor, frame, tmp_path):
+    assert client.get("/v1/model").json()["gripper"] == "graspnet"
+    everything = tiny_predictor.with_config(top_k=None)
+    args = (frame.rgb, frame.depth_mm, frame.intrinsics)
+    franka = everything.with_config(gripper="franka_hand").predict(*args)
+    served = _served(_post(client, frame_files(frame), frame_data(frame, top_k=0, gripper="franka_hand")))
+    np.testing.assert_allclose(served, franka.to_array(np.float64), rtol=0, atol=FLOAT_TOL)
+    assert len(served) and served[:, 1].max() <= 0.08 + 1e-9
+    # a gripper of one's own, as numbers: narrower than some of the untrained model's widths
+    own = {**load_gripper("franka_hand").to_dict(), "max_width": 0.03}
+    assert (everything.predict(*args).widths > 0.03).any()
+    expected = everything.with_config(gripper=GripperSpec(**own)).predict(*args)
+    served = _served(_post(client, frame_files(frame), frame_data(frame, top_k=0, gripper=json.dumps(own))))
+    np.testing.assert_allclose(served, expected.to_array(np.float64), rtol=0, atol=FLOAT_TOL)
+    assert len(served) and served[:, 1].max() <= 0.03 + 1e-9
+    spec = tmp_path / "spec.yaml"  # a valid spec file on the server's disk: not opened
+    spec.write_text("".join(f"{k}: {v}\n" for k, v in own.items()))
+    for value, message in ((str(spec), "opens no spec file a client names"),
+                           (json.dumps({**own, "max_width": 80}), "in metres"),
+                           (json.dumps({"max_width": 0.08}), "missing"),
+                           ("{not json", "gripper: not valid JSON")):
+        r = _post(client, frame_files(frame), frame_data(frame, gripper=value))
+        assert r.status_code == 400 and r.json()["error"] == "InputError", r.text
+        assert message in r.json()["message"]
     _still_answers(client, frame)
 
 

@@ -114,11 +114,14 @@ def test_sigterm_finishes_requests_in_flight_then_exits(tiny_checkpoint):
 
 
 def test_workers_each_load_a_model_and_answer(tiny_checkpoint):
-    proc, client = _start(tiny_checkpoint, "--workers", "2")
+    proc, client = _start(tiny_checkpoint, "--workers", "2", "--gripper", "robotiq_2f_85")
     try:
         pids = set()
         for _ in range(60):  # the kernel hands connections to either worker
-            pids.add(client.model()["worker_pid"])
+            info = client.model()
+            assert info["gripper"] == "robotiq_2f_85"  # the parent's --gripper, in every worker
+            assert info["settings"]["gripper"]["max_width"] == 0.085
+            pids.add(info["worker_pid"])
             if len(pids) == 2:
                 break
         assert len(pids) == 2 and proc.pid not in pids

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
 from edgegrasp.errors import InputError
+from edgegrasp.grasp.gripper import GripperSpec, resolve_gripper
 
 log = logging.getLogger(__name__)
 
@@ -91,8 +92,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-PREDICTOR_OPTIONS = ("checkpoint", "device", "top_k", "collision_thresh", "no_nms", "no_empty_check",
-                     "depth_preference", "threads", "serial_numpy")
+PREDICTOR_OPTIONS = ("checkpoint", "device", "gripper", "top_k", "collision_thresh", "no_nms",
+                     "no_empty_check", "depth_preference", "threads", "serial_numpy")
 """The options of :func:`add_predictor_arguments`, handed to each worker process."""
 WORKER_CONFIG_ENV = "EDGEGRASP_SERVE_CONFIG"
 """Environment variable through which ``--workers N`` hands the options to its worker processes (the
@@ -125,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         resolve_checkpoint(args.checkpoint)  # a missing file is named here, not in N workers
         options = {name: str(v) if isinstance(v := getattr(args, name), Path) else v
                    for name in PREDICTOR_OPTIONS}
+        options["gripper"] = resolve_gripper(args.gripper).to_dict()  # read once, here: same spec in all
         os.environ[WORKER_CONFIG_ENV] = json.dumps({"predictor": options, "token": token,
                                                     "limits": asdict(limits)})
         print(f"serving on http://{args.host}:{args.port} with {args.workers} worker processes, one model "
@@ -149,6 +151,7 @@ def worker_app():
     options = dict(config["predictor"])
     if options["checkpoint"] is not None:
         options["checkpoint"] = Path(options["checkpoint"])
+    options["gripper"] = GripperSpec.from_dict(options["gripper"])
     predictor = predictor_from_args(argparse.Namespace(**options))
     log.info("worker %d: %s loaded", os.getpid(), predictor)
     return create_app(predictor, token=config["token"], limits=ServeLimits(**config["limits"]))

@@ -39,6 +39,7 @@ from starlette.exceptions import HTTPException
 from edgegrasp import __version__
 from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import shipped_gripper_name
 from edgegrasp.predictor import GraspPredictor, PredictionError
 from edgegrasp.predictor_config import grasp_settings
 from edgegrasp.serve.inputs import (
@@ -47,6 +48,7 @@ from edgegrasp.serve.inputs import (
     decode_color,
     decode_depth,
     decode_mask,
+    parse_gripper,
     parse_intrinsics,
     parse_transform,
     parse_workspace,
@@ -263,6 +265,8 @@ def _settings(given: dict) -> dict:
         changes["collision_thresh"] = None if given["collision_thresh"] < 0 else given["collision_thresh"]
     if given.get("depth_preference") is not None:
         changes["depth_preference"] = given["depth_preference"]
+    if given.get("gripper") is not None:
+        changes["gripper"] = parse_gripper(given["gripper"])
     return changes
 
 
@@ -360,6 +364,7 @@ def model_info(predictor: GraspPredictor, sha256: str, limits: ServeLimits) -> d
         "weights_sha256": sha256,
         "device": str(predictor.device),
         "settings": settings,
+        "gripper": shipped_gripper_name(predictor.config.gripper),
         "limits": asdict(limits),
         "version": __version__,
         "worker_pid": os.getpid(),
@@ -433,6 +438,9 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
         collision_thresh: Annotated[float | None, Form(description="collision filter threshold, "
                                                        "< 0 = off")] = None,
         depth_preference: Annotated[float | None, Form(description="in (0, 1]: see PredictorConfig")] = None,
+        gripper: Annotated[str | None, Form(description="a shipped gripper (franka_hand, robotiq_2f_85, "
+                                            "robotiq_2f_140, graspnet) or a JSON object of the six "
+                                            "GripperSpec fields, metres")] = None,
         camera_to_base: Annotated[str | None, Form(description="JSON 4x4 rigid transform camera → base; "
                                                    "the grasps are answered in the base frame")] = None,
         workspace: Annotated[str | None, Form(description='JSON {"min": [x,y,z], "max": [x,y,z]} metres, '
@@ -445,7 +453,8 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
         uploads = {name: Upload(name, await f.read()) for name, f in files.items() if f is not None}
         request = GraspRequest(uploads, intrinsics, depth_scale,
                                {"top_k": top_k, "collision_thresh": collision_thresh,
-                                "depth_preference": depth_preference}, camera_to_base, workspace)
+                                "depth_preference": depth_preference, "gripper": gripper},
+                               camera_to_base, workspace)
         started: list[float] = []
 
         def job():

@@ -18,6 +18,7 @@ from edgegrasp.data.images import depth_from_image, mask_from_image, open_image_
 from edgegrasp.data.meta import DEPTH_SCALE_RTOL, check_rigid
 from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics
+from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS, GripperSpec, load_gripper
 from edgegrasp.predictor_config import WorkspaceBox
 from edgegrasp.utils.matfile import load_mat_bytes
 from edgegrasp.utils.npy import NPY_MAGIC, decode_npy
@@ -83,6 +84,19 @@ def parse_json(text: str, field: str) -> object:
         return json.loads(text)
     except (ValueError, RecursionError) as exc:
         raise InputError(f"{field}: not valid JSON ({exc})") from exc
+
+
+def parse_gripper(text: str) -> GripperSpec:
+    """The request's ``gripper`` field: a shipped gripper's name (``franka_hand``) or a JSON object of the
+    six :class:`GripperSpec` fields, metres. Never a path: the server opens no file a client names."""
+    text = text.strip()
+    if text.startswith("{"):
+        return GripperSpec.from_dict(parse_json(text, "gripper"), source="gripper")
+    if text in SHIPPED_GRIPPERS:
+        return load_gripper(text)
+    shown = text if len(text) <= 80 else text[:77] + "..."
+    raise InputError(f"gripper: {shown!r} is not a shipped gripper {list(SHIPPED_GRIPPERS)} nor a JSON "
+                     "object of the six GripperSpec fields (a server opens no spec file a client names)")
 
 
 def _number(value: object, name: str) -> float:
