@@ -14,6 +14,7 @@ import argparse
 from pathlib import Path
 
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.grasp.gripper import resolve_gripper
 from edgegrasp.sim.predictors import PREDICTOR_NAMES
 from edgegrasp.utils.outputs import check_output_dir
 
@@ -80,14 +81,16 @@ def _scene_ids(args: argparse.Namespace) -> tuple[int, ...]:
     return tuple(ids)
 
 
-def _predictor(args: argparse.Namespace):
+def _predictor(args: argparse.Namespace, gripper):
+    """The grasp source ``--predictor`` names, for the simulated ``gripper`` (a ``SimGripperConfig``)."""
     from edgegrasp.data.graspnet import GraspNetDataset
     from edgegrasp.sim.predictors import ModelPredictor, OraclePredictor, RandomPredictor
 
     if args.predictor == "oracle":
-        return OraclePredictor(GraspNetDataset(args.dataset, args.camera)), {"name": "oracle"}
+        dataset = GraspNetDataset(args.dataset, args.camera)
+        return OraclePredictor(dataset, gripper=gripper), {"name": "oracle"}
     if args.predictor == "random":
-        return RandomPredictor(), {"name": "random"}
+        return RandomPredictor(gripper=gripper.spec), {"name": "random"}
     predictor = predictor_from_args(args)
     info = run_info(predictor)
     return ModelPredictor(predictor), {
@@ -99,13 +102,17 @@ def _predictor(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from edgegrasp.sim.episode import EpisodeConfig
+    from edgegrasp.sim.gripper import SimGripperConfig
     from edgegrasp.sim.runner import RunSettings, parse_order, run_simgrasp
+    from edgegrasp.sim.world import WorldConfig
 
     check_output_dir(args.out, "--out")  # before the model is loaded, not after the first scene
+    # the simulated gripper's fingers, the episode's cloud check and the model's filter: one spec
+    world = WorldConfig(gripper=SimGripperConfig(spec=resolve_gripper(args.gripper)))
     order = parse_order(args.order)
     scene_ids = _scene_ids(args)
     episode = EpisodeConfig(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts)
-    predictor, info = _predictor(args)
+    predictor, info = _predictor(args, world.gripper)
     settings = RunSettings(
         dataset=args.dataset,
         scene_ids=scene_ids,
@@ -115,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
         camera=args.camera,
         seed=args.seed,
         episode=episode,
+        world=world,
         images=not args.no_images,
         progress=not args.no_progress,
     )

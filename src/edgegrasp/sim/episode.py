@@ -25,6 +25,7 @@ import numpy as np
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.collision import COLLISION_THRESH, ModelFreeCollisionDetector
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.sim.gripper import GraspOutcome
 from edgegrasp.sim.predictors import Predictor
 from edgegrasp.sim.world import Observation, SimWorld
@@ -208,9 +209,11 @@ def choose_grasp(
     config: EpisodeConfig,
     failed: GraspSet | None = None,
     exact_check=None,
+    gripper: GripperSpec = GRASPNET_GRIPPER,
 ) -> Choice:
     """The first of the predictor's best ``max_candidates`` grasps (not near an earlier ``failed`` one)
-    that the observed cloud does not collide with; the first one when all collide; None when none.
+    that the observed cloud does not collide with (under ``gripper``'s boxes: the simulated gripper's
+    spec); the first one when all collide; None when none.
 
     ``exact_check`` (``grasp -> bool``, the ground-truth oracle's privilege): the first candidate it
     passes instead, before the cloud test.
@@ -228,7 +231,8 @@ def choose_grasp(
     points = observation.scene_points()
     if len(points) == 0:
         return Choice(top[:1], n, False)
-    result = ModelFreeCollisionDetector(points).detect(top, collision_thresh=config.collision_thresh)
+    detector = ModelFreeCollisionDetector(points, gripper=gripper)
+    result = detector.detect(top, collision_thresh=config.collision_thresh)
     free = np.flatnonzero(~result.collision)
     if len(free) == 0:
         return Choice(top[:1], n, False)
@@ -277,7 +281,7 @@ class Episode:
         grasps = self.predictor.predict(observation, rng)
         failed = GraspSet.from_array(np.array(self.state.failed).reshape(-1, 17))
         exact = self.world.sweep_is_free if getattr(self.predictor, "privileged", False) else None
-        choice = choose_grasp(grasps, observation, self.config, failed, exact)
+        choice = choose_grasp(grasps, observation, self.config, failed, exact, self.world.config.gripper.spec)
         t1 = time.perf_counter()
         if choice.grasp is None:
             outcome, gone = GraspOutcome("no_grasp", detail="the predictor returned no grasp"), []

@@ -1,0 +1,45 @@
+"""``simgrasp --gripper``: the episode's point-cloud check uses the simulated gripper's spec, and a bad
+spec is a named error before any work (no dataset needed here)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from edgegrasp.cli.main import main
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, load_gripper
+
+pytest.importorskip("pybullet")
+
+from edgegrasp.sim.episode import EpisodeConfig, choose_grasp  # noqa: E402
+
+
+def _one_grasp(width: float, depth: float) -> GraspSet:
+    row = np.zeros((1, 17))
+    row[0, :4] = (0.9, width, 0.02, depth)
+    row[0, 4:13] = np.eye(3).reshape(9)
+    return GraspSet.from_array(row)
+
+
+def test_the_episodes_cloud_check_uses_the_simulated_grippers_fingers():
+    """Points 12 mm outside the grasp's width: inside the 2F-140's 15 mm thick fingers, beside GraspNet's
+    10 mm ones."""
+    width, depth = 0.04, 0.02
+    grasp = _one_grasp(width, depth)
+    y = width / 2 + 0.012
+    points = np.array([[depth - dx, y, 0.0] for dx in (0.005, 0.025, 0.045)])
+    observation = SimpleNamespace(scene_points=lambda: points)
+    config = EpisodeConfig()
+    assert choose_grasp(grasp, observation, config, gripper=GRASPNET_GRIPPER).collision_free
+    assert not choose_grasp(grasp, observation, config, gripper=load_gripper("robotiq_2f_140")).collision_free
+
+
+def test_simgrasp_names_a_bad_gripper_before_any_work(tmp_path, capsys):
+    code = main(["simgrasp", "--dataset", str(tmp_path / "no_dataset"), "--split", "test_seen", "--predictor",
+                 "random", "--gripper", "robotiq", "--out", str(tmp_path / "out"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "neither a shipped gripper" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
