@@ -117,13 +117,15 @@ def test_workers_each_load_a_model_and_answer(tiny_checkpoint):
     proc, client = _start(tiny_checkpoint, "--workers", "2", "--gripper", "robotiq_2f_85")
     try:
         pids = set()
-        for _ in range(60):  # the kernel hands connections to either worker
-            info = client.model()
+        # the kernel hands connections to either worker that is accepting; the second may still be
+        # loading torch and its model when the first answers (a busy 2-core machine): ask until both have
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while len(pids) < 2 and time.monotonic() < deadline:
+            info = client.model()  # urllib: a new connection each time
             assert info["gripper"] == "robotiq_2f_85"  # the parent's --gripper, in every worker
             assert info["settings"]["gripper"]["max_width"] == 0.085
             pids.add(info["worker_pid"])
-            if len(pids) == 2:
-                break
+            time.sleep(0.05)
         assert len(pids) == 2 and proc.pid not in pids
         rgb, depth, k = _big_frame()
         small = (rgb[::4, ::4].copy(), depth[::4, ::4].copy(), k.scaled(320, 180))
