@@ -17,7 +17,8 @@ from edgegrasp.errors import EdgeGraspError
 INTERRUPTED_EXIT_CODE = 130
 """Exit code after Ctrl-C (128 + SIGINT), as shells report it."""
 SUBCOMMANDS = (
-    "demo", "predict", "serve", "dump", "synth", "graspness", "pretrain", "train", "eval", "study", "simgrasp"
+    "demo", "predict", "serve", "view", "dump", "synth", "graspness", "pretrain", "train", "eval", "study",
+    "simgrasp",
 )
 """Modules under ``edgegrasp.cli``; a name whose module is not present yet is skipped."""
 

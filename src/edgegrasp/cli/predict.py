@@ -97,6 +97,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "file written last) with OUT/NAME/; until Ctrl-C",
     )
     p.add_argument(
+        "--html",
+        action="store_true",
+        help="also write OUT/viewer.html: one self-contained 3-D page of the scene and the grasps "
+        "(edgegrasp view OUT does the same for any output folder)",
+    )
+    p.add_argument(
         "--max-frames",
         type=int,
         default=None,
@@ -164,13 +170,25 @@ def run(args: argparse.Namespace) -> int:
         f"prepare {t.prepare_s:.2f}, network {t.forward_s:.2f}, post {t.postprocess_s:.2f})"
     )
     print(format_grasps(grasps))
-    print("wrote " + ", ".join(str(f) for f in files.all()))
+    written = [str(f) for f in files.all()]
+    if args.html:
+        from edgegrasp.cli.view import VIEWER_HTML
+        from edgegrasp.prediction_outputs import scene_points
+        from edgegrasp.viz.html_viewer import write_viewer
+
+        points, colors = scene_points(frame)
+        page = write_viewer(args.out / VIEWER_HTML, points, colors, grasps, predictor.config.gripper,
+                            Path(args.out).resolve().name, frame.intrinsics)
+        written.append(str(page))
+    print("wrote " + ", ".join(written))
     return 0
 
 
 def run_watch(args: argparse.Namespace) -> int:
     """``--watch DIR``: the model loaded once, then one line per frame until Ctrl-C or ``--max-frames``."""
     given = [f"--{name}" for name in ("rgb", "depth") if getattr(args, name) is not None]
+    if args.html:
+        raise InputError("--html is for one frame; for a watched frame run: edgegrasp view OUT/NAME")
     if given:
         raise InputError(
             f"{' and '.join(given)} cannot be combined with --watch (each frame folder brings its own images)"
