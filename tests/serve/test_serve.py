@@ -9,6 +9,7 @@ import io
 import json
 import struct
 import threading
+import time
 import zlib
 
 import numpy as np
@@ -312,7 +313,10 @@ def test_full_queue_answers_503_with_retry_after(tiny_predictor, frame, monkeypa
         first = [threading.Thread(target=call, args=(i,)) for i in range(2)]
         for t in first:
             t.start()
-        assert blocked.entered.acquire(timeout=60)  # one runs, one waits: the queue is full
+        assert blocked.entered.acquire(timeout=60)  # one runs ...
+        deadline = time.monotonic() + 60  # ... and one waits (its upload read under load): the queue is full
+        while c.get("/v1/health").json()["pending"] < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
         rest = [threading.Thread(target=call, args=(i,)) for i in range(2, 20)]
         for t in rest:
             t.start()
