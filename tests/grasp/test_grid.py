@@ -124,7 +124,7 @@ def test_bad_gripper_and_protocol_fields_are_config_errors():
 
     from edgegrasp.errors import ConfigError
 
-    with pytest.raises(ConfigError, match=r"GripperSpec.finger_width \(metres\) must be > 0, got 0"):
+    with pytest.raises(ConfigError, match=r"GripperSpec.finger_width must be a number > 0 m, got 0.0"):
         replace(GRASPNET_GRIPPER, finger_width=0.0)
     with pytest.raises(ConfigError, match="EvalProtocol.top_k must be ≥ 1, got 0"):
         EvalProtocol(top_k=0)

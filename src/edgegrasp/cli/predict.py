@@ -66,6 +66,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         f"factor_depth of a meta.mat --intrinsics, else {DEFAULT_DEPTH_SCALE:g}); with a "
         "meta.mat it must match its factor_depth",
     )
+    p.add_argument(
+        "--cloud",
+        type=Path,
+        default=None,
+        metavar="FILE.npy",
+        help="an organized (H, W, 3) point cloud, metres, camera frame (NaN or z <= 0 = no reading) instead "
+        "of --depth; --rgb gives its colours, --intrinsics are recovered from its grid when not given",
+    )
     p.add_argument("--mask", type=Path, default=None, help="workspace mask image (nonzero = inside)")
     p.add_argument(
         "--box",
@@ -89,6 +97,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "file written last) with OUT/NAME/; until Ctrl-C",
     )
     p.add_argument(
+        "--html",
+        action="store_true",
+        help="also write OUT/viewer.html: one self-contained 3-D page of the scene and the grasps "
+        "(edgegrasp view OUT does the same for any output folder)",
+    )
+    p.add_argument(
         "--max-frames",
         type=int,
         default=None,
@@ -110,45 +124,71 @@ def _box(args: argparse.Namespace) -> WorkspaceBox | None:
 def run(args: argparse.Namespace) -> int:
     if args.watch is not None:
         return run_watch(args)
-    missing = [f"--{name}" for name in ("rgb", "depth", "intrinsics") if getattr(args, name) is None]
-    if missing:
-        raise InputError(f"{', '.join(missing)} required (or --watch DIR)")
+    if args.cloud is not None:
+        given = [f"--{name.replace('_', '-')}" for name in ("depth", "depth_scale")
+                 if getattr(args, name) is not None]
+        if given:
+            raise InputError(f"{' and '.join(given)} cannot be combined with --cloud (its z is the depth, in "
+                             "metres)")
+    else:
+        missing = [f"--{name}" for name in ("rgb", "depth", "intrinsics") if getattr(args, name) is None]
+        if missing:
+            raise InputError(f"{', '.join(missing)} required (or --cloud FILE.npy, or --watch DIR)")
     from edgegrasp.data.meta import resolve_depth_scale
     from edgegrasp.prediction_outputs import format_grasps, write_prediction
 
     check_output_dir(args.out, "--out")  # before loading the model and predicting
     predictor = predictor_from_args(args)
-    frame = predictor.make_frame(
-        args.rgb,
-        args.depth,
-        args.intrinsics,
-        mask=args.mask,
-        workspace=_box(args),
-        depth_scale=args.depth_scale,
-    )
+    if args.cloud is not None:
+        frame = predictor.make_cloud_frame(args.cloud, args.rgb, mask=args.mask, intrinsics=args.intrinsics,
+                                           workspace=_box(args))
+        inputs = {"cloud": str(args.cloud), "rgb": None if args.rgb is None else str(args.rgb),
+                  "intrinsics_file": None if args.intrinsics is None else str(args.intrinsics),
+                  "intrinsics": None if args.intrinsics is not None else vars(frame.intrinsics)}
+    else:
+        frame = predictor.make_frame(
+            args.rgb,
+            args.depth,
+            args.intrinsics,
+            mask=args.mask,
+            workspace=_box(args),
+            depth_scale=args.depth_scale,
+        )
+        inputs = {
+            "rgb": str(args.rgb),
+            "depth": str(args.depth),
+            "intrinsics_file": str(args.intrinsics),
+            "depth_scale": resolve_depth_scale(args.depth_scale, args.intrinsics, DEFAULT_DEPTH_SCALE),
+        }
     grasps = predictor.predict_frame(frame)
     t = predictor.last_timings
-    info = {
-        **run_info(predictor),
-        "rgb": str(args.rgb),
-        "depth": str(args.depth),
-        "intrinsics_file": str(args.intrinsics),
-        "depth_scale": resolve_depth_scale(args.depth_scale, args.intrinsics, DEFAULT_DEPTH_SCALE),
-    }
-    files = write_prediction(args.out, frame, grasps, info)
+    info = {**run_info(predictor), **inputs}
+    files = write_prediction(args.out, frame, grasps, info, gripper=predictor.config.gripper)
     model = f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}"
     print(
         f"{len(grasps)} grasps ({model}, {t.total_s:.2f} s: "
         f"prepare {t.prepare_s:.2f}, network {t.forward_s:.2f}, post {t.postprocess_s:.2f})"
     )
     print(format_grasps(grasps))
-    print("wrote " + ", ".join(str(f) for f in files.all()))
+    written = [str(f) for f in files.all()]
+    if args.html:
+        from edgegrasp.cli.view import VIEWER_HTML
+        from edgegrasp.prediction_outputs import scene_points
+        from edgegrasp.viz.html_viewer import write_viewer
+
+        points, colors = scene_points(frame)
+        page = write_viewer(args.out / VIEWER_HTML, points, colors, grasps, predictor.config.gripper,
+                            Path(args.out).resolve().name, frame.intrinsics)
+        written.append(str(page))
+    print("wrote " + ", ".join(written))
     return 0
 
 
 def run_watch(args: argparse.Namespace) -> int:
     """``--watch DIR``: the model loaded once, then one line per frame until Ctrl-C or ``--max-frames``."""
     given = [f"--{name}" for name in ("rgb", "depth") if getattr(args, name) is not None]
+    if args.html:
+        raise InputError("--html is for one frame; for a watched frame run: edgegrasp view OUT/NAME")
     if given:
         raise InputError(
             f"{' and '.join(given)} cannot be combined with --watch (each frame folder brings its own images)"
