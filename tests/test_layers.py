@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import edgegrasp
 
 PACKAGE = Path(edgegrasp.__file__).resolve().parent
+CLI_NAME = re.compile(r"edgegrasp\.cli(?![A-Za-z0-9_])")
+"""``edgegrasp.cli`` or ``edgegrasp.cli.main``, not ``edgegrasp.client``."""
 
 
 def _imports(path: Path) -> set[str]:
@@ -37,6 +40,11 @@ def test_no_library_module_names_the_cli_even_in_a_string():
     offenders = [
         str(p.relative_to(PACKAGE))
         for p in PACKAGE.rglob("*.py")
-        if "cli" not in p.relative_to(PACKAGE).parts and "edgegrasp.cli" in p.read_text(encoding="utf-8")
+        if "cli" not in p.relative_to(PACKAGE).parts and CLI_NAME.search(p.read_text(encoding="utf-8"))
     ]
     assert not offenders
+
+
+def test_the_cli_name_pattern():
+    assert CLI_NAME.search("python -m edgegrasp.cli.main") and CLI_NAME.search("import edgegrasp.cli")
+    assert not CLI_NAME.search("from edgegrasp.client import GraspClient")

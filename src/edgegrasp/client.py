@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from edgegrasp.errors import DatasetError, EdgeGraspError, InputError
+from edgegrasp.errors import ConfigError, DatasetError, EdgeGraspError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN, GraspSet
 from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS, GripperSpec, resolve_gripper
@@ -41,7 +41,8 @@ DEFAULT_BUSY_RETRIES = 2
 SETTINGS = ("top_k", "collision_thresh", "depth_preference")
 """Per-request predictor settings (``top_k=0``: all grasps; ``collision_thresh < 0``: no filter)."""
 NAMED_ERRORS: dict[str, type[EdgeGraspError]] = {
-    "InputError": InputError, "EmptyWorkspaceError": EmptyWorkspaceError, "DatasetError": DatasetError,
+    "InputError": InputError, "ConfigError": ConfigError, "EmptyWorkspaceError": EmptyWorkspaceError,
+    "DatasetError": DatasetError,
 }
 """Server error names raised as the same class here (others: :class:`ServerError`)."""
 

@@ -241,12 +241,13 @@ def test_per_request_gripper_by_name_or_numbers_never_a_path(client, tiny_predic
     assert len(served) and served[:, 1].max() <= 0.03 + 1e-9
     spec = tmp_path / "spec.yaml"  # a valid spec file on the server's disk: not opened
     spec.write_text("".join(f"{k}: {v}\n" for k, v in own.items()))
-    for value, message in ((str(spec), "opens no spec file a client names"),
-                           (json.dumps({**own, "max_width": 80}), "in metres"),
-                           (json.dumps({"max_width": 0.08}), "missing"),
-                           ("{not json", "gripper: not valid JSON")):
+    # a bad spec's numbers are a ConfigError (an InputError); the other refusals are InputErrors
+    for value, message, name in ((str(spec), "opens no spec file a client names", "InputError"),
+                                 (json.dumps({**own, "max_width": 80}), "in metres", "ConfigError"),
+                                 (json.dumps({"max_width": 0.08}), "missing", "ConfigError"),
+                                 ("{not json", "gripper: not valid JSON", "InputError")):
         r = _post(client, frame_files(frame), frame_data(frame, gripper=value))
-        assert r.status_code == 400 and r.json()["error"] == "InputError", r.text
+        assert r.status_code == 400 and r.json()["error"] == name, r.text
         assert message in r.json()["message"]
     _still_answers(client, frame)
 
