@@ -9,7 +9,7 @@ real frames (issue 21's floors).
 * Synthetic: the validation shards of each ``--corpus`` (scenes the pretraining never saw; every shard of
   a held-out corpus, ``pretrain corpus --objects similar|novel``: objects it never saw either, as the
   test splits'): the truth is the object mask (Ĝ's own label); ECE (15 bins), precision / recall /
-  coverage of Ĝ > S1 and Ĝ > S2.
+  coverage of Ĝ > S1 and Ĝ > S2, and the threshold-free average precision (AP).
 * Real: every ``--frame`` (GraspNet layout; default the shared RealSense frame). "Object" is what
   ``bench_real_frame.py`` counts: depth inside the workspace more than 1 cm above the RANSAC table plane,
   the robot's base plate excluded (``edgegrasp.eval.real_frame.segment_objects``); "other" is every
@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from bench_real_frame import frame_polygon, realsense_dir
 
-from edgegrasp.eval.calibration import expected_calibration_error, threshold_scores
+from edgegrasp.eval.calibration import average_precision, expected_calibration_error, threshold_scores
 from edgegrasp.eval.real_frame import RealFrameFiles, segment_objects
 from edgegrasp.models.build import build_model
 from edgegrasp.models.checkpoint import load_checkpoint
@@ -63,7 +63,8 @@ def graspable_map(model, image: np.ndarray) -> np.ndarray:
 
 def scores(prob: np.ndarray, truth: np.ndarray, s1: float, s2: float) -> dict:
     t1, t2 = threshold_scores(prob, truth, (s1, s2))
-    return {"ece": expected_calibration_error(prob, truth), "s1": vars(t1), "s2": vars(t2)}
+    return {"ece": expected_calibration_error(prob, truth), "ap": average_precision(prob, truth),
+            "s1": vars(t1), "s2": vars(t2)}
 
 
 def synthetic(model, corpus: Path, max_images: int) -> dict:

@@ -64,3 +64,21 @@ def threshold_scores(prob: np.ndarray, truth: np.ndarray, thresholds) -> list[Th
             )
         )
     return out
+
+
+def average_precision(prob: np.ndarray, truth: np.ndarray) -> float:
+    """Threshold-free ranking quality of ``prob`` for ``truth``: Σ_k (R_k − R_{k−1}) · P_k over the
+    distinct probabilities from the highest down (tied pixels enter together), as scikit-learn's
+    ``average_precision_score``; 1 for a perfect ranking, about the positive rate for a random one.
+    NaN when nothing is true (no ranking to score)."""
+    p, t = _check(prob, truth)
+    positives = int(t.sum())
+    if positives == 0:
+        return float("nan")
+    order = np.argsort(-p, kind="stable")
+    p, t = p[order], t[order]
+    last_of_value = np.r_[np.nonzero(np.diff(p))[0], p.size - 1]  # the last index of every distinct value
+    hits = np.cumsum(t)[last_of_value].astype(np.float64)
+    precision = hits / (last_of_value + 1)
+    recall = hits / positives
+    return float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
