@@ -13,7 +13,8 @@ Example::
 files; the files' bytes are sent, never their paths) and the per-request settings as keywords, and returns
 the same :class:`GraspSet`. The server's named errors come back as the same classes (``InputError``,
 ``EmptyWorkspaceError``, ...); a full queue as :class:`ServerBusyError` (after ``busy_retries`` waits of
-its ``Retry-After``).
+its ``Retry-After``). ``GraspClient(url, body="npz")`` sends one binary ``.npz`` body to
+``POST /v1/grasps/npz`` instead of a multipart form (image files are decoded here first).
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ import io
 import json
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 import uuid
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +48,9 @@ NAMED_ERRORS: dict[str, type[EdgeGraspError]] = {
     "DatasetError": DatasetError,
 }
 """Server error names raised as the same class here (others: :class:`ServerError`)."""
+BODY_KINDS = ("multipart", "npz")
+"""How a prediction is sent: a multipart form (``POST /v1/grasps``) or one ``.npz`` body
+(``POST /v1/grasps/npz``, settings as query parameters)."""
 
 
 class ServerError(EdgeGraspError):
@@ -137,6 +143,33 @@ def _settings_fields(settings: dict, fields: dict) -> None:
         fields["gripper"] = _gripper_field(settings["gripper"])
 
 
+def _as_npy_member(name: str, data: bytes) -> bytes:
+    """A multipart file's bytes as an ``.npz`` member: ``.npy`` as they are; an image file decoded here
+    (colour → uint8 RGB, depth → its raw integers, mask → bool); ``meta`` (a ``.mat``) as uint8 bytes."""
+    from edgegrasp.data.images import depth_from_image, mask_from_image, open_image_bytes, rgb_from_image
+    from edgegrasp.utils.npy import NPY_MAGIC
+
+    if data[: len(NPY_MAGIC)] == NPY_MAGIC:
+        return data
+    if name == "meta":
+        return _npy(np.frombuffer(data, np.uint8))
+    image = open_image_bytes(data, name)
+    decode = {"color": lambda im: rgb_from_image(im, name), "depth": lambda im: depth_from_image(im, name),
+              "mask": mask_from_image}
+    if name not in decode:
+        raise InputError(f"{name}: an .npz body takes it as an .npy array only")
+    return _npy(decode[name](image))
+
+
+def encode_npz(files: dict[str, tuple[str, bytes]]) -> bytes:
+    """An ``.npz`` body (what ``np.savez`` writes: one stored ``NAME.npy`` member per array)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as archive:
+        for name, (_filename, data) in files.items():
+            archive.writestr(f"{name}.npy", _as_npy_member(name, data))
+    return buf.getvalue()
+
+
 def encode_multipart(files: dict[str, tuple[str, bytes]], fields: dict[str, str]) -> tuple[bytes, str]:
     """A ``multipart/form-data`` body and its content type."""
     boundary = uuid.uuid4().hex
@@ -161,6 +194,8 @@ class GraspClient:
         token: its bearer token (None where it has none).
         timeout_s: longest wait for one answer (the server has its own limit too).
         busy_retries: how often a 503 (full queue) is retried after its ``Retry-After``.
+        body: ``"multipart"`` (a form to ``POST /v1/grasps``) or ``"npz"`` (one binary ``.npz`` body to
+            ``POST /v1/grasps/npz``: no multipart encoding, image files decoded here).
 
     Attributes:
         last_timings: the server's stage timings of the last prediction, s (``queue_s``, ``decode_s``,
@@ -169,9 +204,12 @@ class GraspClient:
     """
 
     def __init__(self, url: str = DEFAULT_URL, token: str | None = None, timeout_s: float = DEFAULT_TIMEOUT_S,
-                 busy_retries: int = DEFAULT_BUSY_RETRIES) -> None:
+                 busy_retries: int = DEFAULT_BUSY_RETRIES, body: str = "multipart") -> None:
         if not url.startswith(("http://", "https://")):
             raise InputError(f"GraspClient: url must start with http:// or https://, got {url!r}")
+        if body not in BODY_KINDS:
+            raise InputError(f"GraspClient: body must be one of {list(BODY_KINDS)}, got {body!r}")
+        self.body = body
         self.url, self.token = url.rstrip("/"), token
         self.timeout_s, self.busy_retries = timeout_s, busy_retries
         self.last_timings: dict[str, float] = {}
@@ -248,9 +286,13 @@ class GraspClient:
         if depth_scale is not None:
             fields["depth_scale"] = repr(float(depth_scale))
         _settings_fields(settings, fields)
-        body, content_type = encode_multipart(files, fields)
         t0 = time.perf_counter()
-        raw, _ = self._request("POST", "/v1/grasps", body, content_type)
+        if self.body == "npz":
+            path = "/v1/grasps/npz?" + urllib.parse.urlencode(fields)
+            raw, _ = self._request("POST", path, encode_npz(files), "application/x-npz")
+        else:
+            body, content_type = encode_multipart(files, fields)
+            raw, _ = self._request("POST", "/v1/grasps", body, content_type)
         answer = json.loads(raw)
         self.last_timings = {**answer.get("timings", {}), "round_trip_s": time.perf_counter() - t0}
         self.last_frame = answer.get("frame", "camera")

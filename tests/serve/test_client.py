@@ -76,6 +76,40 @@ def test_client_sends_files_as_the_cli_takes_them(client, tiny_predictor, tmp_pa
               tiny_predictor.predict(*args, intrinsics, mask=tmp_path / "m.png"))
 
 
+def test_npz_body_gives_the_same_grasps(server, tiny_predictor, tmp_path):
+    """``body="npz"``: one binary body to ``POST /v1/grasps/npz``; arrays, image files (decoded here), a
+    meta.mat (carried as bytes), a cloud, settings and the base frame all as the multipart path gives."""
+    binary = GraspClient(server[0], body="npz")
+    f = small_frame()
+    expected = tiny_predictor.predict(f.rgb, f.depth_mm, f.intrinsics)
+    _same(binary.predict(f.rgb, f.depth_mm, f.intrinsics), expected)
+    write_rgb(tmp_path / "color.png", f.rgb)
+    write_depth(tmp_path / "depth.png", f.depth_mm)
+    write_meta(tmp_path / "meta.mat", {}, f.intrinsics.matrix, factor_depth=1000.0)
+    args = (tmp_path / "color.png", tmp_path / "depth.png", tmp_path / "meta.mat")
+    _same(binary.predict(*args), tiny_predictor.predict(*args))
+    mask = np.zeros(f.depth_mm.shape, bool)
+    mask[20:100, 30:140] = True
+    expected = tiny_predictor.with_config(top_k=4, gripper="franka_hand").predict(
+        f.rgb, f.depth_mm, f.intrinsics, mask=mask)
+    _same(binary.predict(f.rgb, f.depth_mm, f.intrinsics, mask=mask, top_k=4, gripper="franka_hand"),
+          expected)
+    _same(binary.predict(f.rgb, f.depth_mm, f.intrinsics, mask=mask, top_k=4, gripper="franka_hand",
+                         camera_to_base=T_BASE_CAM), expected.transformed(T_BASE_CAM))
+    assert binary.last_frame == "base"
+    from edgegrasp.geometry.camera import depth_to_metres, depth_to_points
+
+    cloud = depth_to_points(depth_to_metres(f.depth_mm), f.intrinsics)
+    _same(binary.predict_cloud(cloud, f.rgb, intrinsics=f.intrinsics),
+          tiny_predictor.predict(f.rgb, f.depth_mm, f.intrinsics))
+    with pytest.raises(InputError, match="NaN depth"):
+        depth = f.depth_mm.astype(np.float32) / 1000
+        depth[5, 5] = np.nan
+        binary.predict(f.rgb, depth, f.intrinsics, depth_scale=1)
+    with pytest.raises(InputError, match="body must be one of"):
+        GraspClient(server[0], body="protobuf")
+
+
 def test_client_gripper_by_name_spec_or_local_file(client, tiny_predictor, tmp_path):
     f = small_frame()
     args = (f.rgb, f.depth_mm, f.intrinsics)

@@ -10,6 +10,7 @@ import json
 import struct
 import threading
 import time
+import zipfile
 import zlib
 
 import numpy as np
@@ -379,3 +380,44 @@ def test_serve_refuses_a_public_address_without_a_token_before_loading(monkeypat
     monkeypatch.delenv(TOKEN_ENV, raising=False)
     assert main(["serve", "--host", "0.0.0.0", "--checkpoint", "/nonexistent.pt"]) == 2
     assert "token is required" in capsys.readouterr().err
+
+
+def _npz(**arrays) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def test_npz_body_and_its_refusals(client, tiny_predictor, frame):
+    """``POST /v1/grasps/npz``: the frame's arrays in one ``np.savez`` body (compressed too), settings as
+    query parameters; a body that is not an .npz, an unknown array, a compressed bomb and a wrong content
+    type each get a named 400, and the server answers the next request."""
+    url = "/v1/grasps/npz"
+    k = json.dumps({"K": frame.intrinsics.matrix.tolist()})
+    expected = tiny_predictor.with_config(top_k=3).predict(frame.rgb, frame.depth_mm, frame.intrinsics)
+    for body in (_npz(color=frame.rgb, depth=frame.depth_mm),
+                 _compressed(color=frame.rgb, depth=frame.depth_mm)):
+        r = client.post(url, content=body, params={"intrinsics": k, "top_k": 3},
+                        headers={"content-type": "application/x-npz"})
+        np.testing.assert_allclose(_served(r), expected.to_array(np.float64), rtol=0, atol=FLOAT_TOL)
+    bomb = io.BytesIO()  # 64 MiB of zeros that deflate to ~64 KiB: over a 1 MiB limit once inflated
+    with zipfile.ZipFile(bomb, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        z.writestr("depth.npy", npy_bytes(np.zeros((4096, 4096), np.float32)))
+    small = TestClient(create_app(tiny_predictor, limits=ServeLimits(max_body_bytes=1 << 20)))
+    cases = ((client, b"not a zip", "application/x-npz", "not an .npz archive"),
+             (client, _npz(color=frame.rgb, depth=frame.depth_mm, extra=np.ones(3)), "application/x-npz",
+              "unknown array 'extra.npy'"),
+             (client, _npz(color=frame.rgb), "application/x-npz", "depth: required"),
+             (client, _npz(color=frame.rgb, depth=frame.depth_mm), "text/plain", "Content-Type must be"),
+             (small, bomb.getvalue(), "application/x-npz", "more than 1048576 bytes uncompressed"))
+    for c, body, kind, message in cases:
+        r = c.post(url, content=body, params={"intrinsics": k}, headers={"content-type": kind})
+        assert r.status_code == 400 and r.json()["error"] == "InputError", r.text
+        assert message in r.json()["message"], r.text
+    _still_answers(client, frame)
+
+
+def _compressed(**arrays) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()

@@ -43,6 +43,7 @@ from edgegrasp.grasp.gripper import shipped_gripper_name
 from edgegrasp.predictor import GraspPredictor, PredictionError
 from edgegrasp.predictor_config import grasp_settings
 from edgegrasp.serve.inputs import (
+    NPZ_MEDIA_TYPE,
     Upload,
     decode_cloud,
     decode_color,
@@ -53,6 +54,7 @@ from edgegrasp.serve.inputs import (
     parse_transform,
     parse_workspace,
     read_meta_upload,
+    read_npz_body,
     reconcile_depth_scale,
 )
 from edgegrasp.serve.limits import ServeLimits
@@ -61,6 +63,8 @@ log = logging.getLogger(__name__)
 
 API_PREFIX = "/v1"
 OPEN_PATHS = frozenset({f"{API_PREFIX}/health"})
+GRASP_PATHS = frozenset({f"{API_PREFIX}/grasps", f"{API_PREFIX}/grasps/npz"})
+"""The routes that queue for the model (a full queue answers them 503 before their body is read)."""
 """Paths answered without the token (a liveness probe)."""
 GRASP_COLUMNS = ("score", "width", "height", "depth", "r00", "r01", "r02", "r10", "r11", "r12", "r20", "r21",
                  "r22", "tx", "ty", "tz", "object_id")
@@ -191,7 +195,7 @@ class Guard:
             await _send_error(send, 413, "BodyTooLarge", f"the request body is larger than {limit} bytes "
                               f"(Content-Length: {length})")
             return
-        if scope["path"] == f"{API_PREFIX}/grasps" and self.queue.full():  # before reading the body
+        if scope["path"] in GRASP_PATHS and self.queue.full():  # before reading the body
             await _send_error(send, 503, "ServerBusy", "the request queue is full; retry later",
                               {"Retry-After": str(self.limits.retry_after_s)})
             return
@@ -322,7 +326,7 @@ def _cloud_frame(p: GraspPredictor, request: GraspRequest, workspace, limits: Se
 
 
 def _missing(name: str) -> EdgeGraspError:
-    return InputError(f"{name}: required (a multipart file field)")
+    return InputError(f"{name}: required (a multipart file field, or an array of that name in an .npz body)")
 
 
 def _intrinsics(request: GraspRequest, shape: tuple[int, ...]):
@@ -350,6 +354,39 @@ def grasps_npy(grasps: GraspSet) -> bytes:
     buf = io.BytesIO()
     np.save(buf, grasps.to_array())  # float32, as GraspSet.save_npy / graspnetAPI write it
     return buf.getvalue()
+
+
+async def queued_answer(predictor: GraspPredictor, queue: RequestQueue, limits: ServeLimits, model_name: str,
+                        request: GraspRequest, format: str, t0: float) -> Response:
+    """``request``'s answer from the worker thread, through the bounded queue: JSON (or ``.npy`` with the
+    timings in a header); an unexpected failure is logged and answered as a named 500."""
+    started: list[float] = []
+
+    def job():
+        started.append(time.perf_counter())
+        try:
+            return answer(predictor, request, limits)
+        except EdgeGraspError:
+            raise
+        except Exception as exc:  # a bug or an unforeseen input: logged here, a named 500 there
+            log.exception("POST /v1/grasps failed")
+            raise PredictionError(f"unexpected {type(exc).__name__} while answering the request "
+                                  "(see the server log)") from exc
+
+    result, frame_name, timings = await queue.run(job, limits.retry_after_s)
+    timings = {"queue_s": started[0] - t0, **timings, "total_s": time.perf_counter() - t0}
+    if format == "npy":
+        return Response(grasps_npy(result), media_type=NPY_MEDIA_TYPE,
+                        headers={TIMINGS_HEADER: json.dumps(timings), FRAME_HEADER: frame_name})
+    return Response(grasps_json(result, frame_name, timings, model_name), media_type="application/json")
+
+
+def check_npz_content_type(header: str) -> None:
+    """``POST /v1/grasps/npz`` takes ``application/x-npz`` (or ``application/octet-stream``) only."""
+    kind = header.split(";")[0].strip().lower()
+    if kind not in (NPZ_MEDIA_TYPE, "application/octet-stream"):
+        raise InputError(f"body: Content-Type must be {NPZ_MEDIA_TYPE} (an np.savez archive), got "
+                         f"{kind or 'none'!r}; multipart forms go to {API_PREFIX}/grasps")
 
 
 # ---------------------------------------------------------------------------------------------- app
@@ -455,25 +492,36 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
                                {"top_k": top_k, "collision_thresh": collision_thresh,
                                 "depth_preference": depth_preference, "gripper": gripper},
                                camera_to_base, workspace)
-        started: list[float] = []
+        return await queued_answer(predictor, queue, limits, info["name"], request, format, t0)
 
-        def job():
-            started.append(time.perf_counter())
-            try:
-                return answer(predictor, request, limits)
-            except EdgeGraspError:
-                raise
-            except Exception as exc:  # a bug or an unforeseen input: logged here, a named 500 there
-                log.exception("POST /v1/grasps failed")
-                raise PredictionError(f"unexpected {type(exc).__name__} while answering the request "
-                                      "(see the server log)") from exc
-
-        result, frame_name, timings = await queue.run(job, limits.retry_after_s)
-        timings = {"queue_s": started[0] - t0, **timings, "total_s": time.perf_counter() - t0}
-        if format == "npy":
-            return Response(grasps_npy(result), media_type=NPY_MEDIA_TYPE,
-                            headers={TIMINGS_HEADER: json.dumps(timings), FRAME_HEADER: frame_name})
-        return Response(grasps_json(result, frame_name, timings, info["name"]), media_type="application/json")
+    @app.post(f"{API_PREFIX}/grasps/npz", response_model=GraspResponse, responses=error_responses,
+              openapi_extra={"requestBody": {"required": True, "content": {NPZ_MEDIA_TYPE: {"schema": {
+                  "type": "string", "format": "binary",
+                  "description": "np.savez(color=, depth= | cloud=, mask=, meta=): the multipart files' "
+                                 "arrays in one archive (meta: a meta.mat's bytes as uint8)"}}}}})
+    async def grasps_npz(
+        http: Request,
+        intrinsics: Annotated[str | None, Query(description='JSON {"fx", "fy", "cx", "cy"} or '
+                                                '{"K": 3x3}')] = None,
+        depth_scale: Annotated[float | None, Query(description="raw depth units per metre")] = None,
+        top_k: Annotated[int | None, Query(description="grasps kept after NMS, 0 = all")] = None,
+        collision_thresh: Annotated[float | None, Query(description="< 0 = off")] = None,
+        depth_preference: Annotated[float | None, Query(description="in (0, 1]")] = None,
+        gripper: Annotated[str | None, Query(description="as POST /v1/grasps's")] = None,
+        camera_to_base: Annotated[str | None, Query(description="JSON 4x4, camera → base")] = None,
+        workspace: Annotated[str | None, Query(description="JSON box, as POST /v1/grasps's")] = None,
+        format: Annotated[Literal["json", "npy"], Query()] = "json",
+    ):
+        """``POST /v1/grasps`` with one binary body: an ``.npz`` of the frame's arrays (no multipart
+        encoding, no PNG decode on either side), the settings as query parameters of the same names."""
+        t0 = time.perf_counter()
+        check_npz_content_type(http.headers.get("content-type", ""))
+        uploads = read_npz_body(await http.body(), limits.max_body_bytes)
+        request = GraspRequest(uploads, intrinsics, depth_scale,
+                               {"top_k": top_k, "collision_thresh": collision_thresh,
+                                "depth_preference": depth_preference, "gripper": gripper},
+                               camera_to_base, workspace)
+        return await queued_answer(predictor, queue, limits, info["name"], request, format, t0)
 
     guarded = Guard(app, token, limits, queue)
     guarded.fastapi = app

@@ -183,3 +183,59 @@ def parse_workspace(text: str) -> WorkspaceBox:
         raise
     except (TypeError, ValueError) as exc:
         raise InputError(f"workspace: corners must be 3 numbers each ({exc})") from exc
+
+
+NPZ_MEDIA_TYPE = "application/x-npz"
+"""``POST /v1/grasps/npz``'s body: one ``.npz`` archive of the frame's arrays."""
+NPZ_MEMBERS = ("color", "depth", "cloud", "mask", "meta")
+"""Arrays an ``.npz`` body may hold: ``color``, ``depth`` or ``cloud``, ``mask`` as the multipart files'
+``.npy`` forms; ``meta``: a GraspNet ``meta.mat``'s bytes as a 1-D uint8 array."""
+
+
+def read_npz_body(data: bytes, max_bytes: int) -> dict[str, Upload]:
+    """The uploads of an ``.npz`` body (``np.savez`` or ``np.savez_compressed``), each member's ``.npy``
+    bytes as the matching multipart file would carry them.
+
+    A zip names each member's uncompressed size, and a hostile one lies: every member is read through a
+    bound of ``max_bytes`` in all (the body limit), so a compressed bomb stops there.
+
+    Raises:
+        InputError: not a zip archive, an unknown or repeated member, a member that is not ``.npy``, or
+            more than ``max_bytes`` once uncompressed.
+    """
+    import io
+    import zipfile
+
+    try:
+        archive = zipfile.ZipFile(io.BytesIO(data))
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+        raise InputError(f"body: not an .npz archive ({exc}); send np.savez's bytes with Content-Type "
+                         f"{NPZ_MEDIA_TYPE}") from exc
+    uploads: dict[str, Upload] = {}
+    left = max_bytes
+    with archive:
+        for info in archive.infolist():
+            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            if name not in NPZ_MEMBERS:
+                raise InputError(f"body: unknown array {info.filename!r} in the .npz (it takes "
+                                 f"{list(NPZ_MEMBERS)})")
+            if name in uploads:
+                raise InputError(f"body: array {name!r} appears twice in the .npz")
+            try:
+                with archive.open(info) as member:
+                    raw = member.read(left + 1)
+            except (zipfile.BadZipFile, OSError, ValueError, EOFError, NotImplementedError) as exc:
+                raise InputError(f"body: array {name!r} cannot be read from the .npz ({exc})") from exc
+            if len(raw) > left:
+                raise InputError(f"body: the .npz's arrays hold more than {max_bytes} bytes uncompressed")
+            left -= len(raw)
+            if raw[: len(NPY_MAGIC)] != NPY_MAGIC:
+                raise InputError(f"body: member {info.filename!r} is not an .npy array")
+            uploads[name] = Upload(name, raw)
+    if "meta" in uploads:  # the .mat file's own bytes, carried as a uint8 array
+        meta = decode_npy(uploads["meta"].data, "meta", InputError, "a meta.mat's bytes as a 1-D uint8 array")
+        if meta.dtype != np.uint8 or meta.ndim != 1:
+            raise InputError(f"meta: expected a meta.mat's bytes as a 1-D uint8 array, got {meta.dtype} "
+                             f"{meta.shape}")
+        uploads["meta"] = Upload("meta", meta.tobytes())
+    return uploads
