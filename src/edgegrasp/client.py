@@ -19,6 +19,7 @@ its ``Retry-After``). ``GraspClient(url, body="npz")`` sends one binary ``.npz``
 
 from __future__ import annotations
 
+import base64
 import io
 import json
 import time
@@ -201,6 +202,8 @@ class GraspClient:
         last_timings: the server's stage timings of the last prediction, s (``queue_s``, ``decode_s``,
             ``prepare_s``, ``forward_s``, ``postprocess_s``, ``total_s``), and ``round_trip_s`` measured here.
         last_frame: ``"camera"``, or ``"base"`` when ``camera_to_base`` was given.
+        last_overlay_png: with ``overlay=True``: the PNG bytes of the grasps drawn on the colour image
+            (camera frame), as ``edgegrasp predict``'s overlay.png; else None.
     """
 
     def __init__(self, url: str = DEFAULT_URL, token: str | None = None, timeout_s: float = DEFAULT_TIMEOUT_S,
@@ -214,6 +217,7 @@ class GraspClient:
         self.timeout_s, self.busy_retries = timeout_s, busy_retries
         self.last_timings: dict[str, float] = {}
         self.last_frame = "camera"
+        self.last_overlay_png: bytes | None = None
 
     # ------------------------------------------------------------------ transport
     def _request(self, method: str, path: str, body: bytes | None = None, content_type: str | None = None
@@ -257,8 +261,9 @@ class GraspClient:
                 depth_scale: float | None = None, **settings) -> GraspSet:
         """Grasps for one frame: :meth:`GraspPredictor.predict`'s arguments (see ``FrameInputs``), and the
         settings ``top_k``, ``collision_thresh``, ``depth_preference``, ``camera_to_base`` (4×4: the grasps
-        come back in the base frame) and ``gripper`` (a shipped name, a :class:`GripperSpec` or a spec file
-        on this machine: as :meth:`GraspPredictor.with_config`'s)."""
+        come back in the base frame), ``gripper`` (a shipped name, a :class:`GripperSpec` or a spec file
+        on this machine: as :meth:`GraspPredictor.with_config`'s) and ``overlay`` (True: the drawing in
+        :attr:`last_overlay_png`)."""
         files = {"color": _file_or_npy(rgb, "color"), "depth": _file_or_npy(depth, "depth")}
         fields: dict[str, str] = {}
         _intrinsics_fields(intrinsics, files, fields)
@@ -279,6 +284,8 @@ class GraspClient:
         return self._predict(files, fields, mask, workspace, None, settings)
 
     def _predict(self, files: dict, fields: dict, mask, workspace, depth_scale, settings: dict) -> GraspSet:
+        settings = dict(settings)
+        query = "?overlay=true" if settings.pop("overlay", False) else ""
         if mask is not None:
             files["mask"] = _file_or_npy(mask, "mask")
         if workspace is not None:
@@ -288,14 +295,17 @@ class GraspClient:
         _settings_fields(settings, fields)
         t0 = time.perf_counter()
         if self.body == "npz":
-            path = "/v1/grasps/npz?" + urllib.parse.urlencode(fields)
+            params = {**fields, **({"overlay": "true"} if query else {})}
+            path = "/v1/grasps/npz?" + urllib.parse.urlencode(params)
             raw, _ = self._request("POST", path, encode_npz(files), "application/x-npz")
         else:
             body, content_type = encode_multipart(files, fields)
-            raw, _ = self._request("POST", "/v1/grasps", body, content_type)
+            raw, _ = self._request("POST", "/v1/grasps" + query, body, content_type)
         answer = json.loads(raw)
         self.last_timings = {**answer.get("timings", {}), "round_trip_s": time.perf_counter() - t0}
         self.last_frame = answer.get("frame", "camera")
+        drawn = answer.get("overlay_png")
+        self.last_overlay_png = base64.b64decode(drawn) if drawn else None
         grasps = np.asarray(answer["grasps"], dtype=np.float64).reshape(-1, GRASP_ARRAY_LEN)
         return GraspSet.from_array(grasps)
 

@@ -157,6 +157,14 @@ def replace_as_a_set(moves: list[tuple[Path, Path]], backup_dir: Path) -> None:
         raise
 
 
+def overlay_png(frame: RGBDFrame, grasps: GraspSet, gripper: GripperSpec = GRASPNET_GRIPPER) -> bytes:
+    """The PNG bytes of ``grasps`` (camera frame) drawn on the frame's colour image, as ``overlay.png``."""
+    image = draw_grasps(frame.rgb, grasps, frame.intrinsics, gripper, line_width=OVERLAY_LINE_WIDTH)
+    buffer = io.BytesIO()
+    image.save(buffer, format="PNG", compress_level=OVERLAY_PNG_COMPRESS_LEVEL)
+    return buffer.getvalue()
+
+
 def _write_files(files: PredictionFiles, frame: RGBDFrame, grasps: GraspSet, info: dict | None,
                  gripper: GripperSpec = GRASPNET_GRIPPER) -> None:
     grasps.save_npy(files.grasps_npy)
@@ -167,10 +175,7 @@ def _write_files(files: PredictionFiles, frame: RGBDFrame, grasps: GraspSet, inf
         **(info or {}),
     }
     save_json(grasps, files.grasps_json, frame="camera", extra=extra)
-    overlay = draw_grasps(frame.rgb, grasps, k, gripper, line_width=OVERLAY_LINE_WIDTH)
-    buffer = io.BytesIO()
-    overlay.save(buffer, format="PNG", compress_level=OVERLAY_PNG_COMPRESS_LEVEL)
-    write_bytes_atomic(files.overlay_png, buffer.getvalue())
+    write_bytes_atomic(files.overlay_png, overlay_png(frame, grasps, gripper))
     points, colors = scene_points(frame)
     export_scene(files.scene_glb, points, grasps, point_colors=colors, gripper=gripper)
 

@@ -4,6 +4,7 @@ as the same classes, a token, a full queue, and raw sockets that send half a bod
 
 from __future__ import annotations
 
+import io
 import socket
 import threading
 
@@ -106,6 +107,11 @@ def test_npz_body_gives_the_same_grasps(server, tiny_predictor, tmp_path):
         depth = f.depth_mm.astype(np.float32) / 1000
         depth[5, 5] = np.nan
         binary.predict(f.rgb, depth, f.intrinsics, depth_scale=1)
+    for c in (binary, GraspClient(server[0])):  # overlay=True: the drawing, on either body
+        c.predict(f.rgb, f.depth_mm, f.intrinsics, top_k=3, overlay=True)
+        assert Image.open(io.BytesIO(c.last_overlay_png)).size == (f.rgb.shape[1], f.rgb.shape[0])
+        c.predict(f.rgb, f.depth_mm, f.intrinsics, top_k=3)
+        assert c.last_overlay_png is None
     with pytest.raises(InputError, match="body must be one of"):
         GraspClient(server[0], body="protobuf")
 

@@ -107,6 +107,32 @@ def test_npy_format_is_graspnetapis_array(client, tiny_predictor, frame):
     assert r.headers["x-edgegrasp-frame"] == "camera"
 
 
+def test_overlay_png_is_the_camera_frame_drawing(client, tiny_predictor, frame):
+    """``?overlay=true``: the answer's base64 PNG is what ``predict`` writes as overlay.png for the same
+    grasps, in the camera frame even when the grasps are answered in the base frame."""
+    import base64
+
+    from PIL import Image
+
+    from edgegrasp.prediction_outputs import overlay_png
+
+    p = tiny_predictor.with_config(top_k=5)
+    grasps = p.predict(frame.rgb, frame.depth_mm, frame.intrinsics)
+    drawn = np.asarray(Image.open(io.BytesIO(overlay_png(p.make_frame(frame.rgb, frame.depth_mm,
+                                                                      frame.intrinsics), grasps))))
+    assert (drawn != frame.rgb).any()  # the grasps changed pixels
+    for extra in ({}, {"camera_to_base": json.dumps(T_BASE_CAM.tolist())}):
+        r = _post(client, frame_files(frame), frame_data(frame, top_k=5, **extra), params={"overlay": "true"})
+        body = r.json()
+        assert r.status_code == 200 and "overlay_s" in body["timings"], r.text
+        served = np.asarray(Image.open(io.BytesIO(base64.b64decode(body["overlay_png"]))))
+        assert served.shape == frame.rgb.shape
+        np.testing.assert_array_equal(served, drawn)
+    assert "overlay_png" not in _post(client, frame_files(frame), frame_data(frame)).json()
+    r = _post(client, frame_files(frame), frame_data(frame), params={"overlay": "true", "format": "npy"})
+    assert r.status_code == 400 and "JSON format only" in r.json()["message"]
+
+
 def test_per_request_settings_and_base_frame(client, tiny_predictor, frame):
     p = tiny_predictor.with_config(top_k=7, depth_preference=1.0)
     expected = p.predict(frame.rgb, frame.depth_mm, frame.intrinsics)

@@ -15,6 +15,7 @@ traceback, and no failed request stops the server.
 from __future__ import annotations
 
 import asyncio
+import base64
 import contextlib
 import ctypes
 import ctypes.util
@@ -40,6 +41,7 @@ from edgegrasp import __version__
 from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import shipped_gripper_name
+from edgegrasp.prediction_outputs import overlay_png
 from edgegrasp.predictor import GraspPredictor, PredictionError
 from edgegrasp.predictor_config import grasp_settings
 from edgegrasp.serve.inputs import (
@@ -240,6 +242,8 @@ class GraspResponse(BaseModel):
     grasps: list[list[float]]
     timings: dict[str, float]
     model: str
+    overlay_png: str | None = None
+    """With ``?overlay=true``: the camera-frame grasps drawn on the colour image, a base64 PNG."""
 
 
 class ErrorResponse(BaseModel):
@@ -257,6 +261,7 @@ class GraspRequest:
     settings: dict = field(default_factory=dict)
     camera_to_base: str | None = None
     workspace: str | None = None
+    overlay: bool = False
 
 
 def _settings(given: dict) -> dict:
@@ -275,14 +280,17 @@ def _settings(given: dict) -> dict:
 
 
 def answer(predictor: GraspPredictor, request: GraspRequest, limits: ServeLimits
-           ) -> tuple[GraspSet, str, dict[str, float]]:
-    """Grasps for one request (in the worker thread): decode, validate, predict, transform."""
+           ) -> tuple[GraspSet, str, dict[str, float], bytes | None]:
+    """Grasps for one request (in the worker thread): decode, validate, predict, transform; and the
+    overlay PNG (the camera-frame grasps drawn on the colour image) where ``request.overlay``."""
     t0 = time.perf_counter()
     changes = _settings(request.settings)
     p = predictor.with_config(**changes) if changes else predictor
     frame = _frame(p, request, limits)
     t1 = time.perf_counter()
     grasps = p.predict_frame(frame)
+    t2 = time.perf_counter()
+    drawn = overlay_png(frame, grasps, p.config.gripper) if request.overlay else None
     frame_name = "camera"
     if request.camera_to_base is not None:
         grasps = grasps.transformed(parse_transform(request.camera_to_base, "camera_to_base"))
@@ -290,7 +298,9 @@ def answer(predictor: GraspPredictor, request: GraspRequest, limits: ServeLimits
     t = p.last_timings
     timings = {"decode_s": t1 - t0, "prepare_s": t.prepare_s, "forward_s": t.forward_s,
                "postprocess_s": t.postprocess_s}
-    return grasps, frame_name, timings
+    if drawn is not None:
+        timings["overlay_s"] = time.perf_counter() - t2
+    return grasps, frame_name, timings, drawn
 
 
 def _frame(p: GraspPredictor, request: GraspRequest, limits: ServeLimits):
@@ -342,10 +352,14 @@ def _intrinsics(request: GraspRequest, shape: tuple[int, ...]):
     return parse_intrinsics(request.intrinsics, max(width, 1), max(height, 1)), None
 
 
-def grasps_json(grasps: GraspSet, frame: str, timings: dict[str, float], model: str) -> bytes:
+def grasps_json(grasps: GraspSet, frame: str, timings: dict[str, float], model: str,
+                overlay: bytes | None = None) -> bytes:
     array = grasps.to_array(np.float64)  # float64 JSON numbers round-trip exactly
-    return json.dumps({"count": len(grasps), "frame": frame, "columns": list(GRASP_COLUMNS),
-                       "grasps": array.tolist(), "timings": timings, "model": model}).encode()
+    body = {"count": len(grasps), "frame": frame, "columns": list(GRASP_COLUMNS), "grasps": array.tolist(),
+            "timings": timings, "model": model}
+    if overlay is not None:
+        body["overlay_png"] = base64.b64encode(overlay).decode("ascii")
+    return json.dumps(body).encode()
 
 
 def grasps_npy(grasps: GraspSet) -> bytes:
@@ -373,12 +387,15 @@ async def queued_answer(predictor: GraspPredictor, queue: RequestQueue, limits: 
             raise PredictionError(f"unexpected {type(exc).__name__} while answering the request "
                                   "(see the server log)") from exc
 
-    result, frame_name, timings = await queue.run(job, limits.retry_after_s)
+    if request.overlay and format == "npy":
+        raise InputError("overlay: answered in the JSON format only (format=json)")
+    result, frame_name, timings, drawn = await queue.run(job, limits.retry_after_s)
     timings = {"queue_s": started[0] - t0, **timings, "total_s": time.perf_counter() - t0}
     if format == "npy":
         return Response(grasps_npy(result), media_type=NPY_MEDIA_TYPE,
                         headers={TIMINGS_HEADER: json.dumps(timings), FRAME_HEADER: frame_name})
-    return Response(grasps_json(result, frame_name, timings, model_name), media_type="application/json")
+    return Response(grasps_json(result, frame_name, timings, model_name, drawn),
+                    media_type="application/json")
 
 
 def check_npz_content_type(header: str) -> None:
@@ -484,6 +501,8 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
                                               'optional "camera_to_box": 4x4')] = None,
         format: Annotated[Literal["json", "npy"], Query(description="json, or npy: the (N, 17) float32 "
                                                         f"array, timings in {TIMINGS_HEADER}")] = "json",
+        overlay: Annotated[bool, Query(description="add overlay_png: the grasps drawn on the colour image, "
+                                       "base64 PNG (JSON only)")] = False,
     ):
         t0 = time.perf_counter()
         files = {"color": color, "depth": depth, "cloud": cloud, "meta": meta, "mask": mask}
@@ -491,7 +510,7 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
         request = GraspRequest(uploads, intrinsics, depth_scale,
                                {"top_k": top_k, "collision_thresh": collision_thresh,
                                 "depth_preference": depth_preference, "gripper": gripper},
-                               camera_to_base, workspace)
+                               camera_to_base, workspace, overlay)
         return await queued_answer(predictor, queue, limits, info["name"], request, format, t0)
 
     @app.post(f"{API_PREFIX}/grasps/npz", response_model=GraspResponse, responses=error_responses,
@@ -511,6 +530,7 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
         camera_to_base: Annotated[str | None, Query(description="JSON 4x4, camera → base")] = None,
         workspace: Annotated[str | None, Query(description="JSON box, as POST /v1/grasps's")] = None,
         format: Annotated[Literal["json", "npy"], Query()] = "json",
+        overlay: Annotated[bool, Query(description="as POST /v1/grasps's")] = False,
     ):
         """``POST /v1/grasps`` with one binary body: an ``.npz`` of the frame's arrays (no multipart
         encoding, no PNG decode on either side), the settings as query parameters of the same names."""
@@ -520,7 +540,7 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
         request = GraspRequest(uploads, intrinsics, depth_scale,
                                {"top_k": top_k, "collision_thresh": collision_thresh,
                                 "depth_preference": depth_preference, "gripper": gripper},
-                               camera_to_base, workspace)
+                               camera_to_base, workspace, overlay)
         return await queued_answer(predictor, queue, limits, info["name"], request, format, t0)
 
     guarded = Guard(app, token, limits, queue)
