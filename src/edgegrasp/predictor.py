@@ -315,21 +315,37 @@ GRIPPER_WIDTH_TOL = 1e-9
 """Grasps up to this much wider than the gripper's opening, m, still fit (float rounding)."""
 
 
-def fit_to_gripper(grasps: GraspSet, gripper: GripperSpec) -> GraspSet:
-    """The grasps the gripper can make: those wider than its ``max_width`` dropped, the rest given its
-    finger ``height`` (graspnetAPI's height column, and the height of the collision filter's boxes).
+def fit_to_gripper(grasps: GraspSet, gripper: GripperSpec,
+                   detector: ModelFreeCollisionDetector | None = None, clearance: float | None = None,
+                   workers: int = 1) -> GraspSet:
+    """The grasps the gripper can make, all given its finger ``height`` (graspnetAPI's height column, and
+    the height of the collision filter's boxes). A grasp wider than its ``max_width`` is narrowed to
+    ``max_width`` where ``detector``'s cloud allows it — every point between the grasp's fingers at least
+    ``clearance`` inside the narrowed ones (:meth:`ModelFreeCollisionDetector.between_fingers_extent`), so
+    the narrower fingers close on the same object — and dropped otherwise (always, without a detector or
+    a clearance).
 
     Args:
         grasps: N grasps, metres (widths (N,) as decoded: at most the grasp grid's 0.10 m).
         gripper: the user's gripper.
+        detector: the scene's collision detector (its cloud), or None.
+        clearance: metres each side (``PredictorConfig.narrow_clearance``), or None: drop.
     Returns:
         GraspSet of the M ≤ N grasps that fit, in their order.
     """
-    fits = grasps.widths <= gripper.max_width + GRIPPER_WIDTH_TOL
-    if not fits.all():
-        log.debug("gripper: %d of %d grasps wider than its %.3f m opening dropped", int((~fits).sum()),
-                  len(grasps), gripper.max_width)
-        grasps = grasps[fits]
+    wide = grasps.widths > gripper.max_width + GRIPPER_WIDTH_TOL
+    if wide.any():
+        widths = grasps.widths.copy()
+        narrowable = np.zeros(len(grasps), bool)
+        if detector is not None and clearance is not None:
+            extent = detector.between_fingers_extent(grasps[wide], workers)
+            narrowable[wide] = extent + clearance <= gripper.max_width / 2
+            widths[narrowable] = gripper.max_width
+        keep = ~wide | narrowable
+        log.debug("gripper: %d of %d grasps wider than its %.3f m opening: %d narrowed, %d dropped",
+                  int(wide.sum()), len(grasps), gripper.max_width, int(narrowable.sum()),
+                  int((~keep).sum()))
+        grasps = replace(grasps, widths=widths)[keep]
     if len(grasps) and not np.all(grasps.heights == gripper.height):
         grasps = replace(grasps, heights=np.full(len(grasps), gripper.height))
     return grasps
@@ -339,8 +355,8 @@ def postprocess_grasps(grasps: GraspSet, scene: np.ndarray | ModelFreeCollisionD
                        cfg: PredictorConfig, workers: int = 1) -> GraspSet:
     """Decoded grasps → the predictor's output: collision filter, NMS, top-k, sorted by score.
 
-    The grasps are first fitted to ``cfg.gripper`` (:func:`fit_to_gripper`); the collision filter's boxes
-    are that gripper's.
+    The grasps are first fitted to ``cfg.gripper`` (:func:`fit_to_gripper`: narrowed where the cloud
+    allows, else dropped); the collision filter's boxes are that gripper's.
 
     Args:
         grasps: decoded grasps, camera frame, metres.
@@ -352,7 +368,7 @@ def postprocess_grasps(grasps: GraspSet, scene: np.ndarray | ModelFreeCollisionD
         GraspSet sorted by descending score.
     """
     detector = collision_detector(scene, cfg) if isinstance(scene, np.ndarray) else scene
-    grasps = fit_to_gripper(grasps, cfg.gripper)
+    grasps = fit_to_gripper(grasps, cfg.gripper, detector, cfg.narrow_clearance, workers)
     if len(grasps) and cfg.collision_thresh is not None and detector is not None:
         result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh, workers=workers)
         keep = result.valid if cfg.drop_empty else ~result.collision

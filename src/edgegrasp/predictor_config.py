@@ -25,6 +25,9 @@ PRINCIPAL_POINT_TOLERANCE = 0.25
 far off-centre (e.g. 1280×720 intrinsics on a 640×480 image: cx = 638 vs 320)."""
 DEFAULT_SAMPLING_SEED = 0
 """Seed of the random point sampling, so that one frame always gives the same grasps."""
+NARROW_CLEARANCE = 0.005
+"""A grasp wider than the gripper opens is narrowed to the gripper's ``max_width`` (not dropped) when every
+scene point between its fingers lies at least this far inside the narrowed fingers, m (each side)."""
 EMPTY_SCENE_HEIGHT = 0.02
 """A workspace point farther than this from the workspace's dominant plane (the table) belongs to an
 object, m. 2 cm: the gripper's finger height, and > 4.5σ of a D435's axial noise at 0.5 m even with 6×
@@ -104,9 +107,11 @@ class PredictorConfig:
             :meth:`with_gripper` sets it to the gripper's ``approach_dist``).
         drop_empty: also drop grasps with (almost) no scene points between the fingers.
         gripper: the user's gripper (:meth:`with_gripper`): grasps wider than its ``max_width`` are
-            dropped, the others get its finger ``height``, and the collision filter's boxes are its. The
-            model's own width bound stays the grasp grid's 0.10 m: a gripper that opens wider gets no
-            wider grasps.
+            narrowed to it where the object allows (``narrow_clearance``) and dropped otherwise, all get
+            its finger ``height``, and the collision filter's boxes are its. The model's own width bound
+            stays the grasp grid's 0.10 m: a gripper that opens wider gets no wider grasps.
+        narrow_clearance: see :data:`NARROW_CLEARANCE`, m; None: grasps wider than the gripper are
+            dropped (narrowing needs the collision filter's cloud: with the filter off they are dropped).
         sampling_seed: seed of the model's random point sampling (fixed → repeatable predictions).
         principal_point_tolerance: see :data:`PRINCIPAL_POINT_TOLERANCE`; None skips the check.
         empty_scene_fraction: frames whose workspace has fewer than this share of points more than
@@ -132,6 +137,7 @@ class PredictorConfig:
     collision_approach_dist: float = GRASPNET_GRIPPER.approach_dist
     drop_empty: bool = False
     gripper: GripperSpec = field(default=GRASPNET_GRIPPER)
+    narrow_clearance: float | None = NARROW_CLEARANCE
     sampling_seed: int = DEFAULT_SAMPLING_SEED
     principal_point_tolerance: float | None = PRINCIPAL_POINT_TOLERANCE
     empty_scene_fraction: float | None = EMPTY_SCENE_FRACTION
@@ -170,6 +176,10 @@ class PredictorConfig:
         if self.empty_scene_fraction is not None and not 0 <= self.empty_scene_fraction < 1:
             raise InputError("PredictorConfig.empty_scene_fraction must lie in [0, 1) or be None (off), got "
                              f"{self.empty_scene_fraction}")
+        if self.narrow_clearance is not None and not (np.isfinite(self.narrow_clearance)
+                                                      and self.narrow_clearance >= 0):
+            raise InputError("PredictorConfig.narrow_clearance must be ≥ 0 m or None (drop wide grasps), got "
+                             f"{self.narrow_clearance}")
         if not (np.isfinite(self.empty_scene_height) and self.empty_scene_height > 0):
             raise InputError("PredictorConfig.empty_scene_height must be > 0 m, got "
                              f"{self.empty_scene_height}")

@@ -1,5 +1,6 @@
 """The user's gripper: shipped specs with their sources, ``--gripper NAME|FILE`` resolution and its named
-errors, grasps wider than the opening dropped, the collision filter's boxes taken from the same spec."""
+errors, grasps wider than the opening narrowed where the object allows or dropped, the collision filter's
+boxes taken from the same spec."""
 
 from __future__ import annotations
 
@@ -122,3 +123,47 @@ def test_the_collision_filter_uses_the_specs_boxes():
     low, high = scene * [1, 1, 0.5], scene + [0, 0, 0.01]  # 6 mm: inside both; 22 mm: inside neither
     assert len(postprocess_grasps(grasps, low, graspnet)) == 0
     assert len(postprocess_grasps(grasps, high, robotiq)) == 1
+
+
+def _slab(half_y: float, depth: float = 0.02) -> np.ndarray:
+    """Scene points between the fingers of an identity-rotation grasp at the origin: x across the finger
+    length, |y| ≤ half_y, |z| ≤ 5 mm, 5 mm apart (each its own 1 mm voxel)."""
+    xs = np.arange(depth - 0.035, depth, 0.005) + 0.0025
+    ys = np.linspace(-half_y, half_y, 9)
+    zs = np.array([-0.005, 0.0, 0.005])
+    return np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
+
+
+def test_between_fingers_extent_by_hand():
+    from edgegrasp.grasp.collision import ModelFreeCollisionDetector
+
+    grasps = _grasps([0.09, 0.09])  # the second grasp 20 cm away along x: nothing between its fingers
+    scene = np.concatenate([_slab(0.02), [[0.0, 0.06, 0.0], [0.0, 0.0, 0.03]]])  # beyond the finger / slab
+    detector = ModelFreeCollisionDetector(scene, 0.001, load_gripper("franka_hand"))
+    np.testing.assert_allclose(detector.between_fingers_extent(grasps), [0.02, 0.0], rtol=0, atol=1e-9)
+
+
+def test_wide_grasps_are_narrowed_where_the_object_allows():
+    """A 9 cm grasp on a 4 cm object: the Franka Hand's 8 cm opening still clears it by ≥ 5 mm each
+    side, so the grasp is kept at 8 cm; on a 7.6 cm object (2 mm each side) it is dropped; without the
+    cloud, or with narrow_clearance None, it is dropped as before. The narrowed grasp passes the
+    collision filter of the same spec."""
+    from edgegrasp.grasp.collision import ModelFreeCollisionDetector
+
+    franka = load_gripper("franka_hand")
+    grasps = _grasps([0.09, 0.05])
+    for half_y, kept in ((0.02, [0.08, 0.05]), (0.038, [0.05])):
+        detector = ModelFreeCollisionDetector(_slab(half_y), 0.001, franka)
+        fitted = fit_to_gripper(grasps, franka, detector, 0.005)
+        np.testing.assert_allclose(fitted.widths, kept, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(fitted.heights, franka.height, rtol=0, atol=1e-15)
+    detector = ModelFreeCollisionDetector(_slab(0.02), 0.001, franka)
+    for args in ((None, 0.005), (detector, None)):
+        np.testing.assert_allclose(fit_to_gripper(grasps, franka, *args).widths, [0.05], rtol=0, atol=0)
+    cfg = PredictorConfig(top_k=None, nms=False, collision_voxel_size=0.001).with_gripper(franka)
+    out = postprocess_grasps(grasps[:1], _slab(0.02), cfg)
+    assert len(out) == 1 and out.widths[0] == pytest.approx(0.08)
+    assert len(postprocess_grasps(grasps[:1], _slab(0.02), PredictorConfig(
+        top_k=None, nms=False, collision_voxel_size=0.001, narrow_clearance=None).with_gripper(franka))) == 0
+    with pytest.raises(InputError, match="narrow_clearance"):
+        PredictorConfig(narrow_clearance=-0.001)

@@ -132,6 +132,36 @@ class ModelFreeCollisionDetector:
             collision=global_iou > collision_thresh, empty=inner_ratio < empty_thresh, global_iou=global_iou
         )
 
+    def between_fingers_extent(self, grasps: GraspSet, workers: int = 1) -> np.ndarray:
+        """Per grasp, the farthest scene point between its fingers from the grasp's centre plane, along
+        the closing axis: max |y| over the points inside the finger length and the height slab with
+        |y| ≤ width / 2 (0 where none): what a narrower opening must still clear.
+
+        Args:
+            grasps: N grasps in the scene cloud's frame.
+        Returns:
+            (N,) half-extents, metres (voxel-downsampled points: good to about a voxel).
+        """
+        n = len(grasps)
+        extent = np.zeros(n)
+        if n == 0:
+            return extent
+        centres, radii = self._crop_spheres(grasps, 0.0)
+        counts = self._tree.query_ball_point(centres, radii, return_length=True, workers=workers)
+        length = self.gripper.finger_length
+        for chunk in _chunks(np.asarray(counts), COLLISION_PAIR_BUDGET):
+            g_local, idx = radius_pairs(self._tree, centres[chunk], radii[chunk], workers)
+            g = chunk[g_local]
+            diff = self.points[idx] - grasps.translations[g]  # (P, 3)
+            x = np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 0])  # approach
+            y = np.abs(np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 1]))  # closing
+            z = np.abs(np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 2]))  # height
+            d = grasps.depths[g]
+            between = ((z < grasps.heights[g] / 2) & (x > d - length) & (x < d)
+                       & (y <= grasps.widths[g] / 2))
+            np.maximum.at(extent, g[between], y[between])
+        return extent
+
     # ------------------------------------------------------------------ geometry
     def _crop_spheres(self, grasps: GraspSet, approach_dist: float) -> tuple[np.ndarray, np.ndarray]:
         """Per grasp, the sphere around all its boxes: (N, 3) centres (metres, scene frame), (N,) radii."""
