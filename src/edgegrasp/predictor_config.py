@@ -12,6 +12,7 @@ from edgegrasp.errors import InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_points
 from edgegrasp.geometry.workspace import workspace_mask_from_box
 from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE
+from edgegrasp.grasp.grid import PAPER_DEPTH_PREFERENCE as PAPER_DEPTH_PREFERENCE  # its home: the grid's bins
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec, resolve_gripper
 from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH
 
@@ -79,8 +80,6 @@ class WorkspaceBox:
                                        self.camera_to_box)
 
 
-PAPER_DEPTH_PREFERENCE = 1.0
-"""Decode each seed to its highest-scoring (angle, depth) bin, as GSNet and the paper do."""
 DEFAULT_DEPTH_PREFERENCE = 0.8
 """The predictor's default: per seed, the deepest depth scoring at least 0.8 x its best bin.
 

@@ -130,3 +130,19 @@ def test_bad_gripper_and_protocol_fields_are_config_errors():
         EvalProtocol(top_k=0)
     with pytest.raises(ConfigError, match="ascending"):
         EvalProtocol(friction_coefficients=(0.4, 0.2))
+
+
+def test_finger_height_and_the_papers_decode_are_defined_once():
+    """The 0.02 m finger height is the GraspNet gripper spec's, read by the heads and the labels; the
+    paper's decode (argmax over angle × depth) is one named value, decode's default."""
+    import inspect
+
+    from edgegrasp.data.grasp_labels import LABEL_GRASP_HEIGHT
+    from edgegrasp.grasp.grid import PAPER_DEPTH_PREFERENCE
+    from edgegrasp.models import decode
+    from edgegrasp.predictor_config import PAPER_DEPTH_PREFERENCE as REEXPORTED
+
+    assert HeadsConfig().grasp_height == LABEL_GRASP_HEIGHT == GRASPNET_GRIPPER.height == 0.02
+    assert REEXPORTED is PAPER_DEPTH_PREFERENCE == 1.0
+    for fn in (decode.pick_bins, decode.decode_grasps):
+        assert inspect.signature(fn).parameters["depth_preference"].default == PAPER_DEPTH_PREFERENCE

@@ -21,12 +21,13 @@ from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.views import views_to_rotation
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.grid import GRASPNET_GRID
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
 from edgegrasp.utils.atomic import write_bytes_atomic
 
 NUM_OFFSETS = 3
 """Per-entry offsets: [in-plane angle (rad), depth (m), width (m)]."""
-LABEL_GRASP_HEIGHT = 0.02
-"""Finger height given to label grasps, m (graspnetAPI's ``GRASP_HEIGHT``)."""
+LABEL_GRASP_HEIGHT = GRASPNET_GRIPPER.height
+"""Finger height given to label grasps, m (graspnetAPI's ``GRASP_HEIGHT``, 0.02: the GraspNet gripper's)."""
 SCORE_FROM_FRICTION_OFFSET = 1.1
 """Label grasp score = this − μ (graspnetAPI ``loadGrasp``): higher is better, μ = 0.1 scores 1.0."""
 DEFAULT_FRICTION_THRESHOLD = 0.4

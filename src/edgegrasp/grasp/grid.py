@@ -31,6 +31,9 @@ GRASPNET_NUM_ANGLES = 12
 GRASPNET_DEPTHS = (0.01, 0.02, 0.03, 0.04)
 """Approach depths, m."""
 GRASPNET_MAX_WIDTH = GRASPNET_GRIPPER.max_width
+PAPER_DEPTH_PREFERENCE = 1.0
+"""Decode each seed to its highest-scoring (angle, depth) bin of the grid, as GSNet and the paper do
+(``PredictorConfig.depth_preference``; below it, a deeper bin scoring at least that share of the best)."""
 """Largest opening of GraspNet's gripper (0.10 m, ``configs/gripper/graspnet.yaml``): label widths above
 it collide, predicted and evaluated widths are clipped to it."""
 DEPTH_TOL = 1e-9

@@ -15,6 +15,7 @@ from typing import Literal
 
 from edgegrasp.errors import ConfigError
 from edgegrasp.grasp.grid import GRASPNET_GRID, GraspGrid
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
 from edgegrasp.utils.config import check_bounds
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -340,7 +341,7 @@ class HeadsConfig:
     width_scale: float = 10.0
     width_decode_factor: float = 1.2
     max_width: float = GRASPNET_GRID.max_width
-    grasp_height: float = 0.02
+    grasp_height: float = GRASPNET_GRIPPER.height
 
     def __post_init__(self) -> None:
         _positive(

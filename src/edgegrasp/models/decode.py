@@ -14,6 +14,7 @@ import torch
 
 from edgegrasp.geometry.views import views_to_rotation
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.grid import PAPER_DEPTH_PREFERENCE
 from edgegrasp.models.config import HeadsConfig
 from edgegrasp.models.edgegrasp import GraspOutputs, SeedOutputs
 
@@ -36,7 +37,8 @@ def decode_widths(width_pred: np.ndarray, heads: HeadsConfig) -> np.ndarray:
     return np.clip(heads.width_decode_factor * width_pred / heads.width_scale, 0.0, heads.max_width)
 
 
-def pick_bins(scores: np.ndarray, depth_preference: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def pick_bins(scores: np.ndarray, depth_preference: float = PAPER_DEPTH_PREFERENCE
+              ) -> tuple[np.ndarray, np.ndarray]:
     """(angle, depth) bin of each seed from its (M, A, D) predicted scores.
 
     ``depth_preference`` = 1: the bin of the highest score (GSNet's ``pred_decode``, the paper). Below 1:
@@ -50,7 +52,7 @@ def pick_bins(scores: np.ndarray, depth_preference: float = 1.0) -> tuple[np.nda
         (M,) angle indices, (M,) depth indices.
     """
     m, a, d = scores.shape
-    if depth_preference >= 1.0:
+    if depth_preference >= PAPER_DEPTH_PREFERENCE:
         best = scores.reshape(m, a * d).argmax(axis=1)
         return best // d, best % d
     per_depth = scores.max(axis=1)  # (M, D) best angle's score per depth
@@ -62,7 +64,8 @@ def pick_bins(scores: np.ndarray, depth_preference: float = 1.0) -> tuple[np.nda
 
 
 def decode_grasps(
-    seeds: SeedOutputs, grasps: GraspOutputs, heads: HeadsConfig, depth_preference: float = 1.0
+    seeds: SeedOutputs, grasps: GraspOutputs, heads: HeadsConfig,
+    depth_preference: float = PAPER_DEPTH_PREFERENCE,
 ) -> list[GraspSet]:
     """One :class:`GraspSet` (camera frame, one grasp per valid seed, unsorted) per batch element.
 
