@@ -507,10 +507,9 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
         t0 = time.perf_counter()
         files = {"color": color, "depth": depth, "cloud": cloud, "meta": meta, "mask": mask}
         uploads = {name: Upload(name, await f.read()) for name, f in files.items() if f is not None}
-        request = GraspRequest(uploads, intrinsics, depth_scale,
-                               {"top_k": top_k, "collision_thresh": collision_thresh,
-                                "depth_preference": depth_preference, "gripper": gripper},
-                               camera_to_base, workspace, overlay)
+        settings = {"top_k": top_k, "collision_thresh": collision_thresh,
+                    "depth_preference": depth_preference, "gripper": gripper}
+        request = GraspRequest(uploads, intrinsics, depth_scale, settings, camera_to_base, workspace, overlay)
         return await queued_answer(predictor, queue, limits, info["name"], request, format, t0)
 
     @app.post(f"{API_PREFIX}/grasps/npz", response_model=GraspResponse, responses=error_responses,
@@ -537,10 +536,9 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
         t0 = time.perf_counter()
         check_npz_content_type(http.headers.get("content-type", ""))
         uploads = read_npz_body(await http.body(), limits.max_body_bytes)
-        request = GraspRequest(uploads, intrinsics, depth_scale,
-                               {"top_k": top_k, "collision_thresh": collision_thresh,
-                                "depth_preference": depth_preference, "gripper": gripper},
-                               camera_to_base, workspace, overlay)
+        settings = {"top_k": top_k, "collision_thresh": collision_thresh,
+                    "depth_preference": depth_preference, "gripper": gripper}
+        request = GraspRequest(uploads, intrinsics, depth_scale, settings, camera_to_base, workspace, overlay)
         return await queued_answer(predictor, queue, limits, info["name"], request, format, t0)
 
     guarded = Guard(app, token, limits, queue)
