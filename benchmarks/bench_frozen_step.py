@@ -2,7 +2,7 @@
 with a pretrained, frozen encoder (issue 21), measured side by side in one process.
 
     python benchmarks/bench_frozen_step.py [--model edgegrasp_small] [--steps 6] [--threads 2] \
-        [--encoder E.pt]
+        [--encoder E.pt] [--channels rgb_geometry_plane]
 
 Each step: forward, ``GraspTask`` losses, backward, AdamW step, on one hand-made box frame at the model's
 full size (no data loading, so this isolates the network's cost; ``bench_train_step.py`` times the whole
@@ -32,11 +32,11 @@ from edgegrasp.train.task import GraspTask
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from helpers.box_frames import box_frame, train_batch_from_frames  # noqa: E402
 
-CHANNELS = "input.image_channels=rgb_geometry"
+DEFAULT_CHANNELS = "rgb_geometry"
 
 
-def random_encoder(name: str, path: Path) -> Path:
-    model = build_model(model_config(name, [CHANNELS]), use_pretrained=False)
+def random_encoder(name: str, path: Path, channels: str) -> Path:
+    model = build_model(model_config(name, [channels]), use_pretrained=False)
     cfg = model.cfg
     save_image_checkpoint(
         path,
@@ -66,13 +66,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=6)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--encoder", type=Path, default=None, help="a pretrain image_encoder.pt (else random)")
+    ap.add_argument("--channels", default=DEFAULT_CHANNELS,
+                    help="input.image_channels of both models (an --encoder's own set)")
     args = ap.parse_args(argv)
+    channels = f"input.image_channels={args.channels}"
     torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory() as tmp:
-        enc = args.encoder or random_encoder(args.model, Path(tmp) / "enc.pt")
+        enc = args.encoder or random_encoder(args.model, Path(tmp) / "enc.pt", channels)
         models = {
-            "trainable": build_model(model_config(args.model, [CHANNELS])),
-            "frozen": build_model(model_config(args.model, [CHANNELS, f"image.pretrained={enc}"])),
+            "trainable": build_model(model_config(args.model, [channels])),
+            "frozen": build_model(model_config(args.model, [channels, f"image.pretrained={enc}"])),
         }
     opts = {
         k: torch.optim.AdamW([p for p in m.parameters() if p.requires_grad], lr=1e-4)
