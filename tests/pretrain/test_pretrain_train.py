@@ -46,6 +46,12 @@ def test_a_run_is_not_overwritten_and_resumes(tiny_corpus, tiny_run, tmp_path):
     assert state["step"] == 20
     done = pretrain(tiny_corpus[0], half, replace(TINY_PRETRAIN, steps=20), resume=True, progress=False)
     assert done == {}  # nothing left to do: no step, no new checkpoint
+    # a finished run goes on with more steps (the schedule re-planned); fewer than reached is refused
+    with pytest.raises(InputError, match="at step 20"):
+        pretrain(tiny_corpus[0], half, replace(TINY_PRETRAIN, steps=10), resume=True, progress=False)
+    pretrain(tiny_corpus[0], half, replace(TINY_PRETRAIN, steps=30, checkpoint_every=5), resume=True,
+             progress=False)
+    assert torch.load(half / LAST_CHECKPOINT, weights_only=True)["step"] == 30
 
 
 def _frozen_model(encoder_path, **overrides):

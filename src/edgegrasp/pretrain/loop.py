@@ -177,6 +177,11 @@ def _save(out: Path, net, opt, step: int, cfg: PretrainConfig, model_name: str, 
     )
 
 
+EXTENSIBLE_SETTINGS = ("steps", "checkpoint_every")
+"""Settings a resume may change: more ``steps`` continue a finished run (the warm-up and cosine decay
+re-planned over the new total: a warm restart from the step reached), and the checkpoint interval."""
+
+
 def _resume(out: Path, net, opt, cfg: PretrainConfig, resume: bool) -> int:
     """The step to start from: 0, or the run's ``last.pt`` loaded into ``net`` and ``opt``."""
     last = out / LAST_CHECKPOINT
@@ -186,12 +191,19 @@ def _resume(out: Path, net, opt, cfg: PretrainConfig, resume: bool) -> int:
         raise InputError(f"{out}: holds a pretraining run; pass --resume to continue it or use another --out")
     with torch.serialization.safe_globals(list(NUMPY_RNG_GLOBALS)):
         state = torch.load(last, map_location="cpu", weights_only=True)
-    if state["pretrain_config"] != asdict(cfg):
-        raise InputError(f"{out}: resume with the run's own settings ({state['pretrain_config']})")
+    stored, given = dict(state["pretrain_config"]), asdict(cfg)
+    step = int(state["step"])
+    for key in EXTENSIBLE_SETTINGS:  # a run may go on past its planned end: the schedule is re-planned
+        stored.pop(key, None), given.pop(key)
+    if stored != given:
+        raise InputError(f"{out}: resume with the run's own settings ({state['pretrain_config']}; only "
+                         f"{list(EXTENSIBLE_SETTINGS)} may change)")
+    if cfg.steps < step:
+        raise InputError(f"{out}: the run is at step {step}; --steps {cfg.steps} would end it before that")
     net.load_state_dict(state["net"])
     opt.load_state_dict(state["optimizer"])
     torch.set_rng_state(state["torch_rng"])
-    return int(state["step"])
+    return step
 
 
 def _log_row(path: Path, step: int, terms: dict, lr: float, rate: float) -> None:
