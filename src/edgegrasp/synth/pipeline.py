@@ -196,22 +196,47 @@ def render_mesh_path(root: Path, obj_id: int) -> Path:
     return state_dir(root) / "visual" / f"{obj_id:03d}.obj"
 
 
+@dataclass
+class _SettledScene:
+    """A plan's objects cleaned, made physical and settled, with the scene's look stream after its first
+    draw (the fixtures): what :func:`make_scene` and :func:`render_scene_frames` both start from."""
+
+    writer: GraspNetWriter
+    by_id: dict
+    cleans: dict
+    physics: dict
+    scene_rng: np.random.Generator
+    fixtures: list
+    settled: object
+    obj_ids: list
+    obj_poses: object
+
+
+def _settle_scene(root: str, camera: str, config: SynthConfig, library: list[LibraryEntry],
+                  plan: ScenePlan) -> _SettledScene:
+    writer = GraspNetWriter(root, camera)
+    by_id = {e.obj_id: e for e in library}
+    cleans = {i: clean_mesh(by_id[i].source) for i in plan.object_ids}
+    physics = {
+        i: physics_object_for(c, i, writer.layout.model_obj(i), state_dir(Path(root)) / "vhacd")
+        for i, c in cleans.items()
+    }
+    scene_rng = np.random.default_rng(_seed(config.seed, _STREAM_SCENE_LOOK, plan.scene_id))
+    fixtures = sample_fixtures(scene_rng, config.appearance)  # the stream's first draw: scene_fixtures
+    settled, obj_ids, obj_poses = _settle(config, plan, physics, fixtures)
+    return _SettledScene(writer, by_id, cleans, physics, scene_rng, fixtures, settled, obj_ids, obj_poses)
+
+
 def make_scene(
     root: str, camera: str, config: SynthConfig, library: list[LibraryEntry], plan: ScenePlan
 ) -> dict:
     """Scene item: physics, scene files, collision labels and all views. Returns timings (s)."""
     t0 = time.perf_counter()
     root_path = Path(root)
-    writer = GraspNetWriter(root, camera)
-    by_id = {e.obj_id: e for e in library}
-    cleans = {i: clean_mesh(by_id[i].source) for i in plan.object_ids}
-    physics = {
-        i: physics_object_for(c, i, writer.layout.model_obj(i), state_dir(root_path) / "vhacd")
-        for i, c in cleans.items()
-    }
-    scene_rng = np.random.default_rng(_seed(config.seed, _STREAM_SCENE_LOOK, plan.scene_id))
-    fixtures = sample_fixtures(scene_rng, config.appearance)  # the stream's first draw: scene_fixtures
-    settled, obj_ids, obj_poses = _settle(config, plan, physics, fixtures)
+    s = _settle_scene(root, camera, config, library, plan)
+    writer, by_id, cleans, physics, scene_rng, fixtures = (s.writer, s.by_id, s.cleans, s.physics,
+                                                           s.scene_rng, s.fixtures)
+    settled, obj_ids, obj_poses = s.settled, s.obj_ids, s.obj_poses
     t_physics = time.perf_counter()
 
     intrinsics = _scene_intrinsics(config, scene_rng)
@@ -283,16 +308,9 @@ def render_scene_frames(
     seeds, appearance, noise), without collision labels or files: the render-only path of image corpora
     (``edgegrasp pretrain-corpus``). Needs :func:`make_object_model` of the plan's objects first."""
     root_path = Path(root)
-    writer = GraspNetWriter(root, camera)
-    by_id = {e.obj_id: e for e in library}
-    cleans = {i: clean_mesh(by_id[i].source) for i in plan.object_ids}
-    physics = {
-        i: physics_object_for(c, i, writer.layout.model_obj(i), state_dir(root_path) / "vhacd")
-        for i, c in cleans.items()
-    }
-    scene_rng = np.random.default_rng(_seed(config.seed, _STREAM_SCENE_LOOK, plan.scene_id))
-    fixtures = sample_fixtures(scene_rng, config.appearance)
-    _, obj_ids, obj_poses = _settle(config, plan, physics, fixtures)
+    s = _settle_scene(root, camera, config, library, plan)
+    by_id, cleans, physics, scene_rng, fixtures = s.by_id, s.cleans, s.physics, s.scene_rng, s.fixtures
+    obj_ids, obj_poses = s.obj_ids, s.obj_poses
     intrinsics = _scene_intrinsics(config, scene_rng)
     cam_rng = np.random.default_rng(_seed(config.seed, _STREAM_CAMERAS, plan.scene_id))
     cams = sample_camera_poses(config.views, cam_rng, config.cameras)
