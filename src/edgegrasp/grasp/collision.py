@@ -122,7 +122,7 @@ class ModelFreeCollisionDetector:
                   else np.zeros(0, int))
         for chunk in _chunks(np.asarray(counts), COLLISION_PAIR_BUDGET):
             g_local, idx = radius_pairs(self._tree, centres[chunk], radii[chunk], workers)
-            g, in_parts, in_between = self._classify(grasps, chunk[g_local], self.points[idx], a)
+            g, in_parts, in_between, _y = self._classify(grasps, chunk[g_local], self.points[idx], a)
             hits += np.bincount(g, weights=in_parts, minlength=n)
             inner += np.bincount(g, weights=in_between, minlength=n)
         part_volume, inner_volume = self._volumes_in_voxels(grasps, a)
@@ -148,17 +148,9 @@ class ModelFreeCollisionDetector:
             return extent
         centres, radii = self._crop_spheres(grasps, 0.0)
         counts = self._tree.query_ball_point(centres, radii, return_length=True, workers=workers)
-        length = self.gripper.finger_length
         for chunk in _chunks(np.asarray(counts), COLLISION_PAIR_BUDGET):
             g_local, idx = radius_pairs(self._tree, centres[chunk], radii[chunk], workers)
-            g = chunk[g_local]
-            diff = self.points[idx] - grasps.translations[g]  # (P, 3)
-            x = np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 0])  # approach
-            y = np.abs(np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 1]))  # closing
-            z = np.abs(np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 2]))  # height
-            d = grasps.depths[g]
-            between = ((z < grasps.heights[g] / 2) & (x > d - length) & (x < d)
-                       & (y <= grasps.widths[g] / 2))
+            g, _parts, between, y = self._classify(grasps, chunk[g_local], self.points[idx], 0.0)
             np.maximum.at(extent, g[between], y[between])
         return extent
 
@@ -176,14 +168,15 @@ class ModelFreeCollisionDetector:
 
     def _classify(
         self, grasps: GraspSet, g: np.ndarray, points: np.ndarray, approach_dist: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Which (grasp ``g``, scene point) pairs lie in a gripper part, or between the fingers.
 
         Args:
             g: (P,) grasp indices; points: (P, 3) scene points, metres, scene frame.
         Returns:
-            (P',) grasp indices of the pairs inside the gripper's height slab, and two (P',) bool masks:
-            in fingers ∪ bottom ∪ approach box, and between the fingers.
+            (P',) grasp indices of the pairs inside the gripper's height slab, two (P',) bool masks:
+            in fingers ∪ bottom ∪ approach box, and between the fingers; and (P',) |y|, m, each point's
+            distance from the grasp's centre plane along the closing axis.
         """
         spec = self.gripper
         diff = points - grasps.translations[g]  # (P, 3)
@@ -200,7 +193,7 @@ class ModelFreeCollisionDetector:
         fingers = along_fingers & within_outer & (y > half_w)
         bottom = (x <= bottom_front) & (x > approach_front) & within_outer
         approach = (x <= approach_front) & (x > approach_front - approach_dist) & within_outer
-        return g, fingers | bottom | approach, along_fingers & (y <= half_w)
+        return g, fingers | bottom | approach, along_fingers & (y <= half_w), y
 
     def _volumes_in_voxels(self, grasps: GraspSet, approach_dist: float) -> tuple[np.ndarray, np.ndarray]:
         """(N,) volumes in voxels: fingers + bottom + approach box, and the space between the fingers."""
