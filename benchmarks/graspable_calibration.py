@@ -2,7 +2,7 @@
 real frames (issue 21's floors).
 
     python benchmarks/graspable_calibration.py [--encoder RUN/image_encoder.pt ...] [--checkpoint A.pt ...] \
-        [--corpus DIR ...] [--frame DIR ...] [--out DIR]
+        [--corpus DIR ...] [--dataset ROOT [--split NAME ...]] [--frame DIR ...] [--out DIR]
 
 * Models: ``--encoder`` (an ``edgegrasp pretrain`` image-encoder checkpoint: its ViT and Graspable Head),
   ``--checkpoint`` (a full model: its own image branch); default the shipped checkpoint.
@@ -10,6 +10,10 @@ real frames (issue 21's floors).
   a held-out corpus, ``pretrain corpus --objects similar|novel``: objects it never saw either, as the
   test splits'): the truth is the object mask (Ĝ's own label); ECE (15 bins), precision / recall /
   coverage of Ĝ > S1 and Ĝ > S2, and the threshold-free average precision (AP).
+* Test splits: with ``--dataset`` (a GraspNet-layout dataset, e.g. ``edgegrasp synth``'s), every
+  ``--views-every``-th view of each scene of each ``--split`` (default the three test splits), scored as
+  the corpora are: the truth is the frame's label image > 0 (the object mask), resized to the network
+  image by nearest pixel centres.
 * Real: every ``--frame`` (GraspNet layout; default the shared RealSense frame). "Object" is what
   ``bench_real_frame.py`` counts: depth inside the workspace more than 1 cm above the RANSAC table plane,
   the robot's base plate excluded (``edgegrasp.eval.real_frame.segment_objects``); "other" is every
@@ -29,6 +33,8 @@ import numpy as np
 import torch
 from bench_real_frame import frame_polygon, realsense_dir
 
+from edgegrasp.data.graspnet import GraspNetDataset
+from edgegrasp.data.splits import TEST_SUBSPLITS
 from edgegrasp.eval.calibration import average_precision, expected_calibration_error, threshold_scores
 from edgegrasp.eval.real_frame import RealFrameFiles, segment_objects
 from edgegrasp.models.build import build_model
@@ -89,6 +95,23 @@ def synthetic(model, corpus: Path, max_images: int) -> dict:
     }
 
 
+def test_split(model, dataset: GraspNetDataset, split: str, views_every: int) -> dict:
+    """Ĝ against the object mask on every ``views_every``-th view of the split's scenes."""
+    cfg = model.cfg
+    probs, truths = [], []
+    for scene in dataset.scene_ids(split):
+        for ann in dataset.ann_ids(scene)[::views_every]:
+            frame = dataset.frame(scene, ann)
+            prob = graspable_map(model, network_image(frame, cfg.input))
+            probs.append(prob.ravel())
+            truths.append(nearest_resize(frame.label > 0, prob.shape).ravel())
+    if not probs:
+        raise SystemExit(f"{dataset.root}: split {split!r} has no frames on disk")
+    p, t = np.concatenate(probs), np.concatenate(truths)
+    g = cfg.graspable
+    return {"frames": len(probs), **scores(p, t, g.interior_threshold, g.graspable_threshold)}
+
+
 def real(model, folder: Path) -> tuple[dict, np.ndarray, np.ndarray]:
     cfg = model.cfg
     frame = RealFrameFiles.from_folder(folder).read()
@@ -142,6 +165,11 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="corpus whose validation shards are scored (a held-out corpus of similar / novel objects: all)",
     )
+    ap.add_argument("--dataset", type=Path, default=None, help="GraspNet-layout dataset: its test splits")
+    ap.add_argument(
+        "--split", action="append", default=None, help="with --dataset; repeatable (default: 3 test splits)"
+    )
+    ap.add_argument("--views-every", type=int, default=4, help="with --dataset: every N-th view (default 4)")
     ap.add_argument("--max-images", type=int, default=240, help="validation images at most")
     ap.add_argument("--frame", type=Path, action="append", default=[], help="real frame folder(s)")
     ap.add_argument("--out", type=Path, default=None, help="calibration.json and PNGs")
@@ -153,6 +181,10 @@ def main(argv: list[str] | None = None) -> int:
     if not models:
         models = [(default_checkpoint_path(), load_checkpoint(default_checkpoint_path())[0])]
     frames = args.frame or [realsense_dir()]
+    if args.views_every < 1:
+        ap.error(f"--views-every must be >= 1, got {args.views_every}")
+    dataset = GraspNetDataset(args.dataset) if args.dataset else None
+    splits = args.split or list(TEST_SUBSPLITS)
     results = []
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
@@ -162,6 +194,10 @@ def main(argv: list[str] | None = None) -> int:
         for corpus in args.corpus:
             scored = synthetic(model, corpus, args.max_images)
             row["synthetic"][f"{corpus.name} ({scored['objects']} objects)"] = scored
+        if dataset is not None:
+            row["test_splits"] = {
+                split: test_split(model, dataset, split, args.views_every) for split in splits
+            }
         row["real"] = {}
         for folder in frames:
             r, prob, rgb = real(model, folder)
