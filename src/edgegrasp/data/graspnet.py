@@ -6,7 +6,6 @@ splits are asked for). Grasp and collision labels are loaded on demand and kept 
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
 from typing import Literal
 
@@ -31,6 +30,7 @@ from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, depth_to_metres
 from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.utils.caches import InstanceCaches
 from edgegrasp.utils.npy import read_npy
 
 __all__ = ["GraspNetDataset", "dump_path", "read_frame"]
@@ -45,7 +45,7 @@ COLLISION_CACHE_SIZE = 4
 PoseSource = Literal["meta", "xml"]
 
 
-class GraspNetDataset:
+class GraspNetDataset(InstanceCaches):
     """Read access to a dataset in the GraspNet-1Billion layout, for one camera.
 
     Frames: object poses, intrinsics and depth units come from ``meta/NNNN.mat`` (or the XML annotations
@@ -62,9 +62,9 @@ class GraspNetDataset:
         self.layout = GraspNetLayout(Path(root), camera)
         if not self.layout.root.is_dir():
             raise DatasetError(f"dataset root not found (or not a folder): {self.layout.root}")
-        # per-instance bounded LRU caches (functools: a well-kept library)
-        self._grasp_labels = functools.lru_cache(label_cache_size)(self._read_grasp_labels)
-        self._collision_labels = functools.lru_cache(collision_cache_size)(self._read_collision_labels)
+        # per-instance bounded LRU caches (functools: a well-kept library), rebuilt empty when unpickled
+        self.add_cache("_grasp_labels", "_read_grasp_labels", label_cache_size)
+        self.add_cache("_collision_labels", "_read_collision_labels", collision_cache_size)
         self._splits: dict[str, list[int]] | None = None
 
     @property

@@ -14,7 +14,6 @@ ray caster once.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import functools
 import json
 import logging
 import multiprocessing
@@ -38,6 +37,7 @@ from edgegrasp.eval.model_points import TableGrid, voxel_sample_points
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL, EvalProtocol
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.utils.atomic import atomic_write, write_text_atomic
+from edgegrasp.utils.caches import InstanceCaches
 from edgegrasp.utils.outputs import output_errors
 
 log = logging.getLogger(__name__)
@@ -297,7 +297,7 @@ def load_eval_object(
     return EvalObject(obj_id=int(obj_id), points=points, contacts=ContactFinder(mesh, normal_method, sdf))
 
 
-class FrameGroundTruth:
+class FrameGroundTruth(InstanceCaches):
     """A dataset's ground truth for the metric, frame by frame; caches objects (one instance per process).
 
     Loading a frame's ground truth is all it does: scoring a dump is :class:`FrameEvaluator`'s, scoring
@@ -307,7 +307,7 @@ class FrameGroundTruth:
     def __init__(self, dataset: GraspNetDataset, settings: EvalSettings | None = None) -> None:
         self.dataset = dataset
         self.settings = settings or EvalSettings()
-        self._object = functools.lru_cache(maxsize=OBJECT_CACHE_SIZE)(self._load_object)
+        self.add_cache("_object", "_load_object", OBJECT_CACHE_SIZE)
 
     def _load_object(self, obj_id: int) -> EvalObject:
         return load_eval_object(self.dataset, obj_id, self.settings.protocol, self.settings.normal_method)

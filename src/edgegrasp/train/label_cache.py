@@ -20,7 +20,6 @@ row-wise operations commute with taking a row subset); ``tests/train/test_label_
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -31,6 +30,7 @@ from torch.utils.data import get_worker_info
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError
 from edgegrasp.labels.graspness import view_graspness_of, view_grasps
+from edgegrasp.utils.caches import InstanceCaches
 
 WIDTH_OFFSET = 2
 """Index of the width in the last axis of GraspNet's label ``offsets`` ([angle, depth, width])."""
@@ -125,7 +125,7 @@ def derive_scene_labels(
     return out
 
 
-class LabelCache:
+class LabelCache(InstanceCaches):
     """Bounded LRU caches of :class:`ObjectLabels` and per-scene :class:`SceneObjectLabels`.
 
     Args:
@@ -134,7 +134,8 @@ class LabelCache:
         max_objects: objects kept (``data.label_cache_objects``; None = unbounded).
         max_scenes: scenes kept (``data.label_cache_scenes``; None = unbounded).
 
-    Each DataLoader worker holds its own copy (the dataset object is forked into the worker).
+    Each DataLoader worker holds its own copy (forked into the worker, or pickled without its cached
+    values under ``spawn`` / ``forkserver``).
     """
 
     def __init__(
@@ -143,8 +144,8 @@ class LabelCache:
         self.dataset = dataset
         self.mu_threshold = float(mu_threshold)
         # functools' LRU: a well-kept library; one per instance so workers do not share state
-        self.object_labels = functools.lru_cache(max_objects)(self._object_labels)
-        self.scene_labels = functools.lru_cache(max_scenes)(self._scene_labels)
+        self.add_cache("object_labels", "_object_labels", max_objects)
+        self.add_cache("scene_labels", "_scene_labels", max_scenes)
 
     def _object_labels(self, obj_id: int) -> ObjectLabels:
         return derive_object_labels(self.dataset, obj_id, self.mu_threshold)
