@@ -13,11 +13,15 @@ sheet); simgrasp resumes scene by scene, so rerunning this command continues whe
 Afterwards ``BENCH/benchmark.md`` / ``benchmark.json`` hold one row per (set, predictor) and
 ``BENCH/benchmark.png`` the pooled SR and CR with their intervals.
 
-The sets (issue 22's floors ask ≥ 40 scenes each; ≥ 20 for ordered grasping) are made with ``synth``,
-for example (the ``small`` recipe's scene split gives 1/6 of the scenes to test_novel)::
+The sets (issue 22's floors ask ≥ 40 scenes each; ≥ 20 for ordered grasping) are made with ``synth``.
+The ``benchmark`` recipe gives 1/6 of its scenes to each test split (``--scenes 240``: 120 train, then
+40 test_seen, 40 test_similar, 40 test_novel, ids 200–239), so ``--scene-range 200:240`` makes only the
+40 novel-object scenes (and only their objects), one view each::
 
-    edgegrasp synth DATA_PLAIN --preset small --appearance plain --scenes 240 --views 1 --workers 2
-    edgegrasp synth DATA_BINS --preset small --appearance random --scenes 240 --views 1 --workers 2
+    edgegrasp synth DATA_PLAIN --preset benchmark --appearance plain --scenes 240 --views 1 \
+        --resolution 640x360 --scene-range 200:240 --workers 2
+    edgegrasp synth DATA_BINS --preset benchmark --appearance random --scenes 240 --views 1 \
+        --resolution 640x360 --scene-range 200:240 --workers 2
 
 (``--appearance random`` puts a quarter of its scenes in bins; ``fixtures.json`` makes simgrasp replay
 them). The simulator's settings are simgrasp's defaults: this script never changes them.
