@@ -46,11 +46,13 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.build import create_model
 from edgegrasp.models.checkpoint import save_checkpoint
 from edgegrasp.models.sampling import farthest_point_sample, farthest_point_sample_reference
-from edgegrasp.prediction_outputs import OVERLAY_LINE_WIDTH
-from edgegrasp.predictor import GraspPredictor, PredictionTimings, default_checkpoint_path
+from edgegrasp.predict.checkpoint import default_checkpoint_path
+from edgegrasp.predict.outputs import OVERLAY_LINE_WIDTH
+from edgegrasp.predict.predictor import GraspPredictor, PredictionTimings
 from edgegrasp.viz.overlay import draw_grasps
 
-logging.getLogger("edgegrasp.predictor").setLevel(logging.ERROR)  # random weights: no per-run warnings
+# random weights: no per-run warnings
+logging.getLogger("edgegrasp.predict.predictor").setLevel(logging.ERROR)
 
 REPO = Path(__file__).resolve().parents[1]
 FALLBACK_MODEL = "edgegrasp_small"

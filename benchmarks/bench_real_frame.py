@@ -48,10 +48,11 @@ from edgegrasp.eval.real_frame import (
     score_grasps,
     segment_objects,
 )
-from edgegrasp.prediction_outputs import OVERLAY_LINE_WIDTH
-from edgegrasp.predictor import GraspPredictor, default_checkpoint_path
+from edgegrasp.predict.checkpoint import default_checkpoint_path
+from edgegrasp.predict.outputs import OVERLAY_LINE_WIDTH
+from edgegrasp.predict.predictor import GraspPredictor
 
-logging.getLogger("edgegrasp.predictor").setLevel(logging.ERROR)
+logging.getLogger("edgegrasp.predict.predictor").setLevel(logging.ERROR)
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_FRAME = REPO.parent / "shared" / "data" / "realsense_example"

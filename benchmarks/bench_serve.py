@@ -201,7 +201,7 @@ def measure(args: argparse.Namespace, files: list[Path], result: dict) -> None:
     import numpy as np
 
     from edgegrasp.client import GraspClient
-    from edgegrasp.predictor import GraspPredictor
+    from edgegrasp.predict.predictor import GraspPredictor
 
     port = free_port()
     proc = start_server(args, port)

@@ -36,7 +36,7 @@ from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.image_checkpoint import read_image_checkpoint
 from edgegrasp.models.inputs import network_image
 from edgegrasp.models.registry import model_config
-from edgegrasp.predictor import default_checkpoint_path
+from edgegrasp.predict.checkpoint import default_checkpoint_path
 from edgegrasp.pretrain.corpus import corpus_shards, shard_images
 from edgegrasp.pretrain.targets import graspable_target
 from edgegrasp.train.dataset import nearest_resize

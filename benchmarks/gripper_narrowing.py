@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from edgegrasp.grasp.gripper import resolve_gripper
-from edgegrasp.predictor import GraspPredictor
+from edgegrasp.predict.predictor import GraspPredictor
 
 SHARED_FRAME = Path(__file__).resolve().parents[2] / "shared" / "data" / "realsense_example"
 TOP_K = 50

@@ -29,7 +29,7 @@ from tqdm import tqdm
 
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.models.inputs import collate_inputs, prepare_frame
-from edgegrasp.predictor import GraspPredictor
+from edgegrasp.predict.predictor import GraspPredictor
 from edgegrasp.train.dataset import nearest_resize
 
 SAMPLING_SEED = 0

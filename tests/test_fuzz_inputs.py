@@ -43,14 +43,15 @@ from PIL import Image
 
 from edgegrasp.cli.main import main
 from edgegrasp.data.graspnet import GraspNetDataset, dump_path
-from edgegrasp.demo import DEMO_CAMERA, demo_sample_root
-from edgegrasp.dump import DUMP_INFO, dump_split, read_dump_info
 from edgegrasp.errors import EdgeGraspError
 from edgegrasp.eval.runner import load_dump
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN, GraspSet
 from edgegrasp.models.checkpoint import save_checkpoint
-from edgegrasp.predictor import GraspPredictor, PredictorConfig
+from edgegrasp.predict.config import PredictorConfig
+from edgegrasp.predict.demo import DEMO_CAMERA, demo_sample_root
+from edgegrasp.predict.dump import DUMP_INFO, dump_split, read_dump_info
+from edgegrasp.predict.predictor import GraspPredictor
 from helpers.models import fallback_model
 
 SEED = 11
@@ -604,7 +605,7 @@ def test_outputs_beside_unrelated_files_leave_them_and_no_staging_folder(tmp_pat
 def test_watch_restarts_answer_fixed_frames_without_their_old_errors(tiny_predictor, tmp_path):
     """Corrupt frames dropped into a watched folder, the failed ones fixed, the watcher restarted: every
     frame ends with outputs and no stale error.txt; a frame whose output name is a file is its own error."""
-    from edgegrasp.cli.watch import DONE_FILE, ERROR_FILE, READY_MARKER, watch_folder
+    from edgegrasp.predict.watch import DONE_FILE, ERROR_FILE, READY_MARKER, watch_folder
 
     watch_dir, out = tmp_path / "frames", tmp_path / "out"
     seeds = case_seeds(12, 4)

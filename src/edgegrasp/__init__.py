@@ -13,8 +13,8 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.grasp.nms import grasp_nms
 
-_LAZY = {"GraspPredictor": "edgegrasp.predictor", "PredictorConfig": "edgegrasp.predictor_config",
-         "WorkspaceBox": "edgegrasp.predictor_config"}
+_LAZY = {"GraspPredictor": "edgegrasp.predict.predictor", "PredictorConfig": "edgegrasp.predict.config",
+         "WorkspaceBox": "edgegrasp.predict.config"}
 """Public names loaded on first access (the predictor imports torch), so ``import edgegrasp`` stays light."""
 
 

@@ -36,7 +36,7 @@ from edgegrasp.errors import ConfigError, DatasetError, EdgeGraspError, InputErr
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN, GraspSet
 from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS, GripperSpec, resolve_gripper
-from edgegrasp.predictor_config import EmptyWorkspaceError, WorkspaceBox
+from edgegrasp.predict.config import EmptyWorkspaceError, WorkspaceBox
 
 DEFAULT_URL = "http://127.0.0.1:8765"
 DEFAULT_TIMEOUT_S = 60.0

@@ -20,7 +20,7 @@ from edgegrasp.labels.antipodal import AntipodalConfig, label_object
 from edgegrasp.models.config import HeadsConfig
 from edgegrasp.models.decode import angle_bins, depth_bins
 from edgegrasp.models.registry import model_config
-from edgegrasp.predictor_config import PredictorConfig
+from edgegrasp.predict.config import PredictorConfig
 
 
 def test_the_graspnet_grid():
@@ -140,7 +140,7 @@ def test_finger_height_and_the_papers_decode_are_defined_once():
     from edgegrasp.data.grasp_labels import LABEL_GRASP_HEIGHT
     from edgegrasp.grasp.grid import PAPER_DEPTH_PREFERENCE
     from edgegrasp.models import decode
-    from edgegrasp.predictor_config import PAPER_DEPTH_PREFERENCE as REEXPORTED
+    from edgegrasp.predict.config import PAPER_DEPTH_PREFERENCE as REEXPORTED
 
     assert HeadsConfig().grasp_height == LABEL_GRASP_HEIGHT == GRASPNET_GRIPPER.height == 0.02
     assert REEXPORTED is PAPER_DEPTH_PREFERENCE == 1.0

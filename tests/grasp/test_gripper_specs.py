@@ -20,8 +20,8 @@ from edgegrasp.grasp.gripper import (
     resolve_gripper,
     shipped_gripper_name,
 )
-from edgegrasp.predictor import GRIPPER_WIDTH_TOL, fit_to_gripper, postprocess_grasps
-from edgegrasp.predictor_config import PredictorConfig
+from edgegrasp.predict.config import PredictorConfig
+from edgegrasp.predict.postprocess import GRIPPER_WIDTH_TOL, fit_to_gripper, postprocess_grasps
 
 DATASHEET_OPENINGS = {"franka_hand": 0.080, "robotiq_2f_85": 0.085, "robotiq_2f_140": 0.140}
 """Strokes on the makers' datasheets, m."""

@@ -430,7 +430,7 @@ def grasp_mismatches(actual: np.ndarray, expected: np.ndarray) -> list[str]:
 
 def shipped_real_frame_grasps(root: Path) -> np.ndarray:
     """Today's default predictor (shipped checkpoint, default config) on the real frame → (K, 17) float64."""
-    from edgegrasp.predictor import GraspPredictor
+    from edgegrasp.predict.predictor import GraspPredictor
 
     color, depth, meta, mask = (root / f for f in REALSENSE_FILES)
     grasps = GraspPredictor.from_checkpoint().predict(color, depth, meta, mask=mask)

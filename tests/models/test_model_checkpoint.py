@@ -112,7 +112,7 @@ def test_checkpoints_record_the_code_version(tmp_path):
 
 
 def test_shipped_checkpoint_loads_with_a_plain_weights_only_load():
-    from edgegrasp.predictor import default_checkpoint_path
+    from edgegrasp.predict.checkpoint import default_checkpoint_path
 
     path = default_checkpoint_path()
     if not path.is_file():

@@ -142,7 +142,7 @@ def test_grasp_matching_by_pose_bites():
 
 
 def test_shipped_checkpoint_real_frame_grasps_match_by_pose(realsense_example):
-    from edgegrasp.predictor import default_checkpoint_path
+    from edgegrasp.predict.checkpoint import default_checkpoint_path
 
     if not default_checkpoint_path().is_file() or not REAL_FRAME_GRASPS_PATH.is_file():
         pytest.skip("the shipped checkpoint or its recorded real-frame grasps are not present")

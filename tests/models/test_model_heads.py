@@ -109,7 +109,7 @@ def test_pick_bins_depth_preference_by_hand():
 
 def test_depth_preference_is_checked_and_reaches_the_predictor_config():
     from edgegrasp.errors import InputError
-    from edgegrasp.predictor_config import DEFAULT_DEPTH_PREFERENCE, PAPER_DEPTH_PREFERENCE, PredictorConfig
+    from edgegrasp.predict.config import DEFAULT_DEPTH_PREFERENCE, PAPER_DEPTH_PREFERENCE, PredictorConfig
 
     assert PredictorConfig().depth_preference == DEFAULT_DEPTH_PREFERENCE == 0.8
     assert PAPER_DEPTH_PREFERENCE == 1.0  # the paper's decode, one flag away

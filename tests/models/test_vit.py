@@ -255,7 +255,8 @@ def test_encoder_feature_maps_equal_with_transformers_backbone():
 def test_shipped_checkpoint_real_frame_grasps_equal_with_transformers_backbone(realsense_example):
     """The shipped checkpoint loads into ours with ``strict=True`` (``load_checkpoint``) and predicts the
     real frame's grasps that the same weights in ``transformers.Dinov2Model`` predict."""
-    from edgegrasp.predictor import GraspPredictor, default_checkpoint_path
+    from edgegrasp.predict.checkpoint import default_checkpoint_path
+    from edgegrasp.predict.predictor import GraspPredictor
     from helpers.paths import REALSENSE_FILES
 
     if not default_checkpoint_path().is_file():

@@ -18,7 +18,8 @@ from product_helpers import (
 )
 
 from edgegrasp.models.checkpoint import save_checkpoint
-from edgegrasp.predictor import GraspPredictor, default_checkpoint_path
+from edgegrasp.predict.checkpoint import default_checkpoint_path
+from edgegrasp.predict.predictor import GraspPredictor
 from helpers.models import fallback_model
 
 

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from edgegrasp.geometry.camera import CameraIntrinsics
-from edgegrasp.predictor import GraspPredictor, PredictorConfig
+from edgegrasp.predict.config import PredictorConfig
+from edgegrasp.predict.predictor import GraspPredictor
 
 REPO = Path(__file__).resolve().parents[2]
 

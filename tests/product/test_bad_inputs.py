@@ -17,15 +17,14 @@ from product_helpers import SMALL_H, SMALL_W, TABLE_MM
 from edgegrasp.cli.main import main
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics
-from edgegrasp.predictor import (
+from edgegrasp.predict.checkpoint import (
     CheckpointNotShippedError,
-    EmptyWorkspaceError,
-    GraspPredictor,
-    WorkspaceBox,
     default_checkpoint_path,
     resolve_checkpoint,
     resolve_device,
 )
+from edgegrasp.predict.config import EmptyWorkspaceError, WorkspaceBox
+from edgegrasp.predict.predictor import GraspPredictor
 from helpers.models import close_seed_gates, fallback_model
 from helpers.outputs import read_only_folder
 
@@ -116,7 +115,7 @@ def test_workspace_box_keeps_only_its_points(small_frame):
 def test_no_graspable_point_gives_an_empty_set_and_a_message(small_frame, caplog):
     torch.manual_seed(0)
     predictor = GraspPredictor(close_seed_gates(fallback_model()))
-    with caplog.at_level(logging.WARNING, logger="edgegrasp.predictor"):
+    with caplog.at_level(logging.WARNING, logger="edgegrasp.predict.predictor"):
         grasps = predictor.predict(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
     assert len(grasps) == 0
     assert "no graspable point" in caplog.text
@@ -297,8 +296,8 @@ def test_bad_out_folder_is_a_named_error_before_the_model_loads(model_under_test
 
 
 def test_outputs_are_replaced_as_a_set_or_not_at_all(predictor, small_frame, tmp_path, monkeypatch):
-    from edgegrasp import prediction_outputs
     from edgegrasp.errors import OutputError
+    from edgegrasp.predict import outputs as prediction_outputs
 
     frame = predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
     grasps = predictor.predict_frame(frame)
@@ -324,8 +323,8 @@ def test_a_failure_at_any_write_or_swap_leaves_the_previous_set_whole(predictor,
                                                                       monkeypatch, step):
     """Issue 25: one file that could not be replaced left grasps.npy / grasps.json new and overlay.png /
     scene.glb old. Steps 0-3 fail the staged write of each file, 4-7 the swap of each into place."""
-    from edgegrasp import prediction_outputs as po
     from edgegrasp.errors import OutputError
+    from edgegrasp.predict import outputs as po
 
     frame = predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
     grasps = predictor.predict_frame(frame)
@@ -352,7 +351,7 @@ def test_a_failure_at_any_write_or_swap_leaves_the_previous_set_whole(predictor,
 
 
 def test_output_files_respect_the_umask(predictor, small_frame, tmp_path):
-    from edgegrasp.prediction_outputs import write_prediction
+    from edgegrasp.predict.outputs import write_prediction
 
     frame = predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
     old = os.umask(0o022)
@@ -392,7 +391,8 @@ def test_predict_and_make_frame_take_the_arguments_of_frame_inputs(predictor, sm
     import inspect
     from dataclasses import fields
 
-    from edgegrasp.predictor import FrameInputs, GraspPredictor
+    from edgegrasp.predict.inputs import FrameInputs
+    from edgegrasp.predict.predictor import GraspPredictor
 
     names = [f.name for f in fields(FrameInputs)]
     for method in (GraspPredictor.predict, GraspPredictor.make_frame):

@@ -12,10 +12,10 @@ from product_helpers import REPO
 
 from edgegrasp.cli.main import main
 from edgegrasp.data.graspnet import GraspNetDataset, dump_path
-from edgegrasp.demo import DEMO_CAMERA, demo_sample_root
-from edgegrasp.dump import DUMP_INFO, dump_split
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.grasp_set import GRASP_ARRAY_LEN
+from edgegrasp.predict.demo import DEMO_CAMERA, demo_sample_root
+from edgegrasp.predict.dump import DUMP_INFO, dump_split
 
 SAMPLE_MAX_BYTES = 3_000_000
 
@@ -89,7 +89,7 @@ def test_dump_resume_compares_weights_and_every_setting(model_under_test, sample
     import torch
 
     from edgegrasp.models.checkpoint import load_checkpoint, save_checkpoint
-    from edgegrasp.predictor import GraspPredictor
+    from edgegrasp.predict.predictor import GraspPredictor
 
     ckpt = tmp_path / "last.pt"
     shutil.copy(model_under_test.checkpoint, ckpt)

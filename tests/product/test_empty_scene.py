@@ -15,9 +15,9 @@ from product_helpers import SMALL_H, SMALL_W, TABLE_MM
 
 from edgegrasp.cli.main import main
 from edgegrasp.data.graspnet import GraspNetDataset
-from edgegrasp.demo import DEMO_CAMERA, demo_sample_root
 from edgegrasp.geometry.support_plane import fit_dominant_plane
-from edgegrasp.predictor_config import EMPTY_SCENE_FRACTION, EMPTY_SCENE_HEIGHT, PredictorConfig
+from edgegrasp.predict.config import EMPTY_SCENE_FRACTION, EMPTY_SCENE_HEIGHT, PredictorConfig
+from edgegrasp.predict.demo import DEMO_CAMERA, demo_sample_root
 
 NOISE_AT_1M = (0.0, 0.0025, 0.01)
 """Axial noise σ at 1 m, m (σ ∝ z²): none, a D435's ~2.5 mm, and 4× that."""
@@ -49,14 +49,14 @@ def test_plane_fit_by_hand(small_frame):
 @pytest.mark.parametrize("sigma", NOISE_AT_1M)
 def test_empty_table_gets_no_grasps_and_a_message(predictor, small_frame, caplog, tilt, sigma):
     depth = noisy(plane_depth(small_frame.intrinsics, tilt, TABLE_MM / 1000.0), sigma, seed=int(tilt))
-    with caplog.at_level(logging.WARNING, logger="edgegrasp.predictor"):
+    with caplog.at_level(logging.WARNING, logger="edgegrasp.predict.predictor"):
         grasps = predictor.predict(small_frame.rgb, depth, small_frame.intrinsics, depth_scale=1)
     assert len(grasps) == 0
     assert "no object in the workspace" in caplog.text
 
 
 def test_a_box_on_the_table_is_not_empty(predictor, small_frame, caplog):
-    with caplog.at_level(logging.WARNING, logger="edgegrasp.predictor"):
+    with caplog.at_level(logging.WARNING, logger="edgegrasp.predict.predictor"):
         frame = predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
         predictor.predict_frame(frame)
     assert "no object in the workspace" not in caplog.text
@@ -65,7 +65,7 @@ def test_a_box_on_the_table_is_not_empty(predictor, small_frame, caplog):
 def test_the_check_can_be_turned_off(predictor, small_frame, caplog, tmp_path, model_under_test, capsys):
     flat = np.full((SMALL_H, SMALL_W), TABLE_MM, np.uint16)
     off = predictor.with_config(empty_scene_fraction=None)
-    with caplog.at_level(logging.WARNING, logger="edgegrasp.predictor"):
+    with caplog.at_level(logging.WARNING, logger="edgegrasp.predict.predictor"):
         off.predict(small_frame.rgb, flat, small_frame.intrinsics)
     assert "no object in the workspace" not in caplog.text
     with pytest.raises(Exception, match="empty_scene_fraction"):

@@ -10,12 +10,12 @@ import pytest
 from PIL import Image
 
 from edgegrasp.cli.main import main
-from edgegrasp.cli.watch import READY_MARKER
 from edgegrasp.data.graspnet import read_frame
 from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
 from edgegrasp.grasp.export import load_json
 from edgegrasp.grasp.gripper import load_gripper
-from edgegrasp.predictor import GRIPPER_WIDTH_TOL
+from edgegrasp.predict.postprocess import GRIPPER_WIDTH_TOL
+from edgegrasp.predict.watch import READY_MARKER
 
 MIN_GRASPS = 10
 FRANKA_OPENING_M = 0.08

@@ -8,7 +8,9 @@ import pytest
 from edgegrasp.errors import InputError
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.grasp.grasp_set import GraspSet
-from edgegrasp.predictor import PredictorConfig, check_intrinsics, postprocess_grasps
+from edgegrasp.predict.config import PredictorConfig
+from edgegrasp.predict.inputs import check_intrinsics
+from edgegrasp.predict.postprocess import postprocess_grasps
 
 WIDTH_M, DEPTH_M, HEIGHT_M = 0.05, 0.02, 0.02
 
@@ -69,9 +71,15 @@ def test_principal_point_check_by_hand():
 
 def test_top_level_names():
     import edgegrasp
-    import edgegrasp.predictor as predictor_module
+    import edgegrasp.predict
+    import edgegrasp.predict.config as config_module
+    import edgegrasp.predict.predictor as predictor_module
 
     assert edgegrasp.GraspPredictor is predictor_module.GraspPredictor
-    assert edgegrasp.PredictorConfig is predictor_module.PredictorConfig
+    assert edgegrasp.PredictorConfig is config_module.PredictorConfig
+    assert edgegrasp.predict.GraspPredictor is predictor_module.GraspPredictor
+    assert edgegrasp.predict.PredictorConfig is config_module.PredictorConfig
+    for name in edgegrasp.predict.__all__:  # every re-exported name resolves in the module it names
+        assert getattr(edgegrasp.predict, name).__module__.startswith("edgegrasp.predict.")
     with pytest.raises(AttributeError):
         edgegrasp.NoSuchThing  # noqa: B018

@@ -17,7 +17,7 @@ import pytest
 import edgegrasp.geometry.downsample as downsample
 import edgegrasp.models.edgegrasp as edgegrasp_model
 from edgegrasp.models.sampling import farthest_point_sample_reference
-from edgegrasp.predictor import GraspPredictor, external_features_only_gathered
+from edgegrasp.predict.predictor import GraspPredictor, external_features_only_gathered
 
 GRASP_RTOL = 1e-4
 """Relative tolerance of every grasp column between the two paths: F_ext rounded differently (float32,

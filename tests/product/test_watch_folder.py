@@ -16,7 +16,8 @@ import pytest
 from PIL import Image
 
 from edgegrasp.cli.main import main
-from edgegrasp.cli.watch import (
+from edgegrasp.predict.outputs import PredictionFiles
+from edgegrasp.predict.watch import (
     DONE_FILE,
     ERROR_FILE,
     READY_MARKER,
@@ -25,7 +26,6 @@ from edgegrasp.cli.watch import (
     ready_frames,
     watch_folder,
 )
-from edgegrasp.prediction_outputs import PredictionFiles
 
 ANSWER_TIMEOUT_S = 120.0
 """Longest wait for one frame's outputs (a busy 2-core machine; a frame takes ~1 s)."""
@@ -117,7 +117,7 @@ def test_a_fixed_frame_that_succeeds_removes_its_old_error_file(predictor, small
 def test_a_frame_whose_output_name_is_a_file_gets_an_error_and_the_watcher_goes_on(
     predictor, small_frame, tmp_path, capsys
 ):
-    from edgegrasp.cli.watch import format_result
+    from edgegrasp.predict.watch import format_result
 
     watch_dir, out = tmp_path / "frames", tmp_path / "out"
     _write_frame(watch_dir / "a_blocked", small_frame)

@@ -9,7 +9,8 @@ pytest.importorskip("fastapi", reason="edgegrasp[serve] (fastapi) not installed"
 pytest.importorskip("httpx", reason="fastapi's TestClient needs httpx")
 
 from edgegrasp.models.checkpoint import save_checkpoint  # noqa: E402
-from edgegrasp.predictor import GraspPredictor, PredictorConfig  # noqa: E402
+from edgegrasp.predict.config import PredictorConfig  # noqa: E402
+from edgegrasp.predict.predictor import GraspPredictor  # noqa: E402
 from helpers.models import fallback_model  # noqa: E402
 
 

@@ -19,7 +19,7 @@ from edgegrasp.data.images import write_depth, write_rgb
 from edgegrasp.data.meta import write_meta
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.gripper import GripperSpec, load_gripper
-from edgegrasp.predictor_config import EmptyWorkspaceError, WorkspaceBox
+from edgegrasp.predict.config import EmptyWorkspaceError, WorkspaceBox
 from edgegrasp.serve import app as serve_app
 from edgegrasp.serve.app import create_app
 from edgegrasp.serve.limits import ServeLimits

@@ -114,7 +114,7 @@ def test_overlay_png_is_the_camera_frame_drawing(client, tiny_predictor, frame):
 
     from PIL import Image
 
-    from edgegrasp.prediction_outputs import overlay_png
+    from edgegrasp.predict.outputs import overlay_png
 
     p = tiny_predictor.with_config(top_k=5)
     grasps = p.predict(frame.rgb, frame.depth_mm, frame.intrinsics)

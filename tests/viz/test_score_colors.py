@@ -87,7 +87,7 @@ def test_drawing_and_glb_import_neither_matplotlib_nor_trimesh(tmp_path):
         "import sys\n"
         "import numpy as np\n"
         "from edgegrasp import CameraIntrinsics, GraspSet\n"
-        "from edgegrasp.prediction_outputs import write_prediction\n"
+        "from edgegrasp.predict.outputs import write_prediction\n"
         "from edgegrasp.viz import draw_grasps, export_scene\n"
         "g = GraspSet(scores=np.array([0.2, 0.9]), widths=np.full(2, 0.04), heights=np.full(2, 0.02),\n"
         "             depths=np.full(2, 0.02), rotations=np.stack([np.eye(3)] * 2),\n"

@@ -35,10 +35,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from edgegrasp.demo import run_demo
     from edgegrasp.eval.ap import APSummary
     from edgegrasp.eval.protocol import GRASPNET_PROTOCOL
-    from edgegrasp.prediction_outputs import format_grasps
+    from edgegrasp.predict.demo import run_demo
+    from edgegrasp.predict.outputs import format_grasps
 
     check_output_dir(args.out, "--out")  # before loading the model and predicting
     predictor = predictor_from_args(args)

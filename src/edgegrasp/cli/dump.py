@@ -62,7 +62,7 @@ def default_split(splits: dict[str, list[int]]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from edgegrasp.data.graspnet import GraspNetDataset
-    from edgegrasp.dump import dump_split
+    from edgegrasp.predict.dump import dump_split
 
     check_output_dir(args.out, "--out")  # before loading the model (a file in the way: exit 2, no traceback)
     scene_ids = parse_scene_ids(args.scenes) if args.scenes else None

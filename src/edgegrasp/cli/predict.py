@@ -12,7 +12,7 @@ writes ``out/grasps.npy`` (N × 17, graspnetAPI), ``out/grasps.json``, ``out/ove
     edgegrasp predict --watch frames/ --intrinsics meta.mat --out out/
 
 answers each complete frame folder ``frames/NAME/`` (colour, depth, a ``READY`` marker written last;
-:mod:`edgegrasp.cli.watch`) with the same four files in ``out/NAME/`` until Ctrl-C.
+:mod:`edgegrasp.predict.watch`) with the same four files in ``out/NAME/`` until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -22,7 +22,9 @@ import logging
 from pathlib import Path
 
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
-from edgegrasp.cli.watch import (
+from edgegrasp.errors import InputError
+from edgegrasp.predict.config import DEFAULT_DEPTH_SCALE, WorkspaceBox
+from edgegrasp.predict.watch import (
     DEFAULT_POLL_S,
     READY_MARKER,
     FrameResult,
@@ -30,8 +32,6 @@ from edgegrasp.cli.watch import (
     format_result,
     watch_folder,
 )
-from edgegrasp.errors import InputError
-from edgegrasp.predictor_config import DEFAULT_DEPTH_SCALE, WorkspaceBox
 from edgegrasp.utils.outputs import check_output_dir
 
 log = logging.getLogger(__name__)
@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         if missing:
             raise InputError(f"{', '.join(missing)} required (or --cloud FILE.npy, or --watch DIR)")
     from edgegrasp.data.meta import resolve_depth_scale
-    from edgegrasp.prediction_outputs import format_grasps, write_prediction
+    from edgegrasp.predict.outputs import format_grasps, write_prediction
 
     check_output_dir(args.out, "--out")  # before loading the model and predicting
     predictor = predictor_from_args(args)
@@ -173,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
     written = [str(f) for f in files.all()]
     if args.html:
         from edgegrasp.cli.view import VIEWER_HTML
-        from edgegrasp.prediction_outputs import scene_points
+        from edgegrasp.predict.outputs import scene_points
         from edgegrasp.viz.html_viewer import write_viewer
 
         points, colors = scene_points(frame)

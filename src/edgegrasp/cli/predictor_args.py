@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from edgegrasp.grasp.collision import COLLISION_THRESH
 from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS, shipped_gripper_name
-from edgegrasp.predictor_config import (
+from edgegrasp.predict.config import (
     DEFAULT_DEPTH_PREFERENCE,
     DEFAULT_TOP_K,
     EMPTY_SCENE_FRACTION,
@@ -23,7 +23,7 @@ from edgegrasp.predictor_config import (
 )
 
 if TYPE_CHECKING:
-    from edgegrasp.predictor import GraspPredictor
+    from edgegrasp.predict.predictor import GraspPredictor
 
 ALL_GRASPS = 0
 """``--top-k 0`` keeps every grasp."""
@@ -82,7 +82,7 @@ def predictor_from_args(args: argparse.Namespace) -> GraspPredictor:
     """Load the checkpoint that the options name, with their settings (and set ``--threads``)."""
     import torch
 
-    from edgegrasp.predictor import GraspPredictor
+    from edgegrasp.predict.predictor import GraspPredictor
 
     if args.threads is not None:
         if args.threads < 1:

@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
                       "limit_concurrency": args.workers * (limits.max_pending + 32), "timeout_keep_alive": 5}
     auth = ", bearer token required" if token else ""
     if args.workers > 1:
-        from edgegrasp.predictor import resolve_checkpoint
+        from edgegrasp.predict.checkpoint import resolve_checkpoint
 
         resolve_checkpoint(args.checkpoint)  # a missing file is named here, not in N workers
         options = {name: str(v) if isinstance(v := getattr(args, name), Path) else v

@@ -41,9 +41,9 @@ from edgegrasp import __version__
 from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import shipped_gripper_name
-from edgegrasp.prediction_outputs import overlay_png
-from edgegrasp.predictor import GraspPredictor, PredictionError
-from edgegrasp.predictor_config import grasp_settings
+from edgegrasp.predict.config import grasp_settings
+from edgegrasp.predict.outputs import overlay_png
+from edgegrasp.predict.predictor import GraspPredictor, PredictionError
 from edgegrasp.serve.inputs import (
     NPZ_MEDIA_TYPE,
     Upload,

@@ -19,7 +19,7 @@ from edgegrasp.data.meta import DEPTH_SCALE_RTOL, check_rigid
 from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS, GripperSpec, load_gripper
-from edgegrasp.predictor_config import WorkspaceBox
+from edgegrasp.predict.config import WorkspaceBox
 from edgegrasp.utils.matfile import load_mat_bytes
 from edgegrasp.utils.npy import NPY_MAGIC, decode_npy
 

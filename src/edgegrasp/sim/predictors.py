@@ -8,8 +8,9 @@
   episode checks its candidates with the simulator's exact sweep instead of the observed cloud.
 - :class:`RandomPredictor` (lower bound): grasp centres on random observed points (in the mask), uniform
   random approach directions, in-plane angles, widths and depths.
-- :class:`ModelPredictor`: a :class:`~edgegrasp.predictor.GraspPredictor` on the rendered frame, with the
-  workspace mask, or the target's mask in ordered grasping (any detector's mask can stand in there).
+- :class:`ModelPredictor`: a :class:`~edgegrasp.predict.predictor.GraspPredictor` on the rendered frame,
+  with the workspace mask, or the target's mask in ordered grasping (any detector's mask can stand in
+  there).
 """
 
 from __future__ import annotations
@@ -177,7 +178,7 @@ class RandomPredictor:
 
 
 class ModelPredictor:
-    """A trained network through :class:`~edgegrasp.predictor.GraspPredictor`.
+    """A trained network through :class:`~edgegrasp.predict.predictor.GraspPredictor`.
 
     Args:
         predictor: the loaded predictor (its config: top-k, NMS, collision filter).
@@ -189,7 +190,7 @@ class ModelPredictor:
         self.predictor = predictor
 
     def predict(self, observation: Observation, rng: np.random.Generator) -> GraspSet:
-        from edgegrasp.predictor_config import EmptyWorkspaceError
+        from edgegrasp.predict.config import EmptyWorkspaceError
 
         try:
             return self.predictor.predict_frame(observation.frame()).sort_by_score()

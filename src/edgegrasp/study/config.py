@@ -16,7 +16,7 @@ from edgegrasp.errors import ConfigError, InputError
 from edgegrasp.eval.edge import EDGE_PX, check_edge_px
 from edgegrasp.grasp.collision import COLLISION_THRESH
 from edgegrasp.models.registry import SIZES, VARIANTS
-from edgegrasp.predictor_config import PAPER_DEPTH_PREFERENCE, PredictorConfig
+from edgegrasp.predict.config import PAPER_DEPTH_PREFERENCE, PredictorConfig
 from edgegrasp.utils.config import (
     check_bounds,
     config_from_dict,

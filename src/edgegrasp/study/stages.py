@@ -2,7 +2,7 @@
 
 A stage is a small frozen dataclass (a picklable config) whose ``run()`` calls the library function
 that ``edgegrasp train`` / ``dump`` / ``eval`` call too: :func:`edgegrasp.train.run.fit`,
-:func:`edgegrasp.dump.dump_split`, :func:`edgegrasp.eval.runner.evaluate_dump`. A launcher runs it:
+:func:`edgegrasp.predict.dump.dump_split`, :func:`edgegrasp.eval.runner.evaluate_dump`. A launcher runs it:
 
 * :func:`child_process_launcher` (the default) runs it in a fresh ``spawn`` child process, so that a
   long study holds no memory between stages and a crash costs one stage;
@@ -30,11 +30,11 @@ from typing import Protocol, TextIO
 import torch
 
 from edgegrasp.data.graspnet import GraspNetDataset
-from edgegrasp.dump import dump_split
 from edgegrasp.errors import EdgeGraspError
 from edgegrasp.eval.runner import EvalSettings, evaluate_dump, format_table
-from edgegrasp.predictor import GraspPredictor
-from edgegrasp.predictor_config import PredictorConfig
+from edgegrasp.predict.config import PredictorConfig
+from edgegrasp.predict.dump import dump_split
+from edgegrasp.predict.predictor import GraspPredictor
 from edgegrasp.train.config import TrainConfig
 from edgegrasp.train.run import fit
 

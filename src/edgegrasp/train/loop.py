@@ -271,7 +271,7 @@ def validate(
 ) -> dict[str, dict]:
     """GraspNet AP of ``model`` on each validation split present on disk.
 
-    Predictions go through :class:`edgegrasp.predictor.GraspPredictor` without the collision filter
+    Predictions go through :class:`edgegrasp.predict.predictor.GraspPredictor` without the collision filter
     (paper V.A.2: "without any post-processing, such as collision detection"), are dumped in
     graspnetAPI's layout under ``out_dir/dump`` and scored by :func:`edgegrasp.eval.runner.evaluate_dump`.
 
@@ -280,9 +280,10 @@ def validate(
         disk are skipped with a log line.
     """
     from edgegrasp.data.graspnet import GraspNetDataset
-    from edgegrasp.dump import dump_split
     from edgegrasp.eval.runner import evaluate_dump
-    from edgegrasp.predictor import GraspPredictor, PredictorConfig
+    from edgegrasp.predict.config import PredictorConfig
+    from edgegrasp.predict.dump import dump_split
+    from edgegrasp.predict.predictor import GraspPredictor
 
     dataset = GraspNetDataset(dataset_root, cfg.data.camera)
     splits = dataset.splits()

@@ -1,5 +1,5 @@
-"""Settings of :class:`edgegrasp.predictor.GraspPredictor`, and the workspace box (no torch here, so the
-command line can show these defaults without loading the network stack)."""
+"""Settings of :class:`edgegrasp.predict.predictor.GraspPredictor`, and the workspace box (no torch here,
+so the command line can show these defaults without loading the network stack)."""
 
 from __future__ import annotations
 

@@ -19,8 +19,8 @@ from edgegrasp.eval.ap import FrameEvaluation, evaluate_frame
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL
 from edgegrasp.eval.runner import EvalSettings, FrameGroundTruth
 from edgegrasp.grasp.grasp_set import GraspSet
-from edgegrasp.prediction_outputs import PredictionFiles, write_prediction
-from edgegrasp.predictor import GraspPredictor
+from edgegrasp.predict.outputs import PredictionFiles, write_prediction
+from edgegrasp.predict.predictor import GraspPredictor
 
 DEMO_SAMPLE_PARTS = ("assets", "demo_sample")
 """Location of the sample dataset inside the installed package."""

@@ -31,10 +31,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from edgegrasp.errors import EdgeGraspError, InputError, OutputError
-from edgegrasp.predictor_config import WorkspaceBox
+from edgegrasp.predict.config import WorkspaceBox
 
 if TYPE_CHECKING:
-    from edgegrasp.predictor import GraspPredictor
+    from edgegrasp.predict.predictor import GraspPredictor
 
 log = logging.getLogger(__name__)
 
@@ -168,7 +168,7 @@ def predict_folder_frame(
     possible and returned in the result instead of being raised, so that one broken frame does not
     stop a camera loop. A frame that succeeds removes the ``error.txt`` of an earlier failed try.
     """
-    from edgegrasp.prediction_outputs import write_prediction
+    from edgegrasp.predict.outputs import write_prediction
 
     out_dir = out_root / folder.name
     t0 = time.perf_counter()
@@ -254,7 +254,7 @@ def watch_folder(
         raise InputError(f"--max-frames must be ≥ 1, got {max_frames}")
     if not poll_s > 0:
         raise InputError(f"--poll must be > 0 s, got {poll_s}")
-    import edgegrasp.prediction_outputs  # noqa: F401  (its trimesh / Pillow imports: before the first frame)
+    import edgegrasp.predict.outputs  # noqa: F401  (its trimesh / Pillow imports: before the first frame)
 
     stop = stop or threading.Event()
     done: set[str] = set()

@@ -33,8 +33,8 @@ from edgegrasp.data.graspnet import GraspNetDataset, dump_path
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.checkpoint import CODE_VERSION_KEY
-from edgegrasp.predictor import GraspPredictor
-from edgegrasp.predictor_config import grasp_settings
+from edgegrasp.predict.config import grasp_settings
+from edgegrasp.predict.predictor import GraspPredictor
 from edgegrasp.utils.atomic import write_text_atomic
 from edgegrasp.utils.jsonfile import read_json
 from edgegrasp.utils.outputs import check_output_dir, output_errors

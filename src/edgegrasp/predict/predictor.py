@@ -3,16 +3,17 @@
 The middle of the three API layers (module → predictor → CLI, code anchors rule 6). It owns everything
 around the network:
 
-1. **inputs** (:meth:`GraspPredictor.make_frame`): files or arrays → a validated ``RGBDFrame``; every
-   bad input is a named :class:`~edgegrasp.errors.InputError` / ``DatasetError`` (missing or unreadable
-   file, RGB and depth of different sizes, depth in the wrong unit, NaN or negative depth, intrinsics of
-   another image size or principal point, an empty workspace);
+1. **inputs** (:meth:`GraspPredictor.make_frame`, with the loaders of :mod:`edgegrasp.predict.inputs`):
+   files or arrays → a validated ``RGBDFrame``; every bad input is a named
+   :class:`~edgegrasp.errors.InputError` / ``DatasetError`` (missing or unreadable file, RGB and depth of
+   different sizes, depth in the wrong unit, NaN or negative depth, intrinsics of another image size or
+   principal point, an empty workspace);
 2. **pre-processing**: the model's own :func:`edgegrasp.models.inputs.prepare_frame` (the same sampling
    of N points and image normalisation as in training);
 3. **forward** under ``torch.inference_mode`` on the CPU or a CUDA device;
-4. **post-processing** (:func:`postprocess_grasps`): decode → collision filter against the masked scene
-   cloud (``ModelFreeCollisionDetector``, GSNet's test-time setting: voxel 1 cm, threshold 0.01) → grasp
-   NMS (3 cm, 30°) → top-k, sorted by score.
+4. **post-processing** (:func:`edgegrasp.predict.postprocess.postprocess_grasps`): decode → collision
+   filter against the masked scene cloud (``ModelFreeCollisionDetector``, GSNet's test-time setting: voxel
+   1 cm, threshold 0.01) → grasp NMS (3 cm, 30°) → top-k, sorted by score.
 
 A frame where the model finds no graspable point gives an empty ``GraspSet`` and a logged warning; so
 does an empty table (a workspace that is one plane, ``PredictorConfig.empty_scene_fraction``), which is
@@ -31,59 +32,45 @@ Example::
 
 from __future__ import annotations
 
-import functools
 import hashlib
-import inspect
 import logging
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields, replace
-from importlib import resources
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Concatenate, ParamSpec, TypeVar
 
 import numpy as np
 import torch
 
 from edgegrasp.data.frame import RGBDFrame
-from edgegrasp.data.images import read_depth, read_mask, read_rgb
+from edgegrasp.data.images import read_rgb
 from edgegrasp.data.meta import resolve_depth_scale
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, check_depth_scale, depth_to_metres
 from edgegrasp.geometry.support_plane import FRACTION_SAMPLE, off_plane_fraction
-from edgegrasp.grasp.collision import ModelFreeCollisionDetector
 from edgegrasp.grasp.grasp_set import GraspSet
-from edgegrasp.grasp.gripper import GripperSpec
-from edgegrasp.grasp.nms import grasp_nms
 from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.decode import decode_grasps
 from edgegrasp.models.edge_attention import EdgeSpatialAttention
 from edgegrasp.models.edgegrasp import EdgeGrasp
 from edgegrasp.models.inputs import collate_inputs, network_image, prepare_frame
-from edgegrasp.predictor_config import (
-    DEFAULT_DEPTH_SCALE,
-    DEFAULT_SAMPLING_SEED,
-    DEFAULT_TOP_K,
-    PRINCIPAL_POINT_TOLERANCE,
-    EmptyWorkspaceError,
-    PredictorConfig,
-    WorkspaceBox,
+from edgegrasp.predict.checkpoint import resolve_checkpoint, resolve_device
+from edgegrasp.predict.config import DEFAULT_DEPTH_SCALE, EmptyWorkspaceError, PredictorConfig, WorkspaceBox
+from edgegrasp.predict.inputs import (
+    FrameInputs,
+    check_intrinsics,
+    field_values,
+    load_depth_raw,
+    load_intrinsics,
+    load_mask,
+    load_rgb,
+    takes_frame_inputs,
 )
+from edgegrasp.predict.postprocess import frame_collision_detector, postprocess_grasps
 from edgegrasp.utils.background import BackgroundCall
 from edgegrasp.utils.npy import read_npy
 
 log = logging.getLogger(__name__)
-
-DEFAULT_CHECKPOINT_NAME = "edgegrasp_small.pt"
-"""File name of the shipped checkpoint inside ``edgegrasp/assets/checkpoints/``."""
-DEFAULT_CHECKPOINT_PARTS = ("assets", "checkpoints", DEFAULT_CHECKPOINT_NAME)
-"""Its location relative to the installed ``edgegrasp`` package."""
-AUTO_DEVICE = "auto"
-"""Device name meaning "CUDA when available, else the CPU"."""
-
-
-class CheckpointNotShippedError(DatasetError):
-    """The default checkpoint is not inside this installation of the package."""
 
 
 class PredictionError(EdgeGraspError):
@@ -103,289 +90,6 @@ class PredictionTimings:
         return self.prepare_s + self.forward_s + self.postprocess_s
 
 
-# ---------------------------------------------------------------------------------------------- checkpoint
-def default_checkpoint_path() -> Path:
-    """Where the shipped checkpoint lives in this installation (it may not exist yet)."""
-    return Path(str(resources.files("edgegrasp").joinpath(*DEFAULT_CHECKPOINT_PARTS)))
-
-
-def resolve_checkpoint(path: str | Path | None = None) -> Path:
-    """``path``, or the shipped default checkpoint when None.
-
-    Raises:
-        CheckpointNotShippedError: ``path`` is None and no default checkpoint is installed.
-        FileNotFoundError: ``path`` does not exist.
-    """
-    if path is None:
-        default = default_checkpoint_path()
-        if not default.is_file():
-            raise CheckpointNotShippedError(
-                f"the default checkpoint {DEFAULT_CHECKPOINT_NAME} is not shipped in this installation yet "
-                f"(expected at {default}). Train one: `edgegrasp synth DATA --preset small`, "
-                "`edgegrasp train --config small --dataset DATA --out RUN`, then pass "
-                "--checkpoint RUN/checkpoints/last.pt (or GraspPredictor.from_checkpoint(PATH)), or install "
-                "it as the default with `python scripts/ship_checkpoint.py RUN/checkpoints/last.pt`"
-            )
-        return default
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    return path
-
-
-def resolve_device(device: str | torch.device) -> torch.device:
-    """``"cpu"``, ``"cuda"``, ``"cuda:1"``, ``"auto"`` → a torch device that exists here.
-
-    Raises:
-        InputError: unknown name, or CUDA asked for but not available.
-    """
-    if str(device) == AUTO_DEVICE:
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        dev = torch.device(device)
-    except (RuntimeError, TypeError) as exc:
-        raise InputError(f"unknown device {device!r} (use 'cpu', 'cuda', 'cuda:N' or 'auto')") from exc
-    if dev.type == "cuda":
-        if not torch.cuda.is_available():
-            raise InputError(f"device {device!r} asked for, but this torch has no usable CUDA; use 'cpu'")
-        if dev.index is not None and dev.index >= torch.cuda.device_count():
-            raise InputError(f"device {device!r}: only {torch.cuda.device_count()} CUDA device(s) present")
-    elif dev.type != "cpu":
-        raise InputError(f"device {device!r}: only 'cpu' and 'cuda' devices are supported")
-    return dev
-
-
-# ---------------------------------------------------------------------------------------------- inputs
-def _load_rgb(rgb: np.ndarray | str | Path) -> np.ndarray:
-    if isinstance(rgb, (str, Path)):
-        return read_rgb(rgb)
-    a = np.asarray(rgb)
-    if a.ndim != 3 or a.shape[2] != 3 or a.dtype != np.uint8:
-        raise InputError(f"rgb: expected an (H, W, 3) uint8 colour image, got shape {a.shape} "
-                         f"dtype {a.dtype}")
-    return a
-
-
-def _load_depth_raw(depth: np.ndarray | str | Path) -> tuple[np.ndarray, str]:
-    """Raw depth (any numeric dtype, ``depth_scale`` units per metre) and a name for messages."""
-    if isinstance(depth, (str, Path)):
-        path = Path(depth)
-        if path.suffix.lower() == ".npy":
-            if not path.is_file():
-                raise DatasetError(f"depth file not found: {path}")
-            return read_npy(path, DatasetError, "a (H, W) .npy depth array"), str(path)
-        return read_depth(path), str(path)
-    return np.asarray(depth), "depth"
-
-
-def _load_intrinsics(intrinsics: CameraIntrinsics | np.ndarray | str | Path, width: int, height: int
-                     ) -> CameraIntrinsics:
-    if isinstance(intrinsics, CameraIntrinsics):
-        return intrinsics
-    if isinstance(intrinsics, (str, Path)):
-        path = Path(intrinsics)
-        if not path.is_file():
-            raise DatasetError(f"intrinsics file not found: {path}")
-        try:
-            return CameraIntrinsics.load(path, width=width, height=height)
-        except EdgeGraspError:
-            raise
-        except Exception as exc:  # scipy / numpy parsers raise anything on a corrupt file: name the file
-            raise DatasetError(f"{path}: cannot be read as intrinsics ({type(exc).__name__}: {exc})") from exc
-    return CameraIntrinsics.from_matrix(np.asarray(intrinsics), width, height)
-
-
-def check_intrinsics(intrinsics: CameraIntrinsics, shape: tuple[int, int], tolerance: float | None,
-                     what: str = "image", warn: bool = True) -> None:
-    """Raise :class:`InputError` when ``intrinsics`` cannot belong to an image of ``shape`` (H, W).
-
-    Checks the size recorded in the intrinsics, the field of view (an error outside 2°–160°, a logged
-    warning outside 20°–120° when ``warn``: ``CameraIntrinsics.check_field_of_view``) and (unless
-    ``tolerance`` is None) that the principal point lies within ``tolerance`` × width / height of the
-    image centre.
-    """
-    intrinsics.check_image(shape, what)
-    intrinsics.check_field_of_view(f"intrinsics of the {what}", warn=warn)
-    if tolerance is None:
-        return
-    h, w = shape
-    off_x, off_y = abs(intrinsics.cx - (w - 1) / 2) / w, abs(intrinsics.cy - (h - 1) / 2) / h
-    if off_x > tolerance or off_y > tolerance:
-        raise InputError(
-            f"intrinsics do not match the {w}x{h} {what}: principal point ({intrinsics.cx:.1f}, "
-            f"{intrinsics.cy:.1f}) is far from the image centre ({(w - 1) / 2:.1f}, {(h - 1) / 2:.1f}); "
-            "were they calibrated for another resolution? (scale them with CameraIntrinsics.scaled)"
-        )
-
-
-def _load_mask(mask: np.ndarray | str | Path | None, shape: tuple[int, int]) -> np.ndarray | None:
-    if mask is None:
-        return None
-    m = read_mask(mask) if isinstance(mask, (str, Path)) else np.asarray(mask)
-    name = str(mask) if isinstance(mask, (str, Path)) else "mask"
-    if m.shape != shape:
-        raise InputError(f"{name}: workspace mask has shape {m.shape} but the depth image is "
-                         f"(H, W) = {shape}")
-    if not (m.dtype == bool or np.issubdtype(m.dtype, np.integer)):
-        raise InputError(f"{name}: workspace mask must be boolean or integer (nonzero = inside), "
-                         f"got {m.dtype}")
-    m = m != 0
-    if not m.any():
-        raise EmptyWorkspaceError(f"{name}: the workspace mask is empty (no nonzero pixel)")
-    return m
-
-
-# ---------------------------------------------------------------------------------------------- signature
-@dataclass(frozen=True)
-class FrameInputs:
-    """One frame as a caller gives it: the arguments of :meth:`GraspPredictor.predict` and
-    :meth:`GraspPredictor.make_frame`, in this order (both take them through :func:`takes_frame_inputs`).
-
-    Attributes:
-        rgb: (H, W, 3) uint8 colour image, or its file.
-        depth: (H, W) raw depth in ``depth_scale`` units per metre (uint16 mm by default; float metres
-            with ``depth_scale=1``), 0 = no reading; or a 16-bit PNG / ``.npy`` file. It must be aligned
-            to the colour image.
-        intrinsics: ``CameraIntrinsics``, a 3×3 K of this image, or a ``.json`` / GraspNet ``meta.mat``
-            / ``camK.npy`` file.
-        mask: optional (H, W) workspace mask (nonzero = inside), or its image file.
-        workspace: optional box the grasped points must lie in (combined with ``mask``).
-        depth_scale: raw depth units per metre; None = the ``factor_depth`` of a ``meta.mat`` given as
-            ``intrinsics``, else 1000 (millimetres). Given with a ``meta.mat``, it must match its
-            ``factor_depth``.
-    """
-
-    rgb: np.ndarray | str | Path
-    depth: np.ndarray | str | Path
-    intrinsics: CameraIntrinsics | np.ndarray | str | Path
-    mask: np.ndarray | str | Path | None = None
-    workspace: WorkspaceBox | None = None
-    depth_scale: float | None = None
-
-
-def _field_values(inputs: FrameInputs) -> tuple:
-    """The fields of ``inputs`` in order, not copied (``dataclasses.astuple`` deep-copies arrays)."""
-    return tuple(getattr(inputs, f.name) for f in fields(inputs))
-
-
-_Args = ParamSpec("_Args")
-_Result = TypeVar("_Result")
-
-
-def _with_arguments_of(source: Callable[_Args, FrameInputs]) -> Callable[
-    [Callable[[GraspPredictor, FrameInputs], _Result]], Callable[Concatenate[GraspPredictor, _Args], _Result]
-]:
-    """A decorator giving ``method(self, inputs)`` the arguments of ``source`` (for type checkers and
-    ``inspect.signature`` / ``help`` too): the wrapper builds ``inputs = source(*args, **kwargs)``."""
-
-    def decorate(method: Callable[[GraspPredictor, FrameInputs], _Result]
-                 ) -> Callable[Concatenate[GraspPredictor, _Args], _Result]:
-        @functools.wraps(method)
-        def wrapper(self: GraspPredictor, *args: _Args.args, **kwargs: _Args.kwargs) -> _Result:
-            return method(self, source(*args, **kwargs))
-
-        own = inspect.signature(method)
-        self_param = next(iter(own.parameters.values()))
-        params = list(inspect.signature(source).parameters.values())
-        wrapper.__signature__ = own.replace(parameters=[self_param, *params])  # type: ignore[attr-defined]
-        return wrapper
-
-    return decorate
-
-
-takes_frame_inputs = _with_arguments_of(FrameInputs)
-"""``method(self, inputs: FrameInputs)`` → ``method(self, rgb, depth, intrinsics, mask=None,
-workspace=None, depth_scale=None)``: the six-argument signature is written once, in :class:`FrameInputs`."""
-
-
-# ---------------------------------------------------------------------------------------------- post
-def collision_detector(scene_points: np.ndarray, cfg: PredictorConfig) -> ModelFreeCollisionDetector | None:
-    """The collision filter of :func:`postprocess_grasps` for one scene cloud (None where it is off or the
-    cloud is empty); it needs no grasps, so the predictor builds it while the network runs.
-
-    Args:
-        scene_points: (M, 3) the masked scene cloud, metres, camera frame.
-    """
-    if cfg.collision_thresh is None or len(scene_points) == 0:
-        return None
-    return ModelFreeCollisionDetector(scene_points, cfg.collision_voxel_size, cfg.gripper)
-
-
-GRIPPER_WIDTH_TOL = 1e-9
-"""Grasps up to this much wider than the gripper's opening, m, still fit (float rounding)."""
-
-
-def fit_to_gripper(grasps: GraspSet, gripper: GripperSpec,
-                   detector: ModelFreeCollisionDetector | None = None, clearance: float | None = None,
-                   workers: int = 1) -> GraspSet:
-    """The grasps the gripper can make, all given its finger ``height`` (graspnetAPI's height column, and
-    the height of the collision filter's boxes). A grasp wider than its ``max_width`` is narrowed to
-    ``max_width`` where ``detector``'s cloud allows it — every point between the grasp's fingers at least
-    ``clearance`` inside the narrowed ones (:meth:`ModelFreeCollisionDetector.between_fingers_extent`), so
-    the narrower fingers close on the same object — and dropped otherwise (always, without a detector or
-    a clearance).
-
-    Args:
-        grasps: N grasps, metres (widths (N,) as decoded: at most the grasp grid's 0.10 m).
-        gripper: the user's gripper.
-        detector: the scene's collision detector (its cloud), or None.
-        clearance: metres each side (``PredictorConfig.narrow_clearance``), or None: drop.
-    Returns:
-        GraspSet of the M ≤ N grasps that fit, in their order.
-    """
-    wide = grasps.widths > gripper.max_width + GRIPPER_WIDTH_TOL
-    if wide.any():
-        widths = grasps.widths.copy()
-        narrowable = np.zeros(len(grasps), bool)
-        if detector is not None and clearance is not None:
-            extent = detector.between_fingers_extent(grasps[wide], workers)
-            narrowable[wide] = extent + clearance <= gripper.max_width / 2
-            widths[narrowable] = gripper.max_width
-        keep = ~wide | narrowable
-        log.debug("gripper: %d of %d grasps wider than its %.3f m opening: %d narrowed, %d dropped",
-                  int(wide.sum()), len(grasps), gripper.max_width, int(narrowable.sum()),
-                  int((~keep).sum()))
-        grasps = replace(grasps, widths=widths)[keep]
-    if len(grasps) and not np.all(grasps.heights == gripper.height):
-        grasps = replace(grasps, heights=np.full(len(grasps), gripper.height))
-    return grasps
-
-
-def postprocess_grasps(grasps: GraspSet, scene: np.ndarray | ModelFreeCollisionDetector | None,
-                       cfg: PredictorConfig, workers: int = 1) -> GraspSet:
-    """Decoded grasps → the predictor's output: collision filter, NMS, top-k, sorted by score.
-
-    The grasps are first fitted to ``cfg.gripper`` (:func:`fit_to_gripper`: narrowed where the cloud
-    allows, else dropped); the collision filter's boxes are that gripper's.
-
-    Args:
-        grasps: decoded grasps, camera frame, metres.
-        scene: (M, 3) the masked scene cloud, metres, camera frame, or its :func:`collision_detector`
-            (None: no collision filter).
-        cfg: predictor settings.
-        workers: threads of the collision filter's KD-tree queries (the predictor: torch's CPU threads).
-    Returns:
-        GraspSet sorted by descending score.
-    """
-    detector = collision_detector(scene, cfg) if isinstance(scene, np.ndarray) else scene
-    grasps = fit_to_gripper(grasps, cfg.gripper, detector, cfg.narrow_clearance, workers)
-    if len(grasps) and cfg.collision_thresh is not None and detector is not None:
-        result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh, workers=workers)
-        keep = result.valid if cfg.drop_empty else ~result.collision
-        log.debug("collision filter: %d of %d grasps kept", int(keep.sum()), len(grasps))
-        grasps = grasps[keep]
-    if cfg.nms:
-        grasps = grasp_nms(grasps, cfg.nms_translation_thresh, cfg.nms_rotation_thresh)
-    grasps = grasps.sort_by_score()
-    return grasps if cfg.top_k is None else grasps[: cfg.top_k]
-
-
-def _frame_collision_detector(frame: RGBDFrame, cfg: PredictorConfig) -> ModelFreeCollisionDetector | None:
-    """:func:`collision_detector` of a frame's masked cloud."""
-    return collision_detector(frame.point_cloud(), cfg)
-
-
-# ---------------------------------------------------------------------------------------------- predictor
 def external_features_only_gathered(model: EdgeGrasp) -> bool:
     """Whether F_ext reaches nothing but ESEA's window keys, which gather (pixel, channel) rows: then its
     memory layout cannot change a number, and ``ExternalEdgeNet.channels_last_output`` is safe."""
@@ -481,12 +185,12 @@ class GraspPredictor:
                 another image, a ``depth_scale`` that contradicts the meta file's ``factor_depth``
                 (:class:`EmptyWorkspaceError` when the workspace leaves no depth pixel).
         """
-        rgb, depth, intrinsics, mask, workspace, depth_scale = _field_values(inputs)
+        rgb, depth, intrinsics, mask, workspace, depth_scale = field_values(inputs)
         if depth_scale is not None:
             depth_scale = check_depth_scale(depth_scale)  # "1000": a named error, not numpy's TypeError
-        colour_job = BackgroundCall(_load_rgb, rgb, inline=not self.config.parallel_numpy)
+        colour_job = BackgroundCall(load_rgb, rgb, inline=not self.config.parallel_numpy)
         try:
-            raw, depth_name = _load_depth_raw(depth)
+            raw, depth_name = load_depth_raw(depth)
         finally:  # the colour image's error first where both fail, as when they were read in turn
             colour = colour_job.result()
         if raw.ndim != 2:
@@ -498,7 +202,7 @@ class GraspPredictor:
                 f"{raw.shape[1]}x{raw.shape[0]}; align the depth to the colour image first"
             )
         shape = (int(raw.shape[0]), int(raw.shape[1]))
-        k = _load_intrinsics(intrinsics, width=shape[1], height=shape[0])
+        k = load_intrinsics(intrinsics, width=shape[1], height=shape[0])
         check_intrinsics(k, shape, self.config.principal_point_tolerance, f"depth image {depth_name}")
         scale = resolve_depth_scale(depth_scale, intrinsics, DEFAULT_DEPTH_SCALE)
         if depth_scale is None and scale != DEFAULT_DEPTH_SCALE:
@@ -506,7 +210,7 @@ class GraspPredictor:
         depth_m = depth_to_metres(raw, scale, name=depth_name, warn=True)
         if not (depth_m > 0).any():
             raise EmptyWorkspaceError(f"{depth_name}: no pixel has a depth reading (all zero)")
-        workspace_mask = _load_mask(mask, shape)
+        workspace_mask = load_mask(mask, shape)
         if workspace is not None:
             box = workspace.mask(depth_m, k)
             workspace_mask = box if workspace_mask is None else workspace_mask & box
@@ -555,7 +259,7 @@ class GraspPredictor:
         if intrinsics is None:
             k = intrinsics_from_cloud(p)
         else:
-            k = _load_intrinsics(intrinsics, width=shape[1], height=shape[0])
+            k = load_intrinsics(intrinsics, width=shape[1], height=shape[0])
             check_intrinsics(k, shape, self.config.principal_point_tolerance, "cloud")
             check_cloud_grid(p, k)
         if colors is None:
@@ -588,7 +292,7 @@ class GraspPredictor:
         Returns:
             GraspSet (empty, with a logged warning, when the model finds no graspable point).
         """
-        return self.predict_frame(self.make_frame(*_field_values(inputs)))
+        return self.predict_frame(self.make_frame(*field_values(inputs)))
 
     def predict_frame(self, frame: RGBDFrame) -> GraspSet:
         """Grasps for one validated frame (its ``mask`` is the workspace)."""
@@ -641,7 +345,7 @@ class GraspPredictor:
                     for f, job in zip(frames, images)]
         inputs = collate_inputs(prepared).to(self.device)
         # the collision filter's voxel grid needs only the frame: built beside the network
-        detectors = ([BackgroundCall(_frame_collision_detector, f, self.config) for f in frames]
+        detectors = ([BackgroundCall(frame_collision_detector, f, self.config) for f in frames]
                      if self.config.parallel_numpy else [])
         t1 = time.perf_counter()
         try:
@@ -706,24 +410,8 @@ class GraspPredictor:
 
 
 __all__ = [
-    "DEFAULT_DEPTH_SCALE",
-    "DEFAULT_SAMPLING_SEED",
-    "DEFAULT_TOP_K",
-    "PRINCIPAL_POINT_TOLERANCE",
-    "CheckpointNotShippedError",
-    "EmptyWorkspaceError",
-    "FrameInputs",
     "GraspPredictor",
     "PredictionError",
     "PredictionTimings",
-    "PredictorConfig",
-    "WorkspaceBox",
-    "check_intrinsics",
-    "collision_detector",
     "external_features_only_gathered",
-    "fit_to_gripper",
-    "default_checkpoint_path",
-    "postprocess_grasps",
-    "resolve_checkpoint",
-    "resolve_device",
 ]
