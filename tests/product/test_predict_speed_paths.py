@@ -17,7 +17,7 @@ import pytest
 import edgegrasp.geometry.downsample as downsample
 import edgegrasp.models.edgegrasp as edgegrasp_model
 from edgegrasp.models.sampling import farthest_point_sample_reference
-from edgegrasp.predict.predictor import GraspPredictor, external_features_only_gathered
+from edgegrasp.predict.predictor import GraspPredictor
 
 GRASP_RTOL = 1e-4
 """Relative tolerance of every grasp column between the two paths: F_ext rounded differently (float32,
@@ -93,7 +93,7 @@ def test_channels_last_f_ext_only_where_it_is_only_gathered(predictor):
     ext = predictor.model.external_edge
     if ext is None:
         pytest.skip("the model under test has no external edge net")
-    assert ext.channels_last_output == external_features_only_gathered(predictor.model)
+    assert ext.channels_last_output == predictor.model.external_features_only_gathered()
 
 
 def test_batched_frames_with_the_parallel_numpy(predictor, small_frame, real_frame):

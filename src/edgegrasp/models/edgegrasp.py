@@ -18,7 +18,7 @@ from torch import nn
 
 from edgegrasp.geometry.views import views_to_rotation
 from edgegrasp.models.config import EdgeGraspConfig
-from edgegrasp.models.edge_attention import ExternalFeatures
+from edgegrasp.models.edge_attention import EdgeSpatialAttention, ExternalFeatures
 from edgegrasp.models.inputs import ModelInputs
 from edgegrasp.models.sampling import farthest_point_sample, sample_pixels
 
@@ -134,6 +134,22 @@ class EdgeGrasp(nn.Module):
             if new != key:
                 state_dict[new] = state_dict.pop(key)
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
+    # ------------------------------------------------------------------ inference
+    def external_features_only_gathered(self) -> bool:
+        """Whether F_ext reaches nothing but ESEA's window keys, which gather (pixel, channel) rows: then its
+        memory layout cannot change a number, and ``ExternalEdgeNet.channels_last_output`` is safe."""
+        fusion = self.fusion
+        return isinstance(fusion, EdgeSpatialAttention) and fusion.cfg.keys == "window"
+
+    def prepare_for_inference(self) -> EdgeGrasp:
+        """Eval mode, and the memory layout this network may use for inference: where
+        :meth:`external_features_only_gathered`, F_ext is let come back channels-last (the same grasps,
+        ~60 ms sooner on the CPU; ``external_edge.py``). Returns ``self``, like ``eval()``."""
+        self.eval()
+        if self.external_edge is not None and self.external_features_only_gathered():
+            self.external_edge.channels_last_output = True  # same numbers, faster (external_edge.py)
+        return self
 
     # ------------------------------------------------------------------ stage 1
     def forward_seeds(

@@ -6,9 +6,9 @@ token stride (H/16) to H/4, H/8 and H/16. U2 and U3 (learnable upsampling) bring
 the three are concatenated, fused by a 3×3 conv, and a last learnable upsampling gives F_ext at the
 network image size.
 
-With ``channels_last_output`` set (:class:`edgegrasp.predict.predictor.GraspPredictor` sets it when F_ext only
-feeds the window keys of ESEA, which gather (pixel, channel) rows), the last transposed convolution runs,
-on the CPU without autograd, on channels-last input and F_ext comes back channels-last: oneDNN computes
+With ``channels_last_output`` set (``EdgeGrasp.prepare_for_inference`` sets it when F_ext only feeds the
+window keys of ESEA, which gather (pixel, channel) rows), the last transposed convolution runs, on the
+CPU without autograd, on channels-last input and F_ext comes back channels-last: oneDNN computes
 the same numbers either way, but from NCHW it reorders its NHWC result back, which took ~50 of the
 layer's ~65 ms on the small model (64 × 224 × 400), and the gather of rows is then contiguous. Off by
 default: ``grid_sample`` (the sum fusion, point keys) rounds differently on a channels-last map, and

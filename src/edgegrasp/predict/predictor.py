@@ -51,7 +51,6 @@ from edgegrasp.geometry.support_plane import FRACTION_SAMPLE, off_plane_fraction
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.decode import decode_grasps
-from edgegrasp.models.edge_attention import EdgeSpatialAttention
 from edgegrasp.models.edgegrasp import EdgeGrasp
 from edgegrasp.models.inputs import collate_inputs, network_image, prepare_frame
 from edgegrasp.predict.checkpoint import resolve_checkpoint, resolve_device
@@ -90,20 +89,13 @@ class PredictionTimings:
         return self.prepare_s + self.forward_s + self.postprocess_s
 
 
-def external_features_only_gathered(model: EdgeGrasp) -> bool:
-    """Whether F_ext reaches nothing but ESEA's window keys, which gather (pixel, channel) rows: then its
-    memory layout cannot change a number, and ``ExternalEdgeNet.channels_last_output`` is safe."""
-    fusion = model.fusion
-    return isinstance(fusion, EdgeSpatialAttention) and fusion.cfg.keys == "window"
-
-
 class GraspPredictor:
     """Grasps for camera frames with one loaded model.
 
     Args:
-        model: an :class:`EdgeGrasp` network (any variant / size); it is put in eval mode on ``device``
-            (and, where :func:`external_features_only_gathered`, its F_ext is let come back channels-last:
-            the same grasps, ~60 ms sooner on the CPU).
+        model: an :class:`EdgeGrasp` network (any variant / size); it is put on ``device`` and made ready
+            for inference by :meth:`EdgeGrasp.prepare_for_inference` (eval mode, and the model's own choice
+            of memory layout: the same grasps, sooner on the CPU).
         device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or ``"auto"``.
         config: post-processing settings.
     """
@@ -114,9 +106,7 @@ class GraspPredictor:
             raise InputError("GraspPredictor: expected an edgegrasp EdgeGrasp model, got "
                              f"{type(model).__name__}")
         self.device = resolve_device(device)
-        self.model = model.to(self.device).eval()
-        if model.external_edge is not None and external_features_only_gathered(model):
-            model.external_edge.channels_last_output = True  # same numbers, faster (external_edge.py)
+        self.model = model.to(self.device).prepare_for_inference()
         self.config = config or PredictorConfig()
         self.checkpoint_path: Path | None = None
         self.last_timings = PredictionTimings()
@@ -413,5 +403,4 @@ __all__ = [
     "GraspPredictor",
     "PredictionError",
     "PredictionTimings",
-    "external_features_only_gathered",
 ]
