@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
 from edgegrasp.utils.outputs import check_output_dir
 
 DEFAULT_OUT = Path("edgegrasp_demo")
@@ -39,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.eval.protocol import GRASPNET_PROTOCOL
     from edgegrasp.predict.demo import run_demo
     from edgegrasp.predict.outputs import format_grasps
+    from edgegrasp.predict.predictor import run_info
 
     check_output_dir(args.out, "--out")  # before loading the model and predicting
     predictor = predictor_from_args(args)

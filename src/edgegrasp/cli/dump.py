@@ -15,7 +15,7 @@ import logging
 from pathlib import Path
 
 from edgegrasp.cli.eval import SPLIT_CHOICES, parse_scene_ids
-from edgegrasp.cli.predictor_args import ALL_GRASPS, add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.cli.predictor_args import ALL_GRASPS, add_predictor_arguments, predictor_from_args
 from edgegrasp.utils.outputs import check_output_dir
 
 DEFAULT_SPLIT = "test"
@@ -63,6 +63,7 @@ def default_split(splits: dict[str, list[int]]) -> str:
 def run(args: argparse.Namespace) -> int:
     from edgegrasp.data.graspnet import GraspNetDataset
     from edgegrasp.predict.dump import dump_split
+    from edgegrasp.predict.predictor import run_info
 
     check_output_dir(args.out, "--out")  # before loading the model (a file in the way: exit 2, no traceback)
     scene_ids = parse_scene_ids(args.scenes) if args.scenes else None

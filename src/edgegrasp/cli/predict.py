@@ -21,7 +21,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
 from edgegrasp.errors import InputError
 from edgegrasp.predict.config import DEFAULT_DEPTH_SCALE, WorkspaceBox
 from edgegrasp.predict.watch import (
@@ -134,36 +134,15 @@ def run(args: argparse.Namespace) -> int:
         missing = [f"--{name}" for name in ("rgb", "depth", "intrinsics") if getattr(args, name) is None]
         if missing:
             raise InputError(f"{', '.join(missing)} required (or --cloud FILE.npy, or --watch DIR)")
-    from edgegrasp.data.meta import resolve_depth_scale
-    from edgegrasp.predict.outputs import format_grasps, write_prediction
+    from edgegrasp.predict.outputs import format_grasps
+    from edgegrasp.predict.single_frame import predict_single_frame
 
     check_output_dir(args.out, "--out")  # before loading the model and predicting
     predictor = predictor_from_args(args)
-    if args.cloud is not None:
-        frame = predictor.make_cloud_frame(args.cloud, args.rgb, mask=args.mask, intrinsics=args.intrinsics,
-                                           workspace=_box(args))
-        inputs = {"cloud": str(args.cloud), "rgb": None if args.rgb is None else str(args.rgb),
-                  "intrinsics_file": None if args.intrinsics is None else str(args.intrinsics),
-                  "intrinsics": None if args.intrinsics is not None else vars(frame.intrinsics)}
-    else:
-        frame = predictor.make_frame(
-            args.rgb,
-            args.depth,
-            args.intrinsics,
-            mask=args.mask,
-            workspace=_box(args),
-            depth_scale=args.depth_scale,
-        )
-        inputs = {
-            "rgb": str(args.rgb),
-            "depth": str(args.depth),
-            "intrinsics_file": str(args.intrinsics),
-            "depth_scale": resolve_depth_scale(args.depth_scale, args.intrinsics, DEFAULT_DEPTH_SCALE),
-        }
-    grasps = predictor.predict_frame(frame)
+    result = predict_single_frame(predictor, args.out, args.rgb, args.depth, args.intrinsics, mask=args.mask,
+                                  workspace=_box(args), depth_scale=args.depth_scale, cloud=args.cloud)
+    frame, grasps, files = result.frame, result.grasps, result.files
     t = predictor.last_timings
-    info = {**run_info(predictor), **inputs}
-    files = write_prediction(args.out, frame, grasps, info, gripper=predictor.config.gripper)
     model = f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}"
     print(
         f"{len(grasps)} grasps ({model}, {t.total_s:.2f} s: "
@@ -196,6 +175,8 @@ def run_watch(args: argparse.Namespace) -> int:
     if not args.watch.is_dir():
         raise InputError(f"--watch {args.watch}: not a folder")
     out = check_output_dir(args.out, "--out")
+    from edgegrasp.predict.predictor import run_info
+
     predictor = predictor_from_args(args)
     defaults = WatchDefaults(args.intrinsics, args.mask, _box(args), args.depth_scale)
     print(

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from edgegrasp.grasp.collision import COLLISION_THRESH
-from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS, shipped_gripper_name
+from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS
 from edgegrasp.predict.config import (
     DEFAULT_DEPTH_PREFERENCE,
     DEFAULT_TOP_K,
@@ -19,7 +19,6 @@ from edgegrasp.predict.config import (
     EMPTY_SCENE_HEIGHT,
     PAPER_DEPTH_PREFERENCE,
     PredictorConfig,
-    grasp_settings,
 )
 
 if TYPE_CHECKING:
@@ -89,15 +88,3 @@ def predictor_from_args(args: argparse.Namespace) -> GraspPredictor:
             raise ValueError(f"--threads must be ≥ 1, got {args.threads}")
         torch.set_num_threads(args.threads)
     return GraspPredictor.from_checkpoint(args.checkpoint, device=args.device, config=predictor_config(args))
-
-
-def run_info(predictor: GraspPredictor) -> dict:
-    """Provenance written next to outputs: checkpoint, model, device and every setting that decides the
-    grasps (``predictor_config.grasp_settings``, as a dump records them)."""
-    return {
-        "checkpoint": str(predictor.checkpoint_path) if predictor.checkpoint_path else None,
-        "model": f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}",
-        "device": str(predictor.device),
-        "gripper": shipped_gripper_name(predictor.config.gripper),
-        "predictor": grasp_settings(predictor.config),
-    }

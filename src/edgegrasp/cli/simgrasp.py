@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, run_info
+from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
 from edgegrasp.grasp.gripper import resolve_gripper
 from edgegrasp.sim.predictors import PREDICTOR_NAMES
 from edgegrasp.utils.outputs import check_output_dir
@@ -84,6 +84,7 @@ def _scene_ids(args: argparse.Namespace) -> tuple[int, ...]:
 def _predictor(args: argparse.Namespace, gripper):
     """The grasp source ``--predictor`` names, for the simulated ``gripper`` (a ``SimGripperConfig``)."""
     from edgegrasp.data.graspnet import GraspNetDataset
+    from edgegrasp.predict.predictor import run_info
     from edgegrasp.sim.predictors import ModelPredictor, OraclePredictor, RandomPredictor
 
     if args.predictor == "oracle":

@@ -49,12 +49,19 @@ from edgegrasp.errors import DatasetError, EdgeGraspError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, check_depth_scale, depth_to_metres
 from edgegrasp.geometry.support_plane import FRACTION_SAMPLE, off_plane_fraction
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import shipped_gripper_name
 from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.decode import decode_grasps
 from edgegrasp.models.edgegrasp import EdgeGrasp
 from edgegrasp.models.inputs import collate_inputs, network_image, prepare_frame
 from edgegrasp.predict.checkpoint import resolve_checkpoint, resolve_device
-from edgegrasp.predict.config import DEFAULT_DEPTH_SCALE, EmptyWorkspaceError, PredictorConfig, WorkspaceBox
+from edgegrasp.predict.config import (
+    DEFAULT_DEPTH_SCALE,
+    EmptyWorkspaceError,
+    PredictorConfig,
+    WorkspaceBox,
+    grasp_settings,
+)
 from edgegrasp.predict.inputs import (
     FrameInputs,
     check_intrinsics,
@@ -399,8 +406,21 @@ class GraspPredictor:
                 f"checkpoint={self.checkpoint_path}, top_k={self.config.top_k})")
 
 
+def run_info(predictor: GraspPredictor) -> dict:
+    """Provenance written next to outputs: checkpoint, model, device and every setting that decides the
+    grasps (``predict.config.grasp_settings``, as a dump records them)."""
+    return {
+        "checkpoint": str(predictor.checkpoint_path) if predictor.checkpoint_path else None,
+        "model": f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}",
+        "device": str(predictor.device),
+        "gripper": shipped_gripper_name(predictor.config.gripper),
+        "predictor": grasp_settings(predictor.config),
+    }
+
+
 __all__ = [
     "GraspPredictor",
     "PredictionError",
     "PredictionTimings",
+    "run_info",
 ]
