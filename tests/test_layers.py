@@ -1,4 +1,6 @@
-"""Layers point one way: the library never imports the command line (``edgegrasp.cli``)."""
+"""Layers point one way: the library never imports the command line (``edgegrasp.cli``), and nothing
+below prediction (``edgegrasp.predict``: the network, grasp geometry, the data format, labels, the metric,
+the data engine, the base) imports it (the layers whiteboard's Predict part and its "never" arrows)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,12 @@ import edgegrasp
 PACKAGE = Path(edgegrasp.__file__).resolve().parent
 CLI_NAME = re.compile(r"edgegrasp\.cli(?![A-Za-z0-9_])")
 """``edgegrasp.cli`` or ``edgegrasp.cli.main``, not ``edgegrasp.client``."""
+PREDICT = "edgegrasp.predict"
+"""The Predict layer: one package (frame → grasps → files)."""
+BELOW_PREDICT = ("models", "grasp", "geometry", "data", "labels", "eval", "synth", "utils", "errors.py")
+"""Parts of the package that prediction builds on, so that none of them may import it."""
+OLD_PREDICT_MODULES = ("predictor.py", "predictor_config.py", "prediction_outputs.py", "dump.py", "demo.py")
+"""The root modules that became ``edgegrasp/predict/``."""
 
 
 def _imports(path: Path) -> set[str]:
@@ -48,3 +56,23 @@ def test_no_library_module_names_the_cli_even_in_a_string():
 def test_the_cli_name_pattern():
     assert CLI_NAME.search("python -m edgegrasp.cli.main") and CLI_NAME.search("import edgegrasp.cli")
     assert not CLI_NAME.search("from edgegrasp.client import GraspClient")
+
+
+def _names_predict(name: str) -> bool:
+    return name == PREDICT or name.startswith(PREDICT + ".")
+
+
+def test_nothing_below_predict_imports_it():
+    offenders = {
+        str(p.relative_to(PACKAGE)): sorted(n for n in _imports(p) if _names_predict(n))
+        for part in BELOW_PREDICT
+        for p in ([PACKAGE / part] if part.endswith(".py") else sorted((PACKAGE / part).rglob("*.py")))
+    }
+    assert all((PACKAGE / part).exists() for part in BELOW_PREDICT)
+    assert not {k: v for k, v in offenders.items() if v}
+
+
+def test_predict_is_one_package():
+    assert (PACKAGE / "predict" / "__init__.py").is_file()
+    assert not [name for name in OLD_PREDICT_MODULES if (PACKAGE / name).exists()]
+    assert not (PACKAGE / "cli" / "watch.py").exists()  # the watch loop is prediction: predict/watch.py
