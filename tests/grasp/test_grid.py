@@ -34,13 +34,13 @@ def test_the_graspnet_grid():
 
 def test_every_component_reads_the_one_grid():
     heads = HeadsConfig()
-    assert heads.grid.same_as(GRASPNET_GRID) and heads.grid.depths == GRASPNET_GRID.depths
+    assert heads.grid is GRASPNET_GRID
     np.testing.assert_array_equal(depth_bins(heads), GRASPNET_GRID.depth_bins())
     np.testing.assert_array_equal(angle_bins(heads), GRASPNET_GRID.angles())
     assert AntipodalConfig().grid is GRASPNET_GRID
-    assert GRASPNET_PROTOCOL.max_width == GRASPNET_GRID.max_width == heads.max_width
+    assert GRASPNET_PROTOCOL.max_width == GRASPNET_GRID.max_width == heads.grid.max_width
     for size in ("tiny", "small", "paper"):
-        assert model_config(f"edgegrasp_{size}").heads.grid.same_as(GRASPNET_GRID)
+        assert model_config(f"edgegrasp_{size}").heads.grid is GRASPNET_GRID
 
 
 def test_nms_thresholds_are_defined_once():
@@ -53,12 +53,17 @@ def test_nms_thresholds_are_defined_once():
     )
 
 
-@pytest.mark.parametrize("override", ["num_views=200", "num_angles=6", "num_depths=3", "depth_step=0.02",
-                                      "max_width=0.08"])
-def test_a_heads_grid_other_than_the_labels_is_one_error_at_construction(override):
+@pytest.mark.parametrize(("grid", "override"), [
+    (GraspGrid(num_views=200), "num_views=200"),
+    (GraspGrid(num_angles=6), "num_angles=6"),
+    (GraspGrid(depths=(0.01, 0.02, 0.03)), "num_depths=3"),
+    (GraspGrid(depths=(0.01, 0.03, 0.05, 0.07)), "depth_step=0.02"),
+    (GraspGrid(max_width=0.08), "max_width=0.08"),
+])
+def test_a_heads_grid_other_than_the_labels_is_one_error_at_construction(grid, override):
     with pytest.raises(GridMismatchError, match="heads' grid"):
-        HeadsConfig(**{k: type(getattr(HeadsConfig, k))(v) for k, v in [override.split("=")]})
-    with pytest.raises(InputError, match="must be the same grid"):
+        HeadsConfig(grid=grid)
+    with pytest.raises(InputError, match="must be the same grid"):  # the old flat override, migrated
         model_config("edgegrasp_tiny", [f"heads.{override}"])
 
 
@@ -99,7 +104,6 @@ def test_grid_validation():
         GraspGrid(depths=(0.02, 0.01))
     with pytest.raises(InputError, match="max_width"):
         GraspGrid(max_width=0.0)
-    assert GraspGrid.uniform(300, 12, 4, 0.01, 0.01, 0.1).same_as(GRASPNET_GRID)
 
 
 def test_graspnet_gripper_is_a_shipped_data_file(tmp_path):

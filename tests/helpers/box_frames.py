@@ -50,7 +50,7 @@ def train_batch_from_frames(cfg, frames: list[RGBDFrame], seed: int = 0, label_p
     objectness = np.stack(
         [f.label[p.source_pixels[:, 0], p.source_pixels[:, 1]] > 0 for f, p in zip(frames, prepared)]
     )
-    grid = (cfg.heads.num_views, cfg.heads.num_angles, cfg.heads.num_depths)
+    grid = cfg.heads.grid.shape
     labels = []
     for i in range(len(frames)):
         on_object = np.flatnonzero(objectness[i])

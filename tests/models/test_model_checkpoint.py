@@ -120,3 +120,27 @@ def test_shipped_checkpoint_loads_with_a_plain_weights_only_load():
     payload = torch.load(path, map_location="cpu", weights_only=True)  # no allowlist needed
     model, _ = load_checkpoint(path)
     assert set(payload["state_dict"]) == set(model.state_dict())  # the state-dict keys are unchanged
+
+
+def test_shipped_checkpoint_stores_the_old_flat_grid_fields_and_loads_onto_the_one_grid():
+    from edgegrasp.grasp.grid import GRASPNET_GRID
+    from edgegrasp.models.config import LEGACY_GRID_FIELDS
+    from edgegrasp.predict.checkpoint import default_checkpoint_path
+
+    path = default_checkpoint_path()
+    if not path.is_file():
+        pytest.skip("no shipped checkpoint in this install")
+    stored = read_checkpoint(path)["model_config"]["heads"]
+    assert set(LEGACY_GRID_FIELDS) <= set(stored) and "grid" not in stored  # written before HeadsConfig.grid
+    model, _ = load_checkpoint(path)
+    assert model.cfg.heads.grid is GRASPNET_GRID
+
+
+def test_a_checkpoint_saved_now_stores_the_grid_and_reloads_it(tmp_path):
+    from edgegrasp.grasp.grid import GRASPNET_GRID
+
+    path = save_checkpoint(tmp_path / "m.pt", create_model("gsnet_tiny"))
+    heads = read_checkpoint(path)["model_config"]["heads"]
+    assert heads["grid"] == {"num_views": 300, "num_angles": 12, "depths": [0.01, 0.02, 0.03, 0.04],
+                             "max_width": 0.1} and "num_views" not in heads
+    assert load_checkpoint(path)[0].cfg.heads.grid is GRASPNET_GRID

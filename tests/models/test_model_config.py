@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from edgegrasp.errors import InputError
-from edgegrasp.models.config import EdgeGraspConfig, FusionConfig
+from edgegrasp.errors import ConfigError, InputError
+from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
+from edgegrasp.models.config import EdgeGraspConfig, FusionConfig, HeadsConfig
 from edgegrasp.models.registry import SIZES, VARIANTS, list_models, load_model_config, model_config
 from edgegrasp.utils.config import (
     apply_overrides,
@@ -24,10 +26,7 @@ def test_paper_constants_are_named_fields():
     assert cfg.point.voxel_size == 0.005
     assert cfg.input.num_points == 25_000
     assert cfg.heads.num_seeds == 1024
-    assert (cfg.heads.num_views, cfg.heads.num_angles, cfg.heads.num_depths) == (300, 12, 4)
-    assert cfg.heads.depth_min == 0.01 and cfg.heads.depth_min + 3 * cfg.heads.depth_step == pytest.approx(
-        0.04
-    )
+    assert cfg.heads.grid.shape == (300, 12, 4) and cfg.heads.grid.depths == (0.01, 0.02, 0.03, 0.04)
     h = cfg.heads
     assert (h.cylinder_radius, h.cylinder_hmin, h.cylinder_hmax, h.cylinder_samples) == (
         0.05,
@@ -40,7 +39,7 @@ def test_paper_constants_are_named_fields():
     assert cfg.external.f_channels == (192, 384, 768) and cfg.external.strides == (4, 8, 16)
     assert cfg.image.pretrained == "facebook/dinov2-base" and cfg.image.freeze
     assert (cfg.image.hidden_size, cfg.image.num_layers, cfg.image.patch_size) == (768, 12, 14)
-    assert (h.width_scale, h.width_decode_factor, h.max_width, h.grasp_height) == (10.0, 1.2, 0.1, 0.02)
+    assert (h.width_scale, h.width_decode_factor, h.grid.max_width, h.grasp_height) == (10.0, 1.2, 0.1, 0.02)
 
 
 def test_registry_has_every_variant_and_size():
@@ -120,3 +119,41 @@ def test_the_default_config_is_the_paper_preset():
     cfg = EdgeGraspConfig()
     assert cfg.image.pretrained == "facebook/dinov2-base" and cfg.fusion.num_heads == 8
     assert cfg.cnn.channels == (64, 128, 256) and cfg.cnn.out_channels == 64
+
+
+OLD_HEADS = {"num_views": 300, "num_angles": 12, "num_depths": 4, "depth_min": 0.01,
+             "depth_step": 0.02 - 0.01, "num_seeds": 64, "max_width": 0.1, "grasp_height": 0.02}
+"""A ``heads`` mapping as configs stored it before ``HeadsConfig.grid`` (depth_step as the old default
+made it)."""
+
+
+def test_old_flat_heads_fields_migrate_to_the_one_grid():
+    heads = config_from_dict(HeadsConfig, OLD_HEADS)
+    assert heads.grid is GRASPNET_GRID and heads.num_seeds == 64
+    old_depths = tuple((0.01 + np.arange(4) * (0.02 - 0.01)).tolist())  # what the old ``grid`` property made
+    assert heads.grid.depths == old_depths
+    whole = config_from_dict(EdgeGraspConfig, {**config_to_dict(EdgeGraspConfig()), "heads": OLD_HEADS})
+    assert whole.heads == heads and "num_views" not in config_to_dict(whole.heads)
+
+
+@pytest.mark.parametrize("override", [
+    "heads.num_views=300", "heads.num_angles=12", "heads.num_depths=4", "heads.depth_min=0.01",
+    "heads.depth_step=0.01", "heads.max_width=0.1", "heads.grid.num_views=300",
+    "heads.grid.depths=[0.01, 0.02, 0.03, 0.04]",
+])
+def test_old_and_new_grid_overrides_of_the_same_grid_keep_working(override):
+    assert model_config("edgegrasp_tiny", [override]).heads.grid is GRASPNET_GRID
+
+
+@pytest.mark.parametrize(("override", "error", "message"), [
+    ("heads.num_depths=0", ConfigError, "num_depths must be a whole number"),
+    ("heads.num_depths=2.5", ConfigError, "num_depths must be a whole number"),
+    ("heads.depth_step=wide", ConfigError, "depth_step must be a number"),
+    ("heads.depth_step=-0.01", ConfigError, "ascending"),
+    ("heads.grid.max_width=0", ConfigError, "max_width must be > 0"),
+    ("heads.num_views=200", GridMismatchError, "must be the same grid"),
+])
+def test_nonsense_grid_fields_are_named_errors(override, error, message):
+    with pytest.raises(InputError, match=message) as info:
+        model_config("edgegrasp_tiny", [override])
+    assert isinstance(info.value, error) or isinstance(info.value.__cause__, error)

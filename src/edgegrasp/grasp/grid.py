@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import ConfigError, InputError
 from edgegrasp.geometry.views import grasp_views
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
 
@@ -31,11 +31,11 @@ GRASPNET_NUM_ANGLES = 12
 GRASPNET_DEPTHS = (0.01, 0.02, 0.03, 0.04)
 """Approach depths, m."""
 GRASPNET_MAX_WIDTH = GRASPNET_GRIPPER.max_width
+"""Largest opening of GraspNet's gripper (0.10 m, ``configs/gripper/graspnet.yaml``): label widths above
+it collide, predicted and evaluated widths are clipped to it."""
 PAPER_DEPTH_PREFERENCE = 1.0
 """Decode each seed to its highest-scoring (angle, depth) bin of the grid, as GSNet and the paper do
 (``PredictorConfig.depth_preference``; below it, a deeper bin scoring at least that share of the best)."""
-"""Largest opening of GraspNet's gripper (0.10 m, ``configs/gripper/graspnet.yaml``): label widths above
-it collide, predicted and evaluated widths are clipped to it."""
 DEPTH_TOL = 1e-9
 """Two grids' depths agree to this, m (depths built as ``min + j·step`` round differently)."""
 
@@ -63,22 +63,13 @@ class GraspGrid:
     def __post_init__(self) -> None:
         object.__setattr__(self, "depths", tuple(float(d) for d in self.depths))
         if self.num_views < 1 or self.num_angles < 1:
-            raise InputError(f"GraspGrid: num_views and num_angles must be ≥ 1, got {self.num_views}, "
+            raise ConfigError(f"GraspGrid: num_views and num_angles must be ≥ 1, got {self.num_views}, "
                              f"{self.num_angles}")
         d = self.depths
         if not d or d[0] <= 0 or any(b <= a for a, b in zip(d, d[1:])):
-            raise InputError(f"GraspGrid.depths must be positive and ascending, got {d}")
+            raise ConfigError(f"GraspGrid.depths must be positive and ascending, got {d}")
         if not self.max_width > 0:
-            raise InputError(f"GraspGrid.max_width must be > 0 m, got {self.max_width}")
-
-    @classmethod
-    def uniform(
-        cls, num_views: int, num_angles: int, num_depths: int, depth_min: float, depth_step: float,
-        max_width: float,
-    ) -> GraspGrid:
-        """Depths ``depth_min + j·depth_step``, j = 0 … num_depths − 1 (the heads' parametrisation)."""
-        depths = depth_min + np.arange(num_depths) * depth_step
-        return cls(num_views, num_angles, tuple(depths.tolist()), max_width)
+            raise ConfigError(f"GraspGrid.max_width must be > 0 m, got {self.max_width}")
 
     @property
     def num_depths(self) -> int:

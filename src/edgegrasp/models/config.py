@@ -10,13 +10,17 @@ variants (``gsnet`` … ``edgegrasp``) are registered in :mod:`edgegrasp.models.
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
+
+import numpy as np
 
 from edgegrasp.errors import ConfigError
 from edgegrasp.grasp.grid import GRASPNET_GRID, GraspGrid
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
-from edgegrasp.utils.config import check_bounds
+from edgegrasp.utils.config import check_bounds, config_to_dict
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 """Per-channel RGB mean (0–1 scale) that DINOv2 was trained with."""
@@ -300,15 +304,14 @@ class FusionConfig:
 class HeadsConfig:
     """GSNet heads (paper IV.D, reference D.3–D.4).
 
-    The five grid fields and ``max_width`` are the heads' :class:`GraspGrid` (:attr:`grid`); it must be
-    the grid of the labels and the evaluator (:data:`GRASPNET_GRID`), checked here.
-
     Attributes:
-        num_views: approach views on the Fibonacci sphere (300).
-        num_angles: in-plane angles, bin a ↦ a·π/num_angles (12).
-        num_depths: approach depths, bin j ↦ depth_min + j·depth_step (4).
-        depth_min: first depth bin, metres (0.01).
-        depth_step: depth bin spacing, metres (0.01; depths 0.01 … 0.04).
+        grid: the (view, angle, depth) grid the heads predict on, and the width clip: decoded widths lie in
+            [0, ``grid.max_width``]. It must be the grid of the labels and the evaluator,
+            :data:`GRASPNET_GRID` (300 views, 12 angles, depths 0.01 … 0.04 m, widths ≤ 0.10 m), which is
+            its default: checked here, and an equal grid is replaced by that object, so that every config
+            refers to the one spec. Configs written before this field (checkpoints, YAML, ``heads.num_views=``
+            overrides) name it by the flat fields :data:`LEGACY_GRID_FIELDS`; :meth:`migrate_config_dict`
+            turns them into ``grid``.
         num_seeds: M, seeds per frame after farthest point sampling (1024).
         graspness_threshold: a point is a seed candidate if its predicted graspness > this (0.1).
         seeds_need_objectness: a seed candidate must also be classified as an object (GSNet: yes).
@@ -320,15 +323,10 @@ class HeadsConfig:
         crop_channels: shared-MLP channels after grouping (GSNet: 256, 256).
         width_scale: the head regresses width × this (GSNet: 10).
         width_decode_factor: decoded width = factor × prediction / width_scale (GSNet: 1.2).
-        max_width: decoded widths are clipped to [0, this], metres (0.1).
         grasp_height: height given to predicted grasps, metres (graspnetAPI's 0.02).
     """
 
-    num_views: int = GRASPNET_GRID.num_views
-    num_angles: int = GRASPNET_GRID.num_angles
-    num_depths: int = GRASPNET_GRID.num_depths
-    depth_min: float = GRASPNET_GRID.depths[0]
-    depth_step: float = GRASPNET_GRID.depths[1] - GRASPNET_GRID.depths[0]
+    grid: GraspGrid = GRASPNET_GRID
     num_seeds: int = 1024
     graspness_threshold: float = 0.1
     seeds_need_objectness: bool = True
@@ -340,23 +338,16 @@ class HeadsConfig:
     crop_channels: tuple[int, ...] = (256, 256)
     width_scale: float = 10.0
     width_decode_factor: float = 1.2
-    max_width: float = GRASPNET_GRID.max_width
     grasp_height: float = GRASPNET_GRIPPER.height
 
     def __post_init__(self) -> None:
         _positive(
             "heads",
-            num_views=self.num_views,
-            num_angles=self.num_angles,
-            num_depths=self.num_depths,
-            depth_min=self.depth_min,
-            depth_step=self.depth_step,
             num_seeds=self.num_seeds,
             cylinder_radius=self.cylinder_radius,
             cylinder_samples=self.cylinder_samples,
             width_scale=self.width_scale,
             width_decode_factor=self.width_decode_factor,
-            max_width=self.max_width,
             grasp_height=self.grasp_height,
         )
         if not self.cylinder_hmin < self.cylinder_hmax:
@@ -367,14 +358,57 @@ class HeadsConfig:
             raise ConfigError(f"heads.crop_channels must be non-empty and positive, got {self.crop_channels}")
         check_bounds("heads.crop_channels", self.crop_channels, gt=0)
         check_bounds("heads.hidden_channels", self.hidden_channels, ge=0)
-        self.grid.require(GRASPNET_GRID, "the heads' grid (model.heads)")
+        self.grid.require(GRASPNET_GRID, "the heads' grid (model.heads.grid)")
+        if self.grid == GRASPNET_GRID:  # the one spec itself, not an equal copy (a config read from a dict)
+            object.__setattr__(self, "grid", GRASPNET_GRID)
 
-    @property
-    def grid(self) -> GraspGrid:
-        """The (view, angle, depth) grid the heads predict on, with the width clip."""
-        return GraspGrid.uniform(
-            self.num_views, self.num_angles, self.num_depths, self.depth_min, self.depth_step, self.max_width
-        )
+    @classmethod
+    def migrate_config_dict(cls, data: Mapping[str, Any], path: str) -> Mapping[str, Any]:
+        """A heads mapping with the flat grid fields of older versions → one with ``grid``.
+
+        ``num_views``, ``num_angles`` and ``max_width`` are the grid's fields of those names; ``num_depths``,
+        ``depth_min`` and ``depth_step`` give its depths as ``depth_min + j·depth_step`` (the old
+        parametrisation; one given alone keeps the others of the grid). They go on top of a ``grid`` given
+        beside them (a stored config with a dotted override of an old field).
+
+        Raises:
+            ConfigError: ``num_depths`` not a whole number ≥ 1, ``depth_min`` / ``depth_step`` not numbers,
+                ``grid`` not a mapping.
+        """
+        legacy = {k: data[k] for k in LEGACY_GRID_FIELDS if k in data}
+        if not legacy:
+            return data
+        grid = data.get("grid", GRASPNET_GRID)
+        grid = config_to_dict(grid) if isinstance(grid, GraspGrid) else grid
+        if not isinstance(grid, Mapping):
+            raise ConfigError(f"config {path}.grid: expected a mapping of the GraspGrid fields, got {grid!r}")
+        grid = {**grid, **{k: legacy[k] for k in ("num_views", "num_angles", "max_width") if k in legacy}}
+        if legacy.keys() & {"num_depths", "depth_min", "depth_step"}:
+            grid["depths"] = _legacy_depths(grid.get("depths", GRASPNET_GRID.depths), legacy, path)
+        rest = {k: v for k, v in data.items() if k not in legacy}
+        return {**rest, "grid": grid}
+
+
+LEGACY_GRID_FIELDS = ("num_views", "num_angles", "num_depths", "depth_min", "depth_step", "max_width")
+"""The flat fields that held :attr:`HeadsConfig.grid` before it was one field (the shipped checkpoints and
+any older ``config.yaml`` store them); read by :meth:`HeadsConfig.migrate_config_dict`."""
+
+
+def _legacy_depths(depths: Any, legacy: Mapping[str, Any], path: str) -> list[float]:
+    """``depth_min + j·depth_step``, j < ``num_depths`` (the depths the flat fields made, to the bit), each of
+    the three taken from ``legacy`` where given, else from ``depths`` (the grid's)."""
+    if isinstance(depths, str) or not isinstance(depths, Sequence) or len(depths) < 2:
+        raise ConfigError(f"config {path}.grid.depths: expected at least two depths beside the old fields "
+                          f"num_depths / depth_min / depth_step, got {depths!r}")
+    num = legacy.get("num_depths", len(depths))
+    if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+        raise ConfigError(f"config {path}.num_depths must be a whole number ≥ 1, got {num!r}")
+    first = legacy.get("depth_min", depths[0])
+    step = legacy.get("depth_step", depths[1] - depths[0])
+    for name, value in (("depth_min", first), ("depth_step", step)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ConfigError(f"config {path}.{name} must be a number (metres), got {value!r}")
+    return (first + np.arange(num) * step).tolist()
 
 
 @dataclass(frozen=True)

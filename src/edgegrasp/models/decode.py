@@ -28,13 +28,13 @@ def angle_bins(heads: HeadsConfig) -> np.ndarray:
 
 
 def depth_bins(heads: HeadsConfig) -> np.ndarray:
-    """(D,) approach depths of the bins, metres: depth_min + j·depth_step."""
+    """(D,) approach depths of the bins, metres: the grid's depths."""
     return heads.grid.depth_bins()
 
 
 def decode_widths(width_pred: np.ndarray, heads: HeadsConfig) -> np.ndarray:
-    """Head output → metres: factor · prediction / width_scale, clipped to [0, max_width]."""
-    return np.clip(heads.width_decode_factor * width_pred / heads.width_scale, 0.0, heads.max_width)
+    """Head output → metres: factor · prediction / width_scale, clipped to [0, the grid's max_width]."""
+    return np.clip(heads.width_decode_factor * width_pred / heads.width_scale, 0.0, heads.grid.max_width)
 
 
 def pick_bins(scores: np.ndarray, depth_preference: float = PAPER_DEPTH_PREFERENCE

@@ -96,7 +96,7 @@ def frame_grasp_labels(
         parts["vg"].append(in_scene.view_graspness[rows])
         parts["ids"].append(np.int64(obj_id))
     if not parts["ids"]:
-        return GraspLabelSet.empty((heads.num_views, heads.num_angles, heads.num_depths))
+        return GraspLabelSet.empty(heads.grid.shape)
     return GraspLabelSet(
         points=np.concatenate(parts["points"]),
         object_index=np.concatenate(parts["index"]),

@@ -94,12 +94,12 @@ class GraspTask(nn.Module):
             batch.inputs, interior_mask=teacher, graspable_mask=teacher, graspable_region=region
         )
         match = match_seeds(
-            seeds.seed_xyz, batch.grasp_labels, model.view_rotations, heads.num_angles, cfg.labels
+            seeds.seed_xyz, batch.grasp_labels, model.view_rotations, heads.grid.num_angles, cfg.labels
         )
         valid = seeds.seed_valid & match.has_label
         views = choose_views(seeds.view_logits, match.view_graspness, cfg.loop.view_choice, generator)
         grasps = model.forward_grasps(seeds, views)
-        friction, widths = labels_at_views(match, batch.grasp_labels, views, heads.num_depths)
+        friction, widths = labels_at_views(match, batch.grasp_labels, views, heads.grid.num_depths)
         scores = score_labels(friction, widths, valid, cfg.labels)
         beta = cfg.loss.smooth_l1_beta
         terms = {

@@ -4,6 +4,11 @@ Layering (code anchors, rule 9): code defaults ⊕ YAML preset ⊕ command-line 
 Every value is checked against the declared field type (``int``, ``float``, ``bool``, ``str``,
 ``Literal[...]``, ``tuple[T, ...]``, ``X | None`` and nested dataclasses); nothing goes through ``eval``.
 Unknown keys are errors, so a typo fails at load time and names the full dotted path.
+
+A dataclass whose fields changed may define ``migrate_config_dict(data, path) -> dict``, a classmethod
+that :func:`config_from_dict` calls before checking the keys: it rewrites the keys of an older version
+(a checkpoint's stored config, a run's ``config.yaml``, a dotted override written for the old fields)
+into today's fields, and raises :class:`ConfigError` for what has no meaning any more.
 """
 
 from __future__ import annotations
@@ -124,6 +129,9 @@ def config_from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T
     """
     if not isinstance(data, Mapping):
         raise InputError(f"config {path or cls.__name__}: expected a mapping, got {type(data).__name__}")
+    migrate = getattr(cls, "migrate_config_dict", None)
+    if migrate is not None:
+        data = migrate(data, path or cls.__name__)
     hints = get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
