@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from edgegrasp.errors import InputError
-from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
+from edgegrasp.errors import ConfigError, InputError
+from edgegrasp.grasp.grid import GRASPNET_GRID
 from edgegrasp.models.registry import model_config
 from edgegrasp.train.config import LabelConfig, TrainConfig, load_train_config, resolve_train_config
-from edgegrasp.utils.config import config_to_dict, dump_yaml
+from edgegrasp.utils.config import config_from_dict, config_to_dict, dump_yaml
 
 
 def test_paper_schedule_and_loss_weights():
@@ -17,7 +17,7 @@ def test_paper_schedule_and_loss_weights():
     assert cfg.loss.objectness == 1.0 and cfg.loss.smooth_l1_beta == 1.0
     assert (cfg.optim.lr, cfg.optim.lr_decay, cfg.optim.epochs, cfg.optim.batch_size) == (1e-3, 0.95, 15, 4)
     assert cfg.model.variant == "edgegrasp" and cfg.model.size == "paper"
-    assert cfg.labels.view_mu_threshold == 0.6 and cfg.labels.score_max_width == 0.1
+    assert cfg.labels.view_mu_threshold == 0.6 and cfg.model.heads.grid.max_width == 0.1
     assert (cfg.augment.flip_probability, cfg.augment.max_rotation_deg) == (0.5, 30.0)
 
 
@@ -46,11 +46,16 @@ def test_default_model_is_the_default_model_name():
 
 
 def test_score_max_width_is_the_grid_max_width():
-    assert LabelConfig().score_max_width == GRASPNET_GRID.max_width
-    with pytest.raises(GridMismatchError, match="score_max_width is 0.08 m"):
-        TrainConfig(labels=LabelConfig(score_max_width=0.08))
-    with pytest.raises(InputError, match="score_max_width"):  # the config loader names it too
+    assert not hasattr(LabelConfig(), "score_max_width")  # read from model.heads.grid, not copied
+    assert TrainConfig().model.heads.grid is GRASPNET_GRID
+    old = config_to_dict(load_train_config("tiny"))
+    old["labels"]["score_max_width"] = 0.1  # a run's config.yaml from before: still loads, unchanged
+    assert resolve_train_config(old) == load_train_config("tiny")
+    assert load_train_config("tiny", ["labels.score_max_width=0.1"]) == load_train_config("tiny")
+    with pytest.raises(ConfigError, match="score_max_width: 0.08 is not a setting any more"):
         load_train_config("tiny", ["labels.score_max_width=0.08"])
+    with pytest.raises(ConfigError, match="score_max_width"):
+        config_from_dict(LabelConfig, {"score_max_width": "wide"})
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from edgegrasp.geometry.views import grasp_views, views_to_rotation
+from edgegrasp.grasp.grid import GRASPNET_GRID
 from edgegrasp.train.config import LabelConfig
 from edgegrasp.train.matching import labels_at_views, match_seeds, reindex_views, score_labels
 from edgegrasp.train.samples import GraspLabelSet
@@ -93,12 +94,13 @@ def test_match_and_gather_labels_by_hand():
 def test_score_labels_gsnet_normalisation():
     friction = torch.tensor([[[[0.1, 0.4], [1.0, 0.0]]]])  # (B=1, M=1, A=2, D=2)
     widths = torch.tensor([[[[0.05, 0.05], [0.05, 0.12]]]])
-    s = score_labels(friction, widths, torch.ones(1, 1, dtype=torch.bool), LabelConfig())
+    labels, width = LabelConfig(), GRASPNET_GRID.max_width  # the cut-off is the heads' grid's max width
+    s = score_labels(friction, widths, torch.ones(1, 1, dtype=torch.bool), labels, width)
     den = math.log(1.0 / 0.1) + 1e-6
     expected = [[1.0 * math.log(10) / den, math.log(1.0 / 0.4) / den], [0.0, 0.0]]
     assert torch.allclose(s[0, 0], torch.tensor(expected), atol=1e-6)
     s_wide = score_labels(
-        friction, torch.full_like(widths, 0.2), torch.ones(1, 1, dtype=torch.bool), LabelConfig()
+        friction, torch.full_like(widths, 0.2), torch.ones(1, 1, dtype=torch.bool), labels, width
     )
     assert s_wide.sum() == 0  # every label grasp wider than 0.1 m scores 0
-    assert score_labels(friction, widths, torch.zeros(1, 1, dtype=torch.bool), LabelConfig()).sum() == 0
+    assert score_labels(friction, widths, torch.zeros(1, 1, dtype=torch.bool), labels, width).sum() == 0

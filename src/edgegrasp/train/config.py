@@ -8,14 +8,15 @@ dotted path) overrides a field. The resolved config is stored in every checkpoin
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from edgegrasp.errors import InputError
-from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
+from edgegrasp.errors import ConfigError, InputError
+from edgegrasp.grasp.grid import DEPTH_TOL, GRASPNET_GRID
 from edgegrasp.models.config import EdgeGraspConfig
 from edgegrasp.models.registry import SIZES, model_config, split_name
 from edgegrasp.utils.config import (
@@ -66,11 +67,12 @@ class LossConfig:
 class LabelConfig:
     """Training-time labels (reference C.2–C.4).
 
+    Label grasps wider than the grasp grid's ``max_width`` (``model.heads.grid.max_width``, GraspNet's
+    0.10 m opening) score 0, as in GSNet, whose one ``GRASP_MAX_WIDTH`` is both that cut-off and the
+    decoded width clip; the cut-off is read from the heads' grid, not set here.
+
     Attributes:
         view_mu_threshold: view graspness counts (angle, depth) bins with 0 < μ ≤ this (GSNet: 0.6).
-        score_max_width: label grasps wider than this (metres) get score 0 (GSNet: 0.1). It is the grasp
-            grid's max width (:data:`edgegrasp.grasp.grid.GRASPNET_GRID`), which is its default;
-            :class:`TrainConfig` refuses a value that differs from the model heads' grid.
         score_log_eps: added to log(μ_max / μ_min) in the score normalisation (GSNet: 1e-6).
         min_object_points: objects with fewer sampled scene points get no grasp labels (GSNet: 50).
         grasp_point_fraction: share of an object's label points kept per frame (GSNet: 1/4) ...
@@ -80,7 +82,6 @@ class LabelConfig:
     """
 
     view_mu_threshold: float = 0.6
-    score_max_width: float = GRASPNET_GRID.max_width
     score_log_eps: float = 1e-6
     min_object_points: int = 50
     grasp_point_fraction: float = 0.25
@@ -91,6 +92,26 @@ class LabelConfig:
         check_bounds("labels.grasp_point_fraction", self.grasp_point_fraction, gt=0, le=1)
         check_bounds("labels.min_object_points", self.min_object_points, ge=0)
         check_bounds("labels.min_grasp_points", self.min_grasp_points, ge=1)
+
+    @classmethod
+    def migrate_config_dict(cls, data: Mapping[str, Any], path: str) -> Mapping[str, Any]:
+        """Drop ``score_max_width``, a field of older versions (their runs' ``config.yaml``, checkpoints),
+        where it holds what it always had to hold: the grid's max width.
+
+        Raises:
+            ConfigError: any other value: the cut-off is the heads' grid's ``max_width`` now.
+        """
+        if "score_max_width" not in data:
+            return data
+        width = data["score_max_width"]
+        number = isinstance(width, numbers.Real) and not isinstance(width, bool)
+        if not (number and abs(width - GRASPNET_GRID.max_width) <= DEPTH_TOL):
+            raise ConfigError(
+                f"config {path}.score_max_width: {width!r} is not a setting any more; the score label's "
+                f"width cut-off is the grasp grid's max width (model.heads.grid.max_width, "
+                f"{GRASPNET_GRID.max_width:g} m)"
+            )
+        return {k: v for k, v in data.items() if k != "score_max_width"}
 
 
 @dataclass(frozen=True)
@@ -233,11 +254,7 @@ class LoopConfig:
 @dataclass(frozen=True)
 class TrainConfig:
     """Everything a training run needs; ``model_name`` is the registry entry ``model`` was resolved from
-    (by default both are :data:`DEFAULT_MODEL_NAME`'s).
-
-    Raises:
-        GridMismatchError: ``labels.score_max_width`` is not the max width of the heads' grasp grid.
-    """
+    (by default both are :data:`DEFAULT_MODEL_NAME`'s)."""
 
     model_name: str = DEFAULT_MODEL_NAME
     model: EdgeGraspConfig = field(default_factory=lambda: model_config(DEFAULT_MODEL_NAME))
@@ -247,14 +264,6 @@ class TrainConfig:
     data: DataConfig = field(default_factory=DataConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
-
-    def __post_init__(self) -> None:
-        grid_width = self.model.heads.grid.max_width
-        if abs(self.labels.score_max_width - grid_width) > 1e-9:
-            raise GridMismatchError(
-                f"labels.score_max_width is {self.labels.score_max_width:g} m, but the grasp grid's max "
-                f"width (model.heads.max_width) is {grid_width:g} m; they must be the same"
-            )
 
 
 def train_preset(size: str) -> dict[str, Any]:

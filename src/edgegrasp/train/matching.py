@@ -11,7 +11,7 @@ reference B.3, C.2, C.3), done by the training task between the model's two stag
    lattice resolution (``tests/train/test_train_matching.py``).
 3. View-graspness labels come re-indexed the same way; score labels follow GSNet:
    s = log(μ_max/μ) / (log(μ_max/μ_min) + ε) over the batch's positive entries, 0 elsewhere and for
-   label widths above ``score_max_width``.
+   label widths above the grid's ``max_width``.
 """
 
 from __future__ import annotations
@@ -177,7 +177,7 @@ def labels_at_views(
 
 
 def score_labels(
-    friction: torch.Tensor, widths: torch.Tensor, valid: torch.Tensor, cfg: LabelConfig
+    friction: torch.Tensor, widths: torch.Tensor, valid: torch.Tensor, cfg: LabelConfig, max_width: float
 ) -> torch.Tensor:
     """GSNet's grasp score label (reference C.3).
 
@@ -185,11 +185,12 @@ def score_labels(
         friction: (B, M, A, D) μ of the chosen views (0 = no grasp).
         widths: (B, M, A, D) label widths, metres.
         valid: (B, M) bool seeds that count.
-        cfg: ``score_max_width``, ``score_log_eps``.
+        cfg: ``score_log_eps``.
+        max_width: label grasps wider than this score 0, metres: the heads' ``grid.max_width``.
     Returns:
         (B, M, A, D) float32 in [0, 1]: 1 for the batch's best μ, 0 for its worst and for non-grasps.
     """
-    good = (friction > 0) & (widths <= cfg.score_max_width) & valid[..., None, None]
+    good = (friction > 0) & (widths <= max_width) & valid[..., None, None]
     if not good.any():
         return torch.zeros_like(friction)
     mu = friction[good]

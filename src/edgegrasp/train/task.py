@@ -100,7 +100,7 @@ class GraspTask(nn.Module):
         views = choose_views(seeds.view_logits, match.view_graspness, cfg.loop.view_choice, generator)
         grasps = model.forward_grasps(seeds, views)
         friction, widths = labels_at_views(match, batch.grasp_labels, views, heads.grid.num_depths)
-        scores = score_labels(friction, widths, valid, cfg.labels)
+        scores = score_labels(friction, widths, valid, cfg.labels, heads.grid.max_width)
         beta = cfg.loss.smooth_l1_beta
         terms = {
             "objectness": objectness_loss(seeds.objectness_logits, batch.objectness),
