@@ -81,13 +81,13 @@ def test_label_generator_refuses_a_gripper_that_opens_otherwise():
         label_object(box, box.vertices, gripper=narrow)
 
 
-def test_evaluator_width_clip_and_gripper_must_agree():
+def test_evaluator_width_clip_is_its_gripper_opening():
     narrow = dataclasses.replace(GRASPNET_GRIPPER, max_width=0.08)
-    with pytest.raises(GridMismatchError, match="max_width"):
-        EvalProtocol(gripper=narrow)
-    with pytest.raises(GridMismatchError):
+    assert EvalProtocol(gripper=narrow).max_width == 0.08
+    assert GRASPNET_PROTOCOL.max_width == GRASPNET_GRIPPER.max_width
+    assert EvalProtocol(gripper=narrow).to_dict()["max_width"] == 0.08  # the reports still state it
+    with pytest.raises(TypeError):  # no field of its own to disagree with the gripper
         EvalProtocol(max_width=0.12)
-    assert EvalProtocol(gripper=narrow, max_width=0.08).max_width == 0.08
 
 
 def test_label_arrays_of_another_grid_are_rejected_naming_the_grid():

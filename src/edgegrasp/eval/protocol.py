@@ -3,8 +3,8 @@
 Every threshold of the metric is a field of :class:`EvalProtocol`, whose defaults are graspnetAPI's
 values, so that a variant (another gripper, a stricter top-k) is a config, not an edit. The thresholds
 shared with the rest of the project are defined once where they belong and read from there: the width
-clip from the grasp grid (:mod:`edgegrasp.grasp.grid`), the NMS thresholds from :mod:`edgegrasp.grasp.nms`,
-the gripper from ``configs/gripper/graspnet.yaml``.
+clip is the gripper's opening (``gripper.max_width``, GraspNet's 0.10 m, the grasp grid's max width), the
+NMS thresholds come from :mod:`edgegrasp.grasp.nms`, the gripper from ``configs/gripper/graspnet.yaml``.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 from edgegrasp.errors import ConfigError
-from edgegrasp.grasp.grid import GRASPNET_GRID, GridMismatchError
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH
 from edgegrasp.utils.config import check_bounds
@@ -43,7 +42,6 @@ class EvalProtocol:
         friction_coefficients: ascending μ values of the force-closure test.
         top_k: grasps evaluated per frame (precision@k for k = 1..top_k).
         top_k_per_object: grasps kept per object before the frame-level cut.
-        max_width: width clip, metres (the grid's, which is the gripper's largest opening).
         nms_translation_thresh: NMS translation threshold, metres (a grasp closer than this to a better
             one ...).
         nms_rotation_thresh: NMS rotation threshold, radians (... and rotated less than this from it is
@@ -51,13 +49,13 @@ class EvalProtocol:
         model_voxel_size: voxel size of the model points, metres.
         empty_points_thresh: fewer scene points than this between the fingers = empty grasp.
         scene_crop_margin: crop margin around the assigned object's box, metres.
-        gripper: the evaluator's gripper boxes (``height``, ``base_depth``, ``finger_width`` are used).
+        gripper: the evaluator's gripper boxes (``height``, ``base_depth``, ``finger_width`` are used);
+            widths are clipped to its ``max_width`` (:attr:`max_width`).
     """
 
     friction_coefficients: tuple[float, ...] = FRICTION_COEFFICIENTS
     top_k: int = TOP_K
     top_k_per_object: int = TOP_K_PER_OBJECT
-    max_width: float = GRASPNET_GRID.max_width
     nms_translation_thresh: float = NMS_TRANSLATION_THRESH
     nms_rotation_thresh: float = NMS_ROTATION_THRESH
     model_voxel_size: float = MODEL_VOXEL_SIZE
@@ -72,14 +70,16 @@ class EvalProtocol:
         object.__setattr__(self, "friction_coefficients", mus)
         for name in ("top_k", "top_k_per_object", "empty_points_thresh"):
             check_bounds(f"EvalProtocol.{name}", getattr(self, name), ge=1)
-        if abs(self.max_width - self.gripper.max_width) > 1e-9:
-            raise GridMismatchError(
-                f"EvalProtocol.max_width {self.max_width:g} m differs from its gripper's opening "
-                f"{self.gripper.max_width:g} m; widths are clipped to what the gripper can open"
-            )
+
+    @property
+    def max_width(self) -> float:
+        """The width clip, metres: what the gripper opens (graspnetAPI clips to its gripper's 0.10 m)."""
+        return self.gripper.max_width
 
     def to_dict(self) -> dict:
+        """The fields, and ``max_width`` as the reports have always stated it."""
         out = asdict(self)
+        out["max_width"] = self.max_width
         out["gripper"] = self.gripper.to_dict()
         return out
 
