@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 from dataclasses import replace
 
 import pytest
+import yaml
 
 from edgegrasp.cli.main import main
 from edgegrasp.errors import ConfigError, InputError
@@ -67,9 +69,27 @@ def test_study_config_errors_are_config_errors_and_defaults_are_the_named_consta
         BudgetConfig(epochs=0)
     with pytest.raises(ConfigError, match="variants is empty"):
         StudyConfig(dataset=str(tmp_path), variants=())
-    assert EvalSettings().edge_px == EDGE_PX and EvalSettings().collision_thresh == COLLISION_THRESH
+    assert EvalSettings().edge_px == EDGE_PX and EvalSettings().predictor.collision_thresh == COLLISION_THRESH
     assert EvalSettings(edge_px=0).edge_px == 0  # eval accepts a band of 0 px, so the study does
-    assert EvalSettings(collision_thresh=-1).predictor_config().collision_thresh is None  # filter off
+    off = config_from_dict(EvalSettings, {"collision_thresh": -1})  # an older YAML's "no filter"
+    assert off.predictor.collision_thresh is None and off.predictor.depth_preference == 1.0
+
+
+def test_the_dump_predictor_is_a_predictor_config_and_older_flat_keys_still_mean_it(tmp_path):
+    from edgegrasp.study.config import STUDY_PREDICTOR, EvalSettings
+
+    assert EvalSettings().predictor is STUDY_PREDICTOR
+    assert STUDY_PREDICTOR.top_k is None and STUDY_PREDICTOR.depth_preference == 1.0
+    changed = {"collision_thresh": 0.02, "depth_preference": 0.8}
+    flat = _cfg(tmp_path, eval={"edge_px": 10, **changed})
+    nested = _cfg(tmp_path, eval={"edge_px": 10, "predictor": changed})
+    assert flat == nested and nested.eval.predictor.top_k is None  # a partial predictor: the study's rest
+    assert nested.eval.predictor == replace(STUDY_PREDICTOR, collision_thresh=0.02, depth_preference=0.8)
+    assert apply_overrides(nested, ["eval.predictor.nms=false"]).eval.predictor.nms is False
+    with pytest.raises(InputError, match="collision_thresh"):
+        _cfg(tmp_path, eval={"collision_thresh": "high"})
+    with pytest.raises(InputError, match="predictor"):
+        _cfg(tmp_path, eval={"predictor": 3})
 
 
 def test_rows_follow_the_paper_and_budget_reaches_train(tmp_path):
@@ -189,7 +209,14 @@ def test_a_study_yaml_written_before_a_key_existed_still_matches(tmp_path):
     assert dump.predictor.depth_preference == 1.0  # the paper's decode for every row
     saved = (out / "study.yaml").read_text()
     assert "depth_preference: 1.0" in saved
-    (out / "study.yaml").write_text(saved.replace("  depth_preference: 1.0\n", ""))  # an older version's file
+    older = re.sub(r"(?m)^ *depth_preference: 1\.0\n", "", saved)  # an older version's file
+    (out / "study.yaml").write_text(older)
+    _, ran = run_study(cfg, out, launcher=in_process_launcher, progress=False)
+    assert ran == []
+    before_predictor = yaml.safe_load(saved)  # eval as the file held it before eval.predictor
+    before_predictor["eval"] = {"edge_only": True, "edge_px": cfg.eval.edge_px, "collision_thresh": 0.01,
+                                "threads": 1, "depth_preference": 1.0}
+    (out / "study.yaml").write_text(yaml.safe_dump(before_predictor))
     _, ran = run_study(cfg, out, launcher=in_process_launcher, progress=False)
     assert ran == []
 

@@ -8,13 +8,14 @@ for a given seed, on the same samples in the same order (the training loop draws
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from edgegrasp.errors import ConfigError, InputError
 from edgegrasp.eval.edge import EDGE_PX, check_edge_px
-from edgegrasp.grasp.collision import COLLISION_THRESH
 from edgegrasp.models.registry import SIZES, VARIANTS
 from edgegrasp.predict.config import PAPER_DEPTH_PREFERENCE, PredictorConfig
 from edgegrasp.utils.config import (
@@ -81,6 +82,15 @@ class BudgetConfig:
         return merge_dicts(budget, parse_overrides(self.overrides))
 
 
+STUDY_PREDICTOR = PredictorConfig(top_k=None, depth_preference=PAPER_DEPTH_PREFERENCE)
+"""The dump's predictor: every grasp (no top-k) and the paper's argmax decode, so that the rows compare
+the networks as the paper does; the rest is the predictor's own defaults (the collision filter at
+``COLLISION_THRESH``, NMS, the empty-table check, GraspNet's gripper)."""
+LEGACY_PREDICTOR_KEYS = ("collision_thresh", "depth_preference")
+"""``eval`` keys of older study YAMLs (and of the shipped ones) that are :class:`PredictorConfig` fields
+now; ``collision_thresh < 0`` meant no collision filter (``predictor.collision_thresh: null``)."""
+
+
 @dataclass(frozen=True)
 class EvalSettings:
     """How each trained run is dumped and scored.
@@ -88,32 +98,46 @@ class EvalSettings:
     Attributes:
         edge_only: also score edge-only AP (Table III; needs the label images).
         edge_px: the edge band of the edge-only AP, pixels ≥ 0 (``edgegrasp.eval.edge.EDGE_PX`` by default).
-        collision_thresh: the dump's collision filter, the largest occupied share of the gripper's voxels
-            (``edgegrasp.grasp.collision.COLLISION_THRESH`` by default; negative = no collision filter).
         threads: torch CPU threads of the dump (1 is often fastest on a busy machine).
-        depth_preference: the dump's decode; the paper's argmax decode (1) by default, so that the rows
-            compare the networks as the paper does.
+        predictor: the dump's predictor settings, :data:`STUDY_PREDICTOR` by default. A YAML gives only
+            the keys it changes (``predictor: {collision_thresh: 0.02}``); the others stay the study's, not
+            :class:`PredictorConfig`'s (the paper's decode, no top-k). ``eval.collision_thresh`` (< 0 =
+            off) and ``eval.depth_preference``, the keys of older study YAMLs, still mean these.
     """
 
     edge_only: bool = True
     edge_px: float = EDGE_PX
-    collision_thresh: float = COLLISION_THRESH
     threads: int = 1
-    depth_preference: float = PAPER_DEPTH_PREFERENCE
+    predictor: PredictorConfig = field(default=STUDY_PREDICTOR)
 
     def __post_init__(self) -> None:
         check_edge_px(self.edge_px, "eval.edge_px")  # eval's own check: what it accepts, the study does
         check_bounds("eval.threads", self.threads, ge=1)
-        self.predictor_config()  # the predictor's own checks of the threshold and the decode
 
-    def predictor_config(self) -> PredictorConfig:
-        """The dump's predictor settings: every grasp (no top-k), the collision filter, the decode; the
-        rest at the predictor's defaults (NMS, the empty-table check)."""
-        return PredictorConfig(
-            top_k=None,
-            collision_thresh=None if self.collision_thresh < 0 else self.collision_thresh,
-            depth_preference=self.depth_preference,
-        )
+    @classmethod
+    def migrate_config_dict(cls, data: Mapping[str, Any], path: str) -> Mapping[str, Any]:
+        """``predictor`` as :data:`STUDY_PREDICTOR` with the given keys on top, and the older flat keys
+        :data:`LEGACY_PREDICTOR_KEYS` moved into it (a ``predictor`` key given beside one wins).
+
+        Raises:
+            ConfigError: ``predictor`` is not a mapping, ``collision_thresh`` is not a number.
+        """
+        given = data.get("predictor", {})
+        if isinstance(given, PredictorConfig):
+            return data
+        if not isinstance(given, Mapping):
+            raise ConfigError(f"config {path}.predictor: expected a mapping of PredictorConfig fields, got "
+                              f"{given!r}")
+        legacy = {k: data[k] for k in LEGACY_PREDICTOR_KEYS if k in data}
+        if "collision_thresh" in legacy:
+            thresh = legacy["collision_thresh"]
+            if isinstance(thresh, bool) or not isinstance(thresh, numbers.Real):
+                raise ConfigError(f"config {path}.collision_thresh must be a number (< 0 = off), got "
+                                  f"{thresh!r}")
+            legacy["collision_thresh"] = None if thresh < 0 else thresh
+        predictor = merge_dicts(merge_dicts(config_to_dict(STUDY_PREDICTOR), legacy), given)
+        rest = {k: v for k, v in data.items() if k not in LEGACY_PREDICTOR_KEYS}
+        return {**rest, "predictor": predictor}
 
 
 @dataclass(frozen=True)

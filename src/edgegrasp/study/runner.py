@@ -144,7 +144,7 @@ class StudyRunner:
             dataset=self.cfg.dataset,
             split=split,
             out=str(self.paths.dump(name)),
-            predictor=ev.predictor_config(),
+            predictor=ev.predictor,
             threads=ev.threads,
         )
         _launch(self.launcher, stage, self.paths.log(name, f"dump_{split}"), f"dump {name} {split}")

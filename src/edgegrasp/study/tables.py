@@ -153,7 +153,8 @@ def render_tables(cfg: StudyConfig, results: list[RunResult]) -> str:
         "",
         f"Dataset `{cfg.dataset}`; budget {b.epochs} epoch(s) x {b.steps_per_epoch or 'all'} steps "
         f"(batch 1, same samples for every variant at a given seed); "
-        f"dump collision threshold {cfg.eval.collision_thresh}. Cells: mean ± sample std over seeds, "
+        f"dump collision threshold {_collision_text(cfg.eval.predictor.collision_thresh)}. Cells: mean ± "
+        "sample std over seeds, "
         "AP in percent (graspnetAPI's protocol).",
         "",
         "## Table I — AP on the test splits",
@@ -243,3 +244,8 @@ def write_outputs(cfg: StudyConfig, results: list[RunResult], root: Path) -> Pat
     write_text_atomic(root / "results.json", json.dumps(payload, indent=1, sort_keys=True) + "\n")
     draw_chart(cfg, results, root / "ap_chart.png")
     return write_text_atomic(root / "tables.md", render_tables(cfg, results))
+
+
+def _collision_text(thresh: float | None) -> str:
+    """The dump's collision threshold as the tables state it (``off`` without the filter)."""
+    return "off" if thresh is None else f"{thresh}"

@@ -12,5 +12,6 @@ budget:
 eval:
   edge_only: true
   edge_px: 10
-  collision_thresh: 0.01
   threads: 1
+  predictor:                 # the dump's PredictorConfig; unnamed keys stay the study's (no top-k, argmax decode)
+    collision_thresh: 0.01
