@@ -341,15 +341,9 @@ class HeadsConfig:
     grasp_height: float = GRASPNET_GRIPPER.height
 
     def __post_init__(self) -> None:
-        _positive(
-            "heads",
-            num_seeds=self.num_seeds,
-            cylinder_radius=self.cylinder_radius,
-            cylinder_samples=self.cylinder_samples,
-            width_scale=self.width_scale,
-            width_decode_factor=self.width_decode_factor,
-            grasp_height=self.grasp_height,
-        )
+        positive = ("num_seeds", "cylinder_radius", "cylinder_samples", "width_scale", "width_decode_factor",
+                    "grasp_height")
+        _positive("heads", **{name: getattr(self, name) for name in positive})
         if not self.cylinder_hmin < self.cylinder_hmax:
             raise ConfigError(
                 f"heads: cylinder_hmin {self.cylinder_hmin} must be < hmax {self.cylinder_hmax}"
