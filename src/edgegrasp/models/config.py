@@ -10,7 +10,6 @@ variants (``gsnet`` … ``edgegrasp``) are registered in :mod:`edgegrasp.models.
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -20,7 +19,7 @@ import numpy as np
 from edgegrasp.errors import ConfigError
 from edgegrasp.grasp.grid import GRASPNET_GRID, GraspGrid
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
-from edgegrasp.utils.config import check_bounds, config_to_dict
+from edgegrasp.utils.config import check_bounds, config_to_dict, is_number
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 """Per-channel RGB mean (0–1 scale) that DINOv2 was trained with."""
@@ -400,7 +399,7 @@ def _legacy_depths(depths: Any, legacy: Mapping[str, Any], path: str) -> list[fl
     first = legacy.get("depth_min", depths[0])
     step = legacy.get("depth_step", depths[1] - depths[0])
     for name, value in (("depth_min", first), ("depth_step", step)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        if not is_number(value):
             raise ConfigError(f"config {path}.{name} must be a number (metres), got {value!r}")
     return (first + np.arange(num) * step).tolist()
 

@@ -8,7 +8,6 @@ for a given seed, on the same samples in the same order (the training loop draws
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +21,7 @@ from edgegrasp.utils.config import (
     check_bounds,
     config_from_dict,
     config_to_dict,
+    is_number,
     load_yaml,
     merge_dicts,
     parse_overrides,
@@ -131,7 +131,7 @@ class EvalSettings:
         legacy = {k: data[k] for k in LEGACY_PREDICTOR_KEYS if k in data}
         if "collision_thresh" in legacy:
             thresh = legacy["collision_thresh"]
-            if isinstance(thresh, bool) or not isinstance(thresh, numbers.Real):
+            if not is_number(thresh):
                 raise ConfigError(f"config {path}.collision_thresh must be a number (< 0 = off), got "
                                   f"{thresh!r}")
             legacy["collision_thresh"] = None if thresh < 0 else thresh

@@ -8,7 +8,6 @@ dotted path) overrides a field. The resolved config is stored in every checkpoin
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -23,6 +22,7 @@ from edgegrasp.utils.config import (
     apply_overrides,
     check_bounds,
     config_from_dict,
+    is_number,
     load_yaml,
     merge_dicts,
     parse_overrides,
@@ -104,8 +104,7 @@ class LabelConfig:
         if "score_max_width" not in data:
             return data
         width = data["score_max_width"]
-        number = isinstance(width, numbers.Real) and not isinstance(width, bool)
-        if not (number and abs(width - GRASPNET_GRID.max_width) <= DEPTH_TOL):
+        if not (is_number(width) and abs(width - GRASPNET_GRID.max_width) <= DEPTH_TOL):
             raise ConfigError(
                 f"config {path}.score_max_width: {width!r} is not a setting any more; the score label's "
                 f"width cut-off is the grasp grid's max width (model.heads.grid.max_width, "

@@ -160,6 +160,12 @@ def _bound_text(gt: float | None, ge: float | None, lt: float | None, le: float 
     return " and ".join(p for p in parts if p)
 
 
+def is_number(value: Any) -> bool:
+    """Whether a config value is a real number (``int``, ``float``, numpy scalars); ``True`` / ``False``
+    are not numbers here."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 def check_bounds(
     name: str,
     value: float | Sequence[float],
@@ -188,7 +194,7 @@ def check_bounds(
     items = tuple(value) if is_seq else (value,)
     bounds = _bound_text(gt, ge, lt, le)
     for item in items:
-        if isinstance(item, bool) or not isinstance(item, numbers.Real):
+        if not is_number(item):
             raise ConfigError(f"{name} must be a number {bounds}, got {value!r}")
         ok = ((gt is None or item > gt) and (ge is None or item >= ge)
               and (lt is None or item < lt) and (le is None or item <= le))
