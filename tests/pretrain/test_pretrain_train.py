@@ -154,3 +154,42 @@ def test_command_line_corpus_then_train(tmp_path, capsys):
     assert read_image_checkpoint(run / ENCODER_FILE)["input"]["image_channels"] == "rgb_geometry"
     assert main(train) == 2  # a second run into the same folder without --resume: a named error
     assert "--resume" in capsys.readouterr().err
+
+
+def test_a_shipped_encoder_is_named_edgegrasp_colon_name(tiny_run, tmp_path, monkeypatch):
+    """``scripts/ship_encoder.py`` puts an encoder into the package's assets; ``image.pretrained =
+    edgegrasp:NAME`` then builds the same frozen model as the file's path does."""
+    import importlib.util
+    from pathlib import Path
+
+    from edgegrasp.models import image_checkpoint as ic
+
+    out, _ = tiny_run
+    spec = importlib.util.spec_from_file_location(
+        "ship_encoder", Path(__file__).resolve().parents[2] / "scripts" / "ship_encoder.py"
+    )
+    ship_encoder = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ship_encoder)
+    assets = tmp_path / "encoders"
+    monkeypatch.setattr(ic, "shipped_encoder_dir", lambda: assets)
+    shipped = ship_encoder.ship(out / ENCODER_FILE, "tiny_test", dest_dir=assets, data_note="tiny corpus")
+    assert shipped["name"] == "edgegrasp:tiny_test" and (assets / "tiny_test.pt").is_file()
+    assert ic.shipped_encoders() == ["edgegrasp:tiny_test"]
+    with pytest.raises(SystemExit, match="exists"):
+        ship_encoder.ship(out / ENCODER_FILE, "tiny_test", dest_dir=assets)
+    with pytest.raises(SystemExit, match="lower-case"):
+        ship_encoder.ship(out / ENCODER_FILE, "../up", dest_dir=assets)
+
+    torch.manual_seed(0)  # the layers the encoder file does not hold are drawn alike
+    by_name = _frozen_model("edgegrasp:tiny_test")
+    torch.manual_seed(0)
+    by_path = _frozen_model(out / ENCODER_FILE)
+    assert by_name.cfg.image.frozen
+    for k, v in by_path.state_dict().items():
+        torch.testing.assert_close(by_name.state_dict()[k], v, rtol=0, atol=0)
+    assert read_image_checkpoint("edgegrasp:tiny_test")["provenance"]["data"] == "tiny corpus"
+    listed = r"no such shipped encoder; shipped: \['edgegrasp:tiny_test'\]"
+    with pytest.raises(FileNotFoundError, match=listed):
+        read_image_checkpoint("edgegrasp:nope")
+    with pytest.raises(FileNotFoundError, match="no such shipped encoder"):
+        read_image_checkpoint("edgegrasp:../tiny_test")

@@ -7,11 +7,17 @@ Layout (a ``torch.save`` dict, read with ``weights_only=True``): ``kind`` (:data
 ``vit`` (the ViT's state dict, its patch embedding with every input channel), ``graspable_head``
 (the Graspable Head's state dict and its ``channels`` / ``num_blocks``, trained on Ĝ's own label, the
 object masks), and whatever the pretraining adds (``step``, ``metrics``, ``code_version``).
+
+Encoders shipped with the package live in ``edgegrasp/assets/encoders/`` and are named
+``edgegrasp:NAME`` (:data:`SHIPPED_ENCODER_PREFIX`; the file ``NAME.pt``), so a config can point at one on
+any installation without a path (``model.image.pretrained=edgegrasp:encoder_small_plane``); the prefix keeps
+them apart from hub names (``org/name``) and local folders.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +31,10 @@ IMAGE_CHECKPOINT_KIND = "edgegrasp-image-encoder"
 IMAGE_CHECKPOINT_FORMAT = 1
 IMAGE_CHECKPOINT_SUFFIX = ".pt"
 """A ``image.pretrained`` value ending in this (and naming a file) is read as one of these files."""
+SHIPPED_ENCODER_PREFIX = "edgegrasp:"
+"""``image.pretrained`` = this + NAME: the shipped encoder ``edgegrasp/assets/encoders/NAME.pt``."""
+SHIPPED_ENCODER_DIR = ("assets", "encoders")
+"""Where shipped encoders live, relative to the installed ``edgegrasp`` package."""
 ARCHITECTURE_FIELDS = ("hidden_size", "num_layers", "num_heads", "mlp_ratio", "patch_size")
 """The encoder fields a model's config must share with the file it loads."""
 INPUT_FIELDS = (
@@ -39,9 +49,47 @@ INPUT_FIELDS = (
 
 
 def is_image_checkpoint(name_or_path: str | None) -> bool:
-    """True when ``image.pretrained`` names a file of this format (by suffix; a hub name or a
-    ``save_pretrained`` folder is not)."""
-    return bool(name_or_path) and str(name_or_path).endswith(IMAGE_CHECKPOINT_SUFFIX)
+    """True when ``image.pretrained`` names a file of this format (by suffix) or a shipped encoder (by
+    :data:`SHIPPED_ENCODER_PREFIX`); a hub name or a ``save_pretrained`` folder is not."""
+    if not name_or_path:
+        return False
+    name = str(name_or_path)
+    return name.startswith(SHIPPED_ENCODER_PREFIX) or name.endswith(IMAGE_CHECKPOINT_SUFFIX)
+
+
+def shipped_encoder_dir() -> Path:
+    """The folder of the encoders shipped in this installation (it may not exist)."""
+    return Path(str(resources.files("edgegrasp").joinpath(*SHIPPED_ENCODER_DIR)))
+
+
+def shipped_encoders() -> list[str]:
+    """The ``edgegrasp:NAME`` names of the encoders shipped in this installation, sorted."""
+    folder = shipped_encoder_dir()
+    if not folder.is_dir():
+        return []
+    return sorted(SHIPPED_ENCODER_PREFIX + p.stem for p in folder.glob("*" + IMAGE_CHECKPOINT_SUFFIX))
+
+
+def resolve_image_checkpoint(name_or_path: str | Path) -> Path:
+    """The file an ``image.pretrained`` value names: ``edgegrasp:NAME`` → the shipped ``NAME.pt``, else
+    the path itself.
+
+    Raises:
+        FileNotFoundError: the file does not exist (for a shipped name, the message lists the shipped ones).
+    """
+    name = str(name_or_path)
+    if name.startswith(SHIPPED_ENCODER_PREFIX):
+        stem = name[len(SHIPPED_ENCODER_PREFIX):]
+        path = shipped_encoder_dir() / (stem + IMAGE_CHECKPOINT_SUFFIX)
+        if not stem or "/" in stem or "\\" in stem or not path.is_file():
+            raise FileNotFoundError(
+                f"image.pretrained={name!r}: no such shipped encoder; shipped: {shipped_encoders() or 'none'}"
+            )
+        return path
+    path = Path(name_or_path)
+    if not path.is_file():
+        raise FileNotFoundError(f"image.pretrained: image-encoder checkpoint not found: {path}")
+    return path
 
 
 def save_image_checkpoint(
@@ -71,13 +119,13 @@ def save_image_checkpoint(
 def read_image_checkpoint(path: str | Path) -> dict[str, Any]:
     """The checked dict of an image-encoder checkpoint.
 
+    Args:
+        path: a file, or a shipped encoder's ``edgegrasp:NAME`` (:func:`resolve_image_checkpoint`).
     Raises:
         FileNotFoundError: no such file.
         InputError: not an image-encoder checkpoint, or another format version.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"image.pretrained: image-encoder checkpoint not found: {path}")
+    path = resolve_image_checkpoint(path)
     payload = torch.load(path, map_location="cpu", weights_only=True)
     if not isinstance(payload, dict) or payload.get("kind") != IMAGE_CHECKPOINT_KIND:
         raise InputError(
