@@ -43,3 +43,24 @@ def test_simgrasp_names_a_bad_gripper_before_any_work(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "neither a shipped gripper" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_simgrasp_with_the_franka_hand_end_to_end(sim_dataset, tmp_path, capsys):
+    """On a dataset: the run records the Franka Hand as its simulated gripper, no executed grasp opens wider
+    than its 80 mm, and a resume with another gripper is refused (its scenes would mix two grippers)."""
+    import json
+
+    franka = load_gripper("franka_hand")
+    out = tmp_path / "franka"
+    args = ["simgrasp", "--dataset", str(sim_dataset), "--split", "test_seen", "--out", str(out),
+            "--no-progress", "--no-images", "--predictor", "oracle"]
+    assert main([*args, "--gripper", "franka_hand"]) == 0
+    settings = json.loads((out / "settings.json").read_text())
+    assert settings["world"]["gripper"]["spec"]["max_width"] == franka.max_width == 0.08
+    assert settings["world"]["gripper"]["spec"]["finger_width"] == franka.finger_width
+    attempts = [a for s in json.loads((out / "report.json").read_text())["scenes"] for a in s["attempts"]]
+    executed = [a["grasp"] for a in attempts if a["grasp"] is not None]
+    assert executed and all(g[1] <= franka.max_width for g in executed)
+    capsys.readouterr()
+    assert main([*args, "--gripper", "graspnet"]) == 2
+    assert "other settings (world)" in capsys.readouterr().err
