@@ -15,17 +15,18 @@ from pathlib import Path
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
 from edgegrasp.utils.outputs import check_output_dir
 
+HELP = "run the shipped model on a bundled sample frame (start here)"
+DESCRIPTION = (
+    "Predict grasps on the bundled synthetic sample frame, print them with their GraspNet AP "
+    "and write overlay.png, scene.glb, grasps.npy and grasps.json."
+)
+
 DEFAULT_OUT = Path("edgegrasp_demo")
 """Output folder when ``--out`` is not given (relative to the working directory)."""
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "demo",
-        help="run the shipped model on a bundled sample frame (start here)",
-        description="Predict grasps on the bundled synthetic sample frame, print them with their GraspNet AP "
-                    "and write overlay.png, scene.glb, grasps.npy and grasps.json.",
-    )
+    p = subparsers.add_parser("demo", help=HELP, description=DESCRIPTION)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default: ./{DEFAULT_OUT})")
     p.add_argument("--sample", type=Path, default=None,
                    help="another one-frame GraspNet-layout dataset (default: the bundled sample)")

@@ -18,6 +18,12 @@ from edgegrasp.cli.eval import SPLIT_CHOICES, parse_scene_ids
 from edgegrasp.cli.predictor_args import ALL_GRASPS, add_predictor_arguments, predictor_from_args
 from edgegrasp.utils.outputs import check_output_dir
 
+HELP = "predict every frame of a split (GraspNet dump layout)"
+DESCRIPTION = (
+    "Predict grasps for every frame of a split into DUMP/scene_XXXX/<camera>/NNNN.npy "
+    "(N x 17, camera frame), ready for `edgegrasp eval` and graspnetAPI."
+)
+
 DEFAULT_SPLIT = "test"
 """Split dumped when ``--split`` is not given and the dataset has test scenes."""
 FALLBACK_SPLIT = "all"
@@ -26,12 +32,7 @@ log = logging.getLogger(__name__)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "dump",
-        help="predict every frame of a split (GraspNet dump layout)",
-        description="Predict grasps for every frame of a split into DUMP/scene_XXXX/<camera>/NNNN.npy "
-                    "(N x 17, camera frame), ready for `edgegrasp eval` and graspnetAPI.",
-    )
+    p = subparsers.add_parser("dump", help=HELP, description=DESCRIPTION)
     p.add_argument("--dataset", required=True, type=Path, help="dataset root (GraspNet-1Billion layout)")
     p.add_argument("--split", default=None, choices=SPLIT_CHOICES,
                    help=f"scenes to predict (default: {DEFAULT_SPLIT}; {FALLBACK_SPLIT} when the dataset has "

@@ -19,16 +19,15 @@ from edgegrasp.eval.force_closure import NORMAL_METHOD
 from edgegrasp.eval.runner import EvalSettings, accuracy_path, evaluate_dump, format_table
 from edgegrasp.utils.outputs import check_output_file
 
+HELP = "GraspNet AP of a dump folder"
+DESCRIPTION = "GraspNet-1Billion AP (graspnetAPI's protocol) of DUMP/scene_XXXX/<camera>/NNNN.npy."
+
 SPLIT_CHOICES = ("test_seen", "test_similar", "test_novel", "test", "all", "train")
 log = logging.getLogger(__name__)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "eval",
-        help="GraspNet AP of a dump folder",
-        description="GraspNet-1Billion AP (graspnetAPI's protocol) of DUMP/scene_XXXX/<camera>/NNNN.npy.",
-    )
+    p = subparsers.add_parser("eval", help=HELP, description=DESCRIPTION)
     p.add_argument("--dataset", required=True, type=Path, help="dataset root (GraspNet-1Billion layout)")
     p.add_argument("--dump", required=True, type=Path, help="scene_XXXX/<camera>/NNNN.npy, N x 17")
     p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="scenes (default: test)")

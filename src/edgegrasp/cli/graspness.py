@@ -16,13 +16,12 @@ from edgegrasp.errors import DatasetError
 from edgegrasp.labels.graspness import GRASPNESS_DIR, generate_graspness
 from edgegrasp.utils.outputs import check_output_dir, output_errors
 
+HELP = "cache point-wise graspness labels"
+DESCRIPTION = f"Point-wise graspness per frame -> ROOT/{GRASPNESS_DIR}/scene_XXXX/<camera>/NNNN.npy."
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "graspness",
-        help="cache point-wise graspness labels",
-        description=f"Point-wise graspness per frame -> ROOT/{GRASPNESS_DIR}/scene_XXXX/<camera>/NNNN.npy.",
-    )
+    p = subparsers.add_parser("graspness", help=HELP, description=DESCRIPTION)
     p.add_argument("--dataset", required=True, type=Path, help="dataset root (GraspNet-1Billion layout)")
     p.add_argument("--split", default="train", help="split whose scenes are processed (default: train)")
     p.add_argument("--scenes", default=None, help="scene ids instead of the split's: '0-9,12'")

@@ -1,7 +1,9 @@
 """The ``edgegrasp`` command line: ``edgegrasp <command> [options]``.
 
 Each subcommand lives in its own module ``edgegrasp.cli.<name>`` exposing
-``add_parser(subparsers) -> None`` (which sets ``func``) — parse, build a config, call the library.
+``add_parser(subparsers) -> None`` (which sets ``func``) — parse, build a config, call the library. The
+module states its one-line ``HELP`` and its ``DESCRIPTION`` (or uses its docstring) as constants below
+its imports, so that ``add_parser`` opens with one call and the help text reads at the top.
 """
 
 from __future__ import annotations

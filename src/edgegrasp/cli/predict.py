@@ -34,16 +34,17 @@ from edgegrasp.predict.watch import (
 )
 from edgegrasp.utils.outputs import check_output_dir
 
+HELP = "grasps for one RGB-D frame (or each frame arriving in a folder: --watch)"
+DESCRIPTION = (
+    "7-DoF grasps for one RGB-D frame (depth aligned to colour), camera frame, metres. "
+    "With --watch, every complete frame folder arriving in a folder, the model loaded once."
+)
+
 log = logging.getLogger(__name__)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "predict",
-        help="grasps for one RGB-D frame (or each frame arriving in a folder: --watch)",
-        description="7-DoF grasps for one RGB-D frame (depth aligned to colour), camera frame, metres. "
-        "With --watch, every complete frame folder arriving in a folder, the model loaded once.",
-    )
+    p = subparsers.add_parser("predict", help=HELP, description=DESCRIPTION)
     p.add_argument("--rgb", type=Path, default=None, help="colour image (PNG/JPEG); required without --watch")
     p.add_argument(
         "--depth",

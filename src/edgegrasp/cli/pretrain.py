@@ -16,13 +16,12 @@ from pathlib import Path
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS
 from edgegrasp.pretrain.config import CORPUS_OBJECT_POOLS, CorpusConfig, PretrainConfig
 
+HELP = "pretrain the image encoder on rendered views (then freeze it in a full model)"
+DESCRIPTION = "Image-only pretraining of the image branch: render a corpus, train the encoder."
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "pretrain",
-        help="pretrain the image encoder on rendered views (then freeze it in a full model)",
-        description="Image-only pretraining of the image branch: render a corpus, train the encoder.",
-    )
+    p = subparsers.add_parser("pretrain", help=HELP, description=DESCRIPTION)
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     c = sub.add_parser("corpus", help="render a corpus of settled scenes' views (sharded, resumable)")
     d = CorpusConfig()

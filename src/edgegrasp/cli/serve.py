@@ -23,6 +23,13 @@ from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.gripper import GripperSpec, resolve_gripper
 
+HELP = "grasps over HTTP (POST /v1/grasps), the model loaded once"
+DESCRIPTION = (
+    "Serve the predictor over HTTP: POST /v1/grasps (multipart frame → graspnetAPI's 17 "
+    "columns as JSON or .npy), GET /v1/health, GET /v1/model, the OpenAPI schema at /docs. Binds "
+    "loopback by default; any other address requires a bearer token. Needs edgegrasp[serve]."
+)
+
 log = logging.getLogger(__name__)
 
 DEFAULT_HOST = "127.0.0.1"
@@ -66,13 +73,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     from edgegrasp.serve.limits import ServeLimits
 
     d = ServeLimits()
-    p = subparsers.add_parser(
-        "serve",
-        help="grasps over HTTP (POST /v1/grasps), the model loaded once",
-        description="Serve the predictor over HTTP: POST /v1/grasps (multipart frame → graspnetAPI's 17 "
-        "columns as JSON or .npy), GET /v1/health, GET /v1/model, the OpenAPI schema at /docs. Binds "
-        "loopback by default; any other address requires a bearer token. Needs edgegrasp[serve].",
-    )
+    p = subparsers.add_parser("serve", help=HELP, description=DESCRIPTION)
     p.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default {DEFAULT_HOST}: this "
                    "machine only; any other requires a token)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default {DEFAULT_PORT})")

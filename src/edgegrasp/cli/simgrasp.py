@@ -18,19 +18,20 @@ from edgegrasp.grasp.gripper import resolve_gripper
 from edgegrasp.sim.predictors import PREDICTOR_NAMES
 from edgegrasp.utils.outputs import check_output_dir
 
+HELP = "execute predicted grasps in pybullet (clutter removal / ordered grasping, SR and CR)"
+DESCRIPTION = (
+    "Load each scene's objects into pybullet, render the camera frame (synth's renderer and "
+    "depth noise), predict, execute the best collision-free grasp with a free-floating "
+    "parallel-jaw gripper (approach, close, lift 15 cm, hold, shake), remove what was lifted, "
+    "repeat. Writes OUT/report.md (paper Tables IV/V layout), OUT/report.json, "
+    "OUT/contact_sheet.png and one JSON per scene (rerun the command to resume)."
+)
+
 SPLIT_CHOICES = ("test_seen", "test_similar", "test_novel", "test", "all", "train")
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "simgrasp",
-        help="execute predicted grasps in pybullet (clutter removal / ordered grasping, SR and CR)",
-        description="Load each scene's objects into pybullet, render the camera frame (synth's renderer and "
-        "depth noise), predict, execute the best collision-free grasp with a free-floating "
-        "parallel-jaw gripper (approach, close, lift 15 cm, hold, shake), remove what was lifted, "
-        "repeat. Writes OUT/report.md (paper Tables IV/V layout), OUT/report.json, "
-        "OUT/contact_sheet.png and one JSON per scene (rerun the command to resume).",
-    )
+    p = subparsers.add_parser("simgrasp", help=HELP, description=DESCRIPTION)
     p.add_argument("--dataset", required=True, type=Path, help="dataset root (GraspNet layout with models/)")
     p.add_argument(
         "--split", default="test_novel", choices=SPLIT_CHOICES, help="scenes (default: test_novel)"

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import argparse
 
+HELP = "train, dump and score several variants; write the paper's tables"
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "study",
-        help="train, dump and score several variants; write the paper's tables",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "study", help=HELP, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("config", help="study YAML, or a shipped study name (small, full)")
     p.add_argument("--out", required=True, help="study folder (runs, dumps, evaluations, tables)")

@@ -14,6 +14,14 @@ from pathlib import Path
 from edgegrasp.errors import InputError
 from edgegrasp.utils.outputs import check_output_dir, check_output_file
 
+HELP = "generate a synthetic GraspNet-1Billion-format dataset"
+DESCRIPTION = (
+    "Physics-settled tabletop scenes of packaged (or your own, --mesh-dir) meshes, rendered RGB-D "
+    "views with RealSense-like depth noise, and grasp + collision labels in GraspNet-1Billion's "
+    "layout. Seeded and resumable: rerun the same command to continue an interrupted run (Ctrl-C "
+    "exits with 130; temporary files of a killed run are removed at the next start)."
+)
+
 log = logging.getLogger(__name__)
 
 
@@ -51,16 +59,7 @@ def parse_mesh_scale(text: str) -> float:
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "synth",
-        help="generate a synthetic GraspNet-1Billion-format dataset",
-        description=(
-            "Physics-settled tabletop scenes of packaged (or your own, --mesh-dir) meshes, rendered RGB-D "
-            "views with RealSense-like depth noise, and grasp + collision labels in GraspNet-1Billion's "
-            "layout. Seeded and resumable: rerun the same command to continue an interrupted run (Ctrl-C "
-            "exits with 130; temporary files of a killed run are removed at the next start)."
-        ),
-    )
+    p = subparsers.add_parser("synth", help=HELP, description=DESCRIPTION)
     p.add_argument("out_dir", type=Path, help="dataset root to create or resume")
     p.add_argument(
         "--preset", choices=("tiny", "small", "benchmark"), default="tiny", help="recipe (default: tiny)"

@@ -22,13 +22,12 @@ import os
 import sys
 from dataclasses import replace
 
+HELP = "train EdgeGrasp or a baseline/ablation variant"
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "train",
-        help="train EdgeGrasp or a baseline/ablation variant",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "train", help=HELP, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--config", default="small", help="preset (tiny/small/paper), model name or YAML file")
     p.add_argument("--dataset", required=True, help="dataset root in the GraspNet-1Billion layout")

@@ -16,18 +16,19 @@ from pathlib import Path
 
 from edgegrasp.errors import DatasetError, InputError
 
+HELP = "one self-contained HTML 3-D page of a predict output (scene cloud, grasps, scores)"
+DESCRIPTION = (
+    "Write DIR/viewer.html from DIR/grasps.json and DIR/scene.glb (as edgegrasp predict, "
+    "predict --watch and demo write them): the scene's coloured points and the grasps as grippers, "
+    "coloured by score, a slider for how many, a click for a grasp's 17 numbers. The page needs no "
+    "network (three.js is inside it)."
+)
+
 VIEWER_HTML = "viewer.html"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "view",
-        help="one self-contained HTML 3-D page of a predict output (scene cloud, grasps, scores)",
-        description="Write DIR/viewer.html from DIR/grasps.json and DIR/scene.glb (as edgegrasp predict, "
-        "predict --watch and demo write them): the scene's coloured points and the grasps as grippers, "
-        "coloured by score, a slider for how many, a click for a grasp's 17 numbers. The page needs no "
-        "network (three.js is inside it).",
-    )
+    p = subparsers.add_parser("view", help=HELP, description=DESCRIPTION)
     p.add_argument("dir", type=Path, help="a predict output folder (grasps.json, scene.glb)")
     p.add_argument("--out", type=Path, default=None, help=f"the page (default: DIR/{VIEWER_HTML})")
     p.add_argument("--title", default=None, help="the page's title (default: the folder's name)")
