@@ -78,24 +78,21 @@ def _resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
+_CORPUS_FLAGS = (
+    "synth_preset", "appearance", "scenes", "views", "model", "household_dir", "mesh_dir", "objects"
+)
+"""``CorpusConfig`` fields that ``pretrain corpus`` takes from the flag of the same name."""
+_TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed")
+"""``PretrainConfig`` fields that ``pretrain train`` takes from the flag of the same name."""
+
+
 def run_corpus(args: argparse.Namespace) -> int:
     from edgegrasp.pretrain.corpus import make_corpus
 
     if args.workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     w, h = _resolution(args.resolution)
-    cfg = CorpusConfig(
-        synth_preset=args.synth_preset,
-        appearance=args.appearance,
-        scenes=args.scenes,
-        views=args.views,
-        width=w,
-        height=h,
-        model=args.model,
-        household_dir=args.household_dir,
-        mesh_dir=args.mesh_dir,
-        objects=args.objects,
-    )
+    cfg = CorpusConfig(width=w, height=h, **{name: getattr(args, name) for name in _CORPUS_FLAGS})
     r = make_corpus(args.out, cfg, workers=args.workers, progress=not args.no_progress)
     print(
         f"corpus: {r['scenes_made']} scene(s) made ({r['views_made']} views, "
@@ -108,16 +105,7 @@ def run_corpus(args: argparse.Namespace) -> int:
 def run_train(args: argparse.Namespace) -> int:
     from edgegrasp.pretrain.loop import ENCODER_FILE, pretrain
 
-    cfg = PretrainConfig(
-        steps=args.steps,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        checkpoint_every=args.checkpoint_every,
-        val_images=args.val_images,
-        threads=args.threads,
-        seed=args.seed,
-        image_channels=args.channels,
-    )
+    cfg = PretrainConfig(image_channels=args.channels, **{name: getattr(args, name) for name in _TRAIN_FLAGS})
     m = pretrain(args.corpus, args.out, cfg, resume=args.resume, progress=not args.no_progress)
     nan = float("nan")
     s1, s2 = m.get("s1", {}), m.get("s2", {})
