@@ -34,7 +34,7 @@ import numpy as np
 from fastapi import FastAPI, File, Form, Query, Request, UploadFile
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException
 
 from edgegrasp import __version__
@@ -444,6 +444,85 @@ def _error_handlers(app: FastAPI) -> None:
                             status_code=422)
 
 
+class FrameSettings(BaseModel):
+    """A grasps request's settings, declared once for both routes: the form fields of the multipart
+    ``POST /v1/grasps``, the query parameters of ``POST /v1/grasps/npz``."""
+
+    intrinsics: str | None = Field(None, description='JSON {"fx", "fy", "cx", "cy"} or {"K": 3x3}')
+    depth_scale: float | None = Field(None, description="raw depth units per metre (default 1000, or the "
+                                      "meta.mat's factor_depth)")
+    top_k: int | None = Field(None, description="grasps kept after NMS, 0 = all")
+    collision_thresh: float | None = Field(None, description="collision filter threshold, < 0 = off")
+    depth_preference: float | None = Field(None, description="in (0, 1]: see PredictorConfig")
+    gripper: str | None = Field(None, description="a shipped gripper (franka_hand, robotiq_2f_85, "
+                                "robotiq_2f_140, graspnet) or a JSON object of the six GripperSpec fields, "
+                                "metres")
+    camera_to_base: str | None = Field(None, description="JSON 4x4 rigid transform camera → base; the grasps "
+                                       "are answered in the base frame")
+    workspace: str | None = Field(None, description='JSON {"min": [x,y,z], "max": [x,y,z]} metres, optional '
+                                  '"camera_to_box": 4x4')
+
+
+class AnswerOptions(BaseModel):
+    """How a grasps request is answered: query parameters of both routes."""
+
+    format: Literal["json", "npy"] = Field("json", description="json, or npy: the (N, 17) float32 array, "
+                                           f"timings in {TIMINGS_HEADER}")
+    overlay: bool = Field(False, description="add overlay_png: the grasps drawn on the colour image, base64 "
+                          "PNG (JSON only)")
+
+
+class NpzParameters(AnswerOptions, FrameSettings):
+    """The query parameters of ``POST /v1/grasps/npz``: the settings and the answer options."""
+
+
+def _grasp_request(uploads: dict[str, Upload], settings: FrameSettings, options: AnswerOptions
+                   ) -> GraspRequest:
+    predictor_settings = {name: getattr(settings, name)
+                          for name in ("top_k", "collision_thresh", "depth_preference", "gripper")}
+    return GraspRequest(uploads, settings.intrinsics, settings.depth_scale, predictor_settings,
+                        settings.camera_to_base, settings.workspace, options.overlay)
+
+
+def _add_grasp_routes(app: FastAPI, answer_request, max_body_bytes: int, error_responses: dict) -> None:
+    """``POST /v1/grasps`` (multipart) and ``POST /v1/grasps/npz`` (one ``.npz`` body of at most
+    ``max_body_bytes``), both answered by ``await answer_request(request, format, t0)``."""
+
+    @app.post(f"{API_PREFIX}/grasps", response_model=GraspResponse, responses=error_responses)
+    async def grasps(
+        settings: Annotated[FrameSettings, Form()],
+        options: Annotated[AnswerOptions, Query()],
+        color: Annotated[UploadFile | None, File(description="colour: PNG / JPEG, or (H, W, 3) uint8 "
+                                                 ".npy")] = None,
+        depth: Annotated[UploadFile | None, File(description="depth aligned to colour: 16-bit PNG or (H, W) "
+                                                 ".npy, in depth_scale units per metre")] = None,
+        cloud: Annotated[UploadFile | None, File(description="instead of depth: an organized (H, W, 3) point "
+                                                 "cloud .npy, metres, camera frame (NaN = no reading); "
+                                                 "color optional, intrinsics recovered when absent")] = None,
+        meta: Annotated[UploadFile | None, File(description="GraspNet meta.mat (intrinsic_matrix, "
+                                                "factor_depth)")] = None,
+        mask: Annotated[UploadFile | None, File(description="workspace mask: image or .npy, nonzero = "
+                                                "inside")] = None,
+    ):
+        t0 = time.perf_counter()
+        files = {"color": color, "depth": depth, "cloud": cloud, "meta": meta, "mask": mask}
+        uploads = {name: Upload(name, await f.read()) for name, f in files.items() if f is not None}
+        return await answer_request(_grasp_request(uploads, settings, options), options.format, t0)
+
+    @app.post(f"{API_PREFIX}/grasps/npz", response_model=GraspResponse, responses=error_responses,
+              openapi_extra={"requestBody": {"required": True, "content": {NPZ_MEDIA_TYPE: {"schema": {
+                  "type": "string", "format": "binary",
+                  "description": "np.savez(color=, depth= | cloud=, mask=, meta=): the multipart files' "
+                                 "arrays in one archive (meta: a meta.mat's bytes as uint8)"}}}}})
+    async def grasps_npz(http: Request, params: Annotated[NpzParameters, Query()]):
+        """``POST /v1/grasps`` with one binary body: an ``.npz`` of the frame's arrays (no multipart
+        encoding, no PNG decode on either side), the settings as query parameters of the same names."""
+        t0 = time.perf_counter()
+        check_npz_content_type(http.headers.get("content-type", ""))
+        uploads = read_npz_body(await http.body(), max_body_bytes)
+        return await answer_request(_grasp_request(uploads, params, params), params.format, t0)
+
+
 def create_app(predictor: GraspPredictor, token: str | None = None, limits: ServeLimits | None = None
                ) -> Guard:
     """The ASGI app serving ``predictor``: the FastAPI app (``.fastapi``) behind :class:`Guard`'s checks
@@ -471,76 +550,10 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
     async def model() -> dict:
         return info
 
-    @app.post(f"{API_PREFIX}/grasps", response_model=GraspResponse, responses=error_responses)
-    async def grasps(
-        color: Annotated[UploadFile | None, File(description="colour: PNG / JPEG, or (H, W, 3) uint8 "
-                                                 ".npy")] = None,
-        depth: Annotated[UploadFile | None, File(description="depth aligned to colour: 16-bit PNG or (H, W) "
-                                                 ".npy, in depth_scale units per metre")] = None,
-        cloud: Annotated[UploadFile | None, File(description="instead of depth: an organized (H, W, 3) point "
-                                                 "cloud .npy, metres, camera frame (NaN = no reading); "
-                                                 "color optional, intrinsics recovered when absent")] = None,
-        meta: Annotated[UploadFile | None, File(description="GraspNet meta.mat (intrinsic_matrix, "
-                                                "factor_depth)")] = None,
-        mask: Annotated[UploadFile | None, File(description="workspace mask: image or .npy, nonzero = "
-                                                "inside")] = None,
-        intrinsics: Annotated[str | None, Form(description='JSON {"fx", "fy", "cx", "cy"} or '
-                                               '{"K": 3x3}')] = None,
-        depth_scale: Annotated[float | None, Form(description="raw depth units per metre (default 1000, or "
-                                                  "the meta.mat's factor_depth)")] = None,
-        top_k: Annotated[int | None, Form(description="grasps kept after NMS, 0 = all")] = None,
-        collision_thresh: Annotated[float | None, Form(description="collision filter threshold, "
-                                                       "< 0 = off")] = None,
-        depth_preference: Annotated[float | None, Form(description="in (0, 1]: see PredictorConfig")] = None,
-        gripper: Annotated[str | None, Form(description="a shipped gripper (franka_hand, robotiq_2f_85, "
-                                            "robotiq_2f_140, graspnet) or a JSON object of the six "
-                                            "GripperSpec fields, metres")] = None,
-        camera_to_base: Annotated[str | None, Form(description="JSON 4x4 rigid transform camera → base; "
-                                                   "the grasps are answered in the base frame")] = None,
-        workspace: Annotated[str | None, Form(description='JSON {"min": [x,y,z], "max": [x,y,z]} metres, '
-                                              'optional "camera_to_box": 4x4')] = None,
-        format: Annotated[Literal["json", "npy"], Query(description="json, or npy: the (N, 17) float32 "
-                                                        f"array, timings in {TIMINGS_HEADER}")] = "json",
-        overlay: Annotated[bool, Query(description="add overlay_png: the grasps drawn on the colour image, "
-                                       "base64 PNG (JSON only)")] = False,
-    ):
-        t0 = time.perf_counter()
-        files = {"color": color, "depth": depth, "cloud": cloud, "meta": meta, "mask": mask}
-        uploads = {name: Upload(name, await f.read()) for name, f in files.items() if f is not None}
-        settings = {"top_k": top_k, "collision_thresh": collision_thresh,
-                    "depth_preference": depth_preference, "gripper": gripper}
-        request = GraspRequest(uploads, intrinsics, depth_scale, settings, camera_to_base, workspace, overlay)
+    async def answer_request(request: GraspRequest, format: str, t0: float) -> Response:
         return await queued_answer(predictor, queue, limits, info["name"], request, format, t0)
 
-    @app.post(f"{API_PREFIX}/grasps/npz", response_model=GraspResponse, responses=error_responses,
-              openapi_extra={"requestBody": {"required": True, "content": {NPZ_MEDIA_TYPE: {"schema": {
-                  "type": "string", "format": "binary",
-                  "description": "np.savez(color=, depth= | cloud=, mask=, meta=): the multipart files' "
-                                 "arrays in one archive (meta: a meta.mat's bytes as uint8)"}}}}})
-    async def grasps_npz(
-        http: Request,
-        intrinsics: Annotated[str | None, Query(description='JSON {"fx", "fy", "cx", "cy"} or '
-                                                '{"K": 3x3}')] = None,
-        depth_scale: Annotated[float | None, Query(description="raw depth units per metre")] = None,
-        top_k: Annotated[int | None, Query(description="grasps kept after NMS, 0 = all")] = None,
-        collision_thresh: Annotated[float | None, Query(description="< 0 = off")] = None,
-        depth_preference: Annotated[float | None, Query(description="in (0, 1]")] = None,
-        gripper: Annotated[str | None, Query(description="as POST /v1/grasps's")] = None,
-        camera_to_base: Annotated[str | None, Query(description="JSON 4x4, camera → base")] = None,
-        workspace: Annotated[str | None, Query(description="JSON box, as POST /v1/grasps's")] = None,
-        format: Annotated[Literal["json", "npy"], Query()] = "json",
-        overlay: Annotated[bool, Query(description="as POST /v1/grasps's")] = False,
-    ):
-        """``POST /v1/grasps`` with one binary body: an ``.npz`` of the frame's arrays (no multipart
-        encoding, no PNG decode on either side), the settings as query parameters of the same names."""
-        t0 = time.perf_counter()
-        check_npz_content_type(http.headers.get("content-type", ""))
-        uploads = read_npz_body(await http.body(), limits.max_body_bytes)
-        settings = {"top_k": top_k, "collision_thresh": collision_thresh,
-                    "depth_preference": depth_preference, "gripper": gripper}
-        request = GraspRequest(uploads, intrinsics, depth_scale, settings, camera_to_base, workspace, overlay)
-        return await queued_answer(predictor, queue, limits, info["name"], request, format, t0)
-
+    _add_grasp_routes(app, answer_request, limits.max_body_bytes, error_responses)
     guarded = Guard(app, token, limits, queue)
     guarded.fastapi = app
     return guarded
