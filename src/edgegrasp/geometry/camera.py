@@ -134,7 +134,7 @@ class CameraIntrinsics:
         data = read_json(path, "a JSON object with intrinsics fields")
         expected = "expected fx, fy, cx, cy, width, height (or K, width, height)"
         try:
-            size = [_json_int(data[k], k) for k in ("width", "height")]
+            size = [json_pixels(data[k], k) for k in ("width", "height")]
             if "K" in data:
                 return cls.from_matrix(np.asarray(data["K"], dtype=np.float64), *size)
             return cls(*(_json_float(data[k], k) for k in ("fx", "fy", "cx", "cy")), *size)
@@ -194,9 +194,14 @@ def _json_float(value: object, name: str) -> float:
     return float(value)
 
 
-def _json_int(value: object, name: str) -> int:
+def json_pixels(value: object, name: str, where: str = "") -> int:
+    """A JSON intrinsics field that counts pixels (``width``, ``height``) as an ``int``.
+
+    Raises:
+        InputError: not a whole number (``where`` opens the message: ``"intrinsics: "``).
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
-        raise InputError(f"field {name!r} must be a whole number of pixels, got {value!r}")
+        raise InputError(f"{where}field {name!r} must be a whole number of pixels, got {value!r}")
     return int(value)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from edgegrasp.data.images import depth_from_image, mask_from_image, open_image_bytes, rgb_from_image
 from edgegrasp.data.meta import DEPTH_SCALE_RTOL, check_rigid
 from edgegrasp.errors import EdgeGraspError, InputError
-from edgegrasp.geometry.camera import CameraIntrinsics
+from edgegrasp.geometry.camera import CameraIntrinsics, json_pixels
 from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS, GripperSpec, load_gripper
 from edgegrasp.predict.config import WorkspaceBox
 from edgegrasp.utils.matfile import load_mat_bytes
@@ -105,19 +105,14 @@ def _number(value: object, name: str) -> float:
     return float(value)
 
 
-def _pixels(value: object, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
-        raise InputError(f"intrinsics: field {name!r} must be a whole number of pixels, got {value!r}")
-    return int(value)
-
-
 def parse_intrinsics(text: str, width: int, height: int) -> CameraIntrinsics:
     """``{"fx", "fy", "cx", "cy"}`` or ``{"K": 3x3}``, with optional ``width`` / ``height`` (default: the
     image's; given, they must match it: the predictor checks)."""
     data = parse_json(text, "intrinsics")
     if not isinstance(data, dict):
         raise InputError('intrinsics: expected a JSON object {"fx", "fy", "cx", "cy"} or {"K": 3x3}')
-    size = (_pixels(data.get("width", width), "width"), _pixels(data.get("height", height), "height"))
+    size = (json_pixels(data.get("width", width), "width", where="intrinsics: "),
+            json_pixels(data.get("height", height), "height", where="intrinsics: "))
     if "K" in data:
         try:
             k = np.asarray(data["K"], dtype=np.float64)
