@@ -19,7 +19,7 @@ import numpy as np
 from edgegrasp.errors import ConfigError
 from edgegrasp.grasp.grid import GRASPNET_GRID, GraspGrid
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
-from edgegrasp.utils.config import check_bounds, config_to_dict, is_number
+from edgegrasp.utils.config import check_bounds, check_fields, config_to_dict, is_number
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 """Per-channel RGB mean (0–1 scale) that DINOv2 was trained with."""
@@ -46,12 +46,6 @@ IMAGE_CHANNEL_SETS = {
     "rgb_geometry_plane": GEOMETRY_CHANNELS + PLANE_CHANNELS,
 }
 """Geometric channels after the RGB ones, per ``input.image_channels``."""
-
-
-def _positive(owner: str, **values: float) -> None:
-    """Each of ``values`` must be > 0 (``ConfigError`` naming ``owner.name`` and the value otherwise)."""
-    for name, value in values.items():
-        check_bounds(f"{owner}.{name}", value, gt=0)
 
 
 @dataclass(frozen=True)
@@ -92,15 +86,13 @@ class InputConfig:
         return RGB_IMAGE_CHANNELS + IMAGE_CHANNEL_SETS[self.image_channels]
 
     def __post_init__(self) -> None:
-        _positive(
-            "input", num_points=self.num_points, image_height=self.image_height, image_width=self.image_width
-        )
+        check_fields(self, "input", "num_points", "image_height", "image_width", gt=0)
         check_bounds("input.image_std", self.image_std, gt=0)
         if self.image_channels not in IMAGE_CHANNEL_SETS:
             raise ConfigError(
                 f"input.image_channels must be one of {list(IMAGE_CHANNEL_SETS)}, got {self.image_channels!r}"
             )
-        _positive("input", depth_channel_scale=self.depth_channel_scale)
+        check_fields(self, "input", "depth_channel_scale", gt=0)
         low, high = self.plane_height_range
         check_bounds("input.plane_height_range[0]", low, lt=0)
         check_bounds("input.plane_height_range[1]", high, gt=0)
@@ -133,14 +125,7 @@ class ImageEncoderConfig:
     intermediate_layers: tuple[int, int, int] = (4, 8, 12)
 
     def __post_init__(self) -> None:
-        _positive(
-            "image",
-            hidden_size=self.hidden_size,
-            num_layers=self.num_layers,
-            num_heads=self.num_heads,
-            mlp_ratio=self.mlp_ratio,
-            patch_size=self.patch_size,
-        )
+        check_fields(self, "image", "hidden_size", "num_layers", "num_heads", "mlp_ratio", "patch_size", gt=0)
         if self.hidden_size % self.num_heads:
             raise ConfigError(
                 f"image.hidden_size {self.hidden_size} is not divisible by num_heads {self.num_heads}"
@@ -177,7 +162,7 @@ class GraspableHeadConfig:
     from_pretrained: bool = True
 
     def __post_init__(self) -> None:
-        _positive("graspable", channels=self.channels, num_blocks=self.num_blocks)
+        check_fields(self, "graspable", "channels", "num_blocks", gt=0)
         if not 0.0 <= self.graspable_threshold <= self.interior_threshold <= 1.0:
             raise ConfigError(
                 "graspable: need 0 ≤ graspable_threshold (S2) ≤ interior_threshold (S1) ≤ 1, got "
@@ -199,7 +184,8 @@ class ExternalEdgeConfig:
     strides: tuple[int, int, int] = (4, 8, 16)
 
     def __post_init__(self) -> None:
-        _positive("external", f1=self.f_channels[0], f2=self.f_channels[1], f3=self.f_channels[2])
+        for i in range(3):
+            check_bounds(f"external.f{i + 1}", self.f_channels[i], gt=0)
         s = self.strides
         if not (s[0] < s[1] < s[2]) or any(x & (x - 1) or x < 1 for x in s) or s[2] % s[0]:
             raise ConfigError(f"external.strides must be increasing powers of two, got {s}")
@@ -221,7 +207,7 @@ class ImageCNNConfig:
         if not self.channels:
             raise ConfigError(f"cnn.channels must be non-empty and positive, got {self.channels}")
         check_bounds("cnn.channels", self.channels, gt=0)
-        _positive("cnn", out_channels=self.out_channels)
+        check_fields(self, "cnn", "out_channels", gt=0)
 
 
 @dataclass(frozen=True)
@@ -250,13 +236,7 @@ class PointEncoderConfig:
     propagation_neighbors: int = 3
 
     def __post_init__(self) -> None:
-        _positive(
-            "point",
-            voxel_size=self.voxel_size,
-            init_dim=self.init_dim,
-            conv0_kernel=self.conv0_kernel,
-            propagation_neighbors=self.propagation_neighbors,
-        )
+        check_fields(self, "point", "voxel_size", "init_dim", "conv0_kernel", "propagation_neighbors", gt=0)
         check_bounds("point.planes", self.planes, gt=0)
 
 
@@ -287,14 +267,8 @@ class FusionConfig:
     mlp_ratio: int = 2
 
     def __post_init__(self) -> None:
-        _positive(
-            "fusion",
-            window_size=self.window_size,
-            window_stride_px=self.window_stride_px,
-            num_heads=self.num_heads,
-            pe_num_frequencies=self.pe_num_frequencies,
-            mlp_ratio=self.mlp_ratio,
-        )
+        check_fields(self, "fusion", "window_size", "window_stride_px", "num_heads", "pe_num_frequencies",
+                     "mlp_ratio", gt=0)
         if self.window_size % 2 == 0:
             raise ConfigError(f"fusion.window_size must be odd, got {self.window_size}")
 
@@ -342,7 +316,7 @@ class HeadsConfig:
     def __post_init__(self) -> None:
         positive = ("num_seeds", "cylinder_radius", "cylinder_samples", "width_scale", "width_decode_factor",
                     "grasp_height")
-        _positive("heads", **{name: getattr(self, name) for name in positive})
+        check_fields(self, "heads", *positive, gt=0)
         if not self.cylinder_hmin < self.cylinder_hmax:
             raise ConfigError(
                 f"heads: cylinder_hmin {self.cylinder_hmin} must be < hmax {self.cylinder_hmax}"
@@ -434,7 +408,7 @@ class EdgeGraspConfig:
     heads: HeadsConfig = field(default_factory=HeadsConfig)
 
     def __post_init__(self) -> None:
-        _positive("model", feature_channels=self.feature_channels)
+        check_fields(self, "model", "feature_channels", gt=0)
         dino = self.image_branch == "dinov2"
         if self.point.voxelize == "interior" and not dino:
             raise ConfigError("model: point.voxelize='interior' needs Ĝ, i.e. image_branch='dinov2'")

@@ -39,29 +39,29 @@ class ImageFeatures:
     stride: int
 
 
+def _architecture(cfg: ImageEncoderConfig) -> dict[str, int | float]:
+    """The ViT architecture of ``cfg`` as keyword arguments of both ``Dinov2Config`` and :class:`ViTConfig`
+    (which share these names)."""
+    return {
+        "hidden_size": cfg.hidden_size,
+        "num_hidden_layers": cfg.num_layers,
+        "num_attention_heads": cfg.num_heads,
+        "mlp_ratio": cfg.mlp_ratio,
+        "patch_size": cfg.patch_size,
+    }
+
+
 def dinov2_config(cfg: ImageEncoderConfig):
     """The ``transformers.Dinov2Config`` described by ``cfg`` (imports ``transformers``; for comparisons
     with ``transformers.Dinov2Model``)."""
     from transformers import Dinov2Config
 
-    return Dinov2Config(
-        hidden_size=cfg.hidden_size,
-        num_hidden_layers=cfg.num_layers,
-        num_attention_heads=cfg.num_heads,
-        mlp_ratio=cfg.mlp_ratio,
-        patch_size=cfg.patch_size,
-    )
+    return Dinov2Config(**_architecture(cfg))
 
 
 def vit_config(cfg: ImageEncoderConfig) -> ViTConfig:
     """The :class:`ViTConfig` described by ``cfg`` (``Dinov2Config``'s defaults for everything else)."""
-    return ViTConfig(
-        hidden_size=cfg.hidden_size,
-        num_hidden_layers=cfg.num_layers,
-        num_attention_heads=cfg.num_heads,
-        mlp_ratio=cfg.mlp_ratio,
-        patch_size=cfg.patch_size,
-    )
+    return ViTConfig(**_architecture(cfg))
 
 
 def pretrained_dinov2(name_or_dir: str) -> Dinov2ViT:

@@ -38,6 +38,25 @@ class VariantSpec:
 
 
 _GSNET_BASE = {"image_branch": "none", "seeds_on_graspable_map": False, "fusion": {"mode": "none"}}
+
+
+def _edgegrasp_switches(voxelize: str, fusion: str) -> dict[str, Any]:
+    """The switches of an EdgeGrasp-family variant (DINOv2 image branch, seeds on Ĝ, point features
+    ``ones``): which points are voxelised and how F'_int and F'_ext meet are what the rows vary."""
+    return {
+        "image_branch": "dinov2",
+        "seeds_on_graspable_map": True,
+        "point": {"voxelize": voxelize, "input_features": "ones"},
+        "fusion": {"mode": fusion},
+    }
+
+
+_EDGEGRASP_FAMILY = (  # name, voxelised points, fusion, paper row
+    ("edgegrasp_no_strategy", "all", "sum",
+     "Table II 'w.o. Strategy, ESEA x' (all points voxelised, F'_int + F'_ext summed)"),
+    ("edgegrasp_no_esea", "interior", "sum", "Table II 'w. Strategy, ESEA x' (interior voxelised, summed)"),
+    ("edgegrasp", "interior", "attention", "Table I 'Ours' / Table II last row (interior voxelised, ESEA)"),
+)
 VARIANTS: dict[str, VariantSpec] = {
     spec.name: spec
     for spec in (
@@ -59,36 +78,8 @@ VARIANTS: dict[str, VariantSpec] = {
                 {"image_branch": "cnn", "point": {"voxelize": "all", "input_features": "rgb_cnn"}},
             ),
         ),
-        VariantSpec(
-            "edgegrasp_no_strategy",
-            "Table II 'w.o. Strategy, ESEA x' (all points voxelised, F'_int + F'_ext summed)",
-            {
-                "image_branch": "dinov2",
-                "seeds_on_graspable_map": True,
-                "point": {"voxelize": "all", "input_features": "ones"},
-                "fusion": {"mode": "sum"},
-            },
-        ),
-        VariantSpec(
-            "edgegrasp_no_esea",
-            "Table II 'w. Strategy, ESEA x' (interior voxelised, summed)",
-            {
-                "image_branch": "dinov2",
-                "seeds_on_graspable_map": True,
-                "point": {"voxelize": "interior", "input_features": "ones"},
-                "fusion": {"mode": "sum"},
-            },
-        ),
-        VariantSpec(
-            "edgegrasp",
-            "Table I 'Ours' / Table II last row (interior voxelised, ESEA)",
-            {
-                "image_branch": "dinov2",
-                "seeds_on_graspable_map": True,
-                "point": {"voxelize": "interior", "input_features": "ones"},
-                "fusion": {"mode": "attention"},
-            },
-        ),
+        *(VariantSpec(name, row, _edgegrasp_switches(voxelize, fusion))
+          for name, voxelize, fusion, row in _EDGEGRASP_FAMILY),
     )
 }
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 from edgegrasp.errors import ConfigError
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS
-from edgegrasp.utils.config import check_bounds
+from edgegrasp.utils.config import check_fields
 
 CORPUS_SCENE_OFFSET = 100_000
 """Corpus scene ids start here, so that their seeded objects, drops and cameras never repeat a
@@ -17,12 +17,6 @@ TRAINING_OBJECTS = "seen"
 """The library pool of a training corpus (the synth recipe's training objects)."""
 CORPUS_OBJECT_POOLS = (TRAINING_OBJECTS, "similar", "novel")
 """Pools a corpus may draw from; the other two are held out for calibration on unseen objects."""
-
-
-def _positive(where: str, **values: float) -> None:
-    """Each of ``values`` must be > 0 (``ConfigError`` naming ``where.name`` and the value otherwise)."""
-    for name, value in values.items():
-        check_bounds(f"{where}.{name}", value, gt=0)
 
 
 @dataclass(frozen=True)
@@ -61,14 +55,7 @@ class CorpusConfig:
     def __post_init__(self) -> None:
         if self.objects not in CORPUS_OBJECT_POOLS:
             raise ConfigError(f"corpus.objects: one of {list(CORPUS_OBJECT_POOLS)}, got {self.objects!r}")
-        _positive(
-            "corpus",
-            scenes=self.scenes,
-            views=self.views,
-            width=self.width,
-            height=self.height,
-            val_every=self.val_every,
-        )
+        check_fields(self, "corpus", "scenes", "views", "width", "height", "val_every", gt=0)
 
 
 @dataclass(frozen=True)
@@ -114,12 +101,6 @@ class PretrainConfig:
             raise ConfigError(
                 f"pretrain.image_channels: one of {list(IMAGE_CHANNEL_SETS)}, got {self.image_channels!r}"
             )
-        _positive(
-            "pretrain",
-            steps=self.steps,
-            batch_size=self.batch_size,
-            lr=self.lr,
-            checkpoint_every=self.checkpoint_every,
-        )
+        check_fields(self, "pretrain", "steps", "batch_size", "lr", "checkpoint_every", gt=0)
         if not 0 <= self.hflip_probability <= 1 or not 0 <= self.color_jitter < 1:
             raise ConfigError("pretrain: hflip_probability in [0, 1], color_jitter in [0, 1)")

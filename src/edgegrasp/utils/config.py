@@ -203,6 +203,25 @@ def check_bounds(
             raise ConfigError(f"{name} must be {bounds}{each}, got {value}")
 
 
+def check_fields(
+    config: Any,
+    where: str,
+    *names: str,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+) -> None:
+    """:func:`check_bounds` on each of the fields ``names`` of ``config`` (in that order), each named
+    ``where.name`` in the message: ``check_fields(self, "optim", "lr", "weight_decay", ge=0)``.
+
+    Raises:
+        ConfigError: the first field out of bounds, as :func:`check_bounds` says it.
+    """
+    for name in names:
+        check_bounds(f"{where}.{name}", getattr(config, name), gt=gt, ge=ge, lt=lt, le=le)
+
+
 def config_to_dict(obj: Any) -> Any:
     """Dataclass → nested plain dict (tuples become lists), ready for YAML or ``torch.save``."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
@@ -293,9 +312,12 @@ def dump_yaml(obj: Any) -> str:
 
 __all__ = [
     "apply_overrides",
+    "check_bounds",
+    "check_fields",
     "config_from_dict",
     "config_to_dict",
     "dump_yaml",
+    "is_number",
     "load_yaml",
     "merge_dicts",
     "parse_overrides",
