@@ -45,6 +45,15 @@ log = logging.getLogger(__name__)
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("predict", help=HELP, description=DESCRIPTION)
+    _add_frame_arguments(p)
+    add_predictor_arguments(p)
+    _add_output_arguments(p)
+    p.set_defaults(func=run)
+
+
+def _add_frame_arguments(p: argparse.ArgumentParser) -> None:
+    """The frame: ``--rgb``, ``--depth`` (or ``--cloud``), ``--intrinsics``, ``--depth-scale``, ``--mask``,
+    ``--box``."""
     p.add_argument("--rgb", type=Path, default=None, help="colour image (PNG/JPEG); required without --watch")
     p.add_argument(
         "--depth",
@@ -84,7 +93,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
         help="workspace box in the camera frame, metres (min corner, max corner)",
     )
-    add_predictor_arguments(p)
+
+
+def _add_output_arguments(p: argparse.ArgumentParser) -> None:
+    """Where the answers go: ``--out``, ``--html``, and ``--watch`` with ``--max-frames`` and ``--poll``."""
     p.add_argument(
         "--out", required=True, type=Path, help="output folder (with --watch: one subfolder per frame)"
     )
@@ -115,7 +127,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         default=DEFAULT_POLL_S,
         help=f"with --watch: seconds between looks at DIR (default {DEFAULT_POLL_S:g})",
     )
-    p.set_defaults(func=run)
 
 
 def _box(args: argparse.Namespace) -> WorkspaceBox | None:
