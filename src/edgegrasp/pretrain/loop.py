@@ -239,6 +239,30 @@ def _write_run_info(out: Path, corpus_dir, corpus_cfg, cfg: PretrainConfig, n_tr
     write_text_atomic(out / "run_info.json", json.dumps(info, indent=1))
 
 
+def _training_corpus(corpus_dir: str | Path):
+    """The corpus's config, training and validation shards; a held-out corpus (of the test splits'
+    objects) or one without a training shard yet is refused (``InputError``)."""
+    corpus_cfg, train_shards, val_shards = corpus_shards(corpus_dir)
+    if corpus_cfg.objects != TRAINING_OBJECTS:
+        raise InputError(
+            f"{corpus_dir}: a held-out corpus of {corpus_cfg.objects} objects (for calibration only); "
+            f"pretrain on a corpus of {TRAINING_OBJECTS} objects"
+        )
+    if not train_shards:
+        raise InputError(f"{corpus_dir}: no training shard yet (every shard so far is a validation one)")
+    return corpus_cfg, train_shards, val_shards
+
+
+def _checkpoint(out: Path, net, opt, step: int, cfg: PretrainConfig, model_name: str, val_shards, mcfg
+                ) -> dict:
+    """Validate, append the metrics to ``METRICS_FILE`` and save the resume point; returns the metrics."""
+    metrics = {"step": step, **validate(net, val_shards, cfg.val_images, mcfg)}
+    with open(out / METRICS_FILE, "a") as f:
+        f.write(json.dumps(metrics) + "\n")
+    _save(out, net, opt, step, cfg, model_name, metrics)
+    return metrics
+
+
 def pretrain(
     corpus_dir: str | Path,
     out_dir: str | Path,
@@ -254,14 +278,7 @@ def pretrain(
     """
     from tqdm import tqdm
 
-    corpus_cfg, train_shards, val_shards = corpus_shards(corpus_dir)
-    if corpus_cfg.objects != TRAINING_OBJECTS:
-        raise InputError(
-            f"{corpus_dir}: a held-out corpus of {corpus_cfg.objects} objects (for calibration only); "
-            f"pretrain on a corpus of {TRAINING_OBJECTS} objects"
-        )
-    if not train_shards:
-        raise InputError(f"{corpus_dir}: no training shard yet (every shard so far is a validation one)")
+    corpus_cfg, train_shards, val_shards = _training_corpus(corpus_dir)
     out = check_output_dir(out_dir, "--out")
     with output_errors(out):
         out.mkdir(parents=True, exist_ok=True)
@@ -296,10 +313,7 @@ def pretrain(
                 bar.set_postfix(loss=f"{terms['loss'].item():.3f}", img_s=f"{rate:.1f}")
                 _log_row(scalars, step, terms, lr, rate)
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                metrics = {"step": step, **validate(net, val_shards, cfg.val_images, mcfg)}
-                with open(out / METRICS_FILE, "a") as f:
-                    f.write(json.dumps(metrics) + "\n")
-                _save(out, net, opt, step, cfg, corpus_cfg.model, metrics)
+                metrics = _checkpoint(out, net, opt, step, cfg, corpus_cfg.model, val_shards, mcfg)
                 t_window, n_window = time.perf_counter(), 0  # validation is not training time
     finally:
         bar.close()
