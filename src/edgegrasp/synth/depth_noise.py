@@ -128,6 +128,44 @@ def grazing_mask(depth: np.ndarray, intrinsics: CameraIntrinsics, max_deg: float
     return (z > 0) & (norm > 0) & (dot < np.float32(np.cos(np.deg2rad(max_deg))) * norm)
 
 
+def _depth_jumps(z: np.ndarray, edge_jump: float) -> np.ndarray:
+    """(H, W) bool: both pixels of every horizontal or vertical neighbour pair whose depths differ by more
+    than ``edge_jump`` m (step 2's edges)."""
+    jump = np.zeros(z.shape, bool)
+    dz_u = np.abs(np.diff(z, axis=1)) > edge_jump
+    dz_v = np.abs(np.diff(z, axis=0)) > edge_jump
+    jump[:, 1:] |= dz_u
+    jump[:, :-1] |= dz_u
+    jump[1:, :] |= dz_v
+    jump[:-1, :] |= dz_v
+    return jump
+
+
+def _axial_noise(z: np.ndarray, rng: np.random.Generator, config: DepthNoiseConfig, px: float) -> np.ndarray:
+    """Step 4: the axial depth error, m, ``σ(z)`` times half white and half cell-correlated normal noise."""
+    h, w = z.shape
+    ir_focal = config.ir_focal * px
+    sigma = config.disparity_sigma * z**2 / (ir_focal * config.baseline)
+    white = rng.standard_normal(z.shape) * np.sqrt(1 - config.correlated_fraction)
+    cell = max(1, int(round(config.correlated_cell * px)))
+    coarse = rng.standard_normal((h // cell + 2, w // cell + 2))
+    correlated = ndimage.zoom(coarse, cell, order=1)[:h, :w] * np.sqrt(config.correlated_fraction)
+    return sigma * (white + correlated)
+
+
+def _speckle_holes(shape: tuple[int, int], rng: np.random.Generator, config: DepthNoiseConfig, px: float
+                   ) -> np.ndarray:
+    """Step 5: (H, W) bool holes, seeds grown into blobs of ``speckle_radius`` px."""
+    seeds = rng.random(shape) < config.speckle_prob
+    lo, hi = config.speckle_radius
+    holes = np.zeros(shape, bool)
+    for r in range(lo, hi + 1):  # a few radii; each a vectorised dilation of a share of the seeds
+        share = seeds & (rng.integers(lo, hi + 1, shape) == r)
+        r_px = max(1, int(round(r * px)))
+        holes |= ndimage.binary_dilation(share, iterations=r_px)
+    return holes
+
+
 def add_depth_noise(
     depth: np.ndarray,
     intrinsics: CameraIntrinsics,
@@ -152,37 +190,14 @@ def add_depth_noise(
     z = np.asarray(depth, np.float64).copy()
     if not config.enabled:
         return z.astype(np.float32)
-    h, w = z.shape
-    px = w / config.reference_width  # pixel constants scale with the image width
+    px = z.shape[1] / config.reference_width  # pixel constants scale with the image width
     invalid = stereo_shadow(z, intrinsics.fx, config.baseline)
-
-    jump = np.zeros_like(invalid)
-    dz_u = np.abs(np.diff(z, axis=1)) > config.edge_jump
-    dz_v = np.abs(np.diff(z, axis=0)) > config.edge_jump
-    jump[:, 1:] |= dz_u
-    jump[:, :-1] |= dz_u
-    jump[1:, :] |= dz_v
-    jump[:-1, :] |= dz_v
     radius = max(1, int(round(config.edge_radius * px)))
-    near_edge = ndimage.binary_dilation(jump, iterations=radius)
+    near_edge = ndimage.binary_dilation(_depth_jumps(z, config.edge_jump), iterations=radius)
     invalid |= near_edge & (rng.random(z.shape) < config.edge_drop_prob)
     invalid |= grazing_mask(z, intrinsics, config.grazing_deg)
-
-    ir_focal = config.ir_focal * px
-    sigma = config.disparity_sigma * z**2 / (ir_focal * config.baseline)
-    white = rng.standard_normal(z.shape) * np.sqrt(1 - config.correlated_fraction)
-    cell = max(1, int(round(config.correlated_cell * px)))
-    coarse = rng.standard_normal((h // cell + 2, w // cell + 2))
-    correlated = ndimage.zoom(coarse, cell, order=1)[:h, :w] * np.sqrt(config.correlated_fraction)
-    z = z + sigma * (white + correlated)
-
-    seeds = rng.random(z.shape) < config.speckle_prob
-    lo, hi = config.speckle_radius
-    for r in range(lo, hi + 1):  # a few radii; each a vectorised dilation of a share of the seeds
-        share = seeds & (rng.integers(lo, hi + 1, z.shape) == r)
-        r_px = max(1, int(round(r * px)))
-        invalid |= ndimage.binary_dilation(share, iterations=r_px)
-
+    z = z + _axial_noise(z, rng, config, px)
+    invalid |= _speckle_holes(z.shape, rng, config, px)
     if rgb is not None or depth_drop is not None:
         invalid |= surface_dropout(rgb, rng, config, px, depth_drop=depth_drop, shape=z.shape)
 

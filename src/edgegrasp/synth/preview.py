@@ -80,24 +80,38 @@ def write_preview(
     for scene_id in scenes:
         anns = ds.ann_ids(scene_id)
         pick = sorted({anns[int(i)] for i in np.linspace(0, len(anns) - 1, min(views_per_scene, len(anns)))})
-        for ann in pick:
-            frame = ds.frame(scene_id, ann)
-            grasps = ds.load_grasps(scene_id, ann)
-            if len(grasps) > grasps_per_view:
-                grasps = grasps[np.sort(rng.choice(len(grasps), grasps_per_view, replace=False))]
-            drawn = draw_grasps(
-                frame.rgb, grasps, frame.intrinsics, line_width=max(1, frame.rgb.shape[1] // 640)
-            )
-            tiles = [
-                _tile(frame.rgb),
-                _tile(depth_image(frame.depth)),
-                _tile(label_image(frame.label)),
-                _tile(drawn),
-            ]
-            caption = (
-                f"scene {scene_id} view {ann}: rgb | depth | labels | {len(grasps)} label grasps (mu<=0.4)"
-            )
-            rows.append((caption, tiles))
+        rows += [_view_row(ds, scene_id, ann, grasps_per_view, rng) for ann in pick]
+    import io
+
+    buf = io.BytesIO()
+    _sheet(rows).save(buf, format="PNG", optimize=True)
+    return write_bytes_atomic(out_png, buf.getvalue())
+
+
+def _view_row(ds: GraspNetDataset, scene_id: int, ann: int, grasps_per_view: int, rng: np.random.Generator
+              ) -> tuple[str, list[Image.Image]]:
+    """One row of the sheet: the caption and the rgb, depth, label and drawn-grasps tiles of a view."""
+    frame = ds.frame(scene_id, ann)
+    grasps = ds.load_grasps(scene_id, ann)
+    if len(grasps) > grasps_per_view:
+        grasps = grasps[np.sort(rng.choice(len(grasps), grasps_per_view, replace=False))]
+    drawn = draw_grasps(
+        frame.rgb, grasps, frame.intrinsics, line_width=max(1, frame.rgb.shape[1] // 640)
+    )
+    tiles = [
+        _tile(frame.rgb),
+        _tile(depth_image(frame.depth)),
+        _tile(label_image(frame.label)),
+        _tile(drawn),
+    ]
+    caption = (
+        f"scene {scene_id} view {ann}: rgb | depth | labels | {len(grasps)} label grasps (mu<=0.4)"
+    )
+    return caption, tiles
+
+
+def _sheet(rows: list[tuple[str, list[Image.Image]]]) -> Image.Image:
+    """The rows one under the other, each under its caption strip."""
     tile_h = rows[0][1][0].height
     sheet = Image.new("RGB", (4 * TILE_WIDTH, len(rows) * (tile_h + CAPTION_HEIGHT)), "white")
     draw = ImageDraw.Draw(sheet)
@@ -106,8 +120,4 @@ def write_preview(
         draw.text((4, y + 1), caption, fill="black")
         for c, tile in enumerate(tiles):
             sheet.paste(tile, (c * TILE_WIDTH, y + CAPTION_HEIGHT))
-    import io
-
-    buf = io.BytesIO()
-    sheet.save(buf, format="PNG", optimize=True)
-    return write_bytes_atomic(out_png, buf.getvalue())
+    return sheet

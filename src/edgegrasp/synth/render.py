@@ -205,6 +205,31 @@ class RenderLook:
     table_tiles: int = 8
 
 
+def _light_arguments(rng: np.random.Generator | None, light: LightConfig, light_draw) -> tuple[list, dict]:
+    """``getCameraImage``'s light direction and light keyword arguments: from a full light draw
+    (``synth.appearance.LightDraw``) where given, else from ``light``'s ranges with a direction drawn from
+    ``rng`` (seed 0 when None)."""
+    if light_draw is not None:
+        return list(light_draw.direction), dict(
+            lightColor=list(light_draw.color),
+            lightAmbientCoeff=light_draw.ambient,
+            lightDiffuseCoeff=light_draw.diffuse,
+            lightSpecularCoeff=light_draw.specular,
+            shadow=int(light_draw.shadow),
+        )
+    rng = rng or np.random.default_rng(0)
+    az = rng.uniform(0, 2 * np.pi)
+    el = np.deg2rad(rng.uniform(*light.elevation_deg))
+    light_dir = [float(np.cos(el) * np.cos(az)), float(np.cos(el) * np.sin(az)), float(np.sin(el))]
+    extra = dict(
+        lightAmbientCoeff=light.ambient,
+        lightDiffuseCoeff=light.diffuse,
+        lightSpecularCoeff=light.specular,
+        shadow=0,
+    )
+    return light_dir, extra
+
+
 class SceneRenderer:
     """A pybullet client holding one posed scene (table + objects, visual shapes only) for rendering.
 
@@ -222,35 +247,12 @@ class SceneRenderer:
         table_rgba=(0.55, 0.45, 0.35, 1.0),
         look: RenderLook | None = None,
     ) -> None:
-        from edgegrasp.synth.scene import _pose_to_pybullet
-
         self._client = connect()  # first: the first import of pybullet prints a banner (silenced there)
-        import pybullet
-
         self._tmp = tempfile.TemporaryDirectory(prefix="edgegrasp_render_")
         self._textures = 0
-        c = self._client
         look = look or RenderLook()
         fixtures = look.fixtures
-        half = fixtures.table_half_extent if fixtures is not None else TABLE_HALF_EXTENT
-        self._table_bodies: list[int] = []
-        if look.textured_table:
-            quads = [(half, 0.0)]
-            if fixtures is not None and fixtures.floor_depth is not None:
-                quads.append((FLOOR_HALF_EXTENT, -fixtures.floor_depth))
-            for k, (h, z) in enumerate(quads):
-                path = Path(self._tmp.name) / f"surface_{k}.obj"
-                write_tiled_quad(path, h, z, look.table_tiles if k == 0 else max(2, look.table_tiles // 2))
-                vis = c.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), rgbaColor=[1, 1, 1, 1])
-                self._table_bodies.append(c.createMultiBody(baseMass=0, baseVisualShapeIndex=vis))
-        else:
-            table = c.createVisualShape(
-                pybullet.GEOM_BOX,
-                halfExtents=[half, half, TABLE_THICKNESS / 2],
-                visualFramePosition=[0, 0, -TABLE_THICKNESS / 2],
-                rgbaColor=list(table_rgba),
-            )
-            self._table_bodies.append(c.createMultiBody(baseMass=0, baseVisualShapeIndex=table))
+        self._table_bodies: list[int] = self._add_table(look, table_rgba)
         self._depth_drop: dict[int, float] = {}  # body -> FixtureLook.depth_drop
         if fixtures is not None:
             self._add_fixtures(fixtures.boxes)
@@ -258,6 +260,43 @@ class SceneRenderer:
         self._object_body: dict[int, int] = {}
         self._own_texture: dict[int, str | None] = {}
         self._rgba: dict[int, tuple] = {}
+        self._add_objects(objects, poses, look)
+
+    def _add_table(self, look: RenderLook, table_rgba) -> list[int]:
+        """The table's bodies: a box of ``table_rgba``, or (textured table) UV-tiled quads of the table top
+        and, where the fixtures have one, the floor below it."""
+        import pybullet
+
+        c = self._client
+        fixtures = look.fixtures
+        half = fixtures.table_half_extent if fixtures is not None else TABLE_HALF_EXTENT
+        if not look.textured_table:
+            table = c.createVisualShape(
+                pybullet.GEOM_BOX,
+                halfExtents=[half, half, TABLE_THICKNESS / 2],
+                visualFramePosition=[0, 0, -TABLE_THICKNESS / 2],
+                rgbaColor=list(table_rgba),
+            )
+            return [c.createMultiBody(baseMass=0, baseVisualShapeIndex=table)]
+        quads = [(half, 0.0)]
+        if fixtures is not None and fixtures.floor_depth is not None:
+            quads.append((FLOOR_HALF_EXTENT, -fixtures.floor_depth))
+        bodies = []
+        for k, (h, z) in enumerate(quads):
+            path = Path(self._tmp.name) / f"surface_{k}.obj"
+            write_tiled_quad(path, h, z, look.table_tiles if k == 0 else max(2, look.table_tiles // 2))
+            vis = c.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), rgbaColor=[1, 1, 1, 1])
+            bodies.append(c.createMultiBody(baseMass=0, baseVisualShapeIndex=vis))
+        return bodies
+
+    def _add_objects(self, objects: list[PhysicsObject], poses: np.ndarray, look: RenderLook) -> None:
+        """The objects' bodies at their poses, each with its render mesh (or visual file), label and
+        colour; a render mesh with its own texture image gets it."""
+        import pybullet
+
+        from edgegrasp.synth.scene import _pose_to_pybullet
+
+        c = self._client
         for obj, pose in zip(objects, poses):
             mesh = look.meshes.get(obj.obj_id)
             if mesh is not None:
@@ -360,26 +399,7 @@ class SceneRenderer:
         """
         import pybullet
 
-        if light_draw is None:
-            rng = rng or np.random.default_rng(0)
-            az = rng.uniform(0, 2 * np.pi)
-            el = np.deg2rad(rng.uniform(*light.elevation_deg))
-            light_dir = [float(np.cos(el) * np.cos(az)), float(np.cos(el) * np.sin(az)), float(np.sin(el))]
-            extra = dict(
-                lightAmbientCoeff=light.ambient,
-                lightDiffuseCoeff=light.diffuse,
-                lightSpecularCoeff=light.specular,
-                shadow=0,
-            )
-        else:
-            light_dir = list(light_draw.direction)
-            extra = dict(
-                lightColor=list(light_draw.color),
-                lightAmbientCoeff=light_draw.ambient,
-                lightDiffuseCoeff=light_draw.diffuse,
-                lightSpecularCoeff=light_draw.specular,
-                shadow=int(light_draw.shadow),
-            )
+        light_dir, extra = _light_arguments(rng, light, light_draw)
         w, h = intrinsics.width, intrinsics.height
         _, _, rgba, zbuf, seg = self._client.getCameraImage(
             w,
