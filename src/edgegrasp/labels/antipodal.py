@@ -239,11 +239,7 @@ def label_object(
         GridMismatchError: the gripper opens wider or less wide than the grid's ``max_width``.
     """
     grid = config.grid
-    if abs(gripper.max_width - grid.max_width) > GEOM_TOL:
-        raise GridMismatchError(
-            f"label_object: the gripper opens {gripper.max_width:g} m but the grid's max width is "
-            f"{grid.max_width:g} m; they must agree"
-        )
+    _check_opening(gripper, grid)
     if points is None:
         pts, normals = sample_label_points(mesh, config.point_spacing, config.max_points, seed)
     else:
@@ -256,10 +252,7 @@ def label_object(
     scores = np.full((n_pts, n_v, n_a, n_d), NO_GRASP_SCORE, np.float32)
     collision = np.ones((n_pts, n_v, n_a, n_d), bool)
 
-    pi, vi = np.nonzero(normals @ views.T.astype(np.float32) > config.view_cone_cos)  # (P·V) kept pairs
-    pi = np.repeat(pi, n_a)
-    vi = np.repeat(vi, n_a)
-    ai = np.tile(np.arange(n_a), len(pi) // n_a if n_a else 0)
+    pi, vi, ai = _kept_orientations(normals, views, n_a, config.view_cone_cos)
     caster = MeshRayCaster(mesh)
     lines = _probe_lines(config, gripper)
     eval_pts = np.asarray(eval_points, np.float32)
@@ -280,6 +273,26 @@ def label_object(
     offsets[..., 1] = grid.depth_bins()[None, None, None, :]
     offsets[..., 2] = widths
     return GraspLabels(pts, normals, offsets, scores.astype(np.float16), collision)
+
+
+def _check_opening(gripper: GripperSpec, grid: GraspGrid) -> None:
+    """Raise :class:`GridMismatchError` unless the gripper opens as wide as the grid's ``max_width``."""
+    if abs(gripper.max_width - grid.max_width) > GEOM_TOL:
+        raise GridMismatchError(
+            f"label_object: the gripper opens {gripper.max_width:g} m but the grid's max width is "
+            f"{grid.max_width:g} m; they must agree"
+        )
+
+
+def _kept_orientations(normals: np.ndarray, views: np.ndarray, n_a: int, view_cone_cos: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(point, view, angle) indices of the orientations labelled: every angle of each (point, view) pair
+    whose view lies in the point's cone ``view · normal > view_cone_cos``."""
+    pi, vi = np.nonzero(normals @ views.T.astype(np.float32) > view_cone_cos)  # (P·V) kept pairs
+    pi = np.repeat(pi, n_a)
+    vi = np.repeat(vi, n_a)
+    ai = np.tile(np.arange(n_a), len(pi) // n_a if n_a else 0)
+    return pi, vi, ai
 
 
 def _saturated(slab: np.ndarray, config: AntipodalConfig, gripper: GripperSpec) -> np.ndarray:
@@ -408,52 +421,15 @@ def _label_batch(
     Returns:
         widths (B, D) float32 m, scores (B, D) float32 μ or −1, collision (B, D) bool.
     """
-    b, n_d, zc = len(centre), len(lines.depth_cols), lines.z_centre
     ay = rot[:, :, 1]
     frames = _Frames.of(centre, rot, lines)
-    slab = np.full((b, n_d), -np.inf, np.float32)  # largest |y| in the slab x <= depth, m (so far)
-    # the closing line x = depth, z = 0 of each depth; orientations not cast there keep a miss
-    yr = np.full((b, n_d), -np.inf, np.float32)
-    yl = np.full((b, n_d), np.inf, np.float32)
-    inside_c = np.zeros((b, n_d), bool)
-    normal_pos = np.zeros((b, n_d, 3), np.float32)
-    normal_neg = np.zeros((b, n_d, 3), np.float32)
-    for col in lines.cast_order:
-        k0 = int(lines.first_depth[col])
-        rows = np.nonzero(~_saturated(slab[:, k0], config, gripper))[0]
-        if not len(rows):
-            continue
-        probe = _probe(frames, rows, lines.x[col : col + 1], lines, caster)
-        slab[rows, k0:] = np.maximum(slab[rows, k0:], probe.extent[0].max(axis=0)[:, None])
-        for k in np.nonzero(lines.depth_cols == col)[0]:
-            yr[rows, k] = probe.y_right[0, zc]
-            yl[rows, k] = probe.y_left[0, zc]
-            inside_c[rows, k] = probe.inside[0, zc]
-            normal_pos[rows, k] = probe.normal_pos[0, zc]
-            normal_neg[rows, k] = probe.normal_neg[0, zc]
-
+    slab, closing = _finger_slabs(frames, lines, caster, config, gripper)
     widths = 2 * slab + config.width_margin
     ok = np.isfinite(slab) & (widths <= gripper.max_width)
     rows = np.nonzero(ok.any(axis=1))[0]
     if len(rows):
-        palm = _probe(frames, rows, lines.x[lines.n_finger :], lines, caster)
-        n_lines = palm.inside.shape[0] * palm.inside.shape[1]
-        half_span = (widths[rows] / 2 + gripper.finger_width)[None]  # (1, R, D)
-        palm_in = palm.inside.reshape(n_lines, -1, 1) | (
-            (palm.y_right.reshape(n_lines, -1, 1) >= -half_span)
-            & (palm.y_left.reshape(n_lines, -1, 1) <= half_span)
-        )
-        ok[rows] &= ~palm_in.any(axis=0)
-
-    # contacts on the closing line x = depth, z = 0
-    cos_r = np.einsum("bdk,bk->bd", normal_pos, ay)  # right contact: inward normal · (-y)
-    cos_l = -np.einsum("bdk,bk->bd", normal_neg, ay)  # left contact: inward normal · (+y)
-    cos = np.minimum(cos_r, cos_l)
-    contact = (yr >= 0) & (yl <= 0) & (cos > 0) & ~inside_c
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mu = np.sqrt(np.clip(1 - cos**2, 0, None)) / cos
-    mu_label = np.maximum(np.ceil(mu / config.mu_step - 1e-4), 1) * config.mu_step
-    fc = contact & (mu_label <= config.mu_max + GEOM_TOL)
+        ok[rows] &= ~_palm_blocked(frames, rows, widths[rows], lines, caster, gripper)
+    fc, mu_label = _closing_contacts(closing, ay, config)
 
     cand = ok & fc
     rows = np.nonzero(cand.any(axis=1))[0]
@@ -467,6 +443,68 @@ def _label_batch(
     widths = np.where(np.isfinite(widths), np.minimum(widths, gripper.max_width), gripper.max_width)
     return widths.astype(np.float32), scores, ~ok
 
+
+def _finger_slabs(
+    frames: _Frames, lines: _ProbeLines, caster: MeshRayCaster, config: AntipodalConfig, gripper: GripperSpec
+) -> tuple[np.ndarray, _LineProbe]:
+    """The finger-slab columns cast in ``lines.cast_order``, each for the orientations it can still change.
+
+    Returns:
+        slab: (B, D) float32 largest |y| of the object in the slab x <= depth, m (-inf: empty).
+        closing: the closing line x = depth, z = 0 of each depth, as (B, D) arrays (``normal_*``:
+            (B, D, 3)); orientations not cast there keep a miss.
+    """
+    b, n_d, zc = len(frames.centre), len(lines.depth_cols), lines.z_centre
+    slab = np.full((b, n_d), -np.inf, np.float32)
+    closing = _LineProbe(
+        y_right=np.full((b, n_d), -np.inf, np.float32),
+        y_left=np.full((b, n_d), np.inf, np.float32),
+        inside=np.zeros((b, n_d), bool),
+        normal_pos=np.zeros((b, n_d, 3), np.float32),
+        normal_neg=np.zeros((b, n_d, 3), np.float32),
+    )
+    for col in lines.cast_order:
+        k0 = int(lines.first_depth[col])
+        rows = np.nonzero(~_saturated(slab[:, k0], config, gripper))[0]
+        if not len(rows):
+            continue
+        probe = _probe(frames, rows, lines.x[col : col + 1], lines, caster)
+        slab[rows, k0:] = np.maximum(slab[rows, k0:], probe.extent[0].max(axis=0)[:, None])
+        for k in np.nonzero(lines.depth_cols == col)[0]:
+            closing.y_right[rows, k] = probe.y_right[0, zc]
+            closing.y_left[rows, k] = probe.y_left[0, zc]
+            closing.inside[rows, k] = probe.inside[0, zc]
+            closing.normal_pos[rows, k] = probe.normal_pos[0, zc]
+            closing.normal_neg[rows, k] = probe.normal_neg[0, zc]
+    return slab, closing
+
+
+def _palm_blocked(frames: _Frames, rows: np.ndarray, widths: np.ndarray, lines: _ProbeLines,
+                  caster: MeshRayCaster, gripper: GripperSpec) -> np.ndarray:
+    """(R, D) bool: the palm lines of the orientations ``rows`` meet the object within the span of the
+    fingers opened to ``widths`` ((R, D) m), or start inside it."""
+    palm = _probe(frames, rows, lines.x[lines.n_finger :], lines, caster)
+    n_lines = palm.inside.shape[0] * palm.inside.shape[1]
+    half_span = (widths / 2 + gripper.finger_width)[None]  # (1, R, D)
+    palm_in = palm.inside.reshape(n_lines, -1, 1) | (
+        (palm.y_right.reshape(n_lines, -1, 1) >= -half_span)
+        & (palm.y_left.reshape(n_lines, -1, 1) <= half_span)
+    )
+    return palm_in.any(axis=0)
+
+
+def _closing_contacts(closing: _LineProbe, ay: np.ndarray, config: AntipodalConfig
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Force closure on the closing line x = depth, z = 0: (B, D) bool where both contacts hold with a
+    μ of at most ``mu_max``, and the (B, D) μ label (``mu_step`` multiples)."""
+    cos_r = np.einsum("bdk,bk->bd", closing.normal_pos, ay)  # right contact: inward normal · (-y)
+    cos_l = -np.einsum("bdk,bk->bd", closing.normal_neg, ay)  # left contact: inward normal · (+y)
+    cos = np.minimum(cos_r, cos_l)
+    contact = (closing.y_right >= 0) & (closing.y_left <= 0) & (cos > 0) & ~closing.inside
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu = np.sqrt(np.clip(1 - cos**2, 0, None)) / cos
+    mu_label = np.maximum(np.ceil(mu / config.mu_step - 1e-4), 1) * config.mu_step
+    return contact & (mu_label <= config.mu_max + GEOM_TOL), mu_label
 
 INNER_CHUNK_ELEMENTS = 2_000_000
 """(orientation, model point) pairs transformed per chunk by :func:`_inner_counts` (≈ 12 B each)."""
