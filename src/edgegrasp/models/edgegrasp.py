@@ -179,18 +179,7 @@ class EdgeGrasp(nn.Module):
         """
         cfg = self.cfg
         b, n, _ = inputs.points.shape
-        g_logits = g_points = ext = graspable = None
-        if self.image_encoder is not None:
-            feats = self.image_encoder(inputs.image)
-            g_logits = self.graspable_head(feats.last, inputs.image_size)  # (B, 1, H, W)
-            g_map = torch.sigmoid(g_logits)
-            g_points = sample_pixels(g_map, inputs.pixels)[..., 0]  # (B, N)
-            s2 = cfg.graspable.graspable_threshold
-            graspable = graspable_mask if graspable_mask is not None else g_points > s2
-            if self.external_edge is not None:
-                region = graspable_region if graspable_region is not None else g_map[:, 0] > s2
-                ext = ExternalFeatures(self.external_edge(feats.intermediates), region)  # F_ext (B, C, H, W)
-
+        g_logits, g_points, ext, graspable = self._image_branch(inputs, graspable_mask, graspable_region)
         if cfg.point.voxelize == "all":
             voxel_mask = torch.ones(b, n, dtype=torch.bool, device=inputs.points.device)
         else:
@@ -214,6 +203,26 @@ class EdgeGrasp(nn.Module):
         return SeedOutputs(
             g_logits, g_points, obj_logits, graspness, seed_idx, seed_valid, seed_xyz, seed_feat, view_logits
         )
+
+    def _image_branch(
+        self, inputs: ModelInputs, graspable_mask: torch.Tensor | None, graspable_region: torch.Tensor | None
+    ) -> tuple[torch.Tensor | None, torch.Tensor | None, ExternalFeatures | None, torch.Tensor | None]:
+        """The image branch of stage 1: Ĝ's logits (B, 1, H, W), Ĝ at the points (B, N), F_ext with its
+        graspable region (None without the external edge net), and the graspable points (B, N) bool (Ĝ > S2
+        unless ``graspable_mask`` replaces them); all None without an image encoder."""
+        if self.image_encoder is None:
+            return None, None, None, None
+        feats = self.image_encoder(inputs.image)
+        g_logits = self.graspable_head(feats.last, inputs.image_size)  # (B, 1, H, W)
+        g_map = torch.sigmoid(g_logits)
+        g_points = sample_pixels(g_map, inputs.pixels)[..., 0]  # (B, N)
+        s2 = self.cfg.graspable.graspable_threshold
+        graspable = graspable_mask if graspable_mask is not None else g_points > s2
+        ext = None
+        if self.external_edge is not None:
+            region = graspable_region if graspable_region is not None else g_map[:, 0] > s2
+            ext = ExternalFeatures(self.external_edge(feats.intermediates), region)  # F_ext (B, C, H, W)
+        return g_logits, g_points, ext, graspable
 
     # ------------------------------------------------------------------ stage 2
     def forward_grasps(self, seeds: SeedOutputs, view_indices: torch.Tensor) -> GraspOutputs:
