@@ -88,11 +88,16 @@ class PredictionTimings:
     """Wall-clock seconds of the stages of the last :meth:`GraspPredictor.predict_frames` call."""
 
     prepare_s: float = 0.0
+    """The empty-table check, the point sampling and the network inputs (with the network images made
+    beside them)."""
     forward_s: float = 0.0
+    """The network and the grasp decoding (with the collision filter's voxel grid built beside them)."""
     postprocess_s: float = 0.0
+    """Fitting to the gripper, the collision filter, NMS and top-k, every frame."""
 
     @property
     def total_s(self) -> float:
+        """The three stages together."""
         return self.prepare_s + self.forward_s + self.postprocess_s
 
 
