@@ -16,13 +16,12 @@ from pathlib import Path
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS
 from edgegrasp.pretrain.config import CORPUS_OBJECT_POOLS, CorpusConfig, PretrainConfig
 
+HELP = "pretrain the image encoder on rendered views (then freeze it in a full model)"
+DESCRIPTION = "Image-only pretraining of the image branch: render a corpus, train the encoder."
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "pretrain",
-        help="pretrain the image encoder on rendered views (then freeze it in a full model)",
-        description="Image-only pretraining of the image branch: render a corpus, train the encoder.",
-    )
+    p = subparsers.add_parser("pretrain", help=HELP, description=DESCRIPTION)
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     c = sub.add_parser("corpus", help="render a corpus of settled scenes' views (sharded, resumable)")
     d = CorpusConfig()
@@ -79,24 +78,21 @@ def _resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
+_CORPUS_FLAGS = (
+    "synth_preset", "appearance", "scenes", "views", "model", "household_dir", "mesh_dir", "objects"
+)
+"""``CorpusConfig`` fields that ``pretrain corpus`` takes from the flag of the same name."""
+_TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed")
+"""``PretrainConfig`` fields that ``pretrain train`` takes from the flag of the same name."""
+
+
 def run_corpus(args: argparse.Namespace) -> int:
     from edgegrasp.pretrain.corpus import make_corpus
 
     if args.workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     w, h = _resolution(args.resolution)
-    cfg = CorpusConfig(
-        synth_preset=args.synth_preset,
-        appearance=args.appearance,
-        scenes=args.scenes,
-        views=args.views,
-        width=w,
-        height=h,
-        model=args.model,
-        household_dir=args.household_dir,
-        mesh_dir=args.mesh_dir,
-        objects=args.objects,
-    )
+    cfg = CorpusConfig(width=w, height=h, **{name: getattr(args, name) for name in _CORPUS_FLAGS})
     r = make_corpus(args.out, cfg, workers=args.workers, progress=not args.no_progress)
     print(
         f"corpus: {r['scenes_made']} scene(s) made ({r['views_made']} views, "
@@ -109,16 +105,7 @@ def run_corpus(args: argparse.Namespace) -> int:
 def run_train(args: argparse.Namespace) -> int:
     from edgegrasp.pretrain.loop import ENCODER_FILE, pretrain
 
-    cfg = PretrainConfig(
-        steps=args.steps,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        checkpoint_every=args.checkpoint_every,
-        val_images=args.val_images,
-        threads=args.threads,
-        seed=args.seed,
-        image_channels=args.channels,
-    )
+    cfg = PretrainConfig(image_channels=args.channels, **{name: getattr(args, name) for name in _TRAIN_FLAGS})
     m = pretrain(args.corpus, args.out, cfg, resume=args.resume, progress=not args.no_progress)
     nan = float("nan")
     s1, s2 = m.get("s1", {}), m.get("s2", {})
