@@ -1,0 +1,25 @@
+"""The runtime layer: running work items (in this process, or a process pool) and stopping on signals.
+
+A low layer, like ``utils``: it imports nothing of the package but ``edgegrasp.errors`` and
+``edgegrasp.utils``, and every job (synth, graspness, eval, dump, the pretraining corpus, training and
+the study) uses it rather than writing its own pool or signal handlers.
+
+* :mod:`edgegrasp.runtime.items`: :func:`run_items`;
+* :mod:`edgegrasp.runtime.signals`: :class:`Interrupted`, :func:`stop_on_signals`, :class:`StopSignals`.
+"""
+
+from edgegrasp.runtime.items import ItemError, ItemErrors, PerProcess, Progress, run_items
+from edgegrasp.runtime.signals import Interrupted, StopSignals, exit_code, signal_name, stop_on_signals
+
+__all__ = [
+    "Interrupted",
+    "ItemError",
+    "ItemErrors",
+    "PerProcess",
+    "Progress",
+    "StopSignals",
+    "exit_code",
+    "run_items",
+    "signal_name",
+    "stop_on_signals",
+]
