@@ -129,3 +129,12 @@ def test_a_signal_to_a_run_stops_it_with_its_exit_code_and_no_worker_left(tmp_pa
     stopped = json.loads((tmp_path / "stopped.json").read_text())
     assert stopped == {"signal": signum, "alive": []}
     assert not [p for p in workers if _alive(p)]
+
+
+def test_no_items_build_nothing():
+    def factory():
+        raise AssertionError("built for no item")
+
+    for workers in (1, 2):
+        assert run_items(PerProcess(factory), [], workers=workers) == []
+        assert run_items(square, range(3), workers=workers, done=lambda x: True) == []

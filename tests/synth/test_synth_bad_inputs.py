@@ -31,8 +31,8 @@ from edgegrasp.synth.pipeline import (
     SynthItemError,
     _claim_dataset,
     remove_stale_temp_files,
-    run_items,
     run_synth,
+    run_synth_items,
 )
 from edgegrasp.synth.presets import get_preset
 
@@ -237,7 +237,8 @@ def test_read_only_out_dir_is_a_named_error(tmp_path, capfd):
 def test_an_item_that_fails_unexpectedly_is_one_named_error_naming_it(tmp_path):
     for workers in (1, 2):
         with pytest.raises(SynthItemError, match=r"object 007 \(sqrt\): ValueError: math domain error"):
-            run_items(math.sqrt, [(-1.0,)], ["object 007 (sqrt)"], tmp_path, workers, "x", "x", False)
+            run_synth_items(math.sqrt, [-1.0], lambda x: "object 007 (sqrt)", tmp_path, workers, "x", "x",
+                            False)
         assert "Traceback" in (tmp_path / ".synth" / "errors" / "object_007.txt").read_text()
 
 

@@ -13,6 +13,7 @@ import sys
 
 from edgegrasp import __version__
 from edgegrasp.errors import EdgeGraspError
+from edgegrasp.runtime.signals import exit_code
 
 INTERRUPTED_EXIT_CODE = 130
 """Exit code after Ctrl-C (128 + SIGINT), as shells report it."""
@@ -66,9 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     except (EdgeGraspError, FileNotFoundError, ValueError) as exc:
         print(f"edgegrasp {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:  # Ctrl-C: a line, not a traceback (resumable jobs say so themselves)
+    except KeyboardInterrupt as stop:  # Ctrl-C or SIGTERM: a line, not a traceback (resumable jobs say so)
         print(f"edgegrasp {args.command}: interrupted", file=sys.stderr)
-        return INTERRUPTED_EXIT_CODE
+        return exit_code(stop)  # 130, or 143 for SIGTERM (edgegrasp.runtime.Interrupted)
 
 
 if __name__ == "__main__":

@@ -139,15 +139,15 @@ def run(args: argparse.Namespace) -> int:
         summary = run_synth(
             args.out_dir, config, scene_range=args.scene_range, workers=args.workers, progress=not args.quiet
         )
-    except KeyboardInterrupt:
-        from edgegrasp.cli.main import INTERRUPTED_EXIT_CODE
+    except KeyboardInterrupt as stop:  # Ctrl-C 130, SIGTERM 143
+        from edgegrasp.runtime import exit_code
 
         print(
             "edgegrasp synth: interrupted; finished objects and scenes are kept, rerun the same command "
             "to resume",
             file=sys.stderr,
         )
-        return INTERRUPTED_EXIT_CODE
+        return exit_code(stop)
     if summary.meshes:
         print(format_mesh_table(summary.meshes))
     for warning in summary.warnings:

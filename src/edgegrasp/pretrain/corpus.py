@@ -29,6 +29,7 @@ import io
 import json
 import time
 from dataclasses import asdict, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +51,7 @@ from edgegrasp.synth.pipeline import (
     make_object_model,
     plan_scene,
     render_scene_frames,
-    run_items,
+    run_synth_items,
 )
 from edgegrasp.synth.presets import SynthConfig, get_preset
 from edgegrasp.utils.atomic import write_bytes_atomic, write_text_atomic
@@ -173,27 +174,12 @@ def make_corpus(out_dir: str | Path, cfg: CorpusConfig, workers: int = 1, progre
     todo = [p for p in plans if not shard_path(root, p.scene_id).is_file()]
     t0 = time.perf_counter()
     if todo:
-        run_items(
-            make_object_model,
-            [(str(root), synth.camera, e) for e in used],
-            [f"object {e.obj_id:03d}" for e in used],
-            root,
-            workers,
-            "objects",
-            "obj",
-            progress,
-        )
+        run_synth_items(partial(make_object_model, str(root), synth.camera), used,
+                        lambda e: f"object {e.obj_id:03d}", root, workers, "objects", "obj", progress)
     t1 = time.perf_counter()
-    results = run_items(
-        make_corpus_scene,
-        [(str(root), cfg, synth, library, p) for p in todo],
-        [f"scene {p.scene_id:06d}" for p in todo],
-        root,
-        workers,
-        "corpus scenes",
-        "scene",
-        progress,
-    )
+    results = run_synth_items(partial(make_corpus_scene, str(root), cfg, synth, library), todo,
+                              lambda p: f"scene {p.scene_id:06d}", root, workers, "corpus scenes", "scene",
+                              progress)
     t2 = time.perf_counter()
     views = sum(r["views"] for r in results)
     return {

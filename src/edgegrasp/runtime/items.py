@@ -166,15 +166,15 @@ def _advance(bar, progress: Progress | None, result) -> None:
 
 def _execute(fn, items: Sequence, labels: Sequence[str], workers: int, errors: ItemErrors | None
              ) -> Iterator[tuple[int, Any]]:
-    """``(index, result)`` of every item as it completes."""
-    if not items:
-        return iter(())
-    if workers <= 1:
+    """``(index, result)`` of every item as it completes (a generator: closing it stops the pool)."""
+    if workers <= 1 or not items:
         return _inline(fn, items, labels, errors)
     return _in_pool(fn, items, labels, min(workers, len(items)), errors)
 
 
 def _inline(fn, items: Sequence, labels: Sequence[str], errors: ItemErrors | None) -> Iterator[tuple]:
+    if not items:
+        return  # nothing to build the function for
     call = _build(fn)
     for index, (item, label) in enumerate(zip(items, labels)):
         yield index, _call_item(call, label, item, errors)

@@ -20,14 +20,10 @@ from __future__ import annotations
 
 import json
 import logging
-import multiprocessing
 import os
 import shutil
-import signal
 import time
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from functools import partial
@@ -43,6 +39,7 @@ from edgegrasp.geometry.rotations import invert_transform
 from edgegrasp.labels.antipodal import label_object
 from edgegrasp.labels.collision_labels import scene_collision_labels
 from edgegrasp.labels.eval_points import voxel_average
+from edgegrasp.runtime import ItemError, ItemErrors, Progress, run_items
 from edgegrasp.synth.appearance import (
     PLAIN_TABLE_RGBA,
     apply_image_pipeline,
@@ -578,100 +575,37 @@ def _write_library(
     write_text_atomic(root / LIBRARY_FILE, json.dumps(data, indent=1))
 
 
-class SynthItemError(EdgeGraspError):
+class SynthItemError(ItemError):
     """An object or scene item failed with an unexpected error (or its worker process died); the
     message names the item and where its traceback was written. Finished items are kept: fix the
     cause and rerun the same command to resume."""
 
 
-def _call_item(fn, label: str, root: str, *args):
-    """``fn(*args)``, with an unexpected exception turned into one ``SynthItemError`` line naming the
-    item (the traceback goes to ``.synth/errors/<item>.txt``); named errors pass unchanged."""
-    try:
-        return fn(*args)
-    except EdgeGraspError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - the item's own bug or a library failure: one line
-        import traceback
-
-        where = state_dir(Path(root)) / "errors" / f"{label.split(' (')[0].replace(' ', '_')}.txt"
-        try:
-            write_text_atomic(where, traceback.format_exc())
-            saved = f"traceback in {where}"
-        except OSError:
-            saved = "traceback not saved"
-        raise SynthItemError(f"{label}: {type(exc).__name__}: {exc} ({saved})") from None
+RESUME_HINT = ": finished items are kept, rerun the same command to resume"
+"""The end of the message about a worker process that died."""
 
 
-def _ignore_sigint() -> None:
-    """Worker initialiser: Ctrl-C is the main process's to handle (it stops the workers)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _stop_pool(pool: ProcessPoolExecutor) -> None:
-    """Cancel what has not started and terminate the workers (their items are redone on resume)."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in processes:
-        proc.terminate()
-    for proc in processes:
-        proc.join(timeout=10)
-
-
-def run_items(
-    fn, items: list[tuple], labels: list[str], root: Path, workers: int, desc: str, unit: str, progress: bool
-) -> list[dict]:
-    """Run ``fn(*item)`` for every item, in-process (workers ≤ 1) or in a spawn process pool; tqdm bar
-    (rate, ETA); a failing item's traceback goes to ``root/.synth/errors``. Also ``pretrain.corpus``'s.
+def run_synth_items(
+    fn, items: list, label, root: Path, workers: int, desc: str, unit: str, progress: bool, done=None
+) -> list:
+    """``fn(item)`` for every item (not ``done``) through :func:`edgegrasp.runtime.run_items`, with the
+    data engine's conventions: a tqdm bar (rate, ETA); an unexpected failure is one ``SynthItemError``
+    line naming the item (``label(item)``), its traceback in ``root/.synth/errors``. Also
+    ``pretrain.corpus``'s.
 
     Raises:
         SynthItemError: an item failed unexpectedly, or a worker process died.
-        KeyboardInterrupt: after stopping the workers (no worker prints a traceback).
+        Interrupted: Ctrl-C or SIGTERM, after stopping the workers (no worker prints a traceback).
     """
-    from tqdm import tqdm
-
-    results = []
-    calls = [(fn, label, str(root), *item) for item, label in zip(items, labels)]
-    bar = tqdm(total=len(items), desc=desc, unit=unit, disable=not progress, smoothing=0.1)
-    try:
-        if workers <= 1:
-            for call in calls:
-                results.append(_call_item(*call))
-                bar.update(1)
-        else:
-            results = _run_in_pool(calls, workers, bar)
-    finally:
-        bar.close()
-    return results
-
-
-def _run_in_pool(calls: list[tuple], workers: int, bar) -> list[dict]:
-    results = []
-    pool = ProcessPoolExecutor(
-        workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
+    return run_items(
+        fn,
+        items,
+        workers=workers,
+        label=label,
+        progress=Progress(desc, unit, smoothing=0.1, enabled=progress),
+        done=done,
+        errors=ItemErrors(SynthItemError, state_dir(root) / "errors", RESUME_HINT),
     )
-    try:
-        # workers start with SIGINT ignored (inherited through exec), so a Ctrl-C during their start
-        # cannot print a traceback either
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        try:
-            futures = [pool.submit(_call_item, *call) for call in calls]
-        finally:
-            signal.signal(signal.SIGINT, previous)
-        for fut in as_completed(futures):
-            results.append(fut.result())
-            bar.update(1)
-    except BrokenProcessPool as exc:
-        _stop_pool(pool)
-        raise SynthItemError(
-            f"a worker process died ({exc}; killed, or out of memory?): finished items are kept, rerun "
-            "the same command to resume"
-        ) from None
-    except BaseException:
-        _stop_pool(pool)
-        raise
-    pool.shutdown()
-    return results
 
 
 STALE_TMP_SUFFIXES = (".tmp", VHACD_TMP_SUFFIX, VHACD_TMP_SUFFIX + ".log")
@@ -787,40 +721,27 @@ def _run_claimed(
     plans = plan_scenes(config, library)
     warnings = _split_warnings(config)
     writer.write_splits({name: list(r) for name, r in config.scenes.split_ranges().items() if len(r)})
-    if scene_range is not None:
-        a, b = scene_range
-        plans = [p for p in plans if a <= p.scene_id < b]
-        needed = sorted({i for p in plans for i in p.object_ids})
-    else:
-        needed = [e.obj_id for e in library]
+    plans, needed = _shard(plans, library, scene_range)
     by_id = {e.obj_id: e for e in library}
 
     t0 = time.perf_counter()
-    todo_obj = [i for i in needed if not object_complete(writer, i)]
-    obj_results = run_items(
-        make_object,
-        [(str(root), config.camera, config, by_id[i]) for i in todo_obj],
-        [f"object {i:03d} ({by_id[i].source.name})" for i in todo_obj],
-        root,
-        workers,
-        "objects",
-        "obj",
-        progress,
+    obj_results = run_synth_items(
+        partial(make_object, str(root), config.camera, config),
+        [by_id[i] for i in needed],
+        lambda e: f"object {e.obj_id:03d} ({e.source.name})",
+        root, workers, "objects", "obj", progress,
+        done=lambda e: object_complete(writer, e.obj_id),
     )
     t1 = time.perf_counter()
-    todo_scenes = [p for p in plans if not scene_marker(root, p.scene_id).is_file()]
     restored = restore_missing_fixtures(root, writer, config, plans)
     if restored:
         log.info("fixtures.json restored for %d finished scene(s) made before it was written", restored)
-    scene_results = run_items(
-        make_scene,
-        [(str(root), config.camera, config, library, p) for p in todo_scenes],
-        [f"scene {p.scene_id:04d}" for p in todo_scenes],
-        root,
-        workers,
-        "scenes",
-        "scene",
-        progress,
+    scene_results = run_synth_items(
+        partial(make_scene, str(root), config.camera, config, library),
+        plans,
+        lambda p: f"scene {p.scene_id:04d}",
+        root, workers, "scenes", "scene", progress,
+        done=lambda p: scene_marker(root, p.scene_id).is_file(),
     )
     t2 = time.perf_counter()
     _append_timings(root, obj_results, scene_results, t1 - t0, t2 - t1, workers)
@@ -829,14 +750,25 @@ def _run_claimed(
         log.warning("%s", w)
     return SynthSummary(
         len(obj_results),
-        len(needed) - len(todo_obj),
+        len(needed) - len(obj_results),
         len(scene_results),
-        len(plans) - len(todo_scenes),
+        len(plans) - len(scene_results),
         t1 - t0,
         t2 - t1,
         tuple(meshes),
         tuple(warnings),
     )
+
+
+def _shard(plans: list[ScenePlan], library: list[LibraryEntry], scene_range: tuple[int, int] | None
+           ) -> tuple[list[ScenePlan], list[int]]:
+    """The plans of ``scene_range`` (all without one) and the object ids they need (every library
+    object without a range)."""
+    if scene_range is None:
+        return plans, [e.obj_id for e in library]
+    a, b = scene_range
+    plans = [p for p in plans if a <= p.scene_id < b]
+    return plans, sorted({i for p in plans for i in p.object_ids})
 
 
 def _check_scene_range(config: SynthConfig, scene_range: tuple[int, int] | None) -> None:
