@@ -7,25 +7,23 @@ or the XML annotation with ``pose_source="xml"``) is a :class:`MissingFramesErro
 ``allow_missing`` is given, in which case it is left out of the AP and listed in the report. A frame
 whose dump file is missing scores zero (with a warning), a malformed file raises :class:`DumpError`
 naming it.
-Frames run in a process pool with ``workers > 1``; each process builds an object's model points and
-ray caster once.
+Frames run in a process pool with ``workers > 1`` (``edgegrasp.runtime.run_items``); each process
+builds an object's model points and ray caster once.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import json
 import logging
-import multiprocessing
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 import trimesh
-from tqdm import tqdm
 
 from edgegrasp.data.graspnet import GraspNetDataset, dump_path
 from edgegrasp.data.images import read_label
@@ -36,6 +34,7 @@ from edgegrasp.eval.force_closure import NORMAL_METHOD, ContactFinder, NormalMet
 from edgegrasp.eval.model_points import TableGrid, voxel_sample_points
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL, EvalProtocol
 from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.runtime import PerProcess, Progress, run_items
 from edgegrasp.utils.atomic import atomic_write, write_text_atomic
 from edgegrasp.utils.caches import InstanceCaches
 from edgegrasp.utils.outputs import output_errors
@@ -369,18 +368,12 @@ class FrameEvaluator:
         return edge_grasp_mask(grasps.translations, intrinsics, label, self.settings.edge_px)
 
 
-# ---------------------------------------------------------------------------------------------- pool
-_WORKER: FrameEvaluator | None = None
-
-
-def _init_worker(root: str, camera: str, dump_root: str, settings: EvalSettings) -> None:
-    global _WORKER
-    _WORKER = FrameEvaluator(GraspNetDataset(root, camera), dump_root, settings)
-
-
-def _run_in_worker(scene_id: int, ann_id: int) -> FrameResult:
-    assert _WORKER is not None, "worker not initialised"
-    return _WORKER(scene_id, ann_id)
+def frame_evaluator(dataset: GraspNetDataset, dump_root: str | Path, settings: EvalSettings
+                    ) -> Callable[[tuple[int, int]], FrameResult]:
+    """One process's evaluator of ``(scene_id, ann_id)`` frames (``runtime.PerProcess``: each worker
+    builds an object's model points and ray caster once)."""
+    evaluator = FrameEvaluator(dataset, dump_root, settings)
+    return lambda frame: evaluator(*frame)
 
 
 def ground_truth_path(dataset: GraspNetDataset, scene_id: int, ann_id: int, pose_source: PoseSource) -> Path:
@@ -480,11 +473,39 @@ def evaluate_dump(
     dump_root = Path(dump_root)
     if not dump_root.is_dir():
         raise DatasetError(f"dump folder not found: {dump_root}")
+    tasks, expected, missing = _frames_to_score(dataset, split, scene_ids, settings.pose_source,
+                                                allow_missing)
+    frames = run_items(
+        PerProcess(partial(frame_evaluator, dataset, dump_root, settings)),
+        tasks,
+        workers=workers,
+        label=lambda t: f"scene {t[0]} frame {t[1]}",
+        progress=Progress(f"eval {split}", "frame", postfix=lambda r: {"AP": f"{r.ap:.1f}"},
+                          enabled=progress),
+    )
+    return EvalReport(
+        dataset=str(dataset.root),
+        dump=str(dump_root),
+        camera=dataset.camera,
+        split=split,
+        settings=settings,
+        frames=tuple(frames),
+        splits=dataset.splits(),
+        expected=expected,
+        missing_ground_truth=tuple(missing),
+    )
+
+
+def _frames_to_score(dataset: GraspNetDataset, split: str, scene_ids: Sequence[int] | None,
+                     pose_source: PoseSource, allow_missing: bool
+                     ) -> tuple[list[tuple[int, int]], dict[int, int], list[tuple[int, int]]]:
+    """:func:`frame_inventory` of the scenes to evaluate, refused when frames lack their ground truth
+    (unless ``allow_missing``: a warning) or no frame is left; ``(present, expected, missing)``."""
     scenes = _scenes_to_evaluate(dataset, split, scene_ids)
-    tasks, expected, missing = frame_inventory(dataset, scenes, settings.pose_source)
+    tasks, expected, missing = frame_inventory(dataset, scenes, pose_source)
     total = sum(expected.values())
     if missing:
-        what = "meta/NNNN.mat" if settings.pose_source == "meta" else "annotations/NNNN.xml"
+        what = "meta/NNNN.mat" if pose_source == "meta" else "annotations/NNNN.xml"
         text = (f"{dataset.root}: {len(missing)} of the {total} frames of split {split!r} have no ground "
                 f"truth ({what}) on disk: {_describe_missing(missing, expected)}")
         if not allow_missing:
@@ -496,41 +517,7 @@ def evaluate_dump(
     if not tasks:
         raise MissingFramesError(f"{dataset.root}: split {split!r} has no frame with ground truth to "
                                  f"evaluate ({total} expected)")
-    bar = tqdm(total=len(tasks), unit="frame", desc=f"eval {split}", disable=not progress)
-    results: dict[tuple[int, int], FrameResult] = {}
-    try:
-        if workers <= 1:
-            evaluator = FrameEvaluator(dataset, dump_root, settings)
-            for task in tasks:
-                results[task] = evaluator(*task)
-                bar.update()
-                bar.set_postfix(AP=f"{results[task].ap:.1f}")
-        else:
-            context = multiprocessing.get_context("spawn")  # no fork: safe with threads and BLAS pools
-            init = (str(dataset.root), dataset.camera, str(dump_root), settings)
-            pool_args = {"mp_context": context, "initializer": _init_worker, "initargs": init}
-            with cf.ProcessPoolExecutor(workers, **pool_args) as pool:
-                futures = {pool.submit(_run_in_worker, *task): task for task in tasks}
-                try:
-                    for future in cf.as_completed(futures):
-                        results[futures[future]] = future.result()
-                        bar.update()
-                except BaseException:
-                    pool.shutdown(wait=False, cancel_futures=True)  # a malformed dump stops the run
-                    raise
-    finally:
-        bar.close()
-    return EvalReport(
-        dataset=str(dataset.root),
-        dump=str(dump_root),
-        camera=dataset.camera,
-        split=split,
-        settings=settings,
-        frames=tuple(results[t] for t in tasks),
-        splits=dataset.splits(),
-        expected=expected,
-        missing_ground_truth=tuple(missing),
-    )
+    return tasks, expected, missing
 
 
 def format_table(report: EvalReport) -> str:

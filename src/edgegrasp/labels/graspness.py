@@ -21,18 +21,15 @@ view with ``0 < μ ≤ 0.6`` and no collision, min-max normalised over the 300 v
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import io
 import logging
-import multiprocessing
 from collections import OrderedDict
-from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
-from tqdm import tqdm
 
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.data.layout import frame_name, scene_name
@@ -40,6 +37,7 @@ from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.camera import depth_to_points
 from edgegrasp.geometry.rotations import apply_transform
 from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
+from edgegrasp.runtime import Progress, run_items
 from edgegrasp.utils.atomic import write_bytes_atomic
 from edgegrasp.utils.npy import NPY_READ_ERRORS, read_npy
 
@@ -320,25 +318,18 @@ class GraspnessJobResult:
     skipped: int
 
 
-def _scene_job(
-    root: str, camera: str, scene_id: int, overwrite: bool, on_frame: Callable[[], None] | None = None
-) -> GraspnessJobResult:
+def _scene_job(root: str, camera: str, overwrite: bool, scene_id: int) -> GraspnessJobResult:
     """Write the missing graspness maps of one scene (labels read once); frames already done are skipped."""
     dataset = GraspNetDataset(root, camera, label_cache_size=1, collision_cache_size=1)
     frames = dataset.ann_ids(scene_id)
     todo = [a for a in frames if overwrite or not _cached(graspness_path(root, scene_id, camera, a))]
     skipped = len(frames) - len(todo)
-    if on_frame is not None:
-        for _ in range(skipped):
-            on_frame()
     if not todo:
         return GraspnessJobResult(0, skipped)
     scene = scene_graspness(dataset, scene_id)
     for ann_id in todo:
         graspness = compute_point_graspness_map(dataset, scene_id, ann_id, scene)
         write_graspness_map(graspness_path(root, scene_id, camera, ann_id), graspness)
-        if on_frame is not None:
-            on_frame()
     return GraspnessJobResult(len(todo), skipped)
 
 
@@ -349,7 +340,8 @@ def generate_graspness(
     overwrite: bool = False,
     progress: bool = True,
 ) -> GraspnessJobResult:
-    """Cache the point graspness of every frame of ``scene_ids`` (a tqdm bar over frames).
+    """Cache the point graspness of every frame of ``scene_ids`` (a tqdm bar over frames, a step per
+    scene done).
 
     Args:
         dataset: the dataset (its root receives ``graspness/``).
@@ -362,18 +354,7 @@ def generate_graspness(
     """
     root, camera = str(dataset.root), dataset.camera
     total = sum(len(dataset.ann_ids(s)) for s in scene_ids)
-    written = skipped = 0
-    with tqdm(total=total, unit="frame", desc="graspness", disable=not progress) as bar:
-        if workers <= 1:
-            for scene_id in scene_ids:
-                r = _scene_job(root, camera, scene_id, overwrite, on_frame=bar.update)
-                written, skipped = written + r.written, skipped + r.skipped
-        else:
-            context = multiprocessing.get_context("spawn")
-            with cf.ProcessPoolExecutor(workers, mp_context=context) as pool:
-                futures = {pool.submit(_scene_job, root, camera, s, overwrite): s for s in scene_ids}
-                for future in cf.as_completed(futures):
-                    r = future.result()
-                    written, skipped = written + r.written, skipped + r.skipped
-                    bar.update(r.written + r.skipped)
-    return GraspnessJobResult(written, skipped)
+    bar = Progress("graspness", "frame", total=total, steps=lambda r: r.written + r.skipped, enabled=progress)
+    results = run_items(partial(_scene_job, root, camera, overwrite), scene_ids, workers=workers,
+                        label=lambda s: f"scene {s}", progress=bar)
+    return GraspnessJobResult(sum(r.written for r in results), sum(r.skipped for r in results))

@@ -23,10 +23,10 @@ import shutil
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from edgegrasp.data.frame import RGBDFrame
 from edgegrasp.data.graspnet import GraspNetDataset, dump_path
@@ -35,6 +35,7 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.checkpoint import CODE_VERSION_KEY
 from edgegrasp.predict.config import grasp_settings
 from edgegrasp.predict.predictor import GraspPredictor
+from edgegrasp.runtime import Progress, run_items
 from edgegrasp.utils.atomic import write_text_atomic
 from edgegrasp.utils.jsonfile import read_json
 from edgegrasp.utils.outputs import check_output_dir, output_errors
@@ -278,26 +279,30 @@ def dump_split(
     scenes = list(scene_ids) if scene_ids is not None else dataset.scene_ids(split)
     tasks = [(s, a) for s in scenes for a in dataset.ann_ids(s)]
     todo = [t for t in tasks if overwrite or not dump_path(root, t[0], dataset.camera, t[1]).is_file()]
-    skipped, empty = len(tasks) - len(todo), 0
-    if skipped:
-        log.info("%d of %d frames already dumped in %s; resuming", skipped, len(tasks), root)
-    bar = tqdm(total=len(todo), unit="frame", desc=f"dump {split}", disable=not progress)
-    try:
-        for start in range(0, len(todo), batch_size):
-            batch = todo[start:start + batch_size]
-            frames = {t: _frame_with_workspace(dataset, *t, use_workspace) for t in batch}
-            results = {t: GraspSet.empty() for t in batch}
-            ready = [t for t in batch if frames[t].valid_mask().any()]
-            for t in sorted(set(batch) - set(ready)):
-                log.warning("scene %d frame %d: empty workspace; writing no grasps", *t)
-            if ready:
-                results.update(zip(ready, predictor.predict_frames([frames[t] for t in ready])))
-            for t in batch:
-                path = dump_path(root, t[0], dataset.camera, t[1])
-                with output_errors(path):
-                    results[t].save_npy(path)
-                empty += len(results[t]) == 0
-            bar.update(len(batch))
-    finally:
-        bar.close()
-    return DumpSummary(written=len(todo), skipped=skipped, empty=empty, root=root)
+    if len(todo) < len(tasks):
+        log.info("%d of %d frames already dumped in %s; resuming", len(tasks) - len(todo), len(tasks), root)
+    empty = run_items(
+        partial(_dump_batch, predictor, dataset, root, use_workspace),
+        [todo[start:start + batch_size] for start in range(0, len(todo), batch_size)],
+        label=lambda batch: f"scene {batch[0][0]} frame {batch[0][1]}",
+        progress=Progress(f"dump {split}", "frame", total=len(todo), steps=len, enabled=progress),
+    )
+    return DumpSummary(written=len(todo), skipped=len(tasks) - len(todo), empty=sum(map(sum, empty)),
+                       root=root)
+
+
+def _dump_batch(predictor: GraspPredictor, dataset: GraspNetDataset, root: Path, use_workspace: bool,
+                batch: list[tuple[int, int]]) -> list[bool]:
+    """Predict and write one batch of ``(scene_id, ann_id)`` frames; which of them got no grasp."""
+    frames = {t: _frame_with_workspace(dataset, *t, use_workspace) for t in batch}
+    results = {t: GraspSet.empty() for t in batch}
+    ready = [t for t in batch if frames[t].valid_mask().any()]
+    for t in sorted(set(batch) - set(ready)):
+        log.warning("scene %d frame %d: empty workspace; writing no grasps", *t)
+    if ready:
+        results.update(zip(ready, predictor.predict_frames([frames[t] for t in ready])))
+    for t in batch:
+        path = dump_path(root, t[0], dataset.camera, t[1])
+        with output_errors(path):
+            results[t].save_npy(path)
+    return [len(results[t]) == 0 for t in batch]
