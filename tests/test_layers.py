@@ -15,7 +15,8 @@ CLI_NAME = re.compile(r"edgegrasp\.cli(?![A-Za-z0-9_])")
 """``edgegrasp.cli`` or ``edgegrasp.cli.main``, not ``edgegrasp.client``."""
 PREDICT = "edgegrasp.predict"
 """The Predict layer: one package (frame → grasps → files)."""
-BELOW_PREDICT = ("models", "grasp", "geometry", "data", "labels", "eval", "synth", "utils", "errors.py")
+BELOW_PREDICT = ("models", "grasp", "geometry", "data", "labels", "eval", "synth", "runtime", "utils",
+                 "errors.py")
 """Parts of the package that prediction builds on, so that none of them may import it."""
 OLD_PREDICT_MODULES = ("predictor.py", "predictor_config.py", "prediction_outputs.py", "dump.py", "demo.py")
 """The root modules that became ``edgegrasp/predict/``."""
@@ -76,3 +77,36 @@ def test_predict_is_one_package():
     assert (PACKAGE / "predict" / "__init__.py").is_file()
     assert not [name for name in OLD_PREDICT_MODULES if (PACKAGE / name).exists()]
     assert not (PACKAGE / "cli" / "watch.py").exists()  # the watch loop is prediction: predict/watch.py
+
+
+RUNTIME_MAY_IMPORT = ("edgegrasp.errors", "edgegrasp.utils", "edgegrasp.runtime")
+"""The runtime layer (work items, pools, signals) sits on the base only."""
+
+
+def _package_imports(path: Path) -> set[str]:
+    return {n for n in _imports(path) if n == "edgegrasp" or n.startswith("edgegrasp.")}
+
+
+def test_runtime_is_a_low_layer():
+    """``edgegrasp/runtime/`` is used by every job (synth, graspness, eval, dump, train, study) and
+    imports nothing of the package but ``errors`` and ``utils``; the base does not import it."""
+    offenders = {
+        str(p.relative_to(PACKAGE)): sorted(n for n in _package_imports(p)
+                                            if not n.startswith(RUNTIME_MAY_IMPORT))
+        for p in sorted((PACKAGE / "runtime").rglob("*.py"))
+    }
+    assert (PACKAGE / "runtime" / "items.py").is_file() and (PACKAGE / "runtime" / "signals.py").is_file()
+    assert not {k: v for k, v in offenders.items() if v}
+    base = [PACKAGE / "errors.py", *sorted((PACKAGE / "utils").rglob("*.py"))]
+    assert not [str(p) for p in base if any(n.startswith("edgegrasp.runtime") for n in _imports(p))]
+
+
+def test_no_job_writes_its_own_process_pool_or_signal_handler():
+    """Process pools and SIGINT / SIGTERM handlers live in ``edgegrasp.runtime`` only."""
+    pools = re.compile(r"ProcessPoolExecutor|multiprocessing\.Pool\(|signal\.signal\(")
+    offenders = [
+        str(p.relative_to(PACKAGE))
+        for p in PACKAGE.rglob("*.py")
+        if "runtime" not in p.relative_to(PACKAGE).parts and pools.search(p.read_text(encoding="utf-8"))
+    ]
+    assert not offenders

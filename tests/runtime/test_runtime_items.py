@@ -138,3 +138,20 @@ def test_no_items_build_nothing():
     for workers in (1, 2):
         assert run_items(PerProcess(factory), [], workers=workers) == []
         assert run_items(square, range(3), workers=workers, done=lambda x: True) == []
+
+
+def test_stop_on_signals_leaves_an_enclosing_stop_in_charge():
+    from edgegrasp.runtime import StopSignals, stop_on_signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with stop_on_signals("outer"):
+        outer = signal.getsignal(signal.SIGTERM)
+        with stop_on_signals("inner"):
+            assert signal.getsignal(signal.SIGTERM) is outer
+        with pytest.raises(Interrupted, match="^outer stopped by SIGTERM$") as stopped:
+            run_items(lambda x: os.kill(os.getpid(), signal.SIGTERM) or time.sleep(1), [1])
+        assert stopped.value.exit_code == 143
+    assert signal.getsignal(signal.SIGTERM) is before
+    with StopSignals() as stop:
+        with stop_on_signals():
+            assert getattr(signal.getsignal(signal.SIGTERM), "__self__", None) is stop

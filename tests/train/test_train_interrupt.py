@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from edgegrasp.cli.main import main
-from edgegrasp.train import interrupt
+from edgegrasp.runtime import signals
 from edgegrasp.train.config import load_train_config
 from edgegrasp.train.interrupt import TrainingInterrupted
 from edgegrasp.train.run import fit, resolve_run_config
@@ -147,7 +147,7 @@ def test_cli_exit_code_after_sigterm_and_no_traceback(box_dataset, tmp_path, mon
 
 
 def test_a_second_signal_stops_at_once_without_saving(box_dataset, tmp_path, monkeypatch):
-    monkeypatch.setattr(interrupt, "DUPLICATE_WINDOW_S", -1.0)  # every repeat counts as a second press
+    monkeypatch.setattr(signals, "DUPLICATE_WINDOW_S", -1.0)  # every repeat counts as a second press
     _signal_at_forward(monkeypatch, signal.SIGINT, 1, times=2)
     with pytest.raises(TrainingInterrupted) as stopped:
         fit(load_train_config("tiny", FAST), box_dataset, tmp_path / "run", progress=False)

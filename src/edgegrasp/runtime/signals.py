@@ -88,12 +88,11 @@ def stop_on_signals(what: str | None = None) -> Iterator[None]:
     """Within the block, SIGTERM raises :class:`Interrupted` (message ``"<what> stopped by SIGTERM"``)
     as Ctrl-C raises ``KeyboardInterrupt``.
 
-    Only in the main thread (Python delivers signals there only), and only where SIGTERM has its default
-    action: a handler someone installed (training's :class:`StopSignals`) is left to do its job. The
+    Only in the main thread (Python delivers signals there only), and not inside a block that stops on
+    SIGTERM already (an enclosing one, training's :class:`StopSignals`): that handler does its job. The
     previous handler comes back on exit.
     """
-    if (threading.current_thread() is not threading.main_thread()
-            or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL):
+    if threading.current_thread() is not threading.main_thread() or _stops(signal.getsignal(signal.SIGTERM)):
         yield
         return
 
@@ -101,11 +100,24 @@ def stop_on_signals(what: str | None = None) -> Iterator[None]:
         _received.append(signum)
         raise Interrupted(signum, f"{what} stopped by {signal_name(signum)}" if what else None)
 
+    _STOP_HANDLERS.add(handler)
+
     previous = signal.signal(signal.SIGTERM, handler)
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+        _STOP_HANDLERS.discard(handler)
+
+
+_STOP_HANDLERS: set = set()
+"""The handlers of the :func:`stop_on_signals` blocks open now."""
+
+
+def _stops(handler: object) -> bool:
+    """Whether ``handler`` stops a run already: an enclosing :func:`stop_on_signals` block's, or a
+    :class:`StopSignals`' (training, whose stop must record its signal)."""
+    return handler in _STOP_HANDLERS or isinstance(getattr(handler, "__self__", None), StopSignals)
 
 
 def ignore_sigint() -> None:

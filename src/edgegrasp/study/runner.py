@@ -20,11 +20,7 @@ written atomically. Rerunning a finished study runs nothing and rewrites the sam
 from __future__ import annotations
 
 import json
-import signal
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +29,7 @@ from tqdm import tqdm
 from edgegrasp.errors import InputError
 from edgegrasp.eval.runner import EvalSettings as ScoringSettings
 from edgegrasp.models.checkpoint import read_checkpoint
+from edgegrasp.runtime.signals import stop_on_signals
 from edgegrasp.study.config import StudyConfig, check_dataset
 from edgegrasp.study.stages import DumpStage, EvalStage, Launcher, Stage, TrainStage, child_process_launcher
 from edgegrasp.study.state import RunState, StudyError, StudyPaths
@@ -164,25 +161,6 @@ class StudyRunner:
         self.ran.append(f"{what} {name}")
 
 
-@contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM (a scheduler's or a session's stop) raises ``KeyboardInterrupt`` in this
-    process as Ctrl-C does, so that the stage in progress stops its child and records the time it spent
-    (Python's default SIGTERM ends the process without running ``finally``). Main thread only."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt("study stopped by SIGTERM")
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def _valid_json(path: Path) -> bool:
     if not path.is_file():
         return False
@@ -225,7 +203,9 @@ def run_study(
     check_study_dir(cfg, root)
     runner = StudyRunner(cfg, StudyPaths(root), launcher)
     bar = tqdm(total=stage_count(cfg), unit="stage", desc="study", disable=not progress)
-    with bar, sigterm_as_interrupt():
+    # SIGTERM (a scheduler's or a session's stop) raises in this process as Ctrl-C does, so that the
+    # stage in progress stops its child and records the time it spent
+    with bar, stop_on_signals("study"):
         for variant, seed, name in cfg.run_names():
             state = RunState.load(runner.paths.state(name))
             bar.set_postfix_str(f"train {name}")
