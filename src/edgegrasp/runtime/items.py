@@ -76,7 +76,7 @@ class Progress:
         desc, unit: the bar's label and unit.
         total: its length (default: the items to run).
         steps: bar steps a result is worth (default 1 per item), e.g. the frames a scene held.
-        postfix: the bar's postfix after a result (``{"AP": "41.2"}``), or None.
+        postfix: the bar's postfix after a result (``{"AP": "41.2"}`` or a string), or None.
         smoothing: tqdm's rate smoothing.
         enabled: False shows nothing.
     """
@@ -85,7 +85,7 @@ class Progress:
     unit: str = "it"
     total: int | None = None
     steps: Callable[[Any], int] | None = None
-    postfix: Callable[[Any], dict] | None = None
+    postfix: Callable[[Any], dict | str] | None = None
     smoothing: float = 0.3
     enabled: bool = True
 
@@ -161,7 +161,11 @@ def _advance(bar, progress: Progress | None, result) -> None:
         return
     bar.update(1 if progress.steps is None else progress.steps(result))
     if progress.postfix is not None:
-        bar.set_postfix(progress.postfix(result))
+        postfix = progress.postfix(result)
+        if isinstance(postfix, str):
+            bar.set_postfix_str(postfix)
+        else:
+            bar.set_postfix(postfix)
 
 
 def _execute(fn, items: Sequence, labels: Sequence[str], workers: int, errors: ItemErrors | None

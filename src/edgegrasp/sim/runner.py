@@ -17,6 +17,7 @@ import numpy as np
 
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError, InputError
+from edgegrasp.runtime import Progress, run_items
 from edgegrasp.sim.episode import EpisodeConfig, EpisodeResult, image_path, run_episode
 from edgegrasp.sim.errors import MissingModelsError, TargetNotInSceneError
 from edgegrasp.sim.predictors import Predictor
@@ -217,18 +218,19 @@ def _run_scenes(
 
     out.mkdir(parents=True, exist_ok=True)
     _check_settings(out, settings.record())
-    results = []
-    scenes = tqdm(settings.scene_ids, desc="scenes", unit="scene", disable=not settings.progress)
-    for scene_id in scenes:
+
+    def scene(scene_id: int) -> EpisodeResult:  # a finished scene is read back, not rerun
         path = scene_file(out, scene_id)
         if path.is_file():
-            results.append(EpisodeResult.from_dict(json.loads(path.read_text())))
-            continue
+            return EpisodeResult.from_dict(json.loads(path.read_text()))
         with tqdm(
             desc=f"scene {scene_id} attempts", unit="attempt", leave=False, disable=not settings.progress
         ) as bar:
-            results.append(run_scene(settings, dataset, predictor, scene_id, targets.get(scene_id), bar))
-        scenes.set_postfix_str(f"SR {results[-1].success_rate:.0%} CR {results[-1].completion_rate:.0%}")
+            return run_scene(settings, dataset, predictor, scene_id, targets.get(scene_id), bar)
+
+    results = run_items(scene, settings.scene_ids, label=lambda s: f"scene {s}", progress=Progress(
+        "scenes", "scene", postfix=lambda r: f"SR {r.success_rate:.0%} CR {r.completion_rate:.0%}",
+        enabled=settings.progress))
     header = {
         "predictor": settings.predictor.get("name", "?"),
         "mode": "clutter" if settings.order is None else "ordered",
