@@ -37,7 +37,7 @@ from edgegrasp.sim.gripper import GraspOutcome, SimGrasp, SimGripper, SimGripper
 from edgegrasp.synth.depth_noise import DepthNoiseConfig, add_depth_noise
 from edgegrasp.synth.fixtures import SceneFixtures, read_scene_fixtures
 from edgegrasp.synth.render import RenderLook, SceneRenderer
-from edgegrasp.synth.scene import PhysicsConfig, PhysicsObject, add_static_box, add_table, connect
+from edgegrasp.synth.scene import PhysicsConfig, PhysicsObject, add_dynamic_body, open_world
 from edgegrasp.synth.vhacd import PhysicsShapeError, run_vhacd
 
 log = logging.getLogger(__name__)
@@ -232,12 +232,6 @@ def _centre_of_mass(path: Path) -> np.ndarray:
     return np.asarray(mesh.center_mass if mesh.is_volume else mesh.centroid, np.float64)
 
 
-def _quat(rotation: np.ndarray) -> list[float]:
-    from scipy.spatial.transform import Rotation
-
-    return [float(v) for v in Rotation.from_matrix(rotation).as_quat()]
-
-
 class SimWorld:
     """One scene in a pybullet client: table, objects, gripper; observe, execute, remove.
 
@@ -250,17 +244,12 @@ class SimWorld:
     def __init__(self, spec: SceneSpec, config: WorldConfig, cache_dir: Path) -> None:
         self.spec = spec
         self.config = config
-        self.client = connect()
-        c = self.client
-        c.setGravity(0, 0, -9.81)
-        c.setTimeStep(config.physics.time_step)
-        self.table = add_table(c)
-        c.changeDynamics(self.table, -1, lateralFriction=config.physics.lateral_friction)
-        self.fixture_bodies: dict[int, str] = {}  # body -> "bin_wall 0", ...: static obstacles
         boxes = spec.fixtures.boxes if spec.fixtures is not None else ()
-        for k, box in enumerate(boxes):
-            body = add_static_box(c, box.half_extents, box.pose, config.physics)
-            self.fixture_bodies[body] = f"{box.kind} {k}"
+        self.client, self.table, box_bodies = open_world(config.physics, boxes, table_friction=True)
+        c = self.client
+        self.fixture_bodies: dict[int, str] = {  # body -> "bin_wall 0", ...: static obstacles
+            body: f"{box.kind} {k}" for k, (box, body) in enumerate(zip(boxes, box_bodies))
+        }
         self._com: dict[int, np.ndarray] = {}
         self._surface: dict[int, np.ndarray] = {}  # object id -> (S, 3) model-frame surface samples
         self.bodies: dict[int, int] = {}
@@ -282,21 +271,7 @@ class SimWorld:
             fileName=str(collision_file(self.spec, obj_id, cache_dir, self.config.vhacd_resolution)),
         )
         pose = self.spec.poses[obj_id] @ make_transform(np.eye(3), com)  # world pose of the COM frame
-        body = c.createMultiBody(
-            baseMass=cfg.object_mass,
-            baseCollisionShapeIndex=shape,
-            baseInertialFramePosition=[float(v) for v in com],
-            basePosition=[float(v) for v in pose[:3, 3]],
-            baseOrientation=_quat(pose[:3, :3]),
-        )
-        c.changeDynamics(
-            body,
-            -1,
-            lateralFriction=cfg.lateral_friction,
-            rollingFriction=cfg.rolling_friction,
-            spinningFriction=cfg.spinning_friction,
-        )
-        return body
+        return add_dynamic_body(c, cfg, shape, pose, com=com, damping=False)
 
     def close(self) -> None:
         self.gripper.close()

@@ -158,25 +158,56 @@ def add_object(client, obj: PhysicsObject, config: PhysicsConfig, pose: np.ndarr
         collisionFramePosition=list(obj.collision_offset),
     )
     vis = client.createVisualShape(pybullet.GEOM_MESH, fileName=obj.visual_file, rgbaColor=list(obj.rgba))
-    pos, quat = _pose_to_pybullet(np.eye(4) if pose is None else pose)
+    return add_dynamic_body(client, config, col, np.eye(4) if pose is None else pose, visual=vis)
+
+
+def add_dynamic_body(client, config: PhysicsConfig, collision: int, pose: np.ndarray, *,
+                     visual: int | None = None, com=None, damping: bool = True) -> int:
+    """A movable body of ``config.object_mass`` at ``pose`` (of its frame) with the objects' friction
+    and, with ``damping``, the data engine's velocity damping and collision margin; its body id.
+    ``com``: the centre of mass in the body frame (default its origin). synth's objects and
+    simgrasp's (which are not damped) both are made here."""
+    pos, quat = _pose_to_pybullet(pose)
+    shapes = {} if visual is None else {"baseVisualShapeIndex": visual}
+    if com is not None:
+        shapes["baseInertialFramePosition"] = [float(v) for v in com]
     body = client.createMultiBody(
-        baseMass=config.object_mass,
-        baseCollisionShapeIndex=col,
-        baseVisualShapeIndex=vis,
-        basePosition=pos,
+        baseMass=config.object_mass, baseCollisionShapeIndex=collision, **shapes, basePosition=pos,
         baseOrientation=quat,
     )
+    damped = {} if not damping else {
+        "angularDamping": config.angular_damping,
+        "linearDamping": config.linear_damping,
+        "collisionMargin": config.collision_margin,
+    }
     client.changeDynamics(
         body,
         -1,
         lateralFriction=config.lateral_friction,
         rollingFriction=config.rolling_friction,
         spinningFriction=config.spinning_friction,
-        angularDamping=config.angular_damping,
-        linearDamping=config.linear_damping,
-        collisionMargin=config.collision_margin,
+        **damped,
     )
     return body
+
+
+def open_world(config: PhysicsConfig, static_boxes: tuple = (), table_friction: bool = False
+               ) -> tuple[object, int, list[int]]:
+    """A new client with gravity, ``config.time_step``, the table (with the objects' friction when
+    ``table_friction``) and the static boxes (fixtures: ``half_extents``, ``pose``): the world that synth
+    drops objects into and simgrasp grasps in. Returns ``(client, table body, box bodies)``."""
+    client = connect()
+    try:
+        client.setGravity(0, 0, -9.81)
+        client.setTimeStep(config.time_step)
+        table = add_table(client)
+        if table_friction:
+            client.changeDynamics(table, -1, lateralFriction=config.lateral_friction)
+        boxes = [add_static_box(client, box.half_extents, box.pose, config) for box in static_boxes]
+    except BaseException:
+        client.disconnect()
+        raise
+    return client, table, boxes
 
 
 def add_static_box(client, half_extents, pose: np.ndarray, config: PhysicsConfig) -> int:
@@ -212,13 +243,8 @@ def drop_and_settle(
     if not objects:
         raise InputError("drop_and_settle: no objects")
     rng = np.random.default_rng(seed)
-    client = connect()
+    client, _, _ = open_world(config, static_boxes)
     try:
-        client.setGravity(0, 0, -9.81)
-        client.setTimeStep(config.time_step)
-        add_table(client)
-        for box in static_boxes:
-            add_static_box(client, box.half_extents, box.pose, config)
         rotations = random_rotations(len(objects), rng)
         xy = rng.uniform(-config.drop_half_extent, config.drop_half_extent, size=(len(objects), 2))
         z = config.drop_base_height + config.drop_height_step * np.arange(len(objects))
