@@ -427,3 +427,19 @@ def test_a_user_mesh_with_too_many_faces_is_skipped_before_any_repair(tmp_path, 
     monkeypatch.setattr(objects, "repair_open_pieces", no_repair)
     with pytest.raises(SkippedObject, match=r"scan .*1,279 faces, more than the 1,000 .*simplify it"):
         clean_mesh(_user(tmp_path / "scan.ply"))
+
+
+def test_sigterm_is_the_interrupted_line_and_exit_143(tmp_path, capfd, monkeypatch):
+    """A scheduler's SIGTERM stops a run as Ctrl-C does (runtime.Interrupted), with its own exit code."""
+    import edgegrasp.synth.pipeline as pipeline
+    from edgegrasp.runtime import Interrupted
+
+    def stopped(*args, **kwargs):
+        raise Interrupted(signal.SIGTERM)
+
+    monkeypatch.setattr(pipeline, "run_synth", stopped)
+    assert main(["synth", str(tmp_path / "ds"), *FAST]) == 143
+    err = capfd.readouterr().err
+    assert "interrupted" in err and "rerun the same command" in err and "Traceback" not in err
+    monkeypatch.setattr(pipeline, "run_synth", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
+    assert main(["synth", str(tmp_path / "ds"), *FAST]) == 130  # a plain Ctrl-C, as before
