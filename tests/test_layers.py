@@ -101,9 +101,9 @@ def test_runtime_is_a_low_layer():
     assert not [str(p) for p in base if any(n.startswith("edgegrasp.runtime") for n in _imports(p))]
 
 
-def test_no_job_writes_its_own_process_pool_or_signal_handler():
-    """Process pools and SIGINT / SIGTERM handlers live in ``edgegrasp.runtime`` only."""
-    pools = re.compile(r"ProcessPoolExecutor|multiprocessing\.Pool\(|signal\.signal\(")
+def test_no_job_starts_its_own_processes_or_signal_handlers():
+    """Process pools, child processes and SIGINT / SIGTERM handlers live in ``edgegrasp.runtime`` only."""
+    pools = re.compile(r"ProcessPoolExecutor|multiprocessing\.Pool\(|get_context\(|signal\.signal\(")
     offenders = [
         str(p.relative_to(PACKAGE))
         for p in PACKAGE.rglob("*.py")

@@ -278,8 +278,10 @@ def test_interrupted_child_is_waited_for_and_stops_the_study(tmp_path, monkeypat
     class Context:
         Process = Child
 
-    monkeypatch.setattr(stages, "SPAWN", Context)
-    monkeypatch.setattr(stages.os, "kill", lambda pid, sig: sent.append((pid, sig)))
+    from edgegrasp.runtime import child
+
+    monkeypatch.setattr(child, "SPAWN", Context)
+    monkeypatch.setattr(child.os, "kill", lambda pid, sig: sent.append((pid, sig)))
     stage = EvalStage("data", "dump", "test_seen", str(tmp_path / "r.json"), EvalSettings())
     with pytest.raises(KeyboardInterrupt):
         stages.child_process_launcher(stage, tmp_path / "log")

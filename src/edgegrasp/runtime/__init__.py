@@ -5,7 +5,8 @@ A low layer, like ``utils``: it imports nothing of the package but ``edgegrasp.e
 the study) uses it rather than writing its own pool or signal handlers.
 
 * :mod:`edgegrasp.runtime.items`: :func:`run_items`;
-* :mod:`edgegrasp.runtime.signals`: :class:`Interrupted`, :func:`stop_on_signals`, :class:`StopSignals`.
+* :mod:`edgegrasp.runtime.signals`: :class:`Interrupted`, :func:`stop_on_signals`, :class:`StopSignals`;
+* :mod:`edgegrasp.runtime.child`: :func:`~edgegrasp.runtime.child.run_in_child` (the study's stages).
 """
 
 from edgegrasp.runtime.items import ItemError, ItemErrors, PerProcess, Progress, run_items

@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import multiprocessing
 import os
-import signal
 import sys
 import traceback
 from collections.abc import Callable, Iterator
@@ -35,6 +33,7 @@ from edgegrasp.eval.runner import EvalSettings, evaluate_dump, format_table
 from edgegrasp.predict.config import PredictorConfig
 from edgegrasp.predict.dump import dump_split
 from edgegrasp.predict.predictor import GraspPredictor
+from edgegrasp.runtime.child import run_in_child
 from edgegrasp.train.config import TrainConfig
 from edgegrasp.train.run import fit
 
@@ -201,29 +200,12 @@ def _run_in_child(stage: Stage, log: str) -> None:
     sys.exit(run_stage(stage, Path(log)))
 
 
-SPAWN = multiprocessing.get_context("spawn")
-"""Children start from a fresh interpreter (no fork: safe with threads, BLAS pools and CUDA)."""
-
-
 def child_process_launcher(stage: Stage, log: Path) -> int:
     """Run ``stage`` in a ``spawn`` child process (see :func:`run_stage`); its exit code.
 
     On Ctrl-C the child is given :data:`CHILD_STOP_TIMEOUT_S` to stop by itself (training finishes its
     step and saves there) before it is killed; then the interrupt goes on up. A child ended by signal N
-    gives 128 + N.
+    gives 128 + N (:func:`edgegrasp.runtime.child.run_in_child`).
     """
-    child = SPAWN.Process(target=_run_in_child, args=(stage, str(log)), name=f"study: {stage.describe()}")
-    child.start()
-    try:
-        child.join()
-    except KeyboardInterrupt:
-        if child.is_alive() and child.pid is not None:
-            os.kill(child.pid, signal.SIGINT)  # a terminal's Ctrl-C reached it already: the same request
-        child.join(CHILD_STOP_TIMEOUT_S)
-        if child.is_alive():
-            child.kill()
-            child.join()
-        raise
-    code = child.exitcode
-    assert code is not None  # joined
-    return 128 - code if code < 0 else code
+    return run_in_child(_run_in_child, (stage, str(log)), name=f"study: {stage.describe()}",
+                        stop_timeout_s=CHILD_STOP_TIMEOUT_S)
