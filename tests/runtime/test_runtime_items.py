@@ -155,3 +155,18 @@ def test_stop_on_signals_leaves_an_enclosing_stop_in_charge():
     with StopSignals() as stop:
         with stop_on_signals():
             assert getattr(signal.getsignal(signal.SIGTERM), "__self__", None) is stop
+
+
+def test_an_unknown_executor_is_a_named_error():
+    from edgegrasp.errors import InputError
+
+    with pytest.raises(InputError, match="executor must be one of local, ray, got 'dask'"):
+        run_items(square, [1], executor="dask")
+
+
+def test_without_ray_the_ray_executor_says_how_to_install_it(monkeypatch):
+    from edgegrasp.errors import InputError
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray fails
+    with pytest.raises(InputError, match=r"pip install 'edgegrasp\[ray\]'"):
+        run_items(square, [1], executor="ray")

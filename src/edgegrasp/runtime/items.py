@@ -15,6 +15,8 @@ One code path for both (the same calls, the same error handling, the same bar), 
 * **Resume**: ``done(item)`` skips the items whose output exists.
 * **Results** in item order; ``on_result(item, result)`` sees them as they complete.
 * **Per-process state**: :class:`PerProcess` builds the function once per process (a model, caches).
+* **Past one machine**: ``executor="ray"`` runs every item as a Ray task (:mod:`.ray_backend`), with the
+  same errors, bar and results.
 
 The function and items of a pool must be picklable (module-level functions, ``functools.partial``).
 """
@@ -31,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from edgegrasp.errors import EdgeGraspError
+from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.runtime.signals import (
     Interrupted,
     ignore_sigint,
@@ -42,6 +44,8 @@ from edgegrasp.runtime.signals import (
 )
 from edgegrasp.utils.atomic import write_text_atomic
 
+EXECUTORS = ("local", "ray")
+"""Where items run: this machine (inline or a process pool), or Ray tasks (a cluster)."""
 SPAWN = multiprocessing.get_context("spawn")
 """Workers start from a fresh interpreter (no fork: safe with threads, BLAS pools and CUDA)."""
 WORKER_JOIN_TIMEOUT_S = 10.0
@@ -108,6 +112,7 @@ def run_items(
     done: Callable[[Any], bool] | None = None,
     on_result: Callable[[Any, Any], None] | None = None,
     errors: ItemErrors | None = None,
+    executor: str = "local",
 ) -> list:
     """``fn(item)`` for every item not ``done``; the results in item order.
 
@@ -120,6 +125,8 @@ def run_items(
         done: True for an item whose output exists already: it is skipped (resume).
         on_result: called in this process with ``(item, result)`` as each item completes.
         errors: how an unexpected exception is reported (None: it passes unchanged, with a note).
+        executor: ``"local"`` (this machine: inline or a process pool) or ``"ray"`` (a Ray task per
+            item, :mod:`edgegrasp.runtime.ray_backend`; ``workers`` is then the cluster's business).
     Returns:
         The results of the items run (the ``done`` ones left out), in item order.
     Raises:
@@ -127,12 +134,14 @@ def run_items(
         ItemError: with ``errors``, an item failed unexpectedly; always, a worker process died.
         Exception: the first item's error otherwise; the items not started are cancelled.
     """
+    if executor not in EXECUTORS:
+        raise InputError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
     todo = [item for item in items if done is None or not done(item)]
     labels = [label(item) if label else f"item {i}" for i, item in enumerate(todo)]
     results: list = [None] * len(todo)
     bar = _bar(progress, len(todo))
     try:
-        with stop_on_signals(), closing(_execute(fn, todo, labels, workers, errors)) as completed:
+        with stop_on_signals(), closing(_execute(fn, todo, labels, workers, errors, executor)) as completed:
             for index, result in completed:
                 results[index] = result
                 if on_result is not None:
@@ -168,9 +177,13 @@ def _advance(bar, progress: Progress | None, result) -> None:
             bar.set_postfix(postfix)
 
 
-def _execute(fn, items: Sequence, labels: Sequence[str], workers: int, errors: ItemErrors | None
-             ) -> Iterator[tuple[int, Any]]:
+def _execute(fn, items: Sequence, labels: Sequence[str], workers: int, errors: ItemErrors | None,
+             executor: str = "local") -> Iterator[tuple[int, Any]]:
     """``(index, result)`` of every item as it completes (a generator: closing it stops the pool)."""
+    if executor == "ray" and items:
+        from edgegrasp.runtime.ray_backend import in_ray
+
+        return in_ray(fn, items, labels, errors)
     if workers <= 1 or not items:
         return _inline(fn, items, labels, errors)
     return _in_pool(fn, items, labels, min(workers, len(items)), errors)

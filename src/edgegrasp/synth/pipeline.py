@@ -586,7 +586,8 @@ RESUME_HINT = ": finished items are kept, rerun the same command to resume"
 
 
 def run_synth_items(
-    fn, items: list, label, root: Path, workers: int, desc: str, unit: str, progress: bool, done=None
+    fn, items: list, label, root: Path, workers: int, desc: str, unit: str, progress: bool, done=None,
+    executor: str = "local",
 ) -> list:
     """``fn(item)`` for every item (not ``done``) through :func:`edgegrasp.runtime.run_items`, with the
     data engine's conventions: a tqdm bar (rate, ETA); an unexpected failure is one ``SynthItemError``
@@ -605,6 +606,7 @@ def run_synth_items(
         progress=Progress(desc, unit, smoothing=0.1, enabled=progress),
         done=done,
         errors=ItemErrors(SynthItemError, state_dir(root) / "errors", RESUME_HINT),
+        executor=executor,
     )
 
 
@@ -662,6 +664,7 @@ def run_synth(
     scene_range: tuple[int, int] | None = None,
     workers: int = 1,
     progress: bool = True,
+    executor: str = "local",
 ) -> SynthSummary:
     """Generate (or resume) a synthetic dataset.
 
@@ -672,6 +675,8 @@ def run_synth(
             None = every scene and every library object.
         workers: processes.
         progress: show tqdm bars.
+        executor: ``"local"`` (this machine) or ``"ray"`` (Ray tasks on a cluster, the same files; see
+            :mod:`edgegrasp.runtime.ray_backend`).
     Returns:
         ``SynthSummary``.
     Raises:
@@ -687,7 +692,7 @@ def run_synth(
         root.mkdir(parents=True, exist_ok=True)
     try:
         with _claim_dataset(root):
-            return _run_claimed(root, config, scene_range, workers, progress)
+            return _run_claimed(root, config, scene_range, workers, progress, executor)
     except EdgeGraspError:
         if fresh and not (root / LIBRARY_FILE).exists():
             # refused before the dataset began (no usable mesh, a bad recipe): leave the folder as it
@@ -709,7 +714,8 @@ def _remove_new_folder(root: Path, existed: bool) -> None:
 
 
 def _run_claimed(
-    root: Path, config: SynthConfig, scene_range: tuple[int, int] | None, workers: int, progress: bool
+    root: Path, config: SynthConfig, scene_range: tuple[int, int] | None, workers: int, progress: bool,
+    executor: str = "local",
 ) -> SynthSummary:
     _check_config(root, config)
     writer = GraspNetWriter(root, config.camera)
@@ -730,7 +736,7 @@ def _run_claimed(
         [by_id[i] for i in needed],
         lambda e: f"object {e.obj_id:03d} ({e.source.name})",
         root, workers, "objects", "obj", progress,
-        done=lambda e: object_complete(writer, e.obj_id),
+        done=lambda e: object_complete(writer, e.obj_id), executor=executor,
     )
     t1 = time.perf_counter()
     restored = restore_missing_fixtures(root, writer, config, plans)
@@ -741,7 +747,7 @@ def _run_claimed(
         plans,
         lambda p: f"scene {p.scene_id:04d}",
         root, workers, "scenes", "scene", progress,
-        done=lambda p: scene_marker(root, p.scene_id).is_file(),
+        done=lambda p: scene_marker(root, p.scene_id).is_file(), executor=executor,
     )
     t2 = time.perf_counter()
     _append_timings(root, obj_results, scene_results, t1 - t0, t2 - t1, workers)

@@ -1,0 +1,80 @@
+"""The Ray backend of ``run_items`` on a local Ray instance (2 CPUs, started here, shut down after): the
+same results and errors as the local backend, and a tiny synth byte-identical to one made locally.
+Skipped without Ray (``pip install 'edgegrasp[ray]'``)."""
+
+from __future__ import annotations
+
+import os
+import sys
+from functools import partial
+from pathlib import Path
+
+import pytest
+
+from edgegrasp.runtime import ItemError, ItemErrors, PerProcess, run_items
+from helpers.runtime_jobs import Offset, fail_at, square
+
+ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'edgegrasp[ray]')")
+
+MAT_HEADER = 116
+""".mat files start with a text header holding their creation time."""
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local instance whose workers import what this process imports (the package, tests/helpers)."""
+    before = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    try:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+        yield
+    finally:
+        ray.shutdown()
+        if before is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = before
+
+
+def test_ray_gives_the_local_results_in_item_order(local_ray):
+    seen = []
+    assert run_items(square, range(7), executor="ray", on_result=lambda i, r: seen.append(i)) == [
+        x * x for x in range(7)]
+    assert sorted(seen) == list(range(7))
+    results = run_items(PerProcess(partial(Offset, 10)), range(6), executor="ray")
+    assert [r for _, r in results] == [10, 11, 12, 13, 14, 15]
+    assert len({p for p, _ in results}) <= 2  # built once per Ray worker process (2 CPUs)
+
+
+def test_ray_errors_are_the_local_errors(local_ray, tmp_path):
+    errors = ItemErrors(traceback_dir=tmp_path)
+    with pytest.raises(ItemError, match=r"^scene 0001: ZeroDivisionError: boom at 1 \(traceback in "):
+        run_items(partial(fail_at, 1), range(8), label=lambda x: f"scene {x:04d}", errors=errors,
+                  executor="ray")
+    with pytest.raises(ZeroDivisionError) as failed:
+        run_items(partial(fail_at, 2), range(4), executor="ray")
+    assert str(failed.value) == "boom at 2"
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    """Every dataset file (not the run's own records in .synth/: timings), .mat after its header."""
+    out = {}
+    for p in sorted(root.rglob("*")):
+        rel = p.relative_to(root)
+        if p.is_file() and rel.parts[0] != ".synth":
+            data = p.read_bytes()
+            out[str(rel)] = data[MAT_HEADER:] if p.suffix == ".mat" else data
+    return out
+
+
+def test_synth_on_ray_is_byte_identical_to_local(local_ray, tmp_path):
+    from edgegrasp.synth.pipeline import run_synth
+    from edgegrasp.synth.presets import get_preset
+
+    config = get_preset("tiny").with_overrides(scenes=1, views=1, resolution=(160, 90), points_per_object=16)
+    local = run_synth(tmp_path / "local", config, progress=False)
+    on_ray = run_synth(tmp_path / "ray", config, progress=False, executor="ray")
+    assert (on_ray.objects_made, on_ray.scenes_made) == (local.objects_made, local.scenes_made) != (0, 0)
+    a, b = _files(tmp_path / "local"), _files(tmp_path / "ray")
+    assert len(a) > 10 and a.keys() == b.keys()
+    assert [k for k in a if a[k] != b[k]] == []
