@@ -9,7 +9,8 @@ when present, else made once into a cache folder).
 Renders use ``synth``'s renderer and depth-noise model through their public API only:
 ``edgegrasp.synth.render.SceneRenderer`` (TinyRenderer RGB, depth, label image),
 ``edgegrasp.synth.depth_noise.add_depth_noise`` / ``DepthNoiseConfig`` (RealSense-like noise) and
-``edgegrasp.synth.scene.PhysicsObject`` / ``connect`` / ``add_table``. The look is ``synth``'s plain one
+``edgegrasp.synth.scene.PhysicsObject``; the physics world is synth's too (``synth.scene.open_world``,
+``add_dynamic_body``: the same table, fixtures and object friction). The look is ``synth``'s plain one
 (one colour per object, from ``object_library.json`` when the dataset has it). A scene's fixtures (bin
 walls, plates, boxes, a wall: ``scenes/scene_XXXX/fixtures.json``, which ``synth`` writes) are replayed as
 static boxes: objects rest against them, the camera sees them (their flat colour, label 0), and the
