@@ -20,6 +20,12 @@ def fail_at(bad: int, x: int) -> int:
     time.sleep(0.2)
     return x
 
+def mark_and_fail_at(folder: str, bad: int, x: int) -> int:
+    """:func:`fail_at` that first writes ``folder/<x>.started``: which items ran at all."""
+    Path(folder, f"{x}.started").touch()
+    return fail_at(bad, x)
+
+
 def mark_and_wait(folder: str, x: int) -> int:
     """Write ``folder/<x>.pid`` (the worker's pid), then sleep long: an item that is in flight."""
     Path(folder, f"{x}.pid").write_text(str(os.getpid()))

@@ -17,7 +17,7 @@ import pytest
 
 from edgegrasp.errors import EdgeGraspError
 from edgegrasp.runtime import Interrupted, ItemError, ItemErrors, PerProcess, Progress, run_items
-from helpers.runtime_jobs import Offset, fail_at, pid_and_square, square
+from helpers.runtime_jobs import Offset, fail_at, mark_and_fail_at, pid_and_square, square
 
 HELPERS = Path(__file__).resolve().parents[1] / "helpers"
 
@@ -51,11 +51,13 @@ def test_a_per_process_function_is_built_once_per_process():
 def test_the_first_error_names_the_item_and_cancels_the_rest(tmp_path):
     errors = ItemErrors(traceback_dir=tmp_path / "errors")
     for workers in (1, 2):
-        started = time.perf_counter()
+        started = tmp_path / f"started_{workers}"
+        started.mkdir()
         with pytest.raises(ItemError, match=r"scene 0001: ZeroDivisionError: boom at 1 \(traceback in "):
-            run_items(partial(fail_at, 1), range(40), workers=workers, label=lambda x: f"scene {x:04d}",
-                      errors=errors)
-        assert time.perf_counter() - started < 4.0  # 40 items x 0.2 s would take 8 s / 4 s: cancelled
+            run_items(partial(mark_and_fail_at, str(started), 1), range(40), workers=workers,
+                      label=lambda x: f"scene {x:04d}", errors=errors)
+        ran = len(list(started.iterdir()))
+        assert ran == 2 if workers == 1 else 2 <= ran < 20  # the rest were cancelled (each item takes 0.2 s)
         assert "Traceback" in (tmp_path / "errors" / "scene_0001.txt").read_text()
 
 

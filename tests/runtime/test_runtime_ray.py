@@ -56,10 +56,10 @@ def test_ray_errors_are_the_local_errors(local_ray, tmp_path):
     assert str(failed.value) == "boom at 2"
 
 
-def _files(root: Path) -> dict[str, bytes]:
+def _files(root: Path, under: str | None = None) -> dict[str, bytes]:
     """Every dataset file (not the run's own records in .synth/: timings), .mat after its header."""
     out = {}
-    for p in sorted(root.rglob("*")):
+    for p in sorted((root / under if under else root).rglob("*")):
         rel = p.relative_to(root)
         if p.is_file() and rel.parts[0] != ".synth":
             data = p.read_bytes()
@@ -67,14 +67,46 @@ def _files(root: Path) -> dict[str, bytes]:
     return out
 
 
-def test_synth_on_ray_is_byte_identical_to_local(local_ray, tmp_path):
+@pytest.fixture(scope="module")
+def two_synths(local_ray, tmp_path_factory):
+    """A one-scene tiny dataset made by the local backend and the same made on Ray."""
     from edgegrasp.synth.pipeline import run_synth
     from edgegrasp.synth.presets import get_preset
 
+    root = tmp_path_factory.mktemp("ray_synth")
     config = get_preset("tiny").with_overrides(scenes=1, views=1, resolution=(160, 90), points_per_object=16)
-    local = run_synth(tmp_path / "local", config, progress=False)
-    on_ray = run_synth(tmp_path / "ray", config, progress=False, executor="ray")
+    local = run_synth(root / "local", config, progress=False)
+    on_ray = run_synth(root / "ray", config, progress=False, executor="ray")
+    return root, local, on_ray
+
+
+def test_synth_on_ray_is_byte_identical_to_local(two_synths):
+    root, local, on_ray = two_synths
     assert (on_ray.objects_made, on_ray.scenes_made) == (local.objects_made, local.scenes_made) != (0, 0)
-    a, b = _files(tmp_path / "local"), _files(tmp_path / "ray")
+    a, b = _files(root / "local"), _files(root / "ray")
     assert len(a) > 10 and a.keys() == b.keys()
     assert [k for k in a if a[k] != b[k]] == []
+
+
+def test_graspness_and_eval_on_ray_equal_local(two_synths):
+    from edgegrasp.data.graspnet import GraspNetDataset
+    from edgegrasp.eval.runner import evaluate_dump
+    from edgegrasp.labels.graspness import generate_graspness
+    from edgegrasp.predict.dump import dump_split
+    from edgegrasp.predict.predictor import GraspPredictor
+
+    root = two_synths[0]
+    local, on_ray = GraspNetDataset(root / "local"), GraspNetDataset(root / "ray")
+    scenes = local.scenes_on_disk()
+    generate_graspness(local, scenes, progress=False)
+    generate_graspness(on_ray, scenes, progress=False, executor="ray")
+    a, b = _files(root / "local", "graspness"), _files(root / "ray", "graspness")
+    assert a and a.keys() == b.keys() and [k for k in a if a[k] != b[k]] == []
+
+    dump = root / "dump"
+    dump_split(GraspPredictor.from_checkpoint(), local, dump, split="all", progress=False)
+    here = evaluate_dump(local, dump, "all", progress=False)
+    there = evaluate_dump(local, dump, "all", progress=False, executor="ray")
+    assert len(here.frames) == len(local.ann_ids(scenes[0])) * len(scenes) and here.frames[0].status == "ok"
+    assert [f.precision.tolist() for f in here.frames] == [f.precision.tolist() for f in there.frames]
+    assert here.summary() == there.summary()

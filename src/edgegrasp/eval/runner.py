@@ -449,6 +449,7 @@ def evaluate_dump(
     workers: int = 1,
     progress: bool = True,
     allow_missing: bool = False,
+    executor: str = "local",
 ) -> EvalReport:
     """Evaluate every frame of a split's scenes (or of ``scene_ids``) against the dump.
 
@@ -462,6 +463,7 @@ def evaluate_dump(
         progress: show a tqdm bar over frames.
         allow_missing: score the frames present when some of the scenes' frames have no ground truth
             (they are listed in the report's ``missing_ground_truth``) instead of raising.
+        executor: ``"local"`` or ``"ray"`` (a Ray task per frame: ``edgegrasp.runtime.ray_backend``).
     Returns:
         :class:`EvalReport` with frames in (scene, ann) order.
     Raises:
@@ -482,6 +484,7 @@ def evaluate_dump(
         label=lambda t: f"scene {t[0]} frame {t[1]}",
         progress=Progress(f"eval {split}", "frame", postfix=lambda r: {"AP": f"{r.ap:.1f}"},
                           enabled=progress),
+        executor=executor,
     )
     return EvalReport(
         dataset=str(dataset.root),

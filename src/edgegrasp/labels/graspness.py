@@ -339,6 +339,7 @@ def generate_graspness(
     workers: int = 1,
     overwrite: bool = False,
     progress: bool = True,
+    executor: str = "local",
 ) -> GraspnessJobResult:
     """Cache the point graspness of every frame of ``scene_ids`` (a tqdm bar over frames, a step per
     scene done).
@@ -349,6 +350,7 @@ def generate_graspness(
         workers: processes, one scene per task (1 = in this process).
         overwrite: recompute frames that already have a map.
         progress: show the bar.
+        executor: ``"local"`` or ``"ray"`` (a Ray task per scene: ``edgegrasp.runtime.ray_backend``).
     Returns:
         Frames written and skipped.
     """
@@ -356,5 +358,5 @@ def generate_graspness(
     total = sum(len(dataset.ann_ids(s)) for s in scene_ids)
     bar = Progress("graspness", "frame", total=total, steps=lambda r: r.written + r.skipped, enabled=progress)
     results = run_items(partial(_scene_job, root, camera, overwrite), scene_ids, workers=workers,
-                        label=lambda s: f"scene {s}", progress=bar)
+                        label=lambda s: f"scene {s}", progress=bar, executor=executor)
     return GraspnessJobResult(sum(r.written for r in results), sum(r.skipped for r in results))
