@@ -172,3 +172,21 @@ def test_without_ray_the_ray_executor_says_how_to_install_it(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray fails
     with pytest.raises(InputError, match=r"pip install 'edgegrasp\[ray\]'"):
         run_items(square, [1], executor="ray")
+
+
+def test_a_sigterm_that_a_library_turns_into_a_plain_keyboard_interrupt_stays_a_sigterm():
+    """Ray's wait checks signals itself and raises a bare KeyboardInterrupt for our handler's."""
+
+    def swallowing(x):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        except Interrupted:
+            raise KeyboardInterrupt from None
+
+    with pytest.raises(Interrupted) as stopped:
+        run_items(swallowing, [1])
+    assert stopped.value.signal_number == signal.SIGTERM and stopped.value.exit_code == 143
+    with pytest.raises(Interrupted) as stopped:  # a later plain Ctrl-C is a Ctrl-C again
+        run_items(lambda x: (_ for _ in ()).throw(KeyboardInterrupt()), [1])
+    assert stopped.value.signal_number == signal.SIGINT

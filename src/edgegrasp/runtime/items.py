@@ -140,6 +140,7 @@ def run_items(
     labels = [label(item) if label else f"item {i}" for i, item in enumerate(todo)]
     results: list = [None] * len(todo)
     bar = _bar(progress, len(todo))
+    signals_before = signal_count()
     try:
         with stop_on_signals(), closing(_execute(fn, todo, labels, workers, errors, executor)) as completed:
             for index, result in completed:
@@ -148,6 +149,10 @@ def run_items(
                     on_result(todo[index], result)
                 _advance(bar, progress, result)
     except KeyboardInterrupt as exc:
+        if not isinstance(exc, Interrupted) and signal_count() > signals_before:
+            # our SIGTERM handler's Interrupted, re-raised as a plain KeyboardInterrupt by a library
+            # that checks signals itself (Ray's wait does)
+            raise Interrupted(last_signal()) from None
         raise Interrupted.from_keyboard_interrupt(exc) from None
     finally:
         if bar is not None:
