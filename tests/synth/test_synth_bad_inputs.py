@@ -31,8 +31,8 @@ from edgegrasp.synth.pipeline import (
     SynthItemError,
     _claim_dataset,
     remove_stale_temp_files,
-    run_items,
     run_synth,
+    run_synth_items,
 )
 from edgegrasp.synth.presets import get_preset
 
@@ -237,7 +237,8 @@ def test_read_only_out_dir_is_a_named_error(tmp_path, capfd):
 def test_an_item_that_fails_unexpectedly_is_one_named_error_naming_it(tmp_path):
     for workers in (1, 2):
         with pytest.raises(SynthItemError, match=r"object 007 \(sqrt\): ValueError: math domain error"):
-            run_items(math.sqrt, [(-1.0,)], ["object 007 (sqrt)"], tmp_path, workers, "x", "x", False)
+            run_synth_items(math.sqrt, [-1.0], lambda x: "object 007 (sqrt)", tmp_path, workers, "x", "x",
+                            False)
         assert "Traceback" in (tmp_path / ".synth" / "errors" / "object_007.txt").read_text()
 
 
@@ -426,3 +427,19 @@ def test_a_user_mesh_with_too_many_faces_is_skipped_before_any_repair(tmp_path, 
     monkeypatch.setattr(objects, "repair_open_pieces", no_repair)
     with pytest.raises(SkippedObject, match=r"scan .*1,279 faces, more than the 1,000 .*simplify it"):
         clean_mesh(_user(tmp_path / "scan.ply"))
+
+
+def test_sigterm_is_the_interrupted_line_and_exit_143(tmp_path, capfd, monkeypatch):
+    """A scheduler's SIGTERM stops a run as Ctrl-C does (runtime.Interrupted), with its own exit code."""
+    import edgegrasp.synth.pipeline as pipeline
+    from edgegrasp.runtime import Interrupted
+
+    def stopped(*args, **kwargs):
+        raise Interrupted(signal.SIGTERM)
+
+    monkeypatch.setattr(pipeline, "run_synth", stopped)
+    assert main(["synth", str(tmp_path / "ds"), *FAST]) == 143
+    err = capfd.readouterr().err
+    assert "interrupted" in err and "rerun the same command" in err and "Traceback" not in err
+    monkeypatch.setattr(pipeline, "run_synth", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
+    assert main(["synth", str(tmp_path / "ds"), *FAST]) == 130  # a plain Ctrl-C, as before
