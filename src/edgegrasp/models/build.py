@@ -17,7 +17,7 @@ from edgegrasp.models.graspable_head import GraspableHead
 from edgegrasp.models.heads import ApproachHead, CylinderGroup, GraspablePointHead, ScoreWidthHead
 from edgegrasp.models.image_checkpoint import is_image_checkpoint, read_image_checkpoint
 from edgegrasp.models.image_cnn import ImageCNN
-from edgegrasp.models.image_encoder import Dinov2Encoder
+from edgegrasp.models.image_encoder import build_image_encoder
 from edgegrasp.models.point_encoder import PointEncoder
 from edgegrasp.models.point_features import OnesPointFeatures, RGBCNNPointFeatures, RGBPointFeatures
 from edgegrasp.models.registry import model_config
@@ -53,7 +53,7 @@ def build_model(cfg: EdgeGraspConfig, use_pretrained: bool = True) -> EdgeGrasp:
     c = cfg.feature_channels
     image_encoder = graspable_head = external = fusion = None
     if cfg.image_branch == "dinov2":
-        image_encoder = Dinov2Encoder(
+        image_encoder = build_image_encoder(
             cfg.image,
             token_stride=cfg.external.strides[-1],
             use_pretrained=use_pretrained,

@@ -40,6 +40,9 @@ PointFeatures = Literal["ones", "rgb", "rgb_cnn"]
 FusionMode = Literal["none", "sum", "attention"]
 AttentionKeys = Literal["window", "point"]
 ImageChannels = Literal["rgb", "rgb_geometry", "rgb_geometry_plane"]
+ImageEncoderKind = Literal["vit", "conv"]
+IMAGE_ENCODER_KINDS = ("vit", "conv")
+"""``image.kind``: the DINOv2 ViT (the paper's) or the convolutional encoder (``models.conv_encoder``)."""
 IMAGE_CHANNEL_SETS = {
     "rgb": 0,
     "rgb_geometry": GEOMETRY_CHANNELS,
@@ -112,7 +115,15 @@ class ImageEncoderConfig:
         num_heads: attention heads (ViT-B: 12).
         mlp_ratio: MLP hidden size / D (ViT-B: 4).
         patch_size: patch side, pixels (DINOv2: 14).
-        intermediate_layers: 1-based blocks whose (layer-normed) outputs become f1, f2, f3 of Eq. 1.
+        intermediate_layers: 1-based blocks whose (layer-normed) outputs become f1, f2, f3 of Eq. 1
+            (for ``kind: conv``: 1-based stages, whose outputs are projected to D at the token stride).
+        kind: ``vit`` (the DINOv2 ViT above) or ``conv``, the convolutional encoder of
+            ``models.conv_encoder``: stride-2 stages straight to the token stride (which must be
+            2^len(``conv_widths``)), then 1×1 projections to D = ``hidden_size``. It takes a pretrained
+            encoder only from an ``edgegrasp pretrain`` checkpoint of the same kind; ``num_layers``,
+            ``num_heads``, ``mlp_ratio`` and ``patch_size`` are the ViT's alone.
+        conv_widths: channels of the conv encoder's stride-2 stages (``kind: conv`` only).
+        conv_blocks: residual blocks per stage after its stride-2 conv (``kind: conv`` only).
     """
 
     pretrained: str | None = None
@@ -123,16 +134,27 @@ class ImageEncoderConfig:
     mlp_ratio: int = 4
     patch_size: int = 14
     intermediate_layers: tuple[int, int, int] = (4, 8, 12)
+    kind: ImageEncoderKind = "vit"
+    conv_widths: tuple[int, ...] = (32, 64, 128, 256)
+    conv_blocks: int = 1
 
     def __post_init__(self) -> None:
         check_fields(self, "image", "hidden_size", "num_layers", "num_heads", "mlp_ratio", "patch_size", gt=0)
-        if self.hidden_size % self.num_heads:
+        if self.kind not in IMAGE_ENCODER_KINDS:
+            raise ConfigError(f"image.kind must be one of {list(IMAGE_ENCODER_KINDS)}, got {self.kind!r}")
+        if not self.conv_widths:
+            raise ConfigError("image.conv_widths must be non-empty")
+        check_bounds("image.conv_widths", self.conv_widths, gt=0)
+        check_fields(self, "image", "conv_blocks", ge=0)
+        if self.kind == "vit" and self.hidden_size % self.num_heads:
             raise ConfigError(
                 f"image.hidden_size {self.hidden_size} is not divisible by num_heads {self.num_heads}"
             )
-        if any(not 1 <= i <= self.num_layers for i in self.intermediate_layers):
+        depth = self.num_layers if self.kind == "vit" else len(self.conv_widths)
+        if any(not 1 <= i <= depth for i in self.intermediate_layers):
+            what = "num_layers" if self.kind == "vit" else "the conv stages, len(conv_widths)"
             raise ConfigError(
-                f"image.intermediate_layers {self.intermediate_layers} must lie in 1..{self.num_layers}"
+                f"image.intermediate_layers {self.intermediate_layers} must lie in 1..{depth} ({what})"
             )
 
     @property
@@ -426,6 +448,12 @@ class EdgeGraspConfig:
                 f"{self.fusion.num_heads}"
             )
         largest = self.external.strides[-1]
+        if dino and self.image.kind == "conv" and 2 ** len(self.image.conv_widths) != largest:
+            raise ConfigError(
+                f"model: image.kind='conv' with {len(self.image.conv_widths)} stride-2 stages "
+                f"(image.conv_widths) reaches stride {2 ** len(self.image.conv_widths)}, not the token "
+                f"stride external.strides[-1] = {largest}"
+            )
         if self.input.image_height % largest or self.input.image_width % largest:
             raise ConfigError(
                 f"model: the network image {self.input.image_width}x{self.input.image_height} must be a "

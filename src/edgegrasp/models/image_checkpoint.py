@@ -2,11 +2,17 @@
 takes one as its ``image.pretrained``, as it would take a DINOv2 folder.
 
 Layout (a ``torch.save`` dict, read with ``weights_only=True``): ``kind`` (:data:`IMAGE_CHECKPOINT_KIND`),
-``format``, ``image`` (the :class:`ImageEncoderConfig` fields of the ViT, as a dict), ``input`` (the
-:class:`InputConfig` fields the encoder was trained on: image size, channels, normalisation),
-``vit`` (the ViT's state dict, its patch embedding with every input channel), ``graspable_head``
-(the Graspable Head's state dict and its ``channels`` / ``num_blocks``, trained on Ĝ's own label, the
-object masks), and whatever the pretraining adds (``step``, ``metrics``, ``code_version``).
+``format``, ``image`` (the :class:`ImageEncoderConfig` fields of the encoder, as a dict), ``input`` (the
+:class:`InputConfig` fields the encoder was trained on: image size, channels, normalisation), the
+encoder's weights under the name of its ``image.kind`` (:data:`ENCODER_STATE_KEYS`): ``vit`` (the ViT's
+state dict, its patch embedding with every input channel) or ``conv`` (the convolutional encoder's),
+``graspable_head`` (the Graspable Head's state dict and its ``channels`` / ``num_blocks``, trained on Ĝ's
+own label, the object masks), and whatever the pretraining adds (``step``, ``metrics``, ``code_version``).
+
+Formats: 1 holds a ViT (its ``image`` has no ``kind``: a file without one is a ViT); 2 adds ``image.kind``
+and the conv encoder (``image.kind: conv``, its ``conv_widths`` / ``conv_blocks``, weights under
+``conv``). A ViT is still written as format 1, exactly as before, so the versions that read only format 1
+read every ViT file; a conv file is format 2, which they refuse by its number.
 
 Encoders shipped with the package live in ``edgegrasp/assets/encoders/`` and are named
 ``edgegrasp:NAME`` (:data:`SHIPPED_ENCODER_PREFIX`; the file ``NAME.pt``), so a config can point at one on
@@ -28,7 +34,12 @@ from edgegrasp.models.config import ImageEncoderConfig, InputConfig
 from edgegrasp.utils.atomic import atomic_write
 
 IMAGE_CHECKPOINT_KIND = "edgegrasp-image-encoder"
-IMAGE_CHECKPOINT_FORMAT = 1
+IMAGE_CHECKPOINT_FORMAT = 2
+"""The newest format (a conv encoder's); a ViT is written as :data:`VIT_CHECKPOINT_FORMAT`."""
+VIT_CHECKPOINT_FORMAT = 1
+READABLE_FORMATS = (VIT_CHECKPOINT_FORMAT, IMAGE_CHECKPOINT_FORMAT)
+ENCODER_STATE_KEYS = {"vit": "vit", "conv": "conv"}
+"""``image.kind`` → the key of the encoder's state dict in the file."""
 IMAGE_CHECKPOINT_SUFFIX = ".pt"
 """A ``image.pretrained`` value ending in this (and naming a file) is read as one of these files."""
 SHIPPED_ENCODER_PREFIX = "edgegrasp:"
@@ -36,7 +47,9 @@ SHIPPED_ENCODER_PREFIX = "edgegrasp:"
 SHIPPED_ENCODER_DIR = ("assets", "encoders")
 """Where shipped encoders live, relative to the installed ``edgegrasp`` package."""
 ARCHITECTURE_FIELDS = ("hidden_size", "num_layers", "num_heads", "mlp_ratio", "patch_size")
-"""The encoder fields a model's config must share with the file it loads."""
+"""The ViT fields a model's config must share with the file it loads."""
+CONV_ARCHITECTURE_FIELDS = ("hidden_size", "conv_widths", "conv_blocks", "intermediate_layers")
+"""The conv encoder's (its projections are made for the ``intermediate_layers`` stages, so those too)."""
 INPUT_FIELDS = (
     "image_height",
     "image_width",
@@ -92,22 +105,39 @@ def resolve_image_checkpoint(name_or_path: str | Path) -> Path:
     return path
 
 
+def encoder_kind(payload: dict[str, Any]) -> str:
+    """The ``image.kind`` of a read checkpoint (``vit`` for a format-1 file, which has none)."""
+    return payload["image"].get("kind", "vit")
+
+
+def encoder_state(payload: dict[str, Any]) -> dict[str, torch.Tensor]:
+    """The encoder's state dict in a read checkpoint, whichever its kind."""
+    return payload[ENCODER_STATE_KEYS[encoder_kind(payload)]]
+
+
 def save_image_checkpoint(
     path: str | Path,
     image: ImageEncoderConfig,
     inputs: InputConfig,
-    vit_state: dict[str, torch.Tensor],
+    encoder_state: dict[str, torch.Tensor],
     graspable_state: dict[str, torch.Tensor],
     graspable_shape: dict[str, int],
     extra: dict[str, Any] | None = None,
 ) -> Path:
-    """Write an image-encoder checkpoint atomically."""
+    """Write an image-encoder checkpoint atomically (``encoder_state``: the ViT's or the conv encoder's
+    state dict, as ``image.kind`` says)."""
+    if image.kind == "vit":  # format 1, as written before the format knew another kind
+        fmt = VIT_CHECKPOINT_FORMAT
+        fields = {k: getattr(image, k) for k in (*ARCHITECTURE_FIELDS, "intermediate_layers")}
+    else:
+        fmt = IMAGE_CHECKPOINT_FORMAT
+        fields = {k: _plain(getattr(image, k)) for k in ("kind", *CONV_ARCHITECTURE_FIELDS)}
     payload = {
         "kind": IMAGE_CHECKPOINT_KIND,
-        "format": IMAGE_CHECKPOINT_FORMAT,
-        "image": {k: getattr(image, k) for k in (*ARCHITECTURE_FIELDS, "intermediate_layers")},
+        "format": fmt,
+        "image": fields,
         "input": {k: _plain(v) for k, v in asdict(inputs).items() if k in INPUT_FIELDS},
-        "vit": vit_state,
+        ENCODER_STATE_KEYS[image.kind]: encoder_state,
         "graspable_head": {"state_dict": graspable_state, **graspable_shape},
         **(extra or {}),
     }
@@ -132,8 +162,11 @@ def read_image_checkpoint(path: str | Path) -> dict[str, Any]:
             f"image.pretrained={str(path)!r}: not an image-encoder checkpoint of `edgegrasp pretrain` "
             f"(a full model checkpoint goes to --checkpoint or loop.init_checkpoint)"
         )
-    if payload.get("format") != IMAGE_CHECKPOINT_FORMAT:
-        raise InputError(f"{path}: image checkpoint format {payload.get('format')}, this version reads 1")
+    if payload.get("format") not in READABLE_FORMATS:
+        raise InputError(
+            f"{path}: image checkpoint format {payload.get('format')}, this version reads "
+            f"{' and '.join(map(str, READABLE_FORMATS))}"
+        )
     return payload
 
 
@@ -145,12 +178,18 @@ def _plain(value):
 def check_compatible(
     payload: dict[str, Any], image: ImageEncoderConfig, inputs: InputConfig, where: str
 ) -> None:
-    """Raise :class:`InputError` naming every architecture or input field that differs."""
-    wrong = [
-        f"image.{k}: config {getattr(image, k)}, file {payload['image'][k]}"
-        for k in ARCHITECTURE_FIELDS
-        if getattr(image, k) != payload["image"][k]
-    ]
+    """Raise :class:`InputError` naming every architecture or input field that differs (another encoder
+    kind is named alone among the architecture fields: the others are not comparable)."""
+    kind = encoder_kind(payload)
+    if kind != image.kind:
+        wrong = [f"image.kind: config {image.kind}, file {kind}"]
+    else:
+        fields = ARCHITECTURE_FIELDS if kind == "vit" else CONV_ARCHITECTURE_FIELDS
+        wrong = [
+            f"image.{k}: config {_plain(getattr(image, k))}, file {payload['image'][k]}"
+            for k in fields
+            if _plain(getattr(image, k)) != payload["image"][k]
+        ]
     for k in INPUT_FIELDS:
         mine = _plain(getattr(inputs, k))
         if mine != payload["input"][k]:

@@ -204,6 +204,10 @@ class Dinov2Encoder(nn.Module):
         names = [f"layer{i}" for i in cfg.intermediate_layers] + ["last"]
         self.feature_info = [dict(module=n, num_chs=cfg.hidden_size, reduction=token_stride) for n in names]
 
+    def checkpoint_state(self) -> dict[str, torch.Tensor]:
+        """What an image-encoder checkpoint stores of this encoder (under ``vit``): the ViT's weights."""
+        return self.vit.state_dict()
+
     def train(self, mode: bool = True) -> Dinov2Encoder:
         super().train(mode)
         if self.cfg.frozen:  # a frozen backbone stays in inference mode (no dropout)
@@ -229,3 +233,19 @@ class Dinov2Encoder(nn.Module):
 
         inter = tuple(to_map(norm(out.hidden_states[i])) for i in self.cfg.intermediate_layers)
         return ImageFeatures(intermediates=inter, last=to_map(out.last_hidden_state), stride=s)
+
+
+def build_image_encoder(
+    cfg: ImageEncoderConfig,
+    token_stride: int,
+    use_pretrained: bool = True,
+    in_channels: int = 3,
+    inputs: InputConfig | None = None,
+) -> nn.Module:
+    """The encoder ``cfg.kind`` names: :class:`Dinov2Encoder` (``vit``) or
+    :class:`~edgegrasp.models.conv_encoder.ConvEncoder` (``conv``); the same arguments, the same outputs."""
+    if cfg.kind == "conv":
+        from edgegrasp.models.conv_encoder import ConvEncoder  # it imports this module (ImageFeatures)
+
+        return ConvEncoder(cfg, token_stride, use_pretrained, in_channels, inputs)
+    return Dinov2Encoder(cfg, token_stride, use_pretrained, in_channels, inputs)

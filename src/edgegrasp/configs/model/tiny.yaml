@@ -15,6 +15,9 @@ image:
   mlp_ratio: 2
   patch_size: 14
   intermediate_layers: [1, 2, 2]
+  kind: vit                  # or conv (models/conv_encoder.py)
+  conv_widths: [8, 16, 32, 40]      # kind conv: 74 k parameters on 8 channels (the ViT: 76 k)
+  conv_blocks: 1
 graspable:
   channels: 16
   num_blocks: 1
