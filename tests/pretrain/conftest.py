@@ -22,3 +22,15 @@ def tiny_run(tiny_corpus, tmp_path_factory):
     out = tmp_path_factory.mktemp("pretrain")
     metrics = pretrain(tiny_corpus[0], out, TINY_PRETRAIN, progress=False)
     return out, metrics
+
+
+@pytest.fixture(scope="session")
+def tiny_conv_run(tiny_corpus, tmp_path_factory):
+    """The same run with the convolutional encoder (``--encoder conv``)."""
+    from dataclasses import replace
+
+    from edgegrasp.pretrain.loop import pretrain
+
+    out = tmp_path_factory.mktemp("pretrain_conv")
+    metrics = pretrain(tiny_corpus[0], out, replace(TINY_PRETRAIN, encoder="conv"), progress=False)
+    return out, metrics

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -10,10 +11,11 @@ import pytest
 import torch
 from pretrain_recipes import TINY_PRETRAIN
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import ConfigError, InputError
 from edgegrasp.models.build import build_model
 from edgegrasp.models.checkpoint import load_checkpoint, save_checkpoint
-from edgegrasp.models.image_checkpoint import read_image_checkpoint
+from edgegrasp.models.conv_encoder import ConvEncoder
+from edgegrasp.models.image_checkpoint import IMAGE_CHECKPOINT_FORMAT, encoder_kind, read_image_checkpoint
 from edgegrasp.models.registry import model_config
 from edgegrasp.pretrain.loop import ENCODER_FILE, LAST_CHECKPOINT, SCALARS_FILE, pretrain
 from edgegrasp.pretrain.targets import boundary_target, graspable_target
@@ -61,21 +63,25 @@ def _frozen_model(encoder_path, **overrides):
 
 
 def test_full_model_loads_the_encoder_and_head_and_keeps_the_encoder_frozen(tiny_run):
-    from helpers.box_frames import box_frame, train_batch_from_frames
-
     out, _ = tiny_run
     saved = read_image_checkpoint(out / ENCODER_FILE)
     model = _frozen_model(out / ENCODER_FILE)
     assert model.cfg.image.frozen
     for name, value in saved["vit"].items():
         torch.testing.assert_close(model.image_encoder.vit.state_dict()[name], value, rtol=0, atol=0)
+    _assert_frozen_through_a_training_step(model, saved)
+
+
+def _assert_frozen_through_a_training_step(model, saved):
+    """The file's Graspable Head is loaded; the encoder needs no gradient and stays bit-identical through
+    a full training step (AdamW at a high rate), while the head learns."""
+    from edgegrasp.train.config import TrainConfig
+    from edgegrasp.train.task import GraspTask
+    from helpers.box_frames import box_frame, train_batch_from_frames
+
     for name, value in saved["graspable_head"]["state_dict"].items():
         torch.testing.assert_close(model.graspable_head.state_dict()[name], value, rtol=0, atol=0)
     assert not any(p.requires_grad for p in model.image_encoder.parameters())
-
-    from edgegrasp.train.config import TrainConfig
-    from edgegrasp.train.task import GraspTask
-
     before = {k: v.clone() for k, v in model.image_encoder.state_dict().items()}
     head_before = {k: v.clone() for k, v in model.graspable_head.state_dict().items()}
     model.train()
@@ -193,3 +199,61 @@ def test_a_shipped_encoder_is_named_edgegrasp_colon_name(tiny_run, tmp_path, mon
         read_image_checkpoint("edgegrasp:nope")
     with pytest.raises(FileNotFoundError, match="no such shipped encoder"):
         read_image_checkpoint("edgegrasp:../tiny_test")
+
+
+def test_conv_encoder_pretrains_and_loads_frozen(tiny_conv_run):
+    """``--encoder conv``: the loss falls, the file says its kind and holds the conv weights, a full model
+    with ``image.kind=conv`` loads them frozen (bit-identical through a training step); the ViT's does not."""
+    out, metrics = tiny_conv_run
+    losses = _losses(out)
+    assert losses[-1] < 0.8 * losses[0], f"loss did not fall: {losses}"
+    assert metrics["step"] == TINY_PRETRAIN.steps
+    saved = read_image_checkpoint(out / ENCODER_FILE)
+    assert saved["format"] == IMAGE_CHECKPOINT_FORMAT and encoder_kind(saved) == "conv" and "vit" not in saved
+    model = _frozen_model(out / ENCODER_FILE, **{"image.kind": "conv"})
+    assert isinstance(model.image_encoder, ConvEncoder) and model.cfg.image.frozen
+    for name, value in saved["conv"].items():
+        torch.testing.assert_close(model.image_encoder.state_dict()[name], value, rtol=0, atol=0)
+    _assert_frozen_through_a_training_step(model, saved)
+    with pytest.raises(InputError, match="image.kind: config vit, file conv"):
+        _frozen_model(out / ENCODER_FILE)
+
+
+def test_conv_and_vit_files_do_not_mix(tiny_run, tiny_conv_run):
+    with pytest.raises(InputError, match="image.kind: config conv, file vit"):
+        _frozen_model(tiny_run[0] / ENCODER_FILE, **{"image.kind": "conv"})
+    with pytest.raises(InputError, match="image.kind: config vit, file conv"):
+        _frozen_model(tiny_conv_run[0] / ENCODER_FILE)
+
+
+def test_a_run_resumes_with_its_own_encoder_only(tiny_corpus, tiny_conv_run, tmp_path):
+    out, _ = tiny_conv_run
+    with pytest.raises(InputError, match="encoder: run 'conv', given 'vit'"):
+        pretrain(tiny_corpus[0], out, TINY_PRETRAIN, resume=True, progress=False)
+    # a run made before the setting existed is a ViT run: it resumes as one, and refuses conv
+    old = tmp_path / "old"
+    cfg = replace(TINY_PRETRAIN, steps=2, checkpoint_every=2, val_images=0)
+    pretrain(tiny_corpus[0], old, cfg, progress=False)
+    state = torch.load(old / LAST_CHECKPOINT, weights_only=True)
+    del state["pretrain_config"]["encoder"]
+    torch.save(state, old / LAST_CHECKPOINT)
+    with pytest.raises(InputError, match="encoder: run 'vit', given 'conv'"):
+        pretrain(tiny_corpus[0], old, replace(cfg, steps=3, encoder="conv"), resume=True, progress=False)
+    pretrain(tiny_corpus[0], old, replace(cfg, steps=3), resume=True, progress=False)
+    assert torch.load(old / LAST_CHECKPOINT, weights_only=True)["step"] == 3
+
+
+def test_command_line_encoder_flag(tiny_corpus, tmp_path, capsys):
+    from edgegrasp.cli.main import main
+
+    run = tmp_path / "run"
+    train = ["pretrain", "train", "--corpus", str(tiny_corpus[0]), "--out", str(run), "--steps", "2"]
+    train += ["--batch-size", "2", "--checkpoint-every", "2", "--val-images", "0", "--encoder", "conv"]
+    assert main([*train, "--no-progress"]) == 0
+    assert encoder_kind(read_image_checkpoint(run / ENCODER_FILE)) == "conv"
+    assert json.loads((run / "run_info.json").read_text())["pretrain"]["encoder"] == "conv"
+    with pytest.raises(SystemExit):
+        main([*train[:-1], "cnn"])
+    assert "invalid choice: 'cnn'" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="pretrain.encoder"):
+        replace(TINY_PRETRAIN, encoder="cnn")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from edgegrasp.models.config import IMAGE_CHANNEL_SETS
+from edgegrasp.models.config import IMAGE_CHANNEL_SETS, IMAGE_ENCODER_KINDS
 from edgegrasp.pretrain.config import CORPUS_OBJECT_POOLS, CorpusConfig, PretrainConfig
 
 HELP = "pretrain the image encoder on rendered views (then freeze it in a full model)"
@@ -65,6 +65,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         choices=tuple(IMAGE_CHANNEL_SETS),
         help="the network image's channels, input.image_channels (default %(default)s)",
     )
+    t.add_argument(
+        "--encoder",
+        default=e.encoder,
+        choices=IMAGE_ENCODER_KINDS,
+        help="the image encoder, image.kind: the model's ViT or the convolutional one (default %(default)s)",
+    )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=run_train)
@@ -82,7 +88,7 @@ _CORPUS_FLAGS = (
     "synth_preset", "appearance", "scenes", "views", "model", "household_dir", "mesh_dir", "objects"
 )
 """``CorpusConfig`` fields that ``pretrain corpus`` takes from the flag of the same name."""
-_TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed")
+_TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed", "encoder")
 """``PretrainConfig`` fields that ``pretrain train`` takes from the flag of the same name."""
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from edgegrasp.errors import ConfigError
-from edgegrasp.models.config import IMAGE_CHANNEL_SETS
+from edgegrasp.models.config import IMAGE_CHANNEL_SETS, IMAGE_ENCODER_KINDS
 from edgegrasp.utils.config import check_fields
 
 CORPUS_SCENE_OFFSET = 100_000
@@ -78,6 +78,8 @@ class PretrainConfig:
         image_channels: the network image's channel set (``input.image_channels``): ``rgb``,
             ``rgb_geometry`` or ``rgb_geometry_plane`` — the same views either way, so the sets are
             measured alike.
+        encoder: the image encoder trained (``image.kind`` of the corpus's model): ``vit`` (its ViT) or
+            ``conv`` (the convolutional encoder, ``models.conv_encoder``). A run resumes with its own.
     """
 
     steps: int = 2000
@@ -95,8 +97,11 @@ class PretrainConfig:
     seed: int = 0
     threads: int = 0
     image_channels: str = "rgb_geometry_plane"
+    encoder: str = "vit"
 
     def __post_init__(self) -> None:
+        if self.encoder not in IMAGE_ENCODER_KINDS:
+            raise ConfigError(f"pretrain.encoder: one of {list(IMAGE_ENCODER_KINDS)}, got {self.encoder!r}")
         if self.image_channels not in IMAGE_CHANNEL_SETS:
             raise ConfigError(
                 f"pretrain.image_channels: one of {list(IMAGE_CHANNEL_SETS)}, got {self.image_channels!r}"

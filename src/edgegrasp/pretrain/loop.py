@@ -1,12 +1,12 @@
 """``edgegrasp pretrain train``: the image encoder and its heads on a corpus, resumable.
 
 Per step a batch of ``batch_size`` corpus images (shards streamed through a shuffle buffer), mirrored
-and colour-jittered, through :class:`ImagePretrainNet`; loss = BCE(Ĝ, object mask) +
-``boundary_weight`` · BCE(boundary, object boundaries; positives weighted). AdamW, linear warm-up then
-cosine decay. Every ``checkpoint_every`` steps (and at the end): ``last.pt`` (weights, optimiser, step,
-RNG: the resume point), ``image_encoder.pt`` (what a full model loads as ``image.pretrained``), the
-validation metrics of Ĝ on held-out scenes (ECE, precision / recall of Ĝ > S1 and > S2) in
-``metrics.jsonl``, and ``scalars.csv`` rows. Throughput (images/s) is logged.
+and colour-jittered, through :class:`ImagePretrainNet` (its encoder the ViT or the conv one, ``encoder``);
+loss = BCE(Ĝ, object mask) + ``boundary_weight`` · BCE(boundary, object boundaries; positives weighted).
+AdamW, linear warm-up then cosine decay. Every ``checkpoint_every`` steps (and at the end): ``last.pt``
+(weights, optimiser, step, RNG: the resume point), ``image_encoder.pt`` (what a full model loads as
+``image.pretrained``), the validation metrics of Ĝ on held-out scenes (ECE, precision / recall of
+Ĝ > S1 and > S2) in ``metrics.jsonl``, and ``scalars.csv`` rows. Throughput (images/s) is logged.
 """
 
 from __future__ import annotations
@@ -165,7 +165,7 @@ def _save(out: Path, net, opt, step: int, cfg: PretrainConfig, model_name: str, 
         out / ENCODER_FILE,
         mcfg.image,
         mcfg.input,
-        net.encoder.vit.state_dict(),
+        net.encoder.checkpoint_state(),
         net.graspable_head.state_dict(),
         {"channels": mcfg.graspable.channels, "num_blocks": mcfg.graspable.num_blocks},
         extra={
@@ -180,6 +180,8 @@ def _save(out: Path, net, opt, step: int, cfg: PretrainConfig, model_name: str, 
 EXTENSIBLE_SETTINGS = ("steps", "checkpoint_every")
 """Settings a resume may change: more ``steps`` continue a finished run (the warm-up and cosine decay
 re-planned over the new total: a warm restart from the step reached), and the checkpoint interval."""
+SETTINGS_ADDED = {"encoder": "vit"}
+"""Settings added after runs were made, with the value those runs had (a run without one resumes as it)."""
 
 
 def _resume(out: Path, net, opt, cfg: PretrainConfig, resume: bool) -> int:
@@ -191,12 +193,14 @@ def _resume(out: Path, net, opt, cfg: PretrainConfig, resume: bool) -> int:
         raise InputError(f"{out}: holds a pretraining run; pass --resume to continue it or use another --out")
     with torch.serialization.safe_globals(list(NUMPY_RNG_GLOBALS)):
         state = torch.load(last, map_location="cpu", weights_only=True)
-    stored, given = dict(state["pretrain_config"]), asdict(cfg)
+    stored, given = {**SETTINGS_ADDED, **state["pretrain_config"]}, asdict(cfg)
     step = int(state["step"])
     for key in EXTENSIBLE_SETTINGS:  # a run may go on past its planned end: the schedule is re-planned
         stored.pop(key, None), given.pop(key)
     if stored != given:
-        raise InputError(f"{out}: resume with the run's own settings ({state['pretrain_config']}; only "
+        differ = ", ".join(f"{k}: run {stored.get(k)!r}, given {given.get(k)!r}"
+                           for k in sorted(stored.keys() | given.keys()) if stored.get(k) != given.get(k))
+        raise InputError(f"{out}: resume with the run's own settings ({differ}; only "
                          f"{list(EXTENSIBLE_SETTINGS)} may change)")
     if cfg.steps < step:
         raise InputError(f"{out}: the run is at step {step}; --steps {cfg.steps} would end it before that")
@@ -285,7 +289,8 @@ def pretrain(
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     inputs = training_inputs(corpus_cfg, cfg)
-    mcfg = model_config(corpus_cfg.model, [f"input.image_channels={inputs.image_channels}"])
+    mcfg = model_config(corpus_cfg.model, [f"input.image_channels={inputs.image_channels}",
+                                           f"image.kind={cfg.encoder}"])
     torch.manual_seed(cfg.seed)
     net = ImagePretrainNet(mcfg)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

@@ -10,7 +10,7 @@ from torch import nn
 
 from edgegrasp.models.config import EdgeGraspConfig
 from edgegrasp.models.graspable_head import GraspableHead
-from edgegrasp.models.image_encoder import Dinov2Encoder
+from edgegrasp.models.image_encoder import build_image_encoder
 
 BOUNDARY_HEAD_BLOCKS = 1
 """Residual blocks of the boundary head at the token stride (it is an auxiliary target: light)."""
@@ -20,8 +20,9 @@ class ImagePretrainNet(nn.Module):
     """Image encoder + dense heads on its last token map.
 
     Args:
-        cfg: the full model's config: its ``image`` (ViT), ``input`` (image size and channels),
-            ``graspable`` (head shape) and ``external.strides`` (token and output strides) are used.
+        cfg: the full model's config: its ``image`` (the encoder, ViT or conv by ``image.kind``), ``input``
+            (image size and channels), ``graspable`` (head shape) and ``external.strides`` (token and
+            output strides) are used.
     """
 
     def __init__(self, cfg: EdgeGraspConfig) -> None:
@@ -29,7 +30,7 @@ class ImagePretrainNet(nn.Module):
         self.cfg = cfg
         token, out = cfg.external.strides[-1], cfg.external.strides[0]
         image_cfg = replace(cfg.image, pretrained=None, freeze=False)  # trained here, from scratch
-        self.encoder = Dinov2Encoder(
+        self.encoder = build_image_encoder(
             image_cfg, token, use_pretrained=False, in_channels=cfg.input.num_image_channels
         )
         d = self.encoder.feature_info[-1]["num_chs"]
