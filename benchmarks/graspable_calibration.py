@@ -4,8 +4,8 @@ real frames (issue 21's floors).
     python benchmarks/graspable_calibration.py [--encoder RUN/image_encoder.pt ...] [--checkpoint A.pt ...] \
         [--corpus DIR ...] [--dataset ROOT [--split NAME ...]] [--frame DIR ...] [--out DIR]
 
-* Models: ``--encoder`` (an ``edgegrasp pretrain`` image-encoder checkpoint: its ViT and Graspable Head),
-  ``--checkpoint`` (a full model: its own image branch); default the shipped checkpoint.
+* Models: ``--encoder`` (an ``edgegrasp pretrain`` image-encoder checkpoint: its encoder, ViT or conv, and
+  its Graspable Head), ``--checkpoint`` (a full model: its own image branch); default the shipped checkpoint.
 * Synthetic: the validation shards of each ``--corpus`` (scenes the pretraining never saw; every shard of
   a held-out corpus, ``pretrain corpus --objects similar|novel``: objects it never saw either, as the
   test splits'): the truth is the object mask (Ĝ's own label); ECE (15 bins), precision / recall /
@@ -39,7 +39,7 @@ from edgegrasp.eval.calibration import average_precision, expected_calibration_e
 from edgegrasp.eval.real_frame import RealFrameFiles, segment_objects
 from edgegrasp.models.build import build_model
 from edgegrasp.models.checkpoint import load_checkpoint
-from edgegrasp.models.image_checkpoint import read_image_checkpoint
+from edgegrasp.models.image_checkpoint import CONV_ARCHITECTURE_FIELDS, encoder_kind, read_image_checkpoint
 from edgegrasp.models.inputs import network_image
 from edgegrasp.models.registry import model_config
 from edgegrasp.predict.checkpoint import default_checkpoint_path
@@ -52,10 +52,14 @@ HEAT_ALPHA = 0.55
 
 
 def model_with_encoder(path: Path):
-    """A full model around an image-encoder checkpoint (only its image branch is used here)."""
+    """A full model around an image-encoder checkpoint (only its image branch is used here): the file's
+    channel set, and for a conv encoder its kind and architecture (a ViT file is the model's own ViT)."""
     payload = read_image_checkpoint(path)
     name = payload.get("model", "edgegrasp_small")
-    over = [f"input.image_channels={payload['input']['image_channels']}", f"image.pretrained={path}"]
+    image = {"pretrained": str(path)}
+    if encoder_kind(payload) == "conv":
+        image.update({k: payload["image"][k] for k in ("kind", *CONV_ARCHITECTURE_FIELDS)})
+    over = {"input": {"image_channels": payload["input"]["image_channels"]}, "image": image}
     return build_model(model_config(name, over)).eval()
 
 
