@@ -2,7 +2,7 @@
 encoder, ``image.kind: conv``), measured side by side in one process.
 
     python benchmarks/bench_pretrain_encoders.py [--model edgegrasp_small] [--steps 6] [--batch-size 16] \
-        [--threads 2] [--channels rgb_geometry_plane] [--conv-widths 32,64,128,256] [--conv-blocks 1]
+        [--threads 2] [--channels rgb_geometry_plane] [--conv-widths 32,64,128,256] [--conv-blocks 0,1,1,1]
 
 Each step is one ``edgegrasp pretrain train`` step without the data stream: forward of
 :class:`~edgegrasp.pretrain.model.ImagePretrainNet` (encoder, Graspable Head, boundary head) on a batch of
@@ -55,9 +55,11 @@ def step(net: ImagePretrainNet, opt, images, target, cfg: PretrainConfig) -> flo
 
 def nets(args) -> dict[str, ImagePretrainNet]:
     common = [f"input.image_channels={args.channels}"]
-    conv = [*common, "image.kind=conv", f"image.conv_blocks={args.conv_blocks}"]
+    conv = [*common, "image.kind=conv"]
     if args.conv_widths:
         conv.append(f"image.conv_widths=[{args.conv_widths}]")
+    if args.conv_blocks:
+        conv.append(f"image.conv_blocks=[{args.conv_blocks}]")
     torch.manual_seed(0)
     return {"vit": ImagePretrainNet(model_config(args.model, common)),
             "conv": ImagePretrainNet(model_config(args.model, conv))}
@@ -72,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--channels", default=PretrainConfig().image_channels, help="input.image_channels")
     ap.add_argument("--conv-widths", default=None,
                     help="image.conv_widths, comma-separated (default: the model's)")
-    ap.add_argument("--conv-blocks", type=int, default=1, help="image.conv_blocks")
+    ap.add_argument("--conv-blocks", default=None,
+                    help="image.conv_blocks, comma-separated (default: the model's)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     cfg = PretrainConfig(batch_size=args.batch_size)
@@ -104,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"conv / vit images/s: {rate['conv'] / rate['vit']:.3f}  ({args.threads} threads, {args.model}, "
         f"{shape[3]}x{shape[2]}x{shape[1]}, batch {args.batch_size}; conv widths {list(conv.conv_widths)}, "
-        f"{conv.conv_blocks} block(s)/stage; load average {os.getloadavg()[0]:.2f})"
+        f"blocks {list(conv.conv_blocks)}; load average {os.getloadavg()[0]:.2f})"
     )
     return 0
 

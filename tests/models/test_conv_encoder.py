@@ -61,9 +61,13 @@ def test_config_errors_are_named():
     with pytest.raises(InputError, match="image.kind"):  # the override parser checks the Literal first
         model_config("edgegrasp_tiny", ["image.kind=cnn"])
     with pytest.raises(ConfigError, match="reaches stride 8, not the token stride"):
-        model_config("edgegrasp_tiny", [CONV, "image.conv_widths=[8,16,32]"])
+        model_config("edgegrasp_tiny", [CONV, "image.conv_widths=[8,16,32]", "image.conv_blocks=[0,1,1]"])
     with pytest.raises(ConfigError, match="conv stages"):
         model_config("edgegrasp_tiny", [CONV, "image.intermediate_layers=[1,2,5]"])
+    with pytest.raises(ConfigError, match="one count per stage"):
+        model_config("edgegrasp_tiny", [CONV, "image.conv_blocks=[1,1,1]"])
+    with pytest.raises(ConfigError, match="image.conv_blocks"):
+        model_config("edgegrasp_tiny", [CONV, "image.conv_blocks=[0,1,1,-1]"])
     # the ViT's own constraints do not bind the conv encoder
     model_config("edgegrasp_tiny", [CONV, "image.num_layers=1", "image.hidden_size=30", "image.num_heads=4"])
 

@@ -123,7 +123,9 @@ class ImageEncoderConfig:
             encoder only from an ``edgegrasp pretrain`` checkpoint of the same kind; ``num_layers``,
             ``num_heads``, ``mlp_ratio`` and ``patch_size`` are the ViT's alone.
         conv_widths: channels of the conv encoder's stride-2 stages (``kind: conv`` only).
-        conv_blocks: residual blocks per stage after its stride-2 conv (``kind: conv`` only).
+        conv_blocks: residual blocks of each stage after its stride-2 conv, one count per
+            ``conv_widths`` entry (``kind: conv`` only; the first stage, at half the image's resolution,
+            costs most per block: none there by default, as a ResNet's stem has none).
     """
 
     pretrained: str | None = None
@@ -136,7 +138,7 @@ class ImageEncoderConfig:
     intermediate_layers: tuple[int, int, int] = (4, 8, 12)
     kind: ImageEncoderKind = "vit"
     conv_widths: tuple[int, ...] = (32, 64, 128, 256)
-    conv_blocks: int = 1
+    conv_blocks: tuple[int, ...] = (0, 1, 1, 1)
 
     def __post_init__(self) -> None:
         check_fields(self, "image", "hidden_size", "num_layers", "num_heads", "mlp_ratio", "patch_size", gt=0)
@@ -145,7 +147,12 @@ class ImageEncoderConfig:
         if not self.conv_widths:
             raise ConfigError("image.conv_widths must be non-empty")
         check_bounds("image.conv_widths", self.conv_widths, gt=0)
-        check_fields(self, "image", "conv_blocks", ge=0)
+        check_bounds("image.conv_blocks", self.conv_blocks, ge=0)
+        if len(self.conv_blocks) != len(self.conv_widths):
+            raise ConfigError(
+                f"image.conv_blocks {self.conv_blocks}: one count per stage of image.conv_widths "
+                f"{self.conv_widths}"
+            )
         if self.kind == "vit" and self.hidden_size % self.num_heads:
             raise ConfigError(
                 f"image.hidden_size {self.hidden_size} is not divisible by num_heads {self.num_heads}"

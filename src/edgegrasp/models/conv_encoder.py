@@ -5,10 +5,11 @@ one; this is the convolutional one, with the ViT's interface so that everything 
 external edge net, pretraining, the image-encoder checkpoint) takes either.
 
 * **Stages**: ``len(image.conv_widths)`` stride-2 stages, each a 3×3 stride-2 conv → GroupNorm → ReLU and
-  then ``image.conv_blocks`` ResNet basic blocks (:class:`~edgegrasp.models.layers.ResidualBlock2d`) at
-  its width. They take the network image itself (all of its channels: RGB, geometry, plane) to the
-  token stride s = 2^stages (four stages: 16, 224 × 400 → 14 × 25) without the ViT's resize to the patch
-  grid.
+  then its ``image.conv_blocks`` count of ResNet basic blocks
+  (:class:`~edgegrasp.models.layers.ResidualBlock2d`) at its width (by default none in the first stage,
+  as a ResNet's stem has none: a block there costs 40 % of a step for 1 % of the parameters). They take
+  the network image itself (all of its channels: RGB, geometry, plane) to the token stride
+  s = 2^stages (four stages: 16, 224 × 400 → 14 × 25) without the ViT's resize to the patch grid.
 * **Outputs** (:class:`~edgegrasp.models.image_encoder.ImageFeatures`): for each ``image.intermediate_layers``
   entry k (1-based *stages* here, as they are blocks for the ViT), stage k's output average-pooled to
   stride s (exact: the factor is a power of two) and projected to D = ``image.hidden_size`` by a 1×1 conv
@@ -91,7 +92,7 @@ class ConvEncoder(nn.Module):
         self.token_stride = token_stride
         widths = (in_channels, *cfg.conv_widths)
         self.stages = nn.ModuleList(
-            conv_stage(a, b, cfg.conv_blocks) for a, b in zip(widths[:-1], widths[1:])
+            conv_stage(a, b, n) for a, b, n in zip(widths[:-1], widths[1:], cfg.conv_blocks)
         )
         last = len(cfg.conv_widths)
         projected = sorted({*cfg.intermediate_layers, last})

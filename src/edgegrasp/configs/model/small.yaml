@@ -17,7 +17,7 @@ image:
   intermediate_layers: [2, 3, 4]    # ViT blocks; for kind conv, stages (strides 4, 8, 16)
   kind: vit                  # or conv: the convolutional encoder (models/conv_encoder.py)
   conv_widths: [32, 64, 128, 256]   # kind conv: 2.05 M parameters on 8 channels (the ViT: 2.13 M)
-  conv_blocks: 1
+  conv_blocks: [0, 1, 1, 1]       # residual blocks per stage
 graspable:
   channels: 32
   num_blocks: 1
