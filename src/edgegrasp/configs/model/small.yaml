@@ -16,7 +16,7 @@ image:
   patch_size: 14
   intermediate_layers: [2, 3, 4]    # ViT blocks; for kind conv, stages (strides 4, 8, 16)
   kind: vit                  # or conv: the convolutional encoder (models/conv_encoder.py)
-  conv_widths: [32, 64, 128, 256]   # kind conv: 2.05 M parameters on 8 channels (the ViT: 2.13 M)
+  conv_widths: [32, 64, 128, 256]   # kind conv: 2.03 M parameters on 8 channels (the ViT: 2.13 M)
   conv_blocks: [0, 1, 1, 1]       # residual blocks per stage
 graspable:
   channels: 32

@@ -16,7 +16,7 @@ image:
   patch_size: 14
   intermediate_layers: [1, 2, 2]
   kind: vit                  # or conv (models/conv_encoder.py)
-  conv_widths: [8, 16, 32, 40]      # kind conv: 74 k parameters on 8 channels (the ViT: 76 k)
+  conv_widths: [8, 16, 32, 40]      # kind conv: 72 k parameters on 8 channels (the ViT: 76 k)
   conv_blocks: [0, 1, 1, 1]       # residual blocks per stage
 graspable:
   channels: 16
