@@ -98,9 +98,10 @@ def _assert_frozen_through_a_training_step(model, saved):
     assert any(not torch.equal(v, head_before[k]) for k, v in model.graspable_head.state_dict().items())
 
 
-def test_a_model_saved_with_the_encoder_loads_without_the_file(tiny_run, tmp_path):
-    out, _ = tiny_run
-    model = _frozen_model(out / ENCODER_FILE).eval()
+@pytest.mark.parametrize("run, kind", [("tiny_run", "vit"), ("tiny_conv_run", "conv")])
+def test_a_model_saved_with_the_encoder_loads_without_the_file(run, kind, request, tmp_path):
+    out, _ = request.getfixturevalue(run)
+    model = _frozen_model(out / ENCODER_FILE, **{"image.kind": kind}).eval()
     path = save_checkpoint(tmp_path / "full.pt", model)
     moved = tmp_path / "elsewhere.pt"
     (out / ENCODER_FILE).replace(moved)
