@@ -2,7 +2,7 @@
 with a pretrained, frozen encoder (issue 21), measured side by side in one process.
 
     python benchmarks/bench_frozen_step.py [--model edgegrasp_small] [--steps 6] [--threads 2] \
-        [--encoder E.pt] [--channels rgb_geometry_plane]
+        [--encoder E.pt] [--channels rgb_geometry_plane] [--kind vit|conv]
 
 Each step: forward, ``GraspTask`` losses, backward, AdamW step, on one hand-made box frame at the model's
 full size (no data loading, so this isolates the network's cost; ``bench_train_step.py`` times the whole
@@ -24,6 +24,7 @@ from pathlib import Path
 import torch
 
 from edgegrasp.models.build import build_model
+from edgegrasp.models.config import IMAGE_ENCODER_KINDS
 from edgegrasp.models.image_checkpoint import save_image_checkpoint
 from edgegrasp.models.registry import model_config
 from edgegrasp.train.config import TrainConfig
@@ -35,14 +36,14 @@ from helpers.box_frames import box_frame, train_batch_from_frames  # noqa: E402
 DEFAULT_CHANNELS = "rgb_geometry"
 
 
-def random_encoder(name: str, path: Path, channels: str) -> Path:
-    model = build_model(model_config(name, [channels]), use_pretrained=False)
+def random_encoder(name: str, path: Path, overrides: list[str]) -> Path:
+    model = build_model(model_config(name, overrides), use_pretrained=False)
     cfg = model.cfg
     save_image_checkpoint(
         path,
         cfg.image,
         cfg.input,
-        model.image_encoder.vit.state_dict(),
+        model.image_encoder.checkpoint_state(),
         model.graspable_head.state_dict(),
         {"channels": cfg.graspable.channels, "num_blocks": cfg.graspable.num_blocks},
         extra={"model": name},
@@ -68,14 +69,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--encoder", type=Path, default=None, help="a pretrain image_encoder.pt (else random)")
     ap.add_argument("--channels", default=DEFAULT_CHANNELS,
                     help="input.image_channels of both models (an --encoder's own set)")
+    ap.add_argument("--kind", default="vit", choices=IMAGE_ENCODER_KINDS,
+                    help="image.kind of both models (an --encoder's own kind)")
     args = ap.parse_args(argv)
-    channels = f"input.image_channels={args.channels}"
+    channels = [f"input.image_channels={args.channels}", f"image.kind={args.kind}"]
     torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory() as tmp:
         enc = args.encoder or random_encoder(args.model, Path(tmp) / "enc.pt", channels)
         models = {
-            "trainable": build_model(model_config(args.model, [channels])),
-            "frozen": build_model(model_config(args.model, [channels, f"image.pretrained={enc}"])),
+            "trainable": build_model(model_config(args.model, channels)),
+            "frozen": build_model(model_config(args.model, [*channels, f"image.pretrained={enc}"])),
         }
     opts = {
         k: torch.optim.AdamW([p for p in m.parameters() if p.requires_grad], lr=1e-4)
@@ -98,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{trainable[k] / 1e6:.2f} M trainable parameters"
         )
     print(
-        f"frozen / trainable: {med['frozen'] / med['trainable']:.3f}  ({args.threads} threads, {args.model})"
+        f"frozen / trainable: {med['frozen'] / med['trainable']:.3f}  ({args.threads} threads, {args.model}, "
+        f"image.kind {args.kind})"
     )
     return 0
 
