@@ -103,7 +103,8 @@ class InputConfig:
 
 @dataclass(frozen=True)
 class ImageEncoderConfig:
-    """DINOv2 vision transformer via ``transformers`` (paper IV.B: ViT-B/14, frozen).
+    """The image encoder: the DINOv2 vision transformer (paper IV.B: ViT-B/14, frozen), or with
+    ``kind: conv`` the convolutional encoder of ``models.conv_encoder``.
 
     Attributes:
         pretrained: hub name (``facebook/dinov2-base``) or a local directory written by
