@@ -51,8 +51,8 @@ def test_a_run_is_not_overwritten_and_resumes(tiny_corpus, tiny_run, tmp_path):
     # a finished run goes on with more steps (the schedule re-planned); fewer than reached is refused
     with pytest.raises(InputError, match="at step 20"):
         pretrain(tiny_corpus[0], half, replace(TINY_PRETRAIN, steps=10), resume=True, progress=False)
-    pretrain(tiny_corpus[0], half, replace(TINY_PRETRAIN, steps=30, checkpoint_every=5), resume=True,
-             progress=False)
+    pretrain(tiny_corpus[0], half, replace(TINY_PRETRAIN, steps=30, checkpoint_every=5, threads=1),
+             resume=True, progress=False)  # threads too: how the same arithmetic is scheduled here
     assert torch.load(half / LAST_CHECKPOINT, weights_only=True)["step"] == 30
 
 

@@ -177,9 +177,11 @@ def _save(out: Path, net, opt, step: int, cfg: PretrainConfig, model_name: str, 
     )
 
 
-EXTENSIBLE_SETTINGS = ("steps", "checkpoint_every")
+EXTENSIBLE_SETTINGS = ("steps", "checkpoint_every", "threads")
 """Settings a resume may change: more ``steps`` continue a finished run (the warm-up and cosine decay
-re-planned over the new total: a warm restart from the step reached), and the checkpoint interval."""
+re-planned over the new total: a warm restart from the step reached), the checkpoint interval, and the
+torch threads (how the same arithmetic is scheduled on this machine, e.g. 1 thread where another job
+shares a 2-core box: two threads fighting a third process for two cores ran 4-5x slower here)."""
 SETTINGS_ADDED = {"encoder": "vit"}
 """Settings added after runs were made, with the value those runs had (a run without one resumes as it)."""
 
