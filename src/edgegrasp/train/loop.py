@@ -180,6 +180,57 @@ def epoch_end_step(state: TrainState, loader, cfg: TrainConfig) -> int:
     return min(end, cfg.loop.max_steps_per_epoch) if cfg.loop.max_steps_per_epoch else end
 
 
+def _train_step(
+    task, batch: TrainBatch, optimizer, scaler, device, state: TrainState, cfg: TrainConfig
+) -> tuple[dict[str, float], dict[str, float]]:
+    """One optimiser step on ``batch`` (AMP on CUDA), counted in ``state``: (loss terms, diagnostics).
+
+    Raises:
+        NonFiniteLossError: the total loss is NaN or infinite (nothing is stepped with it).
+    """
+    batch = batch.to(device)
+    amp = cfg.loop.amp and device.type == "cuda"
+    with torch.autocast(device_type=device.type, dtype=torch.float16, enabled=amp):
+        out, diag = task(batch, with_diagnostics=True)
+    loss = out[LOSS_KEY]
+    _check_finite(loss, out, state, batch)
+    _optimiser_step(task, optimizer, scaler, loss, cfg.optim.grad_clip_norm)
+    state.step += 1
+    state.epoch_step += 1
+    return _scalars(out), _scalars(diag)
+
+
+def _log_step(
+    scalars: ScalarLog,
+    state: TrainState,
+    cfg: TrainConfig,
+    lr: float,
+    seconds: float,
+    values: dict[str, float],
+) -> None:
+    """The step's time every step; its loss terms, diagnostics and learning rate every ``loop.log_every``."""
+    scalars.write(state.step, state.epoch, {STEP_TIME_TAG: seconds})
+    if state.step % cfg.loop.log_every == 0:
+        logged = {f"train/{k}": v for k, v in values.items()} | {"train/lr": lr}
+        scalars.write(state.step, state.epoch, logged)
+
+
+def _epoch_batches(loader, state: TrainState, end: int, progress: bool, restore_rng: dict | None) -> tqdm:
+    """The epoch's batches behind a progress bar; ``restore_rng`` is set once the loader's iterator exists
+    (making it draws the loader's base seed from torch's generator)."""
+    batches = iter(loader)
+    if restore_rng is not None:
+        set_rng_state(restore_rng)
+    return tqdm(
+        batches,
+        desc=f"epoch {state.epoch}",
+        unit="step",
+        disable=not progress,
+        initial=state.epoch_step,
+        total=end,
+    )
+
+
 def train_one_epoch(
     task: torch.nn.Module,
     loader,
@@ -209,48 +260,23 @@ def train_one_epoch(
         NonFiniteLossError: the total loss is NaN or infinite (nothing is stepped with it).
     """
     task.train()
-    amp = cfg.loop.amp and device.type == "cuda"
     # the steps of this epoch run before a resume count in its averages (``TrainState.loss_sums``)
     losses = _Means(state.loss_sums, state.epoch_step)
     diagnostics = _Means(state.diagnostic_sums, state.epoch_step)
     end = epoch_end_step(state, loader, cfg)
-    batches = iter(loader)
-    if restore_rng is not None:
-        set_rng_state(restore_rng)
-    bar = tqdm(
-        batches,
-        desc=f"epoch {state.epoch}",
-        unit="step",
-        disable=not progress,
-        initial=state.epoch_step,
-        total=end,
-    )
+    bar = _epoch_batches(loader, state, end, progress, restore_rng)
     complete = state.epoch_step >= end
     last_step_end = time.perf_counter()
     for batch in [] if complete else bar:
-        batch: TrainBatch = batch.to(device)
-        with torch.autocast(device_type=device.type, dtype=torch.float16, enabled=amp):
-            out, diag = task(batch, with_diagnostics=True)
-        loss = out[LOSS_KEY]
-        _check_finite(loss, out, state, batch)
-        _optimiser_step(task, optimizer, scaler, loss, cfg.optim.grad_clip_norm)
-        state.step += 1
-        state.epoch_step += 1
-        values, diag_values = _scalars(out), _scalars(diag)
+        values, diag_values = _train_step(task, batch, optimizer, scaler, device, state, cfg)
         losses.add(values)
         diagnostics.add(diag_values)
         state.loss_sums, state.diagnostic_sums = dict(losses.sums), dict(diagnostics.sums)
         bar.set_postfix({k: f"{v:.3g}" for k, v in values.items()})
         now = time.perf_counter()
-        scalars.write(state.step, state.epoch, {STEP_TIME_TAG: now - last_step_end})
+        lr = optimizer.param_groups[0]["lr"]
+        _log_step(scalars, state, cfg, lr, now - last_step_end, values | diag_values)
         last_step_end = now
-        if state.step % cfg.loop.log_every == 0:
-            scalars.write(
-                state.step,
-                state.epoch,
-                {f"train/{k}": v for k, v in (values | diag_values).items()}
-                | {"train/lr": optimizer.param_groups[0]["lr"]},
-            )
         every = cfg.loop.checkpoint_every_steps
         if on_checkpoint is not None and every and state.step % every == 0:
             on_checkpoint()
