@@ -135,6 +135,53 @@ def test_resume_after_a_kill_between_step_checkpoints_is_identical(
     _assert_same_run(straight_run, run_dir)
 
 
+@pytest.fixture
+def torch_threads():
+    """Sets torch's thread count for a test and gives the suite's back afterwards."""
+    before = torch.get_num_threads()
+    yield torch.set_num_threads
+    torch.set_num_threads(before)
+
+
+def test_a_resume_computes_with_the_thread_count_of_the_run(box_dataset, tmp_path, monkeypatch, caplog,
+                                                            torch_threads):  # fmt: skip
+    """Issue 25's SIGTERM drift (~1e-6 from the first resumed step, some tensors identical): the resumed
+    process had another thread count than the stopped one (a shell with ``OMP_NUM_THREADS=1``, another
+    machine), and CPU kernels split their sums by thread. The run's count travels in ``last.pt`` and a
+    resume computes with it; a resume pinned to another count (``loop.num_threads``) warns and stays
+    within rounding of the uninterrupted run (not bit-identical: how far depends on the CPU's kernels)."""
+    torch_threads(2)
+    reference = tmp_path / "straight"
+    torch.manual_seed(0)
+    fit(load_train_config("tiny", FAST), box_dataset, reference, progress=False)
+    stopped = []
+    for name in ("resumed", "pinned"):
+        torch_threads(2)
+        _signal_at_forward(monkeypatch, signal.SIGTERM, 1)
+        torch.manual_seed(0)
+        with pytest.raises(TrainingInterrupted):
+            fit(load_train_config("tiny", FAST), box_dataset, tmp_path / name, progress=False)
+        monkeypatch.undo()
+        saved = torch.load(tmp_path / name / "checkpoints/last.pt", weights_only=False)["state"]
+        assert saved["num_threads"] == 2
+        stopped.append(tmp_path / name)
+    torch_threads(1)  # the resuming process would compute with one thread
+    with caplog.at_level(logging.INFO, logger="edgegrasp.train.run"):
+        fit(resolve_run_config(None, stopped[0], resume=True), box_dataset, stopped[0], resume=True,
+            progress=False)  # fmt: skip
+    assert torch.get_num_threads() == 2 and "resuming with the run's 2 CPU thread(s)" in caplog.text
+    _assert_same_run(reference, stopped[0])
+    torch_threads(1)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="edgegrasp.train.run"):
+        cfg = resolve_run_config(None, stopped[1], resume=True, overrides=["loop.num_threads=1"])
+        fit(cfg, box_dataset, stopped[1], resume=True, progress=False)
+    assert torch.get_num_threads() == 1 and "round differently with another thread count" in caplog.text
+    a, b = _full_state(reference / "checkpoints/last.pt"), _full_state(stopped[1] / "checkpoints/last.pt")
+    drift = max(float((a[k].double() - b[k].double()).abs().max()) for k in a if a[k].is_floating_point())
+    assert drift < 1e-3  # rounding (1e-6 a step here), never another run
+
+
 def test_cli_exit_code_after_sigterm_and_no_traceback(box_dataset, tmp_path, monkeypatch, capsys):
     _signal_at_forward(monkeypatch, signal.SIGTERM, 1)
     out = tmp_path / "run"

@@ -36,6 +36,9 @@ class TrainState:
             are these over ``epoch_step``): a run resumed part-way through an epoch logs the same
             epoch averages as one never stopped. Empty at an epoch boundary and in older checkpoints.
         diagnostic_sums: the same for the task's diagnostics.
+        num_threads: torch's intra-op CPU threads the run computed with (0: not recorded, older
+            checkpoints). CPU kernels split their sums by thread, so another count rounds differently
+            (~1e-6 after a step of the tiny model); a resume takes this count (see ``edgegrasp.train.run``).
     """
 
     epoch: int = 0
@@ -43,6 +46,7 @@ class TrainState:
     epoch_step: int = 0
     loss_sums: dict[str, float] = field(default_factory=dict)
     diagnostic_sums: dict[str, float] = field(default_factory=dict)
+    num_threads: int = 0
 
 
 def epoch_checkpoint_name(epoch: int) -> str:

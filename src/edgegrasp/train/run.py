@@ -12,8 +12,10 @@ Run folder layout::
 
 Ctrl-C (SIGINT) or SIGTERM stops at the next step boundary and saves ``last.pt`` there
 (:mod:`edgegrasp.train.interrupt`): ``--resume`` then gives the same weights, optimiser state and
-scalars as a run never stopped. A run killed outright (SIGKILL) resumes from its last checkpoint; the
-temporary files of the atomic writes it left (``.last.pt.*.tmp``) are removed at the next start.
+scalars as a run never stopped (the resumed process computes with the thread count the run was
+trained with, recorded in ``last.pt``: :func:`match_threads`). A run killed outright (SIGKILL) resumes
+from its last checkpoint; the temporary files of the atomic writes it left (``.last.pt.*.tmp``) are
+removed at the next start.
 """
 
 from __future__ import annotations
@@ -278,6 +280,37 @@ def build_optimisation(
     return optimizer, scheduler, scaler
 
 
+def match_threads(state: TrainState, cfg: TrainConfig) -> None:
+    """Compute a resumed run with the thread count it was trained with (``TrainState.num_threads``).
+
+    torch's CPU kernels split reductions (convolutions, matrix products, sums) by thread, so the same step
+    rounds differently with another thread count: a run stopped in a shell with ``OMP_NUM_THREADS=2`` and
+    resumed in one with ``OMP_NUM_THREADS=1`` (or on a machine with other cores) drifted from the
+    uninterrupted run by ~1e-6 from the first resumed step (issue 25). Unless ``loop.num_threads`` pins a
+    count, the recorded one is set; a pinned count that differs is kept, with a warning.
+    """
+    recorded, now = state.num_threads, torch.get_num_threads()
+    if not recorded or recorded == now:
+        return
+    if cfg.loop.num_threads:
+        log.warning(
+            "resuming with loop.num_threads=%d; the run computed with %d thread(s) until step %d: CPU "
+            "kernels round differently with another thread count, so the weights will differ slightly "
+            "from an uninterrupted run's",
+            now,
+            recorded,
+            state.step,
+        )
+        return
+    torch.set_num_threads(recorded)
+    log.info(
+        "resuming with the run's %d CPU thread(s) (this process would use %d), so that it computes as the "
+        "uninterrupted run did; loop.num_threads=N pins another count",
+        recorded,
+        now,
+    )
+
+
 def stop_agreed(stop: StopSignals, dist: DistInfo, dev: torch.device) -> bool:
     """Whether any rank was asked to stop (every rank calls this after the same steps: one all-reduce
     under DDP, so that all of them stop at the same step boundary)."""
@@ -346,6 +379,8 @@ class TrainingRun:
             state = load_training_checkpoint(last, model, optimizer, scheduler, scaler, map_location=dev)
             resume_rng = rng_state() if state.epoch_step else None
             log.info("resumed %s at epoch %d, step %d", last, state.epoch, state.step)
+            match_threads(state, cfg)
+        state.num_threads = torch.get_num_threads()
         scalars = ScalarLog(run_dir, enabled=dist.is_main)
         return cls(
             cfg=cfg,
