@@ -45,6 +45,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = REPO / "tests"
+SOURCES = [REPO / "src"]
+"""The ``edgegrasp`` sources the command lines run (``--src``: another checkout's, for a baseline)."""
 for path in (TESTS, TESTS / "serve"):  # the case tables live beside the tests
     if str(path) not in sys.path:
         sys.path.insert(0, str(path))
@@ -124,7 +126,7 @@ def _limit_memory() -> None:
 def cli(ctx: Context, args: list[str], timeout: float = CLI_TIMEOUT_S, env: dict | None = None) -> Run:
     """``edgegrasp ARGS`` as its own process (one thread, under the memory limit)."""
     environ = {**os.environ, "OMP_NUM_THREADS": str(ctx.threads), "PYTHONWARNINGS": "ignore",
-               "PYTHONPATH": str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""), **(env or {})}
+               "PYTHONPATH": str(SOURCES[0]) + os.pathsep + os.environ.get("PYTHONPATH", ""), **(env or {})}
     start = time.perf_counter()
     try:
         proc = subprocess.run(
@@ -387,7 +389,8 @@ def dump_cases_cli(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
             path.write_bytes(fuzz.dump_array(np.random.default_rng(seed)))
             r = cli(ctx, ["eval", "--dataset", str(ctx.sample), "--dump", str(dump), "--split", "all",
                           "--no-progress"])
-            return judge_cli(r, folder=dump)
+            report = dump / f"eval_all_{DEMO_CAMERA}.json"
+            return judge_cli(r, folder=dump, on_success=lambda: None if report.is_file() else f"no {report}")
 
         yield f"eval of a corrupt dump file (seed {seed})", run
 
@@ -684,8 +687,8 @@ def case_depth_scale_100(ctx: Context) -> tuple[str, str]:
     k = intrinsics_json(ctx, folder) if f["intrinsics"] == "meta.mat" else ctx.frame / f["intrinsics"]
     args[args.index("--depth-scale"):args.index("--depth-scale")] = ["--intrinsics", str(k)]
     r = cli(ctx, args)
-    if r.code == 0 and "depth" not in r.err.lower():
-        return WRONG, "exit 0 without a warning about the implausible depth"
+    if r.code == 0 and "outside the" not in r.err and "median depth" not in r.err:
+        return WRONG, "exit 0 without a warning about the implausible median depth"
     return judge_cli(r, folder=folder, on_success=lambda: predict_outputs_missing(out))
 
 
@@ -722,7 +725,7 @@ def train_sigterm_case(ctx: Context, threads: int = 0, resume_threads: int = 0) 
         return judge_cli(straight)
     stopped = folder / "stopped"
     environ = {**os.environ, **env,
-               "PYTHONPATH": str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}
+               "PYTHONPATH": str(SOURCES[0]) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     proc = subprocess.Popen([sys.executable, "-m", "edgegrasp.cli.main", *base, "--out", str(stopped)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environ,
                             cwd=ctx.root)  # fmt: skip
@@ -790,9 +793,102 @@ def issue_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, str
         yield name, functools.partial(case, ctx, **kwargs)
 
 
+def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, str]]]]:
+    """Arguments a new user gets wrong on each command (beyond issue 25's list): a named error (or a
+    correct result), never a traceback. ``{frame}`` / ``{ckpt}`` / ``{sample}`` / ``{synth}`` / ``{tmp}``
+    are filled in; ``expect_error`` cases cannot give a correct result."""
+    broken = ctx.folder("args_inputs")
+    (broken / "last.pt").write_bytes(b"half a checkpoint")
+    (broken / "run" / "checkpoints").mkdir(parents=True)
+    (broken / "run" / "checkpoints" / "last.pt").write_bytes(b"PK\x03\x04 truncated")
+    (broken / "gripper.yaml").write_text("finger_width: [1, 2]\n")
+    (broken / "cloud.npy").write_bytes(b"\x93NUMPY garbage")
+    (broken / "empty_view").mkdir()
+    (broken / "grasps.json").write_text("{not json")
+    (broken / "bad_view").mkdir()
+    (broken / "bad_view" / "grasps.json").write_text("{not json")
+    fill = {"frame": " ".join(frame_args(ctx)), "ckpt": " ".join(model_args(ctx)), "sample": str(ctx.sample),
+            "synth": str(ctx.synth), "tmp": str(broken), "ckpt_file": str(ctx.checkpoint)}
+    table = [
+        ("predict --top-k -1", "predict {frame} {ckpt} --top-k -1 --out {tmp}/o1", True),
+        ("predict --collision-thresh nan",
+         "predict {frame} {ckpt} --collision-thresh nan --out {tmp}/o2", True),
+        ("predict --depth-preference 0", "predict {frame} {ckpt} --depth-preference 0 --out {tmp}/o3", True),
+        ("predict --box with x0 > x1", "predict {frame} {ckpt} --box 1 0 0 0 1 1 --out {tmp}/o4", True),
+        ("predict --gripper unknown name",
+         "predict {frame} {ckpt} --gripper robotiq_3f --out {tmp}/o5", True),
+        ("predict --gripper malformed YAML",
+         "predict {frame} {ckpt} --gripper {tmp}/gripper.yaml --out {tmp}/o6",
+         True),
+        ("predict --cloud garbage .npy", "predict --cloud {tmp}/cloud.npy {ckpt} --out {tmp}/o7", True),
+        ("predict --cloud and --depth",
+         "predict {frame} --cloud {tmp}/cloud.npy {ckpt} --out {tmp}/o8", True),
+        ("predict without --depth", "predict --rgb {sample} {ckpt} --out {tmp}/o9", True),
+        ("predict --checkpoint truncated",
+         "predict {frame} --checkpoint {tmp}/last.pt --out {tmp}/o10", True),
+        ("predict --checkpoint missing", "predict {frame} --checkpoint {tmp}/nope.pt --out {tmp}/o11", True),
+        ("predict --device cuda:7", "predict {frame} {ckpt} --device cuda:7 --out {tmp}/o12", True),
+        ("predict --threads 0", "predict {frame} {ckpt} --threads 0 --out {tmp}/o13", False),
+        ("predict --watch a missing folder",
+         "predict --watch {tmp}/nowhere {ckpt} --max-frames 1 --out {tmp}/o14",
+         True),
+        ("predict --watch --poll -1", "predict --watch {tmp} {ckpt} --poll -1 --max-frames 1 --out {tmp}/o15",
+         True),
+        ("dump --scenes 999 (not on disk)",
+         "dump --dataset {synth} --scenes 999 {ckpt} --out {tmp}/d1", True),
+        ("dump --scenes garbage", "dump --dataset {synth} --scenes x-y {ckpt} --out {tmp}/d2", True),
+        ("dump --batch-size 0",
+         "dump --dataset {synth} --split all --batch-size 0 {ckpt} --out {tmp}/d3", True),
+        ("dump --dataset missing", "dump --dataset {tmp}/nowhere {ckpt} --out {tmp}/d4", True),
+        ("dump --camera kinect (absent)", "dump --dataset {synth} --split all --camera kinect {ckpt} "
+                                          "--out {tmp}/d5", True),
+        ("eval --dump missing", "eval --dataset {sample} --dump {tmp}/nodump --no-progress", True),
+        ("eval --edge-px -3", "eval --dataset {sample} --dump {tmp}/empty_view --edge-only --edge-px -3 "
+                              "--no-progress", True),
+        ("eval --workers 0",
+         "eval --dataset {sample} --dump {tmp}/empty_view --workers 0 --no-progress", True),
+        ("graspness --scenes 5-2", "graspness --dataset {synth} --scenes 5-2 --no-progress", True),
+        ("graspness --workers 0", "graspness --dataset {synth} --split all --workers 0 --no-progress", True),
+        ("synth --views 0", "synth {tmp}/s1 --views 0 --quiet", True),
+        ("synth --resolution 0x0", "synth {tmp}/s2 --resolution 0x0 --quiet", True),
+        ("synth --resolution garbage", "synth {tmp}/s3 --resolution wide --quiet", True),
+        ("synth --scene-range 3:1", "synth {tmp}/s4 --scene-range 3:1 --quiet", True),
+        ("synth --mesh-scale -1", "synth {tmp}/s5 --mesh-dir {tmp} --mesh-scale -1 --quiet", True),
+        ("synth --mesh-dir missing", "synth {tmp}/s6 --mesh-dir {tmp}/nowhere --quiet", True),
+        ("synth --objects 0", "synth {tmp}/s7 --objects 0 --quiet", True),
+        ("train --config unknown", "train --config nonsense --dataset {synth} --out {tmp}/t1", True),
+        ("train an unknown override key",
+         "train --config tiny --dataset {synth} --out {tmp}/t2 optim.nope=1", True),
+        ("train an override of the wrong type", "train --config tiny --dataset {synth} --out {tmp}/t3 "
+                                                "optim.epochs=many", True),
+        ("train an override that is not key=value",
+         "train --config tiny --dataset {synth} --out {tmp}/t4 epochs",
+         True),
+        ("train --resume without a run", "train --dataset {synth} --out {tmp}/t5 --resume", True),
+        ("train --resume a truncated last.pt", "train --dataset {synth} --out {tmp}/run --resume", True),
+        ("train --dataset missing", "train --config tiny --dataset {tmp}/nowhere --out {tmp}/t6", True),
+        ("simgrasp --max-scenes 0", "simgrasp --dataset {sample} {ckpt} --max-scenes 0 --out {tmp}/g1", True),
+        ("simgrasp --predictor oracle on a dataset without models", "simgrasp --dataset {tmp} --predictor "
+                                                                    "oracle --out {tmp}/g2", True),
+        ("view a folder without outputs", "view {tmp}/empty_view", True),
+        ("view a corrupt grasps.json", "view {tmp}/bad_view", True),
+        ("serve --port 99999", "serve --port 99999 --checkpoint {ckpt_file}", True),
+        ("serve --workers 0", "serve --workers 0 --checkpoint {ckpt_file}", True),
+        ("study an unknown config", "study nonsense --dataset {synth} --out {tmp}/st1", True),
+        ("pretrain train without a corpus", "pretrain train --corpus {tmp}/nowhere --out {tmp}/p1", True),
+    ]
+    for name, template, expect_error in table:
+        def run(template=template, expect_error=expect_error):
+            argv = template.format(**fill).split()
+            return judge_cli(cli(ctx, argv, timeout=120), expect_error=expect_error, folder=broken)
+
+        yield name, run
+
+
 GROUPS: dict[str, Callable[[Context], Iterator[tuple[str, Callable[[], tuple[str, str]]]]]] = {
     "issue25": issue_cases,
     "outputs": output_path_cases,
+    "args": argument_cases,
     "frames-cli": frame_cases_cli,
     "dumps-cli": dump_cases_cli,
     "frames-api": frame_cases_api,
@@ -835,12 +931,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep", type=Path, help="make the inputs and run the cases here (kept)")
     parser.add_argument("--only", help=f"comma-separated groups ({', '.join(GROUPS)})")
     parser.add_argument("--threads", type=int, default=1, help="torch threads of each command (default 1)")
+    parser.add_argument("--src", type=Path, help="edgegrasp sources the command lines run (default: this "
+                        "checkout's src/; put the same first on PYTHONPATH for the API cases)")
     args = parser.parse_args(argv)
     groups = args.only.split(",") if args.only else list(GROUPS)
     unknown = [g for g in groups if g not in GROUPS]
     if unknown:
         parser.error(f"unknown group(s) {unknown}; choose from {list(GROUPS)}")
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
+    if args.src:
+        SOURCES[0] = args.src.resolve()
     import torch
 
     torch.set_num_threads(args.threads)

@@ -16,7 +16,9 @@ import pytest
 import torch
 
 from edgegrasp.cli.main import main
+from edgegrasp.errors import InputError
 from edgegrasp.train import interrupt
+from edgegrasp.train.checkpoint import TRAINING_KEYS
 from edgegrasp.train.config import load_train_config
 from edgegrasp.train.interrupt import TrainingInterrupted
 from edgegrasp.train.run import fit, resolve_run_config
@@ -208,6 +210,30 @@ def test_a_repeated_signal_within_the_window_is_one_request(box_dataset, tmp_pat
     with pytest.raises(TrainingInterrupted) as stopped:
         fit(load_train_config("tiny", FAST), box_dataset, tmp_path / "run", progress=False)
     assert stopped.value.saved and stopped.value.step == 1
+
+
+def test_a_damaged_last_checkpoint_is_a_named_error_naming_epoch_checkpoints(box_dataset, tmp_path, capsys):
+    """``train --resume`` on a truncated ``last.pt`` (a full disk, a partial copy): exit 2 naming the file
+    and the epoch checkpoints that could replace it, not torch's zip error (scripts/hardening_sweep.py)."""
+    run_dir = tmp_path / "run"
+    fit(load_train_config("tiny", ["data.val_splits=[]", "optim.epochs=1"]), box_dataset, run_dir,
+        progress=False)  # fmt: skip
+    last = run_dir / "checkpoints/last.pt"
+    data = last.read_bytes()
+    for damaged in (data[: len(data) // 2], b"garbage"):
+        last.write_bytes(damaged)
+        with pytest.raises(InputError, match="cannot be read as a training checkpoint.*epoch_000.pt"):
+            resolve_run_config(None, run_dir, resume=True)
+        argv = ["train", "--dataset", str(box_dataset), "--out", str(run_dir), "--resume", "--no-progress"]
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and str(last) in err and "epoch_000.pt" in err
+    model_only = tmp_path / "model.pt"  # a model checkpoint (no optimiser, no state) as last.pt
+    payload = torch.load(run_dir / "checkpoints/epoch_000.pt", weights_only=False)
+    torch.save({k: v for k, v in payload.items() if k not in TRAINING_KEYS}, model_only)
+    last.write_bytes(model_only.read_bytes())
+    with pytest.raises(InputError, match="not a training checkpoint"):
+        resolve_run_config(None, run_dir, resume=True)
 
 
 def test_stale_checkpoint_temporaries_are_removed_at_the_next_start(box_dataset, tmp_path, caplog):

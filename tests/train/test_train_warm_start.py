@@ -24,3 +24,20 @@ def test_warm_start_from_a_checkpoint_with_the_old_image_cnn_keys(tmp_path):
     assert warm_start(fresh, path) == []
     expected = old_model.state_dict()
     assert all(torch.equal(v, expected[k]) for k, v in fresh.state_dict().items())
+
+
+def test_a_damaged_init_checkpoint_is_a_named_error(tmp_path):
+    """A truncated or foreign file as loop.init_checkpoint: an InputError naming the option and the file,
+    not torch's KeyError / UnpicklingError (found by scripts/hardening_sweep.py)."""
+    import pytest
+
+    from edgegrasp.errors import InputError
+
+    torch.manual_seed(0)
+    model = create_model("edgegrasp_tiny", use_pretrained=False)
+    good = save_checkpoint(tmp_path / "good.pt", model).read_bytes()
+    cases = {"truncated.pt": good[: len(good) // 2], "garbage.pt": b"half a checkpoint", "empty.pt": b""}
+    for name, data in cases.items():
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(InputError, match=f"loop.init_checkpoint.*{name}"):
+            warm_start(model, tmp_path / name)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.models.checkpoint import read_checkpoint, save_checkpoint
 from edgegrasp.train.config import TrainConfig, resolve_train_config
 from edgegrasp.utils.config import config_to_dict
@@ -84,11 +85,51 @@ def save_training_checkpoint(
     return save_checkpoint(path, model, extra=extra)
 
 
+TRAINING_KEYS = ("train_config", "optimizer", "scheduler", "scaler", "state", "rng")
+"""What a training checkpoint holds beyond a model checkpoint's keys."""
+
+
+def read_training_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """The raw dict of a training checkpoint.
+
+    Raises:
+        InputError: the file cannot be read as a checkpoint (truncated by a full disk, copied in part,
+            another format: torch's own message, named after the file) or lacks a training key; for a
+            run's ``last.pt`` the message names the epoch checkpoints beside it that could replace it.
+    """
+    path = Path(path)
+    try:
+        payload = read_checkpoint(path, map_location)
+    except (EdgeGraspError, FileNotFoundError) as exc:
+        raise InputError(f"{exc}{_replacements(path)}") from exc
+    except Exception as exc:  # torch.load / zip / pickle errors of a damaged file: name the file
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        raise InputError(
+            f"{path}: cannot be read as a training checkpoint ({type(exc).__name__}: {first[:200]})"
+            f"{_replacements(path)}"
+        ) from exc
+    missing = [key for key in TRAINING_KEYS if key not in payload]
+    if missing:
+        raise InputError(f"{path}: a model checkpoint, not a training checkpoint (no {', '.join(missing)})")
+    return payload
+
+
+def _replacements(path: Path) -> str:
+    """For a damaged ``last.pt``: the epoch checkpoints beside it, newest first (copy one to last.pt)."""
+    if path.name != LAST:
+        return ""
+    epochs = sorted(path.parent.glob("epoch_*.pt"), reverse=True)
+    if not epochs:
+        return ""
+    names = ", ".join(p.name for p in epochs[:3])
+    return f"; to resume from the end of an earlier epoch, copy one of {names} to {path}"
+
+
 def load_training_checkpoint(
     path: str | Path, model, optimizer, scheduler, scaler, map_location: str | torch.device = "cpu"
 ) -> TrainState:
     """Restore model, optimiser, scheduler, AMP scaler and RNG states; returns the training state."""
-    payload = read_checkpoint(path, map_location)
+    payload = read_training_checkpoint(path, map_location)
     module = model.module if hasattr(model, "module") else model
     module.load_state_dict(payload["state_dict"], strict=True)
     optimizer.load_state_dict(payload["optimizer"])
@@ -100,4 +141,4 @@ def load_training_checkpoint(
 
 def checkpoint_train_config(path: str | Path) -> TrainConfig:
     """The resolved training config stored in a training checkpoint."""
-    return resolve_train_config(read_checkpoint(path)["train_config"])
+    return resolve_train_config(read_training_checkpoint(path)["train_config"])

@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from edgegrasp.errors import InputError
+from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.models.checkpoint import read_checkpoint
 from edgegrasp.models.edgegrasp import renamed_legacy_key
 
@@ -43,7 +43,16 @@ def warm_start(model: nn.Module, path: str | Path) -> list[str]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"loop.init_checkpoint: checkpoint not found: {path}")
-    stored = read_checkpoint(path)["state_dict"]  # weights_only load, layout and format checked
+    try:
+        stored = read_checkpoint(path)["state_dict"]  # weights_only load, layout and format checked
+    except EdgeGraspError as exc:
+        raise InputError(f"loop.init_checkpoint: {exc}") from exc
+    except Exception as exc:  # torch.load / zip / pickle errors of a damaged file: name the file
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        raise InputError(
+            f"loop.init_checkpoint {path}: cannot be read as a checkpoint "
+            f"({type(exc).__name__}: {first[:200]})"
+        ) from exc
     source = {renamed_legacy_key(key): value for key, value in stored.items()}
     renamed = sum(key not in source for key in stored)
     if renamed:
