@@ -793,6 +793,14 @@ def issue_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, str
         yield name, functools.partial(case, ctx, **kwargs)
 
 
+def npy_bytes(array: np.ndarray) -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
+
+
 def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, str]]]]:
     """Arguments a new user gets wrong on each command (beyond issue 25's list): a named error (or a
     correct result), never a traceback. ``{frame}`` / ``{ckpt}`` / ``{sample}`` / ``{synth}`` / ``{tmp}``
@@ -807,8 +815,14 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
     (broken / "grasps.json").write_text("{not json")
     (broken / "bad_view").mkdir()
     (broken / "bad_view" / "grasps.json").write_text("{not json")
+    (broken / "camK.npy").write_bytes(npy_bytes(np.eye(2)))
+    (broken / "mask.png").write_bytes(b"not a png")
+    (broken / "a_file").write_text("a file")
+    (broken / "no_meshes").mkdir()
     fill = {"frame": " ".join(frame_args(ctx)), "ckpt": " ".join(model_args(ctx)), "sample": str(ctx.sample),
-            "synth": str(ctx.synth), "tmp": str(broken), "ckpt_file": str(ctx.checkpoint)}
+            "synth": str(ctx.synth), "tmp": str(broken), "ckpt_file": str(ctx.checkpoint),
+            "rgb": str(ctx.frame / ctx.frame_files["rgb"]),
+            "depth": str(ctx.frame / ctx.frame_files["depth"])}
     table = [
         ("predict --top-k -1", "predict {frame} {ckpt} --top-k -1 --out {tmp}/o1", True),
         ("predict --collision-thresh nan",
@@ -867,7 +881,8 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
         ("train --resume without a run", "train --dataset {synth} --out {tmp}/t5 --resume", True),
         ("train --resume a truncated last.pt", "train --dataset {synth} --out {tmp}/run --resume", True),
         ("train --dataset missing", "train --config tiny --dataset {tmp}/nowhere --out {tmp}/t6", True),
-        ("simgrasp --max-scenes 0", "simgrasp --dataset {sample} {ckpt} --max-scenes 0 --out {tmp}/g1", True),
+        ("simgrasp --max-scenes 0",
+         "simgrasp --dataset {sample} --split all {ckpt} --max-scenes 0 --out {tmp}/g1", True),
         ("simgrasp --predictor oracle on a dataset without models", "simgrasp --dataset {tmp} --predictor "
                                                                     "oracle --out {tmp}/g2", True),
         ("view a folder without outputs", "view {tmp}/empty_view", True),
@@ -875,6 +890,33 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
         ("serve --port 99999", "serve --port 99999 --checkpoint {ckpt_file}", True),
         ("serve --workers 0", "serve --workers 0 --checkpoint {ckpt_file}", True),
         ("study an unknown config", "study nonsense --dataset {synth} --out {tmp}/st1", True),
+        ("train loop.init_checkpoint truncated",
+         "train --config tiny --dataset {synth} --out {tmp}/t7 loop.init_checkpoint={tmp}/last.pt", True),
+        ("train --extra-dataset missing",
+         "train --config tiny --dataset {synth} --extra-dataset {tmp}/nowhere --out {tmp}/t8", True),
+        ("train --cache-dir is a file", "train --config tiny --dataset {synth} --cache-dir {tmp}/a_file "
+                                       "--out {tmp}/t9", True),
+        ("predict --mask garbage", "predict {frame} {ckpt} --mask {tmp}/mask.png --out {tmp}/o16", True),
+        ("predict --intrinsics camK.npy 2x2",
+         "predict --rgb {rgb} --depth {depth} --intrinsics {tmp}/camK.npy "
+                                              "{ckpt} --out {tmp}/o17", True),
+        ("predict --html --out onto a file", "predict {frame} {ckpt} --html --out {tmp}/a_file", True),
+        ("dump --gripper unknown",
+         "dump --dataset {synth} --split all --gripper nope {ckpt} --out {tmp}/d6", True),
+        ("eval --poses xml without xml files",
+         "eval --dataset {sample} --dump {tmp}/empty_view --split all --poses xml --no-progress", True),
+        ("graspness --camera kinect (absent)",
+         "graspness --dataset {synth} --split all --camera kinect --no-progress", True),
+        ("simgrasp --order an unknown object",
+         "simgrasp --dataset {sample} --split all {ckpt} --order no_such_object --out {tmp}/g3", True),
+        ("synth --household-dir missing", "synth {tmp}/s8 --household-dir {tmp}/nowhere --quiet", True),
+        ("synth --mesh-dir without meshes", "synth {tmp}/s9 --mesh-dir {tmp}/no_meshes --quiet", True),
+        ("synth into another recipe's dataset", "synth {synth} --preset small --quiet", True),
+        ("view --out onto a folder", "view {tmp}/bad_view --out {tmp}/empty_view", True),
+        ("study small --dataset missing", "study small --dataset {tmp}/nowhere --out {tmp}/st2", True),
+        ("demo --device cuda", "demo {ckpt} --device cuda --out {tmp}/demo1", True),
+        ("demo --sample missing", "demo {ckpt} --sample {tmp}/nowhere --out {tmp}/demo2", True),
+        ("pretrain corpus --scenes 0", "pretrain corpus {tmp}/pc1 --scenes 0", True),
         ("pretrain train without a corpus", "pretrain train --corpus {tmp}/nowhere --out {tmp}/p1", True),
     ]
     for name, template, expect_error in table:
