@@ -805,6 +805,8 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
     """Arguments a new user gets wrong on each command (beyond issue 25's list): a named error (or a
     correct result), never a traceback. ``{frame}`` / ``{ckpt}`` / ``{sample}`` / ``{synth}`` / ``{tmp}``
     are filled in; ``expect_error`` cases cannot give a correct result."""
+    import test_fuzz_inputs as fuzz
+
     broken = ctx.folder("args_inputs")
     (broken / "last.pt").write_bytes(b"half a checkpoint")
     (broken / "run" / "checkpoints").mkdir(parents=True)
@@ -819,6 +821,14 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
     (broken / "mask.png").write_bytes(b"not a png")
     (broken / "a_file").write_text("a file")
     (broken / "no_meshes").mkdir()
+    no_xml = broken / "sample_no_xml"  # the demo sample without its pose annotations (.xml)
+    shutil.copytree(ctx.sample, no_xml)
+    for xml in no_xml.rglob("*.xml"):
+        xml.unlink()
+    one_dump = broken / "one_dump"  # a dump of the demo sample's frame (five plausible grasps)
+    one_dump_file = one_dump / "scene_0000" / "realsense" / "0000.npy"
+    one_dump_file.parent.mkdir(parents=True)
+    one_dump_file.write_bytes(npy_bytes(fuzz.good_rows(np.random.default_rng(0))))
     fill = {"frame": " ".join(frame_args(ctx)), "ckpt": " ".join(model_args(ctx)), "sample": str(ctx.sample),
             "synth": str(ctx.synth), "tmp": str(broken), "ckpt_file": str(ctx.checkpoint),
             "rgb": str(ctx.frame / ctx.frame_files["rgb"]),
@@ -904,7 +914,10 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
         ("dump --gripper unknown",
          "dump --dataset {synth} --split all --gripper nope {ckpt} --out {tmp}/d6", True),
         ("eval --poses xml without xml files",
-         "eval --dataset {sample} --dump {tmp}/empty_view --split all --poses xml --no-progress", True),
+         "eval --dataset {tmp}/sample_no_xml --dump {tmp}/one_dump --split all --poses xml --no-progress",
+         True),
+        ("eval of a dump folder that holds no dump file",
+         "eval --dataset {sample} --dump {tmp}/empty_view --split all --no-progress", True),
         ("graspness --camera kinect (absent)",
          "graspness --dataset {synth} --split all --camera kinect --no-progress", True),
         ("simgrasp --order an unknown object",

@@ -96,6 +96,22 @@ def test_cache_dir_reads_the_datasets_own_maps_and_refuses_another_dataset(datas
         GraspnessCache(GraspNetDataset(other), tmp_path / "cache")
 
 
+def test_cache_dir_that_is_a_file_is_refused_even_when_every_map_is_in_the_dataset(dataset, tmp_path, capsys):
+    """``--cache-dir FILE`` (or a path under a file) was taken for a read-only folder and silently ignored
+    once the dataset held every map: exit 0 (scripts/hardening_sweep.py). It is a named error now."""
+    GraspnessCache(GraspNetDataset(dataset)).load(0, 0)  # every frame's map in the dataset
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder")
+    for cache_dir, message in ((a_file, "is a file"), (a_file / "cache", f"{a_file} is a file")):
+        with pytest.raises(OutputError, match=f"--cache-dir {cache_dir} .*{message}"):
+            GraspnessCache(GraspNetDataset(dataset), cache_dir)
+        out = tmp_path / "run"
+        assert main([*_train_args(dataset, out), "--cache-dir", str(cache_dir)]) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and str(cache_dir) in err and not (out / "checkpoints").exists()
+    assert a_file.read_text() == "not a folder"
+
+
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "wrong_shape"])
 def test_corrupt_cached_map_is_recomputed_and_replaced(damage, dataset, tmp_path, caplog):
     cfg = load_train_config("tiny", CFG)

@@ -72,6 +72,7 @@ class GraspnessCache:
         self.dataset = dataset
         self.cache_dir = Path(cache_dir).expanduser() if cache_dir else None
         if self.cache_dir is not None:
+            _check_not_a_file(self.cache_dir)
             self._claim_cache_dir()
 
     @property
@@ -169,6 +170,23 @@ class GraspnessCache:
             return
         if writable_dir(self.cache_dir):
             write_text_atomic(marker, json.dumps(me) + "\n")
+
+
+def _check_not_a_file(cache_dir: Path) -> None:
+    """Refuse a ``--cache-dir`` that is a file or lies under one. (A read-only folder is allowed: training
+    then only reads it, when every frame is cached there or in the dataset.)
+
+    Raises:
+        OutputError: naming the path and the file in the way.
+    """
+    for candidate in (cache_dir, *cache_dir.parents):
+        if candidate.exists():
+            if candidate.is_dir():
+                return
+            where = "is a file" if candidate == cache_dir else f"cannot be created: {candidate} is a file"
+            raise OutputError(
+                f"--cache-dir {cache_dir} {where}, not a folder; give a folder for the graspness maps"
+            )
 
 
 def _read_usable(path: Path, shape: tuple[int, int] | None) -> np.ndarray | None:
