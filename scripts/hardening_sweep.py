@@ -125,13 +125,22 @@ def _limit_memory() -> None:
 
 def cli(ctx: Context, args: list[str], timeout: float = CLI_TIMEOUT_S, env: dict | None = None) -> Run:
     """``edgegrasp ARGS`` as its own process (one thread, under the memory limit)."""
-    environ = {**os.environ, "OMP_NUM_THREADS": str(ctx.threads), "PYTHONWARNINGS": "ignore",
-               "PYTHONPATH": str(SOURCES[0]) + os.pathsep + os.environ.get("PYTHONPATH", ""), **(env or {})}
+    environ = {
+        **os.environ,
+        "OMP_NUM_THREADS": str(ctx.threads),
+        "PYTHONWARNINGS": "ignore",
+        "PYTHONPATH": str(SOURCES[0]) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+        **(env or {}),
+    }
     start = time.perf_counter()
     try:
         proc = subprocess.run(
             [sys.executable, "-m", "edgegrasp.cli.main", *args],
-            capture_output=True, text=True, timeout=timeout, env=environ, preexec_fn=_limit_memory,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=environ,
+            preexec_fn=_limit_memory,
             cwd=ctx.root,
         )
     except subprocess.TimeoutExpired as exc:
@@ -190,8 +199,12 @@ def judge_cli(
     return WRONG, f"exit {run.code}: {last[:160]}"
 
 
-def judge_api(call: Callable[[], object], check: Callable[[object], str | None] | None = None,
-              names: tuple[str, ...] = (), expect_error: bool = False) -> tuple[str, str]:
+def judge_api(
+    call: Callable[[], object],
+    check: Callable[[object], str | None] | None = None,
+    names: tuple[str, ...] = (),
+    expect_error: bool = False,
+) -> tuple[str, str]:
     """(verdict, detail) of an API call: an EdgeGraspError naming ``names``, or a result ``check`` accepts."""
     from edgegrasp.errors import EdgeGraspError
 
@@ -279,8 +292,14 @@ def make_context(root: Path, quick: bool) -> Context:
 def frame_args(ctx: Context, folder: Path | None = None) -> list[str]:
     folder = folder or ctx.frame
     f = ctx.frame_files
-    return ["--rgb", str(folder / f["rgb"]), "--depth", str(folder / f["depth"]),
-            "--intrinsics", str(folder / f["intrinsics"])]
+    return [
+        "--rgb",
+        str(folder / f["rgb"]),
+        "--depth",
+        str(folder / f["depth"]),
+        "--intrinsics",
+        str(folder / f["intrinsics"]),
+    ]
 
 
 def model_args(ctx: Context, checkpoint: Path | None = None) -> list[str]:
@@ -330,9 +349,25 @@ def frame_cases_cli(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str,
         def run(seed=seed, files=files, depth_file=depth_file, k_file=k_file):
             folder = fuzz.write_files(ctx.folder(f"cliframe{seed}"), files)
             out = folder / "out"
-            r = cli(ctx, ["predict", "--rgb", str(folder / fuzz.RGB), "--depth", str(folder / depth_file),
-                          "--intrinsics", str(folder / k_file), "--mask", str(folder / fuzz.MASK),
-                          *model_args(ctx), "--collision-thresh", "-1", "--out", str(out)])
+            r = cli(
+                ctx,
+                [
+                    "predict",
+                    "--rgb",
+                    str(folder / fuzz.RGB),
+                    "--depth",
+                    str(folder / depth_file),
+                    "--intrinsics",
+                    str(folder / k_file),
+                    "--mask",
+                    str(folder / fuzz.MASK),
+                    *model_args(ctx),
+                    "--collision-thresh",
+                    "-1",
+                    "--out",
+                    str(out),
+                ],
+            )
             return judge_cli(r, on_success=lambda: predict_outputs_missing(out), folder=folder)
 
         yield f"predict: {what} (seed {seed})", run
@@ -353,6 +388,7 @@ def dump_cases_api(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
 
     count = 20 if ctx.quick else 150
     for seed in fuzz.case_seeds(count, 2):
+
         def run(seed=seed):
             rng = np.random.default_rng(seed)
             root = ctx.folder(f"dump{seed}")
@@ -382,13 +418,25 @@ def dump_cases_cli(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
     ann = sample.ann_ids(scene)[0]
     count = 2 if ctx.quick else 8
     for seed in fuzz.case_seeds(count, 3):
+
         def run(seed=seed):
             dump = ctx.folder(f"evaldump{seed}")
             path = dump_path(dump, scene, DEMO_CAMERA, ann)
             path.parent.mkdir(parents=True)
             path.write_bytes(fuzz.dump_array(np.random.default_rng(seed)))
-            r = cli(ctx, ["eval", "--dataset", str(ctx.sample), "--dump", str(dump), "--split", "all",
-                          "--no-progress"])
+            r = cli(
+                ctx,
+                [
+                    "eval",
+                    "--dataset",
+                    str(ctx.sample),
+                    "--dump",
+                    str(dump),
+                    "--split",
+                    "all",
+                    "--no-progress",
+                ],
+            )
             report = dump / f"eval_all_{DEMO_CAMERA}.json"
             return judge_cli(r, folder=dump, on_success=lambda: None if report.is_file() else f"no {report}")
 
@@ -405,6 +453,7 @@ def output_path_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[st
     commands = fuzz._output_commands(base, ctx.sample, ctx.checkpoint)
     for name, kind, make in commands:
         for fault in fuzz.FOLDER_FAULTS if kind == "folder" else fuzz.FILE_FAULTS:
+
             def run(name=name, make=make, fault=fault):
                 out = fuzz._blocked(base, fault, name.replace(" ", "_").replace("-", ""))
                 with contextlib.ExitStack() as stack:
@@ -451,14 +500,19 @@ def serve_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, str
         return state["client"]
 
     for name, (make, status, error, message) in BAD_REQUESTS.items():
+
         def run(make=make, status=status, error=error, message=message):
             c = client()
             new_files, new_data = make(frame)
             files = {**frame_files(frame), **new_files}
             data = {**frame_data(frame), **new_data}
             params = data.pop("__params", None)
-            r = c.post("/v1/grasps", files={k: v for k, v in files.items() if v is not None},
-                       data={k: v for k, v in data.items() if v is not None}, params=params)
+            r = c.post(
+                "/v1/grasps",
+                files={k: v for k, v in files.items() if v is not None},
+                data={k: v for k, v in data.items() if v is not None},
+                params=params,
+            )
             if "Traceback" in r.text or r.status_code >= 500:
                 return WRONG, f"HTTP {r.status_code}: {r.text[:160]}"
             if r.status_code == 200:
@@ -487,8 +541,24 @@ def case_synth_flat_mesh(ctx: Context) -> tuple[str, str]:
     folder = ctx.folder("flat_mesh")
     meshes = flat_square(folder / "meshes")
     out = folder / "out"
-    r = cli(ctx, ["synth", str(out), "--preset", "tiny", "--views", "1", "--points-per-object", "32",
-                  "--mesh-dir", str(meshes), "--workers", "1", "--quiet"])
+    r = cli(
+        ctx,
+        [
+            "synth",
+            str(out),
+            "--preset",
+            "tiny",
+            "--views",
+            "1",
+            "--points-per-object",
+            "32",
+            "--mesh-dir",
+            str(meshes),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+    )
     return judge_cli(r, folder=folder, expect_error=True)
 
 
@@ -502,8 +572,21 @@ def case_dump_overwrite_subset(ctx: Context) -> tuple[str, str]:
     before = files_of(dump)
     scenes = sorted({k.split("/")[0] for k in before if k.startswith("scene_")})
     subset = scenes[0].split("_")[1].lstrip("0") or "0"
-    r = cli(ctx, ["dump", "--dataset", str(ctx.synth), "--scenes", subset, "--no-progress", "--out",
-                  str(dump), "--overwrite", *model_args(ctx, ctx.checkpoint_b)])
+    r = cli(
+        ctx,
+        [
+            "dump",
+            "--dataset",
+            str(ctx.synth),
+            "--scenes",
+            subset,
+            "--no-progress",
+            "--out",
+            str(dump),
+            "--overwrite",
+            *model_args(ctx, ctx.checkpoint_b),
+        ],
+    )
     after = files_of(dump)
     frames = [k for k in after if k.endswith(".npy")]
     changed = [k for k in frames if after[k] != before.get(k)]
@@ -512,7 +595,8 @@ def case_dump_overwrite_subset(ctx: Context) -> tuple[str, str]:
         names_b = ctx.checkpoint_b.name in info or "tiny_b" in info
         kept = len(frames) - len(changed)
         return WRONG, f"mixed dump: {kept} of {len(frames)} frames still checkpoint A's" + (
-            ", dump_info.json names B" if names_b else "")
+            ", dump_info.json names B" if names_b else ""
+        )
     if r.code == 2 and after != before:
         return WRONG, "refused, but the dump changed"
     return judge_cli(r, folder=folder)
@@ -548,8 +632,18 @@ def case_watch_fixed_frame(ctx: Context) -> tuple[str, str]:
     (out / "f2").write_text("a file where frame f2's outputs go")
     fuzz.write_files(watch / "f2", {**good, "READY": b""})
     fuzz.write_files(watch / "f3", {**good, "READY": b""})
-    args = ["predict", "--watch", str(watch), *model_args(ctx), "--collision-thresh", "-1",
-            "--out", str(out), "--poll", "0.05"]
+    args = [
+        "predict",
+        "--watch",
+        str(watch),
+        *model_args(ctx),
+        "--collision-thresh",
+        "-1",
+        "--out",
+        str(out),
+        "--poll",
+        "0.05",
+    ]
     first = cli(ctx, [*args, "--max-frames", "3"])
     if first.code not in (0, 2) or "Traceback" in first.err:
         return judge_cli(first, folder=folder)
@@ -573,8 +667,7 @@ def case_watch_fixed_frame(ctx: Context) -> tuple[str, str]:
 
 def case_synth_range_beyond(ctx: Context) -> tuple[str, str]:
     out = ctx.folder("synth_range") / "out"
-    r = cli(ctx, ["synth", str(out), "--preset", "tiny", "--scene-range", "5:9", "--workers", "1",
-                  "--quiet"])
+    r = cli(ctx, ["synth", str(out), "--preset", "tiny", "--scene-range", "5:9", "--workers", "1", "--quiet"])
     return judge_cli(r, names=("--scene-range",), expect_error=True, folder=out.parent)
 
 
@@ -583,8 +676,28 @@ def case_synth_too_few_scenes(ctx: Context) -> tuple[str, str]:
     every split a scene (a warning at the end of the run, or a named error). Small objects and images keep
     the run short."""
     out = ctx.folder("synth_few") / "out"
-    r = cli(ctx, ["synth", str(out), "--preset", "small", "--scenes", "2", "--views", "2", "--objects", "3",
-                  "--points-per-object", "32", "--resolution", "160x120", "--workers", "1", "--quiet"])
+    r = cli(
+        ctx,
+        [
+            "synth",
+            str(out),
+            "--preset",
+            "small",
+            "--scenes",
+            "2",
+            "--views",
+            "2",
+            "--objects",
+            "3",
+            "--points-per-object",
+            "32",
+            "--resolution",
+            "160x120",
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+    )
     if r.code == 0 and "no test scenes" not in r.err:
         return WRONG, "exit 0 without saying that there are no test scenes"
     if "--scenes 2 or more" in r.err:
@@ -618,19 +731,27 @@ def case_graspness_read_only(ctx: Context) -> tuple[str, str]:
 
 def case_simgrasp_out(ctx: Context, fault: str) -> tuple[str, str]:
     folder = ctx.folder(f"simgrasp_{fault}")
-    args = ["simgrasp", "--dataset", str(ctx.sample), *model_args(ctx), "--max-scenes", "1",
-            "--no-images", "--no-progress"]
+    args = [
+        "simgrasp",
+        "--dataset",
+        str(ctx.sample),
+        *model_args(ctx),
+        "--max-scenes",
+        "1",
+        "--no-images",
+        "--no-progress",
+    ]
     if fault == "file":
         out = folder / "out"
         out.write_text("a file")
-        return judge_cli(cli(ctx, [*args, "--out", str(out)]), names=(str(out),), expect_error=True,
-                         folder=folder)
+        return judge_cli(
+            cli(ctx, [*args, "--out", str(out)]), names=(str(out),), expect_error=True, folder=folder
+        )
     locked = folder / "locked"
     with immutable(locked):
         out = locked / "out"
         r = cli(ctx, [*args, "--out", str(out)])
     return judge_cli(r, names=(str(out),), expect_error=True, folder=folder)
-
 
 
 def case_api_save(ctx: Context, what: str, fault: str) -> tuple[str, str]:
@@ -652,8 +773,6 @@ def case_api_save(ctx: Context, what: str, fault: str) -> tuple[str, str]:
     return (WRONG, f"left behind: {left[:3]}") if verdict == OK and left else (verdict, detail)
 
 
-
-
 def case_eval_dump_is_file(ctx: Context) -> tuple[str, str]:
     folder = ctx.folder("eval_dump_file")
     dump = folder / "dump.npy"
@@ -672,20 +791,34 @@ def case_api_depth_scale_string(ctx: Context) -> tuple[str, str]:
 
     predictor = GraspPredictor(fallback_model(), config=PredictorConfig())
     f = ctx.frame_files
-    return judge_api(lambda: predictor.predict(ctx.frame / f["rgb"], ctx.frame / f["depth"],
-                                               ctx.frame / f["intrinsics"], depth_scale="1000"),
-                     names=("depth_scale",), expect_error=True)
+    return judge_api(
+        lambda: predictor.predict(
+            ctx.frame / f["rgb"], ctx.frame / f["depth"], ctx.frame / f["intrinsics"], depth_scale="1000"
+        ),
+        names=("depth_scale",),
+        expect_error=True,
+    )
 
 
 def case_depth_scale_100(ctx: Context) -> tuple[str, str]:
     folder = ctx.folder("depth_scale_100")
     out = folder / "out"
     f = ctx.frame_files
-    args = ["predict", "--rgb", str(ctx.frame / f["rgb"]), "--depth", str(ctx.frame / f["depth"]),
-            "--depth-scale", "100", *model_args(ctx), "--out", str(out)]
+    args = [
+        "predict",
+        "--rgb",
+        str(ctx.frame / f["rgb"]),
+        "--depth",
+        str(ctx.frame / f["depth"]),
+        "--depth-scale",
+        "100",
+        *model_args(ctx),
+        "--out",
+        str(out),
+    ]
     # a meta.mat's factor_depth must match --depth-scale: give its K as JSON
     k = intrinsics_json(ctx, folder) if f["intrinsics"] == "meta.mat" else ctx.frame / f["intrinsics"]
-    args[args.index("--depth-scale"):args.index("--depth-scale")] = ["--intrinsics", str(k)]
+    args[args.index("--depth-scale") : args.index("--depth-scale")] = ["--intrinsics", str(k)]
     r = cli(ctx, args)
     if r.code == 0 and "outside the" not in r.err and "median depth" not in r.err:
         return WRONG, "exit 0 without a warning about the implausible median depth"
@@ -701,8 +834,9 @@ def intrinsics_json(ctx: Context, folder: Path) -> Path:
     width, height = Image.open(ctx.frame / ctx.frame_files["rgb"]).size
     k = load_intrinsics(ctx.frame / ctx.frame_files["intrinsics"], width, height)
     path = folder / "K.json"
-    path.write_text(json.dumps({"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "width": k.width,
-                                "height": k.height}))
+    path.write_text(
+        json.dumps({"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "width": k.width, "height": k.height})
+    )
     return path
 
 
@@ -718,14 +852,27 @@ def train_sigterm_case(ctx: Context, threads: int = 0, resume_threads: int = 0) 
     folder = ctx.folder("train_sigterm")
     pin = [] if threads else [f"loop.num_threads={ctx.threads}"]
     env = {"OMP_NUM_THREADS": str(threads or ctx.threads)}
-    base = ["train", "--config", "tiny", "--dataset", str(ctx.synth), "--no-progress", "data.val_splits=[]",
-            "optim.epochs=2", "data.max_train_frames=4", *pin]
+    base = [
+        "train",
+        "--config",
+        "tiny",
+        "--dataset",
+        str(ctx.synth),
+        "--no-progress",
+        "data.val_splits=[]",
+        "optim.epochs=2",
+        "data.max_train_frames=4",
+        *pin,
+    ]
     straight = cli(ctx, [*base, "--out", str(folder / "straight")], env=env)
     if straight.code != 0:
         return judge_cli(straight)
     stopped = folder / "stopped"
-    environ = {**os.environ, **env,
-               "PYTHONPATH": str(SOURCES[0]) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    environ = {
+        **os.environ,
+        **env,
+        "PYTHONPATH": str(SOURCES[0]) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+    }
     proc = subprocess.Popen([sys.executable, "-m", "edgegrasp.cli.main", *base, "--out", str(stopped)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environ,
                             cwd=ctx.root)  # fmt: skip
@@ -762,25 +909,41 @@ def lines_of(csv_path: Path, prefix: str) -> list[tuple[str, str, str]]:
         return [(r["step"], r["tag"], r["value"]) for r in csv.DictReader(f) if r["tag"].startswith(prefix)]
 
 
+API_SAVER_NAMES = {"save_npy": "GraspSet.save_npy", "save_json": "edgegrasp.grasp.export.save_json"}
 ISSUE_CASES: list[tuple[str, Callable[..., tuple[str, str]], dict]] = [
     ("synth --mesh-dir with one flat square (zero thickness)", case_synth_flat_mesh, {}),
     ("dump --overwrite of a subset with another checkpoint", case_dump_overwrite_subset, {}),
-    ("predict --out over an earlier prediction with one file that cannot be replaced",
-     case_predict_unreplaceable, {}),
-    ("predict --watch: a fixed frame re-dropped, a frame whose output name is a file",
-     case_watch_fixed_frame, {}),
-    ("train: SIGTERM mid-epoch, then --resume (weights and epoch/loss as uninterrupted)",
-     train_sigterm_case, {}),
-    ("train: SIGTERM at OMP_NUM_THREADS=2, --resume at OMP_NUM_THREADS=1 (issue 25's drift)",
-     train_sigterm_case, {"threads": 2, "resume_threads": 1}),
+    (
+        "predict --out over an earlier prediction with one file that cannot be replaced",
+        case_predict_unreplaceable,
+        {},
+    ),
+    (
+        "predict --watch: a fixed frame re-dropped, a frame whose output name is a file",
+        case_watch_fixed_frame,
+        {},
+    ),
+    (
+        "train: SIGTERM mid-epoch, then --resume (weights and epoch/loss as uninterrupted)",
+        train_sigterm_case,
+        {},
+    ),
+    (
+        "train: SIGTERM at OMP_NUM_THREADS=2, --resume at OMP_NUM_THREADS=1 (issue 25's drift)",
+        train_sigterm_case,
+        {"threads": 2, "resume_threads": 1},
+    ),
     ("synth --preset tiny --scene-range 5:9 (beyond the recipe's scenes)", case_synth_range_beyond, {}),
     ("synth --preset small --scenes 2 --views 2", case_synth_too_few_scenes, {}),
     ("graspness --split test_seen on a dataset whose split has no frames", case_graspness_empty_split, {}),
     ("graspness on a read-only dataset", case_graspness_read_only, {}),
     ("simgrasp --out onto a file", case_simgrasp_out, {"fault": "file"}),
     ("simgrasp --out under a read-only folder", case_simgrasp_out, {"fault": "read-only"}),
-    *[(f"API GraspSet.{what} where the {fault}", case_api_save, {"what": what, "fault": fault})
-      for what in ("save_npy", "save_json") for fault in ("parent is a file", "onto a folder")],
+    *[
+        (f"API {API_SAVER_NAMES[what]}: {fault}", case_api_save, {"what": what, "fault": fault})
+        for what in ("save_npy", "save_json")
+        for fault in ("parent is a file", "onto a folder")
+    ],
     ("eval --dump FILE without --out", case_eval_dump_is_file, {}),
     ("API predict(..., depth_scale='1000')", case_api_depth_scale_string, {}),
     ("predict --depth-scale 100 on a millimetre PNG (a scene 10x too far)", case_depth_scale_100, {}),
@@ -821,6 +984,11 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
     (broken / "mask.png").write_bytes(b"not a png")
     (broken / "a_file").write_text("a file")
     (broken / "no_meshes").mkdir()
+    cached = broken / "synth_cached"  # every frame's graspness map in the dataset (the --cache-dir case)
+    shutil.copytree(ctx.synth, cached)
+    filled = cli(ctx, ["graspness", "--dataset", str(cached), "--split", "all", "--no-progress"])
+    if filled.code != 0:
+        raise RuntimeError(f"graspness of {cached} failed: {filled.err[-500:]}")
     no_xml = broken / "sample_no_xml"  # the demo sample without its pose annotations (.xml)
     shutil.copytree(ctx.sample, no_xml)
     for xml in no_xml.rglob("*.xml"):
@@ -829,48 +997,88 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
     one_dump_file = one_dump / "scene_0000" / "realsense" / "0000.npy"
     one_dump_file.parent.mkdir(parents=True)
     one_dump_file.write_bytes(npy_bytes(fuzz.good_rows(np.random.default_rng(0))))
-    fill = {"frame": " ".join(frame_args(ctx)), "ckpt": " ".join(model_args(ctx)), "sample": str(ctx.sample),
-            "synth": str(ctx.synth), "tmp": str(broken), "ckpt_file": str(ctx.checkpoint),
-            "rgb": str(ctx.frame / ctx.frame_files["rgb"]),
-            "depth": str(ctx.frame / ctx.frame_files["depth"])}
+    fill = {
+        "frame": " ".join(frame_args(ctx)),
+        "ckpt": " ".join(model_args(ctx)),
+        "sample": str(ctx.sample),
+        "synth": str(ctx.synth),
+        "tmp": str(broken),
+        "ckpt_file": str(ctx.checkpoint),
+        "rgb": str(ctx.frame / ctx.frame_files["rgb"]),
+        "depth": str(ctx.frame / ctx.frame_files["depth"]),
+    }
     table = [
         ("predict --top-k -1", "predict {frame} {ckpt} --top-k -1 --out {tmp}/o1", True),
-        ("predict --collision-thresh nan",
-         "predict {frame} {ckpt} --collision-thresh nan --out {tmp}/o2", True),
+        (
+            "predict --collision-thresh nan",
+            "predict {frame} {ckpt} --collision-thresh nan --out {tmp}/o2",
+            True,
+        ),
         ("predict --depth-preference 0", "predict {frame} {ckpt} --depth-preference 0 --out {tmp}/o3", True),
         ("predict --box with x0 > x1", "predict {frame} {ckpt} --box 1 0 0 0 1 1 --out {tmp}/o4", True),
-        ("predict --gripper unknown name",
-         "predict {frame} {ckpt} --gripper robotiq_3f --out {tmp}/o5", True),
-        ("predict --gripper malformed YAML",
-         "predict {frame} {ckpt} --gripper {tmp}/gripper.yaml --out {tmp}/o6",
-         True),
+        (
+            "predict --gripper unknown name",
+            "predict {frame} {ckpt} --gripper robotiq_3f --out {tmp}/o5",
+            True,
+        ),
+        (
+            "predict --gripper malformed YAML",
+            "predict {frame} {ckpt} --gripper {tmp}/gripper.yaml --out {tmp}/o6",
+            True,
+        ),
         ("predict --cloud garbage .npy", "predict --cloud {tmp}/cloud.npy {ckpt} --out {tmp}/o7", True),
-        ("predict --cloud and --depth",
-         "predict {frame} --cloud {tmp}/cloud.npy {ckpt} --out {tmp}/o8", True),
+        (
+            "predict --cloud and --depth",
+            "predict {frame} --cloud {tmp}/cloud.npy {ckpt} --out {tmp}/o8",
+            True,
+        ),
         ("predict without --depth", "predict --rgb {sample} {ckpt} --out {tmp}/o9", True),
-        ("predict --checkpoint truncated",
-         "predict {frame} --checkpoint {tmp}/last.pt --out {tmp}/o10", True),
+        (
+            "predict --checkpoint truncated",
+            "predict {frame} --checkpoint {tmp}/last.pt --out {tmp}/o10",
+            True,
+        ),
         ("predict --checkpoint missing", "predict {frame} --checkpoint {tmp}/nope.pt --out {tmp}/o11", True),
         ("predict --device cuda:7", "predict {frame} {ckpt} --device cuda:7 --out {tmp}/o12", True),
         ("predict --threads 0", "predict {frame} {ckpt} --threads 0 --out {tmp}/o13", False),
-        ("predict --watch a missing folder",
-         "predict --watch {tmp}/nowhere {ckpt} --max-frames 1 --out {tmp}/o14",
-         True),
-        ("predict --watch --poll -1", "predict --watch {tmp} {ckpt} --poll -1 --max-frames 1 --out {tmp}/o15",
-         True),
-        ("dump --scenes 999 (not on disk)",
-         "dump --dataset {synth} --scenes 999 {ckpt} --out {tmp}/d1", True),
+        (
+            "predict --watch a missing folder",
+            "predict --watch {tmp}/nowhere {ckpt} --max-frames 1 --out {tmp}/o14",
+            True,
+        ),
+        (
+            "predict --watch --poll -1",
+            "predict --watch {tmp} {ckpt} --poll -1 --max-frames 1 --out {tmp}/o15",
+            True,
+        ),
+        (
+            "dump --scenes 999 (not on disk)",
+            "dump --dataset {synth} --scenes 999 {ckpt} --out {tmp}/d1",
+            True,
+        ),
         ("dump --scenes garbage", "dump --dataset {synth} --scenes x-y {ckpt} --out {tmp}/d2", True),
-        ("dump --batch-size 0",
-         "dump --dataset {synth} --split all --batch-size 0 {ckpt} --out {tmp}/d3", True),
+        (
+            "dump --batch-size 0",
+            "dump --dataset {synth} --split all --batch-size 0 {ckpt} --out {tmp}/d3",
+            True,
+        ),
         ("dump --dataset missing", "dump --dataset {tmp}/nowhere {ckpt} --out {tmp}/d4", True),
-        ("dump --camera kinect (absent)", "dump --dataset {synth} --split all --camera kinect {ckpt} "
-                                          "--out {tmp}/d5", True),
+        (
+            "dump --camera kinect (absent)",
+            "dump --dataset {synth} --split all --camera kinect {ckpt} --out {tmp}/d5",
+            True,
+        ),
         ("eval --dump missing", "eval --dataset {sample} --dump {tmp}/nodump --no-progress", True),
-        ("eval --edge-px -3", "eval --dataset {sample} --dump {tmp}/empty_view --edge-only --edge-px -3 "
-                              "--no-progress", True),
-        ("eval --workers 0",
-         "eval --dataset {sample} --dump {tmp}/empty_view --workers 0 --no-progress", True),
+        (
+            "eval --edge-px -3",
+            "eval --dataset {sample} --dump {tmp}/empty_view --edge-only --edge-px -3 --no-progress",
+            True,
+        ),
+        (
+            "eval --workers 0",
+            "eval --dataset {sample} --dump {tmp}/empty_view --workers 0 --no-progress",
+            True,
+        ),
         ("graspness --scenes 5-2", "graspness --dataset {synth} --scenes 5-2 --no-progress", True),
         ("graspness --workers 0", "graspness --dataset {synth} --split all --workers 0 --no-progress", True),
         ("synth --views 0", "synth {tmp}/s1 --views 0 --quiet", True),
@@ -881,47 +1089,86 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
         ("synth --mesh-dir missing", "synth {tmp}/s6 --mesh-dir {tmp}/nowhere --quiet", True),
         ("synth --objects 0", "synth {tmp}/s7 --objects 0 --quiet", True),
         ("train --config unknown", "train --config nonsense --dataset {synth} --out {tmp}/t1", True),
-        ("train an unknown override key",
-         "train --config tiny --dataset {synth} --out {tmp}/t2 optim.nope=1", True),
-        ("train an override of the wrong type", "train --config tiny --dataset {synth} --out {tmp}/t3 "
-                                                "optim.epochs=many", True),
-        ("train an override that is not key=value",
-         "train --config tiny --dataset {synth} --out {tmp}/t4 epochs",
-         True),
+        (
+            "train an unknown override key",
+            "train --config tiny --dataset {synth} --out {tmp}/t2 optim.nope=1",
+            True,
+        ),
+        (
+            "train an override of the wrong type",
+            "train --config tiny --dataset {synth} --out {tmp}/t3 optim.epochs=many",
+            True,
+        ),
+        (
+            "train an override that is not key=value",
+            "train --config tiny --dataset {synth} --out {tmp}/t4 epochs",
+            True,
+        ),
         ("train --resume without a run", "train --dataset {synth} --out {tmp}/t5 --resume", True),
         ("train --resume a truncated last.pt", "train --dataset {synth} --out {tmp}/run --resume", True),
         ("train --dataset missing", "train --config tiny --dataset {tmp}/nowhere --out {tmp}/t6", True),
-        ("simgrasp --max-scenes 0",
-         "simgrasp --dataset {sample} --split all {ckpt} --max-scenes 0 --out {tmp}/g1", True),
-        ("simgrasp --predictor oracle on a dataset without models", "simgrasp --dataset {tmp} --predictor "
-                                                                    "oracle --out {tmp}/g2", True),
+        (
+            "simgrasp --max-scenes 0",
+            "simgrasp --dataset {sample} --split all {ckpt} --max-scenes 0 --out {tmp}/g1",
+            True,
+        ),
+        (
+            "simgrasp --predictor oracle on a dataset without models",
+            "simgrasp --dataset {tmp} --predictor oracle --out {tmp}/g2",
+            True,
+        ),
         ("view a folder without outputs", "view {tmp}/empty_view", True),
         ("view a corrupt grasps.json", "view {tmp}/bad_view", True),
         ("serve --port 99999", "serve --port 99999 --checkpoint {ckpt_file}", True),
         ("serve --workers 0", "serve --workers 0 --checkpoint {ckpt_file}", True),
         ("study an unknown config", "study nonsense --dataset {synth} --out {tmp}/st1", True),
-        ("train loop.init_checkpoint truncated",
-         "train --config tiny --dataset {synth} --out {tmp}/t7 loop.init_checkpoint={tmp}/last.pt", True),
-        ("train --extra-dataset missing",
-         "train --config tiny --dataset {synth} --extra-dataset {tmp}/nowhere --out {tmp}/t8", True),
-        ("train --cache-dir is a file", "train --config tiny --dataset {synth} --cache-dir {tmp}/a_file "
-                                       "--out {tmp}/t9", True),
+        (
+            "train loop.init_checkpoint truncated",
+            "train --config tiny --dataset {synth} --out {tmp}/t7 loop.init_checkpoint={tmp}/last.pt",
+            True,
+        ),
+        (
+            "train --extra-dataset missing",
+            "train --config tiny --dataset {synth} --extra-dataset {tmp}/nowhere --out {tmp}/t8",
+            True,
+        ),
+        (
+            "train --cache-dir is a file (every map in the dataset)",
+            "train --config tiny --dataset {tmp}/synth_cached --cache-dir {tmp}/a_file --out {tmp}/t9",
+            True,
+        ),
         ("predict --mask garbage", "predict {frame} {ckpt} --mask {tmp}/mask.png --out {tmp}/o16", True),
-        ("predict --intrinsics camK.npy 2x2",
-         "predict --rgb {rgb} --depth {depth} --intrinsics {tmp}/camK.npy "
-                                              "{ckpt} --out {tmp}/o17", True),
+        (
+            "predict --intrinsics camK.npy 2x2",
+            "predict --rgb {rgb} --depth {depth} --intrinsics {tmp}/camK.npy {ckpt} --out {tmp}/o17",
+            True,
+        ),
         ("predict --html --out onto a file", "predict {frame} {ckpt} --html --out {tmp}/a_file", True),
-        ("dump --gripper unknown",
-         "dump --dataset {synth} --split all --gripper nope {ckpt} --out {tmp}/d6", True),
-        ("eval --poses xml without xml files",
-         "eval --dataset {tmp}/sample_no_xml --dump {tmp}/one_dump --split all --poses xml --no-progress",
-         True),
-        ("eval of a dump folder that holds no dump file",
-         "eval --dataset {sample} --dump {tmp}/empty_view --split all --no-progress", True),
-        ("graspness --camera kinect (absent)",
-         "graspness --dataset {synth} --split all --camera kinect --no-progress", True),
-        ("simgrasp --order an unknown object",
-         "simgrasp --dataset {sample} --split all {ckpt} --order no_such_object --out {tmp}/g3", True),
+        (
+            "dump --gripper unknown",
+            "dump --dataset {synth} --split all --gripper nope {ckpt} --out {tmp}/d6",
+            True,
+        ),
+        (
+            "eval --poses xml without xml files",
+            "eval --dataset {tmp}/sample_no_xml --dump {tmp}/one_dump --split all --poses xml --no-progress",
+            True,
+        ),
+        (
+            "eval of a dump folder that holds no dump file",
+            "eval --dataset {sample} --dump {tmp}/empty_view --split all --no-progress",
+            True,
+        ),
+        (
+            "graspness --camera kinect (absent)",
+            "graspness --dataset {synth} --split all --camera kinect --no-progress",
+            True,
+        ),
+        (
+            "simgrasp --order an unknown object",
+            "simgrasp --dataset {sample} --split all {ckpt} --order no_such_object --out {tmp}/g3",
+            True,
+        ),
         ("synth --household-dir missing", "synth {tmp}/s8 --household-dir {tmp}/nowhere --quiet", True),
         ("synth --mesh-dir without meshes", "synth {tmp}/s9 --mesh-dir {tmp}/no_meshes --quiet", True),
         ("synth into another recipe's dataset", "synth {synth} --preset small --quiet", True),
@@ -933,6 +1180,7 @@ def argument_cases(ctx: Context) -> Iterator[tuple[str, Callable[[], tuple[str, 
         ("pretrain train without a corpus", "pretrain train --corpus {tmp}/nowhere --out {tmp}/p1", True),
     ]
     for name, template, expect_error in table:
+
         def run(template=template, expect_error=expect_error):
             argv = template.format(**fill).split()
             return judge_cli(cli(ctx, argv, timeout=120), expect_error=expect_error, folder=broken)
@@ -975,8 +1223,12 @@ def summary(outcomes: list[Outcome]) -> dict:
     for o in outcomes:
         counts = groups.setdefault(o.group, {OK: 0, WRONG: 0})
         counts[o.verdict] += 1
-    return {"cases": len(outcomes), OK: sum(o.verdict == OK for o in outcomes),
-            WRONG: sum(o.verdict == WRONG for o in outcomes), "groups": groups}
+    return {
+        "cases": len(outcomes),
+        OK: sum(o.verdict == OK for o in outcomes),
+        WRONG: sum(o.verdict == WRONG for o in outcomes),
+        "groups": groups,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -986,8 +1238,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep", type=Path, help="make the inputs and run the cases here (kept)")
     parser.add_argument("--only", help=f"comma-separated groups ({', '.join(GROUPS)})")
     parser.add_argument("--threads", type=int, default=1, help="torch threads of each command (default 1)")
-    parser.add_argument("--src", type=Path, help="edgegrasp sources the command lines run (default: this "
-                        "checkout's src/; put the same first on PYTHONPATH for the API cases)")
+    parser.add_argument(
+        "--src",
+        type=Path,
+        help="edgegrasp sources the command lines run (default: this "
+        "checkout's src/; put the same first on PYTHONPATH for the API cases)",
+    )
     args = parser.parse_args(argv)
     groups = args.only.split(",") if args.only else list(GROUPS)
     unknown = [g for g in groups if g not in GROUPS]
@@ -1007,9 +1263,13 @@ def main(argv: list[str] | None = None) -> int:
         if not read_only_works(ctx.root):
             print("note: read-only folders cannot be made here (root without chattr): those cases are weak")
         outcomes = run_cases(ctx, groups)
-        report = {"summary": summary(outcomes), "quick": args.quick,
-                  "seconds": round(time.perf_counter() - start), "python": sys.version.split()[0],
-                  "outcomes": [asdict(o) for o in outcomes]}
+        report = {
+            "summary": summary(outcomes),
+            "quick": args.quick,
+            "seconds": round(time.perf_counter() - start),
+            "python": sys.version.split()[0],
+            "outcomes": [asdict(o) for o in outcomes],
+        }
         args.json.write_text(json.dumps(report, indent=1) + "\n")
         for path in ctx.root.rglob("*"):  # nothing immutable stays behind the temporary folder
             if path.is_dir() and not os.access(path, os.W_OK):
