@@ -197,6 +197,9 @@ def _resume(out: Path, net, opt, cfg: PretrainConfig, resume: bool) -> int:
         state = torch.load(last, map_location="cpu", weights_only=True)
     stored, given = {**SETTINGS_ADDED, **state["pretrain_config"]}, asdict(cfg)
     step = int(state["step"])
+    if stored.get("threads") != given["threads"]:
+        log.warning("pretrain: resuming at step %d with threads=%s (the run used %s): the same arithmetic, "
+                    "rounded differently from here on", step, given["threads"], stored.get("threads"))
     for key in EXTENSIBLE_SETTINGS:  # a run may go on past its planned end: the schedule is re-planned
         stored.pop(key, None), given.pop(key)
     if stored != given:
