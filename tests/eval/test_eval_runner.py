@@ -74,6 +74,13 @@ def test_missing_frame_counts_as_zero(primitive_scene, primitive_dataset, tmp_pa
     assert report.summary().ap == pytest.approx(report.frames[0].ap / 2)
 
 
+def test_a_dump_folder_without_any_frame_is_a_named_error(primitive_dataset, tmp_path):
+    """Not 0.00 AP over frames that all "count as zero": another folder, camera or split was meant."""
+    (tmp_path / "dump").mkdir()
+    with pytest.raises(DatasetError, match=r"no dump file for any of the 2 frame\(s\).*0000\.npy"):
+        evaluate_dump(primitive_dataset, tmp_path / "dump", split="all", scene_ids=[SCENE], progress=False)
+
+
 def test_malformed_dump_stops_the_run_with_its_name(primitive_scene, primitive_dataset, tmp_path):
     dump = tmp_path / "dump"
     write_dump(dump, 0, good_rows(primitive_scene, 0))

@@ -440,6 +440,22 @@ def _scenes_to_evaluate(dataset: GraspNetDataset, split: str, scene_ids: Sequenc
     return scenes
 
 
+def _check_some_dump(dump_root: Path, camera: str, tasks: Sequence[tuple[int, int]], split: str) -> None:
+    """A dump folder with no file for any frame to score is a mistake (another folder, camera or split),
+    not a 0.00 AP.
+
+    Raises:
+        DatasetError: none of ``tasks``' dump files exists.
+    """
+    if tasks and not any(dump_path(dump_root, s, camera, a).is_file() for s, a in tasks):
+        s, a = tasks[0]
+        raise DatasetError(
+            f"{dump_root}: no dump file for any of the {len(tasks)} frame(s) of split {split!r} "
+            f"({camera}); the first would be {dump_path(dump_root, s, camera, a)} (another folder, "
+            "--camera or --split?)"
+        )
+
+
 def evaluate_dump(
     dataset: GraspNetDataset,
     dump_root: str | Path,
@@ -477,6 +493,7 @@ def evaluate_dump(
         raise DatasetError(f"dump folder not found: {dump_root}")
     tasks, expected, missing = _frames_to_score(dataset, split, scene_ids, settings.pose_source,
                                                 allow_missing)
+    _check_some_dump(dump_root, dataset.camera, tasks, split)
     frames = run_items(
         PerProcess(partial(frame_evaluator, dataset, dump_root, settings)),
         tasks,
