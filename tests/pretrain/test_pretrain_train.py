@@ -258,3 +258,21 @@ def test_command_line_encoder_flag(tiny_corpus, tmp_path, capsys):
     assert "invalid choice: 'cnn'" in capsys.readouterr().err
     with pytest.raises(ConfigError, match="pretrain.encoder"):
         replace(TINY_PRETRAIN, encoder="cnn")
+
+
+def test_the_shipped_encoder_builds_the_small_model_frozen():
+    """``edgegrasp:encoder_small_plane`` (docs/pretrain.md) is in the package and fits the `small` model on
+    the plane channels: its ViT and Graspable Head load unchanged and stay frozen."""
+    from edgegrasp.models.image_checkpoint import shipped_encoders
+
+    name = "edgegrasp:encoder_small_plane"
+    assert name in shipped_encoders()
+    saved = read_image_checkpoint(name)
+    assert saved["input"]["image_channels"] == "rgb_geometry_plane" and saved["step"] >= 1
+    model = build_model(model_config("edgegrasp_small", ["input.image_channels=rgb_geometry_plane",
+                                                         f"image.pretrained={name}"]))
+    assert model.cfg.image.frozen and not any(p.requires_grad for p in model.image_encoder.parameters())
+    for k, v in saved["vit"].items():
+        torch.testing.assert_close(model.image_encoder.vit.state_dict()[k], v, rtol=0, atol=0)
+    for k, v in saved["graspable_head"]["state_dict"].items():
+        torch.testing.assert_close(model.graspable_head.state_dict()[k], v, rtol=0, atol=0)
