@@ -103,15 +103,19 @@ def read_training_checkpoint(path: str | Path, map_location: str | torch.device 
     except (EdgeGraspError, FileNotFoundError) as exc:
         raise InputError(f"{exc}{_replacements(path)}") from exc
     except Exception as exc:  # torch.load / zip / pickle errors of a damaged file: name the file
-        first = str(exc).splitlines()[0] if str(exc) else ""
         raise InputError(
-            f"{path}: cannot be read as a training checkpoint ({type(exc).__name__}: {first[:200]})"
-            f"{_replacements(path)}"
+            f"{path}: cannot be read as a training checkpoint ({unreadable_reason(exc)}){_replacements(path)}"
         ) from exc
     missing = [key for key in TRAINING_KEYS if key not in payload]
     if missing:
         raise InputError(f"{path}: a model checkpoint, not a training checkpoint (no {', '.join(missing)})")
     return payload
+
+
+def unreadable_reason(exc: BaseException) -> str:
+    """``"Type: first line"`` of the error torch.load / zip / pickle raised on a damaged file (200 chars)."""
+    first = str(exc).splitlines()[0] if str(exc) else ""
+    return f"{type(exc).__name__}: {first[:200]}"
 
 
 def _replacements(path: Path) -> str:

@@ -22,6 +22,7 @@ from torch import nn
 from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.models.checkpoint import read_checkpoint
 from edgegrasp.models.edgegrasp import renamed_legacy_key
+from edgegrasp.train.checkpoint import unreadable_reason
 
 log = logging.getLogger(__name__)
 
@@ -48,10 +49,8 @@ def warm_start(model: nn.Module, path: str | Path) -> list[str]:
     except EdgeGraspError as exc:
         raise InputError(f"loop.init_checkpoint: {exc}") from exc
     except Exception as exc:  # torch.load / zip / pickle errors of a damaged file: name the file
-        first = str(exc).splitlines()[0] if str(exc) else ""
         raise InputError(
-            f"loop.init_checkpoint {path}: cannot be read as a checkpoint "
-            f"({type(exc).__name__}: {first[:200]})"
+            f"loop.init_checkpoint {path}: cannot be read as a checkpoint ({unreadable_reason(exc)})"
         ) from exc
     source = {renamed_legacy_key(key): value for key, value in stored.items()}
     renamed = sum(key not in source for key in stored)
