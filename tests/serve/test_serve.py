@@ -447,3 +447,18 @@ def _compressed(**arrays) -> bytes:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     return buf.getvalue()
+
+
+def test_the_server_caps_glibcs_heaps_unless_the_user_did(monkeypatch):
+    """``limit_malloc_arenas``: glibc's ``mallopt`` takes the cap (its idle RSS otherwise wanders by ~110 MB
+    over 500 frames, docs/serve.md); a ``MALLOC_ARENA_MAX`` of the user's is left alone."""
+    import platform
+
+    from edgegrasp.serve.app import SERVE_MALLOC_ARENAS, limit_malloc_arenas
+
+    monkeypatch.setenv("MALLOC_ARENA_MAX", "4")
+    assert limit_malloc_arenas() is False
+    monkeypatch.delenv("MALLOC_ARENA_MAX")
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        pytest.skip("glibc's mallopt only")
+    assert SERVE_MALLOC_ARENAS >= 1 and limit_malloc_arenas() is True

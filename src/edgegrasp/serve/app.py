@@ -91,6 +91,27 @@ def _malloc_trim():
         return None
 
 
+SERVE_MALLOC_ARENAS = 2
+"""glibc heaps ("arenas") of a server process. By default glibc opens up to 8 per core as threads allocate
+(the request threads, the model's thread, the predictor's helper threads), and each keeps freed frame
+buffers: over 500 served real frames the idle RSS then wandered by ~110 MB; with 2 heaps by ~35 MB
+(docs/serve.md). ``MALLOC_ARENA_MAX`` in the environment wins."""
+M_ARENA_MAX = -8
+"""glibc's ``mallopt`` parameter for the arena limit (``malloc.h``)."""
+
+
+def limit_malloc_arenas(arenas: int = SERVE_MALLOC_ARENAS) -> bool:
+    """Cap glibc's heaps at ``arenas`` for the threads that allocate from now on (call before the server's
+    threads start). False where it does not apply: not glibc, or ``MALLOC_ARENA_MAX`` set by the user."""
+    if "MALLOC_ARENA_MAX" in os.environ:
+        return False
+    try:
+        mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(M_ARENA_MAX, arenas))
+
+
 def release_freed_memory() -> None:
     """Give the memory a frame's arrays held back to the system (glibc keeps freed blocks of up to 32 MB
     in its heaps: a served real frame then left the RSS ~150 MB higher, and wandering by ±60 MB between
@@ -528,6 +549,7 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
     """The ASGI app serving ``predictor``: the FastAPI app (``.fastapi``) behind :class:`Guard`'s checks
     (``.queue`` is its :class:`RequestQueue`)."""
     limits = limits or ServeLimits()
+    limit_malloc_arenas()  # before the queue's and the request handlers' threads exist
     queue = RequestQueue(limits.max_pending, limits.request_timeout_s)
     sha256 = predictor.weights_sha256()
     info = model_info(predictor, sha256, limits)
