@@ -276,7 +276,12 @@ def stop_pool(pool: ProcessPoolExecutor) -> None:
     """Cancel what has not started and terminate the workers (their items are redone on resume)."""
     processes = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
+    # and any worker the pool started while it was being shut down
+    processes += [p for p in (getattr(pool, "_processes", None) or {}).values() if p not in processes]
     for proc in processes:
         proc.terminate()
     for proc in processes:
         proc.join(timeout=WORKER_JOIN_TIMEOUT_S)
+        if proc.is_alive():  # still starting up (importing) or stuck: SIGKILL, so that none is left
+            proc.kill()
+            proc.join()
