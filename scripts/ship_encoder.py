@@ -13,9 +13,9 @@ replaced only with ``--replace``.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import re
+import sys
 from pathlib import Path
 
 import torch
@@ -28,19 +28,13 @@ from edgegrasp.models.image_checkpoint import (
 )
 from edgegrasp.utils.atomic import atomic_write
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling script's file hash, not a copy
+from ship_checkpoint import sha256  # noqa: E402
+
 MAX_BYTES = 12_000_000
 """Size budget of one shipped encoder (the `small` ViT + its Graspable Head is about 8.5 MB)."""
 NAME_PATTERN = re.compile(r"^[a-z0-9][a-z0-9_]*$")
 """Shipped names: lower-case letters, digits and underscores (they become a file name and a config value)."""
-HASH_CHUNK = 1 << 20
-
-
-def sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(HASH_CHUNK), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def ship(source: Path, name: str, dest_dir: Path | None = None, data_note: str | None = None,
