@@ -273,15 +273,24 @@ def _in_pool(fn, items: Sequence, labels: Sequence[str], workers: int, errors: I
 
 
 def stop_pool(pool: ProcessPoolExecutor) -> None:
-    """Cancel what has not started and terminate the workers (their items are redone on resume)."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
+    """Cancel what has not started and terminate the workers (their items are redone on resume).
+
+    On return every worker has exited and been reaped, with its exit code set: the pool's manager
+    thread reaps workers too (it may win the race for a worker's exit status, whose code it sets a
+    moment later), so it is joined as well.
+    """
+    table = getattr(pool, "_processes", None) or {}  # shutdown drops the pool's name for it, not the dict
+    manager = getattr(pool, "_executor_manager_thread", None)
+    processes = list(table.values())
     pool.shutdown(wait=False, cancel_futures=True)
     # and any worker the pool started while it was being shut down
-    processes += [p for p in (getattr(pool, "_processes", None) or {}).values() if p not in processes]
+    processes += [p for p in list(table.values()) if p not in processes]
     for proc in processes:
         proc.terminate()
     for proc in processes:
         proc.join(timeout=WORKER_JOIN_TIMEOUT_S)
         if proc.is_alive():  # still starting up (importing) or stuck: SIGKILL, so that none is left
             proc.kill()
-            proc.join()
+            proc.join(timeout=WORKER_JOIN_TIMEOUT_S)
+    if manager is not None:  # it sees the workers gone, reaps them and ends
+        manager.join(timeout=WORKER_JOIN_TIMEOUT_S)
