@@ -100,11 +100,10 @@ def test_ctrl_c_in_the_parent_stops_the_workers_and_leaves_no_zombie():
         pids.append(result[0])
         raise KeyboardInterrupt
 
-    before = set(multiprocessing.active_children())  # an earlier test's stray worker is not this run's
     with pytest.raises(Interrupted) as stopped:
         run_items(pid_and_square, range(20), workers=2, on_result=interrupt)
     assert stopped.value.signal_number == signal.SIGINT and stopped.value.exit_code == 130
-    assert not set(multiprocessing.active_children()) - before  # terminated and joined (reaped)
+    assert not multiprocessing.active_children()  # terminated and reaped, their exit codes set
     assert not [p for p in pids if _alive(p)]
 
 
