@@ -134,3 +134,26 @@ def test_a_recipe_written_before_a_field_existed_still_resumes(tiny_corpus):
 def test_unknown_object_pool_is_named():
     with pytest.raises(InputError, match="corpus.objects"):
         replace(TINY_CORPUS, objects="test")
+
+
+def test_a_corpus_from_before_look_versions_is_look_1_and_keeps_it_when_it_grows(tiny_corpus, tmp_path):
+    import shutil
+
+    from edgegrasp.pretrain.corpus import corpus_synth_config
+
+    root, _ = tiny_corpus
+    old = tmp_path / "old"
+    shutil.copytree(root, old)
+    stored = json.loads((old / CONFIG_FILE).read_text())
+    assert stored["look"] == 2  # today's corpora record their look
+    (old / CONFIG_FILE).write_text(json.dumps({k: v for k, v in stored.items() if k != "look"}))
+    assert corpus_shards(old)[0].look == 1
+    with pytest.raises(InputError, match="another recipe.*look"):
+        make_corpus(old, replace(TINY_CORPUS, scenes=4), progress=False)
+    assert make_corpus(old, replace(TINY_CORPUS, look=1), progress=False)["scenes_made"] == 0
+    parts_off = corpus_synth_config(replace(TINY_CORPUS, look=1)).appearance.fixtures
+    parts_on = corpus_synth_config(TINY_CORPUS).appearance.fixtures
+    assert parts_off.profiles == (0, 0) and parts_off.base_plate_probability == 0
+    assert parts_on.profiles[1] > 0 and parts_on.base_plate_probability > 0
+    with pytest.raises(InputError, match="corpus.look"):
+        replace(TINY_CORPUS, look=3)

@@ -276,3 +276,22 @@ def test_the_shipped_encoder_builds_the_small_model_frozen():
         torch.testing.assert_close(model.image_encoder.vit.state_dict()[k], v, rtol=0, atol=0)
     for k, v in saved["graspable_head"]["state_dict"].items():
         torch.testing.assert_close(model.graspable_head.state_dict()[k], v, rtol=0, atol=0)
+
+
+def test_several_corpora_train_together_and_must_share_their_model(tiny_corpus, tmp_path):
+    import shutil
+
+    from edgegrasp.pretrain.corpus import CONFIG_FILE
+
+    root = tiny_corpus[0]
+    second = tmp_path / "second"
+    shutil.copytree(root, second)
+    cfg = replace(TINY_PRETRAIN, steps=4, checkpoint_every=4)
+    pretrain([root, second], tmp_path / "run", cfg, progress=False)
+    info = json.loads((tmp_path / "run" / "run_info.json").read_text())
+    assert info["corpora"] == [str(root.resolve()), str(second.resolve())]
+    assert info["train_shards"] == 2 * 2 and info["val_shards"] == 2 * 1  # tiny: 2 training, 1 held out each
+    stored = json.loads((second / CONFIG_FILE).read_text())
+    (second / CONFIG_FILE).write_text(json.dumps({**stored, "model": "edgegrasp_small"}))
+    with pytest.raises(InputError, match="pretrain on corpora made for one model"):
+        pretrain([root, second], tmp_path / "run2", cfg, progress=False)

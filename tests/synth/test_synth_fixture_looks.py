@@ -17,6 +17,7 @@ from edgegrasp.synth.fixtures import (
     _footprint,
     _overlaps_rectangle,
     draw_fixture_look,
+    draw_profile_look,
     sample_fixtures,
 )
 from edgegrasp.synth.presets import TINY
@@ -191,7 +192,7 @@ def test_plates_are_varied_and_never_reach_into_the_drop_area():
                 nearest.append(np.abs(corners).max(axis=1).min())  # Chebyshev distance of the nearest corner
                 farthest.append(np.abs(corners).max())
             assert b.look is not None and b.rgba[3] == 1.0
-    assert max(per_scene) == f.plates[1] and min(per_scene) == 0
+    assert f.plates[1] <= max(per_scene) <= f.plates[1] + 1 and min(per_scene) == 0  # + a base plate
     assert max(sizes) > 0.3  # large plates occur
     assert min(nearest) < f.keepout_half_extent + 0.03  # some plates sit right beside the drop area
     assert max(farthest) > 0.6  # and some reach the image border
@@ -238,3 +239,56 @@ def test_a_shiny_fixture_loses_depth_where_the_renderer_says():
         shot.depth, k, np.random.default_rng(2), rgb=shot.rgb, depth_drop=np.zeros_like(shot.depth_drop)
     )
     np.testing.assert_array_equal(zero, clean)  # the same random draws: nothing else changes
+
+
+def test_robot_cell_parts_come_last_and_move_no_earlier_draw():
+    off = replace(RANDOM, fixtures=replace(RANDOM.fixtures, profiles=(0, 0), base_plate_probability=0.0))
+    with_parts = 0
+    for seed in range(60):
+        before = sample_fixtures(np.random.default_rng(seed), off).boxes
+        now = sample_fixtures(np.random.default_rng(seed), RANDOM).boxes
+        assert len(now) >= len(before)
+        for a, b in zip(before, now):  # the first fixtures are the same, look and all
+            assert a.kind == b.kind and a.half_extents == b.half_extents and a.rgba == b.rgba
+            np.testing.assert_array_equal(a.pose, b.pose)
+        with_parts += len(now) > len(before)
+    assert with_parts > 20  # most scenes get a profile or a base plate
+
+
+def test_profiles_are_long_slotted_metal_bars_outside_the_drop_area():
+    f = RANDOM.fixtures
+    profiles = []
+    for seed in range(200):
+        boxes = sample_fixtures(np.random.default_rng(seed), RANDOM).boxes
+        profiles += [b for b in boxes if b.kind == "profile"]
+    assert len(profiles) > 100
+    doubles = 0
+    for b in profiles:
+        length, across, up = (2 * v for v in b.half_extents)
+        assert f.profile_length[0] - 1e-9 <= length <= f.profile_length[1] + 1e-9
+        side = min(across, up)
+        assert f.profile_section[0] - 1e-9 <= side <= f.profile_section[1] + 1e-9
+        doubles += max(across, up) > 1.5 * side
+        assert b.look.metal and b.look.kind == "slotted" and b.look.texture_side == pytest.approx(length)
+        np.testing.assert_allclose(b.pose[2, 3], up / 2)  # lying on the table
+        corners = _footprint(b.half_extents[:2], b.pose)
+        assert not _overlaps_rectangle(corners, f.keepout_half_extent, f.keepout_half_extent)
+    assert 0.1 < doubles / len(profiles) < 0.5  # profile_double_probability = 0.3
+
+
+def test_a_profile_slot_is_a_dark_band_along_its_length_at_the_face_centre():
+    rng = np.random.default_rng(0)
+    look, _ = draw_profile_look(rng, RANDOM, 0.4, 0.03, 0.03)
+    tex = look.texture.astype(np.float32).mean(axis=2)  # (S, S)
+    size = tex.shape[0]
+    rows = tex.mean(axis=1)
+    centre = rows[size // 2 - 1: size // 2 + 1].mean()
+    assert centre < 0.4 * np.median(rows)  # the slot: dark across the whole length (every column)
+    assert (tex[size // 2] < 0.5 * np.median(tex)).mean() > 0.95
+    double, _ = draw_profile_look(np.random.default_rng(0), RANDOM, 0.4, 0.04, 0.08)
+    px_per_m = double.texture.shape[0] / 0.4
+    rows = double.texture.astype(np.float32).mean(axis=(1, 2))
+    quarter = int(round(0.08 / 4 * px_per_m))
+    dark = 0.4 * np.median(rows)
+    assert rows[size // 2 - quarter] < dark and rows[size // 2 + quarter] < dark
+    assert rows[size // 2] > 0.6 * np.median(rows)  # two slots on the wide face, none in its middle

@@ -112,6 +112,29 @@ def test_a_different_config_in_the_same_folder_is_refused(tiny):
         run_synth(tiny, TINY.with_overrides(views=3), progress=False)
 
 
+def test_a_random_look_dataset_made_before_the_robot_cell_parts_is_not_resumed_with_them(tmp_path):
+    """A stored recipe without the fields of parts added later was made without those parts: resuming it
+    with today's defaults (which draw them) would mix scenes, so it is refused; a plain one is not."""
+    import json
+
+    from edgegrasp.synth.appearance import FIXTURE_FIELDS_ADDED_OFF
+    from edgegrasp.synth.pipeline import _check_config, state_dir
+
+    for mode, refused in (("random", True), ("plain", False)):
+        root = tmp_path / mode
+        config = TINY.with_overrides(appearance=mode)
+        state_dir(root).mkdir(parents=True)
+        stored = json.loads(json.dumps(config.to_dict(), default=list))
+        for name in FIXTURE_FIELDS_ADDED_OFF:
+            del stored["appearance"]["fixtures"][name]
+        (state_dir(root) / "config.json").write_text(json.dumps(stored))
+        if refused:
+            with pytest.raises(InputError, match="different configuration"):
+                _check_config(root, config)
+        else:
+            _check_config(root, config)
+
+
 def test_scene_plans_are_seeded_and_respect_splits():
     library, _ = build_library(LibraryRequest(num_seen=4, num_similar=2, num_novel=2), seed=0)
     cfg = replace(TINY, scenes=SceneCounts(4, 2, 1, 1), objects_per_scene=(2, 3))

@@ -14,7 +14,7 @@ import argparse
 from pathlib import Path
 
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS, IMAGE_ENCODER_KINDS
-from edgegrasp.pretrain.config import CORPUS_OBJECT_POOLS, CorpusConfig, PretrainConfig
+from edgegrasp.pretrain.config import CORPUS_LOOKS, CORPUS_OBJECT_POOLS, CorpusConfig, PretrainConfig
 
 HELP = "pretrain the image encoder on rendered views (then freeze it in a full model)"
 DESCRIPTION = "Image-only pretraining of the image branch: render a corpus, train the encoder."
@@ -38,6 +38,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     c.add_argument("--household-dir", default=None, help="extra meshes, as synth --household-dir")
     c.add_argument("--mesh-dir", default=None, help="other meshes, as synth --mesh-dir")
+    c.add_argument("--look", type=int, default=d.look, choices=CORPUS_LOOKS,
+                   help="look version: 1 without, 2 with robot-cell parts (profiles, base plates) "
+                        "(default %(default)s; growing a corpus takes its own)")
     c.add_argument(
         "--objects",
         default=d.objects,
@@ -50,7 +53,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
     t = sub.add_parser("train", help="train the encoder + dense heads on a corpus (resumable)")
     e = PretrainConfig()
-    t.add_argument("--corpus", required=True, type=Path)
+    t.add_argument("--corpus", required=True, type=Path, action="append",
+                   help="corpus folder; repeat it to train on several corpora of one model together")
     t.add_argument("--out", required=True, type=Path, help="run folder (image_encoder.pt, last.pt, metrics)")
     t.add_argument("--steps", type=int, default=e.steps)
     t.add_argument("--batch-size", type=int, default=e.batch_size)
@@ -85,7 +89,7 @@ def _resolution(text: str) -> tuple[int, int]:
 
 
 _CORPUS_FLAGS = (
-    "synth_preset", "appearance", "scenes", "views", "model", "household_dir", "mesh_dir", "objects"
+    "synth_preset", "appearance", "scenes", "views", "model", "household_dir", "mesh_dir", "objects", "look"
 )
 """``CorpusConfig`` fields that ``pretrain corpus`` takes from the flag of the same name."""
 _TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed", "encoder")

@@ -19,6 +19,12 @@ CORPUS_OBJECT_POOLS = (TRAINING_OBJECTS, "similar", "novel")
 """Pools a corpus may draw from; the other two are held out for calibration on unseen objects."""
 
 
+CORPUS_LOOKS = (1, 2)
+"""Versions of the corpus's random look (:attr:`CorpusConfig.look`); the last is the default."""
+LOOK_BEFORE_VERSIONS = 1
+"""The look of a corpus whose corpus.json names none (made before looks had versions)."""
+
+
 @dataclass(frozen=True)
 class CorpusConfig:
     """What ``edgegrasp pretrain corpus`` renders.
@@ -38,6 +44,10 @@ class CorpusConfig:
         objects: the library pool the scenes draw from: ``seen`` (a training corpus) or ``similar`` /
             ``novel`` (a held-out corpus of the test splits' objects, for calibration only: ``pretrain
             train`` refuses it).
+        look: the version of the random look's fixtures: ``1`` as before robot-cell parts existed (a
+            corpus.json without ``look`` is one), ``2`` with them (extrusion profiles and large
+            perforated base plates, ``FixtureLookConfig.profiles`` / ``base_plate_*``). A corpus keeps
+            its look when it grows.
     """
 
     synth_preset: str = "small"
@@ -51,8 +61,11 @@ class CorpusConfig:
     household_dir: str | None = None
     mesh_dir: str | None = None
     objects: str = TRAINING_OBJECTS
+    look: int = CORPUS_LOOKS[-1]
 
     def __post_init__(self) -> None:
+        if self.look not in CORPUS_LOOKS:
+            raise ConfigError(f"corpus.look: one of {list(CORPUS_LOOKS)}, got {self.look!r}")
         if self.objects not in CORPUS_OBJECT_POOLS:
             raise ConfigError(f"corpus.objects: one of {list(CORPUS_OBJECT_POOLS)}, got {self.objects!r}")
         check_fields(self, "corpus", "scenes", "views", "width", "height", "val_every", gt=0)

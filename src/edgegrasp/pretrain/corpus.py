@@ -45,7 +45,13 @@ from edgegrasp.models.inputs import (
     normalise_rgb,
 )
 from edgegrasp.models.registry import model_config
-from edgegrasp.pretrain.config import CORPUS_SCENE_OFFSET, TRAINING_OBJECTS, CorpusConfig
+from edgegrasp.pretrain.config import (
+    CORPUS_SCENE_OFFSET,
+    LOOK_BEFORE_VERSIONS,
+    TRAINING_OBJECTS,
+    CorpusConfig,
+)
+from edgegrasp.synth.appearance import FIXTURE_FIELDS_ADDED_OFF
 from edgegrasp.synth.objects import build_library
 from edgegrasp.synth.pipeline import (
     make_object_model,
@@ -83,15 +89,24 @@ def shard_images(shard, inputs: InputConfig, index=slice(None)) -> np.ndarray:
     return np.concatenate([rgb, geometry], axis=1)
 
 
+def read_corpus_config(path: Path) -> CorpusConfig:
+    """A corpus.json's recipe; one without ``look`` was made before looks had versions."""
+    return CorpusConfig(**{"look": LOOK_BEFORE_VERSIONS, **json.loads(Path(path).read_text())})
+
+
 def corpus_synth_config(cfg: CorpusConfig) -> SynthConfig:
-    """The synth recipe with the corpus's views, size, appearance and meshes."""
-    return get_preset(cfg.synth_preset).with_overrides(
+    """The synth recipe with the corpus's views, size, appearance, look version and meshes."""
+    synth = get_preset(cfg.synth_preset).with_overrides(
         views=cfg.views,
         resolution=(cfg.width, cfg.height),
         appearance=cfg.appearance,
         household_dir=cfg.household_dir,
         mesh_dir=cfg.mesh_dir,
     )
+    if cfg.look == LOOK_BEFORE_VERSIONS:  # no robot-cell parts
+        fixtures = replace(synth.appearance.fixtures, **FIXTURE_FIELDS_ADDED_OFF)
+        synth = replace(synth, appearance=replace(synth.appearance, fixtures=fixtures))
+    return synth
 
 
 def shard_path(root: Path, scene_id: int) -> Path:
@@ -141,7 +156,7 @@ def _check_recipe(root: Path, cfg: CorpusConfig) -> None:
     path = root / CONFIG_FILE
     mine = asdict(cfg)
     if path.is_file():
-        stored = asdict(CorpusConfig(**json.loads(path.read_text())))  # fields added since take defaults
+        stored = asdict(read_corpus_config(path))  # fields added since take defaults
         if {**stored, "scenes": cfg.scenes} != mine:  # a scene is the same whatever the count: it may grow
             diff = {k: (stored.get(k), v) for k, v in mine.items() if stored.get(k) != v}
             raise InputError(
@@ -206,7 +221,7 @@ def corpus_shards(root: str | Path) -> tuple[CorpusConfig, list[Path], list[Path
         raise InputError(
             f"{root}: not a pretraining corpus (no {CONFIG_FILE}; make one with `edgegrasp pretrain corpus`)"
         )
-    cfg = CorpusConfig(**json.loads(path.read_text()))
+    cfg = read_corpus_config(path)
     shards = sorted((root / SHARD_DIR).glob("scene_*.npz"))
     if not shards:
         raise InputError(f"{root}: the corpus has no shards yet (run `edgegrasp pretrain corpus {root}`)")

@@ -15,6 +15,7 @@ import json
 import logging
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
@@ -236,10 +237,13 @@ def _train_step(net, opt, stream: ShardStream, cfg: PretrainConfig, inputs, gen,
     return terms, lr
 
 
-def _write_run_info(out: Path, corpus_dir, corpus_cfg, cfg: PretrainConfig, n_train: int, n_val: int) -> None:
+def _write_run_info(out: Path, corpus_dirs, corpus_cfgs, cfg: PretrainConfig, n_train: int, n_val: int
+                    ) -> None:
     info = {
-        "corpus": str(Path(corpus_dir).resolve()),
-        "corpus_config": asdict(corpus_cfg),
+        "corpus": str(Path(corpus_dirs[0]).resolve()),
+        "corpus_config": asdict(corpus_cfgs[0]),
+        "corpora": [str(Path(d).resolve()) for d in corpus_dirs],
+        "corpus_configs": [asdict(c) for c in corpus_cfgs],
         "pretrain": asdict(cfg),
         "train_shards": n_train,
         "val_shards": n_val,
@@ -248,18 +252,42 @@ def _write_run_info(out: Path, corpus_dir, corpus_cfg, cfg: PretrainConfig, n_tr
     write_text_atomic(out / "run_info.json", json.dumps(info, indent=1))
 
 
-def _training_corpus(corpus_dir: str | Path):
-    """The corpus's config, training and validation shards; a held-out corpus (of the test splits'
-    objects) or one without a training shard yet is refused (``InputError``)."""
-    corpus_cfg, train_shards, val_shards = corpus_shards(corpus_dir)
-    if corpus_cfg.objects != TRAINING_OBJECTS:
-        raise InputError(
-            f"{corpus_dir}: a held-out corpus of {corpus_cfg.objects} objects (for calibration only); "
-            f"pretrain on a corpus of {TRAINING_OBJECTS} objects"
-        )
-    if not train_shards:
-        raise InputError(f"{corpus_dir}: no training shard yet (every shard so far is a validation one)")
-    return corpus_cfg, train_shards, val_shards
+def _as_corpus_dirs(corpus_dir) -> list[Path]:
+    """One corpus folder or several, as a list."""
+    if isinstance(corpus_dir, (str, Path)):
+        return [Path(corpus_dir)]
+    dirs = [Path(d) for d in corpus_dir]
+    if not dirs:
+        raise InputError("pretrain: no corpus given")
+    return dirs
+
+
+def _training_corpus(corpus_dirs: list[Path]):
+    """The corpora's configs, training and validation shards (all corpora's, in the order given).
+
+    Raises:
+        InputError: a held-out corpus (of the test splits' objects), one without a training shard yet,
+            or corpora whose network images differ (made for other models).
+    """
+    cfgs, train_shards, val_shards = [], [], []
+    for corpus_dir in corpus_dirs:
+        corpus_cfg, train, val = corpus_shards(corpus_dir)
+        if corpus_cfg.objects != TRAINING_OBJECTS:
+            raise InputError(
+                f"{corpus_dir}: a held-out corpus of {corpus_cfg.objects} objects (for calibration only); "
+                f"pretrain on a corpus of {TRAINING_OBJECTS} objects"
+            )
+        if not train:
+            raise InputError(f"{corpus_dir}: no training shard yet (every shard so far is a validation one)")
+        if cfgs and corpus_cfg.model != cfgs[0].model:
+            raise InputError(
+                f"{corpus_dir}: its network images are {corpus_cfg.model}'s, those of {corpus_dirs[0]} are "
+                f"{cfgs[0].model}'s; pretrain on corpora made for one model"
+            )
+        cfgs.append(corpus_cfg)
+        train_shards += train
+        val_shards += val
+    return cfgs, train_shards, val_shards
 
 
 def _checkpoint(out: Path, net, opt, step: int, cfg: PretrainConfig, model_name: str, val_shards, mcfg
@@ -273,7 +301,7 @@ def _checkpoint(out: Path, net, opt, step: int, cfg: PretrainConfig, model_name:
 
 
 def pretrain(
-    corpus_dir: str | Path,
+    corpus_dir: str | Path | Sequence[str | Path],
     out_dir: str | Path,
     cfg: PretrainConfig,
     resume: bool = False,
@@ -281,13 +309,21 @@ def pretrain(
 ) -> dict:
     """Pretrain the image encoder of the corpus's model on the corpus; returns the final metrics.
 
+    Args:
+        corpus_dir: a corpus folder, or several made for one model (their training shards are streamed
+            together and their validation shards validate; a resumed run may be given more corpora:
+            the shards are streamed from the resume point on).
+
     Raises:
-        InputError: no corpus / shards; an existing run without ``resume``; another config on resume.
+        InputError: no corpus / shards; corpora of other models; an existing run without ``resume``;
+            another config on resume.
         OutputError: ``out_dir`` cannot be written.
     """
     from tqdm import tqdm
 
-    corpus_cfg, train_shards, val_shards = _training_corpus(corpus_dir)
+    corpus_dirs = _as_corpus_dirs(corpus_dir)
+    corpus_cfgs, train_shards, val_shards = _training_corpus(corpus_dirs)
+    corpus_cfg = corpus_cfgs[0]  # the model and its input recipe, shared by every corpus
     out = check_output_dir(out_dir, "--out")
     with output_errors(out):
         out.mkdir(parents=True, exist_ok=True)
@@ -303,7 +339,7 @@ def pretrain(
     rng = np.random.default_rng([cfg.seed, step])  # a resumed stream is a new seeded one
     gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
     stream = ShardStream(train_shards, rng, inputs)
-    _write_run_info(out, corpus_dir, corpus_cfg, cfg, len(train_shards), len(val_shards))
+    _write_run_info(out, corpus_dirs, corpus_cfgs, cfg, len(train_shards), len(val_shards))
     scalars = out / SCALARS_FILE
     if not scalars.is_file():
         write_text_atomic(scalars, "step,loss,graspable,boundary,lr,images_per_s\n")

@@ -150,6 +150,10 @@ class ImageLookConfig:
     jpeg_quality: tuple[int, int] = (35, 95)
 
 
+FIXTURE_FIELDS_ADDED_OFF = {"profiles": (0, 0), "base_plate_probability": 0.0}
+"""``FixtureLookConfig`` fields added after random-look datasets existed, with the value that draws no such
+part: a stored recipe without one was made without those parts (not with today's default)."""
+
 FIXTURE_FLAT_KIND = "flat"
 """Fixture texture kind without a texture: one flat colour (the first fixtures' look)."""
 
@@ -203,6 +207,19 @@ class FixtureLookConfig:
         shiny_probability: share of metal fixtures that are shiny: stronger sheen and missing depth.
         shiny_drop_prob: (min, max) share of a shiny fixture's pixels without a depth reading
             (blobs, ``depth_noise.surface_dropout``).
+
+    Robot-cell parts (drawn after everything above, from a generator of their own, so that adding them
+    moved no earlier draw; placed like plates; label 0 like every fixture):
+        profiles: (min, max) aluminium extrusion profiles (rails) per scene: long metal bars with
+            dark lengthwise T-slots, lying on the table.
+        profile_length: (min, max) length of a profile, m.
+        profile_section: (min, max) side of a profile's square section, m (20-45 mm profiles).
+        profile_double_probability: share of profiles twice as wide as high or high as wide
+            (40 × 80 style), with two slots on the wide face.
+        profile_slot_width: (min, max) width of a slot's opening, m.
+        base_plate_probability: share of scenes with a large perforated metal base plate (a robot's
+            mounting plate / optical breadboard) at the border.
+        base_plate_size: (min, max) side of that plate, m (its thickness is a ``plate_height`` draw).
     """
 
     plates: tuple[int, int] = (0, 3)
@@ -252,6 +269,13 @@ class FixtureLookConfig:
     sheen_strength: tuple[float, float] = (0.05, 0.35)
     shiny_probability: float = 0.35
     shiny_drop_prob: tuple[float, float] = (0.1, 0.5)
+    profiles: tuple[int, int] = (0, 2)
+    profile_length: tuple[float, float] = (0.2, 0.7)
+    profile_section: tuple[float, float] = (0.02, 0.045)
+    profile_double_probability: float = 0.3
+    profile_slot_width: tuple[float, float] = (0.005, 0.01)
+    base_plate_probability: float = 0.2
+    base_plate_size: tuple[float, float] = (0.3, 0.6)
 
     def __post_init__(self) -> None:
         self._check_geometry()
@@ -270,10 +294,14 @@ class FixtureLookConfig:
             "bin_wall_height",
             "hole_pitch",
             "hole_radius",
+            "profile_length",
+            "profile_section",
+            "profile_slot_width",
+            "base_plate_size",
         ):
             _check_range(f"fixtures.{name}", getattr(self, name), positive=True)
         _check_range("fixtures.near_gap", self.near_gap)
-        for name in ("plates", "boxes", "texture_px"):
+        for name in ("plates", "boxes", "profiles", "texture_px"):
             lo, hi = getattr(self, name)
             if int(lo) != lo or int(hi) != hi or not 0 <= lo <= hi:
                 raise ConfigError(
@@ -290,6 +318,8 @@ class FixtureLookConfig:
             "hole_stagger_probability",
             "sheen_probability",
             "shiny_probability",
+            "profile_double_probability",
+            "base_plate_probability",
         ):
             check_bounds(f"appearance.fixtures.{name}", getattr(self, name), ge=0, le=1)  # a probability
         for name in ("keepout_half_extent", "bin_wall_thickness", "texture_m_per_px"):

@@ -38,6 +38,7 @@ from edgegrasp.synth.textures import (
     pick_kind,
     random_color,
     sheen,
+    slotted,
 )
 from edgegrasp.utils.atomic import write_text_atomic
 
@@ -54,6 +55,8 @@ SHINY_SHEEN_FACTOR = 1.5
 NEAR_MIN_DIAGONAL_SHARE = 0.5
 """A near fixture's centre is at least the keep-out half side plus this share of its footprint's half
 diagonal from the table centre (less always overlaps the keep-out square)."""
+PROFILE_UPRIGHT_SHARE = 0.5
+"""Share of double (40 × 80) profiles lying on their narrow face (standing tall); the rest lie wide."""
 LOOK_SEED_HIGH = 2**63
 """Exclusive upper bound of the one draw from the scene generator that seeds the fixtures' looks."""
 
@@ -86,7 +89,7 @@ class BoxFixture:
         half_extents: (3,) half sides along the box axes, m.
         pose: (4, 4) box → table.
         rgba: colour (the flat colour, or the mean of the texture).
-        kind: ``bin_wall``, ``plate``, ``box`` or ``wall``.
+        kind: ``bin_wall``, ``plate``, ``box``, ``wall`` or ``profile`` (an extrusion profile).
         look: its texture and material (None = the flat ``rgba``, as in the first fixtures).
     """
 
@@ -217,6 +220,51 @@ def draw_fixture_look(
     return FixtureLook(kind, texture, side, metal, depth_drop), texture.reshape(-1, 3).mean(0) / 255.0
 
 
+def _metal_texture(rng: np.random.Generator, cfg: AppearanceConfig, side: float):
+    """A brushed-metal texture for a part whose longest side is ``side`` m: (S, S, 3) float image, its
+    px per m, and whether the part is shiny (metal colour family, ``FixtureLookConfig`` streaks)."""
+    f = cfg.fixtures
+    size = int(np.clip(round(side / f.texture_m_per_px), *f.texture_px))
+    base = metal_color(rng, f.metal)
+    img = brushed_metal(size, rng, base, rng.uniform(*f.brushed_strength), rng.uniform(*f.brushed_streak))
+    return img, size / side, bool(rng.uniform() < f.shiny_probability)
+
+
+def _finished_look(rng, cfg: AppearanceConfig, img: np.ndarray, side: float, kind: str, shiny: bool):
+    """The look of a metal part from its texture: sheen as for other metal fixtures, depth loss when
+    shiny; returns (look, mean RGB in [0, 1])."""
+    f = cfg.fixtures
+    if shiny or rng.uniform() < f.sheen_probability:
+        img = sheen(img, rng, rng.uniform(*f.sheen_strength) * (SHINY_SHEEN_FACTOR if shiny else 1.0))
+    depth_drop = float(rng.uniform(*f.shiny_drop_prob)) if shiny else 0.0
+    texture = np.clip(img * np.float32(255.0) + np.float32(0.5), 0, 255).astype(np.uint8)
+    return FixtureLook(kind, texture, side, True, depth_drop), texture.reshape(-1, 3).mean(0) / 255.0
+
+
+def draw_profile_look(rng: np.random.Generator, cfg: AppearanceConfig, length: float, across: float,
+                      up: float) -> tuple[FixtureLook, np.ndarray]:
+    """The look of an extrusion profile ``length`` m long with an ``across`` × ``up`` m section: brushed
+    metal with dark slots along its length, centred on each long face (two on the wide face of a
+    double profile, at a quarter of its width from the middle)."""
+    f = cfg.fixtures
+    img, px_per_m, shiny = _metal_texture(rng, cfg, length)
+    wide, narrow = max(across, up), min(across, up)
+    centres = (-wide / 4, wide / 4) if wide >= 2 * narrow - 1e-9 else (0.0,)
+    img = slotted(img, rng, [c * px_per_m for c in centres], rng.uniform(*f.profile_slot_width) * px_per_m)
+    return _finished_look(rng, cfg, img, length, "slotted", shiny)
+
+
+def draw_base_plate_look(rng: np.random.Generator, cfg: AppearanceConfig, side: float
+                         ) -> tuple[FixtureLook, np.ndarray]:
+    """The look of a robot's mounting plate (breadboard) whose longest side is ``side`` m: brushed metal
+    with a regular grid of tapped holes (``FixtureLookConfig.hole_*``), never staggered."""
+    f = cfg.fixtures
+    img, px_per_m, shiny = _metal_texture(rng, cfg, side)
+    img = hole_grid(img, rng, rng.uniform(*f.hole_pitch) * px_per_m, rng.uniform(*f.hole_radius) * px_per_m,
+                    rng.uniform(*f.hole_keep), rng.uniform(*f.hole_bolt_share), False)
+    return _finished_look(rng, cfg, img, side, "perforated", shiny)
+
+
 def _placed(
     rng: np.random.Generator,
     f,
@@ -305,7 +353,44 @@ def sample_fixtures(rng: np.random.Generator, cfg: AppearanceConfig) -> SceneFix
         z = WALL_HALF_HEIGHT - (floor or 0.0)  # stands on the floor, or on the table
         pose = _yaw(a + np.pi / 2, (d * np.cos(a), d * np.sin(a), z))
         boxes.append(looked((WALL_HALF_WIDTH, WALL_HALF_THICKNESS, WALL_HALF_HEIGHT), pose, "wall"))
+    # drawn last, from a generator of their own: the parts added later move no earlier draw
+    parts_rng = np.random.default_rng(int(look_rng.integers(LOOK_SEED_HIGH)))
+    boxes += robot_cell_parts(parts_rng, cfg, half, is_bin, bin_outer)
     return SceneFixtures(tuple(boxes), is_bin, half, floor)
+
+
+def _part(half_extents, pose, kind: str, look: tuple[FixtureLook, np.ndarray]) -> BoxFixture:
+    fixture_look, rgb = look
+    return BoxFixture(tuple(float(v) for v in half_extents), pose, (*(float(c) for c in rgb), 1.0), kind,
+                      fixture_look)
+
+
+def robot_cell_parts(rng: np.random.Generator, cfg: AppearanceConfig, table_half: float, is_bin: bool,
+                     bin_outer: tuple[float, float]) -> list[BoxFixture]:
+    """A robot cell's metal parts on the table (``FixtureLookConfig`` ``base_plate_*`` and
+    ``profile_*``): a large perforated base plate, then extrusion profiles lying flat, each placed like
+    a plate (outside the drop area and the bin; left out when no place is found)."""
+    f = cfg.fixtures
+    parts: list[BoxFixture] = []
+    if rng.uniform() < f.base_plate_probability:
+        sx, sy = (float(v) for v in rng.uniform(*f.base_plate_size, 2) / 2)
+        hz = float(rng.uniform(*f.plate_height) / 2)
+        pose = _placed(rng, f, (sx, sy), hz, table_half, is_bin, bin_outer)
+        if pose is not None:
+            parts.append(_part((sx, sy, hz), pose, "plate", draw_base_plate_look(rng, cfg, 2 * max(sx, sy))))
+    for _ in range(int(rng.integers(f.profiles[0], f.profiles[1] + 1))):
+        length = float(rng.uniform(*f.profile_length))
+        across = up = float(rng.uniform(*f.profile_section))
+        if rng.uniform() < f.profile_double_probability:  # 40 x 80: lying on its narrow or its wide face
+            if rng.uniform() < PROFILE_UPRIGHT_SHARE:
+                up *= 2
+            else:
+                across *= 2
+        pose = _placed(rng, f, (length / 2, across / 2), up / 2, table_half, is_bin, bin_outer)
+        if pose is not None:
+            parts.append(_part((length / 2, across / 2, up / 2), pose, "profile",
+                               draw_profile_look(rng, cfg, length, across, up)))
+    return parts
 
 
 FIXTURES_FILE = "fixtures.json"
@@ -313,7 +398,7 @@ FIXTURES_FILE = "fixtures.json"
 bins and walls. graspnetAPI's loaders read fixed file names only and ignore it."""
 FIXTURES_FORMAT = 1
 """Version of the ``fixtures.json`` layout."""
-FIXTURE_KINDS = ("bin_wall", "plate", "box", "wall")
+FIXTURE_KINDS = ("bin_wall", "plate", "box", "wall", "profile")
 
 
 def fixtures_to_dict(fixtures: SceneFixtures) -> dict:

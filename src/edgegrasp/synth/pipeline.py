@@ -41,6 +41,7 @@ from edgegrasp.labels.collision_labels import scene_collision_labels
 from edgegrasp.labels.eval_points import voxel_average
 from edgegrasp.runtime import ItemError, ItemErrors, Progress, run_items
 from edgegrasp.synth.appearance import (
+    FIXTURE_FIELDS_ADDED_OFF,
     PLAIN_TABLE_RGBA,
     apply_image_pipeline,
     draw_image,
@@ -540,7 +541,8 @@ def _check_config(root: Path, config: SynthConfig) -> None:
     text = json.dumps(config.to_dict(), indent=1, sort_keys=True, default=list)
     if path.is_file():
         stored = _with_defaults(
-            json.loads(path.read_text()), json.loads(json.dumps(SynthConfig().to_dict(), default=list))
+            _with_added_parts_off(json.loads(path.read_text())),
+            json.loads(json.dumps(SynthConfig().to_dict(), default=list)),
         )
         if stored != json.loads(text):
             raise InputError(
@@ -549,6 +551,18 @@ def _check_config(root: Path, config: SynthConfig) -> None:
             )
         return
     write_text_atomic(path, text)
+
+
+def _with_added_parts_off(stored: dict) -> dict:
+    """``stored`` with the fixture fields it lacks that draw parts added later set to "none"
+    (``FIXTURE_FIELDS_ADDED_OFF``): a dataset made before the parts existed has none, so resuming it
+    with today's defaults (which draw them) is refused rather than mixing scenes with and without."""
+    appearance = stored.get("appearance", {})
+    fixtures = appearance.get("fixtures")
+    if isinstance(fixtures, dict) and appearance.get("mode") == "random":  # plain scenes draw no fixtures
+        added = {k: list(v) if isinstance(v, tuple) else v for k, v in FIXTURE_FIELDS_ADDED_OFF.items()}
+        stored["appearance"]["fixtures"] = {**added, **fixtures}
+    return stored
 
 
 def _with_defaults(stored: dict, defaults: dict) -> dict:

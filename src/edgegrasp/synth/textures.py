@@ -378,6 +378,29 @@ def hole_grid(
     return out
 
 
+SLOT_DARKNESS = (0.05, 0.25)
+"""(min, max) brightness of a profile's slot interior relative to the metal around it (a T-slot is a
+shadowed groove)."""
+SLOT_LIP_GAIN = 1.2
+"""Brightening of the thin lips along a slot's edges (the chamfer catching the light)."""
+
+
+def slotted(img: np.ndarray, rng: np.random.Generator, centres_px, width_px: float) -> np.ndarray:
+    """``img`` (S, S, 3) float with dark straight slots along texture u: one ``width_px`` wide band of
+    rows per ``centres_px`` entry (row offsets from the texture's centre row, px), with bright one-pixel
+    lips; an aluminium extrusion profile's T-slots run along its length this way. Returns a new image."""
+    size = img.shape[0]
+    rows = np.arange(size, dtype=np.float32) - np.float32(size / 2)
+    half = max(float(width_px), 1.0) / 2
+    out = img.copy()
+    for centre in centres_px:
+        d = np.abs(rows - np.float32(centre))
+        lip = (d >= half) & (d < half + 1.0)
+        out[lip] = np.minimum(out[lip] * np.float32(SLOT_LIP_GAIN), 1.0)
+        out[d < half] = out[d < half] * np.float32(rng.uniform(*SLOT_DARKNESS))
+    return out
+
+
 def _brushed(size, rng, colors):
     return brushed_metal(
         size, rng, random_color(rng, colors), rng.uniform(0.04, 0.25), rng.uniform(0.05, 0.5)
