@@ -157,3 +157,18 @@ def test_a_corpus_from_before_look_versions_is_look_1_and_keeps_it_when_it_grows
     assert parts_on.profiles[1] > 0 and parts_on.base_plate_probability > 0
     with pytest.raises(InputError, match="corpus.look"):
         replace(TINY_CORPUS, look=3)
+
+
+def test_another_corpus_of_one_recipe_starts_at_its_first_scene(tiny_corpus, tmp_path):
+    from edgegrasp.pretrain.corpus import scene_ids
+
+    root, _ = tiny_corpus
+    other = replace(TINY_CORPUS, scenes=1, first_scene=TINY_CORPUS.scenes)
+    assert scene_ids(other) == [CORPUS_SCENE_OFFSET + TINY_CORPUS.scenes]
+    make_corpus(tmp_path / "other", other, progress=False)
+    a = np.load(shard_path(root, CORPUS_SCENE_OFFSET))
+    b = np.load(shard_path(tmp_path / "other", CORPUS_SCENE_OFFSET + TINY_CORPUS.scenes))
+    assert set(a.files) == set(b.files)
+    assert not np.array_equal(a[a.files[0]], b[b.files[0]])  # another scene
+    with pytest.raises(InputError, match="first_scene"):
+        replace(TINY_CORPUS, first_scene=-1)

@@ -41,6 +41,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--look", type=int, default=d.look, choices=CORPUS_LOOKS,
                    help="look version: 1 without, 2 with robot-cell parts (profiles, base plates) "
                         "(default %(default)s; growing a corpus takes its own)")
+    c.add_argument("--first-scene", type=int, default=d.first_scene,
+                   help="number of the first scene: another corpus of one recipe with other scenes starts "
+                        "past the first one's --scenes (default %(default)s)")
     c.add_argument(
         "--objects",
         default=d.objects,
@@ -89,7 +92,8 @@ def _resolution(text: str) -> tuple[int, int]:
 
 
 _CORPUS_FLAGS = (
-    "synth_preset", "appearance", "scenes", "views", "model", "household_dir", "mesh_dir", "objects", "look"
+    "synth_preset", "appearance", "scenes", "views", "model", "household_dir", "mesh_dir", "objects", "look",
+    "first_scene",
 )
 """``CorpusConfig`` fields that ``pretrain corpus`` takes from the flag of the same name."""
 _TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed", "encoder")

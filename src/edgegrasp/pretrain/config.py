@@ -48,6 +48,9 @@ class CorpusConfig:
             corpus.json without ``look`` is one), ``2`` with them (extrusion profiles and large
             perforated base plates, ``FixtureLookConfig.profiles`` / ``base_plate_*``). A corpus keeps
             its look when it grows.
+        first_scene: the first scene's number (its id is ``CORPUS_SCENE_OFFSET`` + this): another
+            corpus of one recipe with other scenes (another seed for every scene) starts past the
+            first one's scene count.
     """
 
     synth_preset: str = "small"
@@ -62,6 +65,7 @@ class CorpusConfig:
     mesh_dir: str | None = None
     objects: str = TRAINING_OBJECTS
     look: int = CORPUS_LOOKS[-1]
+    first_scene: int = 0
 
     def __post_init__(self) -> None:
         if self.look not in CORPUS_LOOKS:
@@ -69,6 +73,7 @@ class CorpusConfig:
         if self.objects not in CORPUS_OBJECT_POOLS:
             raise ConfigError(f"corpus.objects: one of {list(CORPUS_OBJECT_POOLS)}, got {self.objects!r}")
         check_fields(self, "corpus", "scenes", "views", "width", "height", "val_every", gt=0)
+        check_fields(self, "corpus", "first_scene", ge=0)
 
 
 @dataclass(frozen=True)

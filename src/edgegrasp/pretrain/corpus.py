@@ -114,7 +114,7 @@ def shard_path(root: Path, scene_id: int) -> Path:
 
 
 def scene_ids(cfg: CorpusConfig) -> list[int]:
-    return [CORPUS_SCENE_OFFSET + k for k in range(cfg.scenes)]
+    return [CORPUS_SCENE_OFFSET + cfg.first_scene + k for k in range(cfg.scenes)]
 
 
 def is_validation(cfg: CorpusConfig, scene_id: int) -> bool:
