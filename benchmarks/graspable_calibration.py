@@ -18,7 +18,9 @@ real frames (issue 21's floors).
   ``bench_real_frame.py`` counts: depth inside the workspace more than 1 cm above the RANSAC table plane,
   the robot's base plate excluded (``edgegrasp.eval.real_frame.segment_objects``); "other" is every
   other workspace pixel with depth. Reported: the share of object pixels with Ĝ > S1 (floor ≥ 30 %) and
-  of other pixels (floor ≤ 2 %), the same for S2, the ECE against the object mask; with ``--out`` a PNG
+  of other pixels (floor ≤ 2 %), the same for S2, and for the excluded polygon's pixels (the base plate:
+  outside the metric, but where an encoder that never saw such a plate as background is wrong), the ECE
+  against the object mask; with ``--out`` a PNG
   per model and frame (Ĝ as a heat map, Ĝ > S1 outlined) and ``calibration.json``.
 """
 
@@ -124,6 +126,7 @@ def real(model, folder: Path) -> tuple[dict, np.ndarray, np.ndarray]:
     size = prob.shape
     objects = nearest_resize(seg.objects, size)
     other = nearest_resize(seg.valid & ~seg.excluded & ~seg.objects, size)
+    excluded = nearest_resize(seg.valid & seg.excluded, size)  # the robot's base plate: not in the metric
     g = cfg.graspable
     s1, s2 = g.interior_threshold, g.graspable_threshold
     row = {
@@ -133,6 +136,9 @@ def real(model, folder: Path) -> tuple[dict, np.ndarray, np.ndarray]:
         "other_above_s1": float((prob[other] > s1).mean()) if other.any() else float("nan"),
         "object_above_s2": float((prob[objects] > s2).mean()) if objects.any() else float("nan"),
         "other_above_s2": float((prob[other] > s2).mean()) if other.any() else float("nan"),
+        "excluded_pixels": int(excluded.sum()),
+        "excluded_above_s1": float((prob[excluded] > s1).mean()) if excluded.any() else float("nan"),
+        "excluded_above_s2": float((prob[excluded] > s2).mean()) if excluded.any() else float("nan"),
     }
     considered = objects | other
     row.update(scores(prob[considered], objects[considered], s1, s2))
