@@ -164,6 +164,8 @@ def test_an_unknown_executor_is_a_named_error():
 
     with pytest.raises(InputError, match="executor must be one of local, ray, got 'dask'"):
         run_items(square, [1], executor="dask")
+    with pytest.raises(InputError, match="ray_address 'auto' is for executor 'ray', not 'local'"):
+        run_items(square, [1], ray_address="auto")
 
 
 def test_without_ray_the_ray_executor_says_how_to_install_it(monkeypatch):

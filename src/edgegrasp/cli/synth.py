@@ -11,6 +11,7 @@ import math
 import sys
 from pathlib import Path
 
+from edgegrasp.cli.runtime_args import add_executor_arguments, executor_options
 from edgegrasp.errors import InputError
 from edgegrasp.utils.outputs import check_output_dir, check_output_file
 
@@ -109,18 +110,8 @@ def add_parser(subparsers) -> None:
         help="write a contact sheet PNG (default OUT_DIR/preview.png)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    add_executor_arguments(p)
+    add_executor_arguments(p, "object and scene")
     p.set_defaults(func=run)
-
-
-def add_executor_arguments(p) -> None:
-    """``--executor local|ray`` and ``--ray-address`` (docs/synth.md: running synth on a cluster)."""
-    p.add_argument("--executor", choices=("local", "ray"), default="local",
-                   help="local: this machine, --workers processes (default); ray: one Ray task per object "
-                   "and scene on a Ray cluster (pip install 'edgegrasp[ray]'), the same files")
-    p.add_argument("--ray-address", metavar="ADDRESS",
-                   help="with --executor ray: the cluster to join, e.g. auto or ray://HEAD:10001 (default: "
-                   "RAY_ADDRESS, else a new local Ray instance)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -145,14 +136,10 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(args.out_dir, "OUT_DIR")
     if args.preview not in (True, False):
         check_output_file(args.preview, "--preview")
-    if args.executor == "ray":
-        from edgegrasp.runtime.ray_backend import connect
-
-        connect(args.ray_address)
     try:
         summary = run_synth(
             args.out_dir, config, scene_range=args.scene_range, workers=args.workers, progress=not args.quiet,
-            executor=args.executor,
+            **executor_options(args),
         )
     except KeyboardInterrupt as stop:  # Ctrl-C 130, SIGTERM 143
         from edgegrasp.runtime import exit_code

@@ -113,6 +113,7 @@ def run_items(
     on_result: Callable[[Any, Any], None] | None = None,
     errors: ItemErrors | None = None,
     executor: str = "local",
+    ray_address: str | None = None,
 ) -> list:
     """``fn(item)`` for every item not ``done``; the results in item order.
 
@@ -127,6 +128,9 @@ def run_items(
         errors: how an unexpected exception is reported (None: it passes unchanged, with a note).
         executor: ``"local"`` (this machine: inline or a process pool) or ``"ray"`` (a Ray task per
             item, :mod:`edgegrasp.runtime.ray_backend`; ``workers`` is then the cluster's business).
+        ray_address: with ``executor="ray"``, the cluster to join (``ray.init(address=...)``: ``"auto"``,
+            ``"ray://HEAD:10001"``); None: the one this process joined already, else ``RAY_ADDRESS``, else
+            a new local instance.
     Returns:
         The results of the items run (the ``done`` ones left out), in item order.
     Raises:
@@ -136,13 +140,16 @@ def run_items(
     """
     if executor not in EXECUTORS:
         raise InputError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if ray_address is not None and executor != "ray":
+        raise InputError(f"ray_address {ray_address!r} is for executor 'ray', not {executor!r}")
     todo = [item for item in items if done is None or not done(item)]
     labels = [label(item) if label else f"item {i}" for i, item in enumerate(todo)]
     results: list = [None] * len(todo)
     bar = _bar(progress, len(todo))
     signals_before = signal_count()
     try:
-        with stop_on_signals(), closing(_execute(fn, todo, labels, workers, errors, executor)) as completed:
+        with stop_on_signals(), closing(
+                _execute(fn, todo, labels, workers, errors, executor, ray_address)) as completed:
             for index, result in completed:
                 results[index] = result
                 if on_result is not None:
@@ -183,12 +190,12 @@ def _advance(bar, progress: Progress | None, result) -> None:
 
 
 def _execute(fn, items: Sequence, labels: Sequence[str], workers: int, errors: ItemErrors | None,
-             executor: str = "local") -> Iterator[tuple[int, Any]]:
+             executor: str = "local", ray_address: str | None = None) -> Iterator[tuple[int, Any]]:
     """``(index, result)`` of every item as it completes (a generator: closing it stops the pool)."""
     if executor == "ray" and items:
         from edgegrasp.runtime.ray_backend import in_ray
 
-        return in_ray(fn, items, labels, errors)
+        return in_ray(fn, items, labels, errors, ray_address)
     if workers <= 1 or not items:
         return _inline(fn, items, labels, errors)
     return _in_pool(fn, items, labels, min(workers, len(items)), errors)

@@ -5,10 +5,11 @@ does not), with the same function, the same error handling and the same results 
 a job's outputs depend on its seeds, not on where an item ran, so they are the same byte for byte.
 A :class:`~edgegrasp.runtime.items.PerProcess` function is built once per Ray worker process.
 
-Ray is an optional extra (``pip install 'edgegrasp[ray]'``). :func:`connect` joins a cluster
-(``ray.init(address=...)``: ``"auto"`` on a node of a running cluster, ``"ray://HEAD:10001"`` from
-outside), or starts a local instance; without it, the first ``run_items(..., executor="ray")`` calls
-``ray.init()``, which joins the cluster that ``RAY_ADDRESS`` names, else starts a local one. Every node
+Ray is an optional extra (``pip install 'edgegrasp[ray]'``). ``run_items(..., executor="ray",
+ray_address=...)`` calls :func:`connect`, which joins a cluster (``ray.init(address=...)``: ``"auto"`` on
+a node of a running cluster, ``"ray://HEAD:10001"`` from outside) unless this process has joined one
+already; with no address, ``ray.init()`` joins the cluster that ``RAY_ADDRESS`` names, else starts a
+local one. Every node
 needs the package installed and the job's folders on a shared filesystem (the tasks read and write
 them where they run).
 """
@@ -60,11 +61,12 @@ def _ray_task(key: str, holder: list, label: str, item, errors):
     return _call_item(_BUILT[key], label, item, errors)
 
 
-def in_ray(fn, items: Sequence, labels: Sequence[str], errors) -> Iterator[tuple[int, Any]]:
-    """``(index, result)`` of every item as its Ray task completes; closing the generator (an error,
-    Ctrl-C, SIGTERM) cancels the tasks not finished."""
+def in_ray(fn, items: Sequence, labels: Sequence[str], errors, address: str | None = None
+           ) -> Iterator[tuple[int, Any]]:
+    """``(index, result)`` of every item as its Ray task completes, on the cluster :func:`connect` joins
+    (``address``); closing the generator (an error, Ctrl-C, SIGTERM) cancels the tasks not finished."""
     ray = ray_module()
-    connect()
+    connect(address)
     if not _REMOTE:
         _REMOTE.append(ray.remote(num_cpus=1)(_ray_task))
     fn_ref = ray.put(fn)  # shipped once, not with every item
