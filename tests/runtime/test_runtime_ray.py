@@ -1,6 +1,7 @@
 """The Ray backend of ``run_items`` on a local Ray instance (2 CPUs, started here, shut down after): the
-same results and errors as the local backend, and a tiny synth byte-identical to one made locally.
-Skipped without Ray (``pip install 'edgegrasp[ray]'``)."""
+same results and errors as the local backend; a tiny synth byte-identical to one made locally; the
+``--executor ray`` of ``graspness``, ``dump``, ``eval`` and ``simgrasp`` writing what the local executor
+writes. Skipped without Ray (``pip install 'edgegrasp[ray]'``)."""
 
 from __future__ import annotations
 
@@ -110,3 +111,71 @@ def test_graspness_and_eval_on_ray_equal_local(two_synths):
     assert len(here.frames) == len(local.ann_ids(scenes[0])) * len(scenes) and here.frames[0].status == "ok"
     assert [f.precision.tolist() for f in here.frames] == [f.precision.tolist() for f in there.frames]
     assert here.summary() == there.summary()
+
+
+# ------------------------------------------------------------------------------- the CLI's --executor ray
+def _both(command: str, *argv: str) -> None:
+    """``edgegrasp COMMAND ARGV --executor local`` and ``... --executor ray``, ``{}`` in ARGV replaced by
+    ``local`` / ``ray``: both succeed."""
+    from edgegrasp.cli.main import main
+
+    for executor in ("local", "ray"):
+        assert main([command, *(a.replace("{}", executor) for a in argv), "--executor", executor]) == 0
+
+
+def _no_times(value):
+    """A report without its wall times (keys ending in ``_s``), which differ between any two runs."""
+    if isinstance(value, dict):
+        return {k: _no_times(v) for k, v in value.items() if not k.endswith("_s")}
+    if isinstance(value, list):
+        return [_no_times(v) for v in value]
+    return value
+
+
+def test_graspness_cli_on_ray_writes_the_local_files(two_synths):
+    import shutil
+
+    root = two_synths[0]
+    for made in ("local", "ray"):  # made again from nothing (an earlier test may have cached them)
+        shutil.rmtree(root / made / "graspness", ignore_errors=True)
+    _both("graspness", "--dataset", str(root / "{}"), "--split", "all", "--no-progress")
+    a, b = _files(root / "local", "graspness"), _files(root / "ray", "graspness")
+    assert a and a.keys() == b.keys() and [k for k in a if a[k] != b[k]] == []
+
+
+def test_dump_and_eval_cli_on_ray_equal_local(two_synths):
+    import json
+
+    root = two_synths[0]
+    data = str(root / "local")
+    _both("dump", "--dataset", data, "--split", "all", "--out", str(root / "dump_{}"), "--no-progress")
+    a, b = _files(root / "dump_local"), _files(root / "dump_ray")
+    assert any(k.endswith(".npy") for k in a) and a.keys() == b.keys()
+    assert [k for k in a if a[k] != b[k]] == []  # the frames and dump_info.json, byte for byte
+
+    _both("eval", "--dataset", data, "--dump", str(root / "dump_local"), "--split", "all",
+          "--out", str(root / "eval_{}.json"), "--no-progress")
+    here, there = (json.loads((root / f"eval_{e}.json").read_text()) for e in ("local", "ray"))
+    assert here["summary"]["all"]["AP"] == there["summary"]["all"]["AP"] > 0
+    assert _no_times(here) == _no_times(there)
+
+
+def test_simgrasp_cli_on_ray_equals_local(two_synths):
+    import json
+
+    pytest.importorskip("pybullet")
+    from edgegrasp.data.graspnet import GraspNetDataset
+
+    root = two_synths[0]
+    scene = GraspNetDataset(root / "local").scenes_on_disk()[0]
+    _both("simgrasp", "--dataset", str(root / "local"), "--scenes", str(scene), "--predictor", "oracle",
+          "--no-images", "--no-progress", "--out", str(root / "sim_{}"))
+    here, there = (json.loads((root / f"sim_{e}" / "report.json").read_text()) for e in ("local", "ray"))
+    assert here["scenes"][0]["attempts"] and _no_times(here) == _no_times(there)
+
+
+def test_a_ray_address_without_executor_ray_is_refused(tmp_path, capsys):
+    from edgegrasp.cli.main import main
+
+    assert main(["eval", "--dataset", str(tmp_path), "--dump", str(tmp_path), "--ray-address", "auto"]) == 2
+    assert "--ray-address auto needs --executor ray" in capsys.readouterr().err

@@ -12,6 +12,7 @@ import argparse
 import logging
 from pathlib import Path
 
+from edgegrasp.cli.runtime_args import add_executor_arguments, executor_options
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import InputError
 from edgegrasp.eval.edge import EDGE_PX
@@ -45,6 +46,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="score the frames present when some frames of the scenes have no ground truth "
                         "(default: an error); the report lists the frames left out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_executor_arguments(p, "frame")
     p.set_defaults(func=run)
 
 
@@ -103,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=not args.no_progress,
         allow_missing=args.allow_missing,
+        **executor_options(args),
     )
     print(format_table(report))
     json_path, npz_path = report.save(out)

@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 
 from edgegrasp.cli.eval import parse_scene_ids
+from edgegrasp.cli.runtime_args import add_executor_arguments, executor_options
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError
 from edgegrasp.labels.graspness import GRASPNESS_DIR, generate_graspness
@@ -29,6 +30,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="processes, one scene each (default 1)")
     p.add_argument("--overwrite", action="store_true", help="recompute frames that already have a map")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_executor_arguments(p, "scene")
     p.set_defaults(func=run)
 
 
@@ -55,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     # a read-only dataset, or a file where the cache goes: one named error before any work
     cache = check_output_dir(dataset.root / GRASPNESS_DIR, "the graspness cache")
     with output_errors(cache):
-        result = generate_graspness(dataset, scenes, args.workers, args.overwrite, not args.no_progress)
+        result = generate_graspness(dataset, scenes, args.workers, args.overwrite, not args.no_progress,
+                                    **executor_options(args))
     print(
         f"graspness: {result.written} frame(s) written, {result.skipped} already cached, "
         f"under {dataset.root / GRASPNESS_DIR}"

@@ -466,6 +466,7 @@ def evaluate_dump(
     progress: bool = True,
     allow_missing: bool = False,
     executor: str = "local",
+    ray_address: str | None = None,
 ) -> EvalReport:
     """Evaluate every frame of a split's scenes (or of ``scene_ids``) against the dump.
 
@@ -480,6 +481,7 @@ def evaluate_dump(
         allow_missing: score the frames present when some of the scenes' frames have no ground truth
             (they are listed in the report's ``missing_ground_truth``) instead of raising.
         executor: ``"local"`` or ``"ray"`` (a Ray task per frame: ``edgegrasp.runtime.ray_backend``).
+        ray_address: with ``executor="ray"``, the cluster to join (None: ``RAY_ADDRESS``, else local).
     Returns:
         :class:`EvalReport` with frames in (scene, ann) order.
     Raises:
@@ -502,6 +504,7 @@ def evaluate_dump(
         progress=Progress(f"eval {split}", "frame", postfix=lambda r: {"AP": f"{r.ap:.1f}"},
                           enabled=progress),
         executor=executor,
+        ray_address=ray_address,
     )
     return EvalReport(
         dataset=str(dataset.root),

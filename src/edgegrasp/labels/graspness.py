@@ -340,6 +340,7 @@ def generate_graspness(
     overwrite: bool = False,
     progress: bool = True,
     executor: str = "local",
+    ray_address: str | None = None,
 ) -> GraspnessJobResult:
     """Cache the point graspness of every frame of ``scene_ids`` (a tqdm bar over frames, a step per
     scene done).
@@ -351,6 +352,7 @@ def generate_graspness(
         overwrite: recompute frames that already have a map.
         progress: show the bar.
         executor: ``"local"`` or ``"ray"`` (a Ray task per scene: ``edgegrasp.runtime.ray_backend``).
+        ray_address: with ``executor="ray"``, the cluster to join (None: ``RAY_ADDRESS``, else local).
     Returns:
         Frames written and skipped.
     """
@@ -358,5 +360,6 @@ def generate_graspness(
     total = sum(len(dataset.ann_ids(s)) for s in scene_ids)
     bar = Progress("graspness", "frame", total=total, steps=lambda r: r.written + r.skipped, enabled=progress)
     results = run_items(partial(_scene_job, root, camera, overwrite), scene_ids, workers=workers,
-                        label=lambda s: f"scene {s}", progress=bar, executor=executor)
+                        label=lambda s: f"scene {s}", progress=bar, executor=executor,
+                        ray_address=ray_address)
     return GraspnessJobResult(sum(r.written for r in results), sum(r.skipped for r in results))

@@ -246,6 +246,8 @@ def dump_split(
     overwrite: bool = False,
     info: dict | None = None,
     progress: bool = True,
+    executor: str = "local",
+    ray_address: str | None = None,
 ) -> DumpSummary:
     """Predict and write every frame of ``split`` (or of ``scene_ids``) that is not dumped yet.
 
@@ -262,6 +264,9 @@ def dump_split(
         info: extra provenance written to ``dump_info.json`` (device, ...); the compared entries
             (:func:`dump_provenance`) are always computed here.
         progress: tqdm bar over frames.
+        executor: ``"local"`` (in this process) or ``"ray"`` (a Ray task per batch of frames, the
+            predictor shipped to each Ray worker once: ``edgegrasp.runtime.ray_backend``).
+        ray_address: with ``executor="ray"``, the cluster to join (None: ``RAY_ADDRESS``, else local).
     Raises:
         InputError: the folder holds a dump of another model or settings (the differences are listed).
         DatasetError: its ``dump_info.json`` is unreadable.
@@ -286,6 +291,8 @@ def dump_split(
         [todo[start:start + batch_size] for start in range(0, len(todo), batch_size)],
         label=lambda batch: f"scene {batch[0][0]} frame {batch[0][1]}",
         progress=Progress(f"dump {split}", "frame", total=len(todo), steps=len, enabled=progress),
+        executor=executor,
+        ray_address=ray_address,
     )
     return DumpSummary(written=len(todo), skipped=len(tasks) - len(todo), empty=sum(map(sum, empty)),
                        root=root)

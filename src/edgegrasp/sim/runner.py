@@ -189,8 +189,12 @@ def _scene_seed(seed: int, scene_id: int) -> int:
     return int(np.random.SeedSequence([seed, scene_id]).generate_state(1)[0])
 
 
-def run_simgrasp(settings: RunSettings, predictor: Predictor) -> tuple[list[EpisodeResult], dict[str, Path]]:
+def run_simgrasp(settings: RunSettings, predictor: Predictor, executor: str = "local",
+                 ray_address: str | None = None) -> tuple[list[EpisodeResult], dict[str, Path]]:
     """Run (or resume) every scene, then write the reports. Returns the results and the report paths.
+
+    ``executor="ray"`` runs every scene as a Ray task (the predictor shipped to each Ray worker; the same
+    scene files), on the cluster ``ray_address`` names (None: ``RAY_ADDRESS``, else a local instance).
 
     Raises:
         MissingModelsError: the dataset has no meshes.
@@ -208,11 +212,12 @@ def run_simgrasp(settings: RunSettings, predictor: Predictor) -> tuple[list[Epis
                 settings.order, load_scene_spec(dataset, scene_id), settings.seed
             )
     with output_errors(out):  # read-only, a file in the way, disk full: one named error
-        return _run_scenes(settings, dataset, predictor, targets, out)
+        return _run_scenes(settings, dataset, predictor, targets, out, executor, ray_address)
 
 
 def _run_scenes(
-    settings: RunSettings, dataset: GraspNetDataset, predictor: Predictor, targets: dict, out: Path
+    settings: RunSettings, dataset: GraspNetDataset, predictor: Predictor, targets: dict, out: Path,
+    executor: str = "local", ray_address: str | None = None,
 ) -> tuple[list[EpisodeResult], dict[str, Path]]:
     from tqdm import tqdm
 
@@ -230,7 +235,7 @@ def _run_scenes(
 
     results = run_items(scene, settings.scene_ids, label=lambda s: f"scene {s}", progress=Progress(
         "scenes", "scene", postfix=lambda r: f"SR {r.success_rate:.0%} CR {r.completion_rate:.0%}",
-        enabled=settings.progress))
+        enabled=settings.progress), executor=executor, ray_address=ray_address)
     header = {
         "predictor": settings.predictor.get("name", "?"),
         "mode": "clutter" if settings.order is None else "ordered",
