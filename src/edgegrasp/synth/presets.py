@@ -179,32 +179,27 @@ def rescale_scenes(counts: SceneCounts, total: int) -> SceneCounts:
 TINY = SynthConfig()
 """Test-suite recipe: 3 seen objects at 64 label points, 2 scenes (train, test_seen) × 2 views, 640×360."""
 
-SMALL = SynthConfig(
-    preset="small",
-    scenes=SceneCounts(train=85, test_seen=5, test_similar=5, test_novel=5),
-    views=16,
-    width=1280,
-    height=720,
-    objects_per_scene=(5, 10),
-    library=LibraryRequest(num_seen=30, num_similar=10, num_novel=8),
-    labels=AntipodalConfig(max_points=300),
-    appearance=AppearanceConfig(mode="random"),
-)
+
+def _full_size(preset: PresetName, scenes: SceneCounts, views: int, library: LibraryRequest,
+               label_points: int) -> SynthConfig:
+    """What ``small`` and ``benchmark`` share: GraspNet's 1280×720 images, 5–10 objects per scene and
+    random appearance; they differ in the scenes, views, objects and label points given here."""
+    return SynthConfig(
+        preset=preset, scenes=scenes, views=views, width=1280, height=720, objects_per_scene=(5, 10),
+        library=library, labels=AntipodalConfig(max_points=label_points),
+        appearance=AppearanceConfig(mode="random"),
+    )
+
+
+SMALL = _full_size("small", SceneCounts(train=85, test_seen=5, test_similar=5, test_novel=5), views=16,
+                   library=LibraryRequest(num_seen=30, num_similar=10, num_novel=8), label_points=300)
 """CPU training set: 100 scenes × 16 views at GraspNet's 1280×720, 5–10 of 30 seen objects per scene,
 300 label points per object; 85 train scenes and 5 scenes for each of the three test splits; random
 appearance (``--appearance plain`` gives the original look of the first shipped checkpoint's data)."""
 
-BENCHMARK = SynthConfig(
-    preset="benchmark",
-    scenes=SceneCounts(train=60, test_seen=20, test_similar=20, test_novel=20),
-    views=8,
-    width=1280,
-    height=720,
-    objects_per_scene=(5, 10),
-    library=LibraryRequest(num_seen=40, num_similar=15, num_novel=11),
-    labels=AntipodalConfig(max_points=500),
-    appearance=AppearanceConfig(mode="random"),
-)
+BENCHMARK = _full_size("benchmark", SceneCounts(train=60, test_seen=20, test_similar=20, test_novel=20),
+                       views=8, library=LibraryRequest(num_seen=40, num_similar=15, num_novel=11),
+                       label_points=500)
 """Fixed comparison set: 120 scenes (60 train / 20 test_seen / 20 test_similar / 20 test_novel) × 8 views
 at GraspNet's 1280×720, 5–10 objects per scene from 40 seen / 15 similar / 11 novel objects, 500 label
 points per object, depth noise on, seed 0."""
