@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from edgegrasp.errors import EdgeGraspError
-from edgegrasp.runtime import Interrupted, ItemError, ItemErrors, PerProcess, Progress, run_items
+from edgegrasp.runtime import Executor, Interrupted, ItemError, ItemErrors, PerProcess, Progress, run_items
 from helpers.runtime_jobs import Offset, fail_at, mark_and_fail_at, pid_and_square, square
 
 HELPERS = Path(__file__).resolve().parents[1] / "helpers"
@@ -165,7 +165,17 @@ def test_an_unknown_executor_is_a_named_error():
     with pytest.raises(InputError, match="executor must be one of local, ray, got 'dask'"):
         run_items(square, [1], executor="dask")
     with pytest.raises(InputError, match="ray_address 'auto' is for executor 'ray', not 'local'"):
-        run_items(square, [1], ray_address="auto")
+        run_items(square, [1], executor=Executor("local", ray_address="auto"))
+    assert run_items(square, [1, 2], executor=Executor()) == [1, 4]
+
+
+@pytest.mark.parametrize("command", ["synth", "graspness", "eval", "pretrain corpus"])
+def test_workers_below_one_is_refused_by_the_parser(command, tmp_path, capsys):
+    from edgegrasp.cli.main import main
+
+    with pytest.raises(SystemExit) as refused:
+        main([*command.split(), str(tmp_path), "--workers", "0"])
+    assert refused.value.code == 2 and "argument --workers: must be >= 1, got 0" in capsys.readouterr().err
 
 
 def test_without_ray_the_ray_executor_says_how_to_install_it(monkeypatch):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from edgegrasp.cli.eval import SPLIT_CHOICES, parse_scene_ids
 from edgegrasp.cli.predictor_args import ALL_GRASPS, add_predictor_arguments, predictor_from_args
-from edgegrasp.cli.runtime_args import add_executor_arguments, executor_options
+from edgegrasp.cli.runtime_args import add_executor_arguments, executor_from_args
 from edgegrasp.utils.outputs import check_output_dir
 
 HELP = "predict every frame of a split (GraspNet dump layout)"
@@ -49,7 +49,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "the folder's other frames (every scene and camera) are deleted first")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_predictor_arguments(p, top_k=ALL_GRASPS)
-    add_executor_arguments(p, "batch of frames", local="this process")
+    add_executor_arguments(p, "batch of frames", workers=False)
     p.add_argument("--out", required=True, type=Path, help="dump folder")
     p.set_defaults(func=run)
 
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.predict.predictor import run_info
 
     check_output_dir(args.out, "--out")  # before loading the model (a file in the way: exit 2, no traceback)
-    engine = executor_options(args)
+    executor = executor_from_args(args)
     scene_ids = parse_scene_ids(args.scenes) if args.scenes else None
     dataset = GraspNetDataset(args.dataset, camera=args.camera)
     split = args.split or (DEFAULT_SPLIT if args.scenes else default_split(dataset.splits()))
@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         info=run_info(predictor),
         progress=not args.no_progress,
-        **engine,
+        executor=executor,
     )
     print(f"dumped {summary.written} frame(s) to {summary.root} ({summary.skipped} already there, "
           f"{summary.empty} without grasps)")

@@ -12,7 +12,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from edgegrasp.cli.runtime_args import add_executor_arguments, executor_options
+from edgegrasp.cli.runtime_args import add_executor_arguments, executor_from_args
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import InputError
 from edgegrasp.eval.edge import EDGE_PX
@@ -34,7 +34,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--split", default="test", choices=SPLIT_CHOICES, help="scenes (default: test)")
     p.add_argument("--scenes", default=None, help="scene ids instead of the split's: '100-102,105'")
     p.add_argument("--camera", default="realsense", help="camera folder (realsense or kinect)")
-    p.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     p.add_argument("--out", type=Path, default=None, help="JSON (default DUMP/eval_<split>_<camera>.json)")
     p.add_argument("--poses", choices=("meta", "xml"), default="meta", help="object poses: meta .mat or xml")
     p.add_argument(
@@ -77,8 +76,6 @@ def parse_scene_ids(text: str, option: str = "--scenes") -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.workers < 1:
-        raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     if args.dump.exists() and not args.dump.is_dir():
         raise InputError(
             f"--dump {args.dump} is a file, not a dump folder (scene_XXXX/<camera>/NNNN.npy, as "
@@ -105,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=not args.no_progress,
         allow_missing=args.allow_missing,
-        **executor_options(args),
+        executor=executor_from_args(args),
     )
     print(format_table(report))
     json_path, npz_path = report.save(out)

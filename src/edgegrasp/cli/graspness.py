@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 
 from edgegrasp.cli.eval import parse_scene_ids
-from edgegrasp.cli.runtime_args import add_executor_arguments, executor_options
+from edgegrasp.cli.runtime_args import add_executor_arguments, executor_from_args
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError
 from edgegrasp.labels.graspness import GRASPNESS_DIR, generate_graspness
@@ -27,7 +27,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--split", default="train", help="split whose scenes are processed (default: train)")
     p.add_argument("--scenes", default=None, help="scene ids instead of the split's: '0-9,12'")
     p.add_argument("--camera", default="realsense", help="camera folder (realsense or kinect)")
-    p.add_argument("--workers", type=int, default=1, help="processes, one scene each (default 1)")
     p.add_argument("--overwrite", action="store_true", help="recompute frames that already have a map")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_executor_arguments(p, "scene")
@@ -35,8 +34,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.workers < 1:
-        raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     dataset = GraspNetDataset(args.dataset, camera=args.camera)
     if args.scenes:
         scenes = parse_scene_ids(args.scenes)  # asked for by id: a missing one is an error
@@ -58,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     cache = check_output_dir(dataset.root / GRASPNESS_DIR, "the graspness cache")
     with output_errors(cache):
         result = generate_graspness(dataset, scenes, args.workers, args.overwrite, not args.no_progress,
-                                    **executor_options(args))
+                                    executor=executor_from_args(args))
     print(
         f"graspness: {result.written} frame(s) written, {result.skipped} already cached, "
         f"under {dataset.root / GRASPNESS_DIR}"

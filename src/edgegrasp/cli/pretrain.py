@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from edgegrasp.cli.runtime_args import add_workers_argument
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS, IMAGE_ENCODER_KINDS
 from edgegrasp.pretrain.config import CORPUS_OBJECT_POOLS, CorpusConfig, PretrainConfig
 
@@ -44,7 +45,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         choices=CORPUS_OBJECT_POOLS,
         help="library pool: seen (training corpus, default) or similar / novel (held-out, calibration only)",
     )
-    c.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    add_workers_argument(c, "object or scene")
     c.add_argument("--no-progress", action="store_true")
     c.set_defaults(func=run_corpus)
 
@@ -95,8 +96,6 @@ _TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "
 def run_corpus(args: argparse.Namespace) -> int:
     from edgegrasp.pretrain.corpus import make_corpus
 
-    if args.workers < 1:
-        raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     w, h = _resolution(args.resolution)
     cfg = CorpusConfig(width=w, height=h, **{name: getattr(args, name) for name in _CORPUS_FLAGS})
     r = make_corpus(args.out, cfg, workers=args.workers, progress=not args.no_progress)

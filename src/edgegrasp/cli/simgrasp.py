@@ -14,7 +14,7 @@ import argparse
 from pathlib import Path
 
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
-from edgegrasp.cli.runtime_args import add_executor_arguments, executor_options
+from edgegrasp.cli.runtime_args import add_executor_arguments, executor_from_args
 from edgegrasp.grasp.gripper import resolve_gripper
 from edgegrasp.sim.predictors import PREDICTOR_NAMES
 from edgegrasp.utils.outputs import check_output_dir
@@ -63,7 +63,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
     add_predictor_arguments(p)
-    add_executor_arguments(p, "scene", local="this process")
+    add_executor_arguments(p, "scene", workers=False)
     p.set_defaults(func=run)
 
 
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.sim.world import WorldConfig
 
     check_output_dir(args.out, "--out")  # before the model is loaded, not after the first scene
-    engine = executor_options(args)
+    executor = executor_from_args(args)
     # the simulated gripper's fingers, the episode's cloud check and the model's filter: one spec
     world = WorldConfig(gripper=SimGripperConfig(spec=resolve_gripper(args.gripper)))
     order = parse_order(args.order)
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         images=not args.no_images,
         progress=not args.no_progress,
     )
-    results, paths = run_simgrasp(settings, predictor, **engine)
+    results, paths = run_simgrasp(settings, predictor, executor=executor)
     attempts = sum(len(r.attempts) for r in results)
     successes = sum(r.successes for r in results)
     objects = sum(r.num_objects for r in results)

@@ -11,8 +11,7 @@ import math
 import sys
 from pathlib import Path
 
-from edgegrasp.cli.runtime_args import add_executor_arguments, executor_options
-from edgegrasp.errors import InputError
+from edgegrasp.cli.runtime_args import add_executor_arguments, executor_from_args
 from edgegrasp.utils.outputs import check_output_dir, check_output_file
 
 HELP = "generate a synthetic GraspNet-1Billion-format dataset"
@@ -98,7 +97,6 @@ def add_parser(subparsers) -> None:
         "textures, light, camera, image noise, fixtures and bins (default of small/benchmark)",
     )
     p.add_argument("--no-noise", action="store_true", help="write clean rendered depth (no RealSense noise)")
-    p.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     p.add_argument("--seed", type=int, help="master seed (default: the preset's, 0)")
     p.add_argument("--scene-range", type=parse_scene_range, help="make only scenes A <= id < B (sharding)")
     p.add_argument(
@@ -110,7 +108,7 @@ def add_parser(subparsers) -> None:
         help="write a contact sheet PNG (default OUT_DIR/preview.png)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    add_executor_arguments(p, "object and scene")
+    add_executor_arguments(p, "object or scene")
     p.set_defaults(func=run)
 
 
@@ -118,8 +116,6 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.synth.pipeline import run_synth
     from edgegrasp.synth.presets import get_preset
 
-    if args.workers < 1:
-        raise InputError(f"--workers must be >= 1, got {args.workers}")
     config = get_preset(args.preset).with_overrides(
         scenes=args.scenes,
         views=args.views,
@@ -139,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         summary = run_synth(
             args.out_dir, config, scene_range=args.scene_range, workers=args.workers, progress=not args.quiet,
-            **executor_options(args),
+            executor=executor_from_args(args),
         )
     except KeyboardInterrupt as stop:  # Ctrl-C 130, SIGTERM 143
         from edgegrasp.runtime import exit_code

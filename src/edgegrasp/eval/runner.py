@@ -34,7 +34,7 @@ from edgegrasp.eval.force_closure import NORMAL_METHOD, ContactFinder, NormalMet
 from edgegrasp.eval.model_points import TableGrid, voxel_sample_points
 from edgegrasp.eval.protocol import GRASPNET_PROTOCOL, EvalProtocol
 from edgegrasp.grasp.grasp_set import GraspSet
-from edgegrasp.runtime import PerProcess, Progress, run_items
+from edgegrasp.runtime import Executor, PerProcess, Progress, run_items
 from edgegrasp.utils.atomic import atomic_write, write_text_atomic
 from edgegrasp.utils.caches import InstanceCaches
 from edgegrasp.utils.outputs import output_errors
@@ -465,8 +465,7 @@ def evaluate_dump(
     workers: int = 1,
     progress: bool = True,
     allow_missing: bool = False,
-    executor: str = "local",
-    ray_address: str | None = None,
+    executor: str | Executor = "local",
 ) -> EvalReport:
     """Evaluate every frame of a split's scenes (or of ``scene_ids``) against the dump.
 
@@ -480,8 +479,7 @@ def evaluate_dump(
         progress: show a tqdm bar over frames.
         allow_missing: score the frames present when some of the scenes' frames have no ground truth
             (they are listed in the report's ``missing_ground_truth``) instead of raising.
-        executor: ``"local"`` or ``"ray"`` (a Ray task per frame: ``edgegrasp.runtime.ray_backend``).
-        ray_address: with ``executor="ray"``, the cluster to join (None: ``RAY_ADDRESS``, else local).
+        executor: ``"local"``, ``"ray"`` or an ``edgegrasp.runtime.Executor`` (a Ray task per frame).
     Returns:
         :class:`EvalReport` with frames in (scene, ann) order.
     Raises:
@@ -504,7 +502,6 @@ def evaluate_dump(
         progress=Progress(f"eval {split}", "frame", postfix=lambda r: {"AP": f"{r.ap:.1f}"},
                           enabled=progress),
         executor=executor,
-        ray_address=ray_address,
     )
     return EvalReport(
         dataset=str(dataset.root),

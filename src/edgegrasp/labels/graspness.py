@@ -37,7 +37,7 @@ from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.camera import depth_to_points
 from edgegrasp.geometry.rotations import apply_transform
 from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
-from edgegrasp.runtime import Progress, run_items
+from edgegrasp.runtime import Executor, Progress, run_items
 from edgegrasp.utils.atomic import write_bytes_atomic
 from edgegrasp.utils.npy import NPY_READ_ERRORS, read_npy
 
@@ -339,8 +339,7 @@ def generate_graspness(
     workers: int = 1,
     overwrite: bool = False,
     progress: bool = True,
-    executor: str = "local",
-    ray_address: str | None = None,
+    executor: str | Executor = "local",
 ) -> GraspnessJobResult:
     """Cache the point graspness of every frame of ``scene_ids`` (a tqdm bar over frames, a step per
     scene done).
@@ -351,8 +350,7 @@ def generate_graspness(
         workers: processes, one scene per task (1 = in this process).
         overwrite: recompute frames that already have a map.
         progress: show the bar.
-        executor: ``"local"`` or ``"ray"`` (a Ray task per scene: ``edgegrasp.runtime.ray_backend``).
-        ray_address: with ``executor="ray"``, the cluster to join (None: ``RAY_ADDRESS``, else local).
+        executor: ``"local"``, ``"ray"`` or an ``edgegrasp.runtime.Executor`` (a Ray task per scene).
     Returns:
         Frames written and skipped.
     """
@@ -360,6 +358,5 @@ def generate_graspness(
     total = sum(len(dataset.ann_ids(s)) for s in scene_ids)
     bar = Progress("graspness", "frame", total=total, steps=lambda r: r.written + r.skipped, enabled=progress)
     results = run_items(partial(_scene_job, root, camera, overwrite), scene_ids, workers=workers,
-                        label=lambda s: f"scene {s}", progress=bar, executor=executor,
-                        ray_address=ray_address)
+                        label=lambda s: f"scene {s}", progress=bar, executor=executor)
     return GraspnessJobResult(sum(r.written for r in results), sum(r.skipped for r in results))

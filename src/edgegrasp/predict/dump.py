@@ -35,7 +35,7 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.checkpoint import CODE_VERSION_KEY
 from edgegrasp.predict.config import grasp_settings
 from edgegrasp.predict.predictor import GraspPredictor
-from edgegrasp.runtime import Progress, run_items
+from edgegrasp.runtime import Executor, Progress, run_items
 from edgegrasp.utils.atomic import write_text_atomic
 from edgegrasp.utils.jsonfile import read_json
 from edgegrasp.utils.outputs import check_output_dir, output_errors
@@ -246,8 +246,7 @@ def dump_split(
     overwrite: bool = False,
     info: dict | None = None,
     progress: bool = True,
-    executor: str = "local",
-    ray_address: str | None = None,
+    executor: str | Executor = "local",
 ) -> DumpSummary:
     """Predict and write every frame of ``split`` (or of ``scene_ids``) that is not dumped yet.
 
@@ -264,9 +263,8 @@ def dump_split(
         info: extra provenance written to ``dump_info.json`` (device, ...); the compared entries
             (:func:`dump_provenance`) are always computed here.
         progress: tqdm bar over frames.
-        executor: ``"local"`` (in this process) or ``"ray"`` (a Ray task per batch of frames, the
-            predictor shipped to each Ray worker once: ``edgegrasp.runtime.ray_backend``).
-        ray_address: with ``executor="ray"``, the cluster to join (None: ``RAY_ADDRESS``, else local).
+        executor: ``"local"`` (in this process), ``"ray"`` or an ``edgegrasp.runtime.Executor`` (a Ray
+            task per batch of frames, the predictor shipped to each Ray worker once).
     Raises:
         InputError: the folder holds a dump of another model or settings (the differences are listed).
         DatasetError: its ``dump_info.json`` is unreadable.
@@ -292,7 +290,6 @@ def dump_split(
         label=lambda batch: f"scene {batch[0][0]} frame {batch[0][1]}",
         progress=Progress(f"dump {split}", "frame", total=len(todo), steps=len, enabled=progress),
         executor=executor,
-        ray_address=ray_address,
     )
     return DumpSummary(written=len(todo), skipped=len(tasks) - len(todo), empty=sum(map(sum, empty)),
                        root=root)

@@ -15,8 +15,8 @@ One code path for both (the same calls, the same error handling, the same bar), 
 * **Resume**: ``done(item)`` skips the items whose output exists.
 * **Results** in item order; ``on_result(item, result)`` sees them as they complete.
 * **Per-process state**: :class:`PerProcess` builds the function once per process (a model, caches).
-* **Past one machine**: ``executor="ray"`` runs every item as a Ray task (:mod:`.ray_backend`), with the
-  same errors, bar and results.
+* **Past one machine**: ``executor="ray"`` (or ``Executor("ray", ray_address=...)``, :class:`Executor`)
+  runs every item as a Ray task (:mod:`.ray_backend`), with the same errors, bar and results.
 
 The function and items of a pool must be picklable (module-level functions, ``functools.partial``).
 """
@@ -95,6 +95,35 @@ class Progress:
 
 
 @dataclass(frozen=True)
+class Executor:
+    """Where :func:`run_items` runs the items; the jobs take it (or its ``kind`` alone) as ``executor=``.
+
+    Attributes:
+        kind: ``"local"`` (this machine: inline or a process pool) or ``"ray"`` (a Ray task per item,
+            :mod:`edgegrasp.runtime.ray_backend`; ``workers`` is then the cluster's business).
+        ray_address: with ``"ray"``, the cluster to join (``ray.init(address=...)``: ``"auto"``,
+            ``"ray://HEAD:10001"``); None: the one this process joined already, else ``RAY_ADDRESS``,
+            else a new local instance.
+    Raises:
+        InputError: an unknown kind; a ``ray_address`` for the local kind.
+    """
+
+    kind: str = "local"
+    ray_address: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in EXECUTORS:
+            raise InputError(f"executor must be one of {', '.join(EXECUTORS)}, got {self.kind!r}")
+        if self.ray_address is not None and self.kind != "ray":
+            raise InputError(f"ray_address {self.ray_address!r} is for executor 'ray', not {self.kind!r}")
+
+    @classmethod
+    def of(cls, executor: str | Executor) -> Executor:
+        """``executor`` itself, or the executor of that kind (``"ray"``: the default cluster)."""
+        return executor if isinstance(executor, Executor) else cls(executor)
+
+
+@dataclass(frozen=True)
 class PerProcess:
     """``factory()`` is called once per process (the main one when inline, each worker otherwise) and
     returns the function applied to that process's items: a model, an evaluator with its caches."""
@@ -112,8 +141,7 @@ def run_items(
     done: Callable[[Any], bool] | None = None,
     on_result: Callable[[Any, Any], None] | None = None,
     errors: ItemErrors | None = None,
-    executor: str = "local",
-    ray_address: str | None = None,
+    executor: str | Executor = "local",
 ) -> list:
     """``fn(item)`` for every item not ``done``; the results in item order.
 
@@ -126,11 +154,8 @@ def run_items(
         done: True for an item whose output exists already: it is skipped (resume).
         on_result: called in this process with ``(item, result)`` as each item completes.
         errors: how an unexpected exception is reported (None: it passes unchanged, with a note).
-        executor: ``"local"`` (this machine: inline or a process pool) or ``"ray"`` (a Ray task per
-            item, :mod:`edgegrasp.runtime.ray_backend`; ``workers`` is then the cluster's business).
-        ray_address: with ``executor="ray"``, the cluster to join (``ray.init(address=...)``: ``"auto"``,
-            ``"ray://HEAD:10001"``); None: the one this process joined already, else ``RAY_ADDRESS``, else
-            a new local instance.
+        executor: an :class:`Executor`, or its kind: ``"local"`` (this machine: inline or a process
+            pool) or ``"ray"`` (a Ray task per item; ``workers`` is then the cluster's business).
     Returns:
         The results of the items run (the ``done`` ones left out), in item order.
     Raises:
@@ -138,18 +163,14 @@ def run_items(
         ItemError: with ``errors``, an item failed unexpectedly; always, a worker process died.
         Exception: the first item's error otherwise; the items not started are cancelled.
     """
-    if executor not in EXECUTORS:
-        raise InputError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
-    if ray_address is not None and executor != "ray":
-        raise InputError(f"ray_address {ray_address!r} is for executor 'ray', not {executor!r}")
+    executor = Executor.of(executor)
     todo = [item for item in items if done is None or not done(item)]
     labels = [label(item) if label else f"item {i}" for i, item in enumerate(todo)]
     results: list = [None] * len(todo)
     bar = _bar(progress, len(todo))
     signals_before = signal_count()
     try:
-        with stop_on_signals(), closing(
-                _execute(fn, todo, labels, workers, errors, executor, ray_address)) as completed:
+        with stop_on_signals(), closing(_execute(fn, todo, labels, workers, errors, executor)) as completed:
             for index, result in completed:
                 results[index] = result
                 if on_result is not None:
@@ -190,12 +211,12 @@ def _advance(bar, progress: Progress | None, result) -> None:
 
 
 def _execute(fn, items: Sequence, labels: Sequence[str], workers: int, errors: ItemErrors | None,
-             executor: str = "local", ray_address: str | None = None) -> Iterator[tuple[int, Any]]:
+             executor: Executor = Executor()) -> Iterator[tuple[int, Any]]:
     """``(index, result)`` of every item as it completes (a generator: closing it stops the pool)."""
-    if executor == "ray" and items:
+    if executor.kind == "ray" and items:
         from edgegrasp.runtime.ray_backend import in_ray
 
-        return in_ray(fn, items, labels, errors, ray_address)
+        return in_ray(fn, items, labels, errors, executor.ray_address)
     if workers <= 1 or not items:
         return _inline(fn, items, labels, errors)
     return _in_pool(fn, items, labels, min(workers, len(items)), errors)

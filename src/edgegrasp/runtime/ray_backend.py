@@ -5,11 +5,11 @@ does not), with the same function, the same error handling and the same results 
 a job's outputs depend on its seeds, not on where an item ran, so they are the same byte for byte.
 A :class:`~edgegrasp.runtime.items.PerProcess` function is built once per Ray worker process.
 
-Ray is an optional extra (``pip install 'edgegrasp[ray]'``). ``run_items(..., executor="ray",
-ray_address=...)`` calls :func:`connect`, which joins a cluster (``ray.init(address=...)``: ``"auto"`` on
-a node of a running cluster, ``"ray://HEAD:10001"`` from outside) unless this process has joined one
-already; with no address, ``ray.init()`` joins the cluster that ``RAY_ADDRESS`` names, else starts a
-local one. Every node
+Ray is an optional extra (``pip install 'edgegrasp[ray]'``). ``run_items(...,
+executor=Executor("ray", ray_address=...))`` calls :func:`connect`, which joins a cluster
+(``ray.init(address=...)``: ``"auto"`` on a node of a running cluster, ``"ray://HEAD:10001"`` from
+outside) unless this process has joined one already; with no address, ``ray.init()`` joins the cluster
+that ``RAY_ADDRESS`` names, else starts a local one. Every node
 needs the package installed and the job's folders on a shared filesystem (the tasks read and write
 them where they run).
 """

@@ -17,7 +17,7 @@ import numpy as np
 
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError, InputError
-from edgegrasp.runtime import Progress, run_items
+from edgegrasp.runtime import Executor, Progress, run_items
 from edgegrasp.sim.episode import EpisodeConfig, EpisodeResult, image_path, run_episode
 from edgegrasp.sim.errors import MissingModelsError, TargetNotInSceneError
 from edgegrasp.sim.predictors import Predictor
@@ -189,12 +189,12 @@ def _scene_seed(seed: int, scene_id: int) -> int:
     return int(np.random.SeedSequence([seed, scene_id]).generate_state(1)[0])
 
 
-def run_simgrasp(settings: RunSettings, predictor: Predictor, executor: str = "local",
-                 ray_address: str | None = None) -> tuple[list[EpisodeResult], dict[str, Path]]:
+def run_simgrasp(settings: RunSettings, predictor: Predictor, executor: str | Executor = "local"
+                 ) -> tuple[list[EpisodeResult], dict[str, Path]]:
     """Run (or resume) every scene, then write the reports. Returns the results and the report paths.
 
-    ``executor="ray"`` runs every scene as a Ray task (the predictor shipped to each Ray worker; the same
-    scene files), on the cluster ``ray_address`` names (None: ``RAY_ADDRESS``, else a local instance).
+    ``executor="ray"`` (or an ``edgegrasp.runtime.Executor``) runs every scene as a Ray task (the
+    predictor shipped to each Ray worker; the same scene files).
 
     Raises:
         MissingModelsError: the dataset has no meshes.
@@ -212,12 +212,12 @@ def run_simgrasp(settings: RunSettings, predictor: Predictor, executor: str = "l
                 settings.order, load_scene_spec(dataset, scene_id), settings.seed
             )
     with output_errors(out):  # read-only, a file in the way, disk full: one named error
-        return _run_scenes(settings, dataset, predictor, targets, out, executor, ray_address)
+        return _run_scenes(settings, dataset, predictor, targets, out, executor)
 
 
 def _run_scenes(
     settings: RunSettings, dataset: GraspNetDataset, predictor: Predictor, targets: dict, out: Path,
-    executor: str = "local", ray_address: str | None = None,
+    executor: str | Executor = "local",
 ) -> tuple[list[EpisodeResult], dict[str, Path]]:
     from tqdm import tqdm
 
@@ -235,7 +235,7 @@ def _run_scenes(
 
     results = run_items(scene, settings.scene_ids, label=lambda s: f"scene {s}", progress=Progress(
         "scenes", "scene", postfix=lambda r: f"SR {r.success_rate:.0%} CR {r.completion_rate:.0%}",
-        enabled=settings.progress), executor=executor, ray_address=ray_address)
+        enabled=settings.progress), executor=executor)
     header = {
         "predictor": settings.predictor.get("name", "?"),
         "mode": "clutter" if settings.order is None else "ordered",

@@ -39,7 +39,7 @@ from edgegrasp.geometry.rotations import invert_transform
 from edgegrasp.labels.antipodal import label_object
 from edgegrasp.labels.collision_labels import scene_collision_labels
 from edgegrasp.labels.eval_points import voxel_average
-from edgegrasp.runtime import ItemError, ItemErrors, Progress, run_items
+from edgegrasp.runtime import Executor, ItemError, ItemErrors, Progress, run_items
 from edgegrasp.synth.appearance import (
     PLAIN_TABLE_RGBA,
     apply_image_pipeline,
@@ -587,7 +587,7 @@ RESUME_HINT = ": finished items are kept, rerun the same command to resume"
 
 def run_synth_items(
     fn, items: list, label, root: Path, workers: int, desc: str, unit: str, progress: bool, done=None,
-    executor: str = "local", ray_address: str | None = None,
+    executor: str | Executor = "local",
 ) -> list:
     """``fn(item)`` for every item (not ``done``) through :func:`edgegrasp.runtime.run_items`, with the
     data engine's conventions: a tqdm bar (rate, ETA); an unexpected failure is one ``SynthItemError``
@@ -607,7 +607,6 @@ def run_synth_items(
         done=done,
         errors=ItemErrors(SynthItemError, state_dir(root) / "errors", RESUME_HINT),
         executor=executor,
-        ray_address=ray_address,
     )
 
 
@@ -665,8 +664,7 @@ def run_synth(
     scene_range: tuple[int, int] | None = None,
     workers: int = 1,
     progress: bool = True,
-    executor: str = "local",
-    ray_address: str | None = None,
+    executor: str | Executor = "local",
 ) -> SynthSummary:
     """Generate (or resume) a synthetic dataset.
 
@@ -677,10 +675,8 @@ def run_synth(
             None = every scene and every library object.
         workers: processes.
         progress: show tqdm bars.
-        executor: ``"local"`` (this machine) or ``"ray"`` (Ray tasks on a cluster, the same files; see
-            :mod:`edgegrasp.runtime.ray_backend`).
-        ray_address: with ``executor="ray"``, the cluster to join (``"auto"``, ``"ray://HEAD:10001"``;
-            None: ``RAY_ADDRESS``, else a local Ray instance).
+        executor: ``"local"`` (this machine), ``"ray"`` (Ray tasks on a cluster, the same files; see
+            :mod:`edgegrasp.runtime.ray_backend`) or an ``edgegrasp.runtime.Executor`` (its cluster).
     Returns:
         ``SynthSummary``.
     Raises:
@@ -696,7 +692,7 @@ def run_synth(
         root.mkdir(parents=True, exist_ok=True)
     try:
         with _claim_dataset(root):
-            return _run_claimed(root, config, scene_range, workers, progress, executor, ray_address)
+            return _run_claimed(root, config, scene_range, workers, progress, executor)
     except EdgeGraspError:
         if fresh and not (root / LIBRARY_FILE).exists():
             # refused before the dataset began (no usable mesh, a bad recipe): leave the folder as it
@@ -719,7 +715,7 @@ def _remove_new_folder(root: Path, existed: bool) -> None:
 
 def _run_claimed(
     root: Path, config: SynthConfig, scene_range: tuple[int, int] | None, workers: int, progress: bool,
-    executor: str = "local", ray_address: str | None = None,
+    executor: str | Executor = "local",
 ) -> SynthSummary:
     _check_config(root, config)
     writer = GraspNetWriter(root, config.camera)
@@ -740,7 +736,7 @@ def _run_claimed(
         [by_id[i] for i in needed],
         lambda e: f"object {e.obj_id:03d} ({e.source.name})",
         root, workers, "objects", "obj", progress,
-        done=lambda e: object_complete(writer, e.obj_id), executor=executor, ray_address=ray_address,
+        done=lambda e: object_complete(writer, e.obj_id), executor=executor,
     )
     t1 = time.perf_counter()
     restored = restore_missing_fixtures(root, writer, config, plans)
@@ -751,7 +747,7 @@ def _run_claimed(
         plans,
         lambda p: f"scene {p.scene_id:04d}",
         root, workers, "scenes", "scene", progress,
-        done=lambda p: scene_marker(root, p.scene_id).is_file(), executor=executor, ray_address=ray_address,
+        done=lambda p: scene_marker(root, p.scene_id).is_file(), executor=executor,
     )
     t2 = time.perf_counter()
     _append_timings(root, obj_results, scene_results, t1 - t0, t2 - t1, workers)
