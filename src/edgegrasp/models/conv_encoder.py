@@ -39,7 +39,7 @@ from edgegrasp.models.image_checkpoint import (
     is_image_checkpoint,
     read_image_checkpoint,
 )
-from edgegrasp.models.image_encoder import ImageFeatures
+from edgegrasp.models.image_encoder import ImageEncoder, ImageFeatures
 from edgegrasp.models.layers import ResidualBlock2d, group_norm
 
 STAGE_STRIDE = 2
@@ -56,7 +56,7 @@ def conv_stage(in_ch: int, out_ch: int, blocks: int) -> nn.Sequential:
     return nn.Sequential(down, *(ResidualBlock2d(out_ch, out_ch) for _ in range(blocks)))
 
 
-class ConvEncoder(nn.Module):
+class ConvEncoder(ImageEncoder):
     """Stride-2 conv stages → intermediate and last maps of D channels at stride ``token_stride``.
 
     Args:
@@ -74,22 +74,15 @@ class ConvEncoder(nn.Module):
             checkpoint, or one that does not fit (another kind, architecture or input).
     """
 
-    def __init__(
-        self,
-        cfg: ImageEncoderConfig,
-        token_stride: int,
-        use_pretrained: bool = True,
-        in_channels: int = 3,
-        inputs: InputConfig | None = None,
-    ) -> None:
-        super().__init__()
+    layer_prefix = "stage"
+
+    def _build(self, use_pretrained: bool, in_channels: int, inputs: InputConfig | None) -> None:
+        cfg, token_stride = self.cfg, self.token_stride
         if STAGE_STRIDE ** len(cfg.conv_widths) != token_stride:
             raise InputError(
                 f"conv image encoder: {len(cfg.conv_widths)} stride-2 stages (image.conv_widths) do not "
                 f"reach the token stride {token_stride}"
             )
-        self.cfg = cfg
-        self.token_stride = token_stride
         widths = (in_channels, *cfg.conv_widths)
         self.stages = nn.ModuleList(
             conv_stage(a, b, n) for a, b, n in zip(widths[:-1], widths[1:], cfg.conv_blocks)
@@ -107,8 +100,6 @@ class ConvEncoder(nn.Module):
             self._load(cfg, inputs)
         if cfg.frozen:
             self.requires_grad_(False)
-        names = [f"stage{i}" for i in cfg.intermediate_layers] + ["last"]
-        self.feature_info = [dict(module=n, num_chs=cfg.hidden_size, reduction=token_stride) for n in names]
 
     def _load(self, cfg: ImageEncoderConfig, inputs: InputConfig | None) -> None:
         if not is_image_checkpoint(cfg.pretrained):
@@ -131,10 +122,8 @@ class ConvEncoder(nn.Module):
 
     def forward(self, image: torch.Tensor) -> ImageFeatures:
         """Args: image (B, C, H, W) float, normalised RGB (+ geometry), H, W multiples of ``token_stride``."""
-        _, _, h, w = image.shape
+        self.token_grid(image)
         s = self.token_stride
-        if h % s or w % s:
-            raise InputError(f"image encoder: image {w}x{h} is not a multiple of the token stride {s}")
         with torch.set_grad_enabled(torch.is_grad_enabled() and not self.cfg.frozen):
             maps: dict[int, torch.Tensor] = {}
             x = image

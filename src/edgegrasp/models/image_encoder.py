@@ -162,17 +162,24 @@ def expand_patch_embedding(vit: Dinov2ViT, in_channels: int) -> None:
     vit.config.num_channels = in_channels
 
 
-class Dinov2Encoder(nn.Module):
-    """DINOv2 ViT → intermediate and last token maps at stride ``token_stride``.
+class ImageEncoder(nn.Module):
+    """What the two image encoders share (:func:`build_image_encoder` makes either, from the same
+    arguments): ``cfg``, ``token_stride``, ``feature_info`` and the check that an image lands on the
+    token grid; each builds its layers in ``_build``.
 
     Args:
         cfg: image encoder config.
-        token_stride: network-image pixels per token (the f3 stride of Eq. 1, 16).
-        use_pretrained: see :func:`load_dinov2`.
+        token_stride: network-image pixels per output cell (the f3 stride of Eq. 1, 16).
+        use_pretrained: load ``cfg.pretrained`` (see :func:`load_dinov2`); False builds the encoder
+            randomly initialised (a checkpoint will overwrite the weights).
         in_channels: channels of the network image (3 = RGB; more with geometric channels).
+        inputs: the model's input config, checked against a pretrain checkpoint's.
 
     ``feature_info``: one dict per output map with ``num_chs``, ``reduction`` and ``module``.
     """
+
+    layer_prefix = "layer"
+    """``feature_info``'s name of intermediate k: ``layer{k}`` (ViT blocks) or ``stage{k}`` (conv stages)."""
 
     def __init__(
         self,
@@ -185,6 +192,32 @@ class Dinov2Encoder(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.token_stride = token_stride
+        self._build(use_pretrained, in_channels, inputs)
+        names = [f"{self.layer_prefix}{i}" for i in cfg.intermediate_layers] + ["last"]
+        self.feature_info = [dict(module=n, num_chs=cfg.hidden_size, reduction=token_stride) for n in names]
+
+    def _build(self, use_pretrained: bool, in_channels: int, inputs: InputConfig | None) -> None:
+        raise NotImplementedError
+
+    def token_grid(self, image: torch.Tensor) -> tuple[int, int]:
+        """(H/s, W/s) of a (B, C, H, W) image.
+
+        Raises:
+            InputError: H or W is not a multiple of the token stride s.
+        """
+        _, _, h, w = image.shape
+        s = self.token_stride
+        if h % s or w % s:
+            raise InputError(f"image encoder: image {w}x{h} is not a multiple of the token stride {s}")
+        return h // s, w // s
+
+
+class Dinov2Encoder(ImageEncoder):
+    """DINOv2 ViT → intermediate and last token maps at stride ``token_stride`` (:class:`ImageEncoder`'s
+    arguments)."""
+
+    def _build(self, use_pretrained: bool, in_channels: int, inputs: InputConfig | None) -> None:
+        cfg = self.cfg
         self.vit = load_dinov2(cfg, use_pretrained, inputs)
         # channels the weights do not know yet (a 3-channel DINOv2 on rgb_geometry): new, zero patch
         # weights that must learn even in a frozen ViT; a pretrain checkpoint knows all of its channels
@@ -201,8 +234,6 @@ class Dinov2Encoder(nn.Module):
         mask_token = getattr(self.vit.embeddings, "mask_token", None)
         if mask_token is not None:  # only used for masked-image pre-training, never here
             mask_token.requires_grad_(False)
-        names = [f"layer{i}" for i in cfg.intermediate_layers] + ["last"]
-        self.feature_info = [dict(module=n, num_chs=cfg.hidden_size, reduction=token_stride) for n in names]
 
     def checkpoint_state(self) -> dict[str, torch.Tensor]:
         """What an image-encoder checkpoint stores of this encoder (under ``vit``): the ViT's weights."""
@@ -216,11 +247,9 @@ class Dinov2Encoder(nn.Module):
 
     def forward(self, image: torch.Tensor) -> ImageFeatures:
         """Args: image (B, C, H, W) float, normalised RGB (+ geometry), H, W multiples of ``token_stride``."""
-        b, _, h, w = image.shape
+        b = image.shape[0]
         s, p = self.token_stride, self.cfg.patch_size
-        if h % s or w % s:
-            raise InputError(f"image encoder: image {w}x{h} is not a multiple of the token stride {s}")
-        gh, gw = h // s, w // s
+        gh, gw = self.token_grid(image)
         x = F.interpolate(image, size=(gh * p, gw * p), mode="bilinear", align_corners=False, antialias=True)
         with torch.set_grad_enabled(
             torch.is_grad_enabled() and (not self.cfg.frozen or self._trainable_patch)
@@ -235,17 +264,13 @@ class Dinov2Encoder(nn.Module):
         return ImageFeatures(intermediates=inter, last=to_map(out.last_hidden_state), stride=s)
 
 
-def build_image_encoder(
-    cfg: ImageEncoderConfig,
-    token_stride: int,
-    use_pretrained: bool = True,
-    in_channels: int = 3,
-    inputs: InputConfig | None = None,
-) -> nn.Module:
+def build_image_encoder(cfg: ImageEncoderConfig, *args, **kwargs) -> ImageEncoder:
     """The encoder ``cfg.kind`` names: :class:`Dinov2Encoder` (``vit``) or
-    :class:`~edgegrasp.models.conv_encoder.ConvEncoder` (``conv``); the same arguments, the same outputs."""
+    :class:`~edgegrasp.models.conv_encoder.ConvEncoder` (``conv``), made from ``cfg`` and the rest of
+    :class:`ImageEncoder`'s arguments (``token_stride``, ``use_pretrained``, ``in_channels``, ``inputs``);
+    the same outputs."""
     if cfg.kind == "conv":
         from edgegrasp.models.conv_encoder import ConvEncoder  # it imports this module (ImageFeatures)
 
-        return ConvEncoder(cfg, token_stride, use_pretrained, in_channels, inputs)
-    return Dinov2Encoder(cfg, token_stride, use_pretrained, in_channels, inputs)
+        return ConvEncoder(cfg, *args, **kwargs)
+    return Dinov2Encoder(cfg, *args, **kwargs)
