@@ -258,7 +258,7 @@ def test_texture_files_render_like_the_png_ones(monkeypatch):
         path = str(Path(self._tmp.name) / f"tex_{self._textures}.png")
         Image.fromarray(np.ascontiguousarray(image)).save(path)
         self._textures += 1
-        return self._client.loadTexture(path)
+        return self.client.loadTexture(path)
 
     monkeypatch.setattr(SceneRenderer, "_load_texture", png_texture)
     png = shot()

@@ -1,7 +1,7 @@
 """Run a function over work items: in this process (``workers <= 1``) or in a ``spawn`` process pool.
 
 One code path for both (the same calls, the same error handling, the same bar), used by ``synth``,
-``graspness``, ``eval``, ``dump`` and the pretraining corpus:
+``graspness``, ``eval``, ``dump``, ``simgrasp`` and the pretraining corpus:
 
 * **Ctrl-C and SIGTERM** (:mod:`edgegrasp.runtime.signals`): workers ignore SIGINT; the main process
   cancels the items not started, terminates the workers (their items are redone on resume, no

@@ -38,7 +38,7 @@ from edgegrasp.sim.gripper import GraspOutcome, SimGrasp, SimGripper, SimGripper
 from edgegrasp.synth.depth_noise import DepthNoiseConfig, add_depth_noise
 from edgegrasp.synth.fixtures import SceneFixtures, read_scene_fixtures
 from edgegrasp.synth.render import RenderLook, SceneRenderer
-from edgegrasp.synth.scene import PhysicsConfig, PhysicsObject, add_dynamic_body, open_world
+from edgegrasp.synth.scene import PhysicsConfig, PhysicsObject, PybulletSession, add_dynamic_body, open_world
 from edgegrasp.synth.vhacd import PhysicsShapeError, run_vhacd
 
 log = logging.getLogger(__name__)
@@ -233,7 +233,7 @@ def _centre_of_mass(path: Path) -> np.ndarray:
     return np.asarray(mesh.center_mass if mesh.is_volume else mesh.centroid, np.float64)
 
 
-class SimWorld:
+class SimWorld(PybulletSession):
     """One scene in a pybullet client: table, objects, gripper; observe, execute, remove.
 
     Args:
@@ -276,13 +276,7 @@ class SimWorld:
 
     def close(self) -> None:
         self.gripper.close()
-        self.client.disconnect()
-
-    def __enter__(self) -> SimWorld:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
+        super().close()
 
     # ------------------------------------------------------------------ state
     @property

@@ -18,7 +18,7 @@ import numpy as np
 from PIL import Image
 
 from edgegrasp.geometry.camera import CameraIntrinsics
-from edgegrasp.synth.scene import PhysicsObject, connect
+from edgegrasp.synth.scene import PhysicsObject, PybulletSession, connect
 from edgegrasp.synth.visual_mesh import write_box_obj
 
 GRASPNET_REALSENSE = CameraIntrinsics(927.17, 927.37, 651.32, 349.62, 1280, 720)
@@ -230,7 +230,7 @@ def _light_arguments(rng: np.random.Generator | None, light: LightConfig, light_
     return light_dir, extra
 
 
-class SceneRenderer:
+class SceneRenderer(PybulletSession):
     """A pybullet client holding one posed scene (table + objects, visual shapes only) for rendering.
 
     Args:
@@ -247,7 +247,7 @@ class SceneRenderer:
         table_rgba=(0.55, 0.45, 0.35, 1.0),
         look: RenderLook | None = None,
     ) -> None:
-        self._client = connect()  # first: the first import of pybullet prints a banner (silenced there)
+        self.client = connect()  # first: the first import of pybullet prints a banner (silenced there)
         self._tmp = tempfile.TemporaryDirectory(prefix="edgegrasp_render_")
         self._textures = 0
         look = look or RenderLook()
@@ -267,7 +267,7 @@ class SceneRenderer:
         and, where the fixtures have one, the floor below it."""
         import pybullet
 
-        c = self._client
+        c = self.client
         fixtures = look.fixtures
         half = fixtures.table_half_extent if fixtures is not None else TABLE_HALF_EXTENT
         if not look.textured_table:
@@ -296,7 +296,7 @@ class SceneRenderer:
 
         from edgegrasp.synth.scene import _pose_to_pybullet
 
-        c = self._client
+        c = self.client
         for obj, pose in zip(objects, poses):
             mesh = look.meshes.get(obj.obj_id)
             if mesh is not None:
@@ -324,7 +324,7 @@ class SceneRenderer:
 
         from edgegrasp.synth.scene import _pose_to_pybullet
 
-        c = self._client
+        c = self.client
         loaded: dict[int, int] = {}
         for k, box in enumerate(boxes):
             look = getattr(box, "look", None)
@@ -358,13 +358,13 @@ class SceneRenderer:
             path = str(Path(self._tmp.name) / f"tex_{self._textures}.bmp")
             Image.fromarray(np.ascontiguousarray(image, np.uint8)).save(path)
         self._textures += 1
-        return self._client.loadTexture(path)
+        return self.client.loadTexture(path)
 
     def set_table_texture(self, image: np.ndarray) -> None:
         """Texture the table (and floor) with an (S, S, 3) uint8 image (textured-table scenes only)."""
         tex = self._load_texture(image)
         for body in self._table_bodies:
-            self._client.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
+            self.client.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
 
     def set_object_texture(self, obj_id: int, image: np.ndarray | None) -> None:
         """Texture one object: an (S, S, 3) uint8 image, or None = its own texture image (or its colour
@@ -378,7 +378,7 @@ class SceneRenderer:
             else:
                 image = own
         tex = self._load_texture(image)
-        self._client.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
+        self.client.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1])
 
     def render(
         self,
@@ -401,7 +401,7 @@ class SceneRenderer:
 
         light_dir, extra = _light_arguments(rng, light, light_draw)
         w, h = intrinsics.width, intrinsics.height
-        _, _, rgba, zbuf, seg = self._client.getCameraImage(
+        _, _, rgba, zbuf, seg = self.client.getCameraImage(
             w,
             h,
             viewMatrix=gl_view_matrix(camera_pose),
@@ -424,11 +424,5 @@ class SceneRenderer:
         return RenderedView(rgb, depth, label, drop)
 
     def close(self) -> None:
-        self._client.disconnect()
+        super().close()
         self._tmp.cleanup()
-
-    def __enter__(self) -> SceneRenderer:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()

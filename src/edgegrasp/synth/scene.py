@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -134,6 +135,26 @@ def connect():
         from pybullet_utils.bullet_client import BulletClient
 
         return BulletClient(connection_mode=pybullet.DIRECT)
+
+
+_Session = TypeVar("_Session", bound="PybulletSession")
+
+
+class PybulletSession:
+    """A scene in its own pybullet client (``self.client``: :func:`connect`, :func:`open_world`) for as
+    long as the object lives: :meth:`close` (or leaving a ``with`` block) disconnects it. Synth's
+    renderer and the simulator's world are such sessions; a subclass that holds more closes it too."""
+
+    client: object
+
+    def close(self) -> None:
+        self.client.disconnect()
+
+    def __enter__(self: _Session) -> _Session:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def add_table(client) -> int:
