@@ -37,7 +37,7 @@ from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.geometry.camera import depth_to_points
 from edgegrasp.geometry.rotations import apply_transform
 from edgegrasp.geometry.workspace import workspace_mask_from_segmentation
-from edgegrasp.runtime import Progress, run_items
+from edgegrasp.runtime import Executor, Progress, run_items
 from edgegrasp.utils.atomic import write_bytes_atomic
 from edgegrasp.utils.npy import NPY_READ_ERRORS, read_npy
 
@@ -339,7 +339,7 @@ def generate_graspness(
     workers: int = 1,
     overwrite: bool = False,
     progress: bool = True,
-    executor: str = "local",
+    executor: str | Executor = "local",
 ) -> GraspnessJobResult:
     """Cache the point graspness of every frame of ``scene_ids`` (a tqdm bar over frames, a step per
     scene done).
@@ -350,7 +350,7 @@ def generate_graspness(
         workers: processes, one scene per task (1 = in this process).
         overwrite: recompute frames that already have a map.
         progress: show the bar.
-        executor: ``"local"`` or ``"ray"`` (a Ray task per scene: ``edgegrasp.runtime.ray_backend``).
+        executor: ``"local"``, ``"ray"`` or an ``edgegrasp.runtime.Executor`` (a Ray task per scene).
     Returns:
         Frames written and skipped.
     """

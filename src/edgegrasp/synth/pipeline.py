@@ -39,7 +39,7 @@ from edgegrasp.geometry.rotations import invert_transform
 from edgegrasp.labels.antipodal import label_object
 from edgegrasp.labels.collision_labels import scene_collision_labels
 from edgegrasp.labels.eval_points import voxel_average
-from edgegrasp.runtime import ItemError, ItemErrors, Progress, run_items
+from edgegrasp.runtime import Executor, ItemError, ItemErrors, Progress, run_items
 from edgegrasp.synth.appearance import (
     FIXTURE_FIELDS_ADDED_OFF,
     PLAIN_TABLE_RGBA,
@@ -601,7 +601,7 @@ RESUME_HINT = ": finished items are kept, rerun the same command to resume"
 
 def run_synth_items(
     fn, items: list, label, root: Path, workers: int, desc: str, unit: str, progress: bool, done=None,
-    executor: str = "local",
+    executor: str | Executor = "local",
 ) -> list:
     """``fn(item)`` for every item (not ``done``) through :func:`edgegrasp.runtime.run_items`, with the
     data engine's conventions: a tqdm bar (rate, ETA); an unexpected failure is one ``SynthItemError``
@@ -678,7 +678,7 @@ def run_synth(
     scene_range: tuple[int, int] | None = None,
     workers: int = 1,
     progress: bool = True,
-    executor: str = "local",
+    executor: str | Executor = "local",
 ) -> SynthSummary:
     """Generate (or resume) a synthetic dataset.
 
@@ -689,8 +689,8 @@ def run_synth(
             None = every scene and every library object.
         workers: processes.
         progress: show tqdm bars.
-        executor: ``"local"`` (this machine) or ``"ray"`` (Ray tasks on a cluster, the same files; see
-            :mod:`edgegrasp.runtime.ray_backend`).
+        executor: ``"local"`` (this machine), ``"ray"`` (Ray tasks on a cluster, the same files; see
+            :mod:`edgegrasp.runtime.ray_backend`) or an ``edgegrasp.runtime.Executor`` (its cluster).
     Returns:
         ``SynthSummary``.
     Raises:
@@ -729,7 +729,7 @@ def _remove_new_folder(root: Path, existed: bool) -> None:
 
 def _run_claimed(
     root: Path, config: SynthConfig, scene_range: tuple[int, int] | None, workers: int, progress: bool,
-    executor: str = "local",
+    executor: str | Executor = "local",
 ) -> SynthSummary:
     _check_config(root, config)
     writer = GraspNetWriter(root, config.camera)
