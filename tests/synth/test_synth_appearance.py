@@ -370,7 +370,7 @@ def test_random_bin_scenes_have_four_walls_first_and_border_fixtures_outside_the
                 assert lo[2] == pytest.approx(-(fx.floor_depth or 0.0))
                 continue
             n_border += 1
-            assert b.kind in ("plate", "box")
+            assert b.kind in ("plate", "box", "profile")  # profiles: robot-cell parts, placed alike
             assert lo[2] == pytest.approx(0.0, abs=1e-12)  # stands on the table
             r = np.hypot(*b.pose[:2, 3])
             assert r + max(b.half_extents[:2]) <= fx.table_half_extent + 1e-9
