@@ -43,3 +43,10 @@ class Offset:
 
     def __call__(self, x: int) -> tuple[int, int]:
         return self.pid, x + self.offset
+
+
+def failing_stage(stage, log) -> int:
+    """A study launcher (``Launcher``) whose every stage fails with exit 1, writing one line to its log."""
+    with open(log, "a") as out:
+        out.write("this stage fails\n")
+    return 1

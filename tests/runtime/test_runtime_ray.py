@@ -1,19 +1,20 @@
 """The Ray backend of ``run_items`` on a local Ray instance (2 CPUs, started here, shut down after): the
 same results and errors as the local backend; a tiny synth byte-identical to one made locally; the
 ``--executor ray`` of ``graspness``, ``dump``, ``eval`` and ``simgrasp`` writing what the local executor
-writes. Skipped without Ray (``pip install 'edgegrasp[ray]'``)."""
+writes; a tiny study whose runs are Ray tasks writing the local study's files. Skipped without Ray
+(``pip install 'edgegrasp[ray]'``)."""
 
 from __future__ import annotations
 
-import os
-import sys
 from functools import partial
 from pathlib import Path
 
 import pytest
 
 from edgegrasp.runtime import ItemError, ItemErrors, PerProcess, run_items
-from helpers.runtime_jobs import Offset, fail_at, square
+from helpers.local_ray import local_ray_instance
+from helpers.runtime_jobs import Offset, fail_at, failing_stage, square
+from helpers.study_files import no_times, study_files, tiny_study_config
 
 ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'edgegrasp[ray]')")
 
@@ -23,18 +24,8 @@ MAT_HEADER = 116
 
 @pytest.fixture(scope="module")
 def local_ray():
-    """A local instance whose workers import what this process imports (the package, tests/helpers)."""
-    before = os.environ.get("PYTHONPATH")
-    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-    try:
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    with local_ray_instance():
         yield
-    finally:
-        ray.shutdown()
-        if before is None:
-            os.environ.pop("PYTHONPATH", None)
-        else:
-            os.environ["PYTHONPATH"] = before
 
 
 def test_ray_gives_the_local_results_in_item_order(local_ray):
@@ -123,15 +114,6 @@ def _both(command: str, *argv: str) -> None:
         assert main([command, *(a.replace("{}", executor) for a in argv), "--executor", executor]) == 0
 
 
-def _no_times(value):
-    """A report without its wall times (keys ending in ``_s``), which differ between any two runs."""
-    if isinstance(value, dict):
-        return {k: _no_times(v) for k, v in value.items() if not k.endswith("_s")}
-    if isinstance(value, list):
-        return [_no_times(v) for v in value]
-    return value
-
-
 def test_graspness_cli_on_ray_writes_the_local_files(two_synths):
     import shutil
 
@@ -157,7 +139,7 @@ def test_dump_and_eval_cli_on_ray_equal_local(two_synths):
           "--out", str(root / "eval_{}.json"), "--no-progress")
     here, there = (json.loads((root / f"eval_{e}.json").read_text()) for e in ("local", "ray"))
     assert here["summary"]["all"]["AP"] == there["summary"]["all"]["AP"] > 0
-    assert _no_times(here) == _no_times(there)
+    assert no_times(here) == no_times(there)
 
 
 def test_simgrasp_cli_on_ray_equals_local(two_synths):
@@ -171,7 +153,30 @@ def test_simgrasp_cli_on_ray_equals_local(two_synths):
     _both("simgrasp", "--dataset", str(root / "local"), "--scenes", str(scene), "--predictor", "oracle",
           "--no-images", "--no-progress", "--out", str(root / "sim_{}"))
     here, there = (json.loads((root / f"sim_{e}" / "report.json").read_text()) for e in ("local", "ray"))
-    assert here["scenes"][0]["attempts"] and _no_times(here) == _no_times(there)
+    assert here["scenes"][0]["attempts"] and no_times(here) == no_times(there)
+
+
+def test_tiny_study_on_ray_writes_the_local_tables(local_ray, tmp_path):
+    """``run_study(executor="ray")``: every run (its train -> dump -> eval) one Ray task, the two in
+    parallel; the study folder the local path writes (tables, chart, results, reports, dumps,
+    checkpoints, state files), finished runs not sent again, a failing run named."""
+    from edgegrasp.study.runner import run_study, stage_count
+    from edgegrasp.study.stages import run_stage
+    from edgegrasp.study.state import StudyError
+    from train.box_graspnet import write_box_dataset
+
+    cfg = tiny_study_config(write_box_dataset(tmp_path / "data", frames=2))
+    local, on_ray = tmp_path / "local", tmp_path / "ray"
+    run_study(cfg, local, launcher=run_stage, progress=False)  # the stages in the process of the run
+    _, ran = run_study(cfg, on_ray, launcher=run_stage, progress=False, executor="ray")
+    assert len(ran) == stage_count(cfg)
+    a, b = study_files(local), study_files(on_ray)
+    assert any(k.endswith(".npy") for k in a) and "tables.md" in a and a.keys() == b.keys()
+    assert [k for k in a if a[k] != b[k]] == []
+    assert run_study(cfg, on_ray, launcher=run_stage, progress=False, executor="ray")[1] == []
+    with pytest.raises(StudyError, match=r"^training (gsnet|edgegrasp)_seed0 failed \(exit 1\); log .*"
+                                         r"\n== train .*\nthis stage fails"):
+        run_study(cfg, tmp_path / "failing", launcher=failing_stage, progress=False, executor="ray")
 
 
 def test_a_ray_address_without_executor_ray_is_refused(tmp_path, capsys):

@@ -20,23 +20,14 @@ from edgegrasp.study.stages import DumpStage, EvalStage, TrainStage, run_stage
 from edgegrasp.study.tables import RunResult, Stat, aggregate, render_tables
 from edgegrasp.train.config import load_train_config
 from edgegrasp.utils.config import apply_overrides, config_from_dict
+from helpers.study_files import tiny_study_config
 from train.box_graspnet import write_box_dataset
 
 in_process_launcher = run_stage
 """The stages in this process (no interpreter start-up); the library runs each in a child process."""
 
 
-def _cfg(root, **kw) -> StudyConfig:
-    data = {
-        "dataset": str(root),
-        "size": "tiny",
-        "variants": ["edgegrasp", "gsnet"],
-        "seeds": [0],
-        "splits": ["test_seen"],
-        "budget": {"epochs": 1, "steps_per_epoch": 1},
-    }
-    data.update(kw)
-    return config_from_dict(StudyConfig, data)
+_cfg = tiny_study_config
 
 
 @pytest.mark.parametrize(

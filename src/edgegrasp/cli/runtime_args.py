@@ -1,6 +1,6 @@
 """``--workers``, ``--executor local|ray`` and ``--ray-address``: where the items of a job run (``synth``,
-``graspness``, ``eval``, ``dump``, ``simgrasp``; ``--workers`` also ``pretrain corpus``), declared once;
-docs/synth.md, "Running synth on a cluster".
+``graspness``, ``eval``, ``dump``, ``simgrasp``, ``study``; ``--workers`` also ``pretrain corpus``),
+declared once; docs/synth.md, "Running synth on a cluster".
 
 The values go to the job's API function as one ``executor=`` (an ``edgegrasp.runtime.Executor``) and
 from there to ``edgegrasp.runtime.run_items``.
@@ -31,12 +31,15 @@ def add_workers_argument(p: argparse.ArgumentParser, each: str) -> None:
                    help=f"processes on this machine, each working on one {each} at a time (default 1)")
 
 
-def add_executor_arguments(p: argparse.ArgumentParser, tasks: str, workers: bool = True) -> None:
+def add_executor_arguments(p: argparse.ArgumentParser, tasks: str, workers: bool = True,
+                           local: str | None = None) -> None:
     """Add ``--workers`` (with ``workers``: the local executor's pool) and the two options to ``p``;
-    ``tasks`` names what one process or one Ray task takes (``"scene"``)."""
+    ``tasks`` names what one process or one Ray task takes (``"scene"``); ``local`` says where the local
+    executor runs them (default: ``--workers`` processes, or this process)."""
     if workers:
         add_workers_argument(p, tasks)
-    local = "this machine, --workers processes" if workers else "this process"
+    if local is None:
+        local = "this machine, --workers processes" if workers else "this process"
     p.add_argument("--executor", choices=EXECUTORS, default="local",
                    help=f"local: {local} (default); ray: one Ray task per {tasks} on a Ray cluster "
                    "(pip install 'edgegrasp[ray]'), the same files")

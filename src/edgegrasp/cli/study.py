@@ -5,11 +5,14 @@ CONFIG is a study YAML or a shipped one (``small``: gsnet, gsnet_rgb, edgegrasp_
 and scores each on every test split, and writes STUDY_DIR/tables.md, results.json and ap_chart.png.
 Rerunning continues unfinished runs and skips finished ones; a finished study reruns nothing. A rerun
 may add variants, seeds or splits (``full`` after ``small`` on the same folder trains only the new rows).
+``--executor ray`` runs every (variant, seed) as one Ray task, the runs in parallel on the cluster.
 """
 
 from __future__ import annotations
 
 import argparse
+
+from edgegrasp.cli.runtime_args import add_executor_arguments, executor_from_args
 
 HELP = "train, dump and score several variants; write the paper's tables"
 
@@ -22,6 +25,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--out", required=True, help="study folder (runs, dumps, evaluations, tables)")
     p.add_argument("--dataset", default=None, help="dataset root (overrides the config's dataset)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_executor_arguments(p, "run (its train, dump and eval, in order)", workers=False,
+                           local="this machine, one stage after the other")
     p.set_defaults(func=run)
 
 
@@ -37,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.study import load_study_config, run_study
     from edgegrasp.utils.outputs import check_output_dir
 
+    executor = executor_from_args(args)
     overrides = {"dataset": args.dataset} if args.dataset else {}
     if args.config in SHIPPED_STUDIES:
         source = resources.files("edgegrasp").joinpath("configs", "study", f"{args.config}.yaml")
@@ -50,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         )
     out = check_output_dir(args.out, "study folder")
     try:
-        tables, ran = run_study(cfg, out, progress=not args.no_progress)
+        tables, ran = run_study(cfg, out, progress=not args.no_progress, executor=executor)
     except KeyboardInterrupt:
         print(f"interrupted; continue with: edgegrasp study {args.config} --out {args.out}")
         return 130

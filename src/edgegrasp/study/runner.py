@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +30,7 @@ from tqdm import tqdm
 from edgegrasp.errors import InputError
 from edgegrasp.eval.runner import EvalSettings as ScoringSettings
 from edgegrasp.models.checkpoint import read_checkpoint
+from edgegrasp.runtime.items import Executor, ItemErrors, Progress, run_items
 from edgegrasp.runtime.signals import stop_on_signals
 from edgegrasp.study.config import StudyConfig, check_dataset
 from edgegrasp.study.stages import DumpStage, EvalStage, Launcher, Stage, TrainStage, child_process_launcher
@@ -160,6 +162,48 @@ class StudyRunner:
         _launch(self.launcher, stage, self.paths.log(name, what), f"{what} {name}")
         self.ran.append(f"{what} {name}")
 
+    def run_chain(self, variant: str, seed: int, name: str) -> Iterator[str]:
+        """Run one (variant, seed): train, then per split its dump and evaluation(s), in this order.
+
+        A generator: it yields what it does next (``"dump gsnet_seed0 test_seen"``) before each stage,
+        so that a caller can show it; iterating it to the end runs the whole chain.
+        """
+        state = RunState.load(self.paths.state(name))
+        yield f"train {name}"
+        self.train(variant, seed, name, state)
+        for split in self.cfg.splits:
+            yield f"dump {name} {split}"
+            self.dump(name, split, state)
+            for edge in (False, True) if self.cfg.eval.edge_only else (False,):
+                yield f"eval {name} {split}{' edge' if edge else ''}"
+                self.evaluate(name, split, edge)
+
+    def finished(self, name: str) -> bool:
+        """Whether every stage of the run is done (its state file says so and its reports are read)."""
+        state = RunState.load(self.paths.state(name))
+        edges = (False, True) if self.cfg.eval.edge_only else (False,)
+        return state.train_done and all(
+            split in state.dumped and all(_valid_json(self.paths.eval(name, split, e)) for e in edges)
+            for split in self.cfg.splits
+        )
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """One (variant, seed) of a study as one work item of :func:`~edgegrasp.runtime.run_items` (a Ray
+    task with ``executor="ray"``): ``run((variant, seed, name))`` runs its chain where the item runs,
+    with the stages, state file and logs of the local path, and returns the stages it ran."""
+
+    cfg: StudyConfig
+    root: str
+    launcher: Launcher = child_process_launcher
+
+    def __call__(self, run: tuple[str, int, str]) -> list[str]:
+        runner = StudyRunner(self.cfg, StudyPaths(Path(self.root)), self.launcher)
+        for _ in runner.run_chain(*run):
+            pass
+        return runner.ran
+
 
 def _valid_json(path: Path) -> bool:
     if not path.is_file():
@@ -183,6 +227,7 @@ def run_study(
     *,
     launcher: Launcher = child_process_launcher,
     progress: bool = True,
+    executor: str | Executor = "local",
 ) -> tuple[Path, list[str]]:
     """Run (or continue) the study in ``out`` and write its tables.
 
@@ -190,6 +235,12 @@ def run_study(
     caller's main module again: a script calling this needs ``if __name__ == "__main__":`` (as any
     ``multiprocessing`` program does; the ``edgegrasp`` command has it). ``launcher=run_stage``
     (:mod:`edgegrasp.study.stages`) runs the stages in this process instead.
+
+    With ``executor="ray"`` (or an :class:`~edgegrasp.runtime.Executor` naming a cluster) every run
+    (variant x seed: its train -> dump -> eval chain, in order, each stage through ``launcher``) is one
+    Ray task, the runs in parallel on the cluster (:class:`StudyRun`); runs already finished are not
+    sent. The tasks write the files the local path writes (the study folder must be on a filesystem
+    every node sees); this process writes ``study.yaml`` and, once every run is done, the tables.
 
     Returns:
         (path of tables.md, the stages run by this call — empty when everything was done already).
@@ -202,23 +253,41 @@ def run_study(
     root = Path(out)
     check_study_dir(cfg, root)
     runner = StudyRunner(cfg, StudyPaths(root), launcher)
-    bar = tqdm(total=stage_count(cfg), unit="stage", desc="study", disable=not progress)
-    # SIGTERM (a scheduler's or a session's stop) raises in this process as Ctrl-C does, so that the
-    # stage in progress stops its child and records the time it spent
-    with bar, stop_on_signals("study"):
-        for variant, seed, name in cfg.run_names():
-            state = RunState.load(runner.paths.state(name))
-            bar.set_postfix_str(f"train {name}")
-            runner.train(variant, seed, name, state)
-            bar.update(1)
-            for split in cfg.splits:
-                bar.set_postfix_str(f"dump {name} {split}")
-                runner.dump(name, split, state)
-                bar.update(1)
-                for edge in (False, True) if cfg.eval.edge_only else (False,):
-                    bar.set_postfix_str(f"eval {name} {split}{' edge' if edge else ''}")
-                    runner.evaluate(name, split, edge)
-                    bar.update(1)
+    if Executor.of(executor).kind == "local":
+        _run_here(runner, progress)
+    else:
+        runner.ran = _run_as_tasks(runner, progress, Executor.of(executor))
     results = collect_results(cfg, runner.paths)
     tables = write_outputs(cfg, results, root)
     return tables, runner.ran
+
+
+def _run_here(runner: StudyRunner, progress: bool) -> None:
+    """The local path: every run's stages one after the other in this process's launcher."""
+    bar = tqdm(total=stage_count(runner.cfg), unit="stage", desc="study", disable=not progress)
+    # SIGTERM (a scheduler's or a session's stop) raises in this process as Ctrl-C does, so that the
+    # stage in progress stops its child and records the time it spent
+    with bar, stop_on_signals("study"):
+        for variant, seed, name in runner.cfg.run_names():
+            for i, step in enumerate(runner.run_chain(variant, seed, name)):
+                if i:
+                    bar.update(1)
+                bar.set_postfix_str(step)
+            bar.update(1)
+
+
+def _run_as_tasks(runner: StudyRunner, progress: bool, executor: Executor) -> list[str]:
+    """Every unfinished run as one work item of ``executor`` (Ray: one task each); the stages run, in
+    the study's order. A stage's failure is its :class:`StudyError` (naming the run, quoting its log);
+    Ctrl-C or SIGTERM cancels the runs not finished (their stages resume on the next call)."""
+    errors = ItemErrors(traceback_dir=runner.paths.root / "logs", resume_hint="; rerun the study to resume")
+    per_run = run_items(
+        StudyRun(runner.cfg, str(runner.paths.root), runner.launcher),
+        runner.cfg.run_names(),
+        label=lambda run: run[2],
+        progress=Progress("study", unit="run", enabled=progress, postfix=lambda ran: ran[-1] if ran else ""),
+        done=lambda run: runner.finished(run[2]),
+        errors=errors,
+        executor=executor,
+    )
+    return [stage for ran in per_run for stage in ran]
