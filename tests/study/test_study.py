@@ -158,6 +158,12 @@ def test_tiny_study_end_to_end_then_rerun_does_nothing(tmp_path):
         run_study(_cfg(dataset, seeds=[1]), out, launcher=in_process_launcher, progress=False)
 
 
+def test_a_cuda_study_on_ray_is_refused_before_anything_runs(tmp_path):
+    with pytest.raises(InputError, match="device 'cuda' with executor 'ray'"):
+        run_study(_cfg(tmp_path, device="cuda"), tmp_path / "s", progress=False, executor="ray")
+    assert not (tmp_path / "s").exists()
+
+
 def test_a_rerun_may_add_rows_and_seeds_but_not_change_the_budget(tmp_path):
     dataset = write_box_dataset(tmp_path / "data", frames=2)
     out = tmp_path / "study"

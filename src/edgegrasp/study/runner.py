@@ -246,17 +246,22 @@ def run_study(
         (path of tables.md, the stages run by this call — empty when everything was done already).
 
     Raises:
-        InputError: bad dataset folder or a config that differs from the study already in ``out``.
+        InputError: bad dataset folder, a config that differs from the study already in ``out``, a CUDA
+            device with executor ``ray`` (a run's task gets no GPU).
         StudyError: a stage failed (the message quotes its log).
     """
+    executor = Executor.of(executor)
+    if executor.kind == "ray" and (cfg.device or "").startswith("cuda"):
+        raise InputError(f"study device {cfg.device!r} with executor 'ray': a run's Ray task asks for one "
+                         "CPU and no GPU, so its training runs on the CPU (device: null or cpu)")
     check_dataset(cfg)
     root = Path(out)
     check_study_dir(cfg, root)
     runner = StudyRunner(cfg, StudyPaths(root), launcher)
-    if Executor.of(executor).kind == "local":
+    if executor.kind == "local":
         _run_here(runner, progress)
     else:
-        runner.ran = _run_as_tasks(runner, progress, Executor.of(executor))
+        runner.ran = _run_as_tasks(runner, progress, executor)
     results = collect_results(cfg, runner.paths)
     tables = write_outputs(cfg, results, root)
     return tables, runner.ran
