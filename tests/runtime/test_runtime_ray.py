@@ -179,6 +179,31 @@ def test_tiny_study_on_ray_writes_the_local_tables(local_ray, tmp_path):
         run_study(cfg, tmp_path / "failing", launcher=failing_stage, progress=False, executor="ray")
 
 
+def test_sigterm_stops_a_job_whose_run_items_joined_ray_with_exit_143(local_ray, tmp_path):
+    """``ray.init`` inside ``run_items`` puts a native SIGTERM handler in (a stack and exit 134); the job's
+    handler is put back, so that SIGTERM stops the job as locally: tasks cancelled, exit 143."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    helpers = Path(__file__).resolve().parents[1] / "helpers"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(helpers.parent), *sys.path])}
+    proc = subprocess.Popen([sys.executable, str(helpers / "runtime_stop.py"), str(tmp_path), "1", "ray"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 90
+    while time.time() < deadline and len(list(tmp_path.glob("*.pid"))) < 2 and proc.poll() is None:
+        time.sleep(0.1)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert "Traceback" not in stderr and "SIGTERM received" not in stderr
+    assert json.loads((tmp_path / "stopped.json").read_text())["signal"] == signal.SIGTERM
+
+
 def test_a_ray_address_without_executor_ray_is_refused(tmp_path, capsys):
     from edgegrasp.cli.main import main
 

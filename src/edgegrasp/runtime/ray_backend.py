@@ -16,6 +16,8 @@ them where they run).
 
 from __future__ import annotations
 
+import signal
+import threading
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -38,10 +40,19 @@ def ray_module():
 
 def connect(address: str | None = None, **init_kwargs) -> None:
     """Join the Ray cluster at ``address`` (None: ``RAY_ADDRESS``, else a new local instance), unless
-    this process is connected already. ``init_kwargs`` go to ``ray.init`` (``num_cpus`` for a local one)."""
+    this process is connected already. ``init_kwargs`` go to ``ray.init`` (``num_cpus`` for a local one).
+
+    ``ray.init`` installs its own SIGTERM handler in native code (it prints a stack and aborts, exit
+    134): the Python handler in place before (``stop_on_signals``' within ``run_items``) is put back, so
+    that SIGTERM stops a job on Ray as it stops a local one (cancelled tasks, exit 143).
+    """
     ray = ray_module()
     if not ray.is_initialized():
+        main = threading.current_thread() is threading.main_thread()
+        handler = signal.getsignal(signal.SIGTERM) if main else None
         ray.init(address=address, **init_kwargs)
+        if handler is not None:
+            signal.signal(signal.SIGTERM, handler)
 
 
 _BUILT: dict[str, Any] = {}
