@@ -80,13 +80,15 @@ class WorkspaceBox:
                                        self.camera_to_box)
 
 
-DEFAULT_DEPTH_PREFERENCE = 0.8
-"""The predictor's default: per seed, the deepest depth scoring at least 0.8 x its best bin.
+DEFAULT_DEPTH_PREFERENCE = 0.5
+"""The predictor's default: per seed, the deepest depth scoring at least 0.5 x its best bin.
 
-Chosen from the shipped model's score ratios alone (for its top-10 % seeds the 2 cm bin scores a median
-0.85 of the best, 3 cm 0.48), then checked against a rule written down before the outcomes were seen
-(docs/training_log.md, "Decoding deeper grasps"): AP on the synthetic test splits, the real frame's
-on-object share and simulated clutter removal all had to hold or improve, and all improved.
+0.8 was the first default, chosen from the shipped model's score ratios alone (for its top-10 % seeds the
+2 cm bin scores a median 0.85 of the best, 3 cm 0.48) and checked by a rule written before the outcomes
+(docs/training_log.md, "Decoding deeper grasps"). 0.5 replaced it by the same rule (docs/training_log.md,
+"Decoding deeper still?"): on the 40-scene simulated clutter-removal set it lifts 51.7 % against 34.9 %,
+GraspNet AP on the synth test splits rose (plain mean 28.29 against 27.72, random 25.08 against 24.05),
+and the real frame's top-20 stayed 20 / 20 on objects, none on the plate.
 """
 
 
