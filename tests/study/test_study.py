@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import pickle
 import re
+import signal
 from dataclasses import replace
 
 import pytest
@@ -354,3 +355,17 @@ def test_sigterm_stops_the_study_and_keeps_the_time_of_the_stage_in_progress(tmp
     assert signal.getsignal(signal.SIGTERM) is before  # restored
     state = RunState.load(out / "state" / "gsnet_seed0.json")
     assert not state.train_done and state.train_s >= 0.05
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_the_study_command_exits_with_its_stop_signal_code(tmp_path, monkeypatch, capsys, signum):
+    """Ctrl-C exits 130 and SIGTERM 143, as every other command does."""
+    import edgegrasp.study as study
+    from edgegrasp.runtime import Interrupted
+
+    def stopped(*args, **kwargs):
+        raise Interrupted(signum)
+
+    monkeypatch.setattr(study, "run_study", stopped)
+    assert main(["study", "small", "--dataset", str(tmp_path), "--out", str(tmp_path / "s")]) == 128 + signum
+    assert "interrupted; continue with" in capsys.readouterr().out

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 
 from edgegrasp.cli.runtime_args import add_executor_arguments, executor_from_args
+from edgegrasp.runtime.signals import exit_code
 
 HELP = "train, dump and score several variants; write the paper's tables"
 
@@ -57,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out, "study folder")
     try:
         tables, ran = run_study(cfg, out, progress=not args.no_progress, executor=executor)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         print(f"interrupted; continue with: edgegrasp study {args.config} --out {args.out}")
-        return 130
+        return exit_code(stop)  # 130 for Ctrl-C, 143 for SIGTERM, as every other command
     print(f"{len(ran)} stage(s) run; tables -> {tables}")
     return 0
