@@ -318,8 +318,7 @@ def sample_fixtures(rng: np.random.Generator, cfg: AppearanceConfig) -> SceneFix
     def looked(ext, pose, kind: str, look=None) -> BoxFixture:
         if look is None:
             look = draw_fixture_look(look_rng, cfg, 2 * max(ext))
-        fixture_look, rgb = look
-        return BoxFixture(ext, pose, (*(float(c) for c in rgb), 1.0), kind, fixture_look)
+        return _part(ext, pose, kind, look)
 
     if rng.uniform() < cfg.table.floor_probability:
         half = float(rng.uniform(*cfg.table.table_half_extent))
@@ -360,6 +359,7 @@ def sample_fixtures(rng: np.random.Generator, cfg: AppearanceConfig) -> SceneFix
 
 
 def _part(half_extents, pose, kind: str, look: tuple[FixtureLook, np.ndarray]) -> BoxFixture:
+    """A fixture of ``look`` = (its look, its mean RGB in [0, 1]), as ``draw_*_look`` return it."""
     fixture_look, rgb = look
     return BoxFixture(tuple(float(v) for v in half_extents), pose, (*(float(c) for c in rgb), 1.0), kind,
                       fixture_look)
