@@ -174,16 +174,16 @@ class StudyRunner:
         for split in self.cfg.splits:
             yield f"dump {name} {split}"
             self.dump(name, split, state)
-            for edge in (False, True) if self.cfg.eval.edge_only else (False,):
+            for edge in _edge_modes(self.cfg):
                 yield f"eval {name} {split}{' edge' if edge else ''}"
                 self.evaluate(name, split, edge)
 
     def finished(self, name: str) -> bool:
         """Whether every stage of the run is done (its state file says so and its reports are read)."""
         state = RunState.load(self.paths.state(name))
-        edges = (False, True) if self.cfg.eval.edge_only else (False,)
         return state.train_done and all(
-            split in state.dumped and all(_valid_json(self.paths.eval(name, split, e)) for e in edges)
+            split in state.dumped
+            and all(_valid_json(self.paths.eval(name, split, e)) for e in _edge_modes(self.cfg))
             for split in self.cfg.splits
         )
 
@@ -215,9 +215,15 @@ def _valid_json(path: Path) -> bool:
     return True
 
 
+def _edge_modes(cfg: StudyConfig) -> tuple[bool, ...]:
+    """The evaluations of each split, by their ``edge`` flag: the full AP, and with ``eval.edge_only``
+    the edge-only AP (Table III)."""
+    return (False, True) if cfg.eval.edge_only else (False,)
+
+
 def stage_count(cfg: StudyConfig) -> int:
     """Stages a study runs from scratch: per run, train + a dump and 1-2 evaluations per split."""
-    per_split = 2 + int(cfg.eval.edge_only)
+    per_split = 1 + len(_edge_modes(cfg))
     return len(cfg.run_names()) * (1 + per_split * len(cfg.splits))
 
 
