@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -352,3 +353,22 @@ def test_splits_json_not_utf8_or_nested_too_deep_is_a_dataset_error(fresh_datase
     (fresh_dataset.root / "splits.json").write_bytes(content)
     with pytest.raises(DatasetError, match="splits.json: cannot be read"):
         GraspNetDataset(fresh_dataset.root).splits()
+
+
+def test_layout_paths_are_graspnets_by_hand():
+    """Every accessor of the layout spelled out by hand (GraspNet-1Billion's folder names, four-digit ids)."""
+    from edgegrasp.data.layout import GraspNetLayout
+
+    lay = GraspNetLayout(Path("/r"))
+    cam = Path("/r/scenes/scene_0012/realsense")
+    assert lay.camk(12) == cam / "camK.npy"
+    assert lay.camera_poses(12) == cam / "camera_poses.npy"
+    assert lay.cam0_wrt_table(12) == cam / "cam0_wrt_table.npy"
+    assert lay.rgb(12, 3) == cam / "rgb/0003.png"
+    assert lay.depth(12, 3) == cam / "depth/0003.png"
+    assert lay.label(12, 3) == cam / "label/0003.png"
+    assert lay.meta(12, 3) == cam / "meta/0003.mat"
+    assert lay.annotation(scene_id=12, ann_id=3) == cam / "annotations/0003.xml"
+    assert lay.model_ply(7) == Path("/r/models/007/nontextured.ply")
+    assert lay.model_obj(7) == Path("/r/models/007/textured.obj")
+    assert lay.model_sdf(7) == Path("/r/models/007/textured.sdf")

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partialmethod
 from pathlib import Path
 
 from edgegrasp.errors import InputError
@@ -77,14 +78,13 @@ class GraspNetLayout:
     def camera_dir(self, scene_id: int) -> Path:
         return self.scene_dir(scene_id) / self.camera
 
-    def camk(self, scene_id: int) -> Path:
-        return self.camera_dir(scene_id) / "camK.npy"
+    def camera_file(self, scene_id: int, name: str) -> Path:
+        """A file of one scene's camera folder (``camK.npy``, ``camera_poses.npy``, …)."""
+        return self.camera_dir(scene_id) / name
 
-    def camera_poses(self, scene_id: int) -> Path:
-        return self.camera_dir(scene_id) / "camera_poses.npy"
-
-    def cam0_wrt_table(self, scene_id: int) -> Path:
-        return self.camera_dir(scene_id) / "cam0_wrt_table.npy"
+    camk = partialmethod(camera_file, name="camK.npy")
+    camera_poses = partialmethod(camera_file, name="camera_poses.npy")
+    cam0_wrt_table = partialmethod(camera_file, name="cam0_wrt_table.npy")
 
     # ---------------------------------------------------------------- frame level
     def frame_file(self, scene_id: int, ann_id: int, kind: str) -> Path:
@@ -94,33 +94,24 @@ class GraspNetLayout:
             raise InputError(f"unknown frame file kind {kind!r}; known: {sorted(FRAME_KINDS)}")
         return self.camera_dir(scene_id) / kind / f"{frame_name(ann_id)}{suffix}"
 
-    def rgb(self, scene_id: int, ann_id: int) -> Path:
-        return self.frame_file(scene_id, ann_id, "rgb")
-
-    def depth(self, scene_id: int, ann_id: int) -> Path:
-        return self.frame_file(scene_id, ann_id, "depth")
-
-    def label(self, scene_id: int, ann_id: int) -> Path:
-        return self.frame_file(scene_id, ann_id, "label")
-
-    def meta(self, scene_id: int, ann_id: int) -> Path:
-        return self.frame_file(scene_id, ann_id, "meta")
-
-    def annotation(self, scene_id: int, ann_id: int) -> Path:
-        return self.frame_file(scene_id, ann_id, "annotations")
+    # One accessor per frame file kind: ``layout.rgb(scene_id, ann_id)`` is ``frame_file(…, "rgb")``.
+    rgb = partialmethod(frame_file, kind="rgb")
+    depth = partialmethod(frame_file, kind="depth")
+    label = partialmethod(frame_file, kind="label")
+    meta = partialmethod(frame_file, kind="meta")
+    annotation = partialmethod(frame_file, kind="annotations")
 
     # ---------------------------------------------------------------- objects and labels
     def model_dir(self, obj_id: int) -> Path:
         return self.root / "models" / object_name(obj_id)
 
-    def model_ply(self, obj_id: int) -> Path:
-        return self.model_dir(obj_id) / "nontextured.ply"
+    def model_file(self, obj_id: int, name: str) -> Path:
+        """A file of one object's model folder (``nontextured.ply``, ``textured.obj``, …)."""
+        return self.model_dir(obj_id) / name
 
-    def model_obj(self, obj_id: int) -> Path:
-        return self.model_dir(obj_id) / "textured.obj"
-
-    def model_sdf(self, obj_id: int) -> Path:
-        return self.model_dir(obj_id) / "textured.sdf"
+    model_ply = partialmethod(model_file, name="nontextured.ply")
+    model_obj = partialmethod(model_file, name="textured.obj")
+    model_sdf = partialmethod(model_file, name="textured.sdf")
 
     def grasp_label(self, obj_id: int) -> Path:
         return self.root / "grasp_label" / f"{object_name(obj_id)}_labels.npz"
