@@ -24,6 +24,11 @@ DESCRIPTION = "Image-only pretraining of the image branch: render a corpus, trai
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("pretrain", help=HELP, description=DESCRIPTION)
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+    _add_corpus_parser(sub)
+    _add_train_parser(sub)
+
+
+def _add_corpus_parser(sub: argparse._SubParsersAction) -> None:
     c = sub.add_parser("corpus", help="render a corpus of settled scenes' views (sharded, resumable)")
     d = CorpusConfig()
     c.add_argument("out", type=Path, help="corpus folder")
@@ -55,6 +60,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--no-progress", action="store_true")
     c.set_defaults(func=run_corpus)
 
+
+def _add_train_parser(sub: argparse._SubParsersAction) -> None:
     t = sub.add_parser("train", help="train the encoder + dense heads on a corpus (resumable)")
     e = PretrainConfig()
     t.add_argument("--corpus", required=True, type=Path, action="append",

@@ -300,6 +300,25 @@ def _checkpoint(out: Path, net, opt, step: int, cfg: PretrainConfig, model_name:
     return metrics
 
 
+def _build_net(corpus_cfg, cfg: PretrainConfig):
+    """The pretraining inputs, model config, seeded network and its AdamW optimiser for a corpus."""
+    inputs = training_inputs(corpus_cfg, cfg)
+    mcfg = model_config(corpus_cfg.model, [f"input.image_channels={inputs.image_channels}",
+                                           f"image.kind={cfg.encoder}"])
+    torch.manual_seed(cfg.seed)
+    net = ImagePretrainNet(mcfg)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    return inputs, mcfg, net, opt
+
+
+def _start_scalars(out: Path) -> Path:
+    """The run's scalars CSV, with its header written when it does not exist yet (a resume appends)."""
+    scalars = out / SCALARS_FILE
+    if not scalars.is_file():
+        write_text_atomic(scalars, "step,loss,graspable,boundary,lr,images_per_s\n")
+    return scalars
+
+
 def pretrain(
     corpus_dir: str | Path | Sequence[str | Path],
     out_dir: str | Path,
@@ -329,20 +348,13 @@ def pretrain(
         out.mkdir(parents=True, exist_ok=True)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    inputs = training_inputs(corpus_cfg, cfg)
-    mcfg = model_config(corpus_cfg.model, [f"input.image_channels={inputs.image_channels}",
-                                           f"image.kind={cfg.encoder}"])
-    torch.manual_seed(cfg.seed)
-    net = ImagePretrainNet(mcfg)
-    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    inputs, mcfg, net, opt = _build_net(corpus_cfg, cfg)
     step = _resume(out, net, opt, cfg, resume)
     rng = np.random.default_rng([cfg.seed, step])  # a resumed stream is a new seeded one
     gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
     stream = ShardStream(train_shards, rng, inputs)
     _write_run_info(out, corpus_dirs, corpus_cfgs, cfg, len(train_shards), len(val_shards))
-    scalars = out / SCALARS_FILE
-    if not scalars.is_file():
-        write_text_atomic(scalars, "step,loss,graspable,boundary,lr,images_per_s\n")
+    scalars = _start_scalars(out)
     net.train()
     bar = tqdm(total=cfg.steps, initial=step, desc="pretrain", unit="step", disable=not progress)
     metrics: dict = {}
