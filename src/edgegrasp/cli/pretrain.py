@@ -86,6 +86,11 @@ def _add_train_parser(sub: argparse._SubParsersAction) -> None:
         choices=IMAGE_ENCODER_KINDS,
         help="the image encoder, image.kind: the model's ViT or the convolutional one (default %(default)s)",
     )
+    t.add_argument("--depth-noise-probability", type=float, default=e.depth_noise_probability,
+                   help="share of images whose geometric channels get extra RealSense-like depth noise "
+                        "(0: the rendered channels alone; default %(default)s)")
+    t.add_argument("--depth-noise-max-scale", type=float, default=e.depth_noise_max_scale,
+                   help="largest s of the noise sigma(z) = s z^2, metres at 1 m (default %(default)s)")
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=run_train)
@@ -104,7 +109,8 @@ _CORPUS_FLAGS = (
     "first_scene",
 )
 """``CorpusConfig`` fields that ``pretrain corpus`` takes from the flag of the same name."""
-_TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed", "encoder")
+_TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed", "encoder",
+                "depth_noise_probability", "depth_noise_max_scale")
 """``PretrainConfig`` fields that ``pretrain train`` takes from the flag of the same name."""
 
 

@@ -26,12 +26,13 @@ import torch.nn.functional as F
 from edgegrasp.errors import InputError
 from edgegrasp.eval.calibration import expected_calibration_error, threshold_scores
 from edgegrasp.models.checkpoint import NUMPY_RNG_GLOBALS
-from edgegrasp.models.config import EdgeGraspConfig
+from edgegrasp.models.config import IMAGE_CHANNEL_SETS, EdgeGraspConfig
 from edgegrasp.models.image_checkpoint import save_image_checkpoint
 from edgegrasp.models.inputs import NORMAL_X_CHANNEL
 from edgegrasp.models.registry import model_config
 from edgegrasp.pretrain.config import TRAINING_OBJECTS, PretrainConfig
 from edgegrasp.pretrain.corpus import corpus_input_config, corpus_shards, shard_images
+from edgegrasp.pretrain.depth_noise import DepthNoise, noisy_geometry
 from edgegrasp.pretrain.model import ImagePretrainNet
 from edgegrasp.pretrain.targets import boundary_target, graspable_target
 from edgegrasp.utils.atomic import atomic_write, write_text_atomic
@@ -52,14 +53,20 @@ RGB_CHANNELS = 3
 class ShardStream:
     """Endless shuffled (network image (C, H, W) of ``inputs``' channels, label (H, W) uint8) pairs from
     corpus shards: a seeded shuffle of the shards per pass, :data:`SHUFFLE_SHARDS` of them loaded,
-    assembled (:func:`shard_images`, kept as float16) and shuffled together."""
+    assembled (:func:`shard_images`, kept as float16) and shuffled together. With ``depth_noise``
+    enabled, each image drawn gets it with its probability (:func:`noisy_geometry`: its geometric
+    channels recomputed from the stored depth plus noise); disabled, no random number is drawn for it."""
 
-    def __init__(self, shards: list[Path], rng: np.random.Generator, inputs) -> None:
+    def __init__(self, shards: list[Path], rng: np.random.Generator, inputs,
+                 depth_noise: DepthNoise | None = None) -> None:
         if not shards:
             raise InputError("pretrain: no training shards in the corpus")
         self.shards, self.rng, self.inputs = shards, rng, inputs
+        self.depth_noise = depth_noise if depth_noise is not None and depth_noise.enabled else None
         self._images: np.ndarray | None = None
         self._labels: np.ndarray | None = None
+        self._depth: np.ndarray | None = None
+        self._intrinsics: np.ndarray | None = None
         self._order: list[int] = []
         self._queue: list[Path] = []
 
@@ -70,6 +77,9 @@ class ShardStream:
         parts = [np.load(p) for p in take]
         self._images = np.concatenate([shard_images(d, self.inputs).astype(np.float16) for d in parts])
         self._labels = np.concatenate([d["label"] for d in parts])
+        if self.depth_noise is not None and IMAGE_CHANNEL_SETS[self.inputs.image_channels]:
+            self._depth = np.concatenate([d["depth"] for d in parts])
+            self._intrinsics = np.concatenate([d["intrinsics"] for d in parts])
         self._order = list(self.rng.permutation(len(self._images)))
 
     def batch(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -79,9 +89,20 @@ class ShardStream:
             if not self._order:
                 self._refill()
             k = self._order.pop()
-            images.append(self._images[k])
+            images.append(self._noisy(k) if self._depth is not None else self._images[k])
             labels.append(self._labels[k])
         return torch.from_numpy(np.stack(images)).float(), torch.from_numpy(np.stack(labels)).long()
+
+
+    def _noisy(self, k: int) -> np.ndarray:
+        """Image ``k``, with extra depth noise in its geometric channels when the draw says so."""
+        image = self._images[k]
+        if self.rng.random() >= self.depth_noise.probability:
+            return image
+        image = image.astype(np.float32)
+        image[RGB_CHANNELS:] = noisy_geometry(self._depth[k], self._intrinsics[k], image[RGB_CHANNELS:],
+                                              self.inputs, self.depth_noise, self.rng)
+        return image
 
 
 def augment(images: torch.Tensor, labels: torch.Tensor, cfg: PretrainConfig, inputs, g: torch.Generator):
@@ -183,7 +204,8 @@ EXTENSIBLE_SETTINGS = ("steps", "checkpoint_every", "threads")
 re-planned over the new total: a warm restart from the step reached), the checkpoint interval, and the
 torch threads (how the same arithmetic is scheduled on this machine, e.g. 1 thread where another job
 shares a 2-core box: two threads fighting a third process for two cores ran 4-5x slower here)."""
-SETTINGS_ADDED = {"encoder": "vit"}
+SETTINGS_ADDED = {"encoder": "vit", "depth_noise_probability": 0.0, "depth_noise_max_scale": 0.006,
+                  "depth_noise_cell": 4, "depth_noise_correlated_fraction": 0.5}
 """Settings added after runs were made, with the value those runs had (a run without one resumes as it)."""
 
 
@@ -352,7 +374,7 @@ def pretrain(
     step = _resume(out, net, opt, cfg, resume)
     rng = np.random.default_rng([cfg.seed, step])  # a resumed stream is a new seeded one
     gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
-    stream = ShardStream(train_shards, rng, inputs)
+    stream = ShardStream(train_shards, rng, inputs, cfg.depth_noise)
     _write_run_info(out, corpus_dirs, corpus_cfgs, cfg, len(train_shards), len(val_shards))
     scalars = _start_scalars(out)
     net.train()
