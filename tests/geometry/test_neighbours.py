@@ -23,3 +23,22 @@ def test_radius_pairs_matches_brute_force():
 def test_radius_pairs_empty():
     qi, pi = radius_pairs(cKDTree(np.zeros((5, 3))), np.full((2, 3), 10.0), 0.1)
     assert qi.shape == (0,) and pi.shape == (0,)
+
+
+def test_unordered_radius_pairs_are_the_same_pairs():
+    """Per-query radii, duplicate points, zero distances and an empty query set: the same pair set."""
+    from edgegrasp.geometry.neighbours import radius_pairs_unordered
+
+    rng = np.random.default_rng(1)
+    points = np.round(rng.uniform(0, 1, (400, 3)), 2)  # quantised: exact ties and repeats
+    points[200:260] = points[:60]
+    queries = np.concatenate([points[:30], rng.uniform(0, 1, (50, 3))])  # some queries on points
+    radii = rng.uniform(0.0, 0.25, len(queries))
+    tree = cKDTree(points)
+    for radius in (0.15, radii, 0.0):
+        qi, pi = radius_pairs_unordered(tree, queries, radius)
+        ref = radius_pairs(tree, queries, radius)
+        assert qi.dtype == np.intp and pi.dtype == np.intp
+        assert sorted(zip(qi.tolist(), pi.tolist())) == sorted(zip(*(r.tolist() for r in ref)))
+    qi, pi = radius_pairs_unordered(tree, np.zeros((0, 3)), 0.1)
+    assert qi.shape == (0,) and pi.shape == (0,)

@@ -148,3 +148,15 @@ def test_distances_are_the_exact_float64_ones():
 def test_bad_inputs_are_named(xyz, candidates, m, match):
     with pytest.raises(InputError, match=match):
         farthest_point_sample(xyz, candidates, m)
+
+
+def test_the_accelerator_path_picks_what_the_cpu_path_picks():
+    """The torch-op loop (used for tensors on a GPU) and the numpy loop (the CPU) pick the same points."""
+    from edgegrasp.models.sampling import _farthest_point_sample_numpy, _farthest_point_sample_torch
+
+    g = torch.Generator().manual_seed(21)
+    for case in range(8):
+        xyz, candidates, m = _random_case(g, case)
+        a_idx, a_valid = _farthest_point_sample_numpy(xyz, candidates, m)
+        b_idx, b_valid = _farthest_point_sample_torch(xyz, candidates, m)
+        assert torch.equal(a_idx, b_idx) and torch.equal(a_valid, b_valid)

@@ -7,7 +7,7 @@ from edgegrasp.geometry.camera import (
     points_to_pixels,
 )
 from edgegrasp.geometry.downsample import voxel_downsample
-from edgegrasp.geometry.neighbours import radius_pairs
+from edgegrasp.geometry.neighbours import radius_pairs, radius_pairs_unordered
 from edgegrasp.geometry.rotations import (
     apply_transform,
     compose_transforms,
@@ -43,6 +43,7 @@ __all__ = [
     "points_to_pixels",
     "quaternion_to_matrix",
     "radius_pairs",
+    "radius_pairs_unordered",
     "random_rotations",
     "random_transforms",
     "rotation_angle",

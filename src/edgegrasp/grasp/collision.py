@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 
 from edgegrasp.errors import InputError
 from edgegrasp.geometry.downsample import voxel_downsample
-from edgegrasp.geometry.neighbours import radius_pairs
+from edgegrasp.geometry.neighbours import radius_pairs_unordered
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 
@@ -121,7 +121,7 @@ class ModelFreeCollisionDetector:
         counts = (self._tree.query_ball_point(centres, radii, return_length=True, workers=workers) if n
                   else np.zeros(0, int))
         for chunk in _chunks(np.asarray(counts), COLLISION_PAIR_BUDGET):
-            g_local, idx = radius_pairs(self._tree, centres[chunk], radii[chunk], workers)
+            g_local, idx = radius_pairs_unordered(self._tree, centres[chunk], radii[chunk])
             g, in_parts, in_between, _y = self._classify(grasps, chunk[g_local], self.points[idx], a)
             hits += np.bincount(g, weights=in_parts, minlength=n)
             inner += np.bincount(g, weights=in_between, minlength=n)
@@ -149,7 +149,7 @@ class ModelFreeCollisionDetector:
         centres, radii = self._crop_spheres(grasps, 0.0)
         counts = self._tree.query_ball_point(centres, radii, return_length=True, workers=workers)
         for chunk in _chunks(np.asarray(counts), COLLISION_PAIR_BUDGET):
-            g_local, idx = radius_pairs(self._tree, centres[chunk], radii[chunk], workers)
+            g_local, idx = radius_pairs_unordered(self._tree, centres[chunk], radii[chunk])
             g, _parts, between, y = self._classify(grasps, chunk[g_local], self.points[idx], 0.0)
             np.maximum.at(extent, g[between], y[between])
         return extent
