@@ -173,3 +173,24 @@ def test_pack_and_scatter_rows():
     out = scatter_rows(base, index, valid, torch.ones(2, 2, 1))
     assert out[..., 0].tolist() == [[1, 0, 1, 0], [0, 0, 0, 1]]
     assert torch.equal(gather_rows(out, index)[..., 0], torch.tensor([[1.0, 1.0], [1.0, 0.0]]))
+
+
+def test_attention_block_is_scaled_dot_product_attention_by_definition():
+    """attend_kv's weighting is softmax(q·kᵀ / √d) v per head over each point's K tokens: checked
+    against torch's own scaled_dot_product_attention with one query per (point, head)."""
+    import torch.nn.functional as F
+
+    torch.manual_seed(3)
+    c, heads, b, n, k = 32, 4, 2, 7, 9
+    block = EdgeSpatialAttention(c, FusionConfig(num_heads=heads)).eval()
+    query, key, value = torch.randn(b, n, c), torch.randn(b, n, k, c), torch.randn(b, n, k, c)
+    with torch.no_grad():
+        out = block.attend_kv(query, key, value)
+        d = c // heads
+        q = block.q(block.norm_q(query)).view(b * n, 1, heads, d).transpose(1, 2)  # (BN, h, 1, d)
+        kk = key.reshape(b * n, k, heads, d).transpose(1, 2)  # (BN, h, K, d)
+        vv = value.reshape(b * n, k, heads, d).transpose(1, 2)
+        att = F.scaled_dot_product_attention(q, kk, vv).transpose(1, 2).reshape(b, n, c)
+        x = query + block.out(att)
+        want = x + block.mlp(block.norm_out(x))
+    assert torch.allclose(out, want, atol=1e-5)
