@@ -59,6 +59,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="clutter removal: attempts allowed beyond the number of objects (default 2)",
     )
     p.add_argument("--target-attempts", type=int, default=2, help="ordered: tries per target (default 2)")
+    p.add_argument("--max-approach-deg", type=float, default=None,
+                   help="choose among the grasps within this angle of straight down while there are any "
+                        "(gravity from the camera pose; default: the score order alone)")
     p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
@@ -116,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
     world = WorldConfig(gripper=SimGripperConfig(spec=resolve_gripper(args.gripper)))
     order = parse_order(args.order)
     scene_ids = _scene_ids(args)
-    episode = EpisodeConfig(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts)
+    episode = EpisodeConfig(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts,
+                            max_approach_deg=args.max_approach_deg)
     predictor, info = _predictor(args, world.gripper)
     settings = RunSettings(
         dataset=args.dataset,

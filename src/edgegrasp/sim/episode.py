@@ -47,6 +47,11 @@ class EpisodeConfig:
             re-render of the same scene would mostly give the same answer).
         repeat_translation, repeat_rotation_deg: a candidate this close (m, and degrees) to a grasp that
             failed earlier in the episode is not tried again (for every predictor alike).
+        max_approach_deg: grasp selection by what the robot knows, gravity (the calibrated camera pose):
+            candidates whose approach lies more than this from straight down are passed over while any
+            candidate within it remains (failure taxonomy, docs/simgrasp.md: 47 % of the grasps within
+            15° of straight down lifted, 0 of 9 beyond 45°). None: the predictor's score order alone
+            (the paper's and GSNet's selection).
     """
 
     extra_attempts: int = 2
@@ -57,8 +62,12 @@ class EpisodeConfig:
     stop_on_no_grasp: bool = True
     repeat_translation: float = 0.01
     repeat_rotation_deg: float = 15.0
+    max_approach_deg: float | None = None
 
     def __post_init__(self) -> None:
+        if self.max_approach_deg is not None and not 0 < self.max_approach_deg <= 180:
+            raise InputError(f"EpisodeConfig.max_approach_deg must be in (0, 180] degrees or None, "
+                             f"got {self.max_approach_deg!r}")
         for name in ("extra_attempts", "max_consecutive_failures", "target_attempts", "max_candidates"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < (0 if name == "extra_attempts" else 1):
@@ -207,6 +216,21 @@ def near_failed(grasps: GraspSet, failed: GraspSet, config: EpisodeConfig) -> np
     return ((dist < config.repeat_translation) & (angle < config.repeat_rotation_deg)).any(axis=1)
 
 
+DOWN_WORLD = np.array([0.0, 0.0, -1.0])
+"""Gravity's direction in the simulator's world frame (z up)."""
+
+
+def approach_from_down_deg(grasps: GraspSet, camera_pose: np.ndarray) -> np.ndarray:
+    """(N,) angle, degrees, between each grasp's approach (camera frame, ``R[:, 0]``) and straight down.
+
+    Args:
+        camera_pose: (4, 4) camera → world; world z up.
+    """
+    down = np.asarray(camera_pose, np.float64)[:3, :3].T @ DOWN_WORLD  # world down in the camera frame
+    cos = np.clip(grasps.approaches @ down, -1.0, 1.0)
+    return np.degrees(np.arccos(cos))
+
+
 def choose_grasp(
     grasps: GraspSet,
     observation: Observation,
@@ -215,9 +239,10 @@ def choose_grasp(
     exact_check=None,
     gripper: GripperSpec = GRASPNET_GRIPPER,
 ) -> Choice:
-    """The first of the predictor's best ``max_candidates`` grasps (not near an earlier ``failed`` one)
-    that the observed cloud does not collide with (under ``gripper``'s boxes: the simulated gripper's
-    spec); the first one when all collide; None when none.
+    """The first of the predictor's best ``max_candidates`` grasps (not near an earlier ``failed`` one;
+    within ``max_approach_deg`` of straight down where any is) that the observed cloud does not collide
+    with (under ``gripper``'s boxes: the simulated gripper's spec); the first one when all collide; None
+    when none.
 
     ``exact_check`` (``grasp -> bool``, the ground-truth oracle's privilege): the first candidate it
     passes instead, before the cloud test.
@@ -225,6 +250,10 @@ def choose_grasp(
     n = len(grasps)
     if failed is not None and n:
         grasps = grasps[~near_failed(grasps, failed, config)]
+    if config.max_approach_deg is not None and len(grasps):
+        within = approach_from_down_deg(grasps, observation.camera_pose) <= config.max_approach_deg
+        if within.any():
+            grasps = grasps[within]
     if len(grasps) == 0:
         return Choice(None, n, False)
     top = grasps[: config.max_candidates]

@@ -125,10 +125,16 @@ def check_dataset(dataset: GraspNetDataset, scene_ids: tuple[int, ...]) -> None:
         raise DatasetError(f"{dataset.layout.scenes_dir}: scene(s) {missing[:5]} not found")
 
 
+EPISODE_FIELDS_ADDED = {"max_approach_deg": None}
+"""Episode settings added after runs were recorded, with the value those runs had (they resume as it)."""
+
+
 def _check_settings(out: Path, record: dict) -> None:
     path = out / SETTINGS_FILE
     if path.is_file():
         old = json.loads(path.read_text())
+        if isinstance(old.get("episode"), dict):
+            old["episode"] = {**EPISODE_FIELDS_ADDED, **old["episode"]}
         if old != record:
             changed = sorted(k for k in set(old) | set(record) if old.get(k) != record.get(k))
             raise InputError(

@@ -1,0 +1,84 @@
+"""Grasp selection by approach angle (EpisodeConfig.max_approach_deg): the angle by hand, the choice, the
+fallback, and old runs resuming without the setting."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from edgegrasp.errors import InputError
+from edgegrasp.geometry.camera import CameraIntrinsics
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.sim.episode import EpisodeConfig, approach_from_down_deg, choose_grasp
+from edgegrasp.sim.runner import SETTINGS_FILE, _check_settings
+from edgegrasp.sim.world import Observation
+
+LOOKING_DOWN = np.diag([1.0, -1.0, -1.0, 1.0])
+"""Camera → world of a camera looking straight down (its z, the view direction, is world −z)."""
+
+
+def _rot_about_x(deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    return np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+
+
+def _grasps(approaches: list[list[float]], scores: list[float]) -> GraspSet:
+    """Grasps whose rotation has the given approach (x) column, with a closing axis ⟂ to it."""
+    rots = []
+    for a in approaches:
+        x = np.asarray(a, float) / np.linalg.norm(a)
+        helper = np.array([0.0, 1.0, 0.0]) if abs(x[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        y = np.cross(helper, x)
+        y /= np.linalg.norm(y)
+        rots.append(np.stack([x, y, np.cross(x, y)], axis=1))
+    n = len(approaches)
+    return GraspSet(np.asarray(scores, float), np.full(n, 0.05), np.full(n, 0.02), np.full(n, 0.02),
+                    np.asarray(rots), np.tile([0.0, 0.0, 0.5], (n, 1)), np.full(n, -1, np.int64))
+
+
+def _observation(camera_pose: np.ndarray) -> Observation:
+    h, w = 8, 10
+    k = CameraIntrinsics(10.0, 10.0, w / 2, h / 2, w, h)
+    blank = np.zeros((h, w), np.float32)  # no depth: no cloud, so no collision test
+    return Observation(np.zeros((h, w, 3), np.uint8), blank, np.zeros((h, w), np.int32), k, camera_pose,
+                       np.ones((h, w), bool), None, None, {})
+
+
+def test_approach_angle_by_hand():
+    g = _grasps([[0, 0, 1], [1, 0, 0], [0, 0, -1], [0, 1, 1]], [1, 1, 1, 1])
+    np.testing.assert_allclose(approach_from_down_deg(g, LOOKING_DOWN), [0, 90, 180, 45], atol=1e-9)
+    # the camera tilted 30° about its x axis: its view direction is 30° from straight down
+    tilted = LOOKING_DOWN.copy()
+    tilted[:3, :3] = LOOKING_DOWN[:3, :3] @ _rot_about_x(30.0)
+    np.testing.assert_allclose(approach_from_down_deg(g[:1], tilted), [30.0], atol=1e-9)
+
+
+def test_selection_prefers_the_best_grasp_within_the_cone_and_falls_back_to_the_score_order():
+    # ranked by score: a side grasp (60°) first, then a top grasp (10°)
+    side = [0, np.sin(np.radians(60)), np.cos(np.radians(60))]
+    top = [0, np.sin(np.radians(10)), np.cos(np.radians(10))]
+    g = _grasps([side, top], [0.9, 0.5])
+    obs = _observation(LOOKING_DOWN)
+    assert choose_grasp(g, obs, EpisodeConfig()).grasp.scores[0] == 0.9  # the paper's: score order
+    assert choose_grasp(g, obs, EpisodeConfig(max_approach_deg=45)).grasp.scores[0] == 0.5
+    assert choose_grasp(g[:1], obs, EpisodeConfig(max_approach_deg=45)).grasp.scores[0] == 0.9  # none within
+
+
+def test_bad_angle_is_named():
+    for bad in (0, -5, 200):
+        with pytest.raises(InputError, match="max_approach_deg"):
+            EpisodeConfig(max_approach_deg=bad)
+
+
+def test_a_run_recorded_before_the_setting_resumes_and_another_value_is_refused(tmp_path):
+    from dataclasses import asdict
+
+    record = {"episode": asdict(EpisodeConfig()), "seed": 0}
+    old = {"episode": {k: v for k, v in record["episode"].items() if k != "max_approach_deg"}, "seed": 0}
+    (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))
+    _check_settings(tmp_path, json.loads(json.dumps(record)))  # resumes
+    other = {"episode": asdict(EpisodeConfig(max_approach_deg=30.0)), "seed": 0}
+    with pytest.raises(InputError, match="other settings"):
+        _check_settings(tmp_path, json.loads(json.dumps(other)))
