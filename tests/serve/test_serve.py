@@ -454,11 +454,12 @@ def test_the_server_caps_glibcs_heaps_unless_the_user_did(monkeypatch):
     over 500 frames, docs/serve.md); a ``MALLOC_ARENA_MAX`` of the user's is left alone."""
     import platform
 
-    from edgegrasp.serve.app import SERVE_MALLOC_ARENAS, limit_malloc_arenas
+    from edgegrasp.runtime.allocator import limit_malloc_arenas
+    from edgegrasp.serve.app import SERVE_MALLOC_ARENAS
 
     monkeypatch.setenv("MALLOC_ARENA_MAX", "4")
-    assert limit_malloc_arenas() is False
+    assert limit_malloc_arenas(SERVE_MALLOC_ARENAS) is False
     monkeypatch.delenv("MALLOC_ARENA_MAX")
     if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
         pytest.skip("glibc's mallopt only")
-    assert SERVE_MALLOC_ARENAS >= 1 and limit_malloc_arenas() is True
+    assert SERVE_MALLOC_ARENAS >= 1 and limit_malloc_arenas(SERVE_MALLOC_ARENAS) is True

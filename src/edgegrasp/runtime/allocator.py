@@ -1,4 +1,10 @@
-"""Keep large CPU allocations in the process instead of handing them back to the system after every call.
+"""glibc's allocator, tuned from Python (``mallopt`` / ``malloc_trim`` through ctypes; nothing elsewhere).
+
+* :func:`keep_freed_memory` — large blocks reused instead of mapped afresh per call (prediction);
+* :func:`limit_malloc_arenas` / :func:`release_freed_memory` — few heaps, trimmed after each answer
+  (the server, whose idle memory must stay flat).
+
+Keeping large CPU allocations in the process instead of handing them back to the system after every call:
 
 Why: glibc's malloc serves every block above its mmap threshold (128 KiB to 32 MiB, adapting) with a
 fresh ``mmap`` and returns it with ``munmap`` on free, and it trims the heap's free top above 128 KiB.
@@ -17,8 +23,10 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import logging
 import os
+import types
 
 log = logging.getLogger(__name__)
 
@@ -33,7 +41,40 @@ TRIM_THRESHOLD_BYTES = 1 << 30
 OFF_VARIABLE = "EDGEGRASP_KEEP_FREED_MEMORY"
 """Environment variable: ``0`` leaves glibc's defaults alone."""
 
+M_ARENA_MAX = -8
+"""glibc ``mallopt`` parameter: the most heaps ("arenas") threads may open."""
+
 _applied: bool | None = None
+
+
+@functools.cache
+def _libc():
+    """glibc's ``mallopt`` and ``malloc_trim``, as a namespace with both (None when this is not glibc)."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt, trim = libc.mallopt, libc.malloc_trim
+    except (OSError, AttributeError):
+        return None
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    trim.argtypes, trim.restype = (ctypes.c_size_t,), ctypes.c_int
+    return types.SimpleNamespace(mallopt=mallopt, malloc_trim=trim)
+
+
+def limit_malloc_arenas(arenas: int) -> bool:
+    """Cap glibc's heaps at ``arenas`` for the threads that allocate from now on (call before the threads
+    start). False where it does not apply: not glibc, or ``MALLOC_ARENA_MAX`` set by the user."""
+    libc = _libc()
+    if "MALLOC_ARENA_MAX" in os.environ or libc is None:
+        return False
+    return bool(libc.mallopt(M_ARENA_MAX, arenas))
+
+
+def release_freed_memory() -> None:
+    """Give the memory that freed arrays hold back to the system now (``malloc_trim(0)``; ~20 ms for a
+    served frame's: the server runs it after each answer, so its idle RSS stays flat)."""
+    libc = _libc()
+    if libc is not None:
+        libc.malloc_trim(0)
 
 
 def keep_freed_memory() -> bool:
@@ -46,15 +87,10 @@ def keep_freed_memory() -> bool:
     if _applied is not None:
         return _applied
     _applied = False
-    if os.environ.get(OFF_VARIABLE, "1") == "0":
+    libc = _libc()
+    if os.environ.get(OFF_VARIABLE, "1") == "0" or libc is None:
         return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):  # not glibc: nothing to tune
-        return False
-    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
-    _applied = bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(
-        mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+    _applied = bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(
+        libc.mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
     log.debug("malloc thresholds raised: %s", _applied)
     return _applied

@@ -17,9 +17,6 @@ from __future__ import annotations
 import asyncio
 import base64
 import contextlib
-import ctypes
-import ctypes.util
-import functools
 import hmac
 import json
 import logging
@@ -44,6 +41,7 @@ from edgegrasp.grasp.gripper import shipped_gripper_name
 from edgegrasp.predict.config import grasp_settings
 from edgegrasp.predict.outputs import overlay_png
 from edgegrasp.predict.predictor import GraspPredictor, PredictionError
+from edgegrasp.runtime.allocator import limit_malloc_arenas, release_freed_memory
 from edgegrasp.serve.inputs import (
     NPZ_MEDIA_TYPE,
     Upload,
@@ -82,43 +80,14 @@ class ServerBusy(HTTPException):
                          headers={"Retry-After": str(retry_after_s)})
 
 
-@functools.cache
-def _malloc_trim():
-    """glibc's ``malloc_trim`` (None elsewhere)."""
-    try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
-    except (OSError, AttributeError):
-        return None
-
-
 SERVE_MALLOC_ARENAS = 2
 """glibc heaps ("arenas") of a server process. By default glibc opens up to 8 per core as threads allocate
 (the request threads, the model's thread, the predictor's helper threads), and each keeps freed frame
 buffers: over 500 served real frames the idle RSS then wandered by ~110 MB; with 2 heaps by ~35 MB
-(docs/serve.md). ``MALLOC_ARENA_MAX`` in the environment wins."""
-M_ARENA_MAX = -8
-"""glibc's ``mallopt`` parameter for the arena limit (``malloc.h``)."""
-
-
-def limit_malloc_arenas(arenas: int = SERVE_MALLOC_ARENAS) -> bool:
-    """Cap glibc's heaps at ``arenas`` for the threads that allocate from now on (call before the server's
-    threads start). False where it does not apply: not glibc, or ``MALLOC_ARENA_MAX`` set by the user."""
-    if "MALLOC_ARENA_MAX" in os.environ:
-        return False
-    try:
-        mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
-    except (OSError, AttributeError):
-        return False
-    return bool(mallopt(M_ARENA_MAX, arenas))
-
-
-def release_freed_memory() -> None:
-    """Give the memory a frame's arrays held back to the system (glibc keeps freed blocks of up to 32 MB
-    in its heaps: a served real frame then left the RSS ~150 MB higher, and wandering by ±60 MB between
-    requests; trimmed, it stays flat). ~20 ms, run after the answer has been sent."""
-    trim = _malloc_trim()
-    if trim is not None:
-        trim(0)
+(docs/serve.md). ``MALLOC_ARENA_MAX`` in the environment wins (``runtime.allocator.limit_malloc_arenas``).
+After each answer the freed memory goes back to the system (``runtime.allocator.release_freed_memory``:
+glibc keeps freed blocks in its heaps, and a served real frame then left the RSS ~150 MB higher,
+wandering by ±60 MB between requests; trimmed, it stays flat)."""
 
 
 class AnswerTimeout(HTTPException):
@@ -549,7 +518,7 @@ def create_app(predictor: GraspPredictor, token: str | None = None, limits: Serv
     """The ASGI app serving ``predictor``: the FastAPI app (``.fastapi``) behind :class:`Guard`'s checks
     (``.queue`` is its :class:`RequestQueue`)."""
     limits = limits or ServeLimits()
-    limit_malloc_arenas()  # before the queue's and the request handlers' threads exist
+    limit_malloc_arenas(SERVE_MALLOC_ARENAS)  # before the queue's and the request handlers' threads exist
     queue = RequestQueue(limits.max_pending, limits.request_timeout_s)
     sha256 = predictor.weights_sha256()
     info = model_info(predictor, sha256, limits)
