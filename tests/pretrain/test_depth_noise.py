@@ -4,8 +4,6 @@ draws nothing for it when it is off."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
@@ -23,7 +21,7 @@ FLOAT16_ATOL, FLOAT16_RTOL = 3e-3, 1e-3
 
 def _noise(**kw) -> DepthNoise:
     """The default noise, on every image unless ``probability`` says otherwise."""
-    return replace(PretrainConfig().depth_noise, **{"probability": 1.0, **kw})
+    return DepthNoise(**{"probability": 1.0, **kw})
 
 
 def test_zero_noise_gives_the_stored_channels_back(tiny_corpus):
@@ -102,8 +100,22 @@ def test_stream_with_noise_off_draws_nothing_for_it_and_on_changes_only_geometry
 
 def test_bad_noise_settings_are_named():
     with pytest.raises(ConfigError, match="depth_noise.probability"):
-        PretrainConfig(depth_noise_probability=1.5)
+        PretrainConfig(depth_noise=DepthNoise(probability=1.5))
     with pytest.raises(ConfigError, match="depth_noise.max_scale"):
-        PretrainConfig(depth_noise_max_scale=-0.001)
+        DepthNoise(max_scale=-0.001)
     with pytest.raises(ConfigError, match="depth_noise.cell"):
-        PretrainConfig(depth_noise_cell=0)
+        DepthNoise(cell=0)
+
+
+def test_a_run_recorded_with_flat_noise_fields_or_none_resumes_as_it_was():
+    """Runs recorded before the setting (no noise) and with it as flat fields (commit f191879) compare
+    equal to today's nested form."""
+    from dataclasses import asdict
+
+    from edgegrasp.pretrain.loop import _stored_settings
+
+    today = asdict(PretrainConfig(depth_noise=DepthNoise(probability=0.0)))
+    before = {k: v for k, v in today.items() if k != "depth_noise"}
+    assert _stored_settings(before) == today
+    flat = {**before, **{f"depth_noise_{k}": v for k, v in asdict(DepthNoise()).items()}}
+    assert _stored_settings(flat) == asdict(PretrainConfig())

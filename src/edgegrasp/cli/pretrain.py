@@ -16,6 +16,7 @@ from pathlib import Path
 from edgegrasp.cli.runtime_args import add_workers_argument
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS, IMAGE_ENCODER_KINDS
 from edgegrasp.pretrain.config import CORPUS_LOOKS, CORPUS_OBJECT_POOLS, CorpusConfig, PretrainConfig
+from edgegrasp.pretrain.depth_noise import DepthNoise
 
 HELP = "pretrain the image encoder on rendered views (then freeze it in a full model)"
 DESCRIPTION = "Image-only pretraining of the image branch: render a corpus, train the encoder."
@@ -86,10 +87,10 @@ def _add_train_parser(sub: argparse._SubParsersAction) -> None:
         choices=IMAGE_ENCODER_KINDS,
         help="the image encoder, image.kind: the model's ViT or the convolutional one (default %(default)s)",
     )
-    t.add_argument("--depth-noise-probability", type=float, default=e.depth_noise_probability,
+    t.add_argument("--depth-noise-probability", type=float, default=e.depth_noise.probability,
                    help="share of images whose geometric channels get extra RealSense-like depth noise "
                         "(0: the rendered channels alone; default %(default)s)")
-    t.add_argument("--depth-noise-max-scale", type=float, default=e.depth_noise_max_scale,
+    t.add_argument("--depth-noise-max-scale", type=float, default=e.depth_noise.max_scale,
                    help="largest s of the noise sigma(z) = s z^2, metres at 1 m (default %(default)s)")
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument("--no-progress", action="store_true")
@@ -109,8 +110,7 @@ _CORPUS_FLAGS = (
     "first_scene",
 )
 """``CorpusConfig`` fields that ``pretrain corpus`` takes from the flag of the same name."""
-_TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed", "encoder",
-                "depth_noise_probability", "depth_noise_max_scale")
+_TRAIN_FLAGS = ("steps", "batch_size", "lr", "checkpoint_every", "val_images", "threads", "seed", "encoder")
 """``PretrainConfig`` fields that ``pretrain train`` takes from the flag of the same name."""
 
 
@@ -131,7 +131,9 @@ def run_corpus(args: argparse.Namespace) -> int:
 def run_train(args: argparse.Namespace) -> int:
     from edgegrasp.pretrain.loop import ENCODER_FILE, pretrain
 
-    cfg = PretrainConfig(image_channels=args.channels, **{name: getattr(args, name) for name in _TRAIN_FLAGS})
+    noise = DepthNoise(probability=args.depth_noise_probability, max_scale=args.depth_noise_max_scale)
+    cfg = PretrainConfig(image_channels=args.channels, depth_noise=noise,
+                         **{name: getattr(args, name) for name in _TRAIN_FLAGS})
     m = pretrain(args.corpus, args.out, cfg, resume=args.resume, progress=not args.no_progress)
     nan = float("nan")
     s1, s2 = m.get("s1", {}), m.get("s2", {})

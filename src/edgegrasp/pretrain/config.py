@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from edgegrasp.errors import ConfigError
 from edgegrasp.models.config import IMAGE_CHANNEL_SETS, IMAGE_ENCODER_KINDS
@@ -99,11 +99,9 @@ class PretrainConfig:
             measured alike.
         encoder: the image encoder trained (``image.kind`` of the corpus's model): ``vit`` (its ViT) or
             ``conv`` (the convolutional encoder, ``models.conv_encoder``). A run resumes with its own.
-        depth_noise_probability, depth_noise_max_scale, depth_noise_cell, depth_noise_correlated_fraction:
-            extra RealSense-like depth noise (:class:`edgegrasp.pretrain.depth_noise.DepthNoise`): the
-            share of images that get it, the largest ``s`` of ``σ(z) = s · z²`` (m at 1 m), the
-            correlation length (network px) and the correlated share of the variance; probability 0
-            trains on the rendered channels alone (as runs made before it existed did).
+        depth_noise: extra RealSense-like depth noise on the geometric channels
+            (:class:`edgegrasp.pretrain.depth_noise.DepthNoise`); probability 0 trains on the rendered
+            channels alone (as runs made before it existed did).
     """
 
     steps: int = 2000
@@ -122,16 +120,7 @@ class PretrainConfig:
     threads: int = 0
     image_channels: str = "rgb_geometry_plane"
     encoder: str = "vit"
-    depth_noise_probability: float = 0.5
-    depth_noise_max_scale: float = 0.006
-    depth_noise_cell: int = 4
-    depth_noise_correlated_fraction: float = 0.5
-
-    @property
-    def depth_noise(self) -> DepthNoise:
-        """The extra depth noise of these settings."""
-        return DepthNoise(self.depth_noise_probability, self.depth_noise_max_scale, self.depth_noise_cell,
-                          self.depth_noise_correlated_fraction)
+    depth_noise: DepthNoise = field(default_factory=DepthNoise)
 
     def __post_init__(self) -> None:
         if self.encoder not in IMAGE_ENCODER_KINDS:
@@ -143,4 +132,3 @@ class PretrainConfig:
         check_fields(self, "pretrain", "steps", "batch_size", "lr", "checkpoint_every", gt=0)
         if not 0 <= self.hflip_probability <= 1 or not 0 <= self.color_jitter < 1:
             raise ConfigError("pretrain: hflip_probability in [0, 1], color_jitter in [0, 1)")
-        _ = self.depth_noise  # DepthNoise checks its fields

@@ -49,10 +49,10 @@ class DepthNoise:
         correlated_fraction: share of the variance that is correlated.
     """
 
-    probability: float
-    max_scale: float
-    cell: int
-    correlated_fraction: float
+    probability: float = 0.5
+    max_scale: float = 0.006
+    cell: int = 4
+    correlated_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         check_fields(self, "pretrain.depth_noise", "max_scale", ge=0)

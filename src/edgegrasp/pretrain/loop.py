@@ -204,9 +204,20 @@ EXTENSIBLE_SETTINGS = ("steps", "checkpoint_every", "threads")
 re-planned over the new total: a warm restart from the step reached), the checkpoint interval, and the
 torch threads (how the same arithmetic is scheduled on this machine, e.g. 1 thread where another job
 shares a 2-core box: two threads fighting a third process for two cores ran 4-5x slower here)."""
-SETTINGS_ADDED = {"encoder": "vit", "depth_noise_probability": 0.0, "depth_noise_max_scale": 0.006,
-                  "depth_noise_cell": 4, "depth_noise_correlated_fraction": 0.5}
+SETTINGS_ADDED = {"encoder": "vit", "depth_noise": asdict(DepthNoise(probability=0.0))}
 """Settings added after runs were made, with the value those runs had (a run without one resumes as it)."""
+FLAT_DEPTH_NOISE = "depth_noise_"
+"""Prefix of the depth-noise settings as flat fields (runs of commit f191879 stored them so)."""
+
+
+def _stored_settings(stored: dict) -> dict:
+    """A run's recorded settings in today's form: added settings at their old values, flat depth-noise
+    fields folded into ``depth_noise``."""
+    stored = {**SETTINGS_ADDED, **stored}
+    flat = {k[len(FLAT_DEPTH_NOISE):]: stored.pop(k) for k in list(stored) if k.startswith(FLAT_DEPTH_NOISE)}
+    if flat:
+        stored["depth_noise"] = flat
+    return stored
 
 
 def _resume(out: Path, net, opt, cfg: PretrainConfig, resume: bool) -> int:
@@ -218,7 +229,7 @@ def _resume(out: Path, net, opt, cfg: PretrainConfig, resume: bool) -> int:
         raise InputError(f"{out}: holds a pretraining run; pass --resume to continue it or use another --out")
     with torch.serialization.safe_globals(list(NUMPY_RNG_GLOBALS)):
         state = torch.load(last, map_location="cpu", weights_only=True)
-    stored, given = {**SETTINGS_ADDED, **state["pretrain_config"]}, asdict(cfg)
+    stored, given = _stored_settings(state["pretrain_config"]), asdict(cfg)
     step = int(state["step"])
     if stored.get("threads") != given["threads"]:
         log.warning("pretrain: resuming at step %d with threads=%s (the run used %s): the same arithmetic, "
