@@ -1,7 +1,8 @@
 """``edgegrasp pretrain train``: the image encoder and its heads on a corpus, resumable.
 
-Per step a batch of ``batch_size`` corpus images (shards streamed through a shuffle buffer), mirrored
-and colour-jittered, through :class:`ImagePretrainNet` (its encoder the ViT or the conv one, ``encoder``);
+Per step a batch of ``batch_size`` corpus images (shards streamed through a shuffle buffer), half of them
+with extra RealSense-like depth noise in their geometric channels (``depth_noise``), mirrored and
+colour-jittered, through :class:`ImagePretrainNet` (its encoder the ViT or the conv one, ``encoder``);
 loss = BCE(Ĝ, object mask) + ``boundary_weight`` · BCE(boundary, object boundaries; positives weighted).
 AdamW, linear warm-up then cosine decay. Every ``checkpoint_every`` steps (and at the end): ``last.pt``
 (weights, optimiser, step, RNG: the resume point), ``image_encoder.pt`` (what a full model loads as
@@ -92,7 +93,6 @@ class ShardStream:
             images.append(self._noisy(k) if self._depth is not None else self._images[k])
             labels.append(self._labels[k])
         return torch.from_numpy(np.stack(images)).float(), torch.from_numpy(np.stack(labels)).long()
-
 
     def _noisy(self, k: int) -> np.ndarray:
         """Image ``k``, with extra depth noise in its geometric channels when the draw says so."""
