@@ -67,6 +67,8 @@ def run_one(s: BenchSet, predictor: str, out: Path, args) -> dict:
     ]  # fmt: skip
     if args.max_scenes:
         cmd += ["--max-scenes", str(args.max_scenes)]
+    if args.max_approach_deg is not None:  # an episode rule: every predictor alike
+        cmd += ["--max-approach-deg", str(args.max_approach_deg)]
     if s.order:
         cmd += ["--order", s.order]
     if predictor == "model":
@@ -155,6 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-scenes", type=int, default=40, help="first N scenes of each set (0 = all)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="torch threads of the model runs")
+    ap.add_argument("--max-approach-deg", type=float, default=None,
+                    help="the episodes' approach-angle selection (simgrasp --max-approach-deg), for every "
+                         "predictor (default: the score order)")
     args = ap.parse_args(argv)
     sets = [BenchSet.parse(t) for t in args.set]
     predictors = [p for p in args.predictors.split(",") if p]
@@ -169,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         "checkpoint": str(args.checkpoint or "shipped"),
         "max_scenes": args.max_scenes,
         "seed": args.seed,
+        "max_approach_deg": args.max_approach_deg,
         "sets": {s.name: f"{s.dataset}:{s.split}" + (f":{s.order}" if s.order else "") for s in sets},
     }
     args.out.mkdir(parents=True, exist_ok=True)
