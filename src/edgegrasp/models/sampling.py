@@ -90,7 +90,7 @@ def _farthest_point_sample_numpy(
     """:func:`farthest_point_sample` on the CPU: the same picks, bit for bit, in a numpy loop.
 
     FPS is a loop of M dependent picks over a few thousand candidates, so its cost is the per-operation
-    overhead, which numpy's in-place ufuncs keep about 3.5x below torch's (26 → 7 ms for the shared
+    overhead, which numpy's in-place ufuncs keep about 3x below torch's (26 → 9 ms for the shared
     frame's 1024 seeds). The arithmetic is :func:`_squared_distances`' (float64, the three squares added
     in one order) and ``np.argmax`` takes the first maximum, as ``torch.max`` does.
     """

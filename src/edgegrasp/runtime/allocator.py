@@ -4,17 +4,15 @@
 * :func:`limit_malloc_arenas` / :func:`release_freed_memory` — few heaps, trimmed after each answer
   (the server, whose idle memory must stay flat).
 
-Keeping large CPU allocations in the process instead of handing them back to the system after every call:
-
-Why: glibc's malloc serves every block above its mmap threshold (128 KiB to 32 MiB, adapting) with a
-fresh ``mmap`` and returns it with ``munmap`` on free, and it trims the heap's free top above 128 KiB.
-A forward pass of the small model on a 1280×720 frame allocates tens of tensors of 1–30 MB (F_ext, the
-window keys and values, the ViT's activations) and frees them again, so every ``predict`` paid for
-hundreds of thousands of fresh page faults. Raising both thresholds lets freed blocks be reused by the
-next call: the same arithmetic (the grasps are bit-identical), ``predict`` on the shared real frame
-0.26 → 0.20 s at 2 threads on a 2-core EPYC, for about 90 MB more peak memory (docs/serve.md). This is
-what PyTorch's CPU performance guide gets by preloading jemalloc or tcmalloc, done in-process with
-glibc's own ``mallopt``; elsewhere (macOS, musl) it does nothing.
+Why prediction keeps large freed blocks: glibc's malloc serves every block above its mmap threshold
+(128 KiB to 32 MiB, adapting) with a fresh ``mmap`` and returns it with ``munmap`` on free, and it trims
+the heap's free top above 128 KiB. A forward pass of the small model on a 1280×720 frame allocates tens
+of tensors of 1–30 MB (F_ext, the window keys and values, the ViT's activations) and frees them again,
+so every ``predict`` paid for hundreds of thousands of fresh page faults. Raising both thresholds lets
+freed blocks be reused by the next call: the same arithmetic (the grasps are bit-identical), ``predict``
+on the shared real frame 0.26 → 0.20 s at 2 threads on a 2-core EPYC, for about 90 MB more peak memory
+(docs/predict.md, "Issue 24"). This is what PyTorch's CPU performance guide gets by preloading jemalloc
+or tcmalloc, done in-process with glibc's own ``mallopt``; elsewhere (macOS, musl) it does nothing.
 
 ``EDGEGRASP_KEEP_FREED_MEMORY=0`` turns it off (for a process that must give memory back between calls).
 """
