@@ -8,7 +8,7 @@ Why prediction keeps large freed blocks: glibc's malloc serves every block above
 (128 KiB to 32 MiB, adapting) with a fresh ``mmap`` and returns it with ``munmap`` on free, and it trims
 the heap's free top above 128 KiB. A forward pass of the small model on a 1280×720 frame allocates tens
 of tensors of 1–30 MB (F_ext, the window keys and values, the ViT's activations) and frees them again,
-so every ``predict`` paid for hundreds of thousands of fresh page faults. Raising both thresholds lets
+so every ``predict`` paid fresh page faults for all of that memory again. Raising both thresholds lets
 freed blocks be reused by the next call: the same arithmetic (the grasps are bit-identical), ``predict``
 on the shared real frame 0.26 → 0.20 s at 2 threads on a 2-core EPYC, for about 90 MB more peak memory
 (docs/predict.md, "Issue 24"). This is what PyTorch's CPU performance guide gets by preloading jemalloc
