@@ -27,6 +27,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from bench_real_frame import realsense_dir
 
 REPO = Path(__file__).resolve().parents[1]
 SAME_GRASP_TOLERANCE = 1e-6
@@ -60,11 +61,6 @@ for line in sys.stdin:
     print(f"{time.perf_counter() - t:.6f}", flush=True)
 np.save(out, g.to_array())
 """
-
-
-def realsense_dir() -> Path:
-    default = REPO.parent / "shared" / "data" / "realsense_example"
-    return Path(os.environ.get("EDGEGRASP_REALSENSE_EXAMPLE", default))
 
 
 def start(tree: Path, threads: int, frame: Path, warmup: int, out: Path, preference: float | None

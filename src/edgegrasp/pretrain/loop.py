@@ -63,7 +63,9 @@ class ShardStream:
         if not shards:
             raise InputError("pretrain: no training shards in the corpus")
         self.shards, self.rng, self.inputs = shards, rng, inputs
-        self.depth_noise = depth_noise if depth_noise is not None and depth_noise.enabled else None
+        geometric = IMAGE_CHANNEL_SETS[inputs.image_channels] > 0  # RGB alone: no channel to make noisy
+        wanted = depth_noise is not None and depth_noise.enabled and geometric
+        self.depth_noise = depth_noise if wanted else None
         self._images: np.ndarray | None = None
         self._labels: np.ndarray | None = None
         self._depth: np.ndarray | None = None
@@ -78,7 +80,7 @@ class ShardStream:
         parts = [np.load(p) for p in take]
         self._images = np.concatenate([shard_images(d, self.inputs).astype(np.float16) for d in parts])
         self._labels = np.concatenate([d["label"] for d in parts])
-        if self.depth_noise is not None and IMAGE_CHANNEL_SETS[self.inputs.image_channels]:
+        if self.depth_noise is not None:
             self._depth = np.concatenate([d["depth"] for d in parts])
             self._intrinsics = np.concatenate([d["intrinsics"] for d in parts])
         self._order = list(self.rng.permutation(len(self._images)))
@@ -90,7 +92,7 @@ class ShardStream:
             if not self._order:
                 self._refill()
             k = self._order.pop()
-            images.append(self._noisy(k) if self._depth is not None else self._images[k])
+            images.append(self._images[k] if self.depth_noise is None else self._noisy(k))
             labels.append(self._labels[k])
         return torch.from_numpy(np.stack(images)).float(), torch.from_numpy(np.stack(labels)).long()
 
