@@ -69,6 +69,12 @@ def run_one(s: BenchSet, predictor: str, out: Path, args) -> dict:
         cmd += ["--max-scenes", str(args.max_scenes)]
     if args.max_approach_deg is not None:  # an episode rule: every predictor alike
         cmd += ["--max-approach-deg", str(args.max_approach_deg)]
+    if args.check_executed_opening:
+        cmd += ["--check-executed-opening"]
+    if args.collision_clearance:
+        cmd += ["--collision-clearance", str(args.collision_clearance)]
+    if args.collision_voxel is not None:
+        cmd += ["--collision-voxel", str(args.collision_voxel)]
     if s.order:
         cmd += ["--order", s.order]
     if predictor == "model":
@@ -160,6 +166,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-approach-deg", type=float, default=None,
                     help="the episodes' approach-angle selection (simgrasp --max-approach-deg), for every "
                          "predictor (default: the score order)")
+    ap.add_argument("--check-executed-opening", action="store_true",
+                    help="simgrasp --check-executed-opening, for every predictor")
+    ap.add_argument("--collision-clearance", type=float, default=0.0,
+                    help="simgrasp --collision-clearance (m), for every predictor (default 0)")
+    ap.add_argument("--collision-voxel", type=float, default=None,
+                    help="simgrasp --collision-voxel (m), for every predictor (default: simgrasp's)")
     args = ap.parse_args(argv)
     sets = [BenchSet.parse(t) for t in args.set]
     predictors = [p for p in args.predictors.split(",") if p]
@@ -175,6 +187,9 @@ def main(argv: list[str] | None = None) -> int:
         "max_scenes": args.max_scenes,
         "seed": args.seed,
         "max_approach_deg": args.max_approach_deg,
+        "check_executed_opening": args.check_executed_opening,
+        "collision_clearance": args.collision_clearance,
+        "collision_voxel": args.collision_voxel,
         "sets": {s.name: f"{s.dataset}:{s.split}" + (f":{s.order}" if s.order else "") for s in sets},
     }
     args.out.mkdir(parents=True, exist_ok=True)

@@ -158,9 +158,11 @@ rounding of coordinates below 0.3 m is ~1e-16 m; the closest point here is 1.3e-
 that no rounding can move one across, on any CPU."""
 
 
-def brute_force(points: np.ndarray, grasps: GraspSet, voxel: float, approach: float):
+def brute_force(points: np.ndarray, grasps: GraspSet, voxel: float, approach: float, clearance: float = 0.0):
     """D.7 written out directly on every (grasp, point) pair, no cropping → (global IoU, inner ratio,
-    the smallest distance of any point to a plane of the boxes in any grasp's frame, m)."""
+    the smallest distance of any point to a plane of the boxes in any grasp's frame, m). ``clearance`` c
+    grows the counted boxes (slab ± c in z, fingertips + c in x, outer faces + c in y), not the volume."""
+    c = clearance
     g = GRASPNET_GRIPPER
     local = (
         np.einsum("mk,nkj->nmj", points, grasps.rotations)
@@ -168,19 +170,22 @@ def brute_force(points: np.ndarray, grasps: GraspSet, voxel: float, approach: fl
     )
     x, y, z = local[..., 0], local[..., 1], local[..., 2]
     d, w, h = grasps.depths[:, None], grasps.widths[:, None], grasps.heights[:, None]
-    height = (z > -h / 2) & (z < h / 2)
+    slab = (z > -h / 2) & (z < h / 2)
+    height = (z > -h / 2 - c) & (z < h / 2 + c)
     finger_x = (x > d - g.finger_length) & (x < d)
-    left = height & finger_x & (y > -(w / 2 + g.finger_width)) & (y < -w / 2)
-    right = height & finger_x & (y < w / 2 + g.finger_width) & (y > w / 2)
-    outer = (y > -(w / 2 + g.finger_width)) & (y < w / 2 + g.finger_width)
+    grown_x = (x > d - g.finger_length) & (x < d + c)
+    left = height & grown_x & (y > -(w / 2 + g.finger_width + c)) & (y < -w / 2)
+    right = height & grown_x & (y < w / 2 + g.finger_width + c) & (y > w / 2)
+    outer = (y > -(w / 2 + g.finger_width + c)) & (y < w / 2 + g.finger_width + c)
     x_bottom = d - g.finger_length
     bottom = height & outer & (x <= x_bottom) & (x > x_bottom - g.finger_width)
     shift = height & outer & (x <= x_bottom - g.finger_width) & (x > x_bottom - g.finger_width - approach)
     hits = (left | right | bottom | shift).sum(axis=1)
-    planes = [(x, [d, x_bottom, x_bottom - g.finger_width, x_bottom - g.finger_width - approach]),
-              (y, [w / 2, -w / 2, w / 2 + g.finger_width, -(w / 2 + g.finger_width)]), (z, [h / 2, -h / 2])]
-    margin = min(float(np.abs(c - p).min()) for c, ps in planes for p in ps)
-    inner = (height & finger_x & (y >= -w / 2) & (y <= w / 2)).sum(axis=1)
+    planes = [(x, [d, d + c, x_bottom, x_bottom - g.finger_width, x_bottom - g.finger_width - approach]),
+              (y, [w / 2, -w / 2, w / 2 + g.finger_width + c, -(w / 2 + g.finger_width + c)]),
+              (z, [h / 2, -h / 2, h / 2 + c, -h / 2 - c])]
+    margin = min(float(np.abs(v - p).min()) for v, ps in planes for p in ps)
+    inner = (slab & finger_x & (y >= -w / 2) & (y <= w / 2)).sum(axis=1)
     h, w = grasps.heights, grasps.widths
     volume = (
         2 * h * g.finger_length * g.finger_width
@@ -220,6 +225,50 @@ def test_matches_brute_force_on_random_scenes(monkeypatch, budget):
         threaded = detector.detect(grasps, collision_thresh=0.02, empty_thresh=0.05, workers=workers)
         np.testing.assert_array_equal(threaded.global_iou, result.global_iou)
         np.testing.assert_array_equal(threaded.empty, result.empty)
+
+
+@pytest.mark.parametrize("clearance", [0.0, 0.004])
+def test_clearance_matches_brute_force_and_only_adds_collisions(clearance):
+    rng = np.random.default_rng(5)
+    points = rng.uniform(-0.1, 0.1, (3000, 3))
+    n = 300
+    grasps = GraspSet(
+        scores=rng.uniform(size=n),
+        widths=rng.uniform(0.0, 0.1, n),
+        heights=np.full(n, 0.02),
+        depths=rng.choice([0.01, 0.02, 0.03, 0.04], n),
+        rotations=random_rotations(n, rng),
+        translations=rng.uniform(-0.12, 0.12, (n, 3)),
+        object_ids=np.full(n, -1),
+    )
+    detector = ModelFreeCollisionDetector(points, voxel_size=0.008)
+    result = detector.detect(grasps, collision_thresh=0.02, empty_thresh=0.05, clearance=clearance)
+    iou, inner_ratio, margin = brute_force(detector.points, grasps, 0.008, GRASPNET_GRIPPER.approach_dist,
+                                           clearance)
+    assert margin > TIE_MARGIN_M and np.abs(iou - 0.02).min() > TIE_MARGIN_M
+    np.testing.assert_allclose(result.global_iou, iou, rtol=1e-12)
+    np.testing.assert_array_equal(result.empty, inner_ratio < 0.05)
+    plain = detector.detect(grasps, collision_thresh=0.02, empty_thresh=0.05)
+    np.testing.assert_array_equal(result.empty, plain.empty)  # the space between the fingers: unchanged
+    assert (result.global_iou >= plain.global_iou).all()
+    if clearance:
+        assert result.collision.sum() > plain.collision.sum()
+    else:
+        np.testing.assert_array_equal(result.global_iou, plain.global_iou)
+
+
+def test_clearance_by_hand():
+    # the width-8 cm grasp at the origin: points 3 mm above the 2 cm slab, 3 mm past a fingertip (x = d +
+    # 3 mm), 3 mm outside a finger; each counts with a 5 mm clearance and not without
+    for point in ([0.0, 0.045, 0.013], [0.023, 0.045, 0.0], [0.0, 0.053, 0.0]):
+        x, y, z = point
+        cloud = np.array([point, [x, -y, z]])  # its mirror at the other finger: 2 voxels, over the 1 %
+        detector = ModelFreeCollisionDetector(cloud)
+        g = grasps_at([0, 0, 0], 0.08)
+        assert not detector.detect(g).collision[0], point
+        assert detector.detect(g, clearance=0.005).collision[0], point
+    with pytest.raises(InputError, match="clearance"):
+        ModelFreeCollisionDetector(BOX).detect(grasps_at([0, 0, 0], 0.08), clearance=-0.001)
 
 
 def test_scene_is_voxel_downsampled():

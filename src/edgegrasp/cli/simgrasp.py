@@ -15,6 +15,7 @@ from pathlib import Path
 
 from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
 from edgegrasp.cli.runtime_args import add_executor_arguments, executor_from_args
+from edgegrasp.grasp.collision import COLLISION_VOXEL_SIZE
 from edgegrasp.grasp.gripper import resolve_gripper
 from edgegrasp.sim.predictors import PREDICTOR_NAMES
 from edgegrasp.utils.outputs import check_output_dir
@@ -62,6 +63,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-approach-deg", type=float, default=None,
                    help="choose among the grasps within this angle of straight down while there are any "
                         "(gravity from the camera pose; default: the score order alone)")
+    p.add_argument("--check-executed-opening", action="store_true",
+                   help="the cloud check puts the fingers where the simulated gripper opens them (the width "
+                        "plus its open margin; default: at the predicted width, GSNet's check)")
+    p.add_argument("--collision-clearance", type=float, default=0.0, metavar="M",
+                   help="safety margin of the cloud check, m: fingers thicker, taller and longer by M "
+                        "(default 0)")
+    p.add_argument("--collision-voxel", type=float, default=COLLISION_VOXEL_SIZE, metavar="M",
+                   help=f"the cloud check's voxel, m (default {COLLISION_VOXEL_SIZE}, GSNet's)")
     p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
@@ -120,7 +129,10 @@ def run(args: argparse.Namespace) -> int:
     order = parse_order(args.order)
     scene_ids = _scene_ids(args)
     episode = EpisodeConfig(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts,
-                            max_approach_deg=args.max_approach_deg)
+                            max_approach_deg=args.max_approach_deg,
+                            check_executed_opening=args.check_executed_opening,
+                            collision_clearance=args.collision_clearance,
+                            collision_voxel_size=args.collision_voxel)
     predictor, info = _predictor(args, world.gripper)
     settings = RunSettings(
         dataset=args.dataset,

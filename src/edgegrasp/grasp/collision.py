@@ -10,7 +10,10 @@ gripper is a set of boxes in the gripper frame (x approach, y closing, z height)
     inside    x ∈ (d − L, d),                |y| ≤ w/2,             |z| < h/2   (between the fingers)
 
 ``global_iou`` = scene points in fingers ∪ bottom ∪ approach box, divided by the boxes' volume in
-voxels; a grasp collides when it exceeds ``collision_thresh``. A grasp is empty when the points
+voxels; a grasp collides when it exceeds ``collision_thresh``. A safety ``clearance`` c (``detect``)
+grows the boxes it counts points in — fingers, bottom and approach box c further out along y, the slab c
+taller on both sides of z, the fingertips c further along x — while the ratio's volume stays the
+gripper's own, so that c only ever adds collisions. A grasp is empty when the points
 between the fingers, divided by that volume in voxels, are fewer than ``empty_thresh``. Because the
 scene is voxelised, a ratio is "the fraction of the box's voxels that are occupied".
 """
@@ -94,6 +97,7 @@ class ModelFreeCollisionDetector:
         collision_thresh: float = COLLISION_THRESH,
         empty_thresh: float = EMPTY_THRESH,
         workers: int = 1,
+        clearance: float = 0.0,
     ) -> CollisionResult:
         """Check every grasp.
 
@@ -103,11 +107,13 @@ class ModelFreeCollisionDetector:
             collision_thresh: see :data:`COLLISION_THRESH`.
             empty_thresh: see :data:`EMPTY_THRESH`.
             workers: threads of the KD-tree queries (-1 = all cores); the result does not depend on it.
+            clearance: safety margin around the gripper's boxes, metres (module docstring; 0: GSNet's).
         Returns:
             CollisionResult with (N,) arrays.
         """
         a = self.gripper.approach_dist if approach_dist is None else float(approach_dist)
         for name, value in (
+            ("clearance", clearance),
             ("approach_dist", a),
             ("collision_thresh", collision_thresh),
             ("empty_thresh", empty_thresh),
@@ -117,12 +123,14 @@ class ModelFreeCollisionDetector:
         n = len(grasps)
         hits = np.zeros(n)  # points in fingers ∪ bottom ∪ approach box
         inner = np.zeros(n)  # points between the fingers
-        centres, radii = self._crop_spheres(grasps, a)
+        centres, radii = self._crop_spheres(grasps, a, clearance)
         counts = (self._tree.query_ball_point(centres, radii, return_length=True, workers=workers) if n
                   else np.zeros(0, int))
         for chunk in _chunks(np.asarray(counts), COLLISION_PAIR_BUDGET):
             g_local, idx = radius_pairs_unordered(self._tree, centres[chunk], radii[chunk])
-            g, in_parts, in_between, _y = self._classify(grasps, chunk[g_local], self.points[idx], a)
+            g, in_parts, in_between, _y = self._classify(
+                grasps, chunk[g_local], self.points[idx], a, clearance
+            )
             hits += np.bincount(g, weights=in_parts, minlength=n)
             inner += np.bincount(g, weights=in_between, minlength=n)
         part_volume, inner_volume = self._volumes_in_voxels(grasps, a)
@@ -155,21 +163,30 @@ class ModelFreeCollisionDetector:
         return extent
 
     # ------------------------------------------------------------------ geometry
-    def _crop_spheres(self, grasps: GraspSet, approach_dist: float) -> tuple[np.ndarray, np.ndarray]:
-        """Per grasp, the sphere around all its boxes: (N, 3) centres (metres, scene frame), (N,) radii."""
+    def _crop_spheres(
+        self, grasps: GraspSet, approach_dist: float, clearance: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per grasp, the sphere around all its boxes (grown by ``clearance``): (N, 3) centres (metres,
+        scene frame), (N,) radii."""
         g = self.gripper
-        x_hi = grasps.depths
+        x_hi = grasps.depths + clearance
         x_lo = grasps.depths - g.finger_length - g.finger_width - approach_dist
-        half_y = grasps.widths / 2 + g.finger_width
-        half_z = grasps.heights / 2
+        half_y = grasps.widths / 2 + g.finger_width + clearance
+        half_z = grasps.heights / 2 + clearance
         centres = grasps.translations + grasps.approaches * ((x_lo + x_hi) / 2)[:, None]
         radii = np.sqrt(((x_hi - x_lo) / 2) ** 2 + half_y**2 + half_z**2) + _CROP_MARGIN
         return centres, radii
 
     def _classify(
-        self, grasps: GraspSet, g: np.ndarray, points: np.ndarray, approach_dist: float
+        self,
+        grasps: GraspSet,
+        g: np.ndarray,
+        points: np.ndarray,
+        approach_dist: float,
+        clearance: float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Which (grasp ``g``, scene point) pairs lie in a gripper part, or between the fingers.
+        """Which (grasp ``g``, scene point) pairs lie in a gripper part (grown by ``clearance``, m), or
+        between the fingers.
 
         Args:
             g: (P,) grasp indices; points: (P, 3) scene points, metres, scene frame.
@@ -181,19 +198,21 @@ class ModelFreeCollisionDetector:
         spec = self.gripper
         diff = points - grasps.translations[g]  # (P, 3)
         # the 2 cm height slab is the tightest test: apply it first, then compute x, y for the rest
-        in_height = np.abs(np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 2])) < grasps.heights[g] / 2
-        g, diff = g[in_height], diff[in_height]
+        z = np.abs(np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 2]))
+        in_height = z < grasps.heights[g] / 2 + clearance
+        g, diff, z = g[in_height], diff[in_height], z[in_height]
         x = np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 0])  # along the approach axis
         y = np.abs(np.einsum("pk,pk->p", diff, grasps.rotations[g, :, 1]))  # along the closing axis
         d, half_w = grasps.depths[g], grasps.widths[g] / 2
-        along_fingers = (x > d - spec.finger_length) & (x < d)
-        within_outer = y < half_w + spec.finger_width
         bottom_front = d - spec.finger_length  # the bottom plate's face towards the fingertips
         approach_front = bottom_front - spec.finger_width
-        fingers = along_fingers & within_outer & (y > half_w)
+        within_outer = y < half_w + spec.finger_width + clearance
+        fingers = (x > bottom_front) & (x < d + clearance) & within_outer & (y > half_w)
         bottom = (x <= bottom_front) & (x > approach_front) & within_outer
         approach = (x <= approach_front) & (x > approach_front - approach_dist) & within_outer
-        return g, fingers | bottom | approach, along_fingers & (y <= half_w), y
+        # between the fingers: the gripper's own slab and length, whatever the clearance
+        between = (x > bottom_front) & (x < d) & (y <= half_w) & (z < grasps.heights[g] / 2)
+        return g, fingers | bottom | approach, between, y
 
     def _volumes_in_voxels(self, grasps: GraspSet, approach_dist: float) -> tuple[np.ndarray, np.ndarray]:
         """(N,) volumes in voxels: fingers + bottom + approach box, and the space between the fingers."""

@@ -17,18 +17,21 @@ objects (clutter) or targets (ordered). A predictor that returns no grasp costs 
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from edgegrasp.errors import InputError
-from edgegrasp.grasp.collision import COLLISION_THRESH, ModelFreeCollisionDetector
+from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.sim.gripper import GraspOutcome
 from edgegrasp.sim.predictors import Predictor
 from edgegrasp.sim.world import Observation, SimWorld
+
+MAX_CLEARANCE = 0.05
+"""Largest collision clearance and voxel the episode accepts, m (more is a unit mistake: mm for m)."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,13 @@ class EpisodeConfig:
             candidate within it remains (failure taxonomy, docs/simgrasp.md: 47 % of the grasps within
             15° of straight down lifted, 0 of 9 beyond 45°). None: the predictor's score order alone
             (the paper's and GSNet's selection).
+        check_executed_opening: the cloud check places the fingers where the simulated gripper opens them
+            (the grasp's width plus its ``open_margin``, capped at the largest opening) instead of at the
+            predicted width (GSNet's check, the default).
+        collision_clearance: safety margin of the cloud check, m (``ModelFreeCollisionDetector.detect``'s
+            ``clearance``: points this close outside the fingers, bottom and approach box count; 0: the
+            gripper's boxes as they are).
+        collision_voxel_size: the cloud check's down-sampling voxel, m (GSNet's 0.01).
     """
 
     extra_attempts: int = 2
@@ -63,8 +73,17 @@ class EpisodeConfig:
     repeat_translation: float = 0.01
     repeat_rotation_deg: float = 15.0
     max_approach_deg: float | None = None
+    check_executed_opening: bool = False
+    collision_clearance: float = 0.0
+    collision_voxel_size: float = COLLISION_VOXEL_SIZE
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.collision_clearance) and 0 <= self.collision_clearance <= MAX_CLEARANCE):
+            raise InputError(f"EpisodeConfig.collision_clearance must be in [0, {MAX_CLEARANCE}] m, got "
+                             f"{self.collision_clearance!r}")
+        if not (np.isfinite(self.collision_voxel_size) and 0 < self.collision_voxel_size <= MAX_CLEARANCE):
+            raise InputError(f"EpisodeConfig.collision_voxel_size must be in (0, {MAX_CLEARANCE}] m, got "
+                             f"{self.collision_voxel_size!r}")
         if self.max_approach_deg is not None and not 0 < self.max_approach_deg <= 180:
             raise InputError(f"EpisodeConfig.max_approach_deg must be in (0, 180] degrees or None, "
                              f"got {self.max_approach_deg!r}")
@@ -231,6 +250,15 @@ def approach_from_down_deg(grasps: GraspSet, camera_pose: np.ndarray) -> np.ndar
     return np.degrees(np.arccos(cos))
 
 
+def checked_widths(grasps: GraspSet, config: EpisodeConfig, gripper: GripperSpec,
+                   open_margin: float = 0.0) -> GraspSet:
+    """The grasps as the episode's cloud check tests them: with ``check_executed_opening``, opened as the
+    simulated gripper opens them (``min(max_width, w + open_margin)``); otherwise as predicted."""
+    if not config.check_executed_opening:
+        return grasps
+    return replace(grasps, widths=np.minimum(gripper.max_width, grasps.widths + open_margin))
+
+
 def choose_grasp(
     grasps: GraspSet,
     observation: Observation,
@@ -238,11 +266,12 @@ def choose_grasp(
     failed: GraspSet | None = None,
     exact_check=None,
     gripper: GripperSpec = GRASPNET_GRIPPER,
+    open_margin: float = 0.0,
 ) -> Choice:
     """The first of the predictor's best ``max_candidates`` grasps (not near an earlier ``failed`` one;
     within ``max_approach_deg`` of straight down where any is) that the observed cloud does not collide
-    with (under ``gripper``'s boxes: the simulated gripper's spec); the first one when all collide; None
-    when none.
+    with (under ``gripper``'s boxes: the simulated gripper's spec, opened ``open_margin`` wider than the
+    grasp when the config checks the executed opening); the first one when all collide; None when none.
 
     ``exact_check`` (``grasp -> bool``, the ground-truth oracle's privilege): the first candidate it
     passes instead, before the cloud test.
@@ -264,8 +293,9 @@ def choose_grasp(
     points = observation.scene_points()
     if len(points) == 0:
         return Choice(top[:1], n, False)
-    detector = ModelFreeCollisionDetector(points, gripper=gripper)
-    result = detector.detect(top, collision_thresh=config.collision_thresh)
+    detector = ModelFreeCollisionDetector(points, voxel_size=config.collision_voxel_size, gripper=gripper)
+    result = detector.detect(checked_widths(top, config, gripper, open_margin),
+                             collision_thresh=config.collision_thresh, clearance=config.collision_clearance)
     free = np.flatnonzero(~result.collision)
     if len(free) == 0:
         return Choice(top[:1], n, False)
@@ -314,7 +344,9 @@ class Episode:
         grasps = self.predictor.predict(observation, rng)
         failed = GraspSet.from_array(np.array(self.state.failed).reshape(-1, 17))
         exact = self.world.sweep_is_free if getattr(self.predictor, "privileged", False) else None
-        choice = choose_grasp(grasps, observation, self.config, failed, exact, self.world.config.gripper.spec)
+        sim_gripper = self.world.config.gripper
+        choice = choose_grasp(grasps, observation, self.config, failed, exact, sim_gripper.spec,
+                              sim_gripper.open_margin)
         t1 = time.perf_counter()
         geometry: dict = {}
         if choice.grasp is None:

@@ -17,6 +17,7 @@ import numpy as np
 
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError, InputError
+from edgegrasp.grasp.collision import COLLISION_VOXEL_SIZE
 from edgegrasp.runtime import Executor, Progress, run_items
 from edgegrasp.sim.episode import EpisodeConfig, EpisodeResult, image_path, run_episode
 from edgegrasp.sim.errors import MissingModelsError, TargetNotInSceneError
@@ -125,7 +126,8 @@ def check_dataset(dataset: GraspNetDataset, scene_ids: tuple[int, ...]) -> None:
         raise DatasetError(f"{dataset.layout.scenes_dir}: scene(s) {missing[:5]} not found")
 
 
-EPISODE_FIELDS_ADDED = {"max_approach_deg": None}
+EPISODE_FIELDS_ADDED = {"max_approach_deg": None, "check_executed_opening": False, "collision_clearance": 0.0,
+                        "collision_voxel_size": COLLISION_VOXEL_SIZE}
 """Episode settings added after runs were recorded, with the value those runs had (they resume as it)."""
 
 

@@ -1,0 +1,93 @@
+"""The episode's cloud check with the executed opening and a safety clearance (EpisodeConfig
+``check_executed_opening``, ``collision_clearance``, ``collision_voxel_size``): the boxes by hand, a point
+just outside the predicted fingers, old runs resuming without the settings."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pytest
+
+from edgegrasp.errors import InputError
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
+from edgegrasp.sim.episode import EpisodeConfig, checked_widths, choose_grasp
+from edgegrasp.sim.runner import SETTINGS_FILE, _check_settings
+
+OPEN_MARGIN = 0.01
+"""The simulated gripper's default extra opening, m (``SimGripperConfig.open_margin``)."""
+
+
+@dataclass
+class _Cloud:
+    """What ``choose_grasp`` reads of an observation: the camera pose and the observed points."""
+
+    points: np.ndarray
+    camera_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    def scene_points(self) -> np.ndarray:
+        return self.points
+
+
+def _two_grasps() -> GraspSet:
+    """Grasp 0 at the origin (identity rotation: approach x, closing y, height z), width 5 cm, depth 2 cm;
+    grasp 1 (lower score) half a metre away from everything."""
+    t = np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.5]])
+    return GraspSet(np.array([0.9, 0.5]), np.full(2, 0.05), np.full(2, 0.02), np.full(2, 0.02),
+                    np.tile(np.eye(3), (2, 1, 1)), t, np.full(2, -1, np.int64))
+
+
+def test_checked_widths_by_hand():
+    g = _two_grasps()
+    assert checked_widths(g, EpisodeConfig(), GRASPNET_GRIPPER, OPEN_MARGIN) is g  # GSNet's check
+    cfg = EpisodeConfig(check_executed_opening=True)
+    checked = checked_widths(g, cfg, GRASPNET_GRIPPER, OPEN_MARGIN)
+    np.testing.assert_allclose(checked.widths, [0.06, 0.06])
+    np.testing.assert_allclose(checked.translations, g.translations)  # the grasp does not move
+    np.testing.assert_allclose(checked.depths, g.depths)
+    wide = GraspSet.from_array(np.concatenate([g.to_array()[:, :1], np.full((2, 1), 0.097),
+                                               g.to_array()[:, 2:]], axis=1))
+    np.testing.assert_allclose(checked_widths(wide, cfg, GRASPNET_GRIPPER, OPEN_MARGIN).widths, 0.1)  # capped
+
+
+# two points 3 mm outside grasp 0's predicted finger (|y| = w/2 + F + 3 mm = 0.038), in two voxels
+# along it (x ∈ (d − L, d) = (−0.04, 0.02)): 2 of the gripper's ~108 voxels, over GSNet's 1 %
+NEAR_FINGER = np.array([[0.0, 0.038, 0.0], [-0.02, 0.038, 0.0]])
+
+
+@pytest.mark.parametrize(
+    ("config", "chosen"),
+    [
+        (EpisodeConfig(), 0.9),  # GSNet's check: the point lies outside the fingers
+        (EpisodeConfig(collision_voxel_size=0.005), 0.9),
+        (EpisodeConfig(check_executed_opening=True), 0.5),  # opened to 6 cm: finger y ∈ (0.030, 0.040)
+        (EpisodeConfig(collision_clearance=0.005), 0.5),  # points counted up to y = 0.040
+        (EpisodeConfig(collision_clearance=0.002), 0.9),  # y < 0.037: still clear
+    ],
+)
+def test_a_point_just_outside_the_fingers(config, chosen):
+    cloud = _Cloud(NEAR_FINGER)
+    choice = choose_grasp(_two_grasps(), cloud, config, gripper=GRASPNET_GRIPPER, open_margin=OPEN_MARGIN)
+    assert choice.grasp.scores[0] == chosen and choice.collision_free
+
+
+def test_bad_clearance_and_voxel_are_named():
+    for bad in (-0.001, 5.0, float("nan")):
+        with pytest.raises(InputError, match="collision_clearance"):
+            EpisodeConfig(collision_clearance=bad)
+    for bad in (0.0, 10.0):
+        with pytest.raises(InputError, match="collision_voxel_size"):
+            EpisodeConfig(collision_voxel_size=bad)
+
+
+def test_a_run_recorded_before_the_settings_resumes_and_another_value_is_refused(tmp_path):
+    new = ("check_executed_opening", "collision_clearance", "collision_voxel_size")
+    record = {"episode": asdict(EpisodeConfig()), "seed": 0}
+    old = {"episode": {k: v for k, v in record["episode"].items() if k not in new}, "seed": 0}
+    (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))
+    _check_settings(tmp_path, json.loads(json.dumps(record)))  # resumes
+    other = {"episode": asdict(EpisodeConfig(collision_clearance=0.005)), "seed": 0}
+    with pytest.raises(InputError, match="other settings"):
+        _check_settings(tmp_path, json.loads(json.dumps(other)))
