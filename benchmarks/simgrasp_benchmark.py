@@ -58,6 +58,22 @@ class BenchSet:
         return cls(name, Path(parts[0]), parts[1], parts[2] if len(parts) == 3 else None)
 
 
+def episode_flags(args) -> list[str]:
+    """simgrasp's episode rules that the benchmark was given: every predictor runs under the same ones."""
+    flags = []
+    if args.max_approach_deg is not None:
+        flags += ["--max-approach-deg", str(args.max_approach_deg)]
+    if args.check_executed_opening:
+        flags += ["--check-executed-opening"]
+    if args.collision_clearance:
+        flags += ["--collision-clearance", str(args.collision_clearance)]
+    if args.collision_voxel is not None:
+        flags += ["--collision-voxel", str(args.collision_voxel)]
+    if args.collision_fallback:
+        flags += ["--collision-fallback", args.collision_fallback]
+    return flags
+
+
 def run_one(s: BenchSet, predictor: str, out: Path, args) -> dict:
     """One simgrasp run (resumed when its folder holds one); its report.json summary."""
     cmd = [
@@ -67,14 +83,7 @@ def run_one(s: BenchSet, predictor: str, out: Path, args) -> dict:
     ]  # fmt: skip
     if args.max_scenes:
         cmd += ["--max-scenes", str(args.max_scenes)]
-    if args.max_approach_deg is not None:  # an episode rule: every predictor alike
-        cmd += ["--max-approach-deg", str(args.max_approach_deg)]
-    if args.check_executed_opening:
-        cmd += ["--check-executed-opening"]
-    if args.collision_clearance:
-        cmd += ["--collision-clearance", str(args.collision_clearance)]
-    if args.collision_voxel is not None:
-        cmd += ["--collision-voxel", str(args.collision_voxel)]
+    cmd += episode_flags(args)
     if s.order:
         cmd += ["--order", s.order]
     if predictor == "model":
@@ -172,6 +181,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="simgrasp --collision-clearance (m), for every predictor (default 0)")
     ap.add_argument("--collision-voxel", type=float, default=None,
                     help="simgrasp --collision-voxel (m), for every predictor (default: simgrasp's)")
+    ap.add_argument("--collision-fallback", default=None,
+                    help="simgrasp --collision-fallback, for every predictor (default: simgrasp's)")
     args = ap.parse_args(argv)
     sets = [BenchSet.parse(t) for t in args.set]
     predictors = [p for p in args.predictors.split(",") if p]
@@ -190,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
         "check_executed_opening": args.check_executed_opening,
         "collision_clearance": args.collision_clearance,
         "collision_voxel": args.collision_voxel,
+        "collision_fallback": args.collision_fallback,
         "sets": {s.name: f"{s.dataset}:{s.split}" + (f":{s.order}" if s.order else "") for s in sets},
     }
     args.out.mkdir(parents=True, exist_ok=True)

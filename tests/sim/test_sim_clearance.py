@@ -1,6 +1,7 @@
 """The episode's cloud check with the executed opening and a safety clearance (EpisodeConfig
-``check_executed_opening``, ``collision_clearance``, ``collision_voxel_size``): the boxes by hand, a point
-just outside the predicted fingers, old runs resuming without the settings."""
+``check_executed_opening``, ``collision_clearance``, ``collision_voxel_size``, ``collision_fallback``): the
+boxes by hand, points just outside the predicted fingers, the grasp taken when all collide, old runs
+resuming without the settings."""
 
 from __future__ import annotations
 
@@ -73,6 +74,21 @@ def test_a_point_just_outside_the_fingers(config, chosen):
     assert choice.grasp.scores[0] == chosen and choice.collision_free
 
 
+def test_when_every_candidate_collides_the_fallback_decides():
+    # inside grasp 0's finger (y ∈ (0.025, 0.035)): 4 voxels along it; inside grasp 1's: 2
+    finger0 = np.array([[x, 0.03, 0.0] for x in (-0.035, -0.02, -0.005, 0.01)])
+    finger1 = np.array([[0.5 + x, 0.53, 0.5] for x in (-0.02, 0.01)])
+    cloud = _Cloud(np.concatenate([finger0, finger1]))
+    grasps = _two_grasps()
+    first = choose_grasp(grasps, cloud, EpisodeConfig(), gripper=GRASPNET_GRIPPER)
+    least = choose_grasp(grasps, cloud, EpisodeConfig(collision_fallback="least_occupied"),
+                         gripper=GRASPNET_GRIPPER)
+    assert (first.grasp.scores[0], first.collision_free) == (0.9, False)  # the best-scoring one
+    assert (least.grasp.scores[0], least.collision_free) == (0.5, False)  # the one with fewer points
+    with pytest.raises(InputError, match="collision_fallback"):
+        EpisodeConfig(collision_fallback="random")
+
+
 def test_bad_clearance_and_voxel_are_named():
     for bad in (-0.001, 5.0, float("nan")):
         with pytest.raises(InputError, match="collision_clearance"):
@@ -83,7 +99,7 @@ def test_bad_clearance_and_voxel_are_named():
 
 
 def test_a_run_recorded_before_the_settings_resumes_and_another_value_is_refused(tmp_path):
-    new = ("check_executed_opening", "collision_clearance", "collision_voxel_size")
+    new = ("check_executed_opening", "collision_clearance", "collision_voxel_size", "collision_fallback")
     record = {"episode": asdict(EpisodeConfig()), "seed": 0}
     old = {"episode": {k: v for k, v in record["episode"].items() if k not in new}, "seed": 0}
     (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))

@@ -17,6 +17,7 @@ from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from
 from edgegrasp.cli.runtime_args import add_executor_arguments, executor_from_args
 from edgegrasp.grasp.collision import COLLISION_VOXEL_SIZE
 from edgegrasp.grasp.gripper import resolve_gripper
+from edgegrasp.sim.episode import COLLISION_FALLBACKS
 from edgegrasp.sim.predictors import PREDICTOR_NAMES
 from edgegrasp.utils.outputs import check_output_dir
 
@@ -71,6 +72,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "(default 0)")
     p.add_argument("--collision-voxel", type=float, default=COLLISION_VOXEL_SIZE, metavar="M",
                    help=f"the cloud check's voxel, m (default {COLLISION_VOXEL_SIZE}, GSNet's)")
+    p.add_argument("--collision-fallback", choices=COLLISION_FALLBACKS, default="first",
+                   help="the grasp executed when every candidate collides in the cloud check: the "
+                        "best-scoring one (first, the default) or the least occupied")
     p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
@@ -132,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
                             max_approach_deg=args.max_approach_deg,
                             check_executed_opening=args.check_executed_opening,
                             collision_clearance=args.collision_clearance,
-                            collision_voxel_size=args.collision_voxel)
+                            collision_voxel_size=args.collision_voxel,
+                            collision_fallback=args.collision_fallback)
     predictor, info = _predictor(args, world.gripper)
     settings = RunSettings(
         dataset=args.dataset,

@@ -30,6 +30,8 @@ from edgegrasp.sim.gripper import GraspOutcome
 from edgegrasp.sim.predictors import Predictor
 from edgegrasp.sim.world import Observation, SimWorld
 
+COLLISION_FALLBACKS = ("first", "least_occupied")
+"""What ``EpisodeConfig.collision_fallback`` may name."""
 MAX_CLEARANCE = 0.05
 """Largest collision clearance and voxel the episode accepts, m (more is a unit mistake: mm for m)."""
 
@@ -62,6 +64,9 @@ class EpisodeConfig:
             ``clearance``: points this close outside the fingers, bottom and approach box count; 0: the
             gripper's boxes as they are).
         collision_voxel_size: the cloud check's down-sampling voxel, m (GSNet's 0.01).
+        collision_fallback: the grasp executed when every candidate collides in the cloud check:
+            ``first`` (the best-scoring one) or ``least_occupied`` (the one whose gripper boxes hold the
+            fewest scene voxels, ``global_iou``; ties in score order).
     """
 
     extra_attempts: int = 2
@@ -76,8 +81,12 @@ class EpisodeConfig:
     check_executed_opening: bool = False
     collision_clearance: float = 0.0
     collision_voxel_size: float = COLLISION_VOXEL_SIZE
+    collision_fallback: str = "first"
 
     def __post_init__(self) -> None:
+        if self.collision_fallback not in COLLISION_FALLBACKS:
+            raise InputError(f"EpisodeConfig.collision_fallback must be one of {COLLISION_FALLBACKS}, got "
+                             f"{self.collision_fallback!r}")
         if not (np.isfinite(self.collision_clearance) and 0 <= self.collision_clearance <= MAX_CLEARANCE):
             raise InputError(f"EpisodeConfig.collision_clearance must be in [0, {MAX_CLEARANCE}] m, got "
                              f"{self.collision_clearance!r}")
@@ -271,7 +280,8 @@ def choose_grasp(
     """The first of the predictor's best ``max_candidates`` grasps (not near an earlier ``failed`` one;
     within ``max_approach_deg`` of straight down where any is) that the observed cloud does not collide
     with (under ``gripper``'s boxes: the simulated gripper's spec, opened ``open_margin`` wider than the
-    grasp when the config checks the executed opening); the first one when all collide; None when none.
+    grasp when the config checks the executed opening); when all collide, the config's
+    ``collision_fallback`` (the first one, or the least occupied); None when none.
 
     ``exact_check`` (``grasp -> bool``, the ground-truth oracle's privilege): the first candidate it
     passes instead, before the cloud test.
@@ -298,7 +308,8 @@ def choose_grasp(
                              collision_thresh=config.collision_thresh, clearance=config.collision_clearance)
     free = np.flatnonzero(~result.collision)
     if len(free) == 0:
-        return Choice(top[:1], n, False)
+        k = int(np.argmin(result.global_iou)) if config.collision_fallback == "least_occupied" else 0
+        return Choice(top[k : k + 1], n, False)
     return Choice(top[int(free[0]) : int(free[0]) + 1], n, True)
 
 
