@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from edgegrasp.sim.failures import GEOMETRY_FIELDS, failure_markdown, failure_table, grasp_geometry
+from edgegrasp.sim.failures import (
+    GEOMETRY_FIELDS,
+    failure_markdown,
+    failure_table,
+    grasp_geometry,
+    outcomes_by_object,
+    outcomes_markdown,
+)
 
 DOWN = np.stack([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]], axis=1)
 """Top-down grasp (columns: approach −z, closing +x, height −y)."""
@@ -68,3 +75,20 @@ def test_failure_table_pools_per_outcome():
     lines = failure_markdown(table)
     assert lines[2].startswith("| success | 2 | 2.0 [1.5, 2.5]")  # cm, successes first
     assert any(line.startswith("| no_grasp | 1 | –") for line in lines)
+
+
+def test_outcomes_by_object_counts_per_nearest_object():
+    def attempt(reason, obj, name=None):
+        geometry = {"object_id": obj} | ({"object_name": name} if name else {})
+        return SimpleNamespace(reason=reason, geometry=geometry)
+
+    attempts = [attempt("success", 65, "toy_prism"), attempt("slipped", 65, "toy_prism"),
+                attempt("slipped", 65, "toy_prism"), attempt("collided", 7),  # a report from before names
+                SimpleNamespace(reason="no_grasp", geometry={})]
+    table = outcomes_by_object(attempts)
+    assert table == {"7 object_007": {"collided": 1}, "65 toy_prism": {"success": 1, "slipped": 2}}
+    lines = outcomes_markdown(table)
+    assert lines[0] == "| object | attempts | SR | success | collided | slipped |"
+    assert lines[2] == "| 7 object_007 | 1 | 0 % | 0 | 1 | 0 |"
+    assert lines[3] == "| 65 toy_prism | 3 | 33 % | 1 | 0 | 2 |"
+    assert outcomes_markdown({}) == []

@@ -8,7 +8,8 @@ and opening, each with a margin, projected on the closing axis) against the open
 approach's angle from straight down, the depth, the centre's height above the table and the score
 rank among the frame's grasps.
 :func:`failure_table` pools them per outcome, so a run's report says *how* its failures differ from
-its successes (and a model's from the oracle's).
+its successes (and a model's from the oracle's); :func:`outcomes_by_object` counts the outcomes per
+nearest object, so it also says *on what* they fail.
 """
 
 from __future__ import annotations
@@ -132,6 +133,32 @@ def failure_table(attempts) -> dict[str, dict]:
             )
         out[reason] = row
     return out
+
+
+def outcomes_by_object(attempts) -> dict[str, dict[str, int]]:
+    """Per object nearest the executed grasp (``"<id> <name>"``, by id; attempts without a measured grasp
+    left out): how many attempts ended in each outcome."""
+    counts: dict[tuple[int, str], dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for a in attempts:
+        g = a.geometry or {}
+        if "object_id" in g:
+            key = (int(g["object_id"]), str(g.get("object_name") or f"object_{int(g['object_id']):03d}"))
+            counts[key][a.reason] += 1
+    return {f"{i} {name}": dict(counts[(i, name)]) for i, name in sorted(counts)}
+
+
+def outcomes_markdown(table: dict[str, dict[str, int]]) -> list[str]:
+    """:func:`outcomes_by_object` as markdown lines: one row per object, its attempts and SR, then every
+    outcome that occurs in the table."""
+    if not table:
+        return []
+    reasons = sorted({r for row in table.values() for r in row}, key=lambda r: (r != "success", r))
+    lines = ["| object | attempts | SR | " + " | ".join(reasons) + " |", "|---" * (3 + len(reasons)) + "|"]
+    for name, row in table.items():
+        n = sum(row.values())
+        cells = " | ".join(str(row.get(r, 0)) for r in reasons)
+        lines.append(f"| {name} | {n} | {100 * row.get('success', 0) / n:.0f} % | {cells} |")
+    return lines
 
 
 TABLE_COLUMNS = (

@@ -17,7 +17,7 @@ from PIL import Image, ImageDraw
 
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.sim.episode import Choice, EpisodeResult
-from edgegrasp.sim.failures import failure_markdown, failure_table
+from edgegrasp.sim.failures import failure_markdown, failure_table, outcomes_by_object, outcomes_markdown
 from edgegrasp.sim.gripper import FAILURE_REASONS, GraspOutcome
 from edgegrasp.sim.world import Observation
 from edgegrasp.utils.atomic import write_text_atomic
@@ -100,6 +100,7 @@ def summary(results: list[EpisodeResult]) -> dict:
         "failures": {k: int(reasons.get(k, 0)) for k in FAILURE_REASONS},
         "left_table": int(sum(len(r.left_table) for r in results)),
         "failure_geometry": failure_table([a for r in results for a in r.attempts]),
+        "outcomes_by_object": outcomes_by_object([a for r in results for a in r.attempts]),
         "mean_wall_s": float(np.mean([r.wall_s for r in results])),
     }
 
@@ -153,6 +154,9 @@ def markdown(results: list[EpisodeResult], header: dict) -> str:
                 *geometry,
                 "",
             ]
+        by_object = outcomes_markdown(s["outcomes_by_object"])
+        if by_object:
+            lines += ["Outcomes by the object nearest each executed grasp:", "", *by_object, ""]
         lines += [
             "SR = successful attempts / attempts; CR = successful attempts / objects (targets in "
             "ordered grasping), as in the paper. Average = mean over scenes (the paper's row); "

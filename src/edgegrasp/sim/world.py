@@ -364,7 +364,8 @@ class SimWorld(PybulletSession):
     def grasp_geometry(self, grasp: GraspSet, score_rank: int) -> dict:
         """The first grasp (camera frame) against the objects as they stand now
         (:func:`edgegrasp.sim.failures.grasp_geometry`: nearest object, centre–COM offsets, extent between
-        the fingers, approach from straight down, depth, height, ``score_rank``)."""
+        the fingers, approach from straight down, depth, height, ``score_rank``; and the nearest object's
+        ``object_name``)."""
         from edgegrasp.sim.failures import grasp_geometry, surface_samples
 
         g = self._sim_grasp(grasp)
@@ -375,7 +376,10 @@ class SimWorld(PybulletSession):
             pose = self.pose(obj_id)
             world = self._surface[obj_id] @ pose[:3, :3].T + pose[:3, 3]
             objects[obj_id] = (world, pose[:3, :3] @ self._com[obj_id] + pose[:3, 3])
-        return grasp_geometry(g.rotation, g.translation, g.width, g.depth, objects, score_rank)
+        geometry = grasp_geometry(g.rotation, g.translation, g.width, g.depth, objects, score_rank)
+        if geometry:
+            geometry["object_name"] = self.spec.names.get(geometry["object_id"], "")
+        return geometry
 
     def sweep_is_free(self, grasp: GraspSet) -> bool:
         """Whether the first grasp (camera frame) passes the gripper's exact kinematic sweep now (the
