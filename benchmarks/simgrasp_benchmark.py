@@ -71,6 +71,8 @@ def episode_flags(args) -> list[str]:
         flags += ["--collision-voxel", str(args.collision_voxel)]
     if args.collision_fallback:
         flags += ["--collision-fallback", args.collision_fallback]
+    if args.max_contact_angle_deg is not None:
+        flags += ["--max-contact-angle-deg", str(args.max_contact_angle_deg)]
     return flags
 
 
@@ -183,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="simgrasp --collision-voxel (m), for every predictor (default: simgrasp's)")
     ap.add_argument("--collision-fallback", default=None,
                     help="simgrasp --collision-fallback, for every predictor (default: simgrasp's)")
+    ap.add_argument("--max-contact-angle-deg", type=float, default=None,
+                    help="simgrasp --max-contact-angle-deg, for every predictor (default: off)")
     args = ap.parse_args(argv)
     sets = [BenchSet.parse(t) for t in args.set]
     predictors = [p for p in args.predictors.split(",") if p]
@@ -202,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         "collision_clearance": args.collision_clearance,
         "collision_voxel": args.collision_voxel,
         "collision_fallback": args.collision_fallback,
+        "max_contact_angle_deg": args.max_contact_angle_deg,
         "sets": {s.name: f"{s.dataset}:{s.split}" + (f":{s.order}" if s.order else "") for s in sets},
     }
     args.out.mkdir(parents=True, exist_ok=True)

@@ -75,6 +75,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--collision-fallback", choices=COLLISION_FALLBACKS, default="first",
                    help="the grasp executed when every candidate collides in the cloud check: the "
                         "best-scoring one (first, the default) or the least occupied")
+    p.add_argument("--max-contact-angle-deg", type=float, default=None, metavar="A",
+                   help="choose among the grasps whose observed contacts lie within A of square to the "
+                        "closing axis while there are any (grasp.contacts; default: off)")
     p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
@@ -137,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
                             check_executed_opening=args.check_executed_opening,
                             collision_clearance=args.collision_clearance,
                             collision_voxel_size=args.collision_voxel,
-                            collision_fallback=args.collision_fallback)
+                            collision_fallback=args.collision_fallback,
+                            max_contact_angle_deg=args.max_contact_angle_deg)
     predictor, info = _predictor(args, world.gripper)
     settings = RunSettings(
         dataset=args.dataset,

@@ -24,6 +24,7 @@ import numpy as np
 
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
+from edgegrasp.grasp.contacts import ObservedContacts
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.sim.gripper import GraspOutcome
@@ -64,6 +65,10 @@ class EpisodeConfig:
             ``clearance``: points this close outside the fingers, bottom and approach box count; 0: the
             gripper's boxes as they are).
         collision_voxel_size: the cloud check's down-sampling voxel, m (GSNet's 0.01).
+        max_contact_angle_deg: grasp selection by the observed contacts (``grasp.contacts``): candidates
+            whose larger observed contact angle (between the outward surface normal where a finger lands
+            and the closing axis) exceeds this are passed over while any candidate within it remains;
+            None: off.
         collision_fallback: the grasp executed when every candidate collides in the cloud check:
             ``first`` (the best-scoring one) or ``least_occupied`` (the one whose gripper boxes hold the
             fewest scene voxels, ``global_iou``; ties in score order).
@@ -82,8 +87,12 @@ class EpisodeConfig:
     collision_clearance: float = 0.0
     collision_voxel_size: float = COLLISION_VOXEL_SIZE
     collision_fallback: str = "first"
+    max_contact_angle_deg: float | None = None
 
     def __post_init__(self) -> None:
+        if self.max_contact_angle_deg is not None and not 0 < self.max_contact_angle_deg <= 180:
+            raise InputError(f"EpisodeConfig.max_contact_angle_deg must be in (0, 180] degrees or None, "
+                             f"got {self.max_contact_angle_deg!r}")
         if self.collision_fallback not in COLLISION_FALLBACKS:
             raise InputError(f"EpisodeConfig.collision_fallback must be one of {COLLISION_FALLBACKS}, got "
                              f"{self.collision_fallback!r}")
@@ -268,6 +277,33 @@ def checked_widths(grasps: GraspSet, config: EpisodeConfig, gripper: GripperSpec
     return replace(grasps, widths=np.minimum(gripper.max_width, grasps.widths + open_margin))
 
 
+def prefer(grasps: GraspSet, keep: np.ndarray) -> GraspSet:
+    """``grasps[keep]`` where any is kept, else all of them (a selection rule never leaves nothing)."""
+    return grasps[keep] if keep.any() else grasps
+
+
+def candidates(
+    grasps: GraspSet,
+    observation: Observation,
+    config: EpisodeConfig,
+    failed: GraspSet | None = None,
+    gripper: GripperSpec = GRASPNET_GRIPPER,
+) -> GraspSet:
+    """The grasps the cloud check examines, best first: not near an earlier ``failed`` one, within
+    ``max_approach_deg`` of straight down where any is, the best ``max_candidates``, and of those the
+    ones whose observed contacts lie within ``max_contact_angle_deg`` where any do."""
+    if failed is not None and len(grasps):
+        grasps = grasps[~near_failed(grasps, failed, config)]
+    if config.max_approach_deg is not None and len(grasps):
+        down = approach_from_down_deg(grasps, observation.camera_pose)
+        grasps = prefer(grasps, down <= config.max_approach_deg)
+    top = grasps[: config.max_candidates]
+    if config.max_contact_angle_deg is not None and len(top):
+        worst = np.nanmax(np.nan_to_num(contact_angles(top, observation, gripper), nan=0.0), axis=1)
+        top = prefer(top, worst <= config.max_contact_angle_deg)
+    return top
+
+
 def choose_grasp(
     grasps: GraspSet,
     observation: Observation,
@@ -287,15 +323,9 @@ def choose_grasp(
     passes instead, before the cloud test.
     """
     n = len(grasps)
-    if failed is not None and n:
-        grasps = grasps[~near_failed(grasps, failed, config)]
-    if config.max_approach_deg is not None and len(grasps):
-        within = approach_from_down_deg(grasps, observation.camera_pose) <= config.max_approach_deg
-        if within.any():
-            grasps = grasps[within]
-    if len(grasps) == 0:
+    top = candidates(grasps, observation, config, failed, gripper)
+    if len(top) == 0:
         return Choice(None, n, False)
-    top = grasps[: config.max_candidates]
     if exact_check is not None:
         for k in range(len(top)):
             if exact_check(top[k : k + 1]):
@@ -311,6 +341,22 @@ def choose_grasp(
         k = int(np.argmin(result.global_iou)) if config.collision_fallback == "least_occupied" else 0
         return Choice(top[k : k + 1], n, False)
     return Choice(top[int(free[0]) : int(free[0]) + 1], n, True)
+
+
+def observed_contact_fields(angles: np.ndarray) -> dict:
+    """A grasp's (1, 2) observed contact angles as the attempt's geometry fields: the smaller and the larger
+    of its observed sides, degrees (None where neither / only one side was observed)."""
+    seen = np.sort(angles[0][np.isfinite(angles[0])])
+    return {
+        "contact_angle_min_deg": float(seen[0]) if len(seen) else None,
+        "contact_angle_max_deg": float(seen[-1]) if len(seen) == 2 else None,
+    }
+
+
+def contact_angles(grasps: GraspSet, observation: Observation, gripper: GripperSpec) -> np.ndarray:
+    """(N, 2) degrees: each grasp's observed contact angle on its +y and −y side (``grasp.contacts``; NaN
+    where the cloud shows nothing on a side)."""
+    return ObservedContacts(observation.scene_points(), gripper=gripper).angles(grasps)
 
 
 @dataclass
@@ -365,6 +411,8 @@ class Episode:
         else:
             rank = int(np.sum(grasps.scores > float(choice.grasp.scores[0]))) if len(grasps) else 0
             geometry = self.world.grasp_geometry(choice.grasp, rank)  # before the grasp moves anything
+            angles = contact_angles(choice.grasp, observation, sim_gripper.spec)
+            geometry.update(observed_contact_fields(angles))
             outcome, gone = self.world.execute(choice.grasp, target)
         t2 = time.perf_counter()
         image = self.on_attempt(index, observation, choice, outcome) if self.on_attempt else ""

@@ -39,6 +39,8 @@ GEOMETRY_FIELDS = (
     "width_minus_extent_m",
     "approach_from_down_deg",
     "depth_m",
+    "contact_angle_min_deg",
+    "contact_angle_max_deg",
     "centre_height_m",
     "score_rank",
 )

@@ -1,0 +1,99 @@
+"""Where the fingers would touch the observed surface, and how squarely (what a robot knows: one cloud).
+
+A parallel-jaw grasp holds by friction at two contacts; where the surface normal at a contact leans away
+from the closing axis, squeezing wedges the object out of the grasp instead of pinching it (the
+friction-cone test of the labels, ``labels/antipodal.py``, on the object's mesh). On a single view only
+the visible surface is known, so this measures it there: for each grasp, the observed points between the
+fingers (the gripper's height slab, the finger length, ``|y| ≤ w/2``) are split by side of the closing
+axis; on each side the points within :data:`CONTACT_BAND` of the outermost one are where that finger
+lands first, and the side's angle is the smallest angle between their outward normals and the direction
+towards that finger (0° = a face square to the closing axis; NaN = nothing observed on that side).
+
+Normals: principal axes of each point's :data:`NORMAL_NEIGHBOURS` nearest neighbours in the
+voxel-down-sampled cloud, turned towards the camera (the cloud's origin), as PCL and Open3D estimate them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from edgegrasp.errors import InputError
+from edgegrasp.geometry.downsample import voxel_downsample
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+
+CONTACT_VOXEL_SIZE = 0.004
+"""Down-sampling voxel of the cloud whose contacts are measured, m (a few points per finger pad)."""
+NORMAL_NEIGHBOURS = 12
+"""Neighbours of the PCA normal (about a 1 cm patch at the contact voxel)."""
+CONTACT_BAND = 0.004
+"""Points within this of a side's outermost point between the fingers are its contact candidates, m."""
+
+
+def estimate_normals(points: np.ndarray, neighbours: int = NORMAL_NEIGHBOURS) -> np.ndarray:
+    """(M, 3) unit normals of (M, 3) camera-frame points (m): the smallest principal axis of each point's
+    ``neighbours`` nearest points, turned towards the camera at the origin; (0, 0, 0) where M ≤ 2."""
+    p = np.asarray(points, np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(f"estimate_normals: expected (M, 3) points, got {p.shape}")
+    if len(p) < 3:
+        return np.zeros_like(p)
+    k = min(neighbours, len(p))
+    _, idx = cKDTree(p).query(p, k=k)
+    patch = p[idx] - p[idx].mean(axis=1, keepdims=True)  # (M, k, 3)
+    _, vectors = np.linalg.eigh(np.einsum("mki,mkj->mij", patch, patch))
+    normals = vectors[:, :, 0]  # eigenvalues ascending: the smallest axis
+    flip = np.einsum("mi,mi->m", normals, p) > 0  # pointing away from the camera
+    normals[flip] *= -1
+    return normals
+
+
+class ObservedContacts:
+    """The observed cloud, down-sampled, with its normals, ready to measure grasps against.
+
+    Args:
+        scene_points: (M, 3) camera-frame points, m (the grasps' frame).
+        voxel_size: down-sampling voxel, m.
+        gripper: finger length of the gripper (the span of the fingers along the approach).
+    """
+
+    def __init__(self, scene_points: np.ndarray, voxel_size: float = CONTACT_VOXEL_SIZE,
+                 gripper: GripperSpec = GRASPNET_GRIPPER) -> None:
+        p = np.asarray(scene_points, np.float64)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise InputError(f"ObservedContacts: expected (M, 3) scene points, got {p.shape}")
+        if not np.isfinite(p).all():
+            raise InputError("ObservedContacts: scene points contain NaN or inf")
+        self.points = voxel_downsample(p, voxel_size) if len(p) else p
+        self.normals = estimate_normals(self.points)
+        self.gripper = gripper
+        self._tree = cKDTree(self.points) if len(self.points) else None
+
+    def angles(self, grasps: GraspSet, band: float = CONTACT_BAND) -> np.ndarray:
+        """(N, 2) degrees: per grasp, the contact angle on its +y and on its −y side (module docstring);
+        NaN where no observed point lies between the fingers on that side."""
+        out = np.full((len(grasps), 2), np.nan)
+        if self._tree is None or len(grasps) == 0:
+            return out
+        length = self.gripper.finger_length
+        centres = grasps.translations + grasps.approaches * (grasps.depths - length / 2)[:, None]
+        radii = np.sqrt((length / 2) ** 2 + (grasps.widths / 2) ** 2 + (grasps.heights / 2) ** 2) + 1e-6
+        for i, near in enumerate(self._tree.query_ball_point(centres, radii)):
+            if not near:
+                continue
+            near = np.asarray(near)
+            local = (self.points[near] - grasps.translations[i]) @ grasps.rotations[i]  # (K, 3) x, y, z
+            x, y, z = local.T
+            inside = ((x > grasps.depths[i] - length) & (x < grasps.depths[i])
+                      & (np.abs(y) <= grasps.widths[i] / 2) & (np.abs(z) < grasps.heights[i] / 2))
+            normal_y = self.normals[near] @ grasps.rotations[i][:, 1]  # (K,) along the closing axis
+            for column, side in enumerate((1.0, -1.0)):
+                on_side = inside & (side * y > 0)
+                if not on_side.any():
+                    continue
+                reach = side * y[on_side]
+                contact = reach >= reach.max() - band
+                cos = np.clip(side * normal_y[on_side][contact], -1.0, 1.0)
+                out[i, column] = float(np.degrees(np.arccos(cos.max())))
+        return out
