@@ -76,7 +76,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="the grasp executed when every candidate collides in the cloud check: the "
                         "best-scoring one (first, the default) or the least occupied")
     p.add_argument("--max-contact-angle-deg", type=float, default=None, metavar="A",
-                   help="choose among the grasps whose observed contacts lie within A of square to the "
+                   help="choose among the grasps with an observed contact within A of square to the "
                         "closing axis while there are any (grasp.contacts; default: off)")
     p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

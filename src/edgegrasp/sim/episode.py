@@ -66,9 +66,11 @@ class EpisodeConfig:
             gripper's boxes as they are).
         collision_voxel_size: the cloud check's down-sampling voxel, m (GSNet's 0.01).
         max_contact_angle_deg: grasp selection by the observed contacts (``grasp.contacts``): candidates
-            whose larger observed contact angle (between the outward surface normal where a finger lands
-            and the closing axis) exceeds this are passed over while any candidate within it remains;
-            None: off.
+            whose squarer observed side (the smaller angle between the outward surface normal where a
+            finger lands and the closing axis) lies beyond this are passed over while any candidate
+            within it remains; None: off. (The other side is mostly hidden from one view: its outermost
+            visible points lie on the object's top, and its angle did not separate slips from successes
+            on the tuning scenes, docs/simgrasp.md.)
         collision_fallback: the grasp executed when every candidate collides in the cloud check:
             ``first`` (the best-scoring one) or ``least_occupied`` (the one whose gripper boxes hold the
             fewest scene voxels, ``global_iou``; ties in score order).
@@ -291,7 +293,8 @@ def candidates(
 ) -> GraspSet:
     """The grasps the cloud check examines, best first: not near an earlier ``failed`` one, within
     ``max_approach_deg`` of straight down where any is, the best ``max_candidates``, and of those the
-    ones whose observed contacts lie within ``max_contact_angle_deg`` where any do."""
+    ones with an observed contact within ``max_contact_angle_deg`` of square where any have (a grasp
+    whose contacts the cloud does not show is kept)."""
     if failed is not None and len(grasps):
         grasps = grasps[~near_failed(grasps, failed, config)]
     if config.max_approach_deg is not None and len(grasps):
@@ -299,8 +302,9 @@ def candidates(
         grasps = prefer(grasps, down <= config.max_approach_deg)
     top = grasps[: config.max_candidates]
     if config.max_contact_angle_deg is not None and len(top):
-        worst = np.nanmax(np.nan_to_num(contact_angles(top, observation, gripper), nan=0.0), axis=1)
-        top = prefer(top, worst <= config.max_contact_angle_deg)
+        angles = contact_angles(top, observation, gripper)
+        best = np.fmin(angles[:, 0], angles[:, 1])  # the squarer observed side; NaN: nothing observed
+        top = prefer(top, ~(best > config.max_contact_angle_deg))
     return top
 
 
