@@ -35,14 +35,15 @@ def _sphere_and_two_grasps():
     return _Cloud(points), g
 
 
-def test_square_contacts_are_preferred_while_any_remain():
+def test_square_contacts_come_first():
     cloud, g = _sphere_and_two_grasps()
     assert candidates(g, cloud, EpisodeConfig()).scores.tolist() == [0.9, 0.5]  # off: score order
-    assert candidates(g, cloud, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.5]
+    # the square grasp first, then the other (the cloud check takes the first free one)
+    assert candidates(g, cloud, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.5, 0.9]
     assert candidates(g, cloud, EpisodeConfig(max_contact_angle_deg=2)).scores.tolist() == [0.9, 0.5]  # none
     # the squarer side decides: only grasp 1's −x half of the sphere observed still keeps grasp 1 alone
     half = _Cloud(cloud.points[cloud.points[:, 0] < 0])
-    assert candidates(g, half, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.5]
+    assert candidates(g, half, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.5, 0.9]
     far = _Cloud(cloud.points + 5.0)  # contacts not observed at all: the grasps are kept
     assert candidates(g, far, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.9, 0.5]
     with pytest.raises(InputError, match="max_contact_angle_deg"):

@@ -76,8 +76,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="the grasp executed when every candidate collides in the cloud check: the "
                         "best-scoring one (first, the default) or the least occupied")
     p.add_argument("--max-contact-angle-deg", type=float, default=None, metavar="A",
-                   help="choose among the grasps with an observed contact within A of square to the "
-                        "closing axis while there are any (grasp.contacts; default: off)")
+                   help="examine the grasps with an observed contact within A of square to the closing "
+                        "axis first, the others after them (grasp.contacts; default: off)")
     p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")

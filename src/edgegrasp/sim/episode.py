@@ -67,10 +67,11 @@ class EpisodeConfig:
         collision_voxel_size: the cloud check's down-sampling voxel, m (GSNet's 0.01).
         max_contact_angle_deg: grasp selection by the observed contacts (``grasp.contacts``): candidates
             whose squarer observed side (the smaller angle between the outward surface normal where a
-            finger lands and the closing axis) lies beyond this are passed over while any candidate
-            within it remains; None: off. (The other side is mostly hidden from one view: its outermost
-            visible points lie on the object's top, and its angle did not separate slips from successes
-            on the tuning scenes, docs/simgrasp.md.)
+            finger lands and the closing axis) lies beyond this are examined after those within it (a
+            collision-free one of them is taken only when no square candidate is free); None: off.
+            (The other side is mostly hidden from one view: its outermost visible points lie on the
+            object's top, and its angle did not separate slips from successes on the tuning scenes,
+            docs/simgrasp.md.)
         collision_fallback: the grasp executed when every candidate collides in the cloud check:
             ``first`` (the best-scoring one) or ``least_occupied`` (the one whose gripper boxes hold the
             fewest scene voxels, ``global_iou``; ties in score order).
@@ -292,9 +293,10 @@ def candidates(
     gripper: GripperSpec = GRASPNET_GRIPPER,
 ) -> GraspSet:
     """The grasps the cloud check examines, best first: not near an earlier ``failed`` one, within
-    ``max_approach_deg`` of straight down where any is, the best ``max_candidates``, and of those the
-    ones with an observed contact within ``max_contact_angle_deg`` of square where any have (a grasp
-    whose contacts the cloud does not show is kept)."""
+    ``max_approach_deg`` of straight down where any is, the best ``max_candidates``; with
+    ``max_contact_angle_deg``, those with an observed contact within it of square come first (a grasp
+    whose contacts the cloud does not show counts as square), so that the cloud check takes a free square
+    grasp where there is one, else a free one."""
     if failed is not None and len(grasps):
         grasps = grasps[~near_failed(grasps, failed, config)]
     if config.max_approach_deg is not None and len(grasps):
@@ -304,7 +306,8 @@ def candidates(
     if config.max_contact_angle_deg is not None and len(top):
         angles = contact_angles(top, observation, gripper)
         best = np.fmin(angles[:, 0], angles[:, 1])  # the squarer observed side; NaN: nothing observed
-        top = prefer(top, ~(best > config.max_contact_angle_deg))
+        square = ~(best > config.max_contact_angle_deg)
+        top = top[np.argsort(~square, kind="stable")]  # square ones first, each group in score order
     return top
 
 
