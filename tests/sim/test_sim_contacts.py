@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from edgegrasp.errors import InputError
+from edgegrasp.grasp.contacts import ContactMeasure
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.sim.episode import EpisodeConfig, candidates, observed_contact_fields
 
@@ -51,9 +52,23 @@ def test_square_contacts_come_first():
 
 
 def test_contact_fields_of_an_attempt():
-    assert observed_contact_fields(np.array([[20.0, 10.0]])) == {"contact_angle_min_deg": 10.0,
-                                                                 "contact_angle_max_deg": 20.0}
-    assert observed_contact_fields(np.array([[np.nan, 10.0]])) == {"contact_angle_min_deg": 10.0,
-                                                                   "contact_angle_max_deg": None}
-    assert observed_contact_fields(np.array([[np.nan, np.nan]])) == {"contact_angle_min_deg": None,
-                                                                     "contact_angle_max_deg": None}
+    def fields(a, b, clusters=1):
+        return observed_contact_fields(ContactMeasure(np.array([[a, b]]), np.array([clusters])))
+
+    assert fields(20.0, 10.0) == {"contact_angle_min_deg": 10.0, "contact_angle_max_deg": 20.0,
+                                  "clusters_between_fingers": 1}
+    assert fields(np.nan, 10.0, 2) == {"contact_angle_min_deg": 10.0, "contact_angle_max_deg": None,
+                                       "clusters_between_fingers": 2}
+    assert fields(np.nan, np.nan, 0) == {"contact_angle_min_deg": None, "contact_angle_max_deg": None,
+                                         "clusters_between_fingers": 0}
+
+
+def test_a_grasp_closing_on_two_objects_is_not_square():
+    cloud, g = _sphere_and_two_grasps()
+    g = GraspSet(g.scores, np.full(2, 0.1), g.heights, g.depths, g.rotations, g.translations, g.object_ids)
+    assert candidates(g, cloud, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.5, 0.9]
+    # a second object, 1.5 cm from the sphere (beyond the 8 mm linking radius), inside the 10 cm opening
+    blob = np.random.default_rng(2).normal(size=(400, 3)) * 0.001 + np.array([0.046, 0.0, 0.5])
+    two = _Cloud(np.concatenate([cloud.points, blob]))
+    # grasp 1 now closes on both: it loses its place; grasp 0 (high, 19.5°) is not square either
+    assert candidates(g, two, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.9, 0.5]

@@ -11,14 +11,23 @@ towards that finger (0° = a face square to the closing axis; NaN = nothing obse
 
 Normals: principal axes of each point's :data:`NORMAL_NEIGHBOURS` nearest neighbours in the
 voxel-down-sampled cloud, turned towards the camera (the cloud's origin), as PCL and Open3D estimate them.
+
+With the camera pose (the table plane, z = 0 of the world, is what a calibrated robot knows), the cloud is
+also segmented as on a table top: points above :data:`TABLE_CLEARANCE` are linked into Euclidean
+clusters (:data:`CLUSTER_RADIUS`); table points are never contacts, and :meth:`ObservedContacts.measure`
+counts the clusters between each grasp's fingers (two or more: the grasp closes on more than one
+object, or on one object and a neighbour's face).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from edgegrasp.errors import InputError
+from edgegrasp.geometry.clusters import euclidean_clusters
 from edgegrasp.geometry.downsample import voxel_downsample
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
@@ -29,6 +38,26 @@ NORMAL_NEIGHBOURS = 12
 """Neighbours of the PCA normal (about a 1 cm patch at the contact voxel)."""
 CONTACT_BAND = 0.004
 """Points within this of a side's outermost point between the fingers are its contact candidates, m."""
+TABLE_CLEARANCE = 0.005
+"""Points less than this above the table plane are the table, m."""
+CLUSTER_RADIUS = 0.008
+"""Linking radius of the table-top clusters, m (two down-sampling voxels)."""
+MIN_CLUSTER_POINTS = 3
+"""A cluster counts as between the fingers with at least this many of its points there."""
+
+
+@dataclass(frozen=True)
+class ContactMeasure:
+    """Per-grasp observations of :meth:`ObservedContacts.measure`.
+
+    Attributes:
+        angles: (N, 2) degrees, the contact angle on the +y and the −y side; NaN where nothing observed.
+        clusters: (N,) int, table-top clusters with ≥ ``MIN_CLUSTER_POINTS`` points between the fingers
+            (0 without a camera pose, or when nothing is observed there).
+    """
+
+    angles: np.ndarray
+    clusters: np.ndarray
 
 
 def estimate_normals(points: np.ndarray, neighbours: int = NORMAL_NEIGHBOURS) -> np.ndarray:
@@ -56,10 +85,12 @@ class ObservedContacts:
         scene_points: (M, 3) camera-frame points, m (the grasps' frame).
         voxel_size: down-sampling voxel, m.
         gripper: finger length of the gripper (the span of the fingers along the approach).
+        camera_pose: (4, 4) camera → world with the table at world z = 0 (z up), or None (no table-top
+            segmentation).
     """
 
     def __init__(self, scene_points: np.ndarray, voxel_size: float = CONTACT_VOXEL_SIZE,
-                 gripper: GripperSpec = GRASPNET_GRIPPER) -> None:
+                 gripper: GripperSpec = GRASPNET_GRIPPER, camera_pose: np.ndarray | None = None) -> None:
         p = np.asarray(scene_points, np.float64)
         if p.ndim != 2 or p.shape[1] != 3:
             raise InputError(f"ObservedContacts: expected (M, 3) scene points, got {p.shape}")
@@ -69,13 +100,25 @@ class ObservedContacts:
         self.normals = estimate_normals(self.points)
         self.gripper = gripper
         self._tree = cKDTree(self.points) if len(self.points) else None
+        self.labels = None  # (M',) table-top cluster per point, −1 = the table
+        if camera_pose is not None:
+            pose = np.asarray(camera_pose, np.float64)
+            height = self.points @ pose[2, :3] + pose[2, 3]  # world z of each point
+            self.labels = np.full(len(self.points), -1, np.int64)
+            above = height >= TABLE_CLEARANCE
+            self.labels[above] = euclidean_clusters(self.points[above], CLUSTER_RADIUS)
 
     def angles(self, grasps: GraspSet, band: float = CONTACT_BAND) -> np.ndarray:
-        """(N, 2) degrees: per grasp, the contact angle on its +y and on its −y side (module docstring);
-        NaN where no observed point lies between the fingers on that side."""
+        """(N, 2) degrees: :meth:`measure`'s angles."""
+        return self.measure(grasps, band).angles
+
+    def measure(self, grasps: GraspSet, band: float = CONTACT_BAND) -> ContactMeasure:
+        """Per grasp, the contact angle on its +y and on its −y side (module docstring; NaN where no
+        observed point lies between the fingers on that side) and the clusters between its fingers."""
         out = np.full((len(grasps), 2), np.nan)
+        clusters = np.zeros(len(grasps), np.int64)
         if self._tree is None or len(grasps) == 0:
-            return out
+            return ContactMeasure(out, clusters)
         length = self.gripper.finger_length
         centres = grasps.translations + grasps.approaches * (grasps.depths - length / 2)[:, None]
         radii = np.sqrt((length / 2) ** 2 + (grasps.widths / 2) ** 2 + (grasps.heights / 2) ** 2) + 1e-6
@@ -87,6 +130,10 @@ class ObservedContacts:
             x, y, z = local.T
             inside = ((x > grasps.depths[i] - length) & (x < grasps.depths[i])
                       & (np.abs(y) <= grasps.widths[i] / 2) & (np.abs(z) < grasps.heights[i] / 2))
+            if self.labels is not None:
+                inside &= self.labels[near] >= 0  # the table is never a contact
+                _, sizes = np.unique(self.labels[near][inside], return_counts=True)
+                clusters[i] = int(np.sum(sizes >= MIN_CLUSTER_POINTS))
             normal_y = self.normals[near] @ grasps.rotations[i][:, 1]  # (K,) along the closing axis
             for column, side in enumerate((1.0, -1.0)):
                 on_side = inside & (side * y > 0)
@@ -96,4 +143,4 @@ class ObservedContacts:
                 contact = reach >= reach.max() - band
                 cos = np.clip(side * normal_y[on_side][contact], -1.0, 1.0)
                 out[i, column] = float(np.degrees(np.arccos(cos.max())))
-        return out
+        return ContactMeasure(out, clusters)

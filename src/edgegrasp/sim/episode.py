@@ -24,7 +24,7 @@ import numpy as np
 
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
-from edgegrasp.grasp.contacts import ObservedContacts
+from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.sim.gripper import GraspOutcome
@@ -67,8 +67,9 @@ class EpisodeConfig:
         collision_voxel_size: the cloud check's down-sampling voxel, m (GSNet's 0.01).
         max_contact_angle_deg: grasp selection by the observed contacts (``grasp.contacts``): candidates
             whose squarer observed side (the smaller angle between the outward surface normal where a
-            finger lands and the closing axis) lies beyond this are examined after those within it (a
-            collision-free one of them is taken only when no square candidate is free); None: off.
+            finger lands and the closing axis) lies beyond this, or with more than one table-top cluster
+            between the fingers, are examined after the others (a collision-free one of them is taken
+            only when no square candidate is free); None: off.
             (The other side is mostly hidden from one view: its outermost visible points lie on the
             object's top, and its angle did not separate slips from successes on the tuning scenes,
             docs/simgrasp.md.)
@@ -304,9 +305,9 @@ def candidates(
         grasps = prefer(grasps, down <= config.max_approach_deg)
     top = grasps[: config.max_candidates]
     if config.max_contact_angle_deg is not None and len(top):
-        angles = contact_angles(top, observation, gripper)
-        best = np.fmin(angles[:, 0], angles[:, 1])  # the squarer observed side; NaN: nothing observed
-        square = ~(best > config.max_contact_angle_deg)
+        measure = observed_contacts(observation, gripper).measure(top)
+        best = np.fmin(measure.angles[:, 0], measure.angles[:, 1])  # the squarer side; NaN: nothing seen
+        square = ~(best > config.max_contact_angle_deg) & (measure.clusters <= 1)
         top = top[np.argsort(~square, kind="stable")]  # square ones first, each group in score order
     return top
 
@@ -350,20 +351,22 @@ def choose_grasp(
     return Choice(top[int(free[0]) : int(free[0]) + 1], n, True)
 
 
-def observed_contact_fields(angles: np.ndarray) -> dict:
-    """A grasp's (1, 2) observed contact angles as the attempt's geometry fields: the smaller and the larger
-    of its observed sides, degrees (None where neither / only one side was observed)."""
-    seen = np.sort(angles[0][np.isfinite(angles[0])])
+def observed_contact_fields(measure: ContactMeasure) -> dict:
+    """One grasp's observed contacts as the attempt's geometry fields: the smaller and the larger angle of
+    its observed sides, degrees (None where neither / only one side was observed), and the table-top
+    clusters between its fingers."""
+    seen = np.sort(measure.angles[0][np.isfinite(measure.angles[0])])
     return {
         "contact_angle_min_deg": float(seen[0]) if len(seen) else None,
         "contact_angle_max_deg": float(seen[-1]) if len(seen) == 2 else None,
+        "clusters_between_fingers": int(measure.clusters[0]),
     }
 
 
-def contact_angles(grasps: GraspSet, observation: Observation, gripper: GripperSpec) -> np.ndarray:
-    """(N, 2) degrees: each grasp's observed contact angle on its +y and −y side (``grasp.contacts``; NaN
-    where the cloud shows nothing on a side)."""
-    return ObservedContacts(observation.scene_points(), gripper=gripper).angles(grasps)
+def observed_contacts(observation: Observation, gripper: GripperSpec) -> ObservedContacts:
+    """The observation's cloud, normals and table-top clusters (``grasp.contacts``; the table plane from
+    the calibrated camera pose)."""
+    return ObservedContacts(observation.scene_points(), gripper=gripper, camera_pose=observation.camera_pose)
 
 
 @dataclass
@@ -418,8 +421,8 @@ class Episode:
         else:
             rank = int(np.sum(grasps.scores > float(choice.grasp.scores[0]))) if len(grasps) else 0
             geometry = self.world.grasp_geometry(choice.grasp, rank)  # before the grasp moves anything
-            angles = contact_angles(choice.grasp, observation, sim_gripper.spec)
-            geometry.update(observed_contact_fields(angles))
+            geometry.update(observed_contact_fields(observed_contacts(observation, sim_gripper.spec)
+                                                    .measure(choice.grasp)))
             outcome, gone = self.world.execute(choice.grasp, target)
         t2 = time.perf_counter()
         image = self.on_attempt(index, observation, choice, outcome) if self.on_attempt else ""

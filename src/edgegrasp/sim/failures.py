@@ -41,6 +41,7 @@ GEOMETRY_FIELDS = (
     "depth_m",
     "contact_angle_min_deg",
     "contact_angle_max_deg",
+    "clusters_between_fingers",
     "centre_height_m",
     "score_rank",
 )
