@@ -321,8 +321,9 @@ def choose_grasp(
     gripper: GripperSpec = GRASPNET_GRIPPER,
     open_margin: float = 0.0,
 ) -> Choice:
-    """The first of the predictor's best ``max_candidates`` grasps (not near an earlier ``failed`` one;
-    within ``max_approach_deg`` of straight down where any is) that the observed cloud does not collide
+    """The first of the predictor's best ``max_candidates`` grasps (:func:`candidates`: not near an earlier
+    ``failed`` one; within ``max_approach_deg`` of straight down where any is; square observed contacts
+    first with ``max_contact_angle_deg``) that the observed cloud does not collide
     with (under ``gripper``'s boxes: the simulated gripper's spec, opened ``open_margin`` wider than the
     grasp when the config checks the executed opening); when all collide, the config's
     ``collision_fallback`` (the first one, or the least occupied); None when none.
@@ -421,8 +422,9 @@ class Episode:
         else:
             rank = int(np.sum(grasps.scores > float(choice.grasp.scores[0]))) if len(grasps) else 0
             geometry = self.world.grasp_geometry(choice.grasp, rank)  # before the grasp moves anything
-            geometry.update(observed_contact_fields(observed_contacts(observation, sim_gripper.spec)
-                                                    .measure(choice.grasp)))
+            if geometry:  # {} when no object is left to measure against
+                contacts = observed_contacts(observation, sim_gripper.spec).measure(choice.grasp)
+                geometry.update(observed_contact_fields(contacts))
             outcome, gone = self.world.execute(choice.grasp, target)
         t2 = time.perf_counter()
         image = self.on_attempt(index, observation, choice, outcome) if self.on_attempt else ""
