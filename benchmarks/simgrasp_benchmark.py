@@ -71,6 +71,8 @@ def episode_flags(args) -> list[str]:
         flags += ["--collision-voxel", str(args.collision_voxel)]
     if args.collision_fallback:
         flags += ["--collision-fallback", args.collision_fallback]
+    if args.occlusion_depth:
+        flags += ["--occlusion-depth", str(args.occlusion_depth)]
     if args.max_contact_angle_deg is not None:
         flags += ["--max-contact-angle-deg", str(args.max_contact_angle_deg)]
     return flags
@@ -185,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="simgrasp --collision-voxel (m), for every predictor (default: simgrasp's)")
     ap.add_argument("--collision-fallback", default=None,
                     help="simgrasp --collision-fallback, for every predictor (default: simgrasp's)")
+    ap.add_argument("--occlusion-depth", type=float, default=0.0,
+                    help="simgrasp --occlusion-depth (m), for every predictor (default 0)")
     ap.add_argument("--max-contact-angle-deg", type=float, default=None,
                     help="simgrasp --max-contact-angle-deg, for every predictor (default: off)")
     args = ap.parse_args(argv)
@@ -207,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         "collision_voxel": args.collision_voxel,
         "collision_fallback": args.collision_fallback,
         "max_contact_angle_deg": args.max_contact_angle_deg,
+        "occlusion_depth": args.occlusion_depth,
         "sets": {s.name: f"{s.dataset}:{s.split}" + (f":{s.order}" if s.order else "") for s in sets},
     }
     args.out.mkdir(parents=True, exist_ok=True)

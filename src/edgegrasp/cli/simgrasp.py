@@ -72,6 +72,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "(default 0)")
     p.add_argument("--collision-voxel", type=float, default=COLLISION_VOXEL_SIZE, metavar="M",
                    help=f"the cloud check's voxel, m (default {COLLISION_VOXEL_SIZE}, GSNet's)")
+    p.add_argument("--occlusion-depth", type=float, default=0.0, metavar="M",
+                   help="the cloud check counts the space up to M behind every observed point above the "
+                        "table as occupied, m (default 0: the observed points alone)")
     p.add_argument("--collision-fallback", choices=COLLISION_FALLBACKS, default="first",
                    help="the grasp executed when every candidate collides in the cloud check: the "
                         "best-scoring one (first, the default) or the least occupied")
@@ -141,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
                             collision_clearance=args.collision_clearance,
                             collision_voxel_size=args.collision_voxel,
                             collision_fallback=args.collision_fallback,
+                            occlusion_depth=args.occlusion_depth,
                             max_contact_angle_deg=args.max_contact_angle_deg)
     predictor, info = _predictor(args, world.gripper)
     settings = RunSettings(

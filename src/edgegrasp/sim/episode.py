@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from edgegrasp.errors import InputError
+from edgegrasp.geometry.occlusion import occluded_shell
 from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
-from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts
+from edgegrasp.grasp.contacts import TABLE_CLEARANCE, ContactMeasure, ObservedContacts
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.sim.gripper import GraspOutcome
@@ -65,6 +66,9 @@ class EpisodeConfig:
             ``clearance``: points this close outside the fingers, bottom and approach box count; 0: the
             gripper's boxes as they are).
         collision_voxel_size: the cloud check's down-sampling voxel, m (GSNet's 0.01).
+        occlusion_depth: the cloud check also counts the space up to this far behind every observed point
+            above the table (along its camera ray) as occupied, m (``geometry.occlusion``; 0: the observed
+            points alone, GSNet's check).
         max_contact_angle_deg: grasp selection by the observed contacts (``grasp.contacts``): candidates
             whose squarer observed side (the smaller angle between the outward surface normal where a
             finger lands and the closing axis) lies beyond this, or with more than one table-top cluster
@@ -90,6 +94,7 @@ class EpisodeConfig:
     check_executed_opening: bool = False
     collision_clearance: float = 0.0
     collision_voxel_size: float = COLLISION_VOXEL_SIZE
+    occlusion_depth: float = 0.0
     collision_fallback: str = "first"
     max_contact_angle_deg: float | None = None
 
@@ -103,6 +108,9 @@ class EpisodeConfig:
         if not (np.isfinite(self.collision_clearance) and 0 <= self.collision_clearance <= MAX_CLEARANCE):
             raise InputError(f"EpisodeConfig.collision_clearance must be in [0, {MAX_CLEARANCE}] m, got "
                              f"{self.collision_clearance!r}")
+        if not (np.isfinite(self.occlusion_depth) and 0 <= self.occlusion_depth <= MAX_CLEARANCE):
+            raise InputError(f"EpisodeConfig.occlusion_depth must be in [0, {MAX_CLEARANCE}] m, got "
+                             f"{self.occlusion_depth!r}")
         if not (np.isfinite(self.collision_voxel_size) and 0 < self.collision_voxel_size <= MAX_CLEARANCE):
             raise InputError(f"EpisodeConfig.collision_voxel_size must be in (0, {MAX_CLEARANCE}] m, got "
                              f"{self.collision_voxel_size!r}")
@@ -342,6 +350,9 @@ def choose_grasp(
     points = observation.scene_points()
     if len(points) == 0:
         return Choice(top[:1], n, False)
+    if config.occlusion_depth > 0:
+        hidden = hidden_behind(points, observation.camera_pose, config.occlusion_depth)
+        points = np.concatenate([points, hidden])
     detector = ModelFreeCollisionDetector(points, voxel_size=config.collision_voxel_size, gripper=gripper)
     result = detector.detect(checked_widths(top, config, gripper, open_margin),
                              collision_thresh=config.collision_thresh, clearance=config.collision_clearance)
@@ -350,6 +361,14 @@ def choose_grasp(
         k = int(np.argmin(result.global_iou)) if config.collision_fallback == "least_occupied" else 0
         return Choice(top[k : k + 1], n, False)
     return Choice(top[int(free[0]) : int(free[0]) + 1], n, True)
+
+
+def hidden_behind(points: np.ndarray, camera_pose: np.ndarray, depth: float) -> np.ndarray:
+    """(K, 3) camera-frame points standing for what lies up to ``depth`` (m) behind the observed points
+    above the table (``geometry.occlusion``; the table plane, world z = 0, from the camera pose)."""
+    pose = np.asarray(camera_pose, np.float64)
+    above = points @ pose[2, :3] + pose[2, 3] >= TABLE_CLEARANCE
+    return occluded_shell(points[above], depth)
 
 
 def observed_contact_fields(measure: ContactMeasure) -> dict:
