@@ -99,7 +99,8 @@ def test_bad_clearance_and_voxel_are_named():
 
 
 def test_a_run_recorded_before_the_settings_resumes_and_another_value_is_refused(tmp_path):
-    new = ("check_executed_opening", "collision_clearance", "collision_voxel_size", "collision_fallback")
+    new = ("check_executed_opening", "collision_clearance", "collision_voxel_size", "collision_fallback",
+           "occlusion_depth", "max_contact_angle_deg")
     record = {"episode": asdict(EpisodeConfig()), "seed": 0}
     old = {"episode": {k: v for k, v in record["episode"].items() if k not in new}, "seed": 0}
     (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))
@@ -107,3 +108,24 @@ def test_a_run_recorded_before_the_settings_resumes_and_another_value_is_refused
     other = {"episode": asdict(EpisodeConfig(collision_clearance=0.005)), "seed": 0}
     with pytest.raises(InputError, match="other settings"):
         _check_settings(tmp_path, json.loads(json.dumps(other)))
+
+
+def test_the_space_behind_observed_points_counts_with_an_occlusion_depth():
+    # grasp 0 half a metre in front of the camera; two points 3 % nearer the camera than two points of
+    # its +y finger (so 1.5 cm in front of it along their rays, outside its slab): free as observed;
+    # with 2 cm of occluded space behind them, the shell's 15 mm layer lies in the finger
+    g = _two_grasps()
+    g = GraspSet(g.scores, g.widths, g.heights, g.depths, g.rotations, g.translations + [0.0, 0.0, 0.5],
+                 g.object_ids)
+    finger = np.array([[-0.02, 0.03, 0.5], [0.01, 0.03, 0.5]])
+    cloud = _Cloud(0.97 * finger)
+    assert choose_grasp(g, cloud, EpisodeConfig(), gripper=GRASPNET_GRIPPER).grasp.scores[0] == 0.9
+    hidden = EpisodeConfig(occlusion_depth=0.02)
+    assert choose_grasp(g, cloud, hidden, gripper=GRASPNET_GRIPPER).grasp.scores[0] == 0.5
+    # the same points on the table (world z = 0): the table hides nothing the gripper can reach
+    on_table = np.eye(4)
+    on_table[2, 3] = -0.97 * 0.5
+    table = _Cloud(0.97 * finger, on_table)
+    assert choose_grasp(g, table, hidden, gripper=GRASPNET_GRIPPER).grasp.scores[0] == 0.9
+    with pytest.raises(InputError, match="occlusion_depth"):
+        EpisodeConfig(occlusion_depth=-0.01)
