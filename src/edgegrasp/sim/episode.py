@@ -295,11 +295,8 @@ def prefer(grasps: GraspSet, keep: np.ndarray) -> GraspSet:
 
 
 def candidates(
-    grasps: GraspSet,
-    observation: Observation,
-    config: EpisodeConfig,
-    failed: GraspSet | None = None,
-    gripper: GripperSpec = GRASPNET_GRIPPER,
+    grasps: GraspSet, observation: Observation, config: EpisodeConfig, *,
+    failed: GraspSet | None = None, gripper: GripperSpec = GRASPNET_GRIPPER,
 ) -> GraspSet:
     """The grasps the cloud check examines, best first: not near an earlier ``failed`` one, within
     ``max_approach_deg`` of straight down where any is, the best ``max_candidates``; with
@@ -340,7 +337,7 @@ def choose_grasp(
     passes instead, before the cloud test.
     """
     n = len(grasps)
-    top = candidates(grasps, observation, config, failed, gripper)
+    top = candidates(grasps, observation, config, failed=failed, gripper=gripper)
     if len(top) == 0:
         return Choice(None, n, False)
     if exact_check is not None:
