@@ -196,13 +196,11 @@ def brute_force(points: np.ndarray, grasps: GraspSet, voxel: float, approach: fl
     return hits / volume, inner / inner_volume, margin
 
 
-@pytest.mark.parametrize("budget", [None, 500])
-def test_matches_brute_force_on_random_scenes(monkeypatch, budget):
-    if budget is not None:
-        monkeypatch.setattr(collision_module, "COLLISION_PAIR_BUDGET", budget)  # many small chunks
-    rng = np.random.default_rng(3)
-    points = rng.uniform(-0.1, 0.1, (4000, 3))
-    n = 300
+def random_scene(seed: int, num_points: int, n: int = 300) -> tuple[np.ndarray, GraspSet]:
+    """A uniform random cloud in a 20 cm cube and ``n`` random grasps around it (the same draws, in the same
+    order, for a given seed)."""
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(-0.1, 0.1, (num_points, 3))
     grasps = GraspSet(
         scores=rng.uniform(size=n),
         widths=rng.uniform(0.0, 0.1, n),
@@ -212,6 +210,15 @@ def test_matches_brute_force_on_random_scenes(monkeypatch, budget):
         translations=rng.uniform(-0.12, 0.12, (n, 3)),
         object_ids=np.full(n, -1),
     )
+    return points, grasps
+
+
+@pytest.mark.parametrize("budget", [None, 500])
+def test_matches_brute_force_on_random_scenes(monkeypatch, budget):
+    if budget is not None:
+        monkeypatch.setattr(collision_module, "COLLISION_PAIR_BUDGET", budget)  # many small chunks
+    points, grasps = random_scene(seed=3, num_points=4000)
+    n = len(grasps)
     detector = ModelFreeCollisionDetector(points, voxel_size=0.008)
     result = detector.detect(grasps, collision_thresh=0.02, empty_thresh=0.05)
     iou, inner_ratio, margin = brute_force(detector.points, grasps, 0.008, GRASPNET_GRIPPER.approach_dist)
@@ -229,18 +236,7 @@ def test_matches_brute_force_on_random_scenes(monkeypatch, budget):
 
 @pytest.mark.parametrize("clearance", [0.0, 0.004])
 def test_clearance_matches_brute_force_and_only_adds_collisions(clearance):
-    rng = np.random.default_rng(5)
-    points = rng.uniform(-0.1, 0.1, (3000, 3))
-    n = 300
-    grasps = GraspSet(
-        scores=rng.uniform(size=n),
-        widths=rng.uniform(0.0, 0.1, n),
-        heights=np.full(n, 0.02),
-        depths=rng.choice([0.01, 0.02, 0.03, 0.04], n),
-        rotations=random_rotations(n, rng),
-        translations=rng.uniform(-0.12, 0.12, (n, 3)),
-        object_ids=np.full(n, -1),
-    )
+    points, grasps = random_scene(seed=5, num_points=3000)
     detector = ModelFreeCollisionDetector(points, voxel_size=0.008)
     result = detector.detect(grasps, collision_thresh=0.02, empty_thresh=0.05, clearance=clearance)
     iou, inner_ratio, margin = brute_force(detector.points, grasps, 0.008, GRASPNET_GRIPPER.approach_dist,

@@ -6,7 +6,7 @@ resuming without the settings."""
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -16,20 +16,10 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
 from edgegrasp.sim.episode import EpisodeConfig, checked_widths, choose_grasp
 from edgegrasp.sim.runner import SETTINGS_FILE, _check_settings
+from helpers.clouds import ObservedCloud
 
 OPEN_MARGIN = 0.01
 """The simulated gripper's default extra opening, m (``SimGripperConfig.open_margin``)."""
-
-
-@dataclass
-class _Cloud:
-    """What ``choose_grasp`` reads of an observation: the camera pose and the observed points."""
-
-    points: np.ndarray
-    camera_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
-
-    def scene_points(self) -> np.ndarray:
-        return self.points
 
 
 def _two_grasps() -> GraspSet:
@@ -69,7 +59,7 @@ NEAR_FINGER = np.array([[0.0, 0.038, 0.0], [-0.02, 0.038, 0.0]])
     ],
 )
 def test_a_point_just_outside_the_fingers(config, chosen):
-    cloud = _Cloud(NEAR_FINGER)
+    cloud = ObservedCloud(NEAR_FINGER)
     choice = choose_grasp(_two_grasps(), cloud, config, gripper=GRASPNET_GRIPPER, open_margin=OPEN_MARGIN)
     assert choice.grasp.scores[0] == chosen and choice.collision_free
 
@@ -78,7 +68,7 @@ def test_when_every_candidate_collides_the_fallback_decides():
     # inside grasp 0's finger (y ∈ (0.025, 0.035)): 4 voxels along it; inside grasp 1's: 2
     finger0 = np.array([[x, 0.03, 0.0] for x in (-0.035, -0.02, -0.005, 0.01)])
     finger1 = np.array([[0.5 + x, 0.53, 0.5] for x in (-0.02, 0.01)])
-    cloud = _Cloud(np.concatenate([finger0, finger1]))
+    cloud = ObservedCloud(np.concatenate([finger0, finger1]))
     grasps = _two_grasps()
     first = choose_grasp(grasps, cloud, EpisodeConfig(), gripper=GRASPNET_GRIPPER)
     least = choose_grasp(grasps, cloud, EpisodeConfig(collision_fallback="least_occupied"),
@@ -118,14 +108,14 @@ def test_the_space_behind_observed_points_counts_with_an_occlusion_depth():
     g = GraspSet(g.scores, g.widths, g.heights, g.depths, g.rotations, g.translations + [0.0, 0.0, 0.5],
                  g.object_ids)
     finger = np.array([[-0.02, 0.03, 0.5], [0.01, 0.03, 0.5]])
-    cloud = _Cloud(0.97 * finger)
+    cloud = ObservedCloud(0.97 * finger)
     assert choose_grasp(g, cloud, EpisodeConfig(), gripper=GRASPNET_GRIPPER).grasp.scores[0] == 0.9
     hidden = EpisodeConfig(occlusion_depth=0.02)
     assert choose_grasp(g, cloud, hidden, gripper=GRASPNET_GRIPPER).grasp.scores[0] == 0.5
     # the same points on the table (world z = 0): the table hides nothing the gripper can reach
     on_table = np.eye(4)
     on_table[2, 3] = -0.97 * 0.5
-    table = _Cloud(0.97 * finger, on_table)
+    table = ObservedCloud(0.97 * finger, on_table)
     assert choose_grasp(g, table, hidden, gripper=GRASPNET_GRIPPER).grasp.scores[0] == 0.9
     with pytest.raises(InputError, match="occlusion_depth"):
         EpisodeConfig(occlusion_depth=-0.01)

@@ -3,8 +3,6 @@ contact fields."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 import pytest
 
@@ -12,15 +10,7 @@ from edgegrasp.errors import InputError
 from edgegrasp.grasp.contacts import ContactMeasure
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.sim.episode import EpisodeConfig, candidates, observed_contact_fields
-
-
-@dataclass
-class _Cloud:
-    points: np.ndarray
-    camera_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
-
-    def scene_points(self) -> np.ndarray:
-        return self.points
+from helpers.clouds import ObservedCloud
 
 
 def _sphere_and_two_grasps():
@@ -33,7 +23,7 @@ def _sphere_and_two_grasps():
     centres = np.array([[0, 0, 0.47], [0, 0, 0.5]])
     g = GraspSet(np.array([0.9, 0.5]), np.full(2, 0.08), np.full(2, 0.02), np.full(2, 0.02),
                  np.tile(rotation, (2, 1, 1)), centres, np.full(2, -1, np.int64))
-    return _Cloud(points), g
+    return ObservedCloud(points), g
 
 
 def test_square_contacts_come_first():
@@ -43,9 +33,9 @@ def test_square_contacts_come_first():
     assert candidates(g, cloud, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.5, 0.9]
     assert candidates(g, cloud, EpisodeConfig(max_contact_angle_deg=2)).scores.tolist() == [0.9, 0.5]  # none
     # the squarer side decides: only grasp 1's −x half of the sphere observed still keeps grasp 1 alone
-    half = _Cloud(cloud.points[cloud.points[:, 0] < 0])
+    half = ObservedCloud(cloud.points[cloud.points[:, 0] < 0])
     assert candidates(g, half, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.5, 0.9]
-    far = _Cloud(cloud.points + 5.0)  # contacts not observed at all: the grasps are kept
+    far = ObservedCloud(cloud.points + 5.0)  # contacts not observed at all: the grasps are kept
     assert candidates(g, far, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.9, 0.5]
     with pytest.raises(InputError, match="max_contact_angle_deg"):
         EpisodeConfig(max_contact_angle_deg=0)
@@ -69,6 +59,6 @@ def test_a_grasp_closing_on_two_objects_is_not_square():
     assert candidates(g, cloud, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.5, 0.9]
     # a second object, 1.5 cm from the sphere (beyond the 8 mm linking radius), inside the 10 cm opening
     blob = np.random.default_rng(2).normal(size=(400, 3)) * 0.001 + np.array([0.046, 0.0, 0.5])
-    two = _Cloud(np.concatenate([cloud.points, blob]))
+    two = ObservedCloud(np.concatenate([cloud.points, blob]))
     # grasp 1 now closes on both: it loses its place; grasp 0 (high, 19.5°) is not square either
     assert candidates(g, two, EpisodeConfig(max_contact_angle_deg=12)).scores.tolist() == [0.9, 0.5]
