@@ -60,6 +60,13 @@ class ContactMeasure:
     clusters: np.ndarray
 
 
+def above_table(points: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
+    """(M,) bool: which (M, 3) camera-frame points (m) lie at least :data:`TABLE_CLEARANCE` above the table
+    plane, world z = 0 of the (4, 4) camera → world ``camera_pose`` (z up)."""
+    pose = np.asarray(camera_pose, np.float64)
+    return points @ pose[2, :3] + pose[2, 3] >= TABLE_CLEARANCE  # world z of each point
+
+
 def estimate_normals(points: np.ndarray, neighbours: int = NORMAL_NEIGHBOURS) -> np.ndarray:
     """(M, 3) unit normals of (M, 3) camera-frame points (m): the smallest principal axis of each point's
     ``neighbours`` nearest points, turned towards the camera at the origin; (0, 0, 0) where M ≤ 2."""
@@ -102,10 +109,8 @@ class ObservedContacts:
         self._tree = cKDTree(self.points) if len(self.points) else None
         self.labels = None  # (M',) table-top cluster per point, −1 = the table
         if camera_pose is not None:
-            pose = np.asarray(camera_pose, np.float64)
-            height = self.points @ pose[2, :3] + pose[2, 3]  # world z of each point
             self.labels = np.full(len(self.points), -1, np.int64)
-            above = height >= TABLE_CLEARANCE
+            above = above_table(self.points, camera_pose)
             self.labels[above] = euclidean_clusters(self.points[above], CLUSTER_RADIUS)
 
     def angles(self, grasps: GraspSet, band: float = CONTACT_BAND) -> np.ndarray:

@@ -25,7 +25,7 @@ import numpy as np
 from edgegrasp.errors import InputError
 from edgegrasp.geometry.occlusion import occluded_shell
 from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
-from edgegrasp.grasp.contacts import TABLE_CLEARANCE, ContactMeasure, ObservedContacts
+from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, above_table
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.sim.gripper import GraspOutcome
@@ -297,12 +297,14 @@ def prefer(grasps: GraspSet, keep: np.ndarray) -> GraspSet:
 def candidates(
     grasps: GraspSet, observation: Observation, config: EpisodeConfig, *,
     failed: GraspSet | None = None, gripper: GripperSpec = GRASPNET_GRIPPER,
+    contacts: ObservedContacts | None = None,
 ) -> GraspSet:
     """The grasps the cloud check examines, best first: not near an earlier ``failed`` one, within
     ``max_approach_deg`` of straight down where any is, the best ``max_candidates``; with
     ``max_contact_angle_deg``, those with an observed contact within it of square come first (a grasp
     whose contacts the cloud does not show counts as square), so that the cloud check takes a free square
-    grasp where there is one, else a free one."""
+    grasp where there is one, else a free one. ``contacts``: the observation's, when the caller has
+    them already (:func:`observed_contacts`; built here otherwise)."""
     if failed is not None and len(grasps):
         grasps = grasps[~near_failed(grasps, failed, config)]
     if config.max_approach_deg is not None and len(grasps):
@@ -310,7 +312,7 @@ def candidates(
         grasps = prefer(grasps, down <= config.max_approach_deg)
     top = grasps[: config.max_candidates]
     if config.max_contact_angle_deg is not None and len(top):
-        measure = observed_contacts(observation, gripper).measure(top)
+        measure = (contacts or observed_contacts(observation, gripper)).measure(top)
         best = np.fmin(measure.angles[:, 0], measure.angles[:, 1])  # the squarer side; NaN: nothing seen
         square = ~(best > config.max_contact_angle_deg) & (measure.clusters <= 1)
         top = top[np.argsort(~square, kind="stable")]  # square ones first, each group in score order
@@ -325,6 +327,7 @@ def choose_grasp(
     exact_check=None,
     gripper: GripperSpec = GRASPNET_GRIPPER,
     open_margin: float = 0.0,
+    contacts: ObservedContacts | None = None,
 ) -> Choice:
     """The first of the predictor's best ``max_candidates`` grasps (:func:`candidates`: not near an earlier
     ``failed`` one; within ``max_approach_deg`` of straight down where any is; square observed contacts
@@ -334,10 +337,10 @@ def choose_grasp(
     ``collision_fallback`` (the first one, or the least occupied); None when none.
 
     ``exact_check`` (``grasp -> bool``, the ground-truth oracle's privilege): the first candidate it
-    passes instead, before the cloud test.
+    passes instead, before the cloud test. ``contacts``: passed on to :func:`candidates`.
     """
     n = len(grasps)
-    top = candidates(grasps, observation, config, failed=failed, gripper=gripper)
+    top = candidates(grasps, observation, config, failed=failed, gripper=gripper, contacts=contacts)
     if len(top) == 0:
         return Choice(None, n, False)
     if exact_check is not None:
@@ -363,9 +366,7 @@ def choose_grasp(
 def hidden_behind(points: np.ndarray, camera_pose: np.ndarray, depth: float) -> np.ndarray:
     """(K, 3) camera-frame points standing for what lies up to ``depth`` (m) behind the observed points
     above the table (``geometry.occlusion``; the table plane, world z = 0, from the camera pose)."""
-    pose = np.asarray(camera_pose, np.float64)
-    above = points @ pose[2, :3] + pose[2, 3] >= TABLE_CLEARANCE
-    return occluded_shell(points[above], depth)
+    return occluded_shell(points[above_table(points, camera_pose)], depth)
 
 
 def observed_contact_fields(measure: ContactMeasure) -> dict:
@@ -429,8 +430,11 @@ class Episode:
         failed = GraspSet.from_array(np.array(self.state.failed).reshape(-1, 17))
         exact = self.world.sweep_is_free if getattr(self.predictor, "privileged", False) else None
         sim_gripper = self.world.config.gripper
+        # the observed contacts are built once: for the selection rule (when on) and the attempt's record
+        contacts = (observed_contacts(observation, sim_gripper.spec)
+                    if self.config.max_contact_angle_deg is not None else None)
         choice = choose_grasp(grasps, observation, self.config, failed, exact, sim_gripper.spec,
-                              sim_gripper.open_margin)
+                              sim_gripper.open_margin, contacts=contacts)
         t1 = time.perf_counter()
         geometry: dict = {}
         if choice.grasp is None:
@@ -439,8 +443,8 @@ class Episode:
             rank = int(np.sum(grasps.scores > float(choice.grasp.scores[0]))) if len(grasps) else 0
             geometry = self.world.grasp_geometry(choice.grasp, rank)  # before the grasp moves anything
             if geometry:  # {} when no object is left to measure against
-                contacts = observed_contacts(observation, sim_gripper.spec).measure(choice.grasp)
-                geometry.update(observed_contact_fields(contacts))
+                contacts = contacts or observed_contacts(observation, sim_gripper.spec)
+                geometry.update(observed_contact_fields(contacts.measure(choice.grasp)))
             outcome, gone = self.world.execute(choice.grasp, target)
         t2 = time.perf_counter()
         image = self.on_attempt(index, observation, choice, outcome) if self.on_attempt else ""
