@@ -58,23 +58,28 @@ class BenchSet:
         return cls(name, Path(parts[0]), parts[1], parts[2] if len(parts) == 3 else None)
 
 
-def episode_flags(args) -> list[str]:
-    """simgrasp's episode rules that the benchmark was given: every predictor runs under the same ones."""
+EPISODE_RULES = (
+    "max_approach_deg",
+    "check_executed_opening",
+    "collision_clearance",
+    "collision_voxel",
+    "collision_fallback",
+    "max_contact_angle_deg",
+    "occlusion_depth",
+)
+"""simgrasp's episode rules the benchmark passes on (as ``--max-approach-deg`` …), to every predictor."""
+
+
+def episode_flags(args, defaults: dict) -> list[str]:
+    """The simgrasp flags of the episode rules given away from their ``defaults`` (a switch alone, a value
+    after its flag): every predictor runs under the same ones."""
     flags = []
-    if args.max_approach_deg is not None:
-        flags += ["--max-approach-deg", str(args.max_approach_deg)]
-    if args.check_executed_opening:
-        flags += ["--check-executed-opening"]
-    if args.collision_clearance:
-        flags += ["--collision-clearance", str(args.collision_clearance)]
-    if args.collision_voxel is not None:
-        flags += ["--collision-voxel", str(args.collision_voxel)]
-    if args.collision_fallback:
-        flags += ["--collision-fallback", args.collision_fallback]
-    if args.occlusion_depth:
-        flags += ["--occlusion-depth", str(args.occlusion_depth)]
-    if args.max_contact_angle_deg is not None:
-        flags += ["--max-contact-angle-deg", str(args.max_contact_angle_deg)]
+    for name in EPISODE_RULES:
+        value = getattr(args, name)
+        if value == defaults[name]:
+            continue
+        flag = "--" + name.replace("_", "-")
+        flags += [flag] if value is True else [flag, str(value)]
     return flags
 
 
@@ -87,7 +92,7 @@ def run_one(s: BenchSet, predictor: str, out: Path, args) -> dict:
     ]  # fmt: skip
     if args.max_scenes:
         cmd += ["--max-scenes", str(args.max_scenes)]
-    cmd += episode_flags(args)
+    cmd += episode_flags(args, args.rule_defaults)
     if s.order:
         cmd += ["--order", s.order]
     if predictor == "model":
@@ -192,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-contact-angle-deg", type=float, default=None,
                     help="simgrasp --max-contact-angle-deg, for every predictor (default: off)")
     args = ap.parse_args(argv)
+    args.rule_defaults = {name: ap.get_default(name) for name in EPISODE_RULES}
     sets = [BenchSet.parse(t) for t in args.set]
     predictors = [p for p in args.predictors.split(",") if p]
     unknown = sorted(set(predictors) - set(PREDICTORS))
@@ -205,13 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         "checkpoint": str(args.checkpoint or "shipped"),
         "max_scenes": args.max_scenes,
         "seed": args.seed,
-        "max_approach_deg": args.max_approach_deg,
-        "check_executed_opening": args.check_executed_opening,
-        "collision_clearance": args.collision_clearance,
-        "collision_voxel": args.collision_voxel,
-        "collision_fallback": args.collision_fallback,
-        "max_contact_angle_deg": args.max_contact_angle_deg,
-        "occlusion_depth": args.occlusion_depth,
+        **{name: getattr(args, name) for name in EPISODE_RULES},
         "sets": {s.name: f"{s.dataset}:{s.split}" + (f":{s.order}" if s.order else "") for s in sets},
     }
     args.out.mkdir(parents=True, exist_ok=True)
