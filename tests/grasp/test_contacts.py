@@ -34,6 +34,10 @@ def test_normals_of_a_plane_face_the_camera():
     normals = estimate_normals(plane)
     np.testing.assert_allclose(normals, np.tile([0.0, 0.0, -1.0], (len(plane), 1)), atol=1e-9)
     assert estimate_normals(plane[:2]).tolist() == [[0.0] * 3] * 2  # too few points: no normal
+    some = np.arange(len(plane)) % 3 == 0  # only these estimated, from all the points' neighbours
+    partial = estimate_normals(plane, at=some)
+    np.testing.assert_allclose(partial[some], normals[some], atol=1e-12)
+    assert not partial[~some].any()
 
 
 def test_sphere_at_and_above_its_equator():

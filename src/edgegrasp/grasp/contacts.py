@@ -67,21 +67,27 @@ def above_table(points: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
     return points @ pose[2, :3] + pose[2, 3] >= TABLE_CLEARANCE  # world z of each point
 
 
-def estimate_normals(points: np.ndarray, neighbours: int = NORMAL_NEIGHBOURS) -> np.ndarray:
+def estimate_normals(points: np.ndarray, neighbours: int = NORMAL_NEIGHBOURS,
+                     at: np.ndarray | None = None, tree: cKDTree | None = None) -> np.ndarray:
     """(M, 3) unit normals of (M, 3) camera-frame points (m): the smallest principal axis of each point's
-    ``neighbours`` nearest points, turned towards the camera at the origin; (0, 0, 0) where M ≤ 2."""
+    ``neighbours`` nearest points, turned towards the camera at the origin; (0, 0, 0) where M ≤ 2.
+    ``at``: (M,) bool, estimate only these points' normals (neighbours still from all points); the
+    others are (0, 0, 0). ``tree``: a KD-tree over ``points`` already built (built here otherwise)."""
     p = np.asarray(points, np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise InputError(f"estimate_normals: expected (M, 3) points, got {p.shape}")
+    normals = np.zeros_like(p)
     if len(p) < 3:
-        return np.zeros_like(p)
+        return normals
+    query = p if at is None else p[at]
     k = min(neighbours, len(p))
-    _, idx = cKDTree(p).query(p, k=k)
-    patch = p[idx] - p[idx].mean(axis=1, keepdims=True)  # (M, k, 3)
+    _, idx = (cKDTree(p) if tree is None else tree).query(query, k=k)
+    patch = p[idx] - p[idx].mean(axis=1, keepdims=True)  # (Q, k, 3)
     _, vectors = np.linalg.eigh(np.einsum("mki,mkj->mij", patch, patch))
-    normals = vectors[:, :, 0]  # eigenvalues ascending: the smallest axis
-    flip = np.einsum("mi,mi->m", normals, p) > 0  # pointing away from the camera
-    normals[flip] *= -1
+    estimated = vectors[:, :, 0]  # eigenvalues ascending: the smallest axis
+    flip = np.einsum("mi,mi->m", estimated, query) > 0  # pointing away from the camera
+    estimated[flip] *= -1
+    normals[slice(None) if at is None else at] = estimated
     return normals
 
 
@@ -104,14 +110,16 @@ class ObservedContacts:
         if not np.isfinite(p).all():
             raise InputError("ObservedContacts: scene points contain NaN or inf")
         self.points = voxel_downsample(p, voxel_size) if len(p) else p
-        self.normals = estimate_normals(self.points)
         self.gripper = gripper
         self._tree = cKDTree(self.points) if len(self.points) else None
         self.labels = None  # (M',) table-top cluster per point, −1 = the table
+        above = None
         if camera_pose is not None:
             self.labels = np.full(len(self.points), -1, np.int64)
             above = above_table(self.points, camera_pose)
             self.labels[above] = euclidean_clusters(self.points[above], CLUSTER_RADIUS)
+        # the table is never a contact: its normals (most of the cloud) are not estimated
+        self.normals = estimate_normals(self.points, at=above, tree=self._tree)
 
     def angles(self, grasps: GraspSet, band: float = CONTACT_BAND) -> np.ndarray:
         """(N, 2) degrees: :meth:`measure`'s angles."""
