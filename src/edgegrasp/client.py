@@ -146,7 +146,8 @@ def _settings_fields(settings: dict, fields: dict) -> None:
 
 def _as_npy_member(name: str, data: bytes) -> bytes:
     """A multipart file's bytes as an ``.npz`` member: ``.npy`` as they are; an image file decoded here
-    (colour → uint8 RGB, depth → its raw integers, mask → bool); ``meta`` (a ``.mat``) as uint8 bytes."""
+    (colour → uint8 RGB, depth → its raw integers, mask and target → bool); ``meta`` (a ``.mat``) as uint8
+    bytes."""
     from edgegrasp.data.images import depth_from_image, mask_from_image, open_image_bytes, rgb_from_image
     from edgegrasp.utils.npy import NPY_MAGIC
 
@@ -156,7 +157,7 @@ def _as_npy_member(name: str, data: bytes) -> bytes:
         return _npy(np.frombuffer(data, np.uint8))
     image = open_image_bytes(data, name)
     decode = {"color": lambda im: rgb_from_image(im, name), "depth": lambda im: depth_from_image(im, name),
-              "mask": mask_from_image}
+              "mask": mask_from_image, "target": mask_from_image}
     if name not in decode:
         raise InputError(f"{name}: an .npz body takes it as an .npy array only")
     return _npy(decode[name](image))
@@ -258,7 +259,8 @@ class GraspClient:
     def predict(self, rgb: np.ndarray | str | Path, depth: np.ndarray | str | Path,
                 intrinsics: CameraIntrinsics | np.ndarray | str | Path,
                 mask: np.ndarray | str | Path | None = None, workspace: WorkspaceBox | None = None,
-                depth_scale: float | None = None, **settings) -> GraspSet:
+                depth_scale: float | None = None, target: np.ndarray | str | Path | None = None,
+                **settings) -> GraspSet:
         """Grasps for one frame: :meth:`GraspPredictor.predict`'s arguments (see ``FrameInputs``), and the
         settings ``top_k``, ``collision_thresh``, ``depth_preference``, ``camera_to_base`` (4×4: the grasps
         come back in the base frame), ``gripper`` (a shipped name, a :class:`GripperSpec` or a spec file
@@ -267,12 +269,13 @@ class GraspClient:
         files = {"color": _file_or_npy(rgb, "color"), "depth": _file_or_npy(depth, "depth")}
         fields: dict[str, str] = {}
         _intrinsics_fields(intrinsics, files, fields)
-        return self._predict(files, fields, mask, workspace, depth_scale, settings)
+        return self._predict(files, fields, mask, workspace, depth_scale, settings, target)
 
     def predict_cloud(self, points: np.ndarray | str | Path, colors: np.ndarray | str | Path | None = None,
                       mask: np.ndarray | str | Path | None = None,
                       intrinsics: CameraIntrinsics | np.ndarray | str | Path | None = None,
-                      workspace: WorkspaceBox | None = None, **settings) -> GraspSet:
+                      workspace: WorkspaceBox | None = None, target: np.ndarray | str | Path | None = None,
+                      **settings) -> GraspSet:
         """Grasps for an organized (H, W, 3) point cloud: :meth:`GraspPredictor.predict_cloud`'s arguments
         and the settings of :meth:`predict` (intrinsics None: the server recovers them from the grid)."""
         files = {"cloud": _file_or_npy(points, "cloud")}
@@ -281,13 +284,15 @@ class GraspClient:
         fields: dict[str, str] = {}
         if intrinsics is not None:
             _intrinsics_fields(intrinsics, files, fields)
-        return self._predict(files, fields, mask, workspace, None, settings)
+        return self._predict(files, fields, mask, workspace, None, settings, target)
 
-    def _predict(self, files: dict, fields: dict, mask, workspace, depth_scale, settings: dict) -> GraspSet:
+    def _predict(self, files: dict, fields: dict, mask, workspace, depth_scale, settings: dict,
+                 target=None) -> GraspSet:
         settings = dict(settings)
         query = "?overlay=true" if settings.pop("overlay", False) else ""
-        if mask is not None:
-            files["mask"] = _file_or_npy(mask, "mask")
+        for name, value in (("mask", mask), ("target", target)):
+            if value is not None:
+                files[name] = _file_or_npy(value, name)
         if workspace is not None:
             fields["workspace"] = _workspace_json(workspace)
         if depth_scale is not None:

@@ -76,6 +76,38 @@ def test_point_cloud_hand_computed():
         points[0, 0] = 1.0
 
 
+def test_target_by_hand():
+    """A target of two pixels: the points back-projected from its valid pixel are on it, every other point
+    (another pixel, off the image, behind the camera, outside the workspace) is not."""
+    depth = np.full((H, W), 0.6, np.float32)
+    depth[4, 9] = 0.0  # a target pixel without depth
+    target = np.zeros((H, W), bool)
+    target[4, 8:10] = True
+    target[0, 0] = True  # outside the workspace below
+    workspace = np.ones((H, W), bool)
+    workspace[0, 0] = False
+    frame = RGBDFrame(np.zeros((H, W, 3), np.uint8), depth, INTRINSICS, mask=workspace,
+                      target=target.astype(np.uint8))
+    assert frame.target.dtype == bool
+    np.testing.assert_array_equal(np.argwhere(frame.target_mask()), [[4, 8]])
+    k = INTRINSICS
+    on = [(8 - k.cx) * 0.6 / k.fx, (4 - k.cy) * 0.6 / k.fy, 0.6]
+    beside = [(7 - k.cx) * 0.6 / k.fx, (4 - k.cy) * 0.6 / k.fy, 0.6]
+    far = [on[0] * 2, on[1] * 2, 1.2]  # the same ray, twice as far: the same pixel
+    off_image = [(W + 5 - k.cx) * 0.6 / k.fx, 0.0, 0.6]
+    behind = [on[0], on[1], -0.6]
+    np.testing.assert_array_equal(frame.on_target(np.array([on, beside, far, off_image, behind])),
+                                  [True, False, True, False, False])
+    np.testing.assert_allclose(frame.target_cloud(), [on], rtol=1e-6)
+    np.testing.assert_array_equal(frame.point_cloud().shape, (H * W - 2, 3))  # the workspace's cloud
+    # the network's seeds are cloud points: each projects back onto its own pixel
+    assert frame.on_target(frame.point_map()[frame.target_mask()]).all()
+    assert frame.with_mask(None).target is frame.target
+    assert RGBDFrame(frame.rgb, frame.depth, k).on_target(np.array([behind])).all()  # no target: any
+    with pytest.raises(InputError, match="target"):
+        RGBDFrame(frame.rgb, frame.depth, k, target=np.ones((H, W + 1), bool))
+
+
 # ----------------------------------------------------------------------------------------- read_frame
 
 

@@ -44,6 +44,18 @@ def predictor(model_under_test) -> GraspPredictor:
     return model_under_test.predictor()
 
 
+@pytest.fixture(scope="session")
+def demo_frame():
+    """The demo sample's cluttered frame (with its label image) inside its workspace mask."""
+    from edgegrasp.data.graspnet import GraspNetDataset
+    from edgegrasp.predict.demo import DEMO_CAMERA, demo_sample_root
+
+    ds = GraspNetDataset(demo_sample_root(), DEMO_CAMERA)
+    (scene,) = ds.scenes_on_disk()
+    ann = ds.ann_ids(scene)[0]
+    return ds.frame(scene, ann).with_mask(ds.workspace_mask(scene, ann))
+
+
 @pytest.fixture()
 def small_frame() -> SmallFrame:
     rgb = np.full((SMALL_H, SMALL_W, 3), 120, np.uint8)

@@ -144,6 +144,24 @@ def test_frames_may_take_the_watchers_default_intrinsics(predictor, small_frame,
     assert with_default[0].error is None
 
 
+def test_a_frame_s_target_mask_limits_its_grasps_to_the_target(predictor, small_frame, tmp_path):
+    """``target_mask.png`` in a frame folder: the frame's grasps are the predictor's with that target."""
+    from product_helpers import BOX_COLS, BOX_ROWS
+
+    from edgegrasp.predict.watch import TARGET_NAME
+
+    watch_dir, out = tmp_path / "frames", tmp_path / "out"
+    folder = _write_frame(watch_dir / "f", small_frame)
+    target = np.zeros(small_frame.depth_mm.shape, np.uint8)
+    target[BOX_ROWS, BOX_COLS] = 255
+    Image.fromarray(target).save(folder / TARGET_NAME)
+    (result,) = watch_folder(predictor, watch_dir, out, max_frames=1, poll_s=POLL_S)
+    assert result.error is None
+    expected = predictor.predict(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics, target=target)
+    written = np.load(PredictionFiles.in_folder(out / "f").grasps_npy)
+    np.testing.assert_allclose(written, expected.to_array(np.float64), rtol=0, atol=1e-5)
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [(["--rgb", "c.png"], "cannot be combined with --watch"), ([], "not a folder")],

@@ -98,6 +98,13 @@ def test_npz_body_gives_the_same_grasps(server, tiny_predictor, tmp_path):
     _same(binary.predict(f.rgb, f.depth_mm, f.intrinsics, mask=mask, top_k=4, gripper="franka_hand",
                          camera_to_base=T_BASE_CAM), expected.transformed(T_BASE_CAM))
     assert binary.last_frame == "base"
+    target = np.zeros(f.depth_mm.shape, bool)
+    target[40:80, 60:110] = True  # the box
+    Image.fromarray(target.astype(np.uint8) * 255).save(tmp_path / "target.png")
+    expected = tiny_predictor.predict(f.rgb, f.depth_mm, f.intrinsics, target=target)
+    for c in (binary, GraspClient(server[0])):  # a target as an array or an image file, on either body
+        _same(c.predict(f.rgb, f.depth_mm, f.intrinsics, target=target), expected)
+        _same(c.predict(f.rgb, f.depth_mm, f.intrinsics, target=tmp_path / "target.png"), expected)
     from edgegrasp.geometry.camera import depth_to_metres, depth_to_points
 
     cloud = depth_to_points(depth_to_metres(f.depth_mm), f.intrinsics)

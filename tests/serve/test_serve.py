@@ -96,6 +96,27 @@ def test_grasps_equal_the_predictors(client, tiny_predictor, frame, tmp_path):
                                rtol=0, atol=1e-5)
 
 
+def _corner(shape) -> np.ndarray:
+    target = np.zeros(shape, bool)
+    target[:3, :3] = True
+    return target
+
+
+def test_a_target_mask_gives_the_predictors_grasps_on_it(client, tiny_predictor, frame):
+    from serve_helpers import BOX_COLS, BOX_ROWS
+
+    target = np.zeros(frame.depth_mm.shape, bool)
+    target[BOX_ROWS, BOX_COLS] = True
+    expected = tiny_predictor.predict(frame.rgb, frame.depth_mm, frame.intrinsics, target=target)
+    assert len(expected) > 0
+    files = {**frame_files(frame), "target": ("t.png", png_bytes(target.astype(np.uint8) * 255))}
+    served = _served(_post(client, files, frame_data(frame)))
+    np.testing.assert_allclose(served, expected.to_array(np.float64), rtol=0, atol=FLOAT_TOL)
+    on_box = _served(_post(client, files, frame_data(frame, top_k=1000)))
+    everything = _served(_post(client, frame_files(frame), frame_data(frame, top_k=1000)))
+    assert len(everything) > len(on_box) > 0
+
+
 def test_npy_format_is_graspnetapis_array(client, tiny_predictor, frame):
     r = _post(client, frame_files(frame), frame_data(frame), params={"format": "npy"})
     assert r.status_code == 200 and r.headers["content-type"] == "application/x-npy"
@@ -205,6 +226,12 @@ BAD_REQUESTS = {
                               "InputError", "workspace mask has shape"),
     "empty mask": (lambda f: ({"mask": ("m.npy", npy_bytes(np.zeros(f.depth_mm.shape, bool)))}, {}), 400,
                    "EmptyWorkspaceError", "empty"),
+    "target of another shape": (lambda f: ({"target": ("t.npy", npy_bytes(np.ones((5, 5), bool)))}, {}), 400,
+                                "InputError", "target mask has shape"),
+    "target off the depth": (lambda f: ({"target": ("t.npy", npy_bytes(_corner(f.depth_mm.shape)))},
+                                        {"workspace": json.dumps({"min": [-0.05, -0.05, 0.1],
+                                                                  "max": [0.05, 0.05, 0.7]})}),
+                             400, "EmptyWorkspaceError", "target mask has no pixel"),
     "depth preference out of range": (lambda f: ({}, {"depth_preference": "1.5"}), 400, "InputError",
                                       "depth_preference"),
     "nan collision threshold": (lambda f: ({}, {"collision_thresh": "nan"}), 400, "InputError",

@@ -85,6 +85,9 @@ def _add_frame_arguments(p: argparse.ArgumentParser) -> None:
         "of --depth; --rgb gives its colours, --intrinsics are recovered from its grid when not given",
     )
     p.add_argument("--mask", type=Path, default=None, help="workspace mask image (nonzero = inside)")
+    p.add_argument("--target-mask", type=Path, default=None,
+                   help="mask image of the object to grasp (nonzero = wanted, e.g. a detector's instance "
+                        "mask): only grasps on it, checked for collisions against the whole workspace")
     p.add_argument(
         "--box",
         type=float,
@@ -152,7 +155,8 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(args.out, "--out")  # before loading the model and predicting
     predictor = predictor_from_args(args)
     result = predict_single_frame(predictor, args.out, args.rgb, args.depth, args.intrinsics, mask=args.mask,
-                                  workspace=_box(args), depth_scale=args.depth_scale, cloud=args.cloud)
+                                  workspace=_box(args), depth_scale=args.depth_scale, cloud=args.cloud,
+                                  target=args.target_mask)
     frame, grasps, files = result.frame, result.grasps, result.files
     t = predictor.last_timings
     model = f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}"

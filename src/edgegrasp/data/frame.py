@@ -1,4 +1,4 @@
-"""``RGBDFrame``: one camera frame (colour, metric depth, intrinsics, optional mask and segmentation)."""
+"""``RGBDFrame``: one camera frame (colour, metric depth, intrinsics, optional masks and segmentation)."""
 
 from __future__ import annotations
 
@@ -20,6 +20,9 @@ class RGBDFrame:
         intrinsics: the camera of this image (its size must be W × H).
         mask: (H, W) bool workspace mask (None = everything); nonzero integers are accepted as True.
         label: (H, W) int32 segmentation as in GraspNet's label PNG: 0 background, k = object id k − 1.
+        target: (H, W) bool pixels of the object(s) wanted (a detector's or a user's mask; None = any
+            object): grasps are kept only where their seed point's pixel lies in it, while the network
+            and the collision filter still see the whole workspace (``mask``), neighbours included.
     """
 
     rgb: np.ndarray
@@ -27,6 +30,7 @@ class RGBDFrame:
     intrinsics: CameraIntrinsics
     mask: np.ndarray | None = None
     label: np.ndarray | None = None
+    target: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         rgb = np.asarray(self.rgb)
@@ -49,11 +53,13 @@ class RGBDFrame:
         self.intrinsics.check_image(depth.shape, "RGBDFrame depth")
         object.__setattr__(self, "rgb", rgb)
         object.__setattr__(self, "depth", depth)
-        if self.mask is not None:
-            mask = np.asarray(self.mask)
-            if mask.shape != depth.shape:
-                raise InputError(f"RGBDFrame.mask: expected shape {depth.shape}, got {mask.shape}")
-            object.__setattr__(self, "mask", mask if mask.dtype == bool else mask != 0)
+        for name in ("mask", "target"):
+            value = getattr(self, name)
+            if value is not None:
+                mask = np.asarray(value)
+                if mask.shape != depth.shape:
+                    raise InputError(f"RGBDFrame.{name}: expected shape {depth.shape}, got {mask.shape}")
+                object.__setattr__(self, name, mask if mask.dtype == bool else mask != 0)
         if self.label is not None:
             label = np.asarray(self.label)
             if label.shape != depth.shape or not np.issubdtype(label.dtype, np.integer):
@@ -72,6 +78,31 @@ class RGBDFrame:
         """(H, W) bool: depth reading present and inside the workspace mask (if any)."""
         valid = self.depth > 0
         return valid if self.mask is None else valid & self.mask
+
+    def target_mask(self) -> np.ndarray:
+        """(H, W) bool: the valid pixels (:meth:`valid_mask`) in the target (all of them without one)."""
+        valid = self.valid_mask()
+        return valid if self.target is None else valid & self.target
+
+    def on_target(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: each camera-frame point (N, 3), metres, projects into a :meth:`target_mask` pixel.
+
+        A point back-projected from a pixel (the network's seeds are) projects back onto that pixel;
+        points behind the camera or outside the image are off target.
+        """
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        if self.target is None:
+            return np.ones(len(p), bool)
+        inside, k, (h, w) = self.target_mask(), self.intrinsics, self.shape
+        z = p[:, 2]
+        front = z > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cols = np.rint(np.where(front, p[:, 0] * k.fx / z + k.cx, -1)).astype(np.int64)
+            rows = np.rint(np.where(front, p[:, 1] * k.fy / z + k.cy, -1)).astype(np.int64)
+        ok = front & (cols >= 0) & (cols < w) & (rows >= 0) & (rows < h)
+        out = np.zeros(len(p), bool)
+        out[ok] = inside[rows[ok], cols[ok]]
+        return out
 
     def point_map(self) -> np.ndarray:
         """(H, W, 3) float32 organised points, metres, camera frame; (0, 0, 0) where depth is 0.
@@ -94,9 +125,13 @@ class RGBDFrame:
         """(N, 3) float32 points of the valid pixels (``valid_mask``), metres, camera frame, row-major."""
         return self.point_map()[self.valid_mask()]
 
+    def target_cloud(self) -> np.ndarray:
+        """(N, 3) float32 points of the target's valid pixels (:meth:`target_mask`), metres, camera frame."""
+        return self.point_map()[self.target_mask()]
+
     def with_mask(self, mask: np.ndarray | None) -> RGBDFrame:
-        """The same frame with another workspace mask."""
-        out = RGBDFrame(self.rgb, self.depth, self.intrinsics, mask, self.label)
+        """The same frame with another workspace mask (the same target)."""
+        out = RGBDFrame(self.rgb, self.depth, self.intrinsics, mask, self.label, self.target)
         if "_point_map" in self.__dict__:  # same depth and camera: the same points
             object.__setattr__(out, "_point_map", self.__dict__["_point_map"])
         return out

@@ -3,7 +3,7 @@
 The loaders here turn each argument of :meth:`GraspPredictor.predict` / :meth:`GraspPredictor.make_frame`
 into an array or ``CameraIntrinsics`` and raise a named :class:`~edgegrasp.errors.InputError` /
 ``DatasetError`` for every bad one (missing or unreadable file, wrong shape or dtype, intrinsics of another
-image size or principal point, an empty mask). :class:`FrameInputs` writes the six-argument signature of
+image size or principal point, an empty mask). :class:`FrameInputs` writes the signature of
 those two methods once; :data:`takes_frame_inputs` gives it to them.
 """
 
@@ -90,20 +90,27 @@ def check_intrinsics(intrinsics: CameraIntrinsics, shape: tuple[int, int], toler
         )
 
 
-def load_mask(mask: np.ndarray | str | Path | None, shape: tuple[int, int]) -> np.ndarray | None:
+def load_mask(mask: np.ndarray | str | Path | None, shape: tuple[int, int],
+              what: str = "workspace mask") -> np.ndarray | None:
+    """(H, W) bool from a mask array or image file (nonzero = inside); None stays None.
+
+    Raises:
+        InputError: another shape than the depth image's, a float array.
+        EmptyWorkspaceError: no nonzero pixel.
+    """
     if mask is None:
         return None
     m = read_mask(mask) if isinstance(mask, (str, Path)) else np.asarray(mask)
-    name = str(mask) if isinstance(mask, (str, Path)) else "mask"
+    name = str(mask) if isinstance(mask, (str, Path)) else what.split()[0]
     if m.shape != shape:
-        raise InputError(f"{name}: workspace mask has shape {m.shape} but the depth image is "
+        raise InputError(f"{name}: {what} has shape {m.shape} but the depth image is "
                          f"(H, W) = {shape}")
     if not (m.dtype == bool or np.issubdtype(m.dtype, np.integer)):
-        raise InputError(f"{name}: workspace mask must be boolean or integer (nonzero = inside), "
+        raise InputError(f"{name}: {what} must be boolean or integer (nonzero = inside), "
                          f"got {m.dtype}")
     m = m != 0
     if not m.any():
-        raise EmptyWorkspaceError(f"{name}: the workspace mask is empty (no nonzero pixel)")
+        raise EmptyWorkspaceError(f"{name}: the {what} is empty (no nonzero pixel)")
     return m
 
 
@@ -124,6 +131,10 @@ class FrameInputs:
         depth_scale: raw depth units per metre; None = the ``factor_depth`` of a ``meta.mat`` given as
             ``intrinsics``, else 1000 (millimetres). Given with a ``meta.mat``, it must match its
             ``factor_depth``.
+        target: optional (H, W) mask of the object(s) to grasp (nonzero = wanted; a detector's instance
+            mask, or a label image compared with an id), or its image file: only grasps on it are
+            returned, best first, while the network and the collision filter still see the whole
+            workspace, neighbours included (``RGBDFrame.target``).
     """
 
     rgb: np.ndarray | str | Path
@@ -132,6 +143,7 @@ class FrameInputs:
     mask: np.ndarray | str | Path | None = None
     workspace: WorkspaceBox | None = None
     depth_scale: float | None = None
+    target: np.ndarray | str | Path | None = None
 
 
 def field_values(inputs: FrameInputs) -> tuple:
@@ -166,7 +178,7 @@ def _with_arguments_of(source: Callable[_Args, FrameInputs]) -> Callable[
 
 takes_frame_inputs = _with_arguments_of(FrameInputs)
 """``method(self, inputs: FrameInputs)`` → ``method(self, rgb, depth, intrinsics, mask=None,
-workspace=None, depth_scale=None)``: the six-argument signature is written once, in :class:`FrameInputs`."""
+workspace=None, depth_scale=None, target=None)``: the signature is written once, in :class:`FrameInputs`."""
 
 
 __all__ = [

@@ -182,7 +182,7 @@ class GraspPredictor:
         """Validate the inputs of :meth:`predict` and build the frame (depth in metres, mask combined).
 
         Takes the arguments of :class:`FrameInputs`: ``(rgb, depth, intrinsics, mask=None,
-        workspace=None, depth_scale=None)``.
+        workspace=None, depth_scale=None, target=None)``.
 
         Raises:
             DatasetError: a file is missing or unreadable (the message names it).
@@ -190,7 +190,7 @@ class GraspPredictor:
                 another image, a ``depth_scale`` that contradicts the meta file's ``factor_depth``
                 (:class:`EmptyWorkspaceError` when the workspace leaves no depth pixel).
         """
-        rgb, depth, intrinsics, mask, workspace, depth_scale = field_values(inputs)
+        rgb, depth, intrinsics, mask, workspace, depth_scale, target = field_values(inputs)
         if depth_scale is not None:
             depth_scale = check_depth_scale(depth_scale)  # "1000": a named error, not numpy's TypeError
         colour_job = BackgroundCall(load_rgb, rgb, inline=not self.config.parallel_numpy)
@@ -219,17 +219,22 @@ class GraspPredictor:
         if workspace is not None:
             box = workspace.mask(depth_m, k)
             workspace_mask = box if workspace_mask is None else workspace_mask & box
-        frame = RGBDFrame(rgb=colour, depth=depth_m, intrinsics=k, mask=workspace_mask)
+        frame = RGBDFrame(rgb=colour, depth=depth_m, intrinsics=k, mask=workspace_mask,
+                          target=load_mask(target, shape, "target mask"))
         if not frame.valid_mask().any():
             raise EmptyWorkspaceError(
                 "the workspace (mask and/or box) contains no pixel with a depth reading; nothing to grasp"
             )
+        if frame.target is not None and not frame.target_mask().any():
+            raise EmptyWorkspaceError("the target mask has no pixel with a depth reading inside the "
+                                      "workspace; nothing of the target to grasp")
         return frame
 
     def make_cloud_frame(self, points: np.ndarray | str | Path, colors: np.ndarray | str | Path | None = None,
                          mask: np.ndarray | str | Path | None = None,
                          intrinsics: CameraIntrinsics | np.ndarray | str | Path | None = None,
-                         workspace: WorkspaceBox | None = None) -> RGBDFrame:
+                         workspace: WorkspaceBox | None = None,
+                         target: np.ndarray | str | Path | None = None) -> RGBDFrame:
         """Validate an organized point cloud and build the frame :meth:`predict_cloud` answers.
 
         Args:
@@ -241,6 +246,7 @@ class GraspPredictor:
             intrinsics: the camera's (as for :meth:`predict`); None = recovered from the cloud's grid
                 (:func:`~edgegrasp.geometry.cloud.intrinsics_from_cloud`).
             workspace: optional box the grasped points must lie in.
+            target: optional (H, W) mask of the object(s) to grasp (as for :meth:`predict`).
         Raises:
             InputError: not an (H, W, 3) cloud, infinite values, colours or mask of another shape, points
                 that are not a camera-frame grid (under the given or the recovered intrinsics), and every
@@ -275,16 +281,18 @@ class GraspPredictor:
             rgb = read_rgb(colors)
         else:
             rgb = cloud_colours(colors, shape)
-        return self.make_frame(rgb, cloud_depth(p), k, mask=mask, workspace=workspace, depth_scale=1.0)
+        return self.make_frame(rgb, cloud_depth(p), k, mask=mask, workspace=workspace, depth_scale=1.0,
+                               target=target)
 
     def predict_cloud(self, points: np.ndarray | str | Path, colors: np.ndarray | str | Path | None = None,
                       mask: np.ndarray | str | Path | None = None,
                       intrinsics: CameraIntrinsics | np.ndarray | str | Path | None = None,
-                      workspace: WorkspaceBox | None = None) -> GraspSet:
+                      workspace: WorkspaceBox | None = None,
+                      target: np.ndarray | str | Path | None = None) -> GraspSet:
         """Grasps for an organized point cloud (arguments of :meth:`make_cloud_frame`), camera frame,
         metres, sorted by descending score: the grasps :meth:`predict` gives for the depth image the cloud
         was made from."""
-        return self.predict_frame(self.make_cloud_frame(points, colors, mask, intrinsics, workspace))
+        return self.predict_frame(self.make_cloud_frame(points, colors, mask, intrinsics, workspace, target))
 
     # ------------------------------------------------------------------ prediction
     @takes_frame_inputs
@@ -292,7 +300,8 @@ class GraspPredictor:
         """Grasps for one frame, camera frame, metres, sorted by descending score.
 
         Takes the arguments of :class:`FrameInputs` (documented there): ``(rgb, depth, intrinsics,
-        mask=None, workspace=None, depth_scale=None)``; they are validated by :meth:`make_frame`.
+        mask=None, workspace=None, depth_scale=None, target=None)``; they are validated by
+        :meth:`make_frame`.
 
         Returns:
             GraspSet (empty, with a logged warning, when the model finds no graspable point).
@@ -300,7 +309,8 @@ class GraspPredictor:
         return self.predict_frame(self.make_frame(*field_values(inputs)))
 
     def predict_frame(self, frame: RGBDFrame) -> GraspSet:
-        """Grasps for one validated frame (its ``mask`` is the workspace)."""
+        """Grasps for one validated frame (its ``mask`` is the workspace; its ``target``, if any, the pixels
+        whose grasps are returned)."""
         return self.predict_frames([frame])[0]
 
     def predict_frames(self, frames: Sequence[RGBDFrame]) -> list[GraspSet]:
@@ -319,6 +329,9 @@ class GraspPredictor:
                              f"frame {i}", warn=False)
             if not frame.valid_mask().any():
                 raise EmptyWorkspaceError(f"frame {i}: no pixel with a depth reading inside the workspace")
+            if frame.target is not None and not frame.target_mask().any():
+                raise EmptyWorkspaceError(f"frame {i}: the target mask has no pixel with a depth reading "
+                                          "inside the workspace; nothing of the target to grasp")
         t0 = time.perf_counter()
         # the network image needs only the frame: made beside the empty-table check and the point sampling
         images = ([BackgroundCall(network_image, f, self.model.cfg.input) for f in frames]
@@ -370,6 +383,13 @@ class GraspPredictor:
         t2 = time.perf_counter()
         results = []
         for i, frame, grasps, scene in zip(indices, frames, decoded, scenes):
+            if frame.target is not None and len(grasps):  # before top-k: the best grasps *on the target*
+                grasps = grasps[frame.on_target(grasps.translations)]
+                if len(grasps) == 0:
+                    log.warning("frame %d: no graspable point of the model lies on the target (%d pixels); "
+                                "returning no grasps", i, int(frame.target_mask().sum()))
+                    results.append(GraspSet.empty())
+                    continue
             if len(grasps) == 0:
                 log.warning("frame %d: the model found no graspable point in the workspace (%d points); "
                             "returning no grasps", i, int(frame.valid_mask().sum()))

@@ -41,6 +41,7 @@ def predict_single_frame(
     workspace: WorkspaceBox | None = None,
     depth_scale: float | None = None,
     cloud: Path | None = None,
+    target: Path | None = None,
 ) -> SingleFrameResult:
     """Predict one frame and write its four files into ``out_dir``.
 
@@ -55,13 +56,15 @@ def predict_single_frame(
         workspace: optional workspace box, camera frame, metres.
         depth_scale: raw depth units per metre (None: the ``factor_depth`` of a ``meta.mat``, else 1000).
         cloud: an organized (H, W, 3) point cloud ``.npy``, metres, camera frame, instead of ``depth``.
+        target: optional mask image of the object(s) to grasp (nonzero = wanted; ``FrameInputs.target``).
     Raises:
         InputError / DatasetError: every error of :meth:`GraspPredictor.make_frame` /
             :meth:`GraspPredictor.make_cloud_frame`.
         OutputError: the files cannot be written (those of a previous run stay as they were).
     """
     if cloud is not None:
-        frame = predictor.make_cloud_frame(cloud, rgb, mask=mask, intrinsics=intrinsics, workspace=workspace)
+        frame = predictor.make_cloud_frame(cloud, rgb, mask=mask, intrinsics=intrinsics, workspace=workspace,
+                                           target=target)
         inputs = {"cloud": str(cloud), "rgb": None if rgb is None else str(rgb),
                   "intrinsics_file": None if intrinsics is None else str(intrinsics),
                   "intrinsics": None if intrinsics is not None else vars(frame.intrinsics)}
@@ -73,6 +76,7 @@ def predict_single_frame(
             mask=mask,
             workspace=workspace,
             depth_scale=depth_scale,
+            target=target,
         )
         inputs = {
             "rgb": str(rgb),
@@ -81,7 +85,7 @@ def predict_single_frame(
             "depth_scale": resolve_depth_scale(depth_scale, intrinsics, DEFAULT_DEPTH_SCALE),
         }
     grasps = predictor.predict_frame(frame)
-    info = {**run_info(predictor), **inputs}
+    info = {**run_info(predictor), **inputs, "target": None if target is None else str(target)}
     files = write_prediction(out_dir, frame, grasps, info, gripper=predictor.config.gripper)
     return SingleFrameResult(frame, grasps, files)
 

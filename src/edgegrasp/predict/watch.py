@@ -6,6 +6,7 @@ A robot's camera loop drops one **frame folder** per frame into ``DIR``::
     DIR/frame_000123/depth.png          depth aligned to colour (16-bit PNG, or depth.npy)
     DIR/frame_000123/meta.mat           optional: its intrinsics (or K.json / camK.npy); else --intrinsics
     DIR/frame_000123/workspace_mask.png optional: its workspace mask; else --mask (if given)
+    DIR/frame_000123/target_mask.png    optional: the object to grasp (only grasps on it are written)
     DIR/frame_000123/READY              empty marker, written LAST: the frame is complete
 
 A frame folder is taken once its ``READY`` marker exists, so files still being written are never read
@@ -48,6 +49,8 @@ INTRINSICS_NAMES = ("meta.mat", "K.json", "camK.npy")
 """Per-frame intrinsics names (before ``--intrinsics``), first found wins."""
 MASK_NAME = "workspace_mask.png"
 """Per-frame workspace mask name (before ``--mask``)."""
+TARGET_NAME = "target_mask.png"
+"""Per-frame target mask name (``FrameInputs.target``: the object whose grasps are wanted)."""
 ERROR_FILE = "error.txt"
 """Written into ``OUT/<frame>/`` instead of the outputs when the frame's input is bad."""
 DONE_FILE = "grasps.npy"
@@ -66,6 +69,7 @@ class FrameFolder:
         depth: depth image path (raw units, ``depth_scale`` per metre).
         intrinsics: intrinsics path (the frame's own, else the watcher's default).
         mask: workspace mask path, or None for none.
+        target: target mask path (the frame's ``target_mask.png``), or None: any object.
     """
 
     name: str
@@ -73,6 +77,7 @@ class FrameFolder:
     depth: Path
     intrinsics: Path
     mask: Path | None
+    target: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -141,7 +146,8 @@ def frame_folder(folder: Path, defaults: WatchDefaults) -> FrameFolder:
     if missing:
         raise InputError(f"frame folder {folder}: no {', no '.join(missing)}")
     mask = folder / MASK_NAME if (folder / MASK_NAME).is_file() else defaults.mask
-    return FrameFolder(folder.name, rgb, depth, intrinsics, mask)  # type: ignore[arg-type]
+    target = folder / TARGET_NAME if (folder / TARGET_NAME).is_file() else None
+    return FrameFolder(folder.name, rgb, depth, intrinsics, mask, target)  # type: ignore[arg-type]
 
 
 def ready_frames(watch_dir: Path) -> list[Path]:
@@ -181,6 +187,7 @@ def predict_folder_frame(
             mask=files.mask,
             workspace=defaults.workspace,
             depth_scale=defaults.depth_scale,
+            target=files.target,
         )
         grasps = predictor.predict_frame(frame)
     except (EdgeGraspError, OSError) as exc:  # OSError: an input file unreadable (permissions, ...)
@@ -191,6 +198,7 @@ def predict_folder_frame(
         "rgb": str(files.rgb),
         "depth": str(files.depth),
         "intrinsics_file": str(files.intrinsics),
+        "target": None if files.target is None else str(files.target),
     }
     try:
         write_prediction(out_dir, frame, grasps, frame_info, gripper=predictor.config.gripper)

@@ -303,10 +303,17 @@ def _frame(p: GraspPredictor, request: GraspRequest, limits: ServeLimits):
             raise _missing(name)
     rgb = decode_color(up["color"], limits.max_pixels)
     depth = decode_depth(up["depth"], limits.max_pixels)
-    mask = decode_mask(up["mask"], limits.max_pixels) if "mask" in up else None
+    mask, target = _masks(up, limits)
     intrinsics, factor = _intrinsics(request, depth.shape)
     depth_scale = reconcile_depth_scale(request.depth_scale, factor)
-    return p.make_frame(rgb, depth, intrinsics, mask=mask, workspace=workspace, depth_scale=depth_scale)
+    return p.make_frame(rgb, depth, intrinsics, mask=mask, workspace=workspace, depth_scale=depth_scale,
+                        target=target)
+
+
+def _masks(up: dict, limits: ServeLimits) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The uploaded workspace mask and target mask, each None when not sent."""
+    return tuple(decode_mask(up[name], limits.max_pixels) if name in up else None  # type: ignore[return-value]
+                 for name in ("mask", "target"))
 
 
 def _cloud_frame(p: GraspPredictor, request: GraspRequest, workspace, limits: ServeLimits):
@@ -318,11 +325,12 @@ def _cloud_frame(p: GraspPredictor, request: GraspRequest, workspace, limits: Se
             raise InputError(f"{name} cannot be combined with cloud (its z is the depth, in metres)")
     points = decode_cloud(up["cloud"], limits.max_pixels)
     colors = decode_color(up["color"], limits.max_pixels) if "color" in up else None
-    mask = decode_mask(up["mask"], limits.max_pixels) if "mask" in up else None
+    mask, target = _masks(up, limits)
     intrinsics = None
     if "meta" in up or request.intrinsics is not None:
         intrinsics, _factor = _intrinsics(request, points.shape)
-    return p.make_cloud_frame(points, colors, mask=mask, intrinsics=intrinsics, workspace=workspace)
+    return p.make_cloud_frame(points, colors, mask=mask, intrinsics=intrinsics, workspace=workspace,
+                              target=target)
 
 
 def _missing(name: str) -> EdgeGraspError:
@@ -493,17 +501,20 @@ def _add_grasp_routes(app: FastAPI, answer_request, max_body_bytes: int, error_r
                                                 "factor_depth)")] = None,
         mask: Annotated[UploadFile | None, File(description="workspace mask: image or .npy, nonzero = "
                                                 "inside")] = None,
+        target: Annotated[UploadFile | None, File(description="target mask: image or .npy, nonzero = the "
+                                                  "object to grasp; only grasps on it are returned, "
+                                                  "checked against the whole workspace")] = None,
     ):
         t0 = time.perf_counter()
-        files = {"color": color, "depth": depth, "cloud": cloud, "meta": meta, "mask": mask}
+        files = {"color": color, "depth": depth, "cloud": cloud, "meta": meta, "mask": mask, "target": target}
         uploads = {name: Upload(name, await f.read()) for name, f in files.items() if f is not None}
         return await answer_request(_grasp_request(uploads, settings, options), options.format, t0)
 
     @app.post(f"{API_PREFIX}/grasps/npz", response_model=GraspResponse, responses=error_responses,
               openapi_extra={"requestBody": {"required": True, "content": {NPZ_MEDIA_TYPE: {"schema": {
                   "type": "string", "format": "binary",
-                  "description": "np.savez(color=, depth= | cloud=, mask=, meta=): the multipart files' "
-                                 "arrays in one archive (meta: a meta.mat's bytes as uint8)"}}}}})
+                  "description": "np.savez(color=, depth= | cloud=, mask=, target=, meta=): the multipart "
+                                 "files' arrays in one archive (meta: a meta.mat's bytes as uint8)"}}}}})
     async def grasps_npz(http: Request, params: Annotated[NpzParameters, Query()]):
         """``POST /v1/grasps`` with one binary body: an ``.npz`` of the frame's arrays (no multipart
         encoding, no PNG decode on either side), the settings as query parameters of the same names."""

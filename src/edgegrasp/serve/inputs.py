@@ -64,7 +64,7 @@ def decode_depth(upload: Upload, max_pixels: int) -> np.ndarray:
 
 
 def decode_mask(upload: Upload, max_pixels: int) -> np.ndarray:
-    """(H, W) workspace mask from an image (nonzero = inside) or an ``.npy`` of bool / integers."""
+    """(H, W) workspace or target mask from an image (nonzero = inside) or an ``.npy`` of bool / integers."""
     if upload.is_npy:
         return _npy(upload, "an (H, W) mask array", max_pixels)
     return mask_from_image(open_image_bytes(upload.data, upload.field, max_pixels))
@@ -182,9 +182,9 @@ def parse_workspace(text: str) -> WorkspaceBox:
 
 NPZ_MEDIA_TYPE = "application/x-npz"
 """``POST /v1/grasps/npz``'s body: one ``.npz`` archive of the frame's arrays."""
-NPZ_MEMBERS = ("color", "depth", "cloud", "mask", "meta")
-"""Arrays an ``.npz`` body may hold: ``color``, ``depth`` or ``cloud``, ``mask`` as the multipart files'
-``.npy`` forms; ``meta``: a GraspNet ``meta.mat``'s bytes as a 1-D uint8 array."""
+NPZ_MEMBERS = ("color", "depth", "cloud", "mask", "target", "meta")
+"""Arrays an ``.npz`` body may hold: ``color``, ``depth`` or ``cloud``, ``mask``, ``target`` as the multipart
+files' ``.npy`` forms; ``meta``: a GraspNet ``meta.mat``'s bytes as a 1-D uint8 array."""
 
 
 def read_npz_body(data: bytes, max_bytes: int) -> dict[str, Upload]:

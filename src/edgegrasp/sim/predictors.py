@@ -9,8 +9,8 @@
 - :class:`RandomPredictor` (lower bound): grasp centres on random observed points (in the mask), uniform
   random approach directions, in-plane angles, widths and depths.
 - :class:`ModelPredictor`: a :class:`~edgegrasp.predict.predictor.GraspPredictor` on the rendered frame,
-  with the workspace mask, or the target's mask in ordered grasping (any detector's mask can stand in
-  there).
+  with the workspace mask and, in ordered grasping, the target's mask as the frame's ``target`` (any
+  detector's mask can stand in there): the network and its collision filter see the whole workspace.
 """
 
 from __future__ import annotations
@@ -156,7 +156,7 @@ class RandomPredictor:
         self.gripper = gripper
 
     def predict(self, observation: Observation, rng: np.random.Generator) -> GraspSet:
-        points = observation.frame().point_cloud().astype(np.float64)
+        points = observation.frame().target_cloud().astype(np.float64)
         if len(points) == 0:
             return GraspSet.empty()
         n = self.num_grasps

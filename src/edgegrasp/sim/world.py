@@ -142,9 +142,10 @@ class Observation:
     object_poses: dict[int, np.ndarray]
 
     def frame(self) -> RGBDFrame:
-        """The predictor's input: the workspace, or the target's mask when there is a target."""
-        mask = self.target_mask if self.target_mask is not None else self.workspace
-        return RGBDFrame(self.rgb, self.depth, self.intrinsics, mask=mask, label=self.label)
+        """The predictor's input: the workspace, with the target's mask as the frame's ``target`` when there
+        is one (the network and its collision filter see the neighbours; its grasps are the target's)."""
+        return RGBDFrame(self.rgb, self.depth, self.intrinsics, mask=self.workspace, label=self.label,
+                         target=self.target_mask)
 
     def scene_points(self) -> np.ndarray:
         """(N, 3) float32 camera-frame points of every pixel with depth (the collision check's cloud)."""

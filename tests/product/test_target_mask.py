@@ -1,0 +1,63 @@
+"""Grasps for one object (``RGBDFrame.target``): on the target only, checked for collisions against the whole
+workspace, neighbours included; a target with nothing to grasp gets a named error.
+
+Frame: the demo sample's cluttered frame, its largest object as the target (its label pixels).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from edgegrasp.grasp.collision import ModelFreeCollisionDetector
+from edgegrasp.predict.config import EmptyWorkspaceError
+
+
+def largest_object(frame) -> np.ndarray:
+    ids, counts = np.unique(frame.label[(frame.label > 0) & frame.valid_mask()], return_counts=True)
+    return frame.label == ids[np.argmax(counts)]
+
+
+def with_target(frame, target):
+    from dataclasses import replace
+
+    return replace(frame, target=target)
+
+
+def test_grasps_lie_on_the_target_and_clear_its_neighbours(predictor, model_under_test, demo_frame):
+    target = largest_object(demo_frame)
+    everything = predictor.with_config(top_k=None).predict_frame(demo_frame)
+    on_target = with_target(demo_frame, target)
+    grasps = predictor.with_config(top_k=None).predict_frame(on_target)
+    assert len(grasps) > 0
+    assert on_target.on_target(grasps.translations).all()
+    # the whole frame's grasps on the target are the target's (the network saw the same cloud); NMS among
+    # fewer grasps may keep a few more
+    expected = everything[on_target.on_target(everything.translations)]
+    found = np.isclose(expected.scores[:, None], grasps.scores[None], rtol=1e-5, atol=1e-6).any(axis=1)
+    assert len(expected) > 0 and found.mean() >= 0.9 and len(grasps) >= len(expected)
+    assert len(everything) > len(grasps)  # others were found, and are not returned
+    assert (np.diff(grasps.scores) <= 1e-7).all()  # best first
+    if model_under_test.trained:  # the collision filter (off for an untrained model) saw the neighbours
+        cfg = predictor.config
+        detector = ModelFreeCollisionDetector(demo_frame.point_cloud(), cfg.collision_voxel_size, cfg.gripper)
+        result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh)
+        assert not result.collision.any()
+
+
+def test_top_k_counts_the_target_s_grasps(predictor, demo_frame):
+    on_target = with_target(demo_frame, largest_object(demo_frame))
+    top = predictor.with_config(top_k=3).predict_frame(on_target)
+    assert len(top) == 3 and on_target.on_target(top.translations).all()
+
+
+def test_a_target_without_depth_is_a_named_error(predictor, demo_frame):
+    target = np.zeros(demo_frame.shape, bool)
+    target[0, 0] = True
+    depthless = demo_frame.depth.copy()
+    depthless[0, 0] = 0.0
+    frame = with_target(demo_frame.with_mask(None), target)
+    from dataclasses import replace
+
+    with pytest.raises(EmptyWorkspaceError, match="target mask"):
+        predictor.predict_frame(replace(frame, depth=depthless))
