@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -51,6 +53,23 @@ def test_collision_filter_drops_a_grasp_whose_finger_is_inside_the_scene():
     assert len(off) == 2
 
 
+def small_cube(centre, half=0.005, step=0.0025) -> np.ndarray:
+    axis = np.arange(-half, half + 1e-9, step)
+    return np.stack(np.meshgrid(*(axis + c for c in centre)), -1).reshape(-1, 3)
+
+
+def test_filter_clearance_counts_points_just_outside_the_fingers():
+    from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
+
+    g = grasps_at([[0, 0, 0.5]], [0.9])
+    outside = WIDTH_M / 2 + GRASPNET_GRIPPER.finger_width + 0.004  # 4 mm beyond the +x finger's outer face
+    wall = small_cube([outside + 0.005, 0.0, 0.5])  # a 1 cm block whose near face is 4 mm off the finger
+    assert len(postprocess_grasps(g, wall, PredictorConfig())) == 1
+    assert len(postprocess_grasps(g, wall, PredictorConfig(collision_clearance=0.01))) == 0
+    with pytest.raises(InputError, match="collision_clearance"):
+        PredictorConfig(collision_clearance=-0.001)
+
+
 def test_config_rejects_bad_values():
     with pytest.raises(InputError, match="top_k"):
         PredictorConfig(top_k=-1)
@@ -83,3 +102,15 @@ def test_top_level_names():
         assert getattr(edgegrasp.predict, name).__module__.startswith("edgegrasp.predict.")
     with pytest.raises(AttributeError):
         edgegrasp.NoSuchThing  # noqa: B018
+
+
+def test_a_dump_recorded_before_a_setting_compares_with_its_old_value():
+    from edgegrasp.predict.config import SETTINGS_ADDED, grasp_settings
+    from edgegrasp.predict.dump import provenance_differences
+
+    now = {"predictor": json.loads(json.dumps(grasp_settings(PredictorConfig()), default=str))}
+    older = {"predictor": {k: v for k, v in now["predictor"].items() if k not in SETTINGS_ADDED}}
+    assert set(SETTINGS_ADDED) <= set(now["predictor"]) and len(older["predictor"]) < len(now["predictor"])
+    assert provenance_differences(older, now) == []
+    changed = {"predictor": {**now["predictor"], "collision_clearance": 0.005}}
+    assert provenance_differences(older, changed) == ["collision_clearance: 0.0 → 0.005"]

@@ -31,7 +31,8 @@ ALL_GRASPS = 0
 def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAULT_TOP_K,
                             collision_thresh: float = COLLISION_THRESH) -> None:
     """``--checkpoint``, ``--device``, ``--gripper``, ``--top-k``, ``--collision-thresh``, ``--no-nms``,
-    ``--no-empty-check``, ``--depth-preference``, ``--threads``, ``--serial-numpy``."""
+    ``--no-empty-check``, ``--depth-preference``, ``--filter-clearance``,
+    ``--threads``, ``--serial-numpy``."""
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="model checkpoint (default: the shipped edgegrasp_small.pt)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default: cpu)")
@@ -54,6 +55,9 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="per seed, take the deepest approach depth whose score is at least R x the "
                              f"seed's best (deeper fingers hold better); {PAPER_DEPTH_PREFERENCE:g} = the "
                              f"best bin, as the paper (default: {DEFAULT_DEPTH_PREFERENCE:g})")
+    parser.add_argument("--filter-clearance", type=float, default=0.0, metavar="M",
+                        help="the collision filter also counts scene points up to M metres outside the "
+                             "gripper's boxes (default: 0, GSNet's boxes)")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: torch's; 1 is often faster on a busy machine)")
     parser.add_argument("--serial-numpy", action="store_true",
@@ -61,6 +65,13 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                              "network image and the collision filter's voxel grid are made in a second "
                              "thread, beside the depth image, the point sampling and the network, and the "
                              "filter's KD-tree queries use --threads; the grasps are the same)")
+
+
+def predictor_option_names() -> tuple[str, ...]:
+    """The ``argparse`` names (dests) of :func:`add_predictor_arguments`' options, in their order."""
+    parser = argparse.ArgumentParser(add_help=False)
+    add_predictor_arguments(parser)
+    return tuple(vars(parser.parse_args([])))
 
 
 def predictor_config(args: argparse.Namespace) -> PredictorConfig:
@@ -73,6 +84,7 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
         collision_thresh=None if args.collision_thresh < 0 else args.collision_thresh,
         empty_scene_fraction=None if args.no_empty_check else EMPTY_SCENE_FRACTION,
         depth_preference=args.depth_preference,
+        collision_clearance=args.filter_clearance,
         parallel_numpy=not args.serial_numpy,
     ).with_gripper(getattr(args, "gripper", "graspnet"))
 

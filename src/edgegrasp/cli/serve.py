@@ -19,7 +19,7 @@ import os
 from dataclasses import asdict
 from pathlib import Path
 
-from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args
+from edgegrasp.cli.predictor_args import add_predictor_arguments, predictor_from_args, predictor_option_names
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.gripper import GripperSpec, resolve_gripper
 
@@ -93,8 +93,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-PREDICTOR_OPTIONS = ("checkpoint", "device", "gripper", "top_k", "collision_thresh", "no_nms",
-                     "no_empty_check", "depth_preference", "threads", "serial_numpy")
+PREDICTOR_OPTIONS = predictor_option_names()
 """The options of :func:`add_predictor_arguments`, handed to each worker process."""
 WORKER_CONFIG_ENV = "EDGEGRASP_SERVE_CONFIG"
 """Environment variable through which ``--workers N`` hands the options to its worker processes (the

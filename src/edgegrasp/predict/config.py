@@ -122,6 +122,8 @@ class PredictorConfig:
         depth_preference: 1 = each seed's grasp is its highest-scoring (angle, depth) bin (the paper);
             below 1 = the deepest depth scoring at least this share of that (``models.decode.pick_bins``);
             see :data:`DEFAULT_DEPTH_PREFERENCE`.
+        collision_clearance: the collision filter also counts scene points up to this far outside the
+            gripper's boxes, m (``ModelFreeCollisionDetector.detect(clearance=)``; 0 = GSNet's boxes).
         parallel_numpy: spread the numpy work of a frame over the CPU cores, each in one more thread:
             the colour image is decoded beside the depth image, the network image made beside the
             empty-table check and the point sampling, the collision filter's voxel grid built beside the
@@ -144,6 +146,7 @@ class PredictorConfig:
     empty_scene_fraction: float | None = EMPTY_SCENE_FRACTION
     empty_scene_height: float = EMPTY_SCENE_HEIGHT
     depth_preference: float = DEFAULT_DEPTH_PREFERENCE
+    collision_clearance: float = 0.0
     parallel_numpy: bool = True
 
     def __post_init__(self) -> None:
@@ -181,6 +184,9 @@ class PredictorConfig:
                                                       and self.narrow_clearance >= 0):
             raise InputError("PredictorConfig.narrow_clearance must be ≥ 0 m or None (drop wide grasps), got "
                              f"{self.narrow_clearance}")
+        if not (np.isfinite(self.collision_clearance) and self.collision_clearance >= 0):
+            raise InputError("PredictorConfig.collision_clearance must be ≥ 0 m, got "
+                             f"{self.collision_clearance}")
         if not (np.isfinite(self.empty_scene_height) and self.empty_scene_height > 0):
             raise InputError("PredictorConfig.empty_scene_height must be > 0 m, got "
                              f"{self.empty_scene_height}")
@@ -198,6 +204,9 @@ class PredictorConfig:
 
 GRASP_NEUTRAL_SETTINGS = ("parallel_numpy",)
 """Settings of :class:`PredictorConfig` that change how a frame is computed, never its grasps."""
+SETTINGS_ADDED = {"collision_clearance": 0.0}
+"""Settings added after dumps first recorded theirs, each with the value that gives the grasps of a record
+made before it existed (a resume of such a dump compares them so)."""
 
 
 def grasp_settings(config: PredictorConfig) -> dict:

@@ -77,7 +77,8 @@ def postprocess_grasps(grasps: GraspSet, scene: np.ndarray | ModelFreeCollisionD
     """Decoded grasps → the predictor's output: collision filter, NMS, top-k, sorted by score.
 
     The grasps are first fitted to ``cfg.gripper`` (:func:`fit_to_gripper`: narrowed where the cloud
-    allows, else dropped); the collision filter's boxes are that gripper's.
+    allows, else dropped); the collision filter's boxes are that gripper's, grown by
+    ``cfg.collision_clearance``.
 
     Args:
         grasps: decoded grasps, camera frame, metres.
@@ -91,7 +92,8 @@ def postprocess_grasps(grasps: GraspSet, scene: np.ndarray | ModelFreeCollisionD
     detector = collision_detector(scene, cfg) if isinstance(scene, np.ndarray) else scene
     grasps = fit_to_gripper(grasps, cfg.gripper, detector, cfg.narrow_clearance, workers)
     if len(grasps) and cfg.collision_thresh is not None and detector is not None:
-        result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh, workers=workers)
+        result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh, workers=workers,
+                                 clearance=cfg.collision_clearance)
         keep = result.valid if cfg.drop_empty else ~result.collision
         log.debug("collision filter: %d of %d grasps kept", int(keep.sum()), len(grasps))
         grasps = grasps[keep]
