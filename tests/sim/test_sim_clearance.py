@@ -119,3 +119,31 @@ def test_the_space_behind_observed_points_counts_with_an_occlusion_depth():
     assert choose_grasp(g, table, hidden, gripper=GRASPNET_GRIPPER).grasp.scores[0] == 0.9
     with pytest.raises(InputError, match="occlusion_depth"):
         EpisodeConfig(occlusion_depth=-0.01)
+
+
+def test_the_model_s_settings_are_compared_on_resume(tmp_path, caplog):
+    """A run records its predictor's settings: another decode is refused; a record from before a setting
+    existed resumes with its old value; a record from before settings were recorded resumes, logged."""
+    from edgegrasp.predict.config import SETTINGS_ADDED, PredictorConfig, grasp_settings
+    from edgegrasp.sim.runner import PREDICTOR_SETTINGS_KEY
+
+    def record(**config):
+        settings = grasp_settings(PredictorConfig(**config))
+        return json.loads(json.dumps({"predictor": {"name": "model", PREDICTOR_SETTINGS_KEY: settings},
+                                      "seed": 0}, default=str))
+
+    now = record()
+    older = json.loads(json.dumps(now))
+    for name in SETTINGS_ADDED:
+        del older["predictor"][PREDICTOR_SETTINGS_KEY][name]
+    (tmp_path / SETTINGS_FILE).write_text(json.dumps(older))
+    _check_settings(tmp_path, now)  # resumes: the added settings had their old values
+    with pytest.raises(InputError, match="other settings \\(predictor\\)"):
+        _check_settings(tmp_path, record(depth_preference=0.3))
+    with pytest.raises(InputError, match="other settings \\(predictor\\)"):
+        _check_settings(tmp_path, record(collision_clearance=0.005))
+    oldest = {"predictor": {"name": "model"}, "seed": 0}
+    (tmp_path / SETTINGS_FILE).write_text(json.dumps(oldest))
+    with caplog.at_level("WARNING", logger="edgegrasp.sim.runner"):
+        _check_settings(tmp_path, record(depth_preference=0.3))
+    assert "before simgrasp recorded the predictor's settings" in caplog.text

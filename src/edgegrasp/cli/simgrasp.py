@@ -19,6 +19,7 @@ from edgegrasp.grasp.collision import COLLISION_VOXEL_SIZE
 from edgegrasp.grasp.gripper import resolve_gripper
 from edgegrasp.sim.episode import COLLISION_FALLBACKS
 from edgegrasp.sim.predictors import PREDICTOR_NAMES
+from edgegrasp.sim.runner import PREDICTOR_SETTINGS_KEY
 from edgegrasp.utils.outputs import check_output_dir
 
 HELP = "execute predicted grasps in pybullet (clutter removal / ordered grasping, SR and CR)"
@@ -123,6 +124,7 @@ def _predictor(args: argparse.Namespace, gripper):
         "name": f"model ({info['model']})",
         "checkpoint": info["checkpoint"],
         "weights_sha256": predictor.weights_sha256()[:16],
+        PREDICTOR_SETTINGS_KEY: info["predictor"],  # a resume with another decode or filter is refused
     }
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.grasp.collision import COLLISION_VOXEL_SIZE
+from edgegrasp.predict.config import SETTINGS_ADDED
 from edgegrasp.runtime import Executor, Progress, run_items
 from edgegrasp.sim.episode import EpisodeConfig, EpisodeResult, image_path, run_episode
 from edgegrasp.sim.errors import MissingModelsError, TargetNotInSceneError
@@ -132,12 +133,30 @@ EPISODE_FIELDS_ADDED = {"max_approach_deg": None, "check_executed_opening": Fals
 """Episode settings added after runs were recorded, with the value those runs had (they resume as it)."""
 
 
+PREDICTOR_SETTINGS_KEY = "settings"
+"""Entry of a model predictor's record holding its ``PredictorConfig`` (``predict.config.grasp_settings``)."""
+
+
+def _old_predictor_record(old: dict, new: dict, out: Path) -> dict:
+    """``old`` (a stored predictor record) as it compares with ``new``: settings added since filled in with
+    their old values; a record older than the settings entry takes ``new``'s (not known; logged)."""
+    if PREDICTOR_SETTINGS_KEY not in new:
+        return old
+    if PREDICTOR_SETTINGS_KEY not in old:
+        log.warning("%s: recorded before simgrasp recorded the predictor's settings; resuming with today's "
+                    "(make sure they are the run's)", out)
+        return {**old, PREDICTOR_SETTINGS_KEY: new[PREDICTOR_SETTINGS_KEY]}
+    return {**old, PREDICTOR_SETTINGS_KEY: {**SETTINGS_ADDED, **old[PREDICTOR_SETTINGS_KEY]}}
+
+
 def _check_settings(out: Path, record: dict) -> None:
     path = out / SETTINGS_FILE
     if path.is_file():
         old = json.loads(path.read_text())
         if isinstance(old.get("episode"), dict):
             old["episode"] = {**EPISODE_FIELDS_ADDED, **old["episode"]}
+        if isinstance(old.get("predictor"), dict) and isinstance(record.get("predictor"), dict):
+            old["predictor"] = _old_predictor_record(old["predictor"], record["predictor"], out)
         if old != record:
             changed = sorted(k for k in set(old) | set(record) if old.get(k) != record.get(k))
             raise InputError(
@@ -253,6 +272,6 @@ def _run_scenes(
         "scenes": ",".join(map(str, settings.scene_ids)),
         "order": ",".join(settings.order or ()) or None,
         "seed": settings.seed,
-        **{k: v for k, v in settings.predictor.items() if k != "name"},
+        **{k: v for k, v in settings.predictor.items() if k not in ("name", PREDICTOR_SETTINGS_KEY)},
     }
     return results, write_reports(out, results, header)
