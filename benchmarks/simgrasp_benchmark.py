@@ -66,6 +66,8 @@ EPISODE_RULES = (
     "collision_fallback",
     "max_contact_angle_deg",
     "occlusion_depth",
+    "vertical_within_deg",
+    "square_within_deg",
 )
 """simgrasp's episode rules the benchmark passes on (as ``--max-approach-deg`` …), to every predictor."""
 
@@ -196,6 +198,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="simgrasp --occlusion-depth (m), for every predictor (default 0)")
     ap.add_argument("--max-contact-angle-deg", type=float, default=None,
                     help="simgrasp --max-contact-angle-deg, for every predictor (default: off)")
+    ap.add_argument("--vertical-within-deg", type=float, default=None,
+                    help="simgrasp --vertical-within-deg, for every predictor (default: off)")
+    ap.add_argument("--square-within-deg", type=float, default=None,
+                    help="simgrasp --square-within-deg, for every predictor (default: off)")
     args = ap.parse_args(argv)
     args.rule_defaults = {name: ap.get_default(name) for name in EPISODE_RULES}
     sets = [BenchSet.parse(t) for t in args.set]

@@ -1,5 +1,6 @@
 """Observed contact angles (grasp.contacts): normals by hand, a sphere grasped at and above its equator,
-a box face square to the closing axis with its far side unseen, nothing observed, bad input."""
+a box face square to the closing axis with its far side unseen, nothing observed, bad input; a grasp
+turned square to the observed face."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from edgegrasp.errors import InputError
-from edgegrasp.grasp.contacts import ObservedContacts, estimate_normals
+from edgegrasp.grasp.contacts import ObservedContacts, estimate_normals, squared_to_contacts
 from edgegrasp.grasp.grasp_set import GraspSet
 
 SPHERE_CENTRE = np.array([0.0, 0.0, 0.5])
@@ -71,3 +72,27 @@ def test_bad_clouds_are_named():
         ObservedContacts(np.zeros((5, 2)))
     with pytest.raises(InputError, match="NaN"):
         ObservedContacts(np.array([[0.0, 0.0, np.nan]]))
+
+
+def test_a_grasp_turned_10_degrees_off_a_face_is_squared_back():
+    """The box face of the test above, a grasp whose closing axis is turned 10° about its approach (+y):
+    ``squared_to_contacts`` turns it back (a multiple of its 5° steps), the centre kept; a grasp with
+    nothing observed between its fingers is left as it is."""
+    rng = np.random.default_rng(1)
+    yz = rng.uniform([-0.02, 0.48], [0.02, 0.52], (3000, 2))
+    contacts = ObservedContacts(np.column_stack([np.full(3000, 0.18), yz]))
+    a = np.radians(10.0)
+    off = _grasp([0.2, -0.01, 0.5], [0, 1, 0], [np.cos(a), 0, np.sin(a)])
+    assert contacts.angles(off)[0, 1] > 8
+    far = _grasp([1.0, 1.0, 1.0], [0, 0, 1], [np.cos(a), np.sin(a), 0])
+    both = GraspSet.concatenate([off, far])
+    out = squared_to_contacts(both, contacts, within_deg=15.0)
+    np.testing.assert_allclose(out.translations, both.translations)
+    np.testing.assert_allclose(out.rotations[:, :, 0], both.rotations[:, :, 0], atol=1e-12)  # same approach
+    squared = squared_to_contacts(off, contacts, within_deg=15.0)
+    np.testing.assert_allclose(squared.rotations[0][:, 1], [1.0, 0.0, 0.0], atol=1e-9)
+    assert contacts.angles(squared)[0, 1] < 3
+    np.testing.assert_allclose(squared_to_contacts(far, contacts, 15.0).rotations, far.rotations)
+    # within 5°, the best it can do is 5° off
+    np.testing.assert_allclose(abs(squared_to_contacts(off, contacts, 5.0).rotations[0][2, 1]),
+                               np.sin(np.radians(5.0)), atol=1e-9)

@@ -90,7 +90,7 @@ def test_bad_clearance_and_voxel_are_named():
 
 def test_a_run_recorded_before_the_settings_resumes_and_another_value_is_refused(tmp_path):
     new = ("check_executed_opening", "collision_clearance", "collision_voxel_size", "collision_fallback",
-           "occlusion_depth", "max_contact_angle_deg")
+           "occlusion_depth", "max_contact_angle_deg", "vertical_within_deg")
     record = {"episode": asdict(EpisodeConfig()), "seed": 0}
     old = {"episode": {k: v for k, v in record["episode"].items() if k not in new}, "seed": 0}
     (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))

@@ -82,3 +82,35 @@ def test_a_run_recorded_before_the_setting_resumes_and_another_value_is_refused(
     other = {"episode": asdict(EpisodeConfig(max_approach_deg=30.0)), "seed": 0}
     with pytest.raises(InputError, match="other settings"):
         _check_settings(tmp_path, json.loads(json.dumps(other)))
+
+
+def test_turned_to_vertical_by_hand():
+    """Looking straight down (camera z = world down): a grasp tilted 30° about the camera x axis with its
+    fingers closing along camera x comes to approach along camera z, fingers still along x, centre kept;
+    one 60° off is left alone with a 45° limit; the rotations stay proper."""
+    from edgegrasp.sim.episode import turned_to_vertical
+
+    tilt = _rot_about_x(30.0)
+    approach = tilt @ np.array([0.0, 0.0, 1.0])  # 30° from the view direction
+    closing = np.array([1.0, 0.0, 0.0])
+    r30 = np.stack([approach, closing, np.cross(approach, closing)], axis=1)
+    a60 = _rot_about_x(60.0) @ np.array([0.0, 0.0, 1.0])
+    r60 = np.stack([a60, closing, np.cross(a60, closing)], axis=1)
+    g = GraspSet(np.array([0.9, 0.8]), np.full(2, 0.05), np.full(2, 0.02), np.full(2, 0.02),
+                 np.stack([r30, r60]), np.array([[0.1, 0.0, 0.5], [0.0, 0.1, 0.6]]), np.full(2, -1, np.int64))
+    np.testing.assert_allclose(approach_from_down_deg(g, LOOKING_DOWN), [30.0, 60.0], atol=1e-9)
+    out = turned_to_vertical(g, LOOKING_DOWN, 45.0)
+    np.testing.assert_allclose(out.rotations[0], np.diag([1.0, 1.0, 1.0])[:, [2, 0, 1]], atol=1e-12)
+    np.testing.assert_allclose(out.rotations[1], r60)
+    np.testing.assert_allclose(out.translations, g.translations)
+    np.testing.assert_allclose(np.linalg.det(out.rotations), 1.0)
+    # a closing axis with a vertical part keeps only its horizontal direction
+    t = 0.2  # approach tilted 11.5° towards camera x: the closing axis ⟂ to it dips as much
+    a, c = np.array([np.sin(t), 0.0, np.cos(t)]), np.array([np.cos(t), 0.0, -np.sin(t)])
+    tipped = np.stack([a, c, np.cross(a, c)], axis=1)
+    g2 = GraspSet(np.array([1.0]), np.array([0.05]), np.array([0.02]), np.array([0.02]), tipped[None],
+                  np.zeros((1, 3)), np.array([-1]))
+    np.testing.assert_allclose(turned_to_vertical(g2, LOOKING_DOWN, 20.0).rotations[0][:, 1], [1.0, 0.0, 0.0],
+                               atol=1e-12)
+    with pytest.raises(InputError, match="vertical_within_deg"):
+        EpisodeConfig(vertical_within_deg=0.0)

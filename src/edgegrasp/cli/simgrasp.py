@@ -82,6 +82,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-contact-angle-deg", type=float, default=None, metavar="A",
                    help="examine the grasps with an observed contact within A of square to the closing "
                         "axis first, the others after them (grasp.contacts; default: off)")
+    p.add_argument("--vertical-within-deg", type=float, default=None, metavar="A",
+                   help="turn the grasps whose approach lies within A of straight down to approach straight "
+                        "down (fingers horizontal) before the cloud check (default: off)")
+    p.add_argument("--square-within-deg", type=float, default=None, metavar="A",
+                   help="turn each grasp about its approach by up to A (5 degree steps) to where its "
+                        "observed contact is most square, before the cloud check (default: off)")
     p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
@@ -147,7 +153,9 @@ def run(args: argparse.Namespace) -> int:
                             collision_voxel_size=args.collision_voxel,
                             collision_fallback=args.collision_fallback,
                             occlusion_depth=args.occlusion_depth,
-                            max_contact_angle_deg=args.max_contact_angle_deg)
+                            max_contact_angle_deg=args.max_contact_angle_deg,
+                            vertical_within_deg=args.vertical_within_deg,
+                            square_within_deg=args.square_within_deg)
     predictor, info = _predictor(args, world.gripper)
     settings = RunSettings(
         dataset=args.dataset,

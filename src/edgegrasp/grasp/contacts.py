@@ -17,11 +17,14 @@ also segmented as on a table top: points above :data:`TABLE_CLEARANCE` are linke
 clusters (:data:`CLUSTER_RADIUS`); table points are never contacts, and :meth:`ObservedContacts.measure`
 counts the clusters between each grasp's fingers (two or more: the grasp closes on more than one
 object, or on one object and a neighbour's face).
+
+:func:`squared_to_contacts` turns grasps about their approach axis to where the observed contact is most
+square (a refinement of the network's 15° in-plane angle bins by what the cloud shows).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -157,3 +160,27 @@ class ObservedContacts:
                 cos = np.clip(side * normal_y[on_side][contact], -1.0, 1.0)
                 out[i, column] = float(np.degrees(np.arccos(cos.max())))
         return ContactMeasure(out, clusters)
+
+
+SQUARE_STEP_DEG = 5.0
+"""Step of the in-plane turns that ``square_within_deg`` tries, degrees (a third of the 15° angle bins)."""
+
+
+def squared_to_contacts(grasps: GraspSet, contacts: ObservedContacts, within_deg: float,
+                        step_deg: float = SQUARE_STEP_DEG) -> GraspSet:
+    """The grasps, each turned about its approach axis by the multiple of ``step_deg`` within
+    ± ``within_deg`` whose squarer observed contact (the smaller side angle of
+    :meth:`ObservedContacts.measure`) is smallest; ties and grasps with no observed contact at any turn
+    keep the smaller turn (0 first). Centres, widths and depths are kept."""
+    k = int(np.floor(within_deg / step_deg + 1e-9))
+    turns = sorted((np.radians(step_deg * j) for j in range(-k, k + 1)), key=abs)  # 0 first
+    best_angle = np.full(len(grasps), np.inf)
+    best = grasps.rotations.copy()
+    for t in turns:
+        c, s = np.cos(t), np.sin(t)
+        turned = grasps.rotations @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])  # about local x
+        angles = contacts.measure(replace(grasps, rotations=turned)).angles
+        squarer = np.fmin(angles[:, 0], angles[:, 1])  # NaN: nothing observed
+        better = np.nan_to_num(squarer, nan=np.inf) < best_angle
+        best[better], best_angle[better] = turned[better], squarer[better]
+    return replace(grasps, rotations=best)

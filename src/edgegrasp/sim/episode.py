@@ -25,7 +25,7 @@ import numpy as np
 from edgegrasp.errors import InputError
 from edgegrasp.geometry.occlusion import occluded_shell
 from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
-from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, above_table
+from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, above_table, squared_to_contacts
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.sim.gripper import GraspOutcome
@@ -77,6 +77,14 @@ class EpisodeConfig:
             (The other side is mostly hidden from one view: its outermost visible points lie on the
             object's top, and its angle did not separate slips from successes on the tuning scenes,
             docs/simgrasp.md.)
+        vertical_within_deg: candidates whose approach lies within this of straight down are turned to
+            approach straight down about their centre, the closing axis keeping its horizontal direction
+            (a top-down grasp with horizontal fingers, what the oracle's best labels mostly are), before
+            the cloud check; None: off.
+        square_within_deg: each candidate is turned about its approach axis, by up to this in steps of
+            ``grasp.contacts.SQUARE_STEP_DEG``, to where its squarer observed contact is most square
+            (``grasp.contacts``; kept as it is where no contact is observed), before the cloud check;
+            None: off.
         collision_fallback: the grasp executed when every candidate collides in the cloud check:
             ``first`` (the best-scoring one) or ``least_occupied`` (the one whose gripper boxes hold the
             fewest scene voxels, ``global_iou``; ties in score order).
@@ -97,6 +105,8 @@ class EpisodeConfig:
     occlusion_depth: float = 0.0
     collision_fallback: str = "first"
     max_contact_angle_deg: float | None = None
+    vertical_within_deg: float | None = None
+    square_within_deg: float | None = None
 
     def __post_init__(self) -> None:
         if self.max_contact_angle_deg is not None and not 0 < self.max_contact_angle_deg <= 180:
@@ -114,9 +124,10 @@ class EpisodeConfig:
         if not (np.isfinite(self.collision_voxel_size) and 0 < self.collision_voxel_size <= MAX_CLEARANCE):
             raise InputError(f"EpisodeConfig.collision_voxel_size must be in (0, {MAX_CLEARANCE}] m, got "
                              f"{self.collision_voxel_size!r}")
-        if self.max_approach_deg is not None and not 0 < self.max_approach_deg <= 180:
-            raise InputError(f"EpisodeConfig.max_approach_deg must be in (0, 180] degrees or None, "
-                             f"got {self.max_approach_deg!r}")
+        for name in ("max_approach_deg", "vertical_within_deg", "square_within_deg"):
+            value = getattr(self, name)
+            if value is not None and not 0 < value <= 180:
+                raise InputError(f"EpisodeConfig.{name} must be in (0, 180] degrees or None, got {value!r}")
         for name in ("extra_attempts", "max_consecutive_failures", "target_attempts", "max_candidates"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < (0 if name == "extra_attempts" else 1):
@@ -280,6 +291,28 @@ def approach_from_down_deg(grasps: GraspSet, camera_pose: np.ndarray) -> np.ndar
     return np.degrees(np.arccos(cos))
 
 
+def turned_to_vertical(grasps: GraspSet, camera_pose: np.ndarray, within_deg: float) -> GraspSet:
+    """The grasps, those whose approach lies within ``within_deg`` of straight down turned to approach
+    straight down about their centre (translation kept); the closing axis is the old one with its
+    vertical part removed, the height axis their cross product (camera frame, ``R = [approach, closing,
+    height]`` columns). The others are returned as they are.
+
+    Args:
+        camera_pose: (4, 4) camera → world; world z up.
+    """
+    turn = approach_from_down_deg(grasps, camera_pose) <= within_deg
+    if not turn.any():
+        return grasps
+    down = np.asarray(camera_pose, np.float64)[:3, :3].T @ DOWN_WORLD
+    closing = grasps.rotations[turn][:, :, 1]
+    closing = closing - (closing @ down)[:, None] * down
+    closing /= np.linalg.norm(closing, axis=1, keepdims=True)  # |closing · down| < 1: within 90° of down
+    approach = np.broadcast_to(down, closing.shape)
+    rotations = grasps.rotations.copy()
+    rotations[turn] = np.stack([approach, closing, np.cross(approach, closing)], axis=2)
+    return replace(grasps, rotations=rotations)
+
+
 def checked_widths(grasps: GraspSet, config: EpisodeConfig, gripper: GripperSpec,
                    open_margin: float = 0.0) -> GraspSet:
     """The grasps as the episode's cloud check tests them: with ``check_executed_opening``, opened as the
@@ -300,7 +333,8 @@ def candidates(
     contacts: ObservedContacts | None = None,
 ) -> GraspSet:
     """The grasps the cloud check examines, best first: not near an earlier ``failed`` one, within
-    ``max_approach_deg`` of straight down where any is, the best ``max_candidates``; with
+    ``max_approach_deg`` of straight down where any is, the best ``max_candidates`` (turned to straight
+    down with ``vertical_within_deg``); with
     ``max_contact_angle_deg``, those with an observed contact within it of square come first (a grasp
     whose contacts the cloud does not show counts as square), so that the cloud check takes a free square
     grasp where there is one, else a free one. ``contacts``: the observation's, when the caller has
@@ -311,6 +345,11 @@ def candidates(
         down = approach_from_down_deg(grasps, observation.camera_pose)
         grasps = prefer(grasps, down <= config.max_approach_deg)
     top = grasps[: config.max_candidates]
+    if config.vertical_within_deg is not None and len(top):
+        top = turned_to_vertical(top, observation.camera_pose, config.vertical_within_deg)
+    if config.square_within_deg is not None and len(top):
+        contacts = contacts or observed_contacts(observation, gripper)
+        top = squared_to_contacts(top, contacts, config.square_within_deg)
     if config.max_contact_angle_deg is not None and len(top):
         measure = (contacts or observed_contacts(observation, gripper)).measure(top)
         best = np.fmin(measure.angles[:, 0], measure.angles[:, 1])  # the squarer side; NaN: nothing seen
@@ -431,8 +470,9 @@ class Episode:
         exact = self.world.sweep_is_free if getattr(self.predictor, "privileged", False) else None
         sim_gripper = self.world.config.gripper
         # the observed contacts are built once: for the selection rule (when on) and the attempt's record
-        contacts = (observed_contacts(observation, sim_gripper.spec)
-                    if self.config.max_contact_angle_deg is not None else None)
+        cfg = self.config
+        wants_contacts = cfg.max_contact_angle_deg is not None or cfg.square_within_deg is not None
+        contacts = observed_contacts(observation, sim_gripper.spec) if wants_contacts else None
         choice = choose_grasp(grasps, observation, self.config, failed, exact, sim_gripper.spec,
                               sim_gripper.open_margin, contacts=contacts)
         t1 = time.perf_counter()
