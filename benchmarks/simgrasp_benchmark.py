@@ -174,7 +174,8 @@ def chart(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (the episode rules among them, :data:`EPISODE_RULES`)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--set", action="append", required=True, help="NAME=DATASET:SPLIT[:ORDER]")
     ap.add_argument("--out", type=Path, required=True)
@@ -202,6 +203,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="simgrasp --vertical-within-deg, for every predictor (default: off)")
     ap.add_argument("--square-within-deg", type=float, default=None,
                     help="simgrasp --square-within-deg, for every predictor (default: off)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
     args = ap.parse_args(argv)
     args.rule_defaults = {name: ap.get_default(name) for name in EPISODE_RULES}
     sets = [BenchSet.parse(t) for t in args.set]
