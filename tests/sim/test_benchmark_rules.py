@@ -3,11 +3,9 @@ option, given away from its default it becomes a simgrasp flag, and simgrasp par
 
 from __future__ import annotations
 
-import pytest
+import simgrasp_benchmark  # benchmarks/ is on the tests' path (pyproject)
 
-simgrasp_benchmark = pytest.importorskip("simgrasp_benchmark", reason="benchmarks/ not on the path")
-
-from edgegrasp.cli.main import build_parser  # noqa: E402
+from edgegrasp.cli.main import build_parser
 
 VALUES = {"max_approach_deg": 20.0, "check_executed_opening": True, "collision_clearance": 0.005,
           "collision_voxel": 0.005, "collision_fallback": "least_occupied", "max_contact_angle_deg": 25.0,

@@ -225,9 +225,7 @@ class GraspPredictor:
             raise EmptyWorkspaceError(
                 "the workspace (mask and/or box) contains no pixel with a depth reading; nothing to grasp"
             )
-        if frame.target is not None and not frame.target_mask().any():
-            raise EmptyWorkspaceError("the target mask has no pixel with a depth reading inside the "
-                                      "workspace; nothing of the target to grasp")
+        check_target(frame)
         return frame
 
     def make_cloud_frame(self, points: np.ndarray | str | Path, colors: np.ndarray | str | Path | None = None,
@@ -329,9 +327,7 @@ class GraspPredictor:
                              f"frame {i}", warn=False)
             if not frame.valid_mask().any():
                 raise EmptyWorkspaceError(f"frame {i}: no pixel with a depth reading inside the workspace")
-            if frame.target is not None and not frame.target_mask().any():
-                raise EmptyWorkspaceError(f"frame {i}: the target mask has no pixel with a depth reading "
-                                          "inside the workspace; nothing of the target to grasp")
+            check_target(frame, f"frame {i}: ")
         t0 = time.perf_counter()
         # the network image needs only the frame: made beside the empty-table check and the point sampling
         images = ([BackgroundCall(network_image, f, self.model.cfg.input) for f in frames]
@@ -432,6 +428,14 @@ class GraspPredictor:
         cfg = self.model.cfg
         return (f"GraspPredictor({cfg.variant}_{cfg.size} on {self.device}, "
                 f"checkpoint={self.checkpoint_path}, top_k={self.config.top_k})")
+
+
+def check_target(frame: RGBDFrame, where: str = "") -> None:
+    """Raise :class:`EmptyWorkspaceError` when the frame has a target with no valid pixel in the workspace
+    (``where``: the message's prefix)."""
+    if frame.target is not None and not frame.target_mask().any():
+        raise EmptyWorkspaceError(f"{where}the target mask has no pixel with a depth reading inside the "
+                                  "workspace; nothing of the target to grasp")
 
 
 def run_info(predictor: GraspPredictor) -> dict:

@@ -108,6 +108,11 @@ class EpisodeConfig:
     vertical_within_deg: float | None = None
     square_within_deg: float | None = None
 
+    @property
+    def uses_observed_contacts(self) -> bool:
+        """Whether a rule reads the observation's contacts (``grasp.contacts``) to choose a grasp."""
+        return self.max_contact_angle_deg is not None or self.square_within_deg is not None
+
     def __post_init__(self) -> None:
         if self.max_contact_angle_deg is not None and not 0 < self.max_contact_angle_deg <= 180:
             raise InputError(f"EpisodeConfig.max_contact_angle_deg must be in (0, 180] degrees or None, "
@@ -280,14 +285,18 @@ DOWN_WORLD = np.array([0.0, 0.0, -1.0])
 """Gravity's direction in the simulator's world frame (z up)."""
 
 
+def camera_down(camera_pose: np.ndarray) -> np.ndarray:
+    """(3,) unit: straight down (world −z) in the camera frame of the (4, 4) camera → world pose."""
+    return np.asarray(camera_pose, np.float64)[:3, :3].T @ DOWN_WORLD
+
+
 def approach_from_down_deg(grasps: GraspSet, camera_pose: np.ndarray) -> np.ndarray:
     """(N,) angle, degrees, between each grasp's approach (camera frame, ``R[:, 0]``) and straight down.
 
     Args:
         camera_pose: (4, 4) camera → world; world z up.
     """
-    down = np.asarray(camera_pose, np.float64)[:3, :3].T @ DOWN_WORLD  # world down in the camera frame
-    cos = np.clip(grasps.approaches @ down, -1.0, 1.0)
+    cos = np.clip(grasps.approaches @ camera_down(camera_pose), -1.0, 1.0)
     return np.degrees(np.arccos(cos))
 
 
@@ -303,7 +312,7 @@ def turned_to_vertical(grasps: GraspSet, camera_pose: np.ndarray, within_deg: fl
     turn = approach_from_down_deg(grasps, camera_pose) <= within_deg
     if not turn.any():
         return grasps
-    down = np.asarray(camera_pose, np.float64)[:3, :3].T @ DOWN_WORLD
+    down = camera_down(camera_pose)
     closing = grasps.rotations[turn][:, :, 1]
     closing = closing - (closing @ down)[:, None] * down
     closing /= np.linalg.norm(closing, axis=1, keepdims=True)  # |closing · down| < 1: within 90° of down
@@ -470,9 +479,8 @@ class Episode:
         exact = self.world.sweep_is_free if getattr(self.predictor, "privileged", False) else None
         sim_gripper = self.world.config.gripper
         # the observed contacts are built once: for the selection rule (when on) and the attempt's record
-        cfg = self.config
-        wants_contacts = cfg.max_contact_angle_deg is not None or cfg.square_within_deg is not None
-        contacts = observed_contacts(observation, sim_gripper.spec) if wants_contacts else None
+        contacts = (observed_contacts(observation, sim_gripper.spec) if self.config.uses_observed_contacts
+                    else None)
         choice = choose_grasp(grasps, observation, self.config, failed, exact, sim_gripper.spec,
                               sim_gripper.open_margin, contacts=contacts)
         t1 = time.perf_counter()
