@@ -68,6 +68,7 @@ EPISODE_RULES = (
     "occlusion_depth",
     "vertical_within_deg",
     "square_within_deg",
+    "stability_model",
 )
 """simgrasp's episode rules the benchmark passes on (as ``--max-approach-deg`` …), to every predictor."""
 
@@ -203,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="simgrasp --vertical-within-deg, for every predictor (default: off)")
     ap.add_argument("--square-within-deg", type=float, default=None,
                     help="simgrasp --square-within-deg, for every predictor (default: off)")
+    ap.add_argument("--stability-model", type=Path, default=None,
+                    help="simgrasp --stability-model (a scripts/fit_stability.py JSON), for every predictor "
+                         "(default: off)")
     return ap
 
 

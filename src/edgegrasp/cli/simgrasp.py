@@ -88,6 +88,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--square-within-deg", type=float, default=None, metavar="A",
                    help="turn each grasp about its approach by up to A (5 degree steps) to where its "
                         "observed contact is most square, before the cloud check (default: off)")
+    p.add_argument("--stability-model", type=Path, default=None, metavar="JSON",
+                   help="of the candidates the cloud check passes, execute the one this learned model "
+                        "(scripts/fit_stability.py) gives the highest P(lifted), not the first in score "
+                        "order (default: off)")
+    p.add_argument("--label-candidates", type=int, default=0, metavar="K",
+                   help="execution labels: at every attempt, execute up to K collision-free candidates "
+                        "each from the attempt's state (the scene put back) and write their features and "
+                        "outcomes to OUT/labels/ (default 0: off)")
     p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
@@ -155,7 +163,10 @@ def run(args: argparse.Namespace) -> int:
                             occlusion_depth=args.occlusion_depth,
                             max_contact_angle_deg=args.max_contact_angle_deg,
                             vertical_within_deg=args.vertical_within_deg,
-                            square_within_deg=args.square_within_deg)
+                            square_within_deg=args.square_within_deg,
+                            stability_model=(None if args.stability_model is None
+                                             else str(args.stability_model.resolve())),
+                            label_candidates=args.label_candidates)
     predictor, info = _predictor(args, world.gripper)
     settings = RunSettings(
         dataset=args.dataset,

@@ -57,17 +57,27 @@ class ContactMeasure:
         angles: (N, 2) degrees, the contact angle on the +y and the −y side; NaN where nothing observed.
         clusters: (N,) int, table-top clusters with ≥ ``MIN_CLUSTER_POINTS`` points between the fingers
             (0 without a camera pose, or when nothing is observed there).
+        points: (N,) int, observed (down-sampled) points between the fingers, the table's excluded.
+        span: (N,) m, how far those points spread along the closing axis (0 where fewer than two).
     """
 
     angles: np.ndarray
     clusters: np.ndarray
+    points: np.ndarray | None = None
+    span: np.ndarray | None = None
+
+
+def world_height(points: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
+    """(M,) m: the height above the table plane (world z = 0 of the (4, 4) camera → world
+    ``camera_pose``, z up) of (M, 3) camera-frame points (m)."""
+    pose = np.asarray(camera_pose, np.float64)
+    return np.asarray(points, np.float64) @ pose[2, :3] + pose[2, 3]
 
 
 def above_table(points: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
     """(M,) bool: which (M, 3) camera-frame points (m) lie at least :data:`TABLE_CLEARANCE` above the table
     plane, world z = 0 of the (4, 4) camera → world ``camera_pose`` (z up)."""
-    pose = np.asarray(camera_pose, np.float64)
-    return points @ pose[2, :3] + pose[2, 3] >= TABLE_CLEARANCE  # world z of each point
+    return world_height(points, camera_pose) >= TABLE_CLEARANCE
 
 
 def estimate_normals(points: np.ndarray, neighbours: int = NORMAL_NEIGHBOURS,
@@ -133,8 +143,10 @@ class ObservedContacts:
         observed point lies between the fingers on that side) and the clusters between its fingers."""
         out = np.full((len(grasps), 2), np.nan)
         clusters = np.zeros(len(grasps), np.int64)
+        counts = np.zeros(len(grasps), np.int64)
+        span = np.zeros(len(grasps))
         if self._tree is None or len(grasps) == 0:
-            return ContactMeasure(out, clusters)
+            return ContactMeasure(out, clusters, counts, span)
         length = self.gripper.finger_length
         centres = grasps.translations + grasps.approaches * (grasps.depths - length / 2)[:, None]
         radii = np.sqrt((length / 2) ** 2 + (grasps.widths / 2) ** 2 + (grasps.heights / 2) ** 2) + 1e-6
@@ -150,6 +162,9 @@ class ObservedContacts:
                 inside &= self.labels[near] >= 0  # the table is never a contact
                 _, sizes = np.unique(self.labels[near][inside], return_counts=True)
                 clusters[i] = int(np.sum(sizes >= MIN_CLUSTER_POINTS))
+            counts[i] = int(inside.sum())
+            if counts[i] >= 2:
+                span[i] = float(y[inside].max() - y[inside].min())
             normal_y = self.normals[near] @ grasps.rotations[i][:, 1]  # (K,) along the closing axis
             for column, side in enumerate((1.0, -1.0)):
                 on_side = inside & (side * y > 0)
@@ -159,7 +174,7 @@ class ObservedContacts:
                 contact = reach >= reach.max() - band
                 cos = np.clip(side * normal_y[on_side][contact], -1.0, 1.0)
                 out[i, column] = float(np.degrees(np.arccos(cos.max())))
-        return ContactMeasure(out, clusters)
+        return ContactMeasure(out, clusters, counts, span)
 
 
 SQUARE_STEP_DEG = 5.0

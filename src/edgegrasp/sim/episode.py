@@ -18,16 +18,23 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from edgegrasp.errors import InputError
 from edgegrasp.geometry.occlusion import occluded_shell
-from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, ModelFreeCollisionDetector
+from edgegrasp.grasp.collision import (
+    COLLISION_THRESH,
+    COLLISION_VOXEL_SIZE,
+    CollisionResult,
+    ModelFreeCollisionDetector,
+)
 from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, above_table, squared_to_contacts
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.grasp.stability import StabilityModel, stability_features
 from edgegrasp.sim.gripper import GraspOutcome
 from edgegrasp.sim.predictors import Predictor
 from edgegrasp.sim.world import Observation, SimWorld
@@ -88,6 +95,13 @@ class EpisodeConfig:
         collision_fallback: the grasp executed when every candidate collides in the cloud check:
             ``first`` (the best-scoring one) or ``least_occupied`` (the one whose gripper boxes hold the
             fewest scene voxels, ``global_iou``; ties in score order).
+        stability_model: a :class:`~edgegrasp.grasp.stability.StabilityModel` file: of the candidates
+            the cloud check passes, the one it gives the highest P(lifted) is executed (not the first in
+            score order); None: off.
+        label_candidates: execution labels (``sim.execution_labels``): at every attempt, up to this many
+            of the candidates the cloud check passes are each executed from the attempt's state (the scene
+            put back after each) and recorded with their features, before the attempt goes on as without;
+            0: off.
     """
 
     extra_attempts: int = 2
@@ -107,11 +121,14 @@ class EpisodeConfig:
     max_contact_angle_deg: float | None = None
     vertical_within_deg: float | None = None
     square_within_deg: float | None = None
+    stability_model: str | None = None
+    label_candidates: int = 0
 
     @property
     def uses_observed_contacts(self) -> bool:
         """Whether a rule reads the observation's contacts (``grasp.contacts``) to choose a grasp."""
-        return self.max_contact_angle_deg is not None or self.square_within_deg is not None
+        return (self.max_contact_angle_deg is not None or self.square_within_deg is not None
+                or self.stability_model is not None)
 
     def __post_init__(self) -> None:
         if self.max_contact_angle_deg is not None and not 0 < self.max_contact_angle_deg <= 180:
@@ -120,26 +137,23 @@ class EpisodeConfig:
         if self.collision_fallback not in COLLISION_FALLBACKS:
             raise InputError(f"EpisodeConfig.collision_fallback must be one of {COLLISION_FALLBACKS}, got "
                              f"{self.collision_fallback!r}")
-        if not (np.isfinite(self.collision_clearance) and 0 <= self.collision_clearance <= MAX_CLEARANCE):
-            raise InputError(f"EpisodeConfig.collision_clearance must be in [0, {MAX_CLEARANCE}] m, got "
-                             f"{self.collision_clearance!r}")
-        if not (np.isfinite(self.occlusion_depth) and 0 <= self.occlusion_depth <= MAX_CLEARANCE):
-            raise InputError(f"EpisodeConfig.occlusion_depth must be in [0, {MAX_CLEARANCE}] m, got "
-                             f"{self.occlusion_depth!r}")
-        if not (np.isfinite(self.collision_voxel_size) and 0 < self.collision_voxel_size <= MAX_CLEARANCE):
-            raise InputError(f"EpisodeConfig.collision_voxel_size must be in (0, {MAX_CLEARANCE}] m, got "
-                             f"{self.collision_voxel_size!r}")
+        for name in ("collision_clearance", "occlusion_depth", "collision_voxel_size"):
+            value, open_zero = getattr(self, name), name == "collision_voxel_size"  # a voxel is > 0
+            above_low = 0 < value if open_zero else 0 <= value
+            if not (np.isfinite(value) and above_low and value <= MAX_CLEARANCE):
+                raise InputError(f"EpisodeConfig.{name} must be in {'(' if open_zero else '['}0, "
+                                 f"{MAX_CLEARANCE}] m, got {value!r}")
         for name in ("max_approach_deg", "vertical_within_deg", "square_within_deg"):
             value = getattr(self, name)
             if value is not None and not 0 < value <= 180:
                 raise InputError(f"EpisodeConfig.{name} must be in (0, 180] degrees or None, got {value!r}")
-        for name in ("extra_attempts", "max_consecutive_failures", "target_attempts", "max_candidates"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < (0 if name == "extra_attempts" else 1):
-                raise InputError(
-                    f"EpisodeConfig.{name} must be an integer ≥ "
-                    f"{0 if name == 'extra_attempts' else 1}, got {value!r}"
-                )
+        for name in ("extra_attempts", "max_consecutive_failures", "target_attempts", "max_candidates",
+                     "label_candidates"):
+            value, least = getattr(self, name), 0 if name in ("extra_attempts", "label_candidates") else 1
+            if not isinstance(value, int) or value < least:
+                raise InputError(f"EpisodeConfig.{name} must be an integer ≥ {least}, got {value!r}")
+        if self.stability_model is not None and not Path(self.stability_model).is_file():
+            raise InputError(f"EpisodeConfig.stability_model: {self.stability_model}: no such file")
 
 
 @dataclass(frozen=True)
@@ -395,20 +409,40 @@ def choose_grasp(
         for k in range(len(top)):
             if exact_check(top[k : k + 1]):
                 return Choice(top[k : k + 1], n, True)
-    points = observation.scene_points()
-    if len(points) == 0:
+    result = cloud_check(top, observation, config, gripper, open_margin)
+    if result is None:
         return Choice(top[:1], n, False)
-    if config.occlusion_depth > 0:
-        hidden = hidden_behind(points, observation.camera_pose, config.occlusion_depth)
-        points = np.concatenate([points, hidden])
-    detector = ModelFreeCollisionDetector(points, voxel_size=config.collision_voxel_size, gripper=gripper)
-    result = detector.detect(checked_widths(top, config, gripper, open_margin),
-                             collision_thresh=config.collision_thresh, clearance=config.collision_clearance)
     free = np.flatnonzero(~result.collision)
     if len(free) == 0:
         k = int(np.argmin(result.global_iou)) if config.collision_fallback == "least_occupied" else 0
         return Choice(top[k : k + 1], n, False)
+    if config.stability_model is not None:  # the free candidate most likely to hold
+        contacts = contacts or observed_contacts(observation, gripper)
+        features = stability_features(top, contacts.measure(top), observation.camera_pose, result.global_iou)
+        p = load_stability_model(config.stability_model).probability(features[free])
+        free = free[np.argsort(-p, kind="stable")]
     return Choice(top[int(free[0]) : int(free[0]) + 1], n, True)
+
+
+def cloud_check(top: GraspSet, observation: Observation, config: EpisodeConfig,
+                gripper: GripperSpec = GRASPNET_GRIPPER, open_margin: float = 0.0) -> CollisionResult | None:
+    """The episode's collision check of the candidates ``top`` against the observed cloud (with the
+    config's voxel, threshold, clearance and occlusion depth); None when the cloud is empty."""
+    points = observation.scene_points()
+    if len(points) == 0:
+        return None
+    if config.occlusion_depth > 0:
+        hidden = hidden_behind(points, observation.camera_pose, config.occlusion_depth)
+        points = np.concatenate([points, hidden])
+    detector = ModelFreeCollisionDetector(points, voxel_size=config.collision_voxel_size, gripper=gripper)
+    return detector.detect(checked_widths(top, config, gripper, open_margin),
+                           collision_thresh=config.collision_thresh, clearance=config.collision_clearance)
+
+
+@lru_cache(maxsize=4)
+def load_stability_model(path: str) -> StabilityModel:
+    """The :class:`StabilityModel` of ``EpisodeConfig.stability_model`` (read once per process)."""
+    return StabilityModel.load(path)
 
 
 def hidden_behind(points: np.ndarray, camera_pose: np.ndarray, depth: float) -> np.ndarray:
@@ -565,9 +599,14 @@ def run_episode(
     on_attempt=None,
 ) -> EpisodeResult:
     """Clutter removal (``targets`` None) or ordered grasping of ``targets`` on a loaded world."""
+    return play(Episode(world, predictor, config, seed, on_attempt), targets)
+
+
+def play(episode: Episode, targets: tuple[int, ...] | None = None) -> EpisodeResult:
+    """Run an :class:`Episode` (or a subclass's) to its end: clutter removal (``targets`` None) or
+    ordered grasping of ``targets``."""
     t0 = time.perf_counter()
-    objects = world.object_ids
-    episode = Episode(world, predictor, config, seed, on_attempt)
+    objects = episode.world.object_ids
     if targets is None:
         episode.run_clutter()
         return episode.result("clutter", (), objects, time.perf_counter() - t0)

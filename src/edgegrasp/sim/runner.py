@@ -20,8 +20,9 @@ from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.grasp.collision import COLLISION_VOXEL_SIZE
 from edgegrasp.predict.config import SETTINGS_ADDED
 from edgegrasp.runtime import Executor, Progress, run_items
-from edgegrasp.sim.episode import EpisodeConfig, EpisodeResult, image_path, run_episode
+from edgegrasp.sim.episode import EpisodeConfig, EpisodeResult, image_path, play, run_episode
 from edgegrasp.sim.errors import MissingModelsError, TargetNotInSceneError
+from edgegrasp.sim.execution_labels import LabellingEpisode, labels_file
 from edgegrasp.sim.predictors import Predictor
 from edgegrasp.sim.report import attempt_picture, write_reports
 from edgegrasp.sim.world import SceneSpec, SimWorld, WorldConfig, load_scene_spec
@@ -130,7 +131,7 @@ def check_dataset(dataset: GraspNetDataset, scene_ids: tuple[int, ...]) -> None:
 EPISODE_FIELDS_ADDED = {"max_approach_deg": None, "check_executed_opening": False, "collision_clearance": 0.0,
                         "collision_voxel_size": COLLISION_VOXEL_SIZE, "collision_fallback": "first",
                         "max_contact_angle_deg": None, "occlusion_depth": 0.0, "vertical_within_deg": None,
-                        "square_within_deg": None}
+                        "square_within_deg": None, "stability_model": None, "label_candidates": 0}
 """Episode settings added after runs were recorded, with the value those runs had (they resume as it)."""
 
 
@@ -202,14 +203,14 @@ def run_scene(
     spec = load_scene_spec(dataset, scene_id)
     out = Path(settings.out)
     with SimWorld(spec, settings.world, out / CACHE_DIR) as world:
-        result = run_episode(
-            world,
-            predictor,
-            settings.episode,
-            seed=_scene_seed(settings.seed, scene_id),
-            targets=targets,
-            on_attempt=_Pictures(out, scene_id, settings.images, bar),
-        )
+        seed, pictures = _scene_seed(settings.seed, scene_id), _Pictures(out, scene_id, settings.images, bar)
+        if settings.episode.label_candidates:  # the labels first: a scene with its JSON is finished
+            episode = LabellingEpisode(world, predictor, settings.episode, seed, pictures)
+            result = play(episode, targets)
+            episode.labels.save(labels_file(out, scene_id))
+        else:
+            result = run_episode(world, predictor, settings.episode, seed=seed, targets=targets,
+                                 on_attempt=pictures)
     write_text_atomic(scene_file(out, scene_id), json.dumps(result.to_dict(), indent=1))
     return result
 

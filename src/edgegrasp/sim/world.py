@@ -395,6 +395,19 @@ class SimWorld(PybulletSession):
         finally:
             self.gripper.park()
 
+    def try_grasp(self, grasp: GraspSet, target: int | None = None) -> GraspOutcome:
+        """Execute the first grasp of ``grasp`` (camera frame) and put the scene back as it was: what it
+        would do, with nothing taken out (pybullet's in-memory ``saveState`` / ``restoreState``; the
+        gripper is parked again). For labelling several candidates from one state."""
+        state = self.client.saveState()
+        try:
+            return self.gripper.execute(self._sim_grasp(grasp), dict(self.bodies), self.table, target,
+                                        park=False, fixtures=self.fixture_bodies)
+        finally:
+            self.client.restoreState(stateId=state)
+            self.client.removeState(state)
+            self.gripper.park()
+
     def execute(self, grasp: GraspSet, target: int | None = None) -> tuple[GraspOutcome, list[int]]:
         """Execute the first grasp of ``grasp`` (camera frame): lifted objects are taken out of the scene,
         the rest settles. Returns the outcome and the ids of objects that left the table meanwhile."""
