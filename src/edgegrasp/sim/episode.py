@@ -395,8 +395,9 @@ def choose_grasp(
     ``failed`` one; within ``max_approach_deg`` of straight down where any is; square observed contacts
     first with ``max_contact_angle_deg``) that the observed cloud does not collide
     with (under ``gripper``'s boxes: the simulated gripper's spec, opened ``open_margin`` wider than the
-    grasp when the config checks the executed opening); when all collide, the config's
-    ``collision_fallback`` (the first one, or the least occupied); None when none.
+    grasp when the config checks the executed opening) — with a ``stability_model``, the free one it
+    gives the highest P(lifted); when all collide, the config's ``collision_fallback`` (the first one, or
+    the least occupied); None when none.
 
     ``exact_check`` (``grasp -> bool``, the ground-truth oracle's privilege): the first candidate it
     passes instead, before the cloud test. ``contacts``: passed on to :func:`candidates`.
