@@ -278,6 +278,44 @@ def test_the_shipped_encoder_builds_the_small_model_frozen():
         torch.testing.assert_close(model.graspable_head.state_dict()[k], v, rtol=0, atol=0)
 
 
+def test_the_shipped_conv_encoder_builds_the_small_model_frozen():
+    """``edgegrasp:encoder_small_plane_conv`` (docs/pretrain.md, "The conv run continued") fits the
+    `small` model with ``image.kind=conv`` on the plane channels, loads unchanged and stays frozen."""
+    name = "edgegrasp:encoder_small_plane_conv"
+    saved = read_image_checkpoint(name)
+    assert saved["image"]["kind"] == "conv" and saved["step"] == 4000
+    assert saved["input"]["image_channels"] == "rgb_geometry_plane"
+    model = build_model(model_config("edgegrasp_small", ["input.image_channels=rgb_geometry_plane",
+                                                         "image.kind=conv", f"image.pretrained={name}"]))
+    assert model.cfg.image.frozen and not any(p.requires_grad for p in model.image_encoder.parameters())
+    assert isinstance(model.image_encoder, ConvEncoder) and saved["conv"]
+    for key, v in saved["conv"].items():
+        torch.testing.assert_close(model.image_encoder.state_dict()[key], v, rtol=0, atol=0)
+    for key, v in saved["graspable_head"]["state_dict"].items():
+        torch.testing.assert_close(model.graspable_head.state_dict()[key], v, rtol=0, atol=0)
+
+
+def test_every_study_config_of_the_benchmarks_loads_and_builds_its_model():
+    """The study configs under benchmarks/study_configs/ parse, and their model overrides (shipped encoders
+    named by ``edgegrasp:``) build the model of their size."""
+    from pathlib import Path
+
+    from edgegrasp.study.config import load_study_config
+
+    folder = Path(__file__).resolve().parents[2] / "benchmarks" / "study_configs"
+    configs = sorted(folder.glob("*.yaml"))
+    assert configs
+    built = set()
+    for path in configs:
+        study = load_study_config(path, {"dataset": "/data"})  # as --dataset gives it
+        overrides = [o.removeprefix("model.") for o in study.budget.overrides if o.startswith("model.")]
+        if any("image.pretrained=edgegrasp:" in o for o in overrides):
+            model = build_model(model_config(f"edgegrasp_{study.size}", overrides))
+            assert model.cfg.image.frozen, path.name
+            built.add(model.cfg.image.kind)
+    assert built == {"vit", "conv"}  # the configs of both shipped encoders were built
+
+
 def test_several_corpora_train_together_and_must_share_their_model(tiny_corpus, tmp_path):
     import shutil
 
