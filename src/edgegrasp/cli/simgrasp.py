@@ -62,6 +62,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="clutter removal: attempts allowed beyond the number of objects (default 2)",
     )
     p.add_argument("--target-attempts", type=int, default=2, help="ordered: tries per target (default 2)")
+    add_episode_rules(p)
+    p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
+    add_predictor_arguments(p)
+    add_executor_arguments(p, "scene", workers=False)
+    p.set_defaults(func=run)
+
+
+def add_episode_rules(p: argparse.ArgumentParser) -> None:
+    """The episode's grasp-choice rules (``EpisodeConfig``; all off by default: GSNet's choice)."""
     p.add_argument("--max-approach-deg", type=float, default=None,
                    help="choose among the grasps within this angle of straight down while there are any "
                         "(gravity from the camera pose; default: the score order alone)")
@@ -96,12 +107,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="execution labels: at every attempt, execute up to K collision-free candidates "
                         "each from the attempt's state (the scene put back) and write their features and "
                         "outcomes to OUT/labels/ (default 0: off)")
-    p.add_argument("--no-images", action="store_true", help="no attempt pictures or contact sheet")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument("--out", required=True, type=Path, help="output folder (resumable)")
-    add_predictor_arguments(p)
-    add_executor_arguments(p, "scene", workers=False)
-    p.set_defaults(func=run)
 
 
 def _scene_ids(args: argparse.Namespace) -> tuple[int, ...]:
