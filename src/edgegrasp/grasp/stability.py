@@ -7,7 +7,7 @@ tall object, a neighbour between the fingers). Here every candidate gets the fea
 compute from its one cloud and its calibrated camera (:data:`STABILITY_FEATURES`), and a logistic
 regression fitted on candidates that were each executed from the same state (``sim.execution_labels``)
 turns them into P(lifted). Logistic regression is fitted with scipy's L-BFGS (a well-kept optimiser; the
-model is eleven weights, no library for it is worth a dependency).
+model is one weight per feature and a bias, no library for it is worth a dependency).
 
 Frames and units: grasps in the camera frame (graspnetAPI's convention: ``R[:, 0]`` approach,
 ``R[:, 1]`` closing), metres, degrees; the camera pose is camera → world with the table at world z = 0.
