@@ -18,7 +18,7 @@ from edgegrasp.eval.runner import EvalSettings
 from edgegrasp.study.config import StudyConfig, load_study_config
 from edgegrasp.study.runner import run_study, stage_count
 from edgegrasp.study.stages import DumpStage, EvalStage, TrainStage, run_stage
-from edgegrasp.study.tables import RunResult, Stat, aggregate, render_tables
+from edgegrasp.study.tables import RunResult, Stat, aggregate, paired_margins, render_tables
 from edgegrasp.train.config import load_train_config
 from edgegrasp.utils.config import apply_overrides, config_from_dict
 from helpers.study_files import tiny_study_config
@@ -117,6 +117,25 @@ def test_stats_and_margins_hand_computed(tmp_path):
     assert "| edgegrasp | ✓ | ✓ | 16.00 ± 1.41 | +4.00 |" in md  # Table II: 16 - 12
     assert "| edgegrasp | 8.00 ± 0.71 | +2.00 |" in md  # Table III: edge AP 8 vs 6
     assert Stat.of([3.0]).cell() == "3.00"  # one seed: no spread
+    # paired, seed by seed: edgegrasp - gsnet = +5 (seed 0), +3 (seed 1): mean +4, stdev sqrt(2)
+    assert paired_margins(results, "edgegrasp", "test_seen") == [(0, 5.0), (1, 3.0)]
+    assert "| edgegrasp | +4.00 ± 1.41 (2/2 ≥ 0: +5.00, +3.00) |" in md
+    assert "| gsnet | +" not in md  # the baseline has no row of margins over itself
+
+
+def test_paired_margins_pair_by_seed_and_count_the_seeds_below(tmp_path):
+    def run(variant, seed, ap):
+        metrics = dict.fromkeys(("AP", "AP0.8", "AP0.4"), ap)
+        return RunResult(variant, seed, {"test_seen": metrics}, {"test_seen": ap})
+
+    results = [run("gsnet", 2, 9.0), run("edgegrasp", 0, 15.0), run("gsnet", 0, 10.0),
+               run("edgegrasp", 2, 7.5), run("edgegrasp", 1, 30.0)]  # fmt: skip
+    # seed 1 has no gsnet run: left out, not compared with another seed's baseline
+    assert paired_margins(results, "edgegrasp", "test_seen") == [(0, 5.0), (2, -1.5)]
+    md = render_tables(_cfg(tmp_path, seeds=[0, 1, 2]), results)
+    assert "| edgegrasp | +1.75 ± 4.60 (1/2 ≥ 0: +5.00, -1.50) |" in md  # stdev(5, -1.5) = 6.5/sqrt(2)
+    one_seed = [r for r in results if r.seed == 0]
+    assert "seed by seed" not in render_tables(_cfg(tmp_path, seeds=[0]), one_seed)
 
 
 def test_unknown_dataset_and_shipped_config(tmp_path):

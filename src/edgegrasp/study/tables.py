@@ -132,6 +132,42 @@ def _margin(stats: dict[str, dict[str, Stat]], variant: str, key: str) -> str:
     return f"{delta:+.2f}"
 
 
+def paired_margins(results: list[RunResult], variant: str, split: str) -> list[tuple[int, float]]:
+    """``(seed, AP of variant − AP of the baseline at that seed)`` for the seeds both were run with.
+
+    A seed fixes the training samples of every variant (``budget``), so the per-seed differences are
+    paired: their spread says how far the mean margin is from noise, which two unpaired stds do not.
+    """
+    base = {r.seed: r.ap[split]["AP"] for r in results if r.variant == BASELINE_VARIANT and split in r.ap}
+    return [(r.seed, r.ap[split]["AP"] - base[r.seed])
+            for r in sorted(results, key=lambda r: r.seed)
+            if r.variant == variant and r.seed in base and split in r.ap]  # fmt: skip
+
+
+def _paired_cell(pairs: list[tuple[int, float]]) -> str:
+    """``+0.60 ± 2.37 (2/3 ≥ 0: +0.00, +3.21, -1.41)``: the paired mean ± sample std (the mean alone for
+    one seed), how many seeds are at or above the baseline, and each seed's difference in seed order."""
+    deltas = [d for _, d in pairs]
+    if not deltas:
+        return "—"
+    at_or_above = sum(d >= 0 for d in deltas)
+    listed = ", ".join(f"{d:+.2f}" for d in deltas)
+    stat = Stat.of(deltas)
+    spread = "" if stat.std is None else f" ± {stat.std:.2f}"
+    return f"{stat.mean:+.2f}{spread} ({at_or_above}/{len(deltas)} ≥ 0: {listed})"
+
+
+def _paired_section(cfg: StudyConfig, results: list[RunResult], variants: list[str]) -> list[str]:
+    """Table II's margins seed by seed (only with more than one seed and the baseline in the study)."""
+    rows = [[v] + [_paired_cell(paired_margins(results, v, s)) for s in cfg.splits]
+            for v in variants if v != BASELINE_VARIANT]  # fmt: skip
+    if len(cfg.seeds) < 2 or BASELINE_VARIANT not in variants or not rows:
+        return []
+    title = (f"## Margins over `{BASELINE_VARIANT}` seed by seed (paired: one seed, the same training "
+             "samples; mean ± sample std of the differences, the seeds at or above, each seed's)")
+    return ["", title, ""] + _table(["Method", *(f"{SPLIT_TITLES[s]} Δ AP" for s in cfg.splits)], rows)
+
+
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     return lines + ["| " + " | ".join(r) + " |" for r in rows]
@@ -176,6 +212,7 @@ def render_tables(cfg: StudyConfig, results: list[RunResult]) -> str:
         cells = [c for s in splits for c in (stats[v][f"{s}/AP"].cell(), _margin(stats, v, f"{s}/AP"))]
         rows.append([v, strategy, esea, *cells])
     lines += _table(header, rows)
+    lines += _paired_section(cfg, results, variants)
     if cfg.eval.edge_only:
         lines += ["", f"## Table III — edge-only AP (grasps within {cfg.eval.edge_px:g} px of an edge)", ""]
         header = ["Method"] + [h for t in titles for h in (t, "Δ")]
