@@ -177,6 +177,17 @@ def _minutes(seconds: float) -> str:
     return f"{seconds / 60:.1f} min"
 
 
+def _edge_section(cfg: StudyConfig, stats: dict[str, dict[str, Stat]], variants: list[str]) -> list[str]:
+    """Table III: the edge-only AP and its margin over the baseline."""
+    lines = ["", f"## Table III — edge-only AP (grasps within {cfg.eval.edge_px:g} px of an edge)", ""]
+    header = ["Method"] + [h for s in cfg.splits for h in (SPLIT_TITLES[s], "Δ")]
+    rows = [
+        [v] + [c for s in cfg.splits for c in (stats[v][f"{s}/edge"].cell(), _margin(stats, v, f"{s}/edge"))]
+        for v in variants
+    ]
+    return lines + _table(header, rows)
+
+
 def render_tables(cfg: StudyConfig, results: list[RunResult]) -> str:
     """The markdown of ``tables.md`` (deterministic: the same results give the same bytes)."""
     stats = aggregate(results)
@@ -214,13 +225,7 @@ def render_tables(cfg: StudyConfig, results: list[RunResult]) -> str:
     lines += _table(header, rows)
     lines += _paired_section(cfg, results, variants)
     if cfg.eval.edge_only:
-        lines += ["", f"## Table III — edge-only AP (grasps within {cfg.eval.edge_px:g} px of an edge)", ""]
-        header = ["Method"] + [h for t in titles for h in (t, "Δ")]
-        rows = [
-            [v] + [c for s in splits for c in (stats[v][f"{s}/edge"].cell(), _margin(stats, v, f"{s}/edge"))]
-            for v in variants
-        ]
-        lines += _table(header, rows)
+        lines += _edge_section(cfg, stats, variants)
     terms = sorted({k[len("loss/"):] for v in variants for k in stats[v] if k.startswith("loss/")})
     if terms:
         title = "## Training losses — each term's last-epoch mean (seeds_valid: valid seeds per frame)"
