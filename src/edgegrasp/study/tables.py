@@ -159,10 +159,10 @@ def _paired_cell(pairs: list[tuple[int, float]]) -> str:
 
 def _paired_section(cfg: StudyConfig, results: list[RunResult], variants: list[str]) -> list[str]:
     """Table II's margins seed by seed (only with more than one seed and the baseline in the study)."""
-    rows = [[v] + [_paired_cell(paired_margins(results, v, s)) for s in cfg.splits]
-            for v in variants if v != BASELINE_VARIANT]  # fmt: skip
-    if len(cfg.seeds) < 2 or BASELINE_VARIANT not in variants or not rows:
+    others = [v for v in variants if v != BASELINE_VARIANT]
+    if len(cfg.seeds) < 2 or BASELINE_VARIANT not in variants or not others:
         return []
+    rows = [[v] + [_paired_cell(paired_margins(results, v, s)) for s in cfg.splits] for v in others]
     title = (f"## Margins over `{BASELINE_VARIANT}` seed by seed (paired: one seed, the same training "
              "samples; mean ± sample std of the differences, the seeds at or above, each seed's)")
     return ["", title, ""] + _table(["Method", *(f"{SPLIT_TITLES[s]} Δ AP" for s in cfg.splits)], rows)
