@@ -21,7 +21,7 @@ INTERRUPTED_EXIT_CODE = 130
 """Exit code after Ctrl-C (128 + SIGINT), as shells report it."""
 SUBCOMMANDS = (
     "demo", "predict", "serve", "view", "dump", "synth", "graspness", "pretrain", "train", "eval", "study",
-    "simgrasp",
+    "simgrasp", "primitives",
 )
 """Modules under ``edgegrasp.cli``; a name whose module is not present yet is skipped."""
 
