@@ -19,7 +19,7 @@ traceback. Anything but success or an :class:`~edgegrasp.errors.EdgeGraspError` 
 and its seed.
 
 Output paths (issue 25): every command that writes (``predict``, ``--watch``, ``dump``, ``eval``,
-``synth``, ``simgrasp``, ``train``, ``study``, ``demo``) and the API's ``GraspSet.save_npy`` /
+``synth``, ``primitives``, ``simgrasp``, ``train``, ``study``, ``demo``) and the API's ``GraspSet.save_npy`` /
 ``save_json`` get an output that is a file (a folder, for file outputs), lies under a file, or is in a
 read-only folder: exit 2 with one line naming the path, nothing created, no temporary or staging file
 left; ``graspness`` a cache path that is a file and a read-only dataset; ``predict`` writes beside
@@ -509,6 +509,7 @@ def _output_commands(tmp_path: Path, sample_root: Path, checkpoint: Path) -> lis
                                             str(tmp_path / "dump_in"), "--out", str(out)]),
         ("eval --dump", "folder", lambda out: ["eval", "--dataset", str(sample_root), "--dump", str(out)]),
         ("synth", "folder", lambda out: ["synth", str(out), "--quiet"]),
+        ("primitives", "folder", lambda out: ["primitives", str(out), "--count", "1"]),
         ("simgrasp", "folder", lambda out: ["simgrasp", "--dataset", str(sample_root), "--out", str(out)]),
         ("train", "folder", lambda out: ["train", "--dataset", str(sample_root), "--out", str(out)]),
         ("study", "folder", lambda out: ["study", "small", "--dataset", str(sample_root), "--out", str(out)]),
@@ -562,7 +563,7 @@ def test_every_command_refuses_a_bad_output_path_with_a_named_error(tmp_path, ca
         locked.chmod(0o755)
     assert not list(locked.iterdir()) and (tmp_path / "blocker_file").read_text() == "a file above the output"
     assert not list(tmp_path.rglob(".*tmp*")) and not list(tmp_path.rglob(".edgegrasp-staging-*"))
-    assert cases == 12 * 3
+    assert cases == 13 * 3
 
 
 def test_graspness_on_a_dataset_whose_cache_cannot_be_written_is_a_named_error(tmp_path, capsys, monkeypatch):
