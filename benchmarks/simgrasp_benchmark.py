@@ -149,7 +149,8 @@ def markdown(rows: list[dict], header: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def chart(rows: list[dict], path: Path) -> None:
+def chart(rows: list[dict], path: Path, highlight: str = "model") -> None:
+    """Bars of pooled SR and CR with their intervals; the rows of predictor ``highlight`` in blue."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -163,7 +164,7 @@ def chart(rows: list[dict], path: Path) -> None:
         vals = np.array([r[key] for r in rows]) * 100
         lo = vals - np.array([r[f"{key}_ci95"][0] for r in rows]) * 100
         hi = np.array([r[f"{key}_ci95"][1] for r in rows]) * 100 - vals
-        colors = ["tab:blue" if r["predictor"] == "model" else "tab:gray" for r in rows]
+        colors = ["tab:blue" if r["predictor"] == highlight else "tab:gray" for r in rows]
         ax.bar(x, vals, yerr=[lo, hi], color=colors, capsize=3)
         ax.set_xticks(x, labels, fontsize=7)
         ax.set_title(f"pooled {key.upper()} (95 % Wilson)")

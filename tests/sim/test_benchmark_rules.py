@@ -29,3 +29,30 @@ def test_every_rule_reaches_simgrasp_with_its_value():
     for name, value in VALUES.items():
         assert getattr(parsed, name) == value, name
     assert simgrasp_benchmark.episode_flags(ap.parse_args(argv[:4]), defaults) == []  # defaults: no flag
+
+
+def test_compare_sets_finished_runs_side_by_side(tmp_path):
+    import json
+
+    import pytest
+    import simgrasp_compare
+
+    for name, (succ, att, objs) in {"a": (8, 10, 9), "b": (5, 10, 4)}.items():
+        (tmp_path / name).mkdir()
+        summary = {"scenes": 2, "attempts": att, "successes": succ, "objects": objs,
+                   "failures": {"slipped": att - succ}}
+        report = {"settings": {"order": None}, "summary": summary}
+        (tmp_path / name / "report.json").write_text(json.dumps(report))
+    out = tmp_path / "cmp"
+    assert simgrasp_compare.main([f"tuning v5={tmp_path / 'a'}", f"tuning cand R0.8={tmp_path / 'b'}",
+                                  "--out", str(out)]) == 0
+    text = (out / "compare.md").read_text()
+    # 8 / 10: Wilson 95 % [49.0, 94.3] (hand: (p + z²/2n ± z sqrt(p(1-p)/n + z²/4n²)) / (1 + z²/n), z = 1.96)
+    assert "| tuning | clutter | v5 | 2 | 9 | 10 | 80.0 % [49.0, 94.3]" in text
+    # 5 successes for 4 objects: CR capped at 100 %
+    assert "| tuning | clutter | cand R0.8 | 2 | 4 | 10 | 50.0 % [23.7, 76.3] | 100.0 %" in text
+    assert (out / "compare.png").stat().st_size > 0
+    with pytest.raises(SystemExit, match="SET PREDICTOR=RUN_DIR"):
+        simgrasp_compare.main(["justadir", "--out", str(out)])
+    with pytest.raises(SystemExit, match="not found"):
+        simgrasp_compare.main([f"x y={tmp_path / 'missing'}", "--out", str(out)])
