@@ -47,6 +47,8 @@ HULL_POINTS = (8, 20)
 SPLITS = ("seen", "similar", "novel")
 MAX_DRAWS = 20
 """Draws of one object before giving up on a gripper-sized one."""
+BLOCK_OVERLAP_M = 0.005
+"""How far the second box of an L / T block sinks into the first, m (the union is then one solid)."""
 
 
 @dataclass(frozen=True)
@@ -150,7 +152,7 @@ def _block2(rng: np.random.Generator) -> tuple[trimesh.Trimesh, dict]:
     at = _u(rng, -0.5, 0.5) * (a[2] - b[2])  # where along the first box the second sits
     first = trimesh.creation.box(extents=a)
     second = trimesh.creation.box(extents=b)
-    second.apply_translation((0.0, 0.5 * (a[1] + b[1]) - 0.005, at))
+    second.apply_translation((0.0, 0.5 * (a[1] + b[1]) - BLOCK_OVERLAP_M, at))
     mesh = trimesh.boolean.union([first, second], engine="manifold")
     return mesh, {"first": a, "second": b, "offset": at}
 
