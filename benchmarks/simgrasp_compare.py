@@ -37,11 +37,9 @@ def load_row(set_name: str, predictor: str, folder: Path) -> dict:
     if not report.is_file():
         raise SystemExit(f"simgrasp_compare: {report} not found (a finished simgrasp --out folder?)")
     data = json.loads(report.read_text())
-    order = data.get("settings", {}).get("order")
-    out = row(BenchSet(set_name, str(data.get("settings", {}).get("dataset", "")), "", order), predictor,
-              data["summary"])
-    out["predictor"] = predictor
-    return out
+    settings = data.get("settings", {})
+    bench_set = BenchSet(set_name, Path(settings.get("dataset", "")), "", settings.get("order"))
+    return row(bench_set, predictor, data["summary"])  # row() labels it with the predictor given
 
 
 def main(argv: list[str] | None = None) -> int:
