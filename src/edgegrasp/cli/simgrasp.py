@@ -99,6 +99,10 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
     p.add_argument("--square-within-deg", type=float, default=None, metavar="A",
                    help="turn each grasp about its approach by up to A (5 degree steps) to where its "
                         "observed contact is most square, before the cloud check (default: off)")
+    p.add_argument("--lift-above-table", type=float, default=None, metavar="M",
+                   help="give the grasps whose fingers or palm would come closer than M (m) to the table "
+                        "plane (from the camera pose) a shallower depth that clears it, before the cloud "
+                        "check (grasp.table_lift; default: off)")
     p.add_argument("--stability-model", type=Path, default=None, metavar="JSON",
                    help="of the candidates the cloud check passes, execute the one this learned model "
                         "(scripts/fit_stability.py) gives the highest P(lifted), not the first in score "
@@ -169,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
                             max_contact_angle_deg=args.max_contact_angle_deg,
                             vertical_within_deg=args.vertical_within_deg,
                             square_within_deg=args.square_within_deg,
+                            table_margin=args.lift_above_table,
                             stability_model=(None if args.stability_model is None
                                              else str(args.stability_model.resolve())),
                             label_candidates=args.label_candidates)

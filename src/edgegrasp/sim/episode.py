@@ -35,7 +35,7 @@ from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, above_tab
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.grasp.stability import StabilityModel, stability_features
-from edgegrasp.sim.gripper import GraspOutcome
+from edgegrasp.sim.gripper import GraspOutcome, SimGripperConfig, depths_clear_of_table
 from edgegrasp.sim.predictors import Predictor
 from edgegrasp.sim.world import Observation, SimWorld
 
@@ -43,6 +43,10 @@ COLLISION_FALLBACKS = ("first", "least_occupied")
 """What ``EpisodeConfig.collision_fallback`` may name."""
 MAX_CLEARANCE = 0.05
 """Largest collision clearance and voxel the episode accepts, m (more is a unit mistake: mm for m)."""
+LIFT_MIN_DEPTH = 0.002
+"""Shallowest depth the table lift (``EpisodeConfig.table_margin``) gives a grasp, m: its fingers still
+reach 2 mm beyond the grasp centre (a seed on the top of a 1 cm domino: 4 mm of its side between the
+fingers, the tips 6 mm above the table)."""
 
 
 @dataclass(frozen=True)
@@ -98,6 +102,11 @@ class EpisodeConfig:
         stability_model: a :class:`~edgegrasp.grasp.stability.StabilityModel` file: of the candidates
             the cloud check passes, the one it gives the highest P(lifted) is executed (not the first in
             score order); None: off.
+        table_margin: grasp selection by the table plane (what a calibrated robot knows): candidates whose
+            fingers or palm would come closer than this to the table, m, are lifted along their approach
+            (a shallower depth, down to :data:`LIFT_MIN_DEPTH`; ``sim.gripper.depths_clear_of_table``,
+            the oracle's own rule) until they clear it, before the cloud check; None: off (the model's
+            depths as they are).
         label_candidates: execution labels (``sim.execution_labels``): at every attempt, up to this many
             of the candidates the cloud check passes are each executed from the attempt's state (the scene
             put back after each) and recorded with their features, before the attempt goes on as without;
@@ -122,6 +131,7 @@ class EpisodeConfig:
     vertical_within_deg: float | None = None
     square_within_deg: float | None = None
     stability_model: str | None = None
+    table_margin: float | None = None
     label_candidates: int = 0
 
     @property
@@ -137,12 +147,9 @@ class EpisodeConfig:
         if self.collision_fallback not in COLLISION_FALLBACKS:
             raise InputError(f"EpisodeConfig.collision_fallback must be one of {COLLISION_FALLBACKS}, got "
                              f"{self.collision_fallback!r}")
-        for name in ("collision_clearance", "occlusion_depth", "collision_voxel_size"):
-            value, open_zero = getattr(self, name), name == "collision_voxel_size"  # a voxel is > 0
-            above_low = 0 < value if open_zero else 0 <= value
-            if not (np.isfinite(value) and above_low and value <= MAX_CLEARANCE):
-                raise InputError(f"EpisodeConfig.{name} must be in {'(' if open_zero else '['}0, "
-                                 f"{MAX_CLEARANCE}] m, got {value!r}")
+        for name in ("collision_clearance", "occlusion_depth", "collision_voxel_size", "table_margin"):
+            _check_metres(name, getattr(self, name), open_zero=name == "collision_voxel_size",
+                          optional=name == "table_margin")
         for name in ("max_approach_deg", "vertical_within_deg", "square_within_deg"):
             value = getattr(self, name)
             if value is not None and not 0 < value <= 180:
@@ -154,6 +161,17 @@ class EpisodeConfig:
                 raise InputError(f"EpisodeConfig.{name} must be an integer ≥ {least}, got {value!r}")
         if self.stability_model is not None and not Path(self.stability_model).is_file():
             raise InputError(f"EpisodeConfig.stability_model: {self.stability_model}: no such file")
+
+
+def _check_metres(name: str, value: float | None, open_zero: bool, optional: bool) -> None:
+    """Refuse an ``EpisodeConfig`` length outside [0, MAX_CLEARANCE] m ((0, …] with ``open_zero``: a voxel
+    is > 0); None passes where ``optional`` (the rule is off)."""
+    if value is None and optional:
+        return
+    above_low = value is not None and (0 < value if open_zero else 0 <= value)
+    if not (above_low and np.isfinite(value) and value <= MAX_CLEARANCE):
+        raise InputError(f"EpisodeConfig.{name} must be in {'(' if open_zero else '['}0, {MAX_CLEARANCE}] m"
+                         f"{' or None' if optional else ''}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -353,15 +371,16 @@ def prefer(grasps: GraspSet, keep: np.ndarray) -> GraspSet:
 def candidates(
     grasps: GraspSet, observation: Observation, config: EpisodeConfig, *,
     failed: GraspSet | None = None, gripper: GripperSpec = GRASPNET_GRIPPER,
-    contacts: ObservedContacts | None = None,
+    contacts: ObservedContacts | None = None, open_margin: float = 0.0,
 ) -> GraspSet:
     """The grasps the cloud check examines, best first: not near an earlier ``failed`` one, within
     ``max_approach_deg`` of straight down where any is, the best ``max_candidates`` (turned to straight
-    down with ``vertical_within_deg``); with
+    down with ``vertical_within_deg``; lifted clear of the table with ``table_margin``); with
     ``max_contact_angle_deg``, those with an observed contact within it of square come first (a grasp
     whose contacts the cloud does not show counts as square), so that the cloud check takes a free square
     grasp where there is one, else a free one. ``contacts``: the observation's, when the caller has
-    them already (:func:`observed_contacts`; built here otherwise)."""
+    them already (:func:`observed_contacts`; built here otherwise). ``open_margin``: how much wider than
+    each grasp the gripper opens (the fingers that the table lift keeps clear)."""
     if failed is not None and len(grasps):
         grasps = grasps[~near_failed(grasps, failed, config)]
     if config.max_approach_deg is not None and len(grasps):
@@ -378,7 +397,21 @@ def candidates(
         best = np.fmin(measure.angles[:, 0], measure.angles[:, 1])  # the squarer side; NaN: nothing seen
         square = ~(best > config.max_contact_angle_deg) & (measure.clusters <= 1)
         top = top[np.argsort(~square, kind="stable")]  # square ones first, each group in score order
+    if config.table_margin is not None and len(top):
+        top = lifted_clear_of_table(top, observation.camera_pose, config.table_margin, gripper, open_margin)
     return top
+
+
+def lifted_clear_of_table(grasps: GraspSet, camera_pose: np.ndarray, margin: float,
+                          gripper: GripperSpec = GRASPNET_GRIPPER, open_margin: float = 0.0) -> GraspSet:
+    """The grasps, each whose opened gripper (``gripper``'s boxes, ``open_margin`` wider than the grasp)
+    would come closer than ``margin`` (m) to the table given the shallower depth that keeps it ``margin``
+    above (``sim.gripper.depths_clear_of_table``), where that depth is at least :data:`LIFT_MIN_DEPTH`;
+    the others as they are (the cloud check still sees their collision)."""
+    sim_gripper = SimGripperConfig(spec=gripper, open_margin=open_margin)
+    depths = depths_clear_of_table(grasps, camera_pose, sim_gripper, margin)
+    lift = (depths < grasps.depths) & (depths >= LIFT_MIN_DEPTH)
+    return replace(grasps, depths=np.where(lift, depths, grasps.depths)) if lift.any() else grasps
 
 
 def choose_grasp(
@@ -403,7 +436,8 @@ def choose_grasp(
     passes instead, before the cloud test. ``contacts``: passed on to :func:`candidates`.
     """
     n = len(grasps)
-    top = candidates(grasps, observation, config, failed=failed, gripper=gripper, contacts=contacts)
+    top = candidates(grasps, observation, config, failed=failed, gripper=gripper, contacts=contacts,
+                     open_margin=open_margin)
     if len(top) == 0:
         return Choice(None, n, False)
     if exact_check is not None:

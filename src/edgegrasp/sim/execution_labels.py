@@ -84,7 +84,8 @@ class LabellingEpisode(Episode):
         grasps = self.predictor.predict(observation, rng)
         failed = GraspSet.from_array(np.array(self.state.failed).reshape(-1, 17))
         gripper = self.world.config.gripper
-        top = candidates(grasps, observation, self.config, failed=failed, gripper=gripper.spec)
+        top = candidates(grasps, observation, self.config, failed=failed, gripper=gripper.spec,
+                         open_margin=gripper.open_margin)
         check = cloud_check(top, observation, self.config, gripper.spec, gripper.open_margin)
         if check is not None and len(top):
             measure = observed_contacts(observation, gripper.spec).measure(top)

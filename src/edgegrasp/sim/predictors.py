@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
@@ -26,7 +27,7 @@ from edgegrasp.errors import InputError
 from edgegrasp.geometry.views import views_to_rotation
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
-from edgegrasp.sim.gripper import SimGripperConfig, gripper_corners
+from edgegrasp.sim.gripper import SimGripperConfig, depths_clear_of_table
 from edgegrasp.sim.world import Observation
 
 log = logging.getLogger(__name__)
@@ -91,24 +92,10 @@ class OraclePredictor:
     def fit_above_table(self, grasps: GraspSet, camera_pose: np.ndarray) -> GraspSet:
         """The grasps (camera frame) whose opened gripper stays ``table_clearance`` above the table, a grasp
         whose fingertips reach too low made shallower (smaller depth, down to ``min_depth``) when that lifts
-        them clear (flat objects: the tips then stop just above the table)."""
-        world = grasps.transformed(camera_pose)
-        corners = gripper_corners(
-            world.rotations, world.translations, world.widths, world.depths, self.gripper
-        )
-        deficit = self.table_clearance - corners[:, :, 2].min(axis=1)  # (N,) m the gripper must rise
-        lift_per_depth = np.maximum(-world.rotations[:, 2, 0], 0.0)  # tips rise by this per m less depth
-        shallower = np.divide(
-            np.maximum(deficit, 0.0),
-            lift_per_depth,
-            out=np.full(len(grasps), np.inf),
-            where=lift_per_depth > 0,
-        )
-        depths = grasps.depths - np.where(deficit > 0, shallower, 0.0)
+        them clear (flat objects: the tips then stop just above the table; ``depths_clear_of_table``)."""
+        depths = depths_clear_of_table(grasps, camera_pose, self.gripper, self.table_clearance)
         keep = depths >= self.min_depth
-        array = grasps.to_array(np.float64)
-        array[:, 3] = depths
-        return GraspSet.from_array(array[keep])
+        return replace(grasps[keep], depths=depths[keep])  # −inf depths never reach a GraspSet
 
     def object_grasps(self, obj_id: int, pose: np.ndarray, camera_pose: np.ndarray) -> GraspSet:
         """One object's best label grasps (camera frame), μ ascending then most-downward approach first."""

@@ -1,0 +1,118 @@
+"""Grasps lifted clear of the table (``sim.gripper.depths_clear_of_table``, the oracle's rule, and the
+episode's ``EpisodeConfig.table_margin``): the new depth by hand for a straight-down and a tilted grasp,
+the grasps no depth can lift, the cloud check passing a lifted grasp that it refused before, bad margins,
+old runs resuming without the setting."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+
+from edgegrasp.errors import InputError
+from edgegrasp.grasp.grasp_set import GraspSet
+from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
+from edgegrasp.sim.episode import LIFT_MIN_DEPTH, EpisodeConfig, choose_grasp, lifted_clear_of_table
+from edgegrasp.sim.gripper import SimGripperConfig, depths_clear_of_table
+from edgegrasp.sim.runner import SETTINGS_FILE, _check_settings
+from helpers.clouds import ObservedCloud
+
+CAMERA_HEIGHT = 0.5
+"""The test camera looks straight down from this height above the table, m."""
+LOOKING_DOWN = np.diag([1.0, -1.0, -1.0, 1.0])
+LOOKING_DOWN[2, 3] = CAMERA_HEIGHT
+"""Camera → world: camera z (the view direction) is world −z, camera y is world −y."""
+OPEN_MARGIN = SimGripperConfig().open_margin  # 1 cm: the fingers open this much wider than the grasp
+F, L, W = GRASPNET_GRIPPER.finger_width, GRASPNET_GRIPPER.finger_length, GRASPNET_GRIPPER.max_width
+
+
+def _grasp(height: float, depth: float, tilt_deg: float = 0.0, width: float = 0.05) -> GraspSet:
+    """One grasp whose centre lies ``height`` m above the table under the camera; approach straight down
+    (camera +z), closing along camera x, height axis along camera y (horizontal), the approach then tilted
+    by ``tilt_deg`` towards the closing axis (a turn about the height axis, which stays horizontal)."""
+    a = np.radians(tilt_deg)
+    approach = np.array([np.sin(a), 0.0, np.cos(a)])
+    closing = np.array([np.cos(a), 0.0, -np.sin(a)])
+    rotation = np.stack([approach, closing, np.cross(approach, closing)], axis=1)
+    t = np.array([[0.0, 0.0, CAMERA_HEIGHT - height]])
+    return GraspSet(np.array([0.9]), np.array([width]), np.array([0.02]), np.array([depth]), rotation[None],
+                    t, np.array([-1], np.int64))
+
+
+def test_a_straight_down_grasp_is_lifted_to_the_clearance_by_hand():
+    # centre 1 cm up, tips 2 cm further: 1 cm into the table; 3 mm clearance → tips at 3 mm, depth 7 mm
+    config = SimGripperConfig()
+    got = depths_clear_of_table(_grasp(0.01, 0.02), LOOKING_DOWN, config, 0.003)
+    np.testing.assert_allclose(got, [0.007], atol=1e-12)
+    # already 5 mm clear: unchanged
+    assert depths_clear_of_table(_grasp(0.025, 0.02), LOOKING_DOWN, config, 0.003)[0] == 0.02
+
+
+def test_a_tilted_grasp_is_lifted_by_its_lowest_finger_corner():
+    # tilted 30°: the lower finger's outer tip corner lies (q + F) sin 30° below the tip centre, with the
+    # half opening q = (w + open margin) / 2; the tips rise cos 30° per metre less depth
+    tilt, centre, clearance = 30.0, 0.05, 0.003
+    q = (0.05 + OPEN_MARGIN) / 2
+    drop = (q + F) * np.sin(np.radians(tilt))
+    expected = (centre - drop - clearance) / np.cos(np.radians(tilt))
+    got = depths_clear_of_table(_grasp(centre, 0.04, tilt), LOOKING_DOWN, SimGripperConfig(), clearance)
+    np.testing.assert_allclose(got, [expected], atol=1e-12)
+    assert expected < 0.04  # it did need the lift: 0.05 − 0.04 cos 30° − drop < 3 mm
+
+
+def test_no_depth_lifts_a_horizontal_grasp():
+    # approach horizontal (tilt 90°, cos = 6e-17: down by a hair), its lower finger 4 cm below a centre
+    # 2 cm up: a depth far below any real one; pointing up (tilt 120°): −inf
+    got = depths_clear_of_table(_grasp(0.02, 0.02, 90.0), LOOKING_DOWN, SimGripperConfig(), 0.003)
+    assert got[0] < -1.0
+    up = depths_clear_of_table(_grasp(0.02, 0.02, 120.0), LOOKING_DOWN, SimGripperConfig(), 0.003)
+    assert up[0] == -np.inf
+
+
+def test_the_episode_lifts_only_where_the_new_depth_is_deep_enough():
+    grasps = GraspSet.concatenate([_grasp(0.01, 0.02), _grasp(0.004, 0.02), _grasp(0.05, 0.02),
+                                   _grasp(0.02, 0.02, 120.0)])
+    lifted = lifted_clear_of_table(grasps, LOOKING_DOWN, 0.003, GRASPNET_GRIPPER, OPEN_MARGIN)
+    # 0.007 by hand; 1 mm (below LIFT_MIN_DEPTH) is left as it was; the one already clear is unchanged;
+    # one approaching from below (−inf) as well
+    assert 0.001 < LIFT_MIN_DEPTH < 0.007
+    np.testing.assert_allclose(lifted.depths, [0.007, 0.02, 0.02, 0.02], atol=1e-12)
+    np.testing.assert_array_equal(lifted.translations, grasps.translations)  # the centre stays
+    np.testing.assert_array_equal(lifted.rotations, grasps.rotations)
+
+
+def _table_under_camera() -> ObservedCloud:
+    """Table points (world z = 0) on a 5 mm grid, 12 cm around the point under the camera, camera frame."""
+    xs = np.arange(-0.06, 0.0601, 0.005)
+    x, y = np.meshgrid(xs, xs)
+    world = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    camera = (world - LOOKING_DOWN[:3, 3]) @ LOOKING_DOWN[:3, :3]  # R^T (p - t), row-wise
+    return ObservedCloud(camera, LOOKING_DOWN)
+
+
+def test_the_cloud_check_passes_the_lifted_grasp_it_refused():
+    cloud, grasp = _table_under_camera(), _grasp(0.01, 0.02)  # fingertips 1 cm into the table
+    refused = choose_grasp(grasp, cloud, EpisodeConfig(), gripper=GRASPNET_GRIPPER, open_margin=OPEN_MARGIN)
+    assert not refused.collision_free and refused.grasp.depths[0] == 0.02  # the fallback, as it was
+    config = EpisodeConfig(table_margin=0.006)
+    lifted = choose_grasp(grasp, cloud, config, gripper=GRASPNET_GRIPPER, open_margin=OPEN_MARGIN)
+    assert lifted.collision_free
+    np.testing.assert_allclose(lifted.grasp.depths, [0.004], atol=1e-12)  # tips 6 mm above the table
+
+
+@pytest.mark.parametrize("bad", [-0.001, float("nan"), 0.5])
+def test_a_bad_table_margin_is_named(bad):
+    with pytest.raises(InputError, match="table_margin"):
+        EpisodeConfig(table_margin=bad)
+
+
+def test_a_run_recorded_before_the_setting_resumes_and_another_value_is_refused(tmp_path):
+    record = {"episode": asdict(EpisodeConfig()), "seed": 0}
+    old = {"episode": {k: v for k, v in record["episode"].items() if k != "table_margin"}, "seed": 0}
+    (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))
+    _check_settings(tmp_path, json.loads(json.dumps(record)))  # resumes: the rule was off
+    other = {"episode": asdict(EpisodeConfig(table_margin=0.006)), "seed": 0}
+    with pytest.raises(InputError, match="other settings"):
+        _check_settings(tmp_path, json.loads(json.dumps(other)))
