@@ -84,9 +84,9 @@ def test_the_check_can_be_turned_off(predictor, small_frame, caplog, tmp_path, m
 
 
 def test_calibration_frames_of_the_demo_sample():
-    """The statistic on the sample's frame: cluttered, each object alone, and the bare table under noise."""
-    from edgegrasp.geometry.camera import depth_to_points
-    from edgegrasp.geometry.support_plane import off_plane_fraction
+    """The statistic on the sample's frame: cluttered, each object alone, a 1 cm domino alone, and the bare
+    table under noise."""
+    from edgegrasp.geometry.support_plane import off_plane_share_image
 
     ds = GraspNetDataset(demo_sample_root(), DEMO_CAMERA)
     (scene,) = ds.scenes_on_disk()
@@ -96,16 +96,24 @@ def test_calibration_frames_of_the_demo_sample():
     cam_to_table = ds.cam0_wrt_table(scene) @ ds.camera_pose(scene, ann)
     v, u = np.indices(frame.shape, dtype=np.float64)
     rays = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1)
-    table = -cam_to_table[2, 3] / (rays @ cam_to_table[2, :3])  # depth of the table plane z = 0
+
+    def plane_at(height):  # depth of the plane z = height (m) of the table frame
+        return (height - cam_to_table[2, 3]) / (rays @ cam_to_table[2, :3])
 
     def share(depth):
-        points = depth_to_points(depth, k)[(depth > 0) & mask]
-        return off_plane_fraction(points, EMPTY_SCENE_HEIGHT)
+        return off_plane_share_image(depth, mask, k.fx, k.fy, k.cx, k.cy, EMPTY_SCENE_HEIGHT)
 
+    table = plane_at(0.0)
     assert share(frame.depth) > 10 * EMPTY_SCENE_FRACTION
     label = frame.label
     for obj in np.unique(label[label > 0]):
         alone = np.where((label == 0) | (label == obj), frame.depth, table)
         assert share(alone) > 10 * EMPTY_SCENE_FRACTION, obj
+    # a domino lying flat (4 × 8 cm, 1 cm high) in the middle of the workspace: 2.7–3.0 % of its pixels
+    world = (rays * table[..., None]) @ cam_to_table[:3, :3].T + cam_to_table[:3, 3]
+    rows, cols = np.nonzero(mask)
+    middle = world[int(rows.mean()), int(cols.mean())]
+    domino = (np.abs(world[..., 0] - middle[0]) < 0.02) & (np.abs(world[..., 1] - middle[1]) < 0.04)
     for seed, sigma in enumerate(NOISE_AT_1M):
+        assert share(noisy(np.where(domino, plane_at(0.01), table), sigma, seed)) > 10 * EMPTY_SCENE_FRACTION
         assert share(noisy(table, sigma, seed)) < EMPTY_SCENE_FRACTION / 2

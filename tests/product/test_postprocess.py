@@ -114,3 +114,28 @@ def test_a_dump_recorded_before_a_setting_compares_with_its_old_value():
     assert provenance_differences(older, now) == []
     changed = {"predictor": {**now["predictor"], "collision_clearance": 0.005}}
     assert provenance_differences(older, changed) == ["collision_clearance: 0.0 → 0.005"]
+
+
+def test_lift_above_plane_keeps_every_lifted_grasp_clear_of_the_table(model_under_test):
+    """``PredictorConfig.lift_above_plane``: on a hand-made frame (a table at 0.60 m, a 1 cm slab on it),
+    every grasp returned either clears the fitted table plane by the margin or kept its decoded depth;
+    the setting is recorded with the dump settings."""
+    from edgegrasp.grasp.table_lift import lowest_box_height
+    from edgegrasp.predict.config import grasp_settings
+
+    k = CameraIntrinsics(fx=300.0, fy=300.0, cx=159.5, cy=119.5, width=320, height=240)
+    depth = np.full((240, 320), 600, np.uint16)
+    depth[100:140, 130:190] = 590  # a domino-like slab, 1 cm high, 8 × 13 cm at 0.6 m
+    rgb = np.full((240, 320, 3), 120, np.uint8)
+    rgb[100:140, 130:190] = (200, 40, 30)
+    margin = 0.006
+    plain = model_under_test.predictor(collision_thresh=None)
+    lifted = model_under_test.predictor(collision_thresh=None, lift_above_plane=margin)
+    assert grasp_settings(lifted.config)["lift_above_plane"] == margin
+    before, after = plain.predict(rgb, depth, k), lifted.predict(rgb, depth, k)
+    assert len(before) == len(after) > 0  # no filter: the same grasps, some with a shallower depth
+    table = (np.array([0.0, 0.0, -1.0]), 0.6)  # height above the table = 0.6 − z (camera frame)
+    moved = after.depths != before.depths
+    np.testing.assert_allclose(lowest_box_height(after[moved], *table, lifted.config.gripper), margin, atol=2e-4)
+    assert (after.depths[moved] < before.depths[moved]).all()
+    np.testing.assert_array_equal(after.translations, before.translations)

@@ -14,7 +14,8 @@ import pytest
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
-from edgegrasp.sim.episode import LIFT_MIN_DEPTH, EpisodeConfig, choose_grasp, lifted_clear_of_table
+from edgegrasp.grasp.table_lift import LIFT_MIN_DEPTH
+from edgegrasp.sim.episode import EpisodeConfig, choose_grasp, lifted_clear_of_table
 from edgegrasp.sim.gripper import SimGripperConfig, depths_clear_of_table
 from edgegrasp.sim.runner import SETTINGS_FILE, _check_settings
 from helpers.clouds import ObservedCloud

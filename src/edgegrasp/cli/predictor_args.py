@@ -31,7 +31,7 @@ ALL_GRASPS = 0
 def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAULT_TOP_K,
                             collision_thresh: float = COLLISION_THRESH) -> None:
     """``--checkpoint``, ``--device``, ``--gripper``, ``--top-k``, ``--collision-thresh``, ``--no-nms``,
-    ``--no-empty-check``, ``--depth-preference``, ``--filter-clearance``,
+    ``--no-empty-check``, ``--depth-preference``, ``--filter-clearance``, ``--lift-above-plane``,
     ``--threads``, ``--serial-numpy``."""
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="model checkpoint (default: the shipped edgegrasp_small.pt)")
@@ -49,8 +49,9 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
     parser.add_argument("--no-nms", action="store_true", help="skip grasp NMS (3 cm, 30 degrees)")
     parser.add_argument("--no-empty-check", action="store_true",
                         help="predict even when the workspace looks like an empty table (fewer than "
-                             f"{100 * EMPTY_SCENE_FRACTION:g} %% of its points more than "
-                             f"{100 * EMPTY_SCENE_HEIGHT:g} cm off its dominant plane); default: no grasps")
+                             f"{100 * EMPTY_SCENE_FRACTION:g} %% of its pixels more than "
+                             f"{100 * EMPTY_SCENE_HEIGHT:g} cm off its dominant plane, local median); "
+                             "default: no grasps")
     parser.add_argument("--depth-preference", type=float, default=DEFAULT_DEPTH_PREFERENCE, metavar="R",
                         help="per seed, take the deepest approach depth whose score is at least R x the "
                              f"seed's best (deeper fingers hold better); {PAPER_DEPTH_PREFERENCE:g} = the "
@@ -58,6 +59,10 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
     parser.add_argument("--filter-clearance", type=float, default=0.0, metavar="M",
                         help="the collision filter also counts scene points up to M metres outside the "
                              "gripper's boxes (default: 0, GSNet's boxes)")
+    parser.add_argument("--lift-above-plane", type=float, default=None, metavar="M",
+                        help="give grasps whose fingers would come closer than M metres to the workspace's "
+                             "dominant plane (the table) the shallower depth that clears it, before the "
+                             "collision filter (flat objects; default: off)")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: torch's; 1 is often faster on a busy machine)")
     parser.add_argument("--serial-numpy", action="store_true",
@@ -85,6 +90,7 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
         empty_scene_fraction=None if args.no_empty_check else EMPTY_SCENE_FRACTION,
         depth_preference=args.depth_preference,
         collision_clearance=args.filter_clearance,
+        lift_above_plane=args.lift_above_plane,
         parallel_numpy=not args.serial_numpy,
     ).with_gripper(getattr(args, "gripper", "graspnet"))
 

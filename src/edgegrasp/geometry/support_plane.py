@@ -1,7 +1,8 @@
-"""The dominant plane of a point cloud (RANSAC + least squares), and how much of the cloud stands off it.
+"""The dominant plane of a point cloud (RANSAC + least squares), and how much of a depth image stands off it.
 
-Used by the predictor to recognise an empty table: a frame whose workspace points (almost) all lie on
-one plane holds nothing to grasp. Deterministic (seeded sampling), numpy only.
+Used by the predictor to recognise an empty table: a frame whose workspace (almost) all lies on one
+plane holds nothing to grasp; and to lift grasps clear of that plane (``grasp.table_lift``).
+Deterministic (seeded sampling); numpy, and scipy's median filter.
 """
 
 from __future__ import annotations
@@ -20,8 +21,12 @@ PLANE_SAMPLE = 4000
 """Points the candidates are scored on (a random subset of a larger cloud)."""
 MIN_PLANE_POINTS = 3
 """Points that define a plane."""
-FRACTION_SAMPLE = 20_000
-"""Points on which :func:`off_plane_fraction` counts (a seeded subset of a larger cloud)."""
+GRID_PIXELS = 40_000
+"""Most valid pixels :func:`off_plane_share_image` keeps: it reads every s-th row and column, the least s
+that leaves at most this many."""
+MEDIAN_WINDOW = 5
+"""Side of the square window, in kept pixels, over which :func:`off_plane_share_image` takes the median
+height: a sensor's per-pixel noise shrinks about 4× in it, an object a few windows wide keeps its height."""
 
 
 @dataclass(frozen=True)
@@ -78,17 +83,37 @@ def fit_dominant_plane(
     return Plane(normal, -float(normal @ centre))
 
 
-def off_plane_fraction(points: np.ndarray, height: float, seed: int = 0,
-                       max_points: int = FRACTION_SAMPLE) -> float:
-    """Share of ``points`` farther than ``height`` m from the cloud's dominant plane (0 for < 3 points).
+def off_plane_share_image(depth_m: np.ndarray, mask: np.ndarray, fx: float, fy: float, cx: float, cy: float,
+                          height: float, seed: int = 0, max_pixels: int = GRID_PIXELS,
+                          window: int = MEDIAN_WINDOW) -> float:
+    """Share of the masked pixels whose local median height off the depth image's dominant plane exceeds
+    ``height`` m: a flat object (a domino 1 cm high) stands out of a noisy table this way, where single
+    pixels of noise do not.
 
-    Counted on a seeded subset of at most ``max_points`` points (standard error < 0.03 % at 0.2 %).
+    Every s-th row and column is kept (s the least that leaves ≤ ``max_pixels`` masked pixels); the plane is
+    fitted to their points (:func:`fit_dominant_plane`, seeded), each pixel's distance to it is replaced by
+    the median over a ``window`` × ``window`` neighbourhood of kept pixels (pixels outside the mask count
+    as on the plane), and the share above ``height`` is taken over the masked pixels. 0 for < 3 of them.
+
+    Args:
+        depth_m: (H, W) depth, metres (0 = no reading); mask: (H, W) bool, the pixels that count.
+        fx, fy, cx, cy: the depth camera's intrinsics, pixels.
     """
-    p = np.asarray(points, dtype=np.float64)
-    if len(p) < MIN_PLANE_POINTS:
+    from scipy.ndimage import median_filter  # scipy: the median filter is C; numpy has none
+
+    depth, keep = np.asarray(depth_m), np.asarray(mask, bool)
+    if depth.shape != keep.shape or depth.ndim != 2:
+        raise InputError(f"off_plane_share_image: depth {depth.shape} and mask {keep.shape} must be one "
+                         "(H, W) shape")
+    s = max(1, int(np.ceil(np.sqrt(np.count_nonzero(keep) / max_pixels))))
+    depth = depth[::s, ::s].astype(np.float64)  # the kept pixels only
+    keep = keep[::s, ::s] & (depth > 0)
+    if keep.sum() < MIN_PLANE_POINTS:
         return 0.0
-    rng = np.random.default_rng(seed)
-    if len(p) > max_points:
-        p = p[rng.integers(0, len(p), max_points)]  # with replacement: O(max_points)
-    plane = fit_dominant_plane(p, seed=seed)
-    return float((plane.distance(p) > height).mean())
+    rows, cols = np.nonzero(keep)
+    z = depth[rows, cols]
+    points = np.stack([(cols * s - cx) * z / fx, (rows * s - cy) * z / fy, z], axis=1)
+    residual = np.zeros(depth.shape)
+    residual[rows, cols] = fit_dominant_plane(points, seed=seed).distance(points)
+    local = median_filter(residual, size=window, mode="constant", cval=0.0)
+    return float((local[rows, cols] > height).mean())

@@ -29,15 +29,18 @@ DEFAULT_SAMPLING_SEED = 0
 NARROW_CLEARANCE = 0.005
 """A grasp wider than the gripper opens is narrowed to the gripper's ``max_width`` (not dropped) when every
 scene point between its fingers lies at least this far inside the narrowed fingers, m (each side)."""
-EMPTY_SCENE_HEIGHT = 0.02
-"""A workspace point farther than this from the workspace's dominant plane (the table) belongs to an
-object, m. 2 cm: the gripper's finger height, and > 4.5σ of a D435's axial noise at 0.5 m even with 6×
-its nominal disparity noise."""
+EMPTY_SCENE_HEIGHT = 0.008
+"""A workspace pixel whose local median height off the workspace's dominant plane (the table) exceeds this
+belongs to an object, m (``geometry.support_plane.off_plane_share_image``: the median over 5 × 5 kept
+pixels). 8 mm: a domino lying flat (1 cm) stands out; a bare table with 4× a D435's axial noise does not
+(docs/predict.md, "Empty table"). Until 2026-12-25 it was 2 cm on single points, which called a table
+holding only flat objects empty (the novel simulated set: 11 of 11 "no grasp" attempts)."""
 EMPTY_SCENE_FRACTION = 0.002
-"""A frame whose workspace has fewer than this share of its points off the plane is an empty table: no
-grasps. Calibrated on synthetic frames (docs/predict.md): an empty table with RealSense-like noise up to
-6× the nominal gives ≤ 0.18 % in the workspace; one object of the demo sample alone on it 5.9–7.6 %,
-the real RealSense frame 37 %, the cluttered demo frame 21 %."""
+"""A frame whose workspace has fewer than this share of its pixels off the plane is an empty table: no
+grasps. Calibrated on synthetic frames (docs/predict.md, ``tests/product/test_empty_scene.py``): a bare
+table, level or tilted 30°, with axial noise up to 4× a D435's gives ≤ 0.04 %; a 1 cm domino alone on
+the demo sample's table 2.7–3.0 %, one object of the demo sample alone 6.0–8.0 %, the cluttered demo
+frame 21 %."""
 
 
 class EmptyWorkspaceError(InputError):
@@ -80,6 +83,8 @@ class WorkspaceBox:
                                        self.camera_to_box)
 
 
+MAX_LIFT_MARGIN = 0.05
+"""Largest ``PredictorConfig.lift_above_plane``, m (more is a unit mistake: millimetres for metres)."""
 DEFAULT_DEPTH_PREFERENCE = 0.5
 """The predictor's default: per seed, the deepest depth scoring at least 0.5 x its best bin.
 
@@ -124,6 +129,11 @@ class PredictorConfig:
             see :data:`DEFAULT_DEPTH_PREFERENCE`.
         collision_clearance: the collision filter also counts scene points up to this far outside the
             gripper's boxes, m (``ModelFreeCollisionDetector.detect(clearance=)``; 0 = GSNet's boxes).
+        lift_above_plane: grasps whose fingers or palm (the collision filter's boxes) would come closer
+            than this, m, to the workspace's dominant plane (``geometry.support_plane``: the table, or a
+            bin's floor) are given the shallower depth that keeps them this far above it, down to
+            ``grasp.table_lift.LIFT_MIN_DEPTH``, before the collision filter (``grasp.table_lift``: flat
+            objects, whose grasps the depth bins put into the table); None: off (the decoded depths).
         parallel_numpy: spread the numpy work of a frame over the CPU cores, each in one more thread:
             the colour image is decoded beside the depth image, the network image made beside the
             empty-table check and the point sampling, the collision filter's voxel grid built beside the
@@ -147,6 +157,7 @@ class PredictorConfig:
     empty_scene_height: float = EMPTY_SCENE_HEIGHT
     depth_preference: float = DEFAULT_DEPTH_PREFERENCE
     collision_clearance: float = 0.0
+    lift_above_plane: float | None = None
     parallel_numpy: bool = True
 
     def __post_init__(self) -> None:
@@ -187,6 +198,10 @@ class PredictorConfig:
         if not (np.isfinite(self.collision_clearance) and self.collision_clearance >= 0):
             raise InputError("PredictorConfig.collision_clearance must be ≥ 0 m, got "
                              f"{self.collision_clearance}")
+        if self.lift_above_plane is not None and not (np.isfinite(self.lift_above_plane)
+                                                      and 0 <= self.lift_above_plane <= MAX_LIFT_MARGIN):
+            raise InputError(f"PredictorConfig.lift_above_plane must be in [0, {MAX_LIFT_MARGIN}] m or None "
+                             f"(off), got {self.lift_above_plane}")
         if not (np.isfinite(self.empty_scene_height) and self.empty_scene_height > 0):
             raise InputError("PredictorConfig.empty_scene_height must be > 0 m, got "
                              f"{self.empty_scene_height}")
@@ -204,7 +219,7 @@ class PredictorConfig:
 
 GRASP_NEUTRAL_SETTINGS = ("parallel_numpy",)
 """Settings of :class:`PredictorConfig` that change how a frame is computed, never its grasps."""
-SETTINGS_ADDED = {"collision_clearance": 0.0}
+SETTINGS_ADDED = {"collision_clearance": 0.0, "lift_above_plane": None}
 """Settings added after dumps first recorded theirs, each with the value that gives the grasps of a record
 made before it existed (a resume of such a dump compares them so)."""
 

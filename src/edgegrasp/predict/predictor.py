@@ -47,9 +47,10 @@ from edgegrasp.data.images import read_rgb
 from edgegrasp.data.meta import resolve_depth_scale
 from edgegrasp.errors import DatasetError, EdgeGraspError, InputError
 from edgegrasp.geometry.camera import CameraIntrinsics, check_depth_scale, depth_to_metres
-from edgegrasp.geometry.support_plane import FRACTION_SAMPLE, off_plane_fraction
+from edgegrasp.geometry.support_plane import MIN_PLANE_POINTS, fit_dominant_plane, off_plane_share_image
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import shipped_gripper_name
+from edgegrasp.grasp.table_lift import lift_clear_of_plane
 from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.decode import decode_grasps
 from edgegrasp.models.edgegrasp import EdgeGrasp
@@ -391,6 +392,8 @@ class GraspPredictor:
                             "returning no grasps", i, int(frame.valid_mask().sum()))
                 results.append(GraspSet.empty())
                 continue
+            if self.config.lift_above_plane is not None:
+                grasps = self._lifted_above_plane(grasps, frame)
             if self.config.parallel_numpy:
                 out = postprocess_grasps(grasps, scene, self.config, workers=torch.get_num_threads())
             else:  # the filter is built here, from the cloud, only for frames with grasps
@@ -402,25 +405,32 @@ class GraspPredictor:
         self.last_timings = PredictionTimings(t1 - t0, t2 - t1, time.perf_counter() - t2)
         return results
 
+    def _lifted_above_plane(self, grasps: GraspSet, frame: RGBDFrame) -> GraspSet:
+        """``PredictorConfig.lift_above_plane``: the grasps lifted clear of the workspace cloud's dominant
+        plane (RANSAC, seeded with ``sampling_seed``; ``grasp.table_lift``); as they are with < 3 points."""
+        points = frame.point_cloud()
+        if len(points) < MIN_PLANE_POINTS:
+            return grasps
+        plane = fit_dominant_plane(points, seed=self.config.sampling_seed)  # its normal faces the camera
+        return lift_clear_of_plane(grasps, plane.normal, plane.offset, self.config.gripper,
+                                   self.config.lift_above_plane)
+
     def _is_empty_table(self, frame: RGBDFrame, index: int) -> bool:
         """Whether the frame's workspace is one plane with (almost) nothing on it (logged when so)."""
         cfg = self.config
         if cfg.empty_scene_fraction is None:
             return False
-        valid = np.flatnonzero(frame.valid_mask())
-        rng = np.random.default_rng(cfg.sampling_seed)
-        pick = valid if len(valid) <= FRACTION_SAMPLE else valid[rng.integers(0, len(valid), FRACTION_SAMPLE)]
-        rows, cols = np.divmod(pick, frame.shape[1])
-        k, z = frame.intrinsics, frame.depth[rows, cols].astype(np.float64)
-        points = np.stack([(cols - k.cx) * z / k.fx, (rows - k.cy) * z / k.fy, z], axis=1)
-        share = off_plane_fraction(points, cfg.empty_scene_height, seed=cfg.sampling_seed)
+        valid, k = frame.valid_mask(), frame.intrinsics
+        share = off_plane_share_image(frame.depth, valid, k.fx, k.fy, k.cx, k.cy, cfg.empty_scene_height,
+                                      seed=cfg.sampling_seed)
         if share >= cfg.empty_scene_fraction:
             return False
         log.warning(
-            "frame %d: no object in the workspace: %.3f %% of its %d points lie more than %.1f cm off its "
-            "dominant plane (an object needs %.2f %%); returning no grasps (PredictorConfig("
+            "frame %d: no object in the workspace: %.3f %% of its %d points stand more than %.1f cm off its "
+            "dominant plane (local median; an object needs %.2f %%); returning no grasps (PredictorConfig("
             "empty_scene_fraction=None) or --no-empty-check turns this off)",
-            index, 100 * share, len(valid), 100 * cfg.empty_scene_height, 100 * cfg.empty_scene_fraction,
+            index, 100 * share, int(valid.sum()), 100 * cfg.empty_scene_height,
+            100 * cfg.empty_scene_fraction,
         )
         return True
 

@@ -35,6 +35,7 @@ from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, above_tab
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.grasp.stability import StabilityModel, stability_features
+from edgegrasp.grasp.table_lift import LIFT_MIN_DEPTH
 from edgegrasp.sim.gripper import GraspOutcome, SimGripperConfig, depths_clear_of_table
 from edgegrasp.sim.predictors import Predictor
 from edgegrasp.sim.world import Observation, SimWorld
@@ -43,10 +44,6 @@ COLLISION_FALLBACKS = ("first", "least_occupied")
 """What ``EpisodeConfig.collision_fallback`` may name."""
 MAX_CLEARANCE = 0.05
 """Largest collision clearance and voxel the episode accepts, m (more is a unit mistake: mm for m)."""
-LIFT_MIN_DEPTH = 0.002
-"""Shallowest depth the table lift (``EpisodeConfig.table_margin``) gives a grasp, m: its fingers still
-reach 2 mm beyond the grasp centre (a seed on the top of a 1 cm domino: 4 mm of its side between the
-fingers, the tips 6 mm above the table)."""
 
 
 @dataclass(frozen=True)
@@ -104,9 +101,9 @@ class EpisodeConfig:
             score order); None: off.
         table_margin: grasp selection by the table plane (what a calibrated robot knows): candidates whose
             fingers or palm would come closer than this to the table, m, are lifted along their approach
-            (a shallower depth, down to :data:`LIFT_MIN_DEPTH`; ``sim.gripper.depths_clear_of_table``,
-            the oracle's own rule) until they clear it, before the cloud check; None: off (the model's
-            depths as they are).
+            (a shallower depth, down to ``grasp.table_lift.LIFT_MIN_DEPTH``;
+            ``sim.gripper.depths_clear_of_table``, the oracle's own rule) until they clear it, before the
+            cloud check; None: off (the model's depths as they are).
         label_candidates: execution labels (``sim.execution_labels``): at every attempt, up to this many
             of the candidates the cloud check passes are each executed from the attempt's state (the scene
             put back after each) and recorded with their features, before the attempt goes on as without;
@@ -406,8 +403,9 @@ def lifted_clear_of_table(grasps: GraspSet, camera_pose: np.ndarray, margin: flo
                           gripper: GripperSpec = GRASPNET_GRIPPER, open_margin: float = 0.0) -> GraspSet:
     """The grasps, each whose opened gripper (``gripper``'s boxes, ``open_margin`` wider than the grasp)
     would come closer than ``margin`` (m) to the table given the shallower depth that keeps it ``margin``
-    above (``sim.gripper.depths_clear_of_table``), where that depth is at least :data:`LIFT_MIN_DEPTH`;
-    the others as they are (the cloud check still sees their collision)."""
+    above (``sim.gripper.depths_clear_of_table``), where that depth is at least
+    ``grasp.table_lift.LIFT_MIN_DEPTH``; the others as they are (the cloud check still sees their
+    collision)."""
     sim_gripper = SimGripperConfig(spec=gripper, open_margin=open_margin)
     depths = depths_clear_of_table(grasps, camera_pose, sim_gripper, margin)
     lift = (depths < grasps.depths) & (depths >= LIFT_MIN_DEPTH)

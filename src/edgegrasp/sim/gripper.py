@@ -35,6 +35,7 @@ import numpy as np
 from edgegrasp.errors import InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
+from edgegrasp.grasp.table_lift import clearing_depths
 
 Reason = Literal["success", "collided", "empty", "slipped", "missed", "no_grasp"]
 """Why an attempt ended: ``no_grasp`` is the predictor's (no grasp to execute), the others the gripper's."""
@@ -236,6 +237,7 @@ def depths_clear_of_table(grasps: GraspSet, camera_pose: np.ndarray, config: Sim
     """(N,) m: each grasp's depth, made shallower where its opened gripper (:func:`gripper_corners`) would
     come closer than ``clearance`` to the table (world z = 0): the gripper keeps its orientation, centre
     and width and moves back along its approach until its lowest corner is ``clearance`` above the table
+    (``grasp.table_lift.clearing_depths``)
     (a flat object is then grasped with the fingertips just above the table). −inf where the approach
     does not point down at all (and metres below any real depth where it points down by a hair).
 
@@ -245,11 +247,8 @@ def depths_clear_of_table(grasps: GraspSet, camera_pose: np.ndarray, config: Sim
     """
     world = grasps.transformed(camera_pose)
     corners = gripper_corners(world.rotations, world.translations, world.widths, world.depths, config)
-    deficit = clearance - corners[:, :, 2].min(axis=1)  # (N,) m the gripper must rise
     rise_per_depth = np.maximum(-world.rotations[:, 2, 0], 0.0)  # the tips rise by this per m less depth
-    shallower = np.divide(np.maximum(deficit, 0.0), rise_per_depth, out=np.full(len(grasps), np.inf),
-                          where=rise_per_depth > 0)
-    return grasps.depths - np.where(deficit > 0, shallower, 0.0)
+    return clearing_depths(grasps.depths, corners[:, :, 2].min(axis=1), rise_per_depth, clearance)
 
 
 def gripper_urdf(spec: GripperSpec, config: SimGripperConfig) -> str:
