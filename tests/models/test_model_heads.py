@@ -111,7 +111,8 @@ def test_depth_preference_is_checked_and_reaches_the_predictor_config():
     from edgegrasp.errors import InputError
     from edgegrasp.predict.config import DEFAULT_DEPTH_PREFERENCE, PAPER_DEPTH_PREFERENCE, PredictorConfig
 
-    assert PredictorConfig().depth_preference == DEFAULT_DEPTH_PREFERENCE == 0.5
+    assert PredictorConfig().depth_preference is None  # the checkpoint's own, else the default
+    assert DEFAULT_DEPTH_PREFERENCE == 0.5
     assert PAPER_DEPTH_PREFERENCE == 1.0  # the paper's decode, one flag away
     for bad in (0.0, 1.5, float("nan")):
         with pytest.raises(InputError, match="depth_preference"):

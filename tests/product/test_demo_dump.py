@@ -297,3 +297,50 @@ def test_a_failure_at_any_write_of_an_overwrite_leaves_the_old_dump_whole(predic
     else:  # the new record, and none of the old frames
         assert json.loads((dump / DUMP_INFO).read_text())["predictor"]["top_k"] == predictor.config.top_k
         assert set(after) == {Path(DUMP_INFO)}
+
+
+def test_a_checkpoint_carries_its_recommended_decode(tmp_path):
+    """``predictor_defaults``: a predictor given no depth preference decodes with the checkpoint's own
+    (else the package default), an explicit one wins, ``with_config`` keeps the recommendation, bad
+    entries name the file, and ``ship_checkpoint --depth-preference`` writes it."""
+    import runpy
+
+    import torch
+
+    from edgegrasp.models.checkpoint import save_checkpoint
+    from edgegrasp.predict.config import (
+        DEFAULT_DEPTH_PREFERENCE,
+        PREDICTOR_DEFAULTS_KEY,
+        PredictorConfig,
+        grasp_settings,
+    )
+    from edgegrasp.predict.predictor import GraspPredictor
+    from helpers.models import fallback_model
+
+    model = fallback_model()
+    plain, recommends = tmp_path / "plain.pt", tmp_path / "r08.pt"
+    save_checkpoint(plain, model)
+    save_checkpoint(recommends, model, extra={PREDICTOR_DEFAULTS_KEY: {"depth_preference": 0.8}})
+    assert GraspPredictor.from_checkpoint(plain).config.depth_preference == DEFAULT_DEPTH_PREFERENCE
+    p = GraspPredictor.from_checkpoint(recommends)
+    assert p.config.depth_preference == 0.8 and grasp_settings(p.config)["depth_preference"] == 0.8
+    assert p.with_config(top_k=3).config.depth_preference == 0.8
+    assert p.with_config(depth_preference=1.0).config.depth_preference == 1.0
+    back = p.with_config(depth_preference=1.0).with_config(depth_preference=None)
+    assert back.config.depth_preference == 0.8
+    explicit = GraspPredictor.from_checkpoint(recommends, config=PredictorConfig(depth_preference=0.6))
+    assert explicit.config.depth_preference == 0.6
+    for bad in ({"depth_preference": 1.5}, {"top_k": 3}, [0.8]):
+        path = tmp_path / "bad.pt"
+        save_checkpoint(path, model, extra={PREDICTOR_DEFAULTS_KEY: bad})
+        with pytest.raises(InputError, match=r"bad\.pt.*predictor_defaults"):
+            GraspPredictor.from_checkpoint(path)
+    ship = runpy.run_path(str(REPO / "scripts" / "ship_checkpoint.py"))["ship"]
+    name = f"{model.cfg.variant}_{model.cfg.size}"
+    ship(plain, tmp_path / "shipped.pt", name, depth_preference=0.7)
+    shipped = torch.load(tmp_path / "shipped.pt", weights_only=False)
+    assert shipped[PREDICTOR_DEFAULTS_KEY] == {"depth_preference": 0.7}
+    ship(recommends, tmp_path / "kept.pt", name)  # the source's own entry travels
+    assert GraspPredictor.from_checkpoint(tmp_path / "kept.pt").config.depth_preference == 0.8
+    with pytest.raises(InputError, match="depth_preference"):
+        ship(plain, tmp_path / "x.pt", name, depth_preference=0.0)

@@ -136,6 +136,7 @@ def test_lift_above_plane_keeps_every_lifted_grasp_clear_of_the_table(model_unde
     assert len(before) == len(after) > 0  # no filter: the same grasps, some with a shallower depth
     table = (np.array([0.0, 0.0, -1.0]), 0.6)  # height above the table = 0.6 − z (camera frame)
     moved = after.depths != before.depths
-    np.testing.assert_allclose(lowest_box_height(after[moved], *table, lifted.config.gripper), margin, atol=2e-4)
+    heights = lowest_box_height(after[moved], *table, lifted.config.gripper)
+    np.testing.assert_allclose(heights, margin, atol=2e-4)  # the fitted plane: within 0.2 mm of the true one
     assert (after.depths[moved] < before.depths[moved]).all()
     np.testing.assert_array_equal(after.translations, before.translations)

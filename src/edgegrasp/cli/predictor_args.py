@@ -52,10 +52,11 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                              f"{100 * EMPTY_SCENE_FRACTION:g} %% of its pixels more than "
                              f"{100 * EMPTY_SCENE_HEIGHT:g} cm off its dominant plane, local median); "
                              "default: no grasps")
-    parser.add_argument("--depth-preference", type=float, default=DEFAULT_DEPTH_PREFERENCE, metavar="R",
+    parser.add_argument("--depth-preference", type=float, default=None, metavar="R",
                         help="per seed, take the deepest approach depth whose score is at least R x the "
                              f"seed's best (deeper fingers hold better); {PAPER_DEPTH_PREFERENCE:g} = the "
-                             f"best bin, as the paper (default: {DEFAULT_DEPTH_PREFERENCE:g})")
+                             "best bin, as the paper (default: the checkpoint's recommended R, else "
+                             f"{DEFAULT_DEPTH_PREFERENCE:g})")
     parser.add_argument("--filter-clearance", type=float, default=0.0, metavar="M",
                         help="the collision filter also counts scene points up to M metres outside the "
                              "gripper's boxes (default: 0, GSNet's boxes)")

@@ -126,7 +126,9 @@ class PredictorConfig:
         empty_scene_height: see :data:`EMPTY_SCENE_HEIGHT`, m.
         depth_preference: 1 = each seed's grasp is its highest-scoring (angle, depth) bin (the paper);
             below 1 = the deepest depth scoring at least this share of that (``models.decode.pick_bins``);
-            see :data:`DEFAULT_DEPTH_PREFERENCE`.
+            None = the checkpoint's own recommendation (its ``predictor_defaults``, set by
+            ``scripts/ship_checkpoint.py --depth-preference``), else :data:`DEFAULT_DEPTH_PREFERENCE`; a
+            :class:`~edgegrasp.predict.predictor.GraspPredictor` holds the resolved number.
         collision_clearance: the collision filter also counts scene points up to this far outside the
             gripper's boxes, m (``ModelFreeCollisionDetector.detect(clearance=)``; 0 = GSNet's boxes).
         lift_above_plane: grasps whose fingers or palm (the collision filter's boxes) would come closer
@@ -155,7 +157,7 @@ class PredictorConfig:
     principal_point_tolerance: float | None = PRINCIPAL_POINT_TOLERANCE
     empty_scene_fraction: float | None = EMPTY_SCENE_FRACTION
     empty_scene_height: float = EMPTY_SCENE_HEIGHT
-    depth_preference: float = DEFAULT_DEPTH_PREFERENCE
+    depth_preference: float | None = None
     collision_clearance: float = 0.0
     lift_above_plane: float | None = None
     parallel_numpy: bool = True
@@ -164,7 +166,8 @@ class PredictorConfig:
         if not isinstance(self.gripper, GripperSpec):
             raise InputError(f"PredictorConfig.gripper must be a GripperSpec (resolve a name or file with "
                              f"with_gripper), got {type(self.gripper).__name__}")
-        if not (np.isfinite(self.depth_preference) and 0 < self.depth_preference <= 1):
+        if self.depth_preference is not None and not (np.isfinite(self.depth_preference)
+                                                      and 0 < self.depth_preference <= 1):
             raise InputError(
                 f"PredictorConfig.depth_preference must be in (0, 1], got {self.depth_preference}"
             )
@@ -215,6 +218,36 @@ class PredictorConfig:
         """
         spec = resolve_gripper(gripper)
         return replace(self, gripper=spec, collision_approach_dist=spec.approach_dist)
+
+
+PREDICTOR_DEFAULTS_KEY = "predictor_defaults"
+"""Checkpoint entry holding the settings its model is meant to be decoded with (``{"depth_preference":
+0.8}``): what ``None`` in those :class:`PredictorConfig` fields means for that checkpoint."""
+RECOMMENDABLE_SETTINGS = {"depth_preference": DEFAULT_DEPTH_PREFERENCE}
+"""The settings a checkpoint may recommend, each with the value ``None`` means where it recommends none."""
+
+
+def check_recommended(recommended: object, source: str) -> dict:
+    """A checkpoint's ``predictor_defaults`` entry, checked: a mapping of :data:`RECOMMENDABLE_SETTINGS`
+    to values :class:`PredictorConfig` accepts ({} for None); ``source`` names it in errors."""
+    if recommended is None:
+        return {}
+    if not isinstance(recommended, dict) or set(recommended) - set(RECOMMENDABLE_SETTINGS):
+        raise InputError(f"{source}: {PREDICTOR_DEFAULTS_KEY} must map some of "
+                         f"{sorted(RECOMMENDABLE_SETTINGS)} to values, got {recommended!r}")
+    try:
+        PredictorConfig(**recommended)
+    except (InputError, TypeError) as exc:
+        raise InputError(f"{source}: {PREDICTOR_DEFAULTS_KEY}: {exc}") from exc
+    return dict(recommended)
+
+
+def resolve_recommended(config: PredictorConfig, recommended: dict) -> PredictorConfig:
+    """``config`` with each recommendable setting left at None replaced by ``recommended``'s value, else by
+    the package default (:data:`RECOMMENDABLE_SETTINGS`)."""
+    changes = {name: recommended.get(name, default) for name, default in RECOMMENDABLE_SETTINGS.items()
+               if getattr(config, name) is None}
+    return replace(config, **changes) if changes else config
 
 
 GRASP_NEUTRAL_SETTINGS = ("parallel_numpy",)

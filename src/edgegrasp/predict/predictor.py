@@ -58,10 +58,13 @@ from edgegrasp.models.inputs import collate_inputs, network_image, prepare_frame
 from edgegrasp.predict.checkpoint import resolve_checkpoint, resolve_device
 from edgegrasp.predict.config import (
     DEFAULT_DEPTH_SCALE,
+    PREDICTOR_DEFAULTS_KEY,
     EmptyWorkspaceError,
     PredictorConfig,
     WorkspaceBox,
+    check_recommended,
     grasp_settings,
+    resolve_recommended,
 )
 from edgegrasp.predict.inputs import (
     FrameInputs,
@@ -111,11 +114,13 @@ class GraspPredictor:
             for inference by :meth:`EdgeGrasp.prepare_for_inference` (eval mode, and the model's own choice
             of memory layout: the same grasps, sooner on the CPU).
         device: ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or ``"auto"``.
-        config: post-processing settings.
+        config: post-processing settings; those left at None that a checkpoint may recommend
+            (``depth_preference``) take ``recommended``'s value, else the package default.
+        recommended: the settings the checkpoint recommends (its ``predictor_defaults``; {} for none).
     """
 
     def __init__(self, model: EdgeGrasp, device: str | torch.device = "cpu",
-                 config: PredictorConfig | None = None) -> None:
+                 config: PredictorConfig | None = None, recommended: dict | None = None) -> None:
         if not isinstance(model, EdgeGrasp):
             raise InputError("GraspPredictor: expected an edgegrasp EdgeGrasp model, got "
                              f"{type(model).__name__}")
@@ -123,7 +128,8 @@ class GraspPredictor:
         if self.device.type == "cpu":
             keep_freed_memory()  # the same grasps, ~25 % sooner: no fresh page faults per call
         self.model = model.to(self.device).prepare_for_inference()
-        self.config = config or PredictorConfig()
+        self.recommended = check_recommended(recommended, "GraspPredictor")
+        self.config = resolve_recommended(config or PredictorConfig(), self.recommended)
         self.checkpoint_path: Path | None = None
         self.last_timings = PredictionTimings()
 
@@ -140,14 +146,15 @@ class GraspPredictor:
         ckpt = resolve_checkpoint(path)
         dev = resolve_device(device)
         try:
-            model, _ = load_checkpoint(ckpt, map_location=dev)
+            model, payload = load_checkpoint(ckpt, map_location=dev)
         except (EdgeGraspError, FileNotFoundError):
             raise
         except Exception as exc:  # torch.load / pickle / state-dict errors: name the file, not torch
             first = str(exc).splitlines()[0] if str(exc) else ""
             raise InputError(f"{ckpt}: cannot be loaded as an edgegrasp checkpoint "
                              f"({type(exc).__name__}: {first})") from exc
-        predictor = cls(model, dev, config)
+        recommended = check_recommended(payload.get(PREDICTOR_DEFAULTS_KEY), str(ckpt))
+        predictor = cls(model, dev, config, recommended)
         predictor.checkpoint_path = ckpt
         return predictor
 
@@ -173,7 +180,7 @@ class GraspPredictor:
         config = self.config
         if "gripper" in changes:
             config = config.with_gripper(changes.pop("gripper"))
-        other = GraspPredictor(self.model, self.device, replace(config, **changes))
+        other = GraspPredictor(self.model, self.device, replace(config, **changes), self.recommended)
         other.checkpoint_path = self.checkpoint_path
         return other
 
