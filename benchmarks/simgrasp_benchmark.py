@@ -69,6 +69,8 @@ EPISODE_RULES = (
     "vertical_within_deg",
     "square_within_deg",
     "stability_model",
+    "lift_above_table",
+    "oracle_candidates",
 )
 """simgrasp's episode rules the benchmark passes on (as ``--max-approach-deg`` …), to every predictor."""
 
@@ -208,6 +210,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--stability-model", type=Path, default=None,
                     help="simgrasp --stability-model (a scripts/fit_stability.py JSON), for every predictor "
                          "(default: off)")
+    ap.add_argument("--lift-above-table", type=float, default=None,
+                    help="simgrasp --lift-above-table (m), for every predictor (default: off)")
+    ap.add_argument("--oracle-candidates", type=int, default=50,
+                    help="simgrasp --oracle-candidates: the oracle's label grasps the exact sweep examines "
+                         "(default 50)")
     return ap
 
 

@@ -147,3 +147,25 @@ def test_the_model_s_settings_are_compared_on_resume(tmp_path, caplog):
     with caplog.at_level("WARNING", logger="edgegrasp.sim.runner"):
         _check_settings(tmp_path, record(depth_preference=0.3))
     assert "before simgrasp recorded the predictor's settings" in caplog.text
+
+
+def test_the_oracle_s_exact_check_examines_exact_candidates():
+    # 80 grasps in score order; the exact sweep passes only the 61st: beyond the default 50 the episode
+    # falls back to the cloud check (an empty cloud here: the best one), with 100 it finds it
+    n = 80
+    scores = np.linspace(1.0, 0.2, n)
+    grasps = GraspSet(scores, np.full(n, 0.05), np.full(n, 0.02), np.full(n, 0.02),
+                      np.tile(np.eye(3), (n, 1, 1)), np.tile([0.0, 0.0, 0.5], (n, 1)),
+                      np.full(n, -1, np.int64))
+    cloud = ObservedCloud(np.zeros((0, 3)))
+
+    def exact(g):
+        return bool(g.scores[0] == scores[60])
+
+    default = choose_grasp(grasps, cloud, EpisodeConfig(), exact_check=exact, gripper=GRASPNET_GRIPPER)
+    assert default.grasp.scores[0] == scores[0] and not default.collision_free
+    deeper = choose_grasp(grasps, cloud, EpisodeConfig(exact_candidates=100), exact_check=exact,
+                          gripper=GRASPNET_GRIPPER)
+    assert deeper.grasp.scores[0] == scores[60] and deeper.collision_free
+    with pytest.raises(InputError, match="exact_candidates"):
+        EpisodeConfig(exact_candidates=0)

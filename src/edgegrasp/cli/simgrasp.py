@@ -103,6 +103,9 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
                    help="give the grasps whose fingers or palm would come closer than M (m) to the table "
                         "plane (from the camera pose) a shallower depth that clears it, before the cloud "
                         "check (grasp.table_lift; default: off)")
+    p.add_argument("--oracle-candidates", type=int, default=50, metavar="K",
+                   help="the oracle's best K label grasps are examined by the exact sweep (default 50, as "
+                        "many as any predictor's candidates get the cloud check)")
     p.add_argument("--stability-model", type=Path, default=None, metavar="JSON",
                    help="of the candidates the cloud check passes, execute the one this learned model "
                         "(scripts/fit_stability.py) gives the highest P(lifted), not the first in score "
@@ -174,6 +177,7 @@ def run(args: argparse.Namespace) -> int:
                             vertical_within_deg=args.vertical_within_deg,
                             square_within_deg=args.square_within_deg,
                             table_margin=args.lift_above_table,
+                            exact_candidates=args.oracle_candidates,
                             stability_model=(None if args.stability_model is None
                                              else str(args.stability_model.resolve())),
                             label_candidates=args.label_candidates)

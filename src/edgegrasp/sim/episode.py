@@ -55,6 +55,8 @@ class EpisodeConfig:
         max_consecutive_failures: clutter removal stops after this many failures in a row.
         target_attempts: tries per target in ordered grasping.
         max_candidates: the predictor's best grasps examined by the collision check.
+        exact_candidates: the best grasps of a privileged predictor (the oracle) examined by the
+            simulator's exact sweep instead (in a bin the best label grasps are mostly against a wall).
         collision_thresh: occupied share of the gripper's voxels that still counts as collision-free
             (``grasp.collision``; GSNet's 0.01).
         stop_on_no_grasp: after a predictor returned no grasp (one failed attempt), end the clutter-removal
@@ -114,6 +116,7 @@ class EpisodeConfig:
     max_consecutive_failures: int = 3
     target_attempts: int = 2
     max_candidates: int = 50
+    exact_candidates: int = 50
     collision_thresh: float = COLLISION_THRESH
     stop_on_no_grasp: bool = True
     repeat_translation: float = 0.01
@@ -152,6 +155,7 @@ class EpisodeConfig:
             if value is not None and not 0 < value <= 180:
                 raise InputError(f"EpisodeConfig.{name} must be in (0, 180] degrees or None, got {value!r}")
         for name in ("extra_attempts", "max_consecutive_failures", "target_attempts", "max_candidates",
+                     "exact_candidates",
                      "label_candidates"):
             value, least = getattr(self, name), 0 if name in ("extra_attempts", "label_candidates") else 1
             if not isinstance(value, int) or value < least:
@@ -368,7 +372,7 @@ def prefer(grasps: GraspSet, keep: np.ndarray) -> GraspSet:
 def candidates(
     grasps: GraspSet, observation: Observation, config: EpisodeConfig, *,
     failed: GraspSet | None = None, gripper: GripperSpec = GRASPNET_GRIPPER,
-    contacts: ObservedContacts | None = None, open_margin: float = 0.0,
+    contacts: ObservedContacts | None = None, open_margin: float = 0.0, limit: int | None = None,
 ) -> GraspSet:
     """The grasps the cloud check examines, best first: not near an earlier ``failed`` one, within
     ``max_approach_deg`` of straight down where any is, the best ``max_candidates`` (turned to straight
@@ -377,13 +381,14 @@ def candidates(
     whose contacts the cloud does not show counts as square), so that the cloud check takes a free square
     grasp where there is one, else a free one. ``contacts``: the observation's, when the caller has
     them already (:func:`observed_contacts`; built here otherwise). ``open_margin``: how much wider than
-    each grasp the gripper opens (the fingers that the table lift keeps clear)."""
+    each grasp the gripper opens (the fingers that the table lift keeps clear). ``limit``: how many to
+    keep instead of ``max_candidates``."""
     if failed is not None and len(grasps):
         grasps = grasps[~near_failed(grasps, failed, config)]
     if config.max_approach_deg is not None and len(grasps):
         down = approach_from_down_deg(grasps, observation.camera_pose)
         grasps = prefer(grasps, down <= config.max_approach_deg)
-    top = grasps[: config.max_candidates]
+    top = grasps[: config.max_candidates if limit is None else limit]
     if config.vertical_within_deg is not None and len(top):
         top = turned_to_vertical(top, observation.camera_pose, config.vertical_within_deg)
     if config.square_within_deg is not None and len(top):
@@ -430,12 +435,14 @@ def choose_grasp(
     gives the highest P(lifted); when all collide, the config's ``collision_fallback`` (the first one, or
     the least occupied); None when none.
 
-    ``exact_check`` (``grasp -> bool``, the ground-truth oracle's privilege): the first candidate it
-    passes instead, before the cloud test. ``contacts``: passed on to :func:`candidates`.
+    ``exact_check`` (``grasp -> bool``, the ground-truth oracle's privilege): the first of the best
+    ``exact_candidates`` it passes instead, before the cloud test. ``contacts``: passed on to
+    :func:`candidates`.
     """
     n = len(grasps)
+    limit = config.exact_candidates if exact_check is not None else config.max_candidates
     top = candidates(grasps, observation, config, failed=failed, gripper=gripper, contacts=contacts,
-                     open_margin=open_margin)
+                     open_margin=open_margin, limit=limit)
     if len(top) == 0:
         return Choice(None, n, False)
     if exact_check is not None:
