@@ -71,6 +71,7 @@ EPISODE_RULES = (
     "stability_model",
     "lift_above_table",
     "oracle_candidates",
+    "lift_turn_within_deg",
 )
 """simgrasp's episode rules the benchmark passes on (as ``--max-approach-deg`` …), to every predictor."""
 
@@ -212,6 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "(default: off)")
     ap.add_argument("--lift-above-table", type=float, default=None,
                     help="simgrasp --lift-above-table (m), for every predictor (default: off)")
+    ap.add_argument("--lift-turn-within-deg", type=float, default=None,
+                    help="simgrasp --lift-turn-within-deg, for every predictor (default: off)")
     ap.add_argument("--oracle-candidates", type=int, default=50,
                     help="simgrasp --oracle-candidates: the oracle's label grasps the exact sweep examines "
                          "(default 50)")

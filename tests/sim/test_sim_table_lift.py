@@ -117,3 +117,22 @@ def test_a_run_recorded_before_the_setting_resumes_and_another_value_is_refused(
     other = {"episode": asdict(EpisodeConfig(table_margin=0.006)), "seed": 0}
     with pytest.raises(InputError, match="other settings"):
         _check_settings(tmp_path, json.loads(json.dumps(other)))
+
+
+def test_a_tilted_grasp_on_a_flat_object_is_turned_straight_down_and_lifted():
+    # centre 12 mm up (a domino's top), tilted 15°: the lower finger corner, (q + F) sin 15° ≈ 9 mm below
+    # the tips, leaves no depth ≥ LIFT_MIN_DEPTH; turned straight down, the tips may stop 6 mm up: 6 mm
+    tilted = _grasp(0.012, 0.02, 15.0)
+    as_is = lifted_clear_of_table(tilted, LOOKING_DOWN, 0.006, GRASPNET_GRIPPER, OPEN_MARGIN)
+    assert as_is.depths[0] == 0.02 and np.array_equal(as_is.rotations, tilted.rotations)
+    args = (LOOKING_DOWN, 0.006, GRASPNET_GRIPPER, OPEN_MARGIN)
+    turned = lifted_clear_of_table(tilted, *args, turn_within_deg=20)
+    np.testing.assert_allclose(turned.depths, [0.006], atol=1e-12)
+    np.testing.assert_allclose(turned.rotations[0][:, 0], [0.0, 0.0, 1.0], atol=1e-12)  # straight down
+    np.testing.assert_allclose(turned.rotations[0][:, 1], [1.0, 0.0, 0.0], atol=1e-12)  # closing kept level
+    np.testing.assert_array_equal(turned.translations, tilted.translations)
+    # beyond the angle: left as it is
+    far = lifted_clear_of_table(tilted, *args, turn_within_deg=10)
+    assert far.depths[0] == 0.02
+    with pytest.raises(InputError, match="lift_turn_within_deg"):
+        EpisodeConfig(table_margin=0.006, lift_turn_within_deg=-5.0)

@@ -103,6 +103,10 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
                    help="give the grasps whose fingers or palm would come closer than M (m) to the table "
                         "plane (from the camera pose) a shallower depth that clears it, before the cloud "
                         "check (grasp.table_lift; default: off)")
+    p.add_argument("--lift-turn-within-deg", type=float, default=None, metavar="A",
+                   help="with --lift-above-table: a grasp that no shallower depth clears and that approaches "
+                        "within A of straight down is turned to approach straight down and lifted so "
+                        "(flat objects; default: off)")
     p.add_argument("--oracle-candidates", type=int, default=50, metavar="K",
                    help="the oracle's best K label grasps are examined by the exact sweep (default 50, as "
                         "many as any predictor's candidates get the cloud check)")
@@ -178,6 +182,7 @@ def run(args: argparse.Namespace) -> int:
                             square_within_deg=args.square_within_deg,
                             table_margin=args.lift_above_table,
                             exact_candidates=args.oracle_candidates,
+                            lift_turn_within_deg=args.lift_turn_within_deg,
                             stability_model=(None if args.stability_model is None
                                              else str(args.stability_model.resolve())),
                             label_candidates=args.label_candidates)

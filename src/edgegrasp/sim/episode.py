@@ -106,6 +106,9 @@ class EpisodeConfig:
             (a shallower depth, down to ``grasp.table_lift.LIFT_MIN_DEPTH``;
             ``sim.gripper.depths_clear_of_table``, the oracle's own rule) until they clear it, before the
             cloud check; None: off (the model's depths as they are).
+        lift_turn_within_deg: with ``table_margin``, a candidate that no depth lifts clear and whose
+            approach lies within this of straight down is turned to approach straight down (about its
+            centre) and lifted so, where that clears it (:func:`lifted_clear_of_table`); None: off.
         label_candidates: execution labels (``sim.execution_labels``): at every attempt, up to this many
             of the candidates the cloud check passes are each executed from the attempt's state (the scene
             put back after each) and recorded with their features, before the attempt goes on as without;
@@ -132,6 +135,7 @@ class EpisodeConfig:
     square_within_deg: float | None = None
     stability_model: str | None = None
     table_margin: float | None = None
+    lift_turn_within_deg: float | None = None
     label_candidates: int = 0
 
     @property
@@ -150,7 +154,7 @@ class EpisodeConfig:
         for name in ("collision_clearance", "occlusion_depth", "collision_voxel_size", "table_margin"):
             _check_metres(name, getattr(self, name), open_zero=name == "collision_voxel_size",
                           optional=name == "table_margin")
-        for name in ("max_approach_deg", "vertical_within_deg", "square_within_deg"):
+        for name in ("max_approach_deg", "vertical_within_deg", "square_within_deg", "lift_turn_within_deg"):
             value = getattr(self, name)
             if value is not None and not 0 < value <= 180:
                 raise InputError(f"EpisodeConfig.{name} must be in (0, 180] degrees or None, got {value!r}")
@@ -400,21 +404,38 @@ def candidates(
         square = ~(best > config.max_contact_angle_deg) & (measure.clusters <= 1)
         top = top[np.argsort(~square, kind="stable")]  # square ones first, each group in score order
     if config.table_margin is not None and len(top):
-        top = lifted_clear_of_table(top, observation.camera_pose, config.table_margin, gripper, open_margin)
+        top = lifted_clear_of_table(top, observation.camera_pose, config.table_margin, gripper, open_margin,
+                                    config.lift_turn_within_deg)
     return top
 
 
 def lifted_clear_of_table(grasps: GraspSet, camera_pose: np.ndarray, margin: float,
-                          gripper: GripperSpec = GRASPNET_GRIPPER, open_margin: float = 0.0) -> GraspSet:
+                          gripper: GripperSpec = GRASPNET_GRIPPER, open_margin: float = 0.0,
+                          turn_within_deg: float | None = None) -> GraspSet:
     """The grasps, each whose opened gripper (``gripper``'s boxes, ``open_margin`` wider than the grasp)
     would come closer than ``margin`` (m) to the table given the shallower depth that keeps it ``margin``
     above (``sim.gripper.depths_clear_of_table``), where that depth is at least
-    ``grasp.table_lift.LIFT_MIN_DEPTH``; the others as they are (the cloud check still sees their
-    collision)."""
+    ``grasp.table_lift.LIFT_MIN_DEPTH``. With ``turn_within_deg``, one that no such depth lifts and whose
+    approach lies within that angle of straight down is turned to approach straight down about its centre
+    first (:func:`turned_to_vertical`: a tilted gripper's lower finger corner reaches below its tips,
+    which a flat object's grasp cannot spare) and lifted so, where that lifts it. The others as they
+    are (the cloud check still sees their collision)."""
     sim_gripper = SimGripperConfig(spec=gripper, open_margin=open_margin)
     depths = depths_clear_of_table(grasps, camera_pose, sim_gripper, margin)
     lift = (depths < grasps.depths) & (depths >= LIFT_MIN_DEPTH)
-    return replace(grasps, depths=np.where(lift, depths, grasps.depths)) if lift.any() else grasps
+    out = replace(grasps, depths=np.where(lift, depths, grasps.depths)) if lift.any() else grasps
+    stuck = (depths < LIFT_MIN_DEPTH) if turn_within_deg is not None else np.zeros(len(grasps), bool)
+    if not stuck.any():
+        return out
+    turned = turned_to_vertical(grasps[stuck], camera_pose, turn_within_deg)
+    turned_depths = depths_clear_of_table(turned, camera_pose, sim_gripper, margin)
+    ok = turned_depths >= LIFT_MIN_DEPTH
+    if not ok.any():
+        return out
+    rows = np.flatnonzero(stuck)[ok]
+    rotations, new_depths = out.rotations.copy(), out.depths.copy()
+    rotations[rows], new_depths[rows] = turned.rotations[ok], turned_depths[ok]
+    return replace(out, rotations=rotations, depths=new_depths)
 
 
 def choose_grasp(
