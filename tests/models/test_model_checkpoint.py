@@ -122,7 +122,16 @@ def test_shipped_checkpoint_loads_with_a_plain_weights_only_load():
     assert set(payload["state_dict"]) == set(model.state_dict())  # the state-dict keys are unchanged
 
 
-def test_shipped_checkpoint_stores_the_old_flat_grid_fields_and_loads_onto_the_one_grid():
+V5_GRID_FIELDS = {"num_views": 300, "num_angles": 12, "num_depths": 4, "depth_min": 0.01, "depth_step": 0.01,
+                  "max_width": 0.1}
+"""The grid as the v5 checkpoint (shipped 2026-12-24) stored it, read from that file."""
+
+
+def test_a_checkpoint_with_the_old_flat_grid_fields_loads_onto_the_one_grid(tmp_path):
+    """Checkpoints written before ``HeadsConfig.grid`` (v1–v5, shipped until 2026-12-25) store the grid as
+    flat fields: the shipped checkpoint's config rewritten so loads onto the one grid, strictly."""
+    import torch
+
     from edgegrasp.grasp.grid import GRASPNET_GRID
     from edgegrasp.models.config import LEGACY_GRID_FIELDS
     from edgegrasp.predict.checkpoint import default_checkpoint_path
@@ -130,9 +139,14 @@ def test_shipped_checkpoint_stores_the_old_flat_grid_fields_and_loads_onto_the_o
     path = default_checkpoint_path()
     if not path.is_file():
         pytest.skip("no shipped checkpoint in this install")
-    stored = read_checkpoint(path)["model_config"]["heads"]
-    assert set(LEGACY_GRID_FIELDS) <= set(stored) and "grid" not in stored  # written before HeadsConfig.grid
-    model, _ = load_checkpoint(path)
+    payload = read_checkpoint(path)
+    heads = payload["model_config"]["heads"]
+    if heads.pop("grid", None) is not None:  # written after the change: the old fields, as v5 stored them
+        heads.update(V5_GRID_FIELDS)
+    assert set(LEGACY_GRID_FIELDS) <= set(heads) and "grid" not in heads
+    old = tmp_path / "legacy.pt"
+    torch.save(payload, old)
+    model, _ = load_checkpoint(old)
     assert model.cfg.heads.grid is GRASPNET_GRID
 
 

@@ -17,7 +17,13 @@ from edgegrasp.grasp.grasp_set import GraspSet
 
 RECOVERED_K_TOL_PX = 1e-3
 GRASP_TOL = 1e-5
-"""Grasps from recovered intrinsics (≈ 1e-8 px off) against those from the true ones."""
+"""Grasps from recovered intrinsics (≈ 1e-8 px off) against those from the true ones: poses, widths, m."""
+WIDTH_TIE_TOL = 1e-4
+SCORE_TIE_TOL = 0.01
+"""... widths within 0.1 mm and scores within this share of the best where the frame is the hand-made one:
+its planes lie at whole millimetres, so some of its points sit exactly on a voxel or grouping-cylinder
+boundary, and a 1e-8 px change of K moves them to the other side (measured with the v6 checkpoint: widths
+off by up to 1.1e-5 m, one score of 41 by 5e-3 of the best; centres and rotations unchanged)."""
 
 
 def _cloud(depth_mm: np.ndarray, k: CameraIntrinsics, invalid=0.0) -> np.ndarray:
@@ -29,6 +35,20 @@ def _cloud(depth_mm: np.ndarray, k: CameraIntrinsics, invalid=0.0) -> np.ndarray
 def _same(a: GraspSet, b: GraspSet, atol: float = 0.0) -> None:
     assert len(a) == len(b)
     np.testing.assert_allclose(a.to_array(np.float64), b.to_array(np.float64), rtol=0, atol=atol)
+
+
+def _same_up_to_ties(a: GraspSet, b: GraspSet) -> None:
+    """The same grasps in any order: each of ``b``'s found in ``a`` with its centre, rotation, height and
+    depth within :data:`GRASP_TOL`, its width within :data:`WIDTH_TIE_TOL` and its score within
+    :data:`SCORE_TIE_TOL` of the best."""
+    assert len(a) == len(b)
+    got, want = a.to_array(np.float64), b.to_array(np.float64)
+    score_tol = SCORE_TIE_TOL * float(np.abs(want[:, 0]).max())
+    for k, row in enumerate(want):
+        pose = np.abs(got[:, 2:16] - row[2:16]).max(axis=1) <= GRASP_TOL
+        near = pose & (np.abs(got[:, 1] - row[1]) <= WIDTH_TIE_TOL)
+        near &= np.abs(got[:, 0] - row[0]) <= score_tol
+        assert near.any(), f"grasp {k} (score {row[0]:.4f}) not found"
 
 
 @pytest.fixture()
@@ -45,9 +65,9 @@ def test_cloud_gives_the_grasps_of_its_depth_image(predictor, holed_frame):
     for invalid in (0.0, np.nan):  # RealSense SDK zeros, ROS PointCloud2 NaNs
         cloud = _cloud(depth, k, invalid)
         _same(predictor.predict_cloud(cloud, rgb, intrinsics=k), expected)
-        _same(predictor.predict_cloud(cloud, rgb), expected, GRASP_TOL)  # intrinsics from the grid
-        _same(predictor.predict_cloud(cloud.astype(np.float64), rgb.astype(np.float32) / 255), expected,
-              GRASP_TOL)
+        _same_up_to_ties(predictor.predict_cloud(cloud, rgb), expected)  # intrinsics from the grid
+        _same_up_to_ties(predictor.predict_cloud(cloud.astype(np.float64), rgb.astype(np.float32) / 255),
+                         expected)
 
 
 def test_intrinsics_recovered_from_the_real_frames_grid(real_frame):
@@ -112,7 +132,7 @@ def test_predict_cli_with_a_cloud(model_under_test, predictor, holed_frame, tmp_
                  "--mask", str(tmp_path / "mask.png"), *model_under_test.cli_args(), "--out", str(out)])
     assert code == 0, capsys.readouterr().err
     expected = predictor.predict(rgb, depth, k, mask=read_mask(tmp_path / "mask.png"))
-    np.testing.assert_allclose(np.load(out / "grasps.npy"), expected.to_array(), rtol=0, atol=GRASP_TOL)
+    _same_up_to_ties(GraspSet.from_array(np.load(out / "grasps.npy")), expected)  # K from the grid
     assert main(["predict", "--cloud", str(tmp_path / "cloud.npy"), "--depth", "d.png", "--out",
                  str(tmp_path / "o2")]) == 2
     assert "cannot be combined with --cloud" in capsys.readouterr().err
