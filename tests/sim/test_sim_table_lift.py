@@ -136,3 +136,18 @@ def test_a_tilted_grasp_on_a_flat_object_is_turned_straight_down_and_lifted():
     assert far.depths[0] == 0.02
     with pytest.raises(InputError, match="lift_turn_within_deg"):
         EpisodeConfig(table_margin=0.006, lift_turn_within_deg=-5.0)
+
+
+def test_rules_recommended_sets_the_chosen_rules_and_an_explicit_flag_wins():
+    from edgegrasp.cli.main import build_parser
+    from edgegrasp.cli.simgrasp import episode_config
+    from edgegrasp.sim.episode import RECOMMENDED_RULES
+
+    parser = build_parser(("simgrasp",))
+    base = ["simgrasp", "--dataset", "/d", "--out", "/o"]
+    assert episode_config(parser.parse_args(base)) == EpisodeConfig()  # GSNet's choice: every rule off
+    chosen = episode_config(parser.parse_args([*base, "--rules", "recommended"]))
+    assert {k: getattr(chosen, k) for k in RECOMMENDED_RULES} == RECOMMENDED_RULES
+    assert (chosen.table_margin, chosen.lift_turn_within_deg, chosen.max_approach_deg) == (0.006, 20.0, 20.0)
+    mine = episode_config(parser.parse_args([*base, "--rules", "recommended", "--max-approach-deg", "30"]))
+    assert mine.max_approach_deg == 30.0 and mine.collision_clearance == 0.005

@@ -73,6 +73,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def add_episode_rules(p: argparse.ArgumentParser) -> None:
     """The episode's grasp-choice rules (``EpisodeConfig``; all off by default: GSNet's choice)."""
+    p.add_argument("--rules", choices=("none", "recommended"), default="none",
+                   help="recommended: the rules chosen on the tuning scenes (--max-approach-deg 20 "
+                        "--collision-clearance 0.005 --occlusion-depth 0.01 --lift-above-table 0.006 "
+                        "--lift-turn-within-deg 20; a rule also given explicitly keeps its value); "
+                        "none: each rule as given (default, GSNet's choice when none is)")
     p.add_argument("--max-approach-deg", type=float, default=None,
                    help="choose among the grasps within this angle of straight down while there are any "
                         "(gravity from the camera pose; default: the score order alone)")
@@ -158,8 +163,28 @@ def _predictor(args: argparse.Namespace, gripper):
     }
 
 
+def episode_config(args: argparse.Namespace):
+    """The ``EpisodeConfig`` of the options; with ``--rules recommended`` each rule left at its default
+    takes its ``RECOMMENDED_RULES`` value."""
+    from edgegrasp.sim.episode import RECOMMENDED_RULES, EpisodeConfig
+
+    model = None if args.stability_model is None else str(args.stability_model.resolve())
+    fields = dict(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts,
+                  max_approach_deg=args.max_approach_deg, check_executed_opening=args.check_executed_opening,
+                  collision_clearance=args.collision_clearance, collision_voxel_size=args.collision_voxel,
+                  collision_fallback=args.collision_fallback, occlusion_depth=args.occlusion_depth,
+                  max_contact_angle_deg=args.max_contact_angle_deg,
+                  vertical_within_deg=args.vertical_within_deg, square_within_deg=args.square_within_deg,
+                  table_margin=args.lift_above_table, exact_candidates=args.oracle_candidates,
+                  lift_turn_within_deg=args.lift_turn_within_deg, stability_model=model,
+                  label_candidates=args.label_candidates)
+    if getattr(args, "rules", "none") == "recommended":
+        defaults = EpisodeConfig()
+        fields.update({k: v for k, v in RECOMMENDED_RULES.items() if fields[k] == getattr(defaults, k)})
+    return EpisodeConfig(**fields)
+
+
 def run(args: argparse.Namespace) -> int:
-    from edgegrasp.sim.episode import EpisodeConfig
     from edgegrasp.sim.gripper import SimGripperConfig
     from edgegrasp.sim.runner import RunSettings, parse_order, run_simgrasp
     from edgegrasp.sim.world import WorldConfig
@@ -170,22 +195,7 @@ def run(args: argparse.Namespace) -> int:
     world = WorldConfig(gripper=SimGripperConfig(spec=resolve_gripper(args.gripper)))
     order = parse_order(args.order)
     scene_ids = _scene_ids(args)
-    episode = EpisodeConfig(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts,
-                            max_approach_deg=args.max_approach_deg,
-                            check_executed_opening=args.check_executed_opening,
-                            collision_clearance=args.collision_clearance,
-                            collision_voxel_size=args.collision_voxel,
-                            collision_fallback=args.collision_fallback,
-                            occlusion_depth=args.occlusion_depth,
-                            max_contact_angle_deg=args.max_contact_angle_deg,
-                            vertical_within_deg=args.vertical_within_deg,
-                            square_within_deg=args.square_within_deg,
-                            table_margin=args.lift_above_table,
-                            exact_candidates=args.oracle_candidates,
-                            lift_turn_within_deg=args.lift_turn_within_deg,
-                            stability_model=(None if args.stability_model is None
-                                             else str(args.stability_model.resolve())),
-                            label_candidates=args.label_candidates)
+    episode = episode_config(args)
     predictor, info = _predictor(args, world.gripper)
     settings = RunSettings(
         dataset=args.dataset,

@@ -46,6 +46,13 @@ MAX_CLEARANCE = 0.05
 """Largest collision clearance and voxel the episode accepts, m (more is a unit mistake: mm for m)."""
 
 
+RECOMMENDED_RULES = {"max_approach_deg": 20.0, "collision_clearance": 0.005, "occlusion_depth": 0.01,
+                     "table_margin": 0.006, "lift_turn_within_deg": 20.0}
+"""The grasp-selection rules chosen on the tuning scenes, each by a rule written before its numbers
+(docs/simgrasp.md: the approach cone, the cloud check's clearance and hidden space, the table lift and
+its turn): ``simgrasp --rules recommended``. Every other rule stays off."""
+
+
 @dataclass(frozen=True)
 class EpisodeConfig:
     """Attempt limits and grasp choice.
