@@ -72,6 +72,7 @@ EPISODE_RULES = (
     "lift_above_table",
     "oracle_candidates",
     "lift_turn_within_deg",
+    "rules",
 )
 """simgrasp's episode rules the benchmark passes on (as ``--max-approach-deg`` …), to every predictor."""
 
@@ -213,6 +214,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "(default: off)")
     ap.add_argument("--lift-above-table", type=float, default=None,
                     help="simgrasp --lift-above-table (m), for every predictor (default: off)")
+    ap.add_argument("--rules", choices=("none", "recommended"), default="none",
+                    help="simgrasp --rules: recommended = the rules chosen on the tuning scenes, for every "
+                         "predictor (a rule also given keeps its value; default: none)")
     ap.add_argument("--lift-turn-within-deg", type=float, default=None,
                     help="simgrasp --lift-turn-within-deg, for every predictor (default: off)")
     ap.add_argument("--oracle-candidates", type=int, default=50,
