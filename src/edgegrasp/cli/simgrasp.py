@@ -178,7 +178,7 @@ def episode_config(args: argparse.Namespace):
                   table_margin=args.lift_above_table, exact_candidates=args.oracle_candidates,
                   lift_turn_within_deg=args.lift_turn_within_deg, stability_model=model,
                   label_candidates=args.label_candidates)
-    if getattr(args, "rules", "none") == "recommended":
+    if args.rules == "recommended":
         defaults = EpisodeConfig()
         fields.update({k: v for k, v in RECOMMENDED_RULES.items() if fields[k] == getattr(defaults, k)})
     return EpisodeConfig(**fields)

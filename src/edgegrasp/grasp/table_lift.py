@@ -47,6 +47,14 @@ def clearing_depths(depths: np.ndarray, lowest: np.ndarray, rise_per_depth: np.n
     return np.asarray(depths, np.float64) - np.where(deficit > 0, shallower, 0.0)
 
 
+def with_cleared_depths(grasps: GraspSet, depths: np.ndarray, min_depth: float = LIFT_MIN_DEPTH) -> GraspSet:
+    """``grasps`` with each depth replaced by its :func:`clearing_depths` value ``depths`` where that is
+    shallower and at least ``min_depth`` (a grasp needing less keeps its depth: its collision check still
+    sees it); ``grasps`` itself where none changes."""
+    lift = (depths < grasps.depths) & (depths >= min_depth)
+    return replace(grasps, depths=np.where(lift, depths, grasps.depths)) if lift.any() else grasps
+
+
 def lowest_box_height(grasps: GraspSet, normal: np.ndarray, offset: float,
                       gripper: GripperSpec) -> np.ndarray:
     """(N,) m: the height above the plane ``p · normal + offset`` (same frame as the grasps, ``normal``
@@ -79,5 +87,4 @@ def lift_clear_of_plane(grasps: GraspSet, normal: np.ndarray, offset: float, gri
     n = np.asarray(normal, np.float64)
     lowest = lowest_box_height(grasps, n, offset, gripper)
     depths = clearing_depths(grasps.depths, lowest, -(grasps.rotations[:, :, 0] @ n), margin)
-    lift = (depths < grasps.depths) & (depths >= min_depth)
-    return replace(grasps, depths=np.where(lift, depths, grasps.depths)) if lift.any() else grasps
+    return with_cleared_depths(grasps, depths, min_depth)

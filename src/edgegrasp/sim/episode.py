@@ -35,7 +35,7 @@ from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, above_tab
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.grasp.stability import StabilityModel, stability_features
-from edgegrasp.grasp.table_lift import LIFT_MIN_DEPTH
+from edgegrasp.grasp.table_lift import LIFT_MIN_DEPTH, with_cleared_depths
 from edgegrasp.sim.gripper import GraspOutcome, SimGripperConfig, depths_clear_of_table
 from edgegrasp.sim.predictors import Predictor
 from edgegrasp.sim.world import Observation, SimWorld
@@ -429,8 +429,7 @@ def lifted_clear_of_table(grasps: GraspSet, camera_pose: np.ndarray, margin: flo
     are (the cloud check still sees their collision)."""
     sim_gripper = SimGripperConfig(spec=gripper, open_margin=open_margin)
     depths = depths_clear_of_table(grasps, camera_pose, sim_gripper, margin)
-    lift = (depths < grasps.depths) & (depths >= LIFT_MIN_DEPTH)
-    out = replace(grasps, depths=np.where(lift, depths, grasps.depths)) if lift.any() else grasps
+    out = with_cleared_depths(grasps, depths)
     stuck = (depths < LIFT_MIN_DEPTH) if turn_within_deg is not None else np.zeros(len(grasps), bool)
     if not stuck.any():
         return out

@@ -237,9 +237,9 @@ def depths_clear_of_table(grasps: GraspSet, camera_pose: np.ndarray, config: Sim
     """(N,) m: each grasp's depth, made shallower where its opened gripper (:func:`gripper_corners`) would
     come closer than ``clearance`` to the table (world z = 0): the gripper keeps its orientation, centre
     and width and moves back along its approach until its lowest corner is ``clearance`` above the table
-    (``grasp.table_lift.clearing_depths``)
-    (a flat object is then grasped with the fingertips just above the table). −inf where the approach
-    does not point down at all (and metres below any real depth where it points down by a hair).
+    (a flat object is then grasped with the fingertips just above the table;
+    ``grasp.table_lift.clearing_depths``). −inf where the approach does not point down at all (and metres
+    below any real depth where it points down by a hair).
 
     Args:
         grasps: N grasps, camera frame, m.
