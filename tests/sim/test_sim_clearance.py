@@ -6,7 +6,6 @@ resuming without the settings."""
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -17,6 +16,7 @@ from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
 from edgegrasp.sim.episode import EpisodeConfig, checked_widths, choose_grasp
 from edgegrasp.sim.runner import SETTINGS_FILE, _check_settings
 from helpers.clouds import ObservedCloud
+from helpers.sim_settings import check_old_run_resumes
 
 OPEN_MARGIN = 0.01
 """The simulated gripper's default extra opening, m (``SimGripperConfig.open_margin``)."""
@@ -91,13 +91,7 @@ def test_bad_clearance_and_voxel_are_named():
 def test_a_run_recorded_before_the_settings_resumes_and_another_value_is_refused(tmp_path):
     new = ("check_executed_opening", "collision_clearance", "collision_voxel_size", "collision_fallback",
            "occlusion_depth", "max_contact_angle_deg", "vertical_within_deg")
-    record = {"episode": asdict(EpisodeConfig()), "seed": 0}
-    old = {"episode": {k: v for k, v in record["episode"].items() if k not in new}, "seed": 0}
-    (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))
-    _check_settings(tmp_path, json.loads(json.dumps(record)))  # resumes
-    other = {"episode": asdict(EpisodeConfig(collision_clearance=0.005)), "seed": 0}
-    with pytest.raises(InputError, match="other settings"):
-        _check_settings(tmp_path, json.loads(json.dumps(other)))
+    check_old_run_resumes(tmp_path, new, collision_clearance=0.005)
 
 
 def test_the_space_behind_observed_points_counts_with_an_occlusion_depth():

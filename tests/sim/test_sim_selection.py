@@ -3,8 +3,6 @@ fallback, and old runs resuming without the setting."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
@@ -12,8 +10,8 @@ from edgegrasp.errors import InputError
 from edgegrasp.geometry.camera import CameraIntrinsics
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.sim.episode import EpisodeConfig, approach_from_down_deg, choose_grasp
-from edgegrasp.sim.runner import SETTINGS_FILE, _check_settings
 from edgegrasp.sim.world import Observation
+from helpers.sim_settings import check_old_run_resumes
 
 LOOKING_DOWN = np.diag([1.0, -1.0, -1.0, 1.0])
 """Camera → world of a camera looking straight down (its z, the view direction, is world −z)."""
@@ -73,15 +71,7 @@ def test_bad_angle_is_named():
 
 
 def test_a_run_recorded_before_the_setting_resumes_and_another_value_is_refused(tmp_path):
-    from dataclasses import asdict
-
-    record = {"episode": asdict(EpisodeConfig()), "seed": 0}
-    old = {"episode": {k: v for k, v in record["episode"].items() if k != "max_approach_deg"}, "seed": 0}
-    (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))
-    _check_settings(tmp_path, json.loads(json.dumps(record)))  # resumes
-    other = {"episode": asdict(EpisodeConfig(max_approach_deg=30.0)), "seed": 0}
-    with pytest.raises(InputError, match="other settings"):
-        _check_settings(tmp_path, json.loads(json.dumps(other)))
+    check_old_run_resumes(tmp_path, ("max_approach_deg",), max_approach_deg=30.0)
 
 
 def test_turned_to_vertical_by_hand():

@@ -5,9 +5,6 @@ old runs resuming without the setting."""
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict
-
 import numpy as np
 import pytest
 
@@ -17,8 +14,8 @@ from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
 from edgegrasp.grasp.table_lift import LIFT_MIN_DEPTH
 from edgegrasp.sim.episode import EpisodeConfig, choose_grasp, lifted_clear_of_table
 from edgegrasp.sim.gripper import SimGripperConfig, depths_clear_of_table
-from edgegrasp.sim.runner import SETTINGS_FILE, _check_settings
 from helpers.clouds import ObservedCloud
+from helpers.sim_settings import check_old_run_resumes
 
 CAMERA_HEIGHT = 0.5
 """The test camera looks straight down from this height above the table, m."""
@@ -109,14 +106,10 @@ def test_a_bad_table_margin_is_named(bad):
         EpisodeConfig(table_margin=bad)
 
 
-def test_a_run_recorded_before_the_setting_resumes_and_another_value_is_refused(tmp_path):
-    record = {"episode": asdict(EpisodeConfig()), "seed": 0}
-    old = {"episode": {k: v for k, v in record["episode"].items() if k != "table_margin"}, "seed": 0}
-    (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))
-    _check_settings(tmp_path, json.loads(json.dumps(record)))  # resumes: the rule was off
-    other = {"episode": asdict(EpisodeConfig(table_margin=0.006)), "seed": 0}
-    with pytest.raises(InputError, match="other settings"):
-        _check_settings(tmp_path, json.loads(json.dumps(other)))
+@pytest.mark.parametrize(("field", "value"), [("table_margin", 0.006), ("lift_turn_within_deg", 20.0),
+                                              ("exact_candidates", 500)])
+def test_a_run_recorded_before_the_setting_resumes_and_another_value_is_refused(tmp_path, field, value):
+    check_old_run_resumes(tmp_path, (field,), **{field: value})
 
 
 def test_a_tilted_grasp_on_a_flat_object_is_turned_straight_down_and_lifted():
