@@ -68,6 +68,7 @@ EPISODE_RULES = (
     "occlusion_depth",
     "vertical_within_deg",
     "square_within_deg",
+    "centre_between_fingers",
     "stability_model",
     "lift_above_table",
     "oracle_candidates",
@@ -209,6 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="simgrasp --vertical-within-deg, for every predictor (default: off)")
     ap.add_argument("--square-within-deg", type=float, default=None,
                     help="simgrasp --square-within-deg, for every predictor (default: off)")
+    ap.add_argument("--centre-between-fingers", type=float, default=None,
+                    help="simgrasp --centre-between-fingers (m), for every predictor (default: off)")
     ap.add_argument("--stability-model", type=Path, default=None,
                     help="simgrasp --stability-model (a scripts/fit_stability.py JSON), for every predictor "
                          "(default: off)")

@@ -104,6 +104,10 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
     p.add_argument("--square-within-deg", type=float, default=None, metavar="A",
                    help="turn each grasp about its approach by up to A (5 degree steps) to where its "
                         "observed contact is most square, before the cloud check (default: off)")
+    p.add_argument("--centre-between-fingers", type=float, default=None, metavar="M",
+                   help="examine, just before each grasp, a copy moved along its closing axis (by at most M, "
+                        "m) until the observed points between its fingers are centred (grasp.centring; "
+                        "default: off)")
     p.add_argument("--lift-above-table", type=float, default=None, metavar="M",
                    help="give the grasps whose fingers or palm would come closer than M (m) to the table "
                         "plane (from the camera pose) a shallower depth that clears it, before the cloud "
@@ -175,6 +179,7 @@ def episode_config(args: argparse.Namespace):
                   collision_fallback=args.collision_fallback, occlusion_depth=args.occlusion_depth,
                   max_contact_angle_deg=args.max_contact_angle_deg,
                   vertical_within_deg=args.vertical_within_deg, square_within_deg=args.square_within_deg,
+                  centre_max_shift=args.centre_between_fingers,
                   table_margin=args.lift_above_table, exact_candidates=args.oracle_candidates,
                   lift_turn_within_deg=args.lift_turn_within_deg, stability_model=model,
                   label_candidates=args.label_candidates)

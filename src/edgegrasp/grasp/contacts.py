@@ -134,6 +134,30 @@ class ObservedContacts:
         # the table is never a contact: its normals (most of the cloud) are not estimated
         self.normals = estimate_normals(self.points, at=above, tree=self._tree)
 
+    def between_fingers(self, grasps: GraspSet):
+        """Per grasp, ``(near, local, inside)``: the indices (K,) of the down-sampled points near it, those
+        points in its gripper frame ((K, 3) m: x along the approach, y along the closing axis, z the
+        height), and (K,) bool which lie between its fingers (the height slab, the finger length before
+        the depth, ``|y| ≤ w/2``; never the table's, with a camera pose). ``(None, None, None)`` where no
+        point is near. A generator, one grasp at a time."""
+        if self._tree is None or len(grasps) == 0:
+            return
+        length = self.gripper.finger_length
+        centres = grasps.translations + grasps.approaches * (grasps.depths - length / 2)[:, None]
+        radii = np.sqrt((length / 2) ** 2 + (grasps.widths / 2) ** 2 + (grasps.heights / 2) ** 2) + 1e-6
+        for i, near in enumerate(self._tree.query_ball_point(centres, radii)):
+            if not near:
+                yield None, None, None
+                continue
+            near = np.asarray(near)
+            local = (self.points[near] - grasps.translations[i]) @ grasps.rotations[i]  # (K, 3) x, y, z
+            x, y, z = local.T
+            inside = ((x > grasps.depths[i] - length) & (x < grasps.depths[i])
+                      & (np.abs(y) <= grasps.widths[i] / 2) & (np.abs(z) < grasps.heights[i] / 2))
+            if self.labels is not None:
+                inside &= self.labels[near] >= 0  # the table is never a contact
+            yield near, local, inside
+
     def angles(self, grasps: GraspSet, band: float = CONTACT_BAND) -> np.ndarray:
         """(N, 2) degrees: :meth:`measure`'s angles."""
         return self.measure(grasps, band).angles
@@ -147,19 +171,11 @@ class ObservedContacts:
         span = np.zeros(len(grasps))
         if self._tree is None or len(grasps) == 0:
             return ContactMeasure(out, clusters, counts, span)
-        length = self.gripper.finger_length
-        centres = grasps.translations + grasps.approaches * (grasps.depths - length / 2)[:, None]
-        radii = np.sqrt((length / 2) ** 2 + (grasps.widths / 2) ** 2 + (grasps.heights / 2) ** 2) + 1e-6
-        for i, near in enumerate(self._tree.query_ball_point(centres, radii)):
-            if not near:
+        for i, (near, local, inside) in enumerate(self.between_fingers(grasps)):
+            if near is None:
                 continue
-            near = np.asarray(near)
-            local = (self.points[near] - grasps.translations[i]) @ grasps.rotations[i]  # (K, 3) x, y, z
-            x, y, z = local.T
-            inside = ((x > grasps.depths[i] - length) & (x < grasps.depths[i])
-                      & (np.abs(y) <= grasps.widths[i] / 2) & (np.abs(z) < grasps.heights[i] / 2))
+            y = local[:, 1]
             if self.labels is not None:
-                inside &= self.labels[near] >= 0  # the table is never a contact
                 _, sizes = np.unique(self.labels[near][inside], return_counts=True)
                 clusters[i] = int(np.sum(sizes >= MIN_CLUSTER_POINTS))
             counts[i] = int(inside.sum())

@@ -25,6 +25,7 @@ import numpy as np
 
 from edgegrasp.errors import InputError
 from edgegrasp.geometry.occlusion import occluded_shell
+from edgegrasp.grasp.centring import centred_first
 from edgegrasp.grasp.collision import (
     COLLISION_THRESH,
     COLLISION_VOXEL_SIZE,
@@ -102,6 +103,9 @@ class EpisodeConfig:
             ``grasp.contacts.SQUARE_STEP_DEG``, to where its squarer observed contact is most square
             (``grasp.contacts``; kept as it is where no contact is observed), before the cloud check;
             None: off.
+        centre_max_shift: each candidate moved along its closing axis until the observed points between its
+            fingers are centred (``grasp.centring``), by at most this, m, is examined just before its
+            original (which stays a candidate), before the cloud check; None: off.
         collision_fallback: the grasp executed when every candidate collides in the cloud check:
             ``first`` (the best-scoring one) or ``least_occupied`` (the one whose gripper boxes hold the
             fewest scene voxels, ``global_iou``; ties in score order).
@@ -140,6 +144,7 @@ class EpisodeConfig:
     max_contact_angle_deg: float | None = None
     vertical_within_deg: float | None = None
     square_within_deg: float | None = None
+    centre_max_shift: float | None = None
     stability_model: str | None = None
     table_margin: float | None = None
     lift_turn_within_deg: float | None = None
@@ -149,7 +154,7 @@ class EpisodeConfig:
     def uses_observed_contacts(self) -> bool:
         """Whether a rule reads the observation's contacts (``grasp.contacts``) to choose a grasp."""
         return (self.max_contact_angle_deg is not None or self.square_within_deg is not None
-                or self.stability_model is not None)
+                or self.stability_model is not None or self.centre_max_shift is not None)
 
     def __post_init__(self) -> None:
         if self.max_contact_angle_deg is not None and not 0 < self.max_contact_angle_deg <= 180:
@@ -158,9 +163,10 @@ class EpisodeConfig:
         if self.collision_fallback not in COLLISION_FALLBACKS:
             raise InputError(f"EpisodeConfig.collision_fallback must be one of {COLLISION_FALLBACKS}, got "
                              f"{self.collision_fallback!r}")
-        for name in ("collision_clearance", "occlusion_depth", "collision_voxel_size", "table_margin"):
-            _check_metres(name, getattr(self, name), open_zero=name == "collision_voxel_size",
-                          optional=name == "table_margin")
+        optional = ("table_margin", "centre_max_shift")  # None: the rule is off
+        for name in ("collision_clearance", "occlusion_depth", "collision_voxel_size", *optional):
+            open_zero = name in ("collision_voxel_size", "centre_max_shift")  # a voxel, a shift: > 0
+            _check_metres(name, getattr(self, name), open_zero=open_zero, optional=name in optional)
         for name in ("max_approach_deg", "vertical_within_deg", "square_within_deg", "lift_turn_within_deg"):
             value = getattr(self, name)
             if value is not None and not 0 < value <= 180:
@@ -387,7 +393,8 @@ def candidates(
 ) -> GraspSet:
     """The grasps the cloud check examines, best first: not near an earlier ``failed`` one, within
     ``max_approach_deg`` of straight down where any is, the best ``max_candidates`` (turned to straight
-    down with ``vertical_within_deg``; lifted clear of the table with ``table_margin``); with
+    down with ``vertical_within_deg``; each moved one centred just before it with ``centre_max_shift``;
+    lifted clear of the table with ``table_margin``); with
     ``max_contact_angle_deg``, those with an observed contact within it of square come first (a grasp
     whose contacts the cloud does not show counts as square), so that the cloud check takes a free square
     grasp where there is one, else a free one. ``contacts``: the observation's, when the caller has
@@ -405,6 +412,9 @@ def candidates(
     if config.square_within_deg is not None and len(top):
         contacts = contacts or observed_contacts(observation, gripper)
         top = squared_to_contacts(top, contacts, config.square_within_deg)
+    if config.centre_max_shift is not None and len(top):
+        contacts = contacts or observed_contacts(observation, gripper)
+        top = centred_first(top, contacts, config.centre_max_shift)
     if config.max_contact_angle_deg is not None and len(top):
         measure = (contacts or observed_contacts(observation, gripper)).measure(top)
         best = np.fmin(measure.angles[:, 0], measure.angles[:, 1])  # the squarer side; NaN: nothing seen
