@@ -42,10 +42,11 @@ def _ring(outer: float = 0.04, inner: float = 0.02) -> np.ndarray:
 
 def _down(x: float, width: float = 0.08, score: float = 0.9) -> GraspSet:
     """One grasp straight down (camera +z) with its centre at camera x on the top faces, closing along x."""
-    rotation = np.stack([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], axis=1)  # [approach, closing, height]
+    approach, closing, height = [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]
+    rotation = np.stack([approach, closing, height], axis=1)
     t = np.array([[x, 0.0, CAMERA_HEIGHT - TOP]])
-    return GraspSet(np.array([score]), np.array([width]), np.array([0.02]), np.array([0.02]), rotation[None], t,
-                    np.array([-1], np.int64))
+    return GraspSet(np.array([score]), np.array([width]), np.array([0.02]), np.array([0.02]), rotation[None],
+                    t, np.array([-1], np.int64))
 
 
 def test_a_box_grasped_off_its_middle_is_moved_back_by_hand():
