@@ -69,6 +69,7 @@ EPISODE_RULES = (
     "vertical_within_deg",
     "square_within_deg",
     "centre_between_fingers",
+    "centre_across_view_deg",
     "stability_model",
     "lift_above_table",
     "oracle_candidates",
@@ -212,6 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="simgrasp --square-within-deg, for every predictor (default: off)")
     ap.add_argument("--centre-between-fingers", type=float, default=None,
                     help="simgrasp --centre-between-fingers (m), for every predictor (default: off)")
+    ap.add_argument("--centre-across-view-deg", type=float, default=None,
+                    help="simgrasp --centre-across-view-deg, for every predictor (default: off)")
     ap.add_argument("--stability-model", type=Path, default=None,
                     help="simgrasp --stability-model (a scripts/fit_stability.py JSON), for every predictor "
                          "(default: off)")

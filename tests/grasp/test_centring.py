@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from edgegrasp.errors import InputError
-from edgegrasp.grasp.centring import CENTRE_TOLERANCE, centred_between_fingers, centred_first
+from edgegrasp.grasp.centring import CENTRE_TOLERANCE, across_view, centred_between_fingers, centred_first
 from edgegrasp.grasp.contacts import ObservedContacts
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER
@@ -81,6 +81,22 @@ def test_a_neighbour_between_the_fingers_is_not_centred_on():
     assert centred_between_fingers(grasp, unsegmented, max_shift=0.03).shifts[0] > 0.008
 
 
+def test_only_grasps_across_the_view_are_centred_with_the_gate():
+    # the box 30 cm right of the point under the camera, the grasp at x = 0.315: the ray is (0.315, 0, 0.46)
+    # / 0.5575, and a closing axis along camera x lies asin(0.315 / 0.5575) = 34.4° from square to it
+    contacts = ObservedContacts(_top_face(0.28, 0.32, -0.02, 0.02))
+    grasp = _down(0.315)
+    assert not across_view(grasp, 34.2)[0] and across_view(grasp, 34.6)[0]
+    assert across_view(_down(0.0), 0.5)[0]  # under the camera: square to the ray
+    assert centred_between_fingers(grasp, contacts, 0.03, across_view_within_deg=30.0).shifts[0] == 0.0
+    moved = centred_between_fingers(grasp, contacts, 0.03, across_view_within_deg=40.0)
+    np.testing.assert_allclose(moved.shifts, [-0.015], atol=0.002)  # as without the gate
+    ungated = centred_between_fingers(grasp, contacts, 0.03)
+    np.testing.assert_allclose(moved.shifts, ungated.shifts, atol=1e-12)
+    with pytest.raises(InputError, match="centre_across_view_deg"):
+        EpisodeConfig(centre_max_shift=0.02, centre_across_view_deg=0.0)
+
+
 def test_nothing_observed_leaves_a_grasp_and_bad_shifts_are_named():
     contacts = ObservedContacts(_top_face(0.2, 0.24, -0.02, 0.02))  # far from the grasp
     assert centred_between_fingers(_down(0.0), contacts, max_shift=0.03).shifts.tolist() == [0.0]
@@ -129,5 +145,6 @@ def test_the_episode_takes_the_centred_grasp_and_keeps_the_original_as_a_candida
         EpisodeConfig(centre_max_shift=0.0)
 
 
-def test_a_run_recorded_before_the_setting_resumes_and_another_value_is_refused(tmp_path):
-    check_old_run_resumes(tmp_path, ("centre_max_shift",), centre_max_shift=0.02)
+@pytest.mark.parametrize(("field", "value"), [("centre_max_shift", 0.02), ("centre_across_view_deg", 30.0)])
+def test_a_run_recorded_before_the_setting_resumes_and_another_value_is_refused(tmp_path, field, value):
+    check_old_run_resumes(tmp_path, (field,), **{field: value})

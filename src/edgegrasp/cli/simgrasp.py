@@ -109,6 +109,9 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
                    help="examine, just before each grasp, a copy moved along its closing axis (by at most M, "
                         "m) until the observed points between its fingers are centred (grasp.centring; "
                         "default: off)")
+    p.add_argument("--centre-across-view-deg", type=float, default=None, metavar="A",
+                   help="with --centre-between-fingers: centre only the grasps whose closing axis lies "
+                        "within A of square to the camera ray (default: every grasp)")
     p.add_argument("--lift-above-table", type=float, default=None, metavar="M",
                    help="give the grasps whose fingers or palm would come closer than M (m) to the table "
                         "plane (from the camera pose) a shallower depth that clears it, before the cloud "
@@ -181,6 +184,7 @@ def episode_config(args: argparse.Namespace):
                   max_contact_angle_deg=args.max_contact_angle_deg,
                   vertical_within_deg=args.vertical_within_deg, square_within_deg=args.square_within_deg,
                   centre_max_shift=args.centre_between_fingers,
+                  centre_across_view_deg=args.centre_across_view_deg,
                   table_margin=args.lift_above_table, exact_candidates=args.oracle_candidates,
                   lift_turn_within_deg=args.lift_turn_within_deg, stability_model=model,
                   label_candidates=args.label_candidates)

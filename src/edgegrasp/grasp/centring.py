@@ -14,6 +14,12 @@ excluded; of the table-top cluster with most points there, where the cloud is se
 the shift is the mean of their two outermost closing-axis coordinates, repeated (a moved grasp sees more
 or less of the object) up to :data:`CENTRE_ITERATIONS` times or until it is under
 :data:`CENTRE_TOLERANCE`, never more than ``max_shift`` in all. Orientation, width and depth are kept.
+
+From an oblique camera the far side of an object below its top is hidden, so along a closing axis that
+points into the view the observed extent is cut on the far side and the middle moves towards the camera
+(docs/simgrasp.md measures it). ``across_view_within_deg`` limits the centring to grasps whose closing
+axis lies within that angle of square to the camera ray through the grasp centre (the cloud's origin),
+where both ends of the extent are the object's silhouette.
 """
 
 from __future__ import annotations
@@ -69,9 +75,18 @@ def _midpoints(grasps: GraspSet, contacts: ObservedContacts) -> np.ndarray:
     return out
 
 
+def across_view(grasps: GraspSet, within_deg: float) -> np.ndarray:
+    """(N,) bool: the grasp's closing axis lies within ``within_deg`` of square to the ray from the camera
+    (the frame's origin) through its centre (camera-frame grasps; a centre at the origin counts as across)."""
+    norms = np.linalg.norm(grasps.translations, axis=1)
+    rays = grasps.translations / np.where(norms > 0, norms, 1.0)[:, None]
+    cos = np.abs(np.einsum("ni,ni->n", rays, grasps.closing_axes))
+    return cos <= np.sin(np.radians(within_deg)) + 1e-12
+
+
 def centred_between_fingers(grasps: GraspSet, contacts: ObservedContacts, max_shift: float,
-                            iterations: int = CENTRE_ITERATIONS,
-                            tolerance: float = CENTRE_TOLERANCE) -> Centring:
+                            iterations: int = CENTRE_ITERATIONS, tolerance: float = CENTRE_TOLERANCE,
+                            across_view_within_deg: float | None = None) -> Centring:
     """The grasps, each moved along its closing axis until the observed points between its fingers are
     centred (module docstring), by at most ``max_shift`` (m) in all.
 
@@ -80,11 +95,15 @@ def centred_between_fingers(grasps: GraspSet, contacts: ObservedContacts, max_sh
         contacts: the observed cloud (``grasp.contacts.ObservedContacts``; with a camera pose its table
             points are never counted and only the dominant cluster between the fingers is centred on).
         max_shift: the largest total shift, m (> 0).
+        across_view_within_deg: only grasps whose closing axis lies within this of square to the camera
+            ray are moved (:func:`across_view`); None: every grasp.
     """
     if not max_shift > 0:
         raise InputError(f"centred_between_fingers: max_shift must be > 0 m, got {max_shift!r}")
     shifts = np.zeros(len(grasps))
     active = np.ones(len(grasps), bool)
+    if across_view_within_deg is not None and len(grasps):
+        active = across_view(grasps, across_view_within_deg)
     closing = grasps.closing_axes if len(grasps) else np.zeros((0, 3))
     for _ in range(iterations):
         if not active.any():
@@ -100,13 +119,15 @@ def centred_between_fingers(grasps: GraspSet, contacts: ObservedContacts, max_sh
     return Centring(replace(grasps, translations=grasps.translations + shifts[:, None] * closing), shifts)
 
 
-def centred_first(grasps: GraspSet, contacts: ObservedContacts, max_shift: float) -> GraspSet:
+def centred_first(grasps: GraspSet, contacts: ObservedContacts, max_shift: float,
+                  across_view_within_deg: float | None = None) -> GraspSet:
     """The grasps with, before each that :func:`centred_between_fingers` moves, its centred copy (same
     score): a check that takes the first free grasp takes the centred one where it is free, else the
     original — centring never removes a candidate. Order otherwise kept; N + (moved) rows."""
     if len(grasps) == 0:
         return grasps
-    centring = centred_between_fingers(grasps, contacts, max_shift)
+    centring = centred_between_fingers(grasps, contacts, max_shift,
+                                       across_view_within_deg=across_view_within_deg)
     moved = centring.moved
     if not moved.any():
         return grasps

@@ -107,6 +107,9 @@ class EpisodeConfig:
         centre_max_shift: each candidate moved along its closing axis until the observed points between its
             fingers are centred (``grasp.centring``), by at most this, m, is examined just before its
             original (which stays a candidate), before the cloud check; None: off.
+        centre_across_view_deg: with ``centre_max_shift``, only candidates whose closing axis lies within
+            this of square to the camera ray are centred (``grasp.centring.across_view``: from an oblique
+            view an axis pointing into it sees the object cut on its far side); None: every candidate.
         collision_fallback: the grasp executed when every candidate collides in the cloud check:
             ``first`` (the best-scoring one) or ``least_occupied`` (the one whose gripper boxes hold the
             fewest scene voxels, ``global_iou``; ties in score order).
@@ -146,6 +149,7 @@ class EpisodeConfig:
     vertical_within_deg: float | None = None
     square_within_deg: float | None = None
     centre_max_shift: float | None = None
+    centre_across_view_deg: float | None = None
     stability_model: str | None = None
     table_margin: float | None = None
     lift_turn_within_deg: float | None = None
@@ -168,7 +172,8 @@ class EpisodeConfig:
         for name in ("collision_clearance", "occlusion_depth", "collision_voxel_size", *optional):
             open_zero = name in ("collision_voxel_size", "centre_max_shift")  # a voxel, a shift: > 0
             _check_metres(name, getattr(self, name), open_zero=open_zero, optional=name in optional)
-        for name in ("max_approach_deg", "vertical_within_deg", "square_within_deg", "lift_turn_within_deg"):
+        for name in ("max_approach_deg", "vertical_within_deg", "square_within_deg", "lift_turn_within_deg",
+                     "centre_across_view_deg"):
             value = getattr(self, name)
             if value is not None and not 0 < value <= 180:
                 raise InputError(f"EpisodeConfig.{name} must be in (0, 180] degrees or None, got {value!r}")
@@ -415,7 +420,7 @@ def candidates(
         top = squared_to_contacts(top, contacts, config.square_within_deg)
     if config.centre_max_shift is not None and len(top):
         contacts = contacts or observed_contacts(observation, gripper)
-        top = centred_first(top, contacts, config.centre_max_shift)
+        top = centred_first(top, contacts, config.centre_max_shift, config.centre_across_view_deg)
     if config.max_contact_angle_deg is not None and len(top):
         measure = (contacts or observed_contacts(observation, gripper)).measure(top)
         best = np.fmin(measure.angles[:, 0], measure.angles[:, 1])  # the squarer side; NaN: nothing seen

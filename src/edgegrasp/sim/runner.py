@@ -133,7 +133,8 @@ EPISODE_FIELDS_ADDED = {"max_approach_deg": None, "check_executed_opening": Fals
                         "max_contact_angle_deg": None, "occlusion_depth": 0.0, "vertical_within_deg": None,
                         "square_within_deg": None, "stability_model": None, "label_candidates": 0,
                         "table_margin": None, "exact_candidates": 50,
-                        "lift_turn_within_deg": None, "centre_max_shift": None}
+                        "lift_turn_within_deg": None, "centre_max_shift": None,
+                        "centre_across_view_deg": None}
 """Episode settings added after runs were recorded, with the value those runs had (they resume as it)."""
 
 
