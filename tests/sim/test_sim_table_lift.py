@@ -142,6 +142,6 @@ def test_rules_recommended_sets_the_chosen_rules_and_an_explicit_flag_wins():
     chosen = episode_config(parser.parse_args([*base, "--rules", "recommended"]))
     assert {k: getattr(chosen, k) for k in RECOMMENDED_RULES} == RECOMMENDED_RULES
     assert (chosen.table_margin, chosen.lift_turn_within_deg, chosen.max_approach_deg) == (0.006, 20.0, 20.0)
-    assert chosen.centre_max_shift == 0.02
+    assert (chosen.centre_max_shift, chosen.centre_across_view_deg) == (0.02, 20.0)
     mine = episode_config(parser.parse_args([*base, "--rules", "recommended", "--max-approach-deg", "30"]))
     assert mine.max_approach_deg == 30.0 and mine.collision_clearance == 0.005

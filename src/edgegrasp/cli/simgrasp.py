@@ -76,8 +76,8 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rules", choices=("none", "recommended"), default="none",
                    help="recommended: the rules chosen on the tuning scenes (--max-approach-deg 20 "
                         "--collision-clearance 0.005 --occlusion-depth 0.01 --lift-above-table 0.006 "
-                        "--lift-turn-within-deg 20 --centre-between-fingers 0.02; a rule also given "
-                        "explicitly keeps its value); "
+                        "--lift-turn-within-deg 20 --centre-between-fingers 0.02 --centre-across-view-deg "
+                        "20; a rule also given explicitly keeps its value); "
                         "none: each rule as given (default, GSNet's choice when none is)")
     p.add_argument("--max-approach-deg", type=float, default=None,
                    help="choose among the grasps within this angle of straight down while there are any "

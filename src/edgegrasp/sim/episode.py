@@ -48,7 +48,8 @@ MAX_CLEARANCE = 0.05
 
 
 RECOMMENDED_RULES = {"max_approach_deg": 20.0, "collision_clearance": 0.005, "occlusion_depth": 0.01,
-                     "table_margin": 0.006, "lift_turn_within_deg": 20.0, "centre_max_shift": 0.02}
+                     "table_margin": 0.006, "lift_turn_within_deg": 20.0, "centre_max_shift": 0.02,
+                     "centre_across_view_deg": 20.0}
 """The grasp-selection rules chosen on the tuning scenes, each by a rule written before its numbers
 (docs/simgrasp.md: the approach cone, the cloud check's clearance and hidden space, the table lift and
 its turn, the centring between the fingers): ``simgrasp --rules recommended``. Every other rule stays
