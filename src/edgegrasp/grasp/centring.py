@@ -3,9 +3,10 @@
 A parallel-jaw grasp whose centre lies off the object's middle along the closing axis closes on a chord:
 one finger meets the object first and pushes it, and on a round or ring-shaped object the contacts lie
 where the surface leans away from the closing axis, so squeezing wedges it out. In the simulated clutter
-runs (docs/simgrasp.md, "Grasps centred between the fingers") grasps whose centre lies more than 1 cm off
-the grasped object's centre of mass along the closing axis lifted 56–68 % of the time against 81–91 %
-within 5 mm — the network's 5 mm-voxel seeds and its width decoding do not centre a grasp.
+runs (docs/simgrasp.md, "Grasps centred between the fingers") grasps whose centre lies 1–2 cm off the
+grasped object's centre of mass along the closing axis lifted 56–83 % of the time, beyond 2 cm 17–72 %,
+against 81–95 % within 5 mm — the network's 5 mm-voxel seeds and its width decoding do not centre a
+grasp. (As an episode rule it moved the simulated success rates by less than their intervals: the docs.)
 
 From one view the object's extent along a roughly horizontal closing axis is what the camera sees of it
 from above (its silhouette), so this moves each grasp along its closing axis until the observed points
