@@ -134,7 +134,8 @@ def test_a_tilted_grasp_on_a_flat_object_is_turned_straight_down_and_lifted():
 def test_rules_recommended_sets_the_chosen_rules_and_an_explicit_flag_wins():
     from edgegrasp.cli.main import build_parser
     from edgegrasp.cli.simgrasp import episode_config
-    from edgegrasp.sim.episode import RECOMMENDED_RULES
+    from edgegrasp.grasp.stability import STABILITY_FEATURES
+    from edgegrasp.sim.episode import RECOMMENDED_RULES, load_stability_model
 
     parser = build_parser(("simgrasp",))
     base = ["simgrasp", "--dataset", "/d", "--out", "/o"]
@@ -145,3 +146,8 @@ def test_rules_recommended_sets_the_chosen_rules_and_an_explicit_flag_wins():
     assert (chosen.centre_max_shift, chosen.centre_across_view_deg) == (0.02, 20.0)
     mine = episode_config(parser.parse_args([*base, "--rules", "recommended", "--max-approach-deg", "30"]))
     assert mine.max_approach_deg == 30.0 and mine.collision_clearance == 0.005
+    # the shipped stability model: installed, loadable, today's features; 'none' turns it off
+    assert load_stability_model(chosen.stability_model).features == STABILITY_FEATURES
+    off = episode_config(parser.parse_args([*base, "--rules", "recommended", "--stability-model", "none"]))
+    assert off.stability_model is None and off.centre_max_shift == 0.02
+    assert episode_config(parser.parse_args([*base, "--stability-model", "NONE"])) == EpisodeConfig()

@@ -31,6 +31,8 @@ DESCRIPTION = (
     "OUT/contact_sheet.png and one JSON per scene (rerun the command to resume)."
 )
 
+STABILITY_OFF = "none"
+"""``--stability-model none``: no stability model, even under ``--rules recommended``."""
 SPLIT_CHOICES = ("test_seen", "test_similar", "test_novel", "test", "all", "train")
 
 
@@ -77,7 +79,8 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
                    help="recommended: the rules chosen on the tuning scenes (--max-approach-deg 20 "
                         "--collision-clearance 0.005 --occlusion-depth 0.01 --lift-above-table 0.006 "
                         "--lift-turn-within-deg 20 --centre-between-fingers 0.02 --centre-across-view-deg "
-                        "20; a rule also given explicitly keeps its value); "
+                        "20 and the shipped stability model, fitted for the shipped checkpoint; a rule also "
+                        "given explicitly keeps its value); "
                         "none: each rule as given (default, GSNet's choice when none is)")
     p.add_argument("--max-approach-deg", type=float, default=None,
                    help="choose among the grasps within this angle of straight down while there are any "
@@ -123,10 +126,11 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
     p.add_argument("--oracle-candidates", type=int, default=50, metavar="K",
                    help="the oracle's best K label grasps are examined by the exact sweep (default 50, as "
                         "many as any predictor's candidates get the cloud check)")
-    p.add_argument("--stability-model", type=Path, default=None, metavar="JSON",
+    p.add_argument("--stability-model", type=Path, default=None, metavar="JSON|none",
                    help="of the candidates the cloud check passes, execute the one this learned model "
                         "(scripts/fit_stability.py) gives the highest P(lifted), not the first in score "
-                        "order (default: off)")
+                        "order; 'none': off, also under --rules recommended, whose shipped model was "
+                        "fitted for the shipped checkpoint (default: off)")
     p.add_argument("--label-candidates", type=int, default=0, metavar="K",
                    help="execution labels: at every attempt, execute up to K collision-free candidates "
                         "each from the attempt's state (the scene put back) and write their features and "
@@ -176,7 +180,8 @@ def episode_config(args: argparse.Namespace):
     takes its ``RECOMMENDED_RULES`` value."""
     from edgegrasp.sim.episode import RECOMMENDED_RULES, EpisodeConfig
 
-    model = None if args.stability_model is None else str(args.stability_model.resolve())
+    model_off = args.stability_model is not None and str(args.stability_model).lower() == STABILITY_OFF
+    model = None if args.stability_model is None or model_off else str(args.stability_model.resolve())
     fields = dict(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts,
                   max_approach_deg=args.max_approach_deg, check_executed_opening=args.check_executed_opening,
                   collision_clearance=args.collision_clearance, collision_voxel_size=args.collision_voxel,
@@ -190,7 +195,8 @@ def episode_config(args: argparse.Namespace):
                   label_candidates=args.label_candidates)
     if args.rules == "recommended":
         defaults = EpisodeConfig()
-        fields.update({k: v for k, v in RECOMMENDED_RULES.items() if fields[k] == getattr(defaults, k)})
+        fields.update({k: v for k, v in RECOMMENDED_RULES.items()
+                       if fields[k] == getattr(defaults, k) and not (k == "stability_model" and model_off)})
     return EpisodeConfig(**fields)
 
 

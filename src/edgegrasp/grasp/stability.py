@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,19 @@ from edgegrasp.errors import InputError
 from edgegrasp.grasp.contacts import ContactMeasure, world_height
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.utils.atomic import write_text_atomic
+
+SHIPPED_STABILITY_MODEL_PARTS = ("assets", "stability", "v6_prims.json")
+"""The stability model shipped with the package (relative to the installed ``edgegrasp``): fitted on the
+execution labels of the shipped v6 checkpoint's candidates in 100 training scenes of primitives, YCB scans
+and random_urdfs (its ``trained_on`` says how); ``simgrasp --rules recommended`` uses it. Its features
+include the predictor's score and rank, so it belongs to the predictor it was fitted for: refit it
+(``scripts/fit_stability.py``) for another checkpoint."""
+
+
+def shipped_stability_model_path() -> Path:
+    """Where :data:`SHIPPED_STABILITY_MODEL_PARTS` lives in this installation."""
+    return Path(str(resources.files("edgegrasp").joinpath(*SHIPPED_STABILITY_MODEL_PARTS)))
+
 
 STABILITY_FEATURES = (
     "score",

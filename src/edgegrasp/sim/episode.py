@@ -35,7 +35,7 @@ from edgegrasp.grasp.collision import (
 from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, above_table, squared_to_contacts
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
-from edgegrasp.grasp.stability import StabilityModel, stability_features
+from edgegrasp.grasp.stability import StabilityModel, shipped_stability_model_path, stability_features
 from edgegrasp.grasp.table_lift import LIFT_MIN_DEPTH, with_cleared_depths
 from edgegrasp.sim.gripper import GraspOutcome, SimGripperConfig, depths_clear_of_table
 from edgegrasp.sim.predictors import Predictor
@@ -49,11 +49,12 @@ MAX_CLEARANCE = 0.05
 
 RECOMMENDED_RULES = {"max_approach_deg": 20.0, "collision_clearance": 0.005, "occlusion_depth": 0.01,
                      "table_margin": 0.006, "lift_turn_within_deg": 20.0, "centre_max_shift": 0.02,
-                     "centre_across_view_deg": 20.0}
+                     "centre_across_view_deg": 20.0, "stability_model": str(shipped_stability_model_path())}
 """The grasp-selection rules chosen on the tuning scenes, each by a rule written before its numbers
 (docs/simgrasp.md: the approach cone, the cloud check's clearance and hidden space, the table lift and
-its turn, the centring between the fingers): ``simgrasp --rules recommended``. Every other rule stays
-off."""
+its turn, the centring between the fingers, the shipped stability model — fitted for the shipped v6
+checkpoint, ``grasp.stability.SHIPPED_STABILITY_MODEL_PARTS``): ``simgrasp --rules recommended``. Every
+other rule stays off."""
 
 
 @dataclass(frozen=True)
