@@ -79,8 +79,7 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
                    help="recommended: the rules chosen on the tuning scenes (--max-approach-deg 20 "
                         "--collision-clearance 0.005 --occlusion-depth 0.01 --lift-above-table 0.006 "
                         "--lift-turn-within-deg 20 --centre-between-fingers 0.02 --centre-across-view-deg "
-                        "20 and the shipped stability model, fitted for the shipped checkpoint; a rule also "
-                        "given explicitly keeps its value); "
+                        "20, the shipped --stability-model; a rule also given explicitly keeps its value); "
                         "none: each rule as given (default, GSNet's choice when none is)")
     p.add_argument("--max-approach-deg", type=float, default=None,
                    help="choose among the grasps within this angle of straight down while there are any "
@@ -128,9 +127,8 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
                         "many as any predictor's candidates get the cloud check)")
     p.add_argument("--stability-model", type=Path, default=None, metavar="JSON|none",
                    help="of the candidates the cloud check passes, execute the one this learned model "
-                        "(scripts/fit_stability.py) gives the highest P(lifted), not the first in score "
-                        "order; 'none': off, also under --rules recommended, whose shipped model was "
-                        "fitted for the shipped checkpoint (default: off)")
+                        "(scripts/fit_stability.py) gives the highest P(lifted), not the first by score; "
+                        "'none': off even under --rules recommended, whose model fits the shipped checkpoint")
     p.add_argument("--label-candidates", type=int, default=0, metavar="K",
                    help="execution labels: at every attempt, execute up to K collision-free candidates "
                         "each from the attempt's state (the scene put back) and write their features and "
