@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,7 @@ from edgegrasp.errors import InputError
 from edgegrasp.grasp.contacts import ContactMeasure, world_height
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.utils.atomic import write_text_atomic
+from edgegrasp.utils.package_files import package_path
 
 SHIPPED_STABILITY_MODEL_PARTS = ("assets", "stability", "v6_prims.json")
 """The stability model shipped with the package (relative to the installed ``edgegrasp``): fitted on the
@@ -37,7 +37,7 @@ include the predictor's score and rank, so it belongs to the predictor it was fi
 
 def shipped_stability_model_path() -> Path:
     """Where :data:`SHIPPED_STABILITY_MODEL_PARTS` lives in this installation."""
-    return Path(str(resources.files("edgegrasp").joinpath(*SHIPPED_STABILITY_MODEL_PARTS)))
+    return package_path(*SHIPPED_STABILITY_MODEL_PARTS)
 
 
 STABILITY_FEATURES = (

@@ -23,7 +23,6 @@ them apart from hub names (``org/name``) and local folders.
 from __future__ import annotations
 
 from dataclasses import asdict
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +31,7 @@ import torch
 from edgegrasp.errors import InputError
 from edgegrasp.models.config import ImageEncoderConfig, InputConfig
 from edgegrasp.utils.atomic import atomic_write
+from edgegrasp.utils.package_files import package_path
 
 IMAGE_CHECKPOINT_KIND = "edgegrasp-image-encoder"
 IMAGE_CHECKPOINT_FORMAT = 2
@@ -72,7 +72,7 @@ def is_image_checkpoint(name_or_path: str | None) -> bool:
 
 def shipped_encoder_dir() -> Path:
     """The folder of the encoders shipped in this installation (it may not exist)."""
-    return Path(str(resources.files("edgegrasp").joinpath(*SHIPPED_ENCODER_DIR)))
+    return package_path(*SHIPPED_ENCODER_DIR)
 
 
 def shipped_encoders() -> list[str]:

@@ -5,12 +5,12 @@ device name (``cpu``, ``cuda``, ``cuda:N``, ``auto``) checked against this machi
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
 import torch
 
 from edgegrasp.errors import DatasetError, InputError
+from edgegrasp.utils.package_files import package_path
 
 DEFAULT_CHECKPOINT_NAME = "edgegrasp_small.pt"
 """File name of the shipped checkpoint inside ``edgegrasp/assets/checkpoints/``."""
@@ -26,7 +26,7 @@ class CheckpointNotShippedError(DatasetError):
 
 def default_checkpoint_path() -> Path:
     """Where the shipped checkpoint lives in this installation (it may not exist yet)."""
-    return Path(str(resources.files("edgegrasp").joinpath(*DEFAULT_CHECKPOINT_PARTS)))
+    return package_path(*DEFAULT_CHECKPOINT_PARTS)
 
 
 def resolve_checkpoint(path: str | Path | None = None) -> Path:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 from edgegrasp.data.graspnet import GraspNetDataset
@@ -21,6 +20,7 @@ from edgegrasp.eval.runner import EvalSettings, FrameGroundTruth
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.predict.outputs import PredictionFiles, write_prediction
 from edgegrasp.predict.predictor import GraspPredictor
+from edgegrasp.utils.package_files import package_path
 
 DEMO_SAMPLE_PARTS = ("assets", "demo_sample")
 """Location of the sample dataset inside the installed package."""
@@ -61,7 +61,7 @@ def demo_sample_root() -> Path:
     Raises:
         DatasetError: the sample is not installed (a source checkout without ``make_demo_sample.py`` run).
     """
-    root = Path(str(resources.files("edgegrasp").joinpath(*DEMO_SAMPLE_PARTS)))
+    root = package_path(*DEMO_SAMPLE_PARTS)
     if not (root / "scenes").is_dir():
         raise DatasetError(f"the demo sample is not installed at {root}; build it with "
                            "`python scripts/make_demo_sample.py` from a source checkout")
