@@ -151,3 +151,23 @@ def test_rules_recommended_sets_the_chosen_rules_and_an_explicit_flag_wins():
     off = episode_config(parser.parse_args([*base, "--rules", "recommended", "--stability-model", "none"]))
     assert off.stability_model is None and off.centre_max_shift == 0.02
     assert episode_config(parser.parse_args([*base, "--stability-model", "NONE"])) == EpisodeConfig()
+
+
+def test_any_rule_can_be_turned_off_under_recommended_and_an_explicit_zero_stays_zero():
+    from edgegrasp.cli.main import build_parser
+    from edgegrasp.cli.simgrasp import episode_config
+
+    parser = build_parser(("simgrasp",))
+    base = ["simgrasp", "--dataset", "/d", "--out", "/o", "--rules", "recommended"]
+    no_lift = episode_config(parser.parse_args([*base, "--lift-above-table", "none"]))
+    assert no_lift.table_margin is None and no_lift.centre_max_shift == 0.02
+    assert no_lift.max_approach_deg == 20.0
+    no_centre = episode_config(parser.parse_args([*base, "--centre-between-fingers", "OFF"]))
+    assert no_centre.centre_max_shift is None and no_centre.table_margin == 0.006
+    # a length rule's 'none' is 0, and an explicit 0 is no longer replaced by the recommended value
+    for text in ("none", "0"):
+        argv = [*base, "--collision-clearance", text, "--occlusion-depth", text]
+        bare = episode_config(parser.parse_args(argv))
+        assert (bare.collision_clearance, bare.occlusion_depth) == (0.0, 0.0)
+    with pytest.raises(SystemExit):  # argparse names the option and the bad value
+        parser.parse_args([*base, "--max-approach-deg", "steep"])

@@ -31,8 +31,37 @@ DESCRIPTION = (
     "OUT/contact_sheet.png and one JSON per scene (rerun the command to resume)."
 )
 
-STABILITY_OFF = "none"
+RULE_OFF = "none"
+"""A rule's value that turns it off, even under ``--rules recommended`` (``--lift-above-table none``,
+``--stability-model none``, …)."""
+STABILITY_OFF = RULE_OFF
 """``--stability-model none``: no stability model, even under ``--rules recommended``."""
+RULE_FIELDS = {"max_approach_deg": "max_approach_deg", "collision_clearance": "collision_clearance",
+               "occlusion_depth": "occlusion_depth", "max_contact_angle_deg": "max_contact_angle_deg",
+               "vertical_within_deg": "vertical_within_deg", "square_within_deg": "square_within_deg",
+               "centre_between_fingers": "centre_max_shift",
+               "centre_across_view_deg": "centre_across_view_deg",
+               "lift_above_table": "table_margin", "lift_turn_within_deg": "lift_turn_within_deg",
+               "stability_model": "stability_model"}
+"""The rules that take a value or ``none`` (option dest → ``EpisodeConfig`` field); not given, each is its
+``RECOMMENDED_RULES`` value under ``--rules recommended`` and the field's default otherwise."""
+OFF_VALUE = {"collision_clearance": 0.0, "occlusion_depth": 0.0}
+"""What ``none`` sets a rule to whose field is a length (0: off); every other rule's ``none`` is None."""
+
+
+def float_or_off(text: str) -> float | str:
+    """argparse type of a rule's value: a number, or ``none`` (:data:`RULE_OFF`)."""
+    if text.strip().lower() in (RULE_OFF, "off"):
+        return RULE_OFF
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or '{RULE_OFF}', got {text!r}") from None
+
+
+def path_or_off(text: str) -> Path | str:
+    """argparse type of ``--stability-model``: a file, or ``none`` (:data:`RULE_OFF`)."""
+    return RULE_OFF if text.strip().lower() in (RULE_OFF, "off") else Path(text)
 SPLIT_CHOICES = ("test_seen", "test_similar", "test_novel", "test", "all", "train")
 
 
@@ -79,53 +108,53 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
                    help="recommended: the rules chosen on the tuning scenes (--max-approach-deg 20 "
                         "--collision-clearance 0.005 --occlusion-depth 0.01 --lift-above-table 0.006 "
                         "--lift-turn-within-deg 20 --centre-between-fingers 0.02 --centre-across-view-deg "
-                        "20, the shipped --stability-model; a rule also given explicitly keeps its value); "
-                        "none: each rule as given (default, GSNet's choice when none is)")
-    p.add_argument("--max-approach-deg", type=float, default=None,
+                        "20, the shipped --stability-model; a rule also given keeps its value, 'none' "
+                        "turns it off); none: each rule as given (default, GSNet's choice when none is)")
+    p.add_argument("--max-approach-deg", type=float_or_off, default=None,
                    help="choose among the grasps within this angle of straight down while there are any "
                         "(gravity from the camera pose; default: the score order alone)")
     p.add_argument("--check-executed-opening", action="store_true",
                    help="the cloud check puts the fingers where the simulated gripper opens them (the width "
                         "plus its open margin; default: at the predicted width, GSNet's check)")
-    p.add_argument("--collision-clearance", type=float, default=0.0, metavar="M",
+    p.add_argument("--collision-clearance", type=float_or_off, default=None, metavar="M",
                    help="safety margin of the cloud check, m: fingers thicker, taller and longer by M "
                         "(default 0)")
     p.add_argument("--collision-voxel", type=float, default=COLLISION_VOXEL_SIZE, metavar="M",
                    help=f"the cloud check's voxel, m (default {COLLISION_VOXEL_SIZE}, GSNet's)")
-    p.add_argument("--occlusion-depth", type=float, default=0.0, metavar="M",
+    p.add_argument("--occlusion-depth", type=float_or_off, default=None, metavar="M",
                    help="the cloud check counts the space up to M behind every observed point above the "
                         "table as occupied, m (default 0: the observed points alone)")
     p.add_argument("--collision-fallback", choices=COLLISION_FALLBACKS, default="first",
                    help="the grasp executed when every candidate collides in the cloud check: the "
                         "best-scoring one (first, the default) or the least occupied")
-    p.add_argument("--max-contact-angle-deg", type=float, default=None, metavar="A",
+    p.add_argument("--max-contact-angle-deg", type=float_or_off, default=None, metavar="A",
                    help="examine the grasps with an observed contact within A of square to the closing "
                         "axis first, the others after them (grasp.contacts; default: off)")
-    p.add_argument("--vertical-within-deg", type=float, default=None, metavar="A",
+    p.add_argument("--vertical-within-deg", type=float_or_off, default=None, metavar="A",
                    help="turn the grasps whose approach lies within A of straight down to approach straight "
                         "down (fingers horizontal) before the cloud check (default: off)")
-    p.add_argument("--square-within-deg", type=float, default=None, metavar="A",
+    p.add_argument("--square-within-deg", type=float_or_off, default=None, metavar="A",
                    help="turn each grasp about its approach by up to A (5 degree steps) to where its "
                         "observed contact is most square, before the cloud check (default: off)")
-    p.add_argument("--centre-between-fingers", type=float, default=None, metavar="M",
+    p.add_argument("--centre-between-fingers", type=float_or_off, default=None, metavar="M",
                    help="examine, just before each grasp, a copy moved along its closing axis (by at most M, "
                         "m) until the observed points between its fingers are centred (grasp.centring; "
                         "default: off)")
-    p.add_argument("--centre-across-view-deg", type=float, default=None, metavar="A",
+    p.add_argument("--centre-across-view-deg", type=float_or_off, default=None, metavar="A",
                    help="with --centre-between-fingers: centre only the grasps whose closing axis lies "
                         "within A of square to the camera ray (default: every grasp)")
-    p.add_argument("--lift-above-table", type=float, default=None, metavar="M",
+    p.add_argument("--lift-above-table", type=float_or_off, default=None, metavar="M",
                    help="give the grasps whose fingers or palm would come closer than M (m) to the table "
                         "plane (from the camera pose) a shallower depth that clears it, before the cloud "
                         "check (grasp.table_lift; default: off)")
-    p.add_argument("--lift-turn-within-deg", type=float, default=None, metavar="A",
+    p.add_argument("--lift-turn-within-deg", type=float_or_off, default=None, metavar="A",
                    help="with --lift-above-table: a grasp that no shallower depth clears and that approaches "
                         "within A of straight down is turned to approach straight down and lifted so "
                         "(flat objects; default: off)")
     p.add_argument("--oracle-candidates", type=int, default=50, metavar="K",
                    help="the oracle's best K label grasps are examined by the exact sweep (default 50, as "
                         "many as any predictor's candidates get the cloud check)")
-    p.add_argument("--stability-model", type=Path, default=None, metavar="JSON|none",
+    p.add_argument("--stability-model", type=path_or_off, default=None, metavar="JSON|none",
                    help="of the candidates the cloud check passes, execute the one this learned model "
                         "(scripts/fit_stability.py) gives the highest P(lifted), not the first by score; "
                         "'none': off even under --rules recommended, whose model fits the shipped checkpoint")
@@ -174,27 +203,26 @@ def _predictor(args: argparse.Namespace, gripper):
 
 
 def episode_config(args: argparse.Namespace):
-    """The ``EpisodeConfig`` of the options; with ``--rules recommended`` each rule left at its default
-    takes its ``RECOMMENDED_RULES`` value."""
+    """The ``EpisodeConfig`` of the options. A rule of :data:`RULE_FIELDS` given a value keeps it (``none``:
+    off); one not given takes its ``RECOMMENDED_RULES`` value under ``--rules recommended``, else the
+    field's default (off)."""
     from edgegrasp.sim.episode import RECOMMENDED_RULES, EpisodeConfig
 
-    model_off = args.stability_model is not None and str(args.stability_model).lower() == STABILITY_OFF
-    model = None if args.stability_model is None or model_off else str(args.stability_model.resolve())
     fields = dict(extra_attempts=args.extra_attempts, target_attempts=args.target_attempts,
-                  max_approach_deg=args.max_approach_deg, check_executed_opening=args.check_executed_opening,
-                  collision_clearance=args.collision_clearance, collision_voxel_size=args.collision_voxel,
-                  collision_fallback=args.collision_fallback, occlusion_depth=args.occlusion_depth,
-                  max_contact_angle_deg=args.max_contact_angle_deg,
-                  vertical_within_deg=args.vertical_within_deg, square_within_deg=args.square_within_deg,
-                  centre_max_shift=args.centre_between_fingers,
-                  centre_across_view_deg=args.centre_across_view_deg,
-                  table_margin=args.lift_above_table, exact_candidates=args.oracle_candidates,
-                  lift_turn_within_deg=args.lift_turn_within_deg, stability_model=model,
+                  check_executed_opening=args.check_executed_opening,
+                  collision_voxel_size=args.collision_voxel,
+                  collision_fallback=args.collision_fallback, exact_candidates=args.oracle_candidates,
                   label_candidates=args.label_candidates)
-    if args.rules == "recommended":
-        defaults = EpisodeConfig()
-        fields.update({k: v for k, v in RECOMMENDED_RULES.items()
-                       if fields[k] == getattr(defaults, k) and not (k == "stability_model" and model_off)})
+    defaults = EpisodeConfig()
+    for dest, name in RULE_FIELDS.items():
+        value = getattr(args, dest)
+        if value is None:  # not given
+            recommended = args.rules == "recommended" and name in RECOMMENDED_RULES
+            fields[name] = RECOMMENDED_RULES[name] if recommended else getattr(defaults, name)
+        elif isinstance(value, str) and value == RULE_OFF:
+            fields[name] = OFF_VALUE.get(dest)
+        else:
+            fields[name] = str(value.resolve()) if isinstance(value, Path) else value
     return EpisodeConfig(**fields)
 
 
