@@ -111,6 +111,9 @@ def test_a_dump_recorded_before_a_setting_compares_with_its_old_value():
     now = {"predictor": json.loads(json.dumps(grasp_settings(PredictorConfig()), default=str))}
     older = {"predictor": {k: v for k, v in now["predictor"].items() if k not in SETTINGS_ADDED}}
     assert set(SETTINGS_ADDED) <= set(now["predictor"]) and len(older["predictor"]) < len(now["predictor"])
+    # seeds on the target: a record made before it spread them over the workspace, but a dump has no
+    # target, so it is not compared
+    assert SETTINGS_ADDED["seeds_on_target"] is False and now["predictor"]["seeds_on_target"] is True
     assert provenance_differences(older, now) == []
     changed = {"predictor": {**now["predictor"], "collision_clearance": 0.005}}
     assert provenance_differences(older, changed) == ["collision_clearance: 0.0 → 0.005"]

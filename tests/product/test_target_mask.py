@@ -24,11 +24,27 @@ def with_target(frame, target):
     return replace(frame, target=target)
 
 
-def test_grasps_lie_on_the_target_and_clear_its_neighbours(predictor, model_under_test, demo_frame):
+@pytest.mark.parametrize("seeds_on_target", [True, False])
+def test_grasps_lie_on_the_target_and_clear_its_neighbours(predictor, model_under_test, demo_frame,
+                                                           seeds_on_target):
+    on_target = with_target(demo_frame, largest_object(demo_frame))
+    grasps = predictor.with_config(top_k=None, seeds_on_target=seeds_on_target).predict_frame(on_target)
+    assert len(grasps) > 0
+    assert on_target.on_target(grasps.translations).all()
+    assert (np.diff(grasps.scores) <= 1e-7).all()  # best first
+    if model_under_test.trained:  # the collision filter (off for an untrained model) saw the neighbours
+        cfg = predictor.config
+        detector = ModelFreeCollisionDetector(demo_frame.point_cloud(), cfg.collision_voxel_size, cfg.gripper)
+        result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh)
+        assert not result.collision.any()
+
+
+def test_without_target_seeds_the_target_s_grasps_are_the_whole_frame_s(predictor, demo_frame):
     target = largest_object(demo_frame)
-    everything = predictor.with_config(top_k=None).predict_frame(demo_frame)
+    predictor = predictor.with_config(top_k=None, seeds_on_target=False)
+    everything = predictor.predict_frame(demo_frame)
     on_target = with_target(demo_frame, target)
-    grasps = predictor.with_config(top_k=None).predict_frame(on_target)
+    grasps = predictor.predict_frame(on_target)
     assert len(grasps) > 0
     assert on_target.on_target(grasps.translations).all()
     # the whole frame's grasps on the target are the target's (the network saw the same cloud); NMS among
@@ -37,12 +53,18 @@ def test_grasps_lie_on_the_target_and_clear_its_neighbours(predictor, model_unde
     found = np.isclose(expected.scores[:, None], grasps.scores[None], rtol=1e-5, atol=1e-6).any(axis=1)
     assert len(expected) > 0 and found.mean() >= 0.9 and len(grasps) >= len(expected)
     assert len(everything) > len(grasps)  # others were found, and are not returned
-    assert (np.diff(grasps.scores) <= 1e-7).all()  # best first
-    if model_under_test.trained:  # the collision filter (off for an untrained model) saw the neighbours
-        cfg = predictor.config
-        detector = ModelFreeCollisionDetector(demo_frame.point_cloud(), cfg.collision_voxel_size, cfg.gripper)
-        result = detector.detect(grasps, cfg.collision_approach_dist, cfg.collision_thresh)
-        assert not result.collision.any()
+
+
+def test_target_seeds_put_every_seed_on_the_target(predictor, demo_frame):
+    """All the network's seeds on the target: several times the grasps that seeds over the whole
+    workspace leave on it (before NMS and the filter, which would thin both)."""
+    on_target = with_target(demo_frame, largest_object(demo_frame))
+    raw = dict(top_k=None, nms=False, collision_thresh=None)
+    focused = predictor.with_config(**raw).predict_frame(on_target)
+    spread = predictor.with_config(**raw, seeds_on_target=False).predict_frame(on_target)
+    share = on_target.target_mask().sum() / on_target.valid_mask().sum()
+    assert share < 0.5 and on_target.on_target(focused.translations).all()
+    assert len(focused) >= 1.5 * len(spread) > 0, (len(focused), len(spread), share)
 
 
 def test_top_k_counts_the_target_s_grasps(predictor, demo_frame):

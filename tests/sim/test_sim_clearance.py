@@ -132,6 +132,12 @@ def test_the_model_s_settings_are_compared_on_resume(tmp_path, caplog):
         del older["predictor"][PREDICTOR_SETTINGS_KEY][name]
     (tmp_path / SETTINGS_FILE).write_text(json.dumps(older))
     _check_settings(tmp_path, now)  # resumes: the added settings had their old values
+    # seeds on the target (added with another value than before) matter to ordered grasping only
+    ordered, older_ordered = ({**r, "order": "random"} for r in (now, older))
+    (tmp_path / SETTINGS_FILE).write_text(json.dumps(older_ordered))
+    with pytest.raises(InputError, match="other settings \\(predictor\\)"):
+        _check_settings(tmp_path, ordered)
+    (tmp_path / SETTINGS_FILE).write_text(json.dumps(older))
     with pytest.raises(InputError, match="other settings \\(predictor\\)"):
         _check_settings(tmp_path, record(depth_preference=0.3))
     with pytest.raises(InputError, match="other settings \\(predictor\\)"):

@@ -32,7 +32,7 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                             collision_thresh: float = COLLISION_THRESH) -> None:
     """``--checkpoint``, ``--device``, ``--gripper``, ``--top-k``, ``--collision-thresh``, ``--no-nms``,
     ``--no-empty-check``, ``--depth-preference``, ``--filter-clearance``, ``--lift-above-plane``,
-    ``--threads``, ``--serial-numpy``."""
+    ``--no-target-seeds``, ``--threads``, ``--serial-numpy``."""
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="model checkpoint (default: the shipped edgegrasp_small.pt)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default: cpu)")
@@ -64,6 +64,10 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="give grasps whose fingers would come closer than M metres to the workspace's "
                              "dominant plane (the table) the shallower depth that clears it, before the "
                              "collision filter (flat objects; default: off)")
+    parser.add_argument("--no-target-seeds", action="store_true",
+                        help="with a target mask: sample the network's seeds over the whole workspace and "
+                             "keep the grasps on the target afterwards (default: every seed on the target, "
+                             "the whole workspace still seen)")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads (default: torch's; 1 is often faster on a busy machine)")
     parser.add_argument("--serial-numpy", action="store_true",
@@ -92,6 +96,7 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
         depth_preference=args.depth_preference,
         collision_clearance=args.filter_clearance,
         lift_above_plane=args.lift_above_plane,
+        seeds_on_target=not args.no_target_seeds,
         parallel_numpy=not args.serial_numpy,
     ).with_gripper(getattr(args, "gripper", "graspnet"))
 

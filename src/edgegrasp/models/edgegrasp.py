@@ -158,6 +158,7 @@ class EdgeGrasp(nn.Module):
         interior_mask: torch.Tensor | None = None,
         graspable_mask: torch.Tensor | None = None,
         graspable_region: torch.Tensor | None = None,
+        seed_mask: torch.Tensor | None = None,
     ) -> SeedOutputs:
         """Stage 1: everything up to the seeds and their view scores.
 
@@ -169,6 +170,8 @@ class EdgeGrasp(nn.Module):
                 fused with F_ext and allowed as seeds).
             graspable_region: optional (B, H, W) bool that replaces Ĝ > S2 as the graspable *region* of
                 the network image, whose edge d_edge measures (ESEA).
+            seed_mask: optional (B, N) bool: only these points may become seeds (a target object's
+                points: every seed on it, the features still computed from the whole scene); None: any.
 
         Teacher forcing (training, full-size benchmarks) passes the ground truth through these three;
         no label ever enters through ``inputs``. Without overrides the points and the region are one
@@ -196,6 +199,8 @@ class EdgeGrasp(nn.Module):
             candidates &= obj_logits.argmax(dim=1) == OBJECT_CLASS
         if cfg.seeds_on_graspable_map:
             candidates &= graspable
+        if seed_mask is not None:
+            candidates &= seed_mask
         seed_idx, seed_valid = farthest_point_sample(inputs.points, candidates, cfg.heads.num_seeds)
         seed_xyz = torch.gather(inputs.points, 1, seed_idx.unsqueeze(-1).expand(-1, -1, 3))
         seed_feat = torch.gather(features, 2, seed_idx.unsqueeze(1).expand(-1, features.shape[1], -1))
@@ -243,7 +248,8 @@ class EdgeGrasp(nn.Module):
         """(B, M) argmax of the view scores (inference)."""
         return seeds.view_logits.argmax(dim=-1)
 
-    def forward(self, inputs: ModelInputs) -> tuple[SeedOutputs, GraspOutputs]:
-        """Inference: both stages with the predicted views."""
-        seeds = self.forward_seeds(inputs)
+    def forward(self, inputs: ModelInputs,
+                seed_mask: torch.Tensor | None = None) -> tuple[SeedOutputs, GraspOutputs]:
+        """Inference: both stages with the predicted views (``seed_mask``: see :meth:`forward_seeds`)."""
+        seeds = self.forward_seeds(inputs, seed_mask=seed_mask)
         return seeds, self.forward_grasps(seeds, self.predicted_views(seeds))

@@ -136,6 +136,10 @@ class PredictorConfig:
             bin's floor) are given the shallower depth that keeps them this far above it, down to
             ``grasp.table_lift.LIFT_MIN_DEPTH``, before the collision filter (``grasp.table_lift``: flat
             objects, whose grasps the depth bins put into the table); None: off (the decoded depths).
+        seeds_on_target: with a frame's ``target`` mask, the network's seeds are sampled on the target's
+            points only (the whole workspace still feeds the features and the collision filter), so all
+            ``num_seeds`` seeds give grasps of the target; False: seeds over the whole workspace, the
+            grasps on the target kept afterwards (fewer: its share of the seeds).
         parallel_numpy: spread the numpy work of a frame over the CPU cores, each in one more thread:
             the colour image is decoded beside the depth image, the network image made beside the
             empty-table check and the point sampling, the collision filter's voxel grid built beside the
@@ -160,6 +164,7 @@ class PredictorConfig:
     depth_preference: float | None = None
     collision_clearance: float = 0.0
     lift_above_plane: float | None = None
+    seeds_on_target: bool = True
     parallel_numpy: bool = True
 
     def __post_init__(self) -> None:
@@ -252,7 +257,10 @@ def resolve_recommended(config: PredictorConfig, recommended: dict) -> Predictor
 
 GRASP_NEUTRAL_SETTINGS = ("parallel_numpy",)
 """Settings of :class:`PredictorConfig` that change how a frame is computed, never its grasps."""
-SETTINGS_ADDED = {"collision_clearance": 0.0, "lift_above_plane": None}
+TARGET_SETTINGS = ("seeds_on_target",)
+"""Settings that change only the grasps of a frame with a ``target`` mask: a comparison of runs without
+targets (dumps, clutter removal) leaves them out (:func:`without_target_settings`)."""
+SETTINGS_ADDED = {"collision_clearance": 0.0, "lift_above_plane": None, "seeds_on_target": False}
 """Settings added after dumps first recorded theirs, each with the value that gives the grasps of a record
 made before it existed (a resume of such a dump compares them so)."""
 
@@ -261,3 +269,9 @@ def grasp_settings(config: PredictorConfig) -> dict:
     """The settings that decide a frame's grasps (``asdict`` less :data:`GRASP_NEUTRAL_SETTINGS`): what a
     dump records and compares on resume."""
     return {k: v for k, v in asdict(config).items() if k not in GRASP_NEUTRAL_SETTINGS}
+
+
+def without_target_settings(settings: dict) -> dict:
+    """``settings`` (a :func:`grasp_settings` record) less :data:`TARGET_SETTINGS`: what decides the grasps
+    of frames without a target."""
+    return {k: v for k, v in settings.items() if k not in TARGET_SETTINGS}

@@ -33,7 +33,7 @@ from edgegrasp.data.graspnet import GraspNetDataset, dump_path
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.models.checkpoint import CODE_VERSION_KEY
-from edgegrasp.predict.config import SETTINGS_ADDED, grasp_settings
+from edgegrasp.predict.config import SETTINGS_ADDED, grasp_settings, without_target_settings
 from edgegrasp.predict.predictor import GraspPredictor
 from edgegrasp.runtime import Executor, Progress, run_items
 from edgegrasp.utils.atomic import write_text_atomic
@@ -132,6 +132,7 @@ def provenance_differences(old: dict, new: dict) -> list[str]:
         before, after = old.get(key, _ABSENT), new.get(key, _ABSENT)
         if key == "predictor" and isinstance(before, dict) and isinstance(after, dict):
             before = {**SETTINGS_ADDED, **before}  # a record older than a setting: made with its old value
+            before, after = without_target_settings(before), without_target_settings(after)  # no targets
             for name in sorted(set(before) | set(after)):
                 b, a = before.get(name, _ABSENT), after.get(name, _ABSENT)
                 if b != a:

@@ -54,7 +54,7 @@ from edgegrasp.grasp.table_lift import lift_clear_of_plane
 from edgegrasp.models.checkpoint import load_checkpoint
 from edgegrasp.models.decode import decode_grasps
 from edgegrasp.models.edgegrasp import EdgeGrasp
-from edgegrasp.models.inputs import collate_inputs, network_image, prepare_frame
+from edgegrasp.models.inputs import PreparedFrame, collate_inputs, network_image, prepare_frame
 from edgegrasp.predict.checkpoint import resolve_checkpoint, resolve_device
 from edgegrasp.predict.config import (
     DEFAULT_DEPTH_SCALE,
@@ -366,13 +366,14 @@ class GraspPredictor:
                                   image=None if job is None else job.result())
                     for f, job in zip(frames, images)]
         inputs = collate_inputs(prepared).to(self.device)
+        seed_mask = self._target_seed_mask(frames, prepared)
         # the collision filter's voxel grid needs only the frame: built beside the network
         detectors = ([BackgroundCall(frame_collision_detector, f, self.config) for f in frames]
                      if self.config.parallel_numpy else [])
         t1 = time.perf_counter()
         try:
             with torch.inference_mode():
-                seeds, outputs = self.model(inputs)
+                seeds, outputs = self.model(inputs, seed_mask=seed_mask)
                 decoded = decode_grasps(seeds, outputs, self.model.cfg.heads, self.config.depth_preference)
         except RuntimeError as exc:  # out of memory, device errors: a named error instead of torch's
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -411,6 +412,24 @@ class GraspPredictor:
             results.append(out)
         self.last_timings = PredictionTimings(t1 - t0, t2 - t1, time.perf_counter() - t2)
         return results
+
+    def _target_seed_mask(self, frames: Sequence[RGBDFrame],
+                          prepared: Sequence[PreparedFrame]) -> torch.Tensor | None:
+        """(B, N) bool on the device: the network points on each frame's target (every point of a frame
+        without one), for ``PredictorConfig.seeds_on_target``; None when it is off or no frame has a target.
+        A frame whose target holds none of its sampled points keeps them all (its grasps are then
+        filtered to the target as without the setting)."""
+        if not self.config.seeds_on_target or all(f.target is None for f in frames):
+            return None
+        rows = []
+        for frame, inputs in zip(frames, prepared):
+            on = np.ones(len(inputs.points), bool)
+            if frame.target is not None:
+                pixels = inputs.source_pixels
+                on = frame.target_mask()[pixels[:, 0], pixels[:, 1]]
+                on = on if on.any() else np.ones(len(on), bool)
+            rows.append(on)
+        return torch.from_numpy(np.stack(rows)).to(self.device)
 
     def _lifted_above_plane(self, grasps: GraspSet, frame: RGBDFrame) -> GraspSet:
         """``PredictorConfig.lift_above_plane``: the grasps lifted clear of the workspace cloud's dominant

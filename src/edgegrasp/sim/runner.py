@@ -18,7 +18,7 @@ import numpy as np
 from edgegrasp.data.graspnet import GraspNetDataset
 from edgegrasp.errors import DatasetError, InputError
 from edgegrasp.grasp.collision import COLLISION_VOXEL_SIZE
-from edgegrasp.predict.config import SETTINGS_ADDED
+from edgegrasp.predict.config import SETTINGS_ADDED, without_target_settings
 from edgegrasp.runtime import Executor, Progress, run_items
 from edgegrasp.sim.episode import EpisodeConfig, EpisodeResult, image_path, play, run_episode
 from edgegrasp.sim.errors import MissingModelsError, TargetNotInSceneError
@@ -154,6 +154,15 @@ def _old_predictor_record(old: dict, new: dict, out: Path) -> dict:
     return {**old, PREDICTOR_SETTINGS_KEY: {**SETTINGS_ADDED, **old[PREDICTOR_SETTINGS_KEY]}}
 
 
+def _without_target_settings(record: dict) -> dict:
+    """A run record whose predictor settings leave out those that only targets feel (``TARGET_SETTINGS``)."""
+    predictor = record["predictor"]
+    if not isinstance(predictor.get(PREDICTOR_SETTINGS_KEY), dict):
+        return record
+    settings = without_target_settings(predictor[PREDICTOR_SETTINGS_KEY])
+    return {**record, "predictor": {**predictor, PREDICTOR_SETTINGS_KEY: settings}}
+
+
 def _check_settings(out: Path, record: dict) -> None:
     path = out / SETTINGS_FILE
     if path.is_file():
@@ -162,6 +171,8 @@ def _check_settings(out: Path, record: dict) -> None:
             old["episode"] = {**EPISODE_FIELDS_ADDED, **old["episode"]}
         if isinstance(old.get("predictor"), dict) and isinstance(record.get("predictor"), dict):
             old["predictor"] = _old_predictor_record(old["predictor"], record["predictor"], out)
+            if record.get("order") is None:  # clutter removal: no frame has a target
+                old, record = _without_target_settings(old), _without_target_settings(record)
         if old != record:
             changed = sorted(k for k in set(old) | set(record) if old.get(k) != record.get(k))
             raise InputError(
