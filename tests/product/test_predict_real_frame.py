@@ -69,3 +69,32 @@ def test_predict_cli_writes_graspnet_json_png_and_glb(model_under_test, real_fra
         assert overlay.size == (1280, 720)
     scene = trimesh.load(out / "scene.glb")
     assert isinstance(scene, trimesh.Scene) and len(scene.geometry) == 2  # points + grippers
+
+
+def test_predict_rules_recommended_orders_the_grasps_as_the_episode_chooses(model_under_test, real_frame,
+                                                                            tmp_path, capsys):
+    """``--rules recommended`` on the real frame: the table found (its normal up, towards the camera), the
+    first grasp within the approach cone, passed by the stricter cloud check, and the most likely of the
+    free ones to hold; every grasp of the plain run kept (plus centred copies)."""
+    from edgegrasp.grasp.selection import RECOMMENDED_RULES, approach_from_down_deg, camera_pose_from_plane
+
+    base = ["predict", "--rgb", str(real_frame.color), "--depth", str(real_frame.depth), "--intrinsics",
+            str(real_frame.meta), "--mask", str(real_frame.mask), *model_under_test.cli_args()]
+    assert main([*base, "--out", str(tmp_path / "plain"), "--lift-above-plane", "0.006"]) == 0
+    assert main([*base, "--out", str(tmp_path / "rules"), "--rules", "recommended"]) == 0
+    assert "rules (recommended):" in capsys.readouterr().out
+    plain = load_json(tmp_path / "plain" / "grasps.json")
+    ranked = load_json(tmp_path / "rules" / "grasps.json")
+    record = json.loads((tmp_path / "rules" / "grasps.json").read_text())["robot_rules"]
+    assert record["settings"]["stability_model"] == RECOMMENDED_RULES["stability_model"]
+    normal = np.array(record["table_plane"]["normal"])
+    assert normal[2] < -0.8  # the table faces the camera, which looks down at it
+    assert len(ranked) >= len(plain) and record["clear"][0]
+    pose = camera_pose_from_plane(normal, record["table_plane"]["offset"])
+    assert approach_from_down_deg(ranked[:1], pose)[0] <= RECOMMENDED_RULES["max_approach_deg"] + 1e-6
+    p = np.array([np.nan if v is None else v for v in record["p_lifted"]])
+    free = np.array(record["clear"])
+    assert np.all(np.diff(p[free]) <= 1e-4)  # the free ones, most likely to hold first (4-digit record)
+    # every plain grasp is among the ranked ones (the same network, filter and lift)
+    same = np.isclose(plain.translations[:, None], ranked.translations[None], atol=1e-6).all(axis=2)
+    assert same.any(axis=1).all()

@@ -88,6 +88,13 @@ def _add_frame_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--target-mask", type=Path, default=None,
                    help="mask image of the object to grasp (nonzero = wanted, e.g. a detector's instance "
                         "mask): only grasps on it, checked for collisions against the whole workspace")
+    p.add_argument("--rules", choices=("none", "recommended"), default="none",
+                   help="recommended: order the grasps as simgrasp --rules recommended chooses them (the "
+                        "table and gravity from the workspace's dominant plane: approach within 20 degrees "
+                        "of down first, centred copies, a cloud check with 5 mm clearance and hidden space, "
+                        "the shipped stability model's P(lifted); --lift-above-plane 0.006 unless given); "
+                        "grasps.npy[0] is then the choice, and grasps.json records P(lifted) (fitted for the "
+                        "shipped checkpoint). none: by score (default)")
     p.add_argument(
         "--box",
         type=float,
@@ -132,6 +139,19 @@ def _add_output_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _robot_rules(args: argparse.Namespace):
+    """The ``RobotRules`` of ``--rules`` (None: by score); ``recommended`` also lifts the grasps clear of the
+    table (``--lift-above-plane``, the episode's table margin) unless that is given."""
+    if getattr(args, "rules", "none") != "recommended":
+        return None
+    from edgegrasp.grasp.selection import RECOMMENDED_RULES
+    from edgegrasp.predict.robot_rules import RobotRules
+
+    if args.lift_above_plane is None:
+        args.lift_above_plane = RECOMMENDED_RULES["table_margin"]
+    return RobotRules.recommended()
+
+
 def _box(args: argparse.Namespace) -> WorkspaceBox | None:
     return WorkspaceBox(tuple(args.box[:3]), tuple(args.box[3:])) if args.box else None
 
@@ -153,10 +173,11 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.predict.single_frame import predict_single_frame
 
     check_output_dir(args.out, "--out")  # before loading the model and predicting
+    rules = _robot_rules(args)
     predictor = predictor_from_args(args)
     result = predict_single_frame(predictor, args.out, args.rgb, args.depth, args.intrinsics, mask=args.mask,
                                   workspace=_box(args), depth_scale=args.depth_scale, cloud=args.cloud,
-                                  target=args.target_mask)
+                                  target=args.target_mask, rules=rules)
     frame, grasps, files = result.frame, result.grasps, result.files
     t = predictor.last_timings
     model = f"{predictor.model.cfg.variant}_{predictor.model.cfg.size}"
@@ -164,7 +185,11 @@ def run(args: argparse.Namespace) -> int:
         f"{len(grasps)} grasps ({model}, {t.total_s:.2f} s: "
         f"prepare {t.prepare_s:.2f}, network {t.forward_s:.2f}, post {t.postprocess_s:.2f})"
     )
-    print(format_grasps(grasps))
+    print(format_grasps(grasps, by_score=result.robot_rules is None))
+    if result.robot_rules is not None:
+        clear, p = result.robot_rules["clear"], result.robot_rules["p_lifted"]
+        first = f"; the first: P(lifted) {p[0]:.2f}" if clear and clear[0] and p[0] is not None else ""
+        print(f"rules (recommended): {sum(clear)} grasp(s) pass the cloud check, in the rules' order{first}")
     written = [str(f) for f in files.all()]
     if args.html:
         from edgegrasp.cli.view import VIEWER_HTML

@@ -180,11 +180,12 @@ def _write_files(files: PredictionFiles, frame: RGBDFrame, grasps: GraspSet, inf
     export_scene(files.scene_glb, points, grasps, point_colors=colors, gripper=gripper)
 
 
-def format_grasps(grasps: GraspSet, top: int = PRINT_TOP) -> str:
-    """A text table of the best ``top`` grasps: score, width, depth (cm), centre (m) and approach axis."""
+def format_grasps(grasps: GraspSet, top: int = PRINT_TOP, by_score: bool = True) -> str:
+    """A text table of the best ``top`` grasps (by score, or the first ``top`` as given with ``by_score``
+    False: a selection's order): score, width, depth (cm), centre (m) and approach axis."""
     if len(grasps) == 0:
         return "no grasps"
-    best = grasps.sort_by_score()[:top]
+    best = (grasps.sort_by_score() if by_score else grasps)[:top]
     lines = [f"{'#':>3} {'score':>7} {'width cm':>9} {'depth cm':>9}   {'centre x, y, z (m)':<24} approach"]
     for i in range(len(best)):
         t, a = best.translations[i], best.approaches[i]

@@ -14,6 +14,7 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.predict.config import DEFAULT_DEPTH_SCALE, WorkspaceBox
 from edgegrasp.predict.outputs import PredictionFiles, write_prediction
 from edgegrasp.predict.predictor import GraspPredictor, run_info
+from edgegrasp.predict.robot_rules import RobotRules, rank_for_robot
 
 
 @dataclass(frozen=True)
@@ -22,13 +23,16 @@ class SingleFrameResult:
 
     Attributes:
         frame: the validated frame (depth in metres, its mask the workspace).
-        grasps: its grasps, camera frame, metres, sorted by descending score.
+        grasps: its grasps, camera frame, metres, sorted by descending score (in the rules' order with
+            ``rules``).
         files: the four files written.
+        robot_rules: with ``rules``, what they saw (``RankedGrasps.summary``, as in ``grasps.json``).
     """
 
     frame: RGBDFrame
     grasps: GraspSet
     files: PredictionFiles
+    robot_rules: dict | None = None
 
 
 def predict_single_frame(
@@ -42,6 +46,7 @@ def predict_single_frame(
     depth_scale: float | None = None,
     cloud: Path | None = None,
     target: Path | None = None,
+    rules: RobotRules | None = None,
 ) -> SingleFrameResult:
     """Predict one frame and write its four files into ``out_dir``.
 
@@ -57,6 +62,8 @@ def predict_single_frame(
         depth_scale: raw depth units per metre (None: the ``factor_depth`` of a ``meta.mat``, else 1000).
         cloud: an organized (H, W, 3) point cloud ``.npy``, metres, camera frame, instead of ``depth``.
         target: optional mask image of the object(s) to grasp (nonzero = wanted; ``FrameInputs.target``).
+        rules: the grasp-selection rules (``predict.robot_rules``): the grasps are then in the order the
+            rules choose them, and ``grasps.json`` records what they saw (``robot_rules``); None: by score.
     Raises:
         InputError / DatasetError: every error of :meth:`GraspPredictor.make_frame` /
             :meth:`GraspPredictor.make_cloud_frame`.
@@ -86,8 +93,12 @@ def predict_single_frame(
         }
     grasps = predictor.predict_frame(frame)
     info = {**run_info(predictor), **inputs, "target": None if target is None else str(target)}
+    if rules is not None:
+        ranked = rank_for_robot(grasps, frame.point_cloud(), rules, predictor.config.gripper,
+                                seed=predictor.config.sampling_seed)
+        grasps, info["robot_rules"] = ranked.grasps, ranked.summary(rules)
     files = write_prediction(out_dir, frame, grasps, info, gripper=predictor.config.gripper)
-    return SingleFrameResult(frame, grasps, files)
+    return SingleFrameResult(frame, grasps, files, info.get("robot_rules"))
 
 
 __all__ = ["SingleFrameResult", "predict_single_frame"]

@@ -18,24 +18,27 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field, replace
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from edgegrasp.errors import InputError
-from edgegrasp.geometry.occlusion import occluded_shell
 from edgegrasp.grasp.centring import centred_first
-from edgegrasp.grasp.collision import (
-    COLLISION_THRESH,
-    COLLISION_VOXEL_SIZE,
-    CollisionResult,
-    ModelFreeCollisionDetector,
-)
-from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, above_table, squared_to_contacts
+from edgegrasp.grasp.collision import COLLISION_THRESH, COLLISION_VOXEL_SIZE, CollisionResult
+from edgegrasp.grasp.contacts import ContactMeasure, ObservedContacts, squared_to_contacts
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
-from edgegrasp.grasp.stability import StabilityModel, shipped_stability_model_path, stability_features
+from edgegrasp.grasp.selection import (  # noqa: F401  (re-exported: the episode's rules, by their old names)
+    DOWN_WORLD,
+    RECOMMENDED_RULES,
+    approach_from_down_deg,
+    camera_down,
+    cloud_collisions,
+    hidden_behind,
+    load_stability_model,
+    stability_order,
+    turned_to_vertical,
+)
 from edgegrasp.grasp.table_lift import LIFT_MIN_DEPTH, with_cleared_depths
 from edgegrasp.sim.gripper import GraspOutcome, SimGripperConfig, depths_clear_of_table
 from edgegrasp.sim.predictors import Predictor
@@ -45,16 +48,6 @@ COLLISION_FALLBACKS = ("first", "least_occupied")
 """What ``EpisodeConfig.collision_fallback`` may name."""
 MAX_CLEARANCE = 0.05
 """Largest collision clearance and voxel the episode accepts, m (more is a unit mistake: mm for m)."""
-
-
-RECOMMENDED_RULES = {"max_approach_deg": 20.0, "collision_clearance": 0.005, "occlusion_depth": 0.01,
-                     "table_margin": 0.006, "lift_turn_within_deg": 20.0, "centre_max_shift": 0.02,
-                     "centre_across_view_deg": 20.0, "stability_model": str(shipped_stability_model_path())}
-"""The grasp-selection rules chosen on the tuning scenes, each by a rule written before its numbers
-(docs/simgrasp.md: the approach cone, the cloud check's clearance and hidden space, the table lift and
-its turn, the centring between the fingers, the shipped stability model — fitted for the shipped v6
-checkpoint, ``grasp.stability.SHIPPED_STABILITY_MODEL_PARTS``): ``simgrasp --rules recommended``. Every
-other rule stays off."""
 
 
 @dataclass(frozen=True)
@@ -339,47 +332,6 @@ def near_failed(grasps: GraspSet, failed: GraspSet, config: EpisodeConfig) -> np
     return ((dist < config.repeat_translation) & (angle < config.repeat_rotation_deg)).any(axis=1)
 
 
-DOWN_WORLD = np.array([0.0, 0.0, -1.0])
-"""Gravity's direction in the simulator's world frame (z up)."""
-
-
-def camera_down(camera_pose: np.ndarray) -> np.ndarray:
-    """(3,) unit: straight down (world −z) in the camera frame of the (4, 4) camera → world pose."""
-    return np.asarray(camera_pose, np.float64)[:3, :3].T @ DOWN_WORLD
-
-
-def approach_from_down_deg(grasps: GraspSet, camera_pose: np.ndarray) -> np.ndarray:
-    """(N,) angle, degrees, between each grasp's approach (camera frame, ``R[:, 0]``) and straight down.
-
-    Args:
-        camera_pose: (4, 4) camera → world; world z up.
-    """
-    cos = np.clip(grasps.approaches @ camera_down(camera_pose), -1.0, 1.0)
-    return np.degrees(np.arccos(cos))
-
-
-def turned_to_vertical(grasps: GraspSet, camera_pose: np.ndarray, within_deg: float) -> GraspSet:
-    """The grasps, those whose approach lies within ``within_deg`` of straight down turned to approach
-    straight down about their centre (translation kept); the closing axis is the old one with its
-    vertical part removed, the height axis their cross product (camera frame, ``R = [approach, closing,
-    height]`` columns). The others are returned as they are.
-
-    Args:
-        camera_pose: (4, 4) camera → world; world z up.
-    """
-    turn = approach_from_down_deg(grasps, camera_pose) <= within_deg
-    if not turn.any():
-        return grasps
-    down = camera_down(camera_pose)
-    closing = grasps.rotations[turn][:, :, 1]
-    closing = closing - (closing @ down)[:, None] * down
-    closing /= np.linalg.norm(closing, axis=1, keepdims=True)  # |closing · down| < 1: within 90° of down
-    approach = np.broadcast_to(down, closing.shape)
-    rotations = grasps.rotations.copy()
-    rotations[turn] = np.stack([approach, closing, np.cross(approach, closing)], axis=2)
-    return replace(grasps, rotations=rotations)
-
-
 def checked_widths(grasps: GraspSet, config: EpisodeConfig, gripper: GripperSpec,
                    open_margin: float = 0.0) -> GraspSet:
     """The grasps as the episode's cloud check tests them: with ``check_executed_opening``, opened as the
@@ -503,37 +455,21 @@ def choose_grasp(
         return Choice(top[k : k + 1], n, False)
     if config.stability_model is not None:  # the free candidate most likely to hold
         contacts = contacts or observed_contacts(observation, gripper)
-        features = stability_features(top, contacts.measure(top), observation.camera_pose, result.global_iou)
-        p = load_stability_model(config.stability_model).probability(features[free])
-        free = free[np.argsort(-p, kind="stable")]
+        free, _ = stability_order(top, free, contacts, observation.camera_pose, result.global_iou,
+                                  config.stability_model)
     return Choice(top[int(free[0]) : int(free[0]) + 1], n, True)
 
 
 def cloud_check(top: GraspSet, observation: Observation, config: EpisodeConfig,
                 gripper: GripperSpec = GRASPNET_GRIPPER, open_margin: float = 0.0) -> CollisionResult | None:
     """The episode's collision check of the candidates ``top`` against the observed cloud (with the
-    config's voxel, threshold, clearance and occlusion depth); None when the cloud is empty."""
-    points = observation.scene_points()
-    if len(points) == 0:
-        return None
-    if config.occlusion_depth > 0:
-        hidden = hidden_behind(points, observation.camera_pose, config.occlusion_depth)
-        points = np.concatenate([points, hidden])
-    detector = ModelFreeCollisionDetector(points, voxel_size=config.collision_voxel_size, gripper=gripper)
-    return detector.detect(checked_widths(top, config, gripper, open_margin),
-                           collision_thresh=config.collision_thresh, clearance=config.collision_clearance)
-
-
-@lru_cache(maxsize=4)
-def load_stability_model(path: str) -> StabilityModel:
-    """The :class:`StabilityModel` of ``EpisodeConfig.stability_model`` (read once per process)."""
-    return StabilityModel.load(path)
-
-
-def hidden_behind(points: np.ndarray, camera_pose: np.ndarray, depth: float) -> np.ndarray:
-    """(K, 3) camera-frame points standing for what lies up to ``depth`` (m) behind the observed points
-    above the table (``geometry.occlusion``; the table plane, world z = 0, from the camera pose)."""
-    return occluded_shell(points[above_table(points, camera_pose)], depth)
+    config's voxel, threshold, clearance and occlusion depth; ``grasp.selection.cloud_collisions``); None
+    when the cloud is empty."""
+    pose = observation.camera_pose if config.occlusion_depth > 0 else None  # only the hidden space needs it
+    return cloud_collisions(checked_widths(top, config, gripper, open_margin), observation.scene_points(),
+                            pose, voxel_size=config.collision_voxel_size,
+                            thresh=config.collision_thresh, clearance=config.collision_clearance,
+                            occlusion_depth=config.occlusion_depth, gripper=gripper)
 
 
 def observed_contact_fields(measure: ContactMeasure) -> dict:
