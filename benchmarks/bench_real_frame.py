@@ -48,9 +48,12 @@ from edgegrasp.eval.real_frame import (
     score_grasps,
     segment_objects,
 )
+from edgegrasp.grasp.selection import RECOMMENDED_RULES
 from edgegrasp.predict.checkpoint import default_checkpoint_path
+from edgegrasp.predict.config import DEFAULT_TOP_K
 from edgegrasp.predict.outputs import OVERLAY_LINE_WIDTH
 from edgegrasp.predict.predictor import GraspPredictor
+from edgegrasp.predict.robot_rules import RobotRules, rank_for_robot
 
 logging.getLogger("edgegrasp.predict.predictor").setLevel(logging.ERROR)
 
@@ -127,6 +130,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--depth-preference", type=float, default=None, metavar="R",
                         help="decode option of the predictor (default: the predictor's default)")
+    parser.add_argument("--rules", choices=("none", "recommended"), default="none",
+                        help="recommended: score the first --top-k grasps in the order predict --rules "
+                             "recommended gives them (predict.robot_rules; the table lift on), not by score")
     parser.add_argument("--out", type=Path, default=None, help="folder for the JSON and the overlay PNGs")
     args = parser.parse_args(argv)
     if args.exclude_polygon is not None:
@@ -195,6 +201,11 @@ def evaluate(
     rows = []
     for ckpt, ckpt_name in zip(checkpoints, ckpt_names):
         predictor = GraspPredictor.from_checkpoint(ckpt, device=args.device).with_config(top_k=args.top_k)
+        rules = None
+        if args.rules == "recommended":  # the rules examine the predictor's default 50, as predict does
+            rules = RobotRules.recommended()
+            predictor = predictor.with_config(top_k=DEFAULT_TOP_K,
+                                              lift_above_plane=RECOMMENDED_RULES["table_margin"])
         if args.depth_preference is not None:
             predictor = predictor.with_config(depth_preference=args.depth_preference)
         for name, files, frame, polygon, segmentation in frames:
@@ -210,7 +221,10 @@ def evaluate(
             t = time.perf_counter()
             grasps = predictor.predict(**call)
             predict_s = time.perf_counter() - t
-            score = score_grasps(grasps, segmentation, frame.intrinsics, args.top_k)
+            if rules is not None:
+                grasps = rank_for_robot(grasps, frame.point_cloud(), rules, predictor.config.gripper,
+                                        seed=predictor.config.sampling_seed).grasps
+            score = score_grasps(grasps, segmentation, frame.intrinsics, args.top_k, by_score=rules is None)
             row = score_row(ckpt, ckpt_name, name, score, predict_s)
             rows.append(row)
             if args.out:

@@ -222,9 +222,11 @@ def score_grasps(
     intrinsics: CameraIntrinsics,
     top_k: int | None = TOP_K,
     radius_m: float = ON_OBJECT_RADIUS_M,
+    by_score: bool = True,
 ) -> GraspScore:
-    """Classify the best ``top_k`` grasps (camera frame, metres) as on an object / on the base plate."""
-    best = grasps.sort_by_score()
+    """Classify the best ``top_k`` grasps (camera frame, metres) as on an object / on the base plate (by
+    score, or the first ``top_k`` in their given order with ``by_score`` False: a selection's order)."""
+    best = grasps.sort_by_score() if by_score else grasps
     if top_k is not None:
         best = best[:top_k]
     distance = object_distance(best.translations, segmentation.object_points)
