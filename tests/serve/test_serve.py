@@ -117,6 +117,26 @@ def test_a_target_mask_gives_the_predictors_grasps_on_it(client, tiny_predictor,
     assert len(everything) > len(on_box) > 0
 
 
+def test_rules_recommended_answers_the_grasps_in_predict_s_rules_order(client, tiny_predictor, frame):
+    """``rules=recommended``: the same grasps and order as ``rank_for_robot`` on the predictor's (with the
+    table lift), and the answer says what the rules saw."""
+    from edgegrasp.grasp.selection import RECOMMENDED_RULES
+    from edgegrasp.predict.robot_rules import RobotRules, rank_for_robot
+
+    p = tiny_predictor.with_config(lift_above_plane=RECOMMENDED_RULES["table_margin"])
+    made = p.make_frame(frame.rgb, frame.depth_mm, frame.intrinsics)
+    ranked = rank_for_robot(p.predict_frame(made), made.point_cloud(), RobotRules.recommended(),
+                            p.config.gripper, p.config.sampling_seed)
+    response = _post(client, frame_files(frame), frame_data(frame, rules="recommended"))
+    served = _served(response)
+    np.testing.assert_allclose(served, ranked.grasps.to_array(np.float64), rtol=0, atol=FLOAT_TOL)
+    seen = response.json()["robot_rules"]
+    assert len(served) > 0 and seen["clear"] == ranked.clear.tolist() and len(seen["p_lifted"]) == len(served)
+    assert seen["settings"]["max_approach_deg"] == RECOMMENDED_RULES["max_approach_deg"]
+    assert "robot_rules" not in _post(client, frame_files(frame), frame_data(frame)).json()
+    assert _post(client, frame_files(frame), frame_data(frame, rules="best")).status_code == 422
+
+
 def test_npy_format_is_graspnetapis_array(client, tiny_predictor, frame):
     r = _post(client, frame_files(frame), frame_data(frame), params={"format": "npy"})
     assert r.status_code == 200 and r.headers["content-type"] == "application/x-npy"

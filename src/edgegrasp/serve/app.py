@@ -38,9 +38,11 @@ from edgegrasp import __version__
 from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import shipped_gripper_name
+from edgegrasp.grasp.selection import RECOMMENDED_RULES
 from edgegrasp.predict.config import grasp_settings
 from edgegrasp.predict.outputs import overlay_png
 from edgegrasp.predict.predictor import GraspPredictor, PredictionError
+from edgegrasp.predict.robot_rules import RobotRules, rank_for_robot
 from edgegrasp.runtime.allocator import limit_malloc_arenas, release_freed_memory
 from edgegrasp.serve.inputs import (
     NPZ_MEDIA_TYPE,
@@ -234,6 +236,9 @@ class GraspResponse(BaseModel):
     model: str
     overlay_png: str | None = None
     """With ``?overlay=true``: the camera-frame grasps drawn on the colour image, a base64 PNG."""
+    robot_rules: dict | None = None
+    """With ``rules=recommended``: what the selection rules saw (``predict.robot_rules``: the settings, the
+    table plane in the camera frame, each grasp's P(lifted) and cloud check); the grasps are in its order."""
 
 
 class ErrorResponse(BaseModel):
@@ -252,6 +257,7 @@ class GraspRequest:
     camera_to_base: str | None = None
     workspace: str | None = None
     overlay: bool = False
+    rules: str = "none"
 
 
 def _settings(given: dict) -> dict:
@@ -270,15 +276,22 @@ def _settings(given: dict) -> dict:
 
 
 def answer(predictor: GraspPredictor, request: GraspRequest, limits: ServeLimits
-           ) -> tuple[GraspSet, str, dict[str, float], bytes | None]:
-    """Grasps for one request (in the worker thread): decode, validate, predict, transform; and the
-    overlay PNG (the camera-frame grasps drawn on the colour image) where ``request.overlay``."""
+           ) -> tuple[GraspSet, str, dict[str, float], bytes | None, dict | None]:
+    """Grasps for one request (in the worker thread): decode, validate, predict (in the selection rules'
+    order with ``rules=recommended``, and what they saw), transform; and the overlay PNG (the camera-frame
+    grasps drawn on the colour image) where ``request.overlay``."""
     t0 = time.perf_counter()
     changes = _settings(request.settings)
+    rules = RobotRules.recommended() if request.rules == "recommended" else None
+    if rules is not None and predictor.config.lift_above_plane is None:  # as predict --rules recommended
+        changes["lift_above_plane"] = RECOMMENDED_RULES["table_margin"]
     p = predictor.with_config(**changes) if changes else predictor
     frame = _frame(p, request, limits)
     t1 = time.perf_counter()
-    grasps = p.predict_frame(frame)
+    grasps, seen = p.predict_frame(frame), None
+    if rules is not None:
+        ranked = rank_for_robot(grasps, frame.point_cloud(), rules, p.config.gripper, p.config.sampling_seed)
+        grasps, seen = ranked.grasps, ranked.summary(rules)
     t2 = time.perf_counter()
     drawn = overlay_png(frame, grasps, p.config.gripper) if request.overlay else None
     frame_name = "camera"
@@ -290,7 +303,7 @@ def answer(predictor: GraspPredictor, request: GraspRequest, limits: ServeLimits
                "postprocess_s": t.postprocess_s}
     if drawn is not None:
         timings["overlay_s"] = time.perf_counter() - t2
-    return grasps, frame_name, timings, drawn
+    return grasps, frame_name, timings, drawn, seen
 
 
 def _frame(p: GraspPredictor, request: GraspRequest, limits: ServeLimits):
@@ -351,12 +364,14 @@ def _intrinsics(request: GraspRequest, shape: tuple[int, ...]):
 
 
 def grasps_json(grasps: GraspSet, frame: str, timings: dict[str, float], model: str,
-                overlay: bytes | None = None) -> bytes:
+                overlay: bytes | None = None, robot_rules: dict | None = None) -> bytes:
     array = grasps.to_array(np.float64)  # float64 JSON numbers round-trip exactly
     body = {"count": len(grasps), "frame": frame, "columns": list(GRASP_COLUMNS), "grasps": array.tolist(),
             "timings": timings, "model": model}
     if overlay is not None:
         body["overlay_png"] = base64.b64encode(overlay).decode("ascii")
+    if robot_rules is not None:
+        body["robot_rules"] = robot_rules
     return json.dumps(body).encode()
 
 
@@ -387,12 +402,12 @@ async def queued_answer(predictor: GraspPredictor, queue: RequestQueue, limits: 
 
     if request.overlay and format == "npy":
         raise InputError("overlay: answered in the JSON format only (format=json)")
-    result, frame_name, timings, drawn = await queue.run(job, limits.retry_after_s)
+    result, frame_name, timings, drawn, seen = await queue.run(job, limits.retry_after_s)
     timings = {"queue_s": started[0] - t0, **timings, "total_s": time.perf_counter() - t0}
     if format == "npy":
         return Response(grasps_npy(result), media_type=NPY_MEDIA_TYPE,
                         headers={TIMINGS_HEADER: json.dumps(timings), FRAME_HEADER: frame_name})
-    return Response(grasps_json(result, frame_name, timings, model_name, drawn),
+    return Response(grasps_json(result, frame_name, timings, model_name, drawn, seen),
                     media_type="application/json")
 
 
@@ -459,6 +474,9 @@ class FrameSettings(BaseModel):
                                        "are answered in the base frame")
     workspace: str | None = Field(None, description='JSON {"min": [x,y,z], "max": [x,y,z]} metres, optional '
                                   '"camera_to_box": 4x4')
+    rules: Literal["none", "recommended"] = Field("none", description="recommended: the grasps in the order "
+                                                  "simgrasp --rules recommended chooses them (predict "
+                                                  "--rules recommended; robot_rules in the answer)")
 
 
 class AnswerOptions(BaseModel):
@@ -479,7 +497,7 @@ def _grasp_request(uploads: dict[str, Upload], settings: FrameSettings, options:
     predictor_settings = {name: getattr(settings, name)
                           for name in ("top_k", "collision_thresh", "depth_preference", "gripper")}
     return GraspRequest(uploads, settings.intrinsics, settings.depth_scale, predictor_settings,
-                        settings.camera_to_base, settings.workspace, options.overlay)
+                        settings.camera_to_base, settings.workspace, options.overlay, settings.rules)
 
 
 def _add_grasp_routes(app: FastAPI, answer_request, max_body_bytes: int, error_responses: dict) -> None:
