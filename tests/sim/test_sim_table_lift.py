@@ -171,3 +171,18 @@ def test_any_rule_can_be_turned_off_under_recommended_and_an_explicit_zero_stays
         assert (bare.collision_clearance, bare.occlusion_depth) == (0.0, 0.0)
     with pytest.raises(SystemExit):  # argparse names the option and the bad value
         parser.parse_args([*base, "--max-approach-deg", "steep"])
+
+
+def test_the_oracle_s_label_grasps_are_not_lifted_again():
+    """The oracle fits its label grasps to the table itself (``fits_table``): the episode's table lift is
+    left out of its choice; a model's choice keeps it."""
+    from edgegrasp.sim.episode import RECOMMENDED_RULES, choice_config
+    from edgegrasp.sim.predictors import ModelPredictor, OraclePredictor, RandomPredictor
+
+    rules = EpisodeConfig(table_margin=RECOMMENDED_RULES["table_margin"], lift_turn_within_deg=20.0,
+                          max_approach_deg=20.0)
+    oracle = choice_config(OraclePredictor(dataset=None), rules)
+    assert oracle.table_margin is None and oracle.lift_turn_within_deg is None
+    assert oracle.max_approach_deg == 20.0  # every other rule stays
+    assert choice_config(ModelPredictor(predictor=None), rules) == rules
+    assert choice_config(RandomPredictor(), rules) == rules

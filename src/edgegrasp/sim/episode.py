@@ -490,6 +490,14 @@ def observed_contacts(observation: Observation, gripper: GripperSpec) -> Observe
     return ObservedContacts(observation.scene_points(), gripper=gripper, camera_pose=observation.camera_pose)
 
 
+def choice_config(predictor: Predictor, config: EpisodeConfig) -> EpisodeConfig:
+    """The rules ``predictor``'s grasps are chosen by: ``config``, less the table lift for a predictor that
+    fits its grasps to the table itself (``fits_table``: the oracle's exact label poses)."""
+    if getattr(predictor, "fits_table", False) and config.table_margin is not None:
+        return replace(config, table_margin=None, lift_turn_within_deg=None)
+    return config
+
+
 @dataclass
 class _State:
     """Mutable bookkeeping of a running episode."""
@@ -520,6 +528,7 @@ class Episode:
         self.world = world
         self.predictor = predictor
         self.config = config
+        self.choice_config = choice_config(predictor, config)
         self.seed = seed
         self.on_attempt = on_attempt
         self.state = _State(left_table=list(world.left_table))
@@ -536,7 +545,7 @@ class Episode:
         # the observed contacts are built once: for the selection rule (when on) and the attempt's record
         contacts = (observed_contacts(observation, sim_gripper.spec) if self.config.uses_observed_contacts
                     else None)
-        choice = choose_grasp(grasps, observation, self.config, failed, exact, sim_gripper.spec,
+        choice = choose_grasp(grasps, observation, self.choice_config, failed, exact, sim_gripper.spec,
                               sim_gripper.open_margin, contacts=contacts)
         t1 = time.perf_counter()
         geometry: dict = {}

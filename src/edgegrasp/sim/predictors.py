@@ -72,6 +72,11 @@ class OraclePredictor:
     name = "oracle"
     privileged = True
     """The episode checks its candidates with the simulator's exact gripper sweep (ground truth)."""
+    fits_table = True
+    """Its grasps are already made clear of the table by its own rule (:meth:`fit_above_table`, exact poses,
+    ``table_clearance``): the episode's table lift (``EpisodeConfig.table_margin``, a fix for a model's
+    depth bins) is not applied on top of it (measured 2026-12-25: lifting the label grasps again to 6 mm
+    made them slip, 93.2 % → 88.7 % SR on 34 novel scenes, docs/simgrasp.md)."""
 
     def __init__(
         self,
