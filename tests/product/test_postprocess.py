@@ -143,3 +143,22 @@ def test_lift_above_plane_keeps_every_lifted_grasp_clear_of_the_table(model_unde
     np.testing.assert_allclose(heights, margin, atol=2e-4)  # the fitted plane: within 0.2 mm of the true one
     assert (after.depths[moved] < before.depths[moved]).all()
     np.testing.assert_array_equal(after.translations, before.translations)
+
+
+def test_nms_and_target_seed_options_reach_the_predictor_config():
+    """``--nms-translation`` / ``--nms-rotation-deg`` / ``--no-target-seeds``; not given, the config is the
+    default one exactly (GraspNet's 3 cm and 30°, no degree round trip)."""
+    import math
+
+    from edgegrasp.cli.main import build_parser
+    from edgegrasp.cli.predictor_args import predictor_config
+
+    parser = build_parser(("predict",))
+    base = ["predict", "--out", "/o"]
+    assert predictor_config(parser.parse_args(base)) == PredictorConfig()
+    argv = [*base, "--nms-translation", "0.015", "--nms-rotation-deg", "15", "--no-target-seeds"]
+    finer = predictor_config(parser.parse_args(argv))
+    assert finer.nms_translation_thresh == 0.015 and finer.nms_rotation_thresh == pytest.approx(math.pi / 12)
+    assert finer.seeds_on_target is False
+    with pytest.raises(InputError, match="nms_translation_thresh"):
+        predictor_config(parser.parse_args([*base, "--nms-translation", "0"]))

@@ -7,11 +7,13 @@ torch and the model are imported only when a command runs, so that ``edgegrasp -
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from edgegrasp.grasp.collision import COLLISION_THRESH
 from edgegrasp.grasp.gripper import SHIPPED_GRIPPERS
+from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH
 from edgegrasp.predict.config import (
     DEFAULT_DEPTH_PREFERENCE,
     DEFAULT_TOP_K,
@@ -47,6 +49,12 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="drop grasps whose gripper overlaps the scene cloud by more than this fraction "
                              f"of its voxels; negative = no collision filter (default: {collision_thresh:g})")
     parser.add_argument("--no-nms", action="store_true", help="skip grasp NMS (3 cm, 30 degrees)")
+    parser.add_argument("--nms-translation", type=float, default=None, metavar="M",
+                        help=f"NMS distance between grasp centres, m (default {NMS_TRANSLATION_THRESH:g}, "
+                             "GraspNet's)")
+    parser.add_argument("--nms-rotation-deg", type=float, default=None, metavar="A",
+                        help="NMS angle between grasp rotations, degrees (default "
+                             f"{math.degrees(NMS_ROTATION_THRESH):g}, GraspNet's)")
     parser.add_argument("--no-empty-check", action="store_true",
                         help="predict even when the workspace looks like an empty table (fewer than "
                              f"{100 * EMPTY_SCENE_FRACTION:g} %% of its pixels more than "
@@ -91,6 +99,10 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
     return PredictorConfig(
         top_k=None if args.top_k == ALL_GRASPS else args.top_k,
         nms=not args.no_nms,
+        nms_translation_thresh=(NMS_TRANSLATION_THRESH if args.nms_translation is None
+                                else args.nms_translation),
+        nms_rotation_thresh=(NMS_ROTATION_THRESH if args.nms_rotation_deg is None
+                             else math.radians(args.nms_rotation_deg)),
         collision_thresh=None if args.collision_thresh < 0 else args.collision_thresh,
         empty_scene_fraction=None if args.no_empty_check else EMPTY_SCENE_FRACTION,
         depth_preference=args.depth_preference,
