@@ -36,6 +36,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from edgegrasp.cli.simgrasp import float_or_off
 from edgegrasp.utils.atomic import write_text_atomic
 from edgegrasp.utils.stats import wilson_interval
 
@@ -74,6 +75,7 @@ EPISODE_RULES = (
     "lift_above_table",
     "oracle_candidates",
     "lift_turn_within_deg",
+    "open_wide",
     "rules",
 )
 """simgrasp's episode rules the benchmark passes on (as ``--max-approach-deg`` …), to every predictor."""
@@ -225,6 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "predictor (a rule also given keeps its value; default: none)")
     ap.add_argument("--lift-turn-within-deg", type=float, default=None,
                     help="simgrasp --lift-turn-within-deg, for every predictor (default: off)")
+    ap.add_argument("--open-wide", type=float_or_off, default=None,
+                    help="simgrasp --open-wide (m, or none), for every predictor (default: simgrasp's)")
     ap.add_argument("--oracle-candidates", type=int, default=50,
                     help="simgrasp --oracle-candidates: the oracle's label grasps the exact sweep examines "
                          "(default 50)")

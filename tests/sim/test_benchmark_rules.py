@@ -14,7 +14,7 @@ VALUES = {"max_approach_deg": 20.0, "check_executed_opening": True, "collision_c
           "occlusion_depth": 0.01, "vertical_within_deg": 15.0, "square_within_deg": 10.0,
           "centre_between_fingers": 0.02, "centre_across_view_deg": 30.0,
           "stability_model": Path("/m/stability.json"), "lift_above_table": 0.006, "oracle_candidates": 500,
-          "lift_turn_within_deg": 20.0, "rules": "recommended"}
+          "lift_turn_within_deg": 20.0, "open_wide": 0.02, "rules": "recommended"}
 
 
 def test_every_rule_reaches_simgrasp_with_its_value():

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from edgegrasp.cli.main import main
+from edgegrasp.errors import InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, load_gripper
 
@@ -64,3 +65,30 @@ def test_simgrasp_with_the_franka_hand_end_to_end(sim_dataset, tmp_path, capsys)
     capsys.readouterr()
     assert main([*args, "--gripper", "graspnet"]) == 2
     assert "other settings (world)" in capsys.readouterr().err
+
+
+def test_open_wide_executes_the_widest_opening_the_cloud_check_passes():
+    """``EpisodeConfig.open_extra``: a 4 cm grasp (identity rotation: closing along y) with a neighbour's
+    face at y = 3.4 cm: opened 5 mm wider its +y finger (1 cm thick: y ∈ 2.25–3.25 cm) still clears it,
+    10 mm wider (2.5–3.5 cm) it would not; with nothing near it opens the whole 2 cm; capped where the
+    opening stops growing (the face's points each alone in a 1 cm check voxel, so they stay where they
+    are)."""
+    from edgegrasp.sim.episode import OPEN_WIDE_STEP, opened_wider
+
+    width, depth = 0.04, 0.02
+    grasp = _one_grasp(width, depth)
+    face = np.array([[depth - dx, 0.034, dz] for dx in (0.005, 0.025, 0.045) for dz in (-0.005, 0.005)])
+    config = EpisodeConfig(open_extra=0.02)
+    beside = opened_wider(grasp, SimpleNamespace(scene_points=lambda: face), config)
+    assert beside.widths[0] == pytest.approx(width + OPEN_WIDE_STEP)
+    assert choose_grasp(grasp, SimpleNamespace(scene_points=lambda: face), config).grasp.widths[0] == \
+        pytest.approx(width + OPEN_WIDE_STEP)
+    alone = opened_wider(grasp, SimpleNamespace(scene_points=lambda: face + [0.0, 0.5, 0.0]), config)
+    assert alone.widths[0] == pytest.approx(width + 0.02)
+    wide = _one_grasp(0.085, depth)  # opening 0.085 + 0.01 margin: 5 mm left before the 0.10 m cap
+    capped = opened_wider(wide, SimpleNamespace(scene_points=lambda: face + [0.0, 0.5, 0.0]), config,
+                          open_margin=0.01)
+    assert capped.widths[0] == pytest.approx(0.09)
+    assert np.array_equal(capped.rotations, wide.rotations)  # only the width changes
+    with pytest.raises(InputError, match="open_extra"):
+        EpisodeConfig(open_extra=0.0)

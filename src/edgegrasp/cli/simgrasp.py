@@ -42,7 +42,7 @@ RULE_FIELDS = {"max_approach_deg": "max_approach_deg", "collision_clearance": "c
                "centre_between_fingers": "centre_max_shift",
                "centre_across_view_deg": "centre_across_view_deg",
                "lift_above_table": "table_margin", "lift_turn_within_deg": "lift_turn_within_deg",
-               "stability_model": "stability_model"}
+               "stability_model": "stability_model", "open_wide": "open_extra"}
 """The rules that take a value or ``none`` (option dest → ``EpisodeConfig`` field); not given, each is its
 ``RECOMMENDED_RULES`` value under ``--rules recommended`` and the field's default otherwise."""
 OFF_VALUE = {"collision_clearance": 0.0, "occlusion_depth": 0.0}
@@ -151,6 +151,15 @@ def add_episode_rules(p: argparse.ArgumentParser) -> None:
                    help="with --lift-above-table: a grasp that no shallower depth clears and that approaches "
                         "within A of straight down is turned to approach straight down and lifted so "
                         "(flat objects; default: off)")
+    p.add_argument("--open-wide", type=float_or_off, default=None, metavar="M",
+                   help="execute the chosen grasp opened up to M (m) wider: the widest, in 5 mm steps, that "
+                        "the cloud check passes (the fingers close until they touch; default: off)")
+    add_episode_extras(p)
+
+
+def add_episode_extras(p: argparse.ArgumentParser) -> None:
+    """The episode options that are not grasp-choice rules: the oracle's exact candidates, the stability
+    model file, execution labels."""
     p.add_argument("--oracle-candidates", type=int, default=50, metavar="K",
                    help="the oracle's best K label grasps are examined by the exact sweep (default 50, as "
                         "many as any predictor's candidates get the cloud check)")

@@ -69,28 +69,8 @@ def predict_single_frame(
             :meth:`GraspPredictor.make_cloud_frame`.
         OutputError: the files cannot be written (those of a previous run stay as they were).
     """
-    if cloud is not None:
-        frame = predictor.make_cloud_frame(cloud, rgb, mask=mask, intrinsics=intrinsics, workspace=workspace,
-                                           target=target)
-        inputs = {"cloud": str(cloud), "rgb": None if rgb is None else str(rgb),
-                  "intrinsics_file": None if intrinsics is None else str(intrinsics),
-                  "intrinsics": None if intrinsics is not None else vars(frame.intrinsics)}
-    else:
-        frame = predictor.make_frame(
-            rgb,
-            depth,
-            intrinsics,
-            mask=mask,
-            workspace=workspace,
-            depth_scale=depth_scale,
-            target=target,
-        )
-        inputs = {
-            "rgb": str(rgb),
-            "depth": str(depth),
-            "intrinsics_file": str(intrinsics),
-            "depth_scale": resolve_depth_scale(depth_scale, intrinsics, DEFAULT_DEPTH_SCALE),
-        }
+    frame, inputs = _read_frame(predictor, rgb, depth, intrinsics, mask, workspace, depth_scale, cloud,
+                                target)
     grasps = predictor.predict_frame(frame)
     info = {**run_info(predictor), **inputs, "target": None if target is None else str(target)}
     if rules is not None:
@@ -99,6 +79,23 @@ def predict_single_frame(
         grasps, info["robot_rules"] = ranked.grasps, ranked.summary(rules)
     files = write_prediction(out_dir, frame, grasps, info, gripper=predictor.config.gripper)
     return SingleFrameResult(frame, grasps, files, info.get("robot_rules"))
+
+
+def _read_frame(predictor: GraspPredictor, rgb, depth, intrinsics, mask, workspace, depth_scale, cloud,
+                target) -> tuple[RGBDFrame, dict]:
+    """The validated frame of :func:`predict_single_frame`'s files and the record of where it came from."""
+    if cloud is not None:
+        frame = predictor.make_cloud_frame(cloud, rgb, mask=mask, intrinsics=intrinsics, workspace=workspace,
+                                           target=target)
+        inputs = {"cloud": str(cloud), "rgb": None if rgb is None else str(rgb),
+                  "intrinsics_file": None if intrinsics is None else str(intrinsics),
+                  "intrinsics": None if intrinsics is not None else vars(frame.intrinsics)}
+    else:
+        frame = predictor.make_frame(rgb, depth, intrinsics, mask=mask, workspace=workspace,
+                                     depth_scale=depth_scale, target=target)
+        inputs = {"rgb": str(rgb), "depth": str(depth), "intrinsics_file": str(intrinsics),
+                  "depth_scale": resolve_depth_scale(depth_scale, intrinsics, DEFAULT_DEPTH_SCALE)}
+    return frame, inputs
 
 
 __all__ = ["SingleFrameResult", "predict_single_frame"]

@@ -48,6 +48,8 @@ COLLISION_FALLBACKS = ("first", "least_occupied")
 """What ``EpisodeConfig.collision_fallback`` may name."""
 MAX_CLEARANCE = 0.05
 """Largest collision clearance and voxel the episode accepts, m (more is a unit mistake: mm for m)."""
+OPEN_WIDE_STEP = 0.005
+"""Step of the wider openings that ``EpisodeConfig.open_extra`` tries, m."""
 
 
 @dataclass(frozen=True)
@@ -119,6 +121,11 @@ class EpisodeConfig:
         lift_turn_within_deg: with ``table_margin``, a candidate that no depth lifts clear and whose
             approach lies within this of straight down is turned to approach straight down (about its
             centre) and lifted so, where that clears it (:func:`lifted_clear_of_table`); None: off.
+        open_extra: the chosen collision-free grasp is executed opened up to this much wider, m: the widest
+            of ``w + k · OPEN_WIDE_STEP`` (capped where the gripper's opening stops growing) that the cloud
+            check passes, else as predicted (a parallel gripper closes until the fingers touch, so the
+            opening only has to clear the object: the fingers of an off-centre grasp otherwise land on it;
+            docs/simgrasp.md); None: off.
         label_candidates: execution labels (``sim.execution_labels``): at every attempt, up to this many
             of the candidates the cloud check passes are each executed from the attempt's state (the scene
             put back after each) and recorded with their features, before the attempt goes on as without;
@@ -148,6 +155,7 @@ class EpisodeConfig:
     stability_model: str | None = None
     table_margin: float | None = None
     lift_turn_within_deg: float | None = None
+    open_extra: float | None = None
     label_candidates: int = 0
 
     @property
@@ -163,9 +171,9 @@ class EpisodeConfig:
         if self.collision_fallback not in COLLISION_FALLBACKS:
             raise InputError(f"EpisodeConfig.collision_fallback must be one of {COLLISION_FALLBACKS}, got "
                              f"{self.collision_fallback!r}")
-        optional = ("table_margin", "centre_max_shift")  # None: the rule is off
+        optional = ("table_margin", "centre_max_shift", "open_extra")  # None: the rule is off
         for name in ("collision_clearance", "occlusion_depth", "collision_voxel_size", *optional):
-            open_zero = name in ("collision_voxel_size", "centre_max_shift")  # a voxel, a shift: > 0
+            open_zero = name in ("collision_voxel_size", "centre_max_shift", "open_extra")  # > 0
             _check_metres(name, getattr(self, name), open_zero=open_zero, optional=name in optional)
         for name in ("max_approach_deg", "vertical_within_deg", "square_within_deg", "lift_turn_within_deg",
                      "centre_across_view_deg"):
@@ -457,7 +465,27 @@ def choose_grasp(
         contacts = contacts or observed_contacts(observation, gripper)
         free, _ = stability_order(top, free, contacts, observation.camera_pose, result.global_iou,
                                   config.stability_model)
-    return Choice(top[int(free[0]) : int(free[0]) + 1], n, True)
+    chosen = top[int(free[0]) : int(free[0]) + 1]
+    if config.open_extra is not None:
+        chosen = opened_wider(chosen, observation, config, gripper, open_margin)
+    return Choice(chosen, n, True)
+
+
+def opened_wider(grasp: GraspSet, observation: Observation, config: EpisodeConfig,
+                 gripper: GripperSpec = GRASPNET_GRIPPER, open_margin: float = 0.0) -> GraspSet:
+    """One collision-free ``grasp`` at the widest width ``w + k · OPEN_WIDE_STEP`` ≤ ``w + open_extra``
+    (at most ``gripper.max_width − open_margin``: wider, the opening no longer grows) that the episode's
+    cloud check passes; the grasp as it is where none does."""
+    w = float(grasp.widths[0])
+    top = min(w + config.open_extra, gripper.max_width - open_margin)
+    steps = int(np.floor((top - w) / OPEN_WIDE_STEP + 1e-9))
+    if steps < 1:
+        return grasp
+    widths = w + OPEN_WIDE_STEP * np.arange(steps, 0, -1)  # widest first
+    wider = GraspSet.concatenate([replace(grasp, widths=np.array([v])) for v in widths])
+    result = cloud_check(wider, observation, config, gripper, open_margin)
+    free = np.flatnonzero(~result.collision) if result is not None else np.zeros(0, int)
+    return wider[int(free[0]) : int(free[0]) + 1] if len(free) else grasp
 
 
 def cloud_check(top: GraspSet, observation: Observation, config: EpisodeConfig,

@@ -134,7 +134,7 @@ EPISODE_FIELDS_ADDED = {"max_approach_deg": None, "check_executed_opening": Fals
                         "square_within_deg": None, "stability_model": None, "label_candidates": 0,
                         "table_margin": None, "exact_candidates": 50,
                         "lift_turn_within_deg": None, "centre_max_shift": None,
-                        "centre_across_view_deg": None}
+                        "centre_across_view_deg": None, "open_extra": None}
 """Episode settings added after runs were recorded, with the value those runs had (they resume as it)."""
 
 
