@@ -121,3 +121,18 @@ def test_too_few_points_or_no_grasp_leaves_the_order_as_it_is():
     assert ranked.table is None and np.array_equal(ranked.grasps.scores, grasps.scores)
     assert not ranked.clear.any()
     assert len(rank_for_robot(GraspSet.empty(), _scene(), RobotRules()).grasps) == 0
+
+
+def test_a_free_grasp_opens_as_wide_as_the_cloud_allows():
+    """``RobotRules.open_extra``: the free grasp across the box (6 cm, closing along x; fingers 1 cm
+    thick) opens the whole 2 cm where nothing is beside the box; with a wall at x = 4.7 cm it opens to 7 cm
+    (its finger spans x = w/2 … w/2 + 1 cm: 3.5–4.5 cm clears the wall, 7.5 cm would reach it)."""
+    from edgegrasp.grasp.selection import OPEN_WIDE_STEP
+
+    free = _grasp([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], score=0.7)
+    rules = RobotRules(open_extra=0.02)
+    assert rank_for_robot(free, _scene(), rules).grasps.widths[0] == pytest.approx(0.08)
+    wy, wz = np.meshgrid(np.arange(-0.03, 0.03, 0.002), np.arange(TABLE_Z - 0.08, TABLE_Z, 0.002))
+    wall = np.column_stack([np.full(wy.size, 0.047), wy.ravel(), wz.ravel()])
+    walled = rank_for_robot(free, np.concatenate([_scene(), wall]), rules).grasps.widths[0]
+    assert walled == pytest.approx(0.06 + 2 * OPEN_WIDE_STEP)

@@ -40,6 +40,8 @@ its turn, the centring between the fingers, the shipped stability model — fitt
 checkpoint, ``grasp.stability.SHIPPED_STABILITY_MODEL_PARTS``): ``simgrasp --rules recommended`` and
 ``predict --rules recommended``. Every other rule stays off."""
 
+OPEN_WIDE_STEP = 0.005
+"""Step of the wider openings that :func:`opened_wider` tries, m."""
 DOWN_WORLD = np.array([0.0, 0.0, -1.0])
 """Gravity's direction in the world frame (z up)."""
 
@@ -150,3 +152,33 @@ def camera_pose_from_plane(normal: np.ndarray, offset: float) -> np.ndarray:
     pose[:3, :3] = np.stack([x, np.cross(z, x), z])  # rows: world axes in the camera frame
     pose[2, 3] = float(offset) / np.linalg.norm(n)
     return pose
+
+
+def opened_wider(grasps: GraspSet, extra: float, widest: float, collides) -> GraspSet:
+    """Each grasp at the widest width ``w + k · OPEN_WIDE_STEP`` ≤ ``min(w + extra, widest)`` that
+    ``collides`` passes, or as it is where none does (a parallel gripper closes until its fingers touch: a
+    wider opening only has to clear the object, and an off-centre grasp's finger then misses it).
+
+    Args:
+        grasps: N grasps, m.
+        extra: the most to open wider, m.
+        widest: the largest width worth trying, m (where the gripper's opening stops growing).
+        collides: ``GraspSet -> (M,) bool``, the cloud check of M grasps (True: collides).
+    """
+    n = len(grasps)
+    steps = int(np.floor(extra / OPEN_WIDE_STEP + 1e-9))
+    if n == 0 or steps < 1:
+        return grasps
+    k = np.arange(steps, 0, -1)  # widest first
+    widths = grasps.widths[:, None] + OPEN_WIDE_STEP * k[None]  # (N, S)
+    tried = (widths <= widest + 1e-9) & (widths > grasps.widths[:, None])
+    rows, cols = np.nonzero(tried)
+    if len(rows) == 0:
+        return grasps
+    copies = grasps[rows]
+    copies = replace(copies, widths=widths[rows, cols])
+    free = ~np.asarray(collides(copies), bool)
+    out = grasps.widths.copy()
+    for row in np.unique(rows[free]):  # the first free copy of a row is its widest
+        out[row] = copies.widths[np.flatnonzero(free & (rows == row))[0]]
+    return replace(grasps, widths=out)

@@ -11,7 +11,8 @@ bin floor; not for a wall-mounted shelf). Then, as the episode does (docs/simgra
    (``grasp.centring``) where the closing axis lies across the view;
 3. the cloud check with a safety margin and the space hidden behind the observed points
    (``grasp.selection.cloud_collisions``);
-4. the collision-free ones, most likely to hold first (the stability model, ``grasp.stability``).
+4. the collision-free ones, most likely to hold first (the stability model, ``grasp.stability``);
+5. with ``open_extra``, each free one opened as much wider as the cloud check passes.
 
 Output order: the free candidates (by P(lifted) with a model, else by score), then the candidates that the
 stricter check stopped, then the rest in the predictor's order (the cone's first) — nothing is dropped,
@@ -39,6 +40,7 @@ from edgegrasp.grasp.selection import (
     approach_from_down_deg,
     camera_pose_from_plane,
     cloud_collisions,
+    opened_wider,
     stability_order,
 )
 
@@ -57,6 +59,8 @@ class RobotRules:
         centre_max_shift: the centred copy's largest move along the closing axis, m.
         centre_across_view_deg: centre only closing axes within this of square to the camera ray, degrees.
         stability_model: a ``StabilityModel`` file (fitted for one checkpoint's scores and ranks).
+        open_extra: each free grasp opened up to this much wider, m, as wide as the cloud check passes
+            (``grasp.selection.opened_wider``).
         max_candidates: the best grasps examined.
         collision_thresh, collision_voxel_size: the cloud check's GSNet settings.
     """
@@ -67,12 +71,14 @@ class RobotRules:
     centre_max_shift: float | None = None
     centre_across_view_deg: float | None = None
     stability_model: str | None = None
+    open_extra: float | None = None
     max_candidates: int = MAX_CANDIDATES
     collision_thresh: float = COLLISION_THRESH
     collision_voxel_size: float = COLLISION_VOXEL_SIZE
 
     def __post_init__(self) -> None:
-        for name in ("collision_clearance", "occlusion_depth", "centre_max_shift", "collision_voxel_size"):
+        for name in ("collision_clearance", "occlusion_depth", "centre_max_shift", "collision_voxel_size",
+                     "open_extra"):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and 0 <= value <= 0.05):
                 raise InputError(f"RobotRules.{name} must be in [0, 0.05] m, got {value!r}")
@@ -156,7 +162,15 @@ def rank_for_robot(grasps: GraspSet, points: np.ndarray, rules: RobotRules,
     if rules.stability_model is not None and len(free):
         free, p_free = stability_order(top, free, contacts, pose, result.global_iou, rules.stability_model)
     blocked = np.flatnonzero(result.collision)
-    ranked = GraspSet.concatenate([top[free], top[blocked], rest])
+    chosen = top[free]
+    if rules.open_extra is not None and len(chosen):
+        def collides(copies: GraspSet) -> np.ndarray:
+            return cloud_collisions(copies, points, pose, voxel_size=rules.collision_voxel_size,
+                                    thresh=rules.collision_thresh, clearance=rules.collision_clearance,
+                                    occlusion_depth=rules.occlusion_depth, gripper=gripper).collision
+
+        chosen = opened_wider(chosen, rules.open_extra, gripper.max_width, collides)
+    ranked = GraspSet.concatenate([chosen, top[blocked], rest])
     p_lifted = np.concatenate([p_free, np.full(len(blocked) + len(rest), np.nan)])
     clear = np.concatenate([np.ones(len(free), bool), np.zeros(len(blocked) + len(rest), bool)])
     return RankedGrasps(ranked, p_lifted, clear, table)

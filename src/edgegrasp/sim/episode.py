@@ -30,6 +30,7 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec
 from edgegrasp.grasp.selection import (  # noqa: F401  (re-exported: the episode's rules, by their old names)
     DOWN_WORLD,
+    OPEN_WIDE_STEP,
     RECOMMENDED_RULES,
     approach_from_down_deg,
     camera_down,
@@ -39,6 +40,7 @@ from edgegrasp.grasp.selection import (  # noqa: F401  (re-exported: the episode
     stability_order,
     turned_to_vertical,
 )
+from edgegrasp.grasp.selection import opened_wider as wider_opening
 from edgegrasp.grasp.table_lift import LIFT_MIN_DEPTH, with_cleared_depths
 from edgegrasp.sim.gripper import GraspOutcome, SimGripperConfig, depths_clear_of_table
 from edgegrasp.sim.predictors import Predictor
@@ -48,8 +50,6 @@ COLLISION_FALLBACKS = ("first", "least_occupied")
 """What ``EpisodeConfig.collision_fallback`` may name."""
 MAX_CLEARANCE = 0.05
 """Largest collision clearance and voxel the episode accepts, m (more is a unit mistake: mm for m)."""
-OPEN_WIDE_STEP = 0.005
-"""Step of the wider openings that ``EpisodeConfig.open_extra`` tries, m."""
 
 
 @dataclass(frozen=True)
@@ -473,19 +473,14 @@ def choose_grasp(
 
 def opened_wider(grasp: GraspSet, observation: Observation, config: EpisodeConfig,
                  gripper: GripperSpec = GRASPNET_GRIPPER, open_margin: float = 0.0) -> GraspSet:
-    """One collision-free ``grasp`` at the widest width ``w + k · OPEN_WIDE_STEP`` ≤ ``w + open_extra``
-    (at most ``gripper.max_width − open_margin``: wider, the opening no longer grows) that the episode's
-    cloud check passes; the grasp as it is where none does."""
-    w = float(grasp.widths[0])
-    top = min(w + config.open_extra, gripper.max_width - open_margin)
-    steps = int(np.floor((top - w) / OPEN_WIDE_STEP + 1e-9))
-    if steps < 1:
-        return grasp
-    widths = w + OPEN_WIDE_STEP * np.arange(steps, 0, -1)  # widest first
-    wider = GraspSet.concatenate([replace(grasp, widths=np.array([v])) for v in widths])
-    result = cloud_check(wider, observation, config, gripper, open_margin)
-    free = np.flatnonzero(~result.collision) if result is not None else np.zeros(0, int)
-    return wider[int(free[0]) : int(free[0]) + 1] if len(free) else grasp
+    """``grasp`` at the widest width ``w + k · OPEN_WIDE_STEP`` ≤ ``w + open_extra`` (at most
+    ``gripper.max_width − open_margin``: wider, the opening no longer grows) that the episode's cloud check
+    passes (``grasp.selection.opened_wider``); as it is where none does."""
+    def collides(copies: GraspSet) -> np.ndarray:
+        result = cloud_check(copies, observation, config, gripper, open_margin)
+        return np.zeros(len(copies), bool) if result is None else result.collision
+
+    return wider_opening(grasp, config.open_extra, gripper.max_width - open_margin, collides)
 
 
 def cloud_check(top: GraspSet, observation: Observation, config: EpisodeConfig,
