@@ -83,3 +83,19 @@ def test_a_target_without_depth_is_a_named_error(predictor, demo_frame):
 
     with pytest.raises(EmptyWorkspaceError, match="target mask"):
         predictor.predict_frame(replace(frame, depth=depthless))
+
+
+def test_the_target_nms_applies_to_frames_with_a_target_only(predictor, demo_frame):
+    """``target_nms_*``: a frame with a target gets the grasps that those thresholds as the NMS give; a
+    frame without one keeps GraspNet's NMS."""
+    import math
+
+    on_target = with_target(demo_frame, largest_object(demo_frame))
+    finer = dict(nms_translation_thresh=0.015, nms_rotation_thresh=math.radians(15))
+    targeted = predictor.with_config(top_k=None, target_nms_translation_thresh=0.015,
+                                     target_nms_rotation_thresh=math.radians(15))
+    expected = predictor.with_config(top_k=None, **finer).predict_frame(on_target)
+    np.testing.assert_array_equal(targeted.predict_frame(on_target).to_array(), expected.to_array())
+    assert len(expected) > len(predictor.with_config(top_k=None).predict_frame(on_target))
+    np.testing.assert_array_equal(targeted.predict_frame(demo_frame).to_array(),
+                                  predictor.with_config(top_k=None).predict_frame(demo_frame).to_array())

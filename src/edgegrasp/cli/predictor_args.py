@@ -72,6 +72,11 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="give grasps whose fingers would come closer than M metres to the workspace's "
                              "dominant plane (the table) the shallower depth that clears it, before the "
                              "collision filter (flat objects; default: off)")
+    parser.add_argument("--target-nms-translation", type=float, default=None, metavar="M",
+                        help="with a target mask: the NMS distance, m (default: PredictorConfig's target "
+                             "setting, else --nms-translation)")
+    parser.add_argument("--target-nms-rotation-deg", type=float, default=None, metavar="A",
+                        help="with a target mask: the NMS angle, degrees (default: as for the distance)")
     parser.add_argument("--no-target-seeds", action="store_true",
                         help="with a target mask: sample the network's seeds over the whole workspace and "
                              "keep the grasps on the target afterwards (default: every seed on the target, "
@@ -109,8 +114,19 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
         collision_clearance=args.filter_clearance,
         lift_above_plane=args.lift_above_plane,
         seeds_on_target=not args.no_target_seeds,
+        **_target_nms(args),
         parallel_numpy=not args.serial_numpy,
     ).with_gripper(getattr(args, "gripper", "graspnet"))
+
+
+def _target_nms(args: argparse.Namespace) -> dict:
+    """The target NMS settings given on the command line (the others keep ``PredictorConfig``'s)."""
+    given = {}
+    if args.target_nms_translation is not None:
+        given["target_nms_translation_thresh"] = args.target_nms_translation
+    if args.target_nms_rotation_deg is not None:
+        given["target_nms_rotation_thresh"] = math.radians(args.target_nms_rotation_deg)
+    return given
 
 
 def predictor_from_args(args: argparse.Namespace) -> GraspPredictor:

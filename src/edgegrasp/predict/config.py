@@ -136,6 +136,9 @@ class PredictorConfig:
             bin's floor) are given the shallower depth that keeps them this far above it, down to
             ``grasp.table_lift.LIFT_MIN_DEPTH``, before the collision filter (``grasp.table_lift``: flat
             objects, whose grasps the depth bins put into the table); None: off (the decoded depths).
+        target_nms_translation_thresh, target_nms_rotation_thresh: the NMS thresholds (m, radians) of a
+            frame with a ``target`` mask (None: ``nms_*``): GraspNet's 3 cm / 30° cells, made for grasps
+            spread over a scene, leave a handful on one object.
         seeds_on_target: with a frame's ``target`` mask, the network's seeds are sampled on the target's
             points only (the whole workspace still feeds the features and the collision filter), so all
             ``num_seeds`` seeds give grasps of the target; False: seeds over the whole workspace, the
@@ -165,6 +168,8 @@ class PredictorConfig:
     collision_clearance: float = 0.0
     lift_above_plane: float | None = None
     seeds_on_target: bool = True
+    target_nms_translation_thresh: float | None = None
+    target_nms_rotation_thresh: float | None = None
     parallel_numpy: bool = True
 
     def __post_init__(self) -> None:
@@ -182,8 +187,11 @@ class PredictorConfig:
                                                       and self.collision_thresh >= 0):
             raise InputError("PredictorConfig.collision_thresh must be ≥ 0 or None (off), got "
                              f"{self.collision_thresh}")
-        for name in ("nms_translation_thresh", "nms_rotation_thresh", "collision_voxel_size"):
+        for name in ("nms_translation_thresh", "nms_rotation_thresh", "collision_voxel_size",
+                     "target_nms_translation_thresh", "target_nms_rotation_thresh"):
             value = getattr(self, name)
+            if name.startswith("target_") and value is None:
+                continue
             if not (np.isfinite(value) and value > 0):
                 raise InputError(f"PredictorConfig.{name} must be > 0, got {value}")
         self._check_scene_settings()
@@ -257,10 +265,11 @@ def resolve_recommended(config: PredictorConfig, recommended: dict) -> Predictor
 
 GRASP_NEUTRAL_SETTINGS = ("parallel_numpy",)
 """Settings of :class:`PredictorConfig` that change how a frame is computed, never its grasps."""
-TARGET_SETTINGS = ("seeds_on_target",)
+TARGET_SETTINGS = ("seeds_on_target", "target_nms_translation_thresh", "target_nms_rotation_thresh")
 """Settings that change only the grasps of a frame with a ``target`` mask: a comparison of runs without
 targets (dumps, clutter removal) leaves them out (:func:`without_target_settings`)."""
-SETTINGS_ADDED = {"collision_clearance": 0.0, "lift_above_plane": None, "seeds_on_target": False}
+SETTINGS_ADDED = {"collision_clearance": 0.0, "lift_above_plane": None, "seeds_on_target": False,
+                  "target_nms_translation_thresh": None, "target_nms_rotation_thresh": None}
 """Settings added after dumps first recorded theirs, each with the value that gives the grasps of a record
 made before it existed (a resume of such a dump compares them so)."""
 
@@ -275,3 +284,14 @@ def without_target_settings(settings: dict) -> dict:
     """``settings`` (a :func:`grasp_settings` record) less :data:`TARGET_SETTINGS`: what decides the grasps
     of frames without a target."""
     return {k: v for k, v in settings.items() if k not in TARGET_SETTINGS}
+
+
+def for_frame(config: PredictorConfig, has_target: bool) -> PredictorConfig:
+    """The post-processing settings of one frame: ``config``, with the target NMS thresholds as the NMS
+    thresholds where the frame has a target and they are set."""
+    if not has_target:
+        return config
+    changes = {name: value for name, value in (
+        ("nms_translation_thresh", config.target_nms_translation_thresh),
+        ("nms_rotation_thresh", config.target_nms_rotation_thresh)) if value is not None}
+    return replace(config, **changes) if changes else config

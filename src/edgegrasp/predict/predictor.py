@@ -63,6 +63,7 @@ from edgegrasp.predict.config import (
     PredictorConfig,
     WorkspaceBox,
     check_recommended,
+    for_frame,
     grasp_settings,
     resolve_recommended,
 )
@@ -402,10 +403,11 @@ class GraspPredictor:
                 continue
             if self.config.lift_above_plane is not None:
                 grasps = self._lifted_above_plane(grasps, frame)
-            if self.config.parallel_numpy:
-                out = postprocess_grasps(grasps, scene, self.config, workers=torch.get_num_threads())
+            config = for_frame(self.config, frame.target is not None)
+            if config.parallel_numpy:
+                out = postprocess_grasps(grasps, scene, config, workers=torch.get_num_threads())
             else:  # the filter is built here, from the cloud, only for frames with grasps
-                out = postprocess_grasps(grasps, frame.point_cloud(), self.config)
+                out = postprocess_grasps(grasps, frame.point_cloud(), config)
             if len(out) == 0:
                 log.warning("frame %d: all %d predicted grasps collide with the scene; returning no grasps",
                             i, len(grasps))
