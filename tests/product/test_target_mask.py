@@ -41,7 +41,8 @@ def test_grasps_lie_on_the_target_and_clear_its_neighbours(predictor, model_unde
 
 def test_without_target_seeds_the_target_s_grasps_are_the_whole_frame_s(predictor, demo_frame):
     target = largest_object(demo_frame)
-    predictor = predictor.with_config(top_k=None, seeds_on_target=False)
+    predictor = predictor.with_config(top_k=None, seeds_on_target=False, target_nms_translation_thresh=None,
+                                      target_nms_rotation_thresh=None)
     everything = predictor.predict_frame(demo_frame)
     on_target = with_target(demo_frame, target)
     grasps = predictor.predict_frame(on_target)
@@ -86,16 +87,21 @@ def test_a_target_without_depth_is_a_named_error(predictor, demo_frame):
 
 
 def test_the_target_nms_applies_to_frames_with_a_target_only(predictor, demo_frame):
-    """``target_nms_*``: a frame with a target gets the grasps that those thresholds as the NMS give; a
-    frame without one keeps GraspNet's NMS."""
+    """``target_nms_*`` (default 1.5 cm / 15°): a frame with a target gets the grasps that those thresholds
+    as the NMS give, more than GraspNet's 3 cm / 30° leave; a frame without one keeps GraspNet's NMS."""
     import math
 
+    from edgegrasp.predict.config import TARGET_NMS_ROTATION_THRESH, TARGET_NMS_TRANSLATION_THRESH
+
+    assert (TARGET_NMS_TRANSLATION_THRESH, TARGET_NMS_ROTATION_THRESH) == (0.015, math.radians(15))
     on_target = with_target(demo_frame, largest_object(demo_frame))
-    finer = dict(nms_translation_thresh=0.015, nms_rotation_thresh=math.radians(15))
-    targeted = predictor.with_config(top_k=None, target_nms_translation_thresh=0.015,
-                                     target_nms_rotation_thresh=math.radians(15))
+    targeted = predictor.with_config(top_k=None)  # the default
+    finer = dict(nms_translation_thresh=0.015, nms_rotation_thresh=math.radians(15),
+                 target_nms_translation_thresh=None, target_nms_rotation_thresh=None)
     expected = predictor.with_config(top_k=None, **finer).predict_frame(on_target)
     np.testing.assert_array_equal(targeted.predict_frame(on_target).to_array(), expected.to_array())
-    assert len(expected) > len(predictor.with_config(top_k=None).predict_frame(on_target))
+    graspnet = predictor.with_config(top_k=None, target_nms_translation_thresh=None,
+                                     target_nms_rotation_thresh=None)
+    assert len(expected) > len(graspnet.predict_frame(on_target))
     np.testing.assert_array_equal(targeted.predict_frame(demo_frame).to_array(),
-                                  predictor.with_config(top_k=None).predict_frame(demo_frame).to_array())
+                                  graspnet.predict_frame(demo_frame).to_array())

@@ -20,6 +20,8 @@ from edgegrasp.predict.config import (
     EMPTY_SCENE_FRACTION,
     EMPTY_SCENE_HEIGHT,
     PAPER_DEPTH_PREFERENCE,
+    TARGET_NMS_ROTATION_THRESH,
+    TARGET_NMS_TRANSLATION_THRESH,
     PredictorConfig,
 )
 
@@ -73,10 +75,12 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                              "dominant plane (the table) the shallower depth that clears it, before the "
                              "collision filter (flat objects; default: off)")
     parser.add_argument("--target-nms-translation", type=float, default=None, metavar="M",
-                        help="with a target mask: the NMS distance, m (default: PredictorConfig's target "
-                             "setting, else --nms-translation)")
+                        help="with a target mask: the NMS distance, m (default "
+                             f"{TARGET_NMS_TRANSLATION_THRESH:g}, half GraspNet's: its 3 cm cells leave a "
+                             "handful of grasps on one object)")
     parser.add_argument("--target-nms-rotation-deg", type=float, default=None, metavar="A",
-                        help="with a target mask: the NMS angle, degrees (default: as for the distance)")
+                        help="with a target mask: the NMS angle, degrees (default "
+                             f"{math.degrees(TARGET_NMS_ROTATION_THRESH):g})")
     parser.add_argument("--no-target-seeds", action="store_true",
                         help="with a target mask: sample the network's seeds over the whole workspace and "
                              "keep the grasps on the target afterwards (default: every seed on the target, "

@@ -16,6 +16,12 @@ from edgegrasp.grasp.grid import PAPER_DEPTH_PREFERENCE as PAPER_DEPTH_PREFERENC
 from edgegrasp.grasp.gripper import GRASPNET_GRIPPER, GripperSpec, resolve_gripper
 from edgegrasp.grasp.nms import NMS_ROTATION_THRESH, NMS_TRANSLATION_THRESH
 
+TARGET_NMS_TRANSLATION_THRESH = 0.015
+"""NMS distance between grasp centres of a frame with a target, m: half GraspNet's 3 cm, whose cells leave
+a handful of candidates on one object (simulated ordered grasping, docs/simgrasp.md: 72.7 → 78.7 % and,
+on a fresh set by a rule written before, 70.0 → 76.3 %)."""
+TARGET_NMS_ROTATION_THRESH = float(np.deg2rad(15.0))
+"""NMS angle between rotations of a frame with a target, radians (half GraspNet's 30°)."""
 DEFAULT_TOP_K = 50
 """Grasps returned per frame by default (GraspNet's AP looks at the best 50 per frame)."""
 DEFAULT_DEPTH_SCALE = 1000.0
@@ -137,8 +143,9 @@ class PredictorConfig:
             ``grasp.table_lift.LIFT_MIN_DEPTH``, before the collision filter (``grasp.table_lift``: flat
             objects, whose grasps the depth bins put into the table); None: off (the decoded depths).
         target_nms_translation_thresh, target_nms_rotation_thresh: the NMS thresholds (m, radians) of a
-            frame with a ``target`` mask (None: ``nms_*``): GraspNet's 3 cm / 30° cells, made for grasps
-            spread over a scene, leave a handful on one object.
+            frame with a ``target`` mask (:data:`TARGET_NMS_TRANSLATION_THRESH`,
+            :data:`TARGET_NMS_ROTATION_THRESH`; None: ``nms_*``): GraspNet's 3 cm / 30° cells, made for
+            grasps spread over a scene, leave a handful on one object.
         seeds_on_target: with a frame's ``target`` mask, the network's seeds are sampled on the target's
             points only (the whole workspace still feeds the features and the collision filter), so all
             ``num_seeds`` seeds give grasps of the target; False: seeds over the whole workspace, the
@@ -168,8 +175,8 @@ class PredictorConfig:
     collision_clearance: float = 0.0
     lift_above_plane: float | None = None
     seeds_on_target: bool = True
-    target_nms_translation_thresh: float | None = None
-    target_nms_rotation_thresh: float | None = None
+    target_nms_translation_thresh: float | None = TARGET_NMS_TRANSLATION_THRESH
+    target_nms_rotation_thresh: float | None = TARGET_NMS_ROTATION_THRESH
     parallel_numpy: bool = True
 
     def __post_init__(self) -> None:
