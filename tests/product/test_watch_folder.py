@@ -162,6 +162,26 @@ def test_a_frame_s_target_mask_limits_its_grasps_to_the_target(predictor, small_
     np.testing.assert_allclose(written, expected.to_array(np.float64), rtol=0, atol=1e-5)
 
 
+def test_watched_frames_take_the_robot_rules(predictor, small_frame, tmp_path):
+    """``rules``: each frame's grasps in ``rank_for_robot``'s order, what the rules saw in grasps.json."""
+    import json
+
+    from edgegrasp.predict.robot_rules import RobotRules, rank_for_robot
+
+    watch_dir, out = tmp_path / "frames", tmp_path / "out"
+    _write_frame(watch_dir / "f", small_frame)
+    rules = RobotRules(max_approach_deg=20.0, collision_clearance=0.005)
+    (result,) = watch_folder(predictor, watch_dir, out, max_frames=1, poll_s=POLL_S, rules=rules)
+    assert result.error is None
+    frame = predictor.make_frame(small_frame.rgb, small_frame.depth_mm, small_frame.intrinsics)
+    expected = rank_for_robot(predictor.predict_frame(frame), frame.point_cloud(), rules,
+                              predictor.config.gripper, predictor.config.sampling_seed)
+    written = np.load(PredictionFiles.in_folder(out / "f").grasps_npy)
+    np.testing.assert_allclose(written, expected.grasps.to_array(np.float64), rtol=0, atol=1e-5)
+    record = json.loads(PredictionFiles.in_folder(out / "f").grasps_json.read_text())["robot_rules"]
+    assert record["clear"] == expected.clear.tolist() and record["settings"]["max_approach_deg"] == 20.0
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [(["--rgb", "c.png"], "cannot be combined with --watch"), ([], "not a folder")],

@@ -218,6 +218,7 @@ def run_watch(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out, "--out")
     from edgegrasp.predict.predictor import run_info
 
+    rules = _robot_rules(args)  # before the predictor: it may set --lift-above-plane
     predictor = predictor_from_args(args)
     defaults = WatchDefaults(args.intrinsics, args.mask, _box(args), args.depth_scale)
     print(
@@ -241,6 +242,7 @@ def run_watch(args: argparse.Namespace) -> int:
             max_frames=args.max_frames,
             poll_s=args.poll,
             on_result=report,
+            rules=rules,
         )
     except KeyboardInterrupt:  # the normal way to end a watcher: a summary line, exit code 0
         print(f"stopped (Ctrl-C) after {len(answered)} frame(s)")

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 
 from edgegrasp.errors import EdgeGraspError, InputError, OutputError
 from edgegrasp.predict.config import WorkspaceBox
+from edgegrasp.predict.robot_rules import rank_for_robot
 
 if TYPE_CHECKING:
     from edgegrasp.predict.predictor import GraspPredictor
@@ -166,6 +167,7 @@ def predict_folder_frame(
     defaults: WatchDefaults,
     info: dict,
     seen_at: float,
+    rules=None,
 ) -> FrameResult:
     """Predict one complete frame folder and write its outputs into ``out_root/<name>/``.
 
@@ -173,6 +175,8 @@ def predict_folder_frame(
     read-only, disk full: an ``OutputError``) are written to ``out_root/<name>/error.txt`` where that is
     possible and returned in the result instead of being raised, so that one broken frame does not
     stop a camera loop. A frame that succeeds removes the ``error.txt`` of an earlier failed try.
+    ``rules``: a ``predict.robot_rules.RobotRules``, the grasps then in its order (``robot_rules`` in
+    grasps.json).
     """
     from edgegrasp.predict.outputs import write_prediction
 
@@ -190,6 +194,11 @@ def predict_folder_frame(
             target=files.target,
         )
         grasps = predictor.predict_frame(frame)
+        seen = None
+        if rules is not None:
+            ranked = rank_for_robot(grasps, frame.point_cloud(), rules, predictor.config.gripper,
+                                    seed=predictor.config.sampling_seed)
+            grasps, seen = ranked.grasps, ranked.summary(rules)
     except (EdgeGraspError, OSError) as exc:  # OSError: an input file unreadable (permissions, ...)
         return _failed(folder.name, out_dir, exc, seen_at, t0)
     predict_s = time.perf_counter() - t0
@@ -200,6 +209,8 @@ def predict_folder_frame(
         "intrinsics_file": str(files.intrinsics),
         "target": None if files.target is None else str(files.target),
     }
+    if seen is not None:
+        frame_info["robot_rules"] = seen
     try:
         write_prediction(out_dir, frame, grasps, frame_info, gripper=predictor.config.gripper)
     except OutputError as exc:
@@ -237,6 +248,7 @@ def watch_folder(
     max_frames: int | None = None,
     poll_s: float = DEFAULT_POLL_S,
     on_result: Callable[[FrameResult], None] | None = None,
+    rules=None,
 ) -> list[FrameResult]:
     """Answer the frames that appear in ``watch_dir`` until ``stop`` is set, ``max_frames`` were done, or
     Ctrl-C (the KeyboardInterrupt reaches the caller; a frame cut short has no outputs).
@@ -251,6 +263,7 @@ def watch_folder(
         max_frames: stop after this many frames (None = run until stopped).
         poll_s: seconds between looks at ``watch_dir``.
         on_result: called with each frame's result as soon as its outputs are written.
+        rules: ``RobotRules`` for every frame (``predict --watch --rules recommended``), or None.
     Returns:
         the results of the frames processed, in order.
     Raises:
@@ -276,7 +289,7 @@ def watch_folder(
                 log.info("frame %s: outputs exist in %s, skipped", folder.name, out_root / folder.name)
                 continue
             result = predict_folder_frame(
-                predictor, folder, out_root, defaults, info or {}, time.perf_counter()
+                predictor, folder, out_root, defaults, info or {}, time.perf_counter(), rules
             )
             results.append(result)
             if on_result is not None:
