@@ -42,8 +42,9 @@ DEFAULT_URL = "http://127.0.0.1:8765"
 DEFAULT_TIMEOUT_S = 60.0
 DEFAULT_BUSY_RETRIES = 2
 """Times a 503 (full queue) is retried after its ``Retry-After`` before :class:`ServerBusyError`."""
-SETTINGS = ("top_k", "collision_thresh", "depth_preference")
-"""Per-request predictor settings (``top_k=0``: all grasps; ``collision_thresh < 0``: no filter)."""
+SETTINGS = ("top_k", "collision_thresh", "depth_preference", "rules")
+"""Per-request predictor settings (``top_k=0``: all grasps; ``collision_thresh < 0``: no filter;
+``rules="recommended"``: the grasps in the simulator's choice order, :attr:`GraspClient.last_robot_rules`)."""
 NAMED_ERRORS: dict[str, type[EdgeGraspError]] = {
     "InputError": InputError, "ConfigError": ConfigError, "EmptyWorkspaceError": EmptyWorkspaceError,
     "DatasetError": DatasetError,
@@ -219,6 +220,8 @@ class GraspClient:
         self.last_timings: dict[str, float] = {}
         self.last_frame = "camera"
         self.last_overlay_png: bytes | None = None
+        self.last_robot_rules: dict | None = None
+        """With ``rules="recommended"``: the answer's ``robot_rules`` (P(lifted), the check, the plane)."""
 
     # ------------------------------------------------------------------ transport
     def _request(self, method: str, path: str, body: bytes | None = None, content_type: str | None = None
@@ -262,7 +265,9 @@ class GraspClient:
                 depth_scale: float | None = None, target: np.ndarray | str | Path | None = None,
                 **settings) -> GraspSet:
         """Grasps for one frame: :meth:`GraspPredictor.predict`'s arguments (see ``FrameInputs``), and the
-        settings ``top_k``, ``collision_thresh``, ``depth_preference``, ``camera_to_base`` (4×4: the grasps
+        settings ``top_k``, ``collision_thresh``, ``depth_preference``, ``rules`` (``"recommended"``: the
+        grasps in the order ``predict --rules recommended`` gives, what the rules saw in
+        :attr:`last_robot_rules`), ``camera_to_base`` (4×4: the grasps
         come back in the base frame), ``gripper`` (a shipped name, a :class:`GripperSpec` or a spec file
         on this machine: as :meth:`GraspPredictor.with_config`'s) and ``overlay`` (True: the drawing in
         :attr:`last_overlay_png`)."""
@@ -311,6 +316,7 @@ class GraspClient:
         self.last_frame = answer.get("frame", "camera")
         drawn = answer.get("overlay_png")
         self.last_overlay_png = base64.b64decode(drawn) if drawn else None
+        self.last_robot_rules = answer.get("robot_rules")
         grasps = np.asarray(answer["grasps"], dtype=np.float64).reshape(-1, GRASP_ARRAY_LEN)
         return GraspSet.from_array(grasps)
 

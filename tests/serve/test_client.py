@@ -64,6 +64,21 @@ def test_client_grasps_equal_the_predictors(client, tiny_predictor):
     _same(in_base, expected.transformed(T_BASE_CAM))
 
 
+def test_client_rules_recommended_gives_the_rules_order_and_what_they_saw(client, tiny_predictor):
+    from edgegrasp.grasp.selection import RECOMMENDED_RULES
+    from edgegrasp.predict.robot_rules import RobotRules, rank_for_robot
+
+    f = small_frame()
+    p = tiny_predictor.with_config(lift_above_plane=RECOMMENDED_RULES["table_margin"])
+    frame = p.make_frame(f.rgb, f.depth_mm, f.intrinsics)
+    expected = rank_for_robot(p.predict_frame(frame), frame.point_cloud(), RobotRules.recommended(),
+                              p.config.gripper, p.config.sampling_seed)
+    _same(client.predict(f.rgb, f.depth_mm, f.intrinsics, rules="recommended"), expected.grasps)
+    assert client.last_robot_rules["clear"] == expected.clear.tolist()
+    client.predict(f.rgb, f.depth_mm, f.intrinsics)
+    assert client.last_robot_rules is None
+
+
 def test_client_sends_files_as_the_cli_takes_them(client, tiny_predictor, tmp_path):
     f = small_frame()
     write_rgb(tmp_path / "color.png", f.rgb)
