@@ -136,3 +136,18 @@ def test_a_free_grasp_opens_as_wide_as_the_cloud_allows():
     wall = np.column_stack([np.full(wy.size, 0.047), wy.ravel(), wz.ravel()])
     walled = rank_for_robot(free, np.concatenate([_scene(), wall]), rules).grasps.widths[0]
     assert walled == pytest.approx(0.06 + 2 * OPEN_WIDE_STEP)
+
+
+def test_a_plane_seen_edge_on_is_warned_about(caplog):
+    """A camera looking along a wall (the dominant plane's normal square to the view axis): the rules say
+    that 'down' may be wrong for this frame."""
+    y, z = np.meshgrid(np.arange(-0.2, 0.2, 0.004), np.arange(0.4, 0.8, 0.004))
+    wall = np.column_stack([np.full(y.size, 0.1), y.ravel(), z.ravel()])  # the plane x = 0.1
+    grasp = _grasp([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], centre=(0.05, 0.0, 0.6))
+    with caplog.at_level("WARNING", logger="edgegrasp.predict.robot_rules"):
+        rank_for_robot(grasp, wall, RobotRules())
+    assert "dominant plane faces the camera at 90°" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="edgegrasp.predict.robot_rules"):
+        rank_for_robot(grasp, _scene(), RobotRules())
+    assert "dominant plane" not in caplog.text

@@ -24,6 +24,7 @@ episode's turn to vertical for flat objects is not applied here.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -44,8 +45,13 @@ from edgegrasp.grasp.selection import (
     stability_order,
 )
 
+log = logging.getLogger(__name__)
+
 MAX_CANDIDATES = 50
 """The predictor's best grasps examined by the rules (the episode's ``max_candidates``)."""
+PLANE_VIEW_WARN_DEG = 60.0
+"""A fitted table whose normal lies more than this from the camera's view axis (reversed) is warned about:
+a camera looking at a wall or a shelf, where the dominant plane is not the table and "down" is wrong."""
 
 
 @dataclass(frozen=True)
@@ -143,6 +149,12 @@ def rank_for_robot(grasps: GraspSet, points: np.ndarray, rules: RobotRules,
     if n == 0 or len(points) < MIN_PLANE_POINTS:
         return nothing
     table = fit_dominant_plane(points, seed=seed)  # its normal faces the camera: up
+    facing = float(np.degrees(np.arccos(np.clip(-table.normal[2], -1.0, 1.0))))
+    if facing > PLANE_VIEW_WARN_DEG:
+        log.warning("robot rules: the workspace's dominant plane faces the camera at %.0f° from its view "
+                    "axis (more than %.0f°): if it is not the table, 'down' and the table lift are wrong for "
+                    "this frame (pass a workspace mask or box that holds the table)", facing,
+                    PLANE_VIEW_WARN_DEG)
     pose = camera_pose_from_plane(table.normal, table.offset)
     pool, aside = grasps, grasps[:0]
     if rules.max_approach_deg is not None:  # as the episode: within the cone only, while any is
