@@ -51,12 +51,7 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="drop grasps whose gripper overlaps the scene cloud by more than this fraction "
                              f"of its voxels; negative = no collision filter (default: {collision_thresh:g})")
     parser.add_argument("--no-nms", action="store_true", help="skip grasp NMS (3 cm, 30 degrees)")
-    parser.add_argument("--nms-translation", type=float, default=None, metavar="M",
-                        help=f"NMS distance between grasp centres, m (default {NMS_TRANSLATION_THRESH:g}, "
-                             "GraspNet's)")
-    parser.add_argument("--nms-rotation-deg", type=float, default=None, metavar="A",
-                        help="NMS angle between grasp rotations, degrees (default "
-                             f"{math.degrees(NMS_ROTATION_THRESH):g}, GraspNet's)")
+    _add_nms_options(parser, "", "", NMS_TRANSLATION_THRESH, NMS_ROTATION_THRESH, ", GraspNet's")
     parser.add_argument("--no-empty-check", action="store_true",
                         help="predict even when the workspace looks like an empty table (fewer than "
                              f"{100 * EMPTY_SCENE_FRACTION:g} %% of its pixels more than "
@@ -74,13 +69,9 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                         help="give grasps whose fingers would come closer than M metres to the workspace's "
                              "dominant plane (the table) the shallower depth that clears it, before the "
                              "collision filter (flat objects; default: off)")
-    parser.add_argument("--target-nms-translation", type=float, default=None, metavar="M",
-                        help="with a target mask: the NMS distance, m (default "
-                             f"{TARGET_NMS_TRANSLATION_THRESH:g}, half GraspNet's: its 3 cm cells leave a "
-                             "handful of grasps on one object)")
-    parser.add_argument("--target-nms-rotation-deg", type=float, default=None, metavar="A",
-                        help="with a target mask: the NMS angle, degrees (default "
-                             f"{math.degrees(TARGET_NMS_ROTATION_THRESH):g})")
+    _add_nms_options(parser, "target-", "with a target mask: ", TARGET_NMS_TRANSLATION_THRESH,
+                     TARGET_NMS_ROTATION_THRESH, ", half GraspNet's: its 3 cm cells leave a handful of "
+                     "grasps on one object")
     parser.add_argument("--no-target-seeds", action="store_true",
                         help="with a target mask: sample the network's seeds over the whole workspace and "
                              "keep the grasps on the target afterwards (default: every seed on the target, "
@@ -92,6 +83,17 @@ def add_predictor_arguments(parser: argparse.ArgumentParser, top_k: int = DEFAUL
                              "network image and the collision filter's voxel grid are made in a second "
                              "thread, beside the depth image, the point sampling and the network, and the "
                              "filter's KD-tree queries use --threads; the grasps are the same)")
+
+
+def _add_nms_options(parser: argparse.ArgumentParser, prefix: str, when: str, translation: float,
+                     rotation: float, why: str) -> None:
+    """``--{prefix}nms-translation M`` and ``--{prefix}nms-rotation-deg A`` (not given: None, the
+    ``PredictorConfig`` default ``translation`` m / ``rotation`` rad, shown in the help)."""
+    parser.add_argument(f"--{prefix}nms-translation", type=float, default=None, metavar="M",
+                        help=f"{when}NMS distance between grasp centres, m (default {translation:g}{why})")
+    parser.add_argument(f"--{prefix}nms-rotation-deg", type=float, default=None, metavar="A",
+                        help=f"{when}NMS angle between grasp rotations, degrees (default "
+                             f"{math.degrees(rotation):g}{why})")
 
 
 def predictor_option_names() -> tuple[str, ...]:
@@ -108,28 +110,26 @@ def predictor_config(args: argparse.Namespace) -> PredictorConfig:
     return PredictorConfig(
         top_k=None if args.top_k == ALL_GRASPS else args.top_k,
         nms=not args.no_nms,
-        nms_translation_thresh=(NMS_TRANSLATION_THRESH if args.nms_translation is None
-                                else args.nms_translation),
-        nms_rotation_thresh=(NMS_ROTATION_THRESH if args.nms_rotation_deg is None
-                             else math.radians(args.nms_rotation_deg)),
         collision_thresh=None if args.collision_thresh < 0 else args.collision_thresh,
         empty_scene_fraction=None if args.no_empty_check else EMPTY_SCENE_FRACTION,
         depth_preference=args.depth_preference,
         collision_clearance=args.filter_clearance,
         lift_above_plane=args.lift_above_plane,
         seeds_on_target=not args.no_target_seeds,
-        **_target_nms(args),
+        **_nms_given(args, ""),
+        **_nms_given(args, "target_"),
         parallel_numpy=not args.serial_numpy,
     ).with_gripper(getattr(args, "gripper", "graspnet"))
 
 
-def _target_nms(args: argparse.Namespace) -> dict:
-    """The target NMS settings given on the command line (the others keep ``PredictorConfig``'s)."""
+def _nms_given(args: argparse.Namespace, prefix: str) -> dict:
+    """The ``{prefix}nms_*_thresh`` settings given on the command line (radians from the degrees); those not
+    given keep ``PredictorConfig``'s defaults exactly (no degree round trip)."""
     given = {}
-    if args.target_nms_translation is not None:
-        given["target_nms_translation_thresh"] = args.target_nms_translation
-    if args.target_nms_rotation_deg is not None:
-        given["target_nms_rotation_thresh"] = math.radians(args.target_nms_rotation_deg)
+    if getattr(args, f"{prefix}nms_translation") is not None:
+        given[f"{prefix}nms_translation_thresh"] = getattr(args, f"{prefix}nms_translation")
+    if getattr(args, f"{prefix}nms_rotation_deg") is not None:
+        given[f"{prefix}nms_rotation_thresh"] = math.radians(getattr(args, f"{prefix}nms_rotation_deg"))
     return given
 
 
