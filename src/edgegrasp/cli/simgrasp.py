@@ -34,8 +34,6 @@ DESCRIPTION = (
 RULE_OFF = "none"
 """A rule's value that turns it off, even under ``--rules recommended`` (``--lift-above-table none``,
 ``--stability-model none``, …)."""
-STABILITY_OFF = RULE_OFF
-"""``--stability-model none``: no stability model, even under ``--rules recommended``."""
 RULE_FIELDS = {"max_approach_deg": "max_approach_deg", "collision_clearance": "collision_clearance",
                "occlusion_depth": "occlusion_depth", "max_contact_angle_deg": "max_contact_angle_deg",
                "vertical_within_deg": "vertical_within_deg", "square_within_deg": "square_within_deg",
@@ -49,9 +47,14 @@ OFF_VALUE = {"collision_clearance": 0.0, "occlusion_depth": 0.0}
 """What ``none`` sets a rule to whose field is a length (0: off); every other rule's ``none`` is None."""
 
 
+def _is_off(text: str) -> bool:
+    """Whether an option's text turns its rule off (``none`` or ``off``, any case)."""
+    return text.strip().lower() in (RULE_OFF, "off")
+
+
 def float_or_off(text: str) -> float | str:
     """argparse type of a rule's value: a number, or ``none`` (:data:`RULE_OFF`)."""
-    if text.strip().lower() in (RULE_OFF, "off"):
+    if _is_off(text):
         return RULE_OFF
     try:
         return float(text)
@@ -61,7 +64,9 @@ def float_or_off(text: str) -> float | str:
 
 def path_or_off(text: str) -> Path | str:
     """argparse type of ``--stability-model``: a file, or ``none`` (:data:`RULE_OFF`)."""
-    return RULE_OFF if text.strip().lower() in (RULE_OFF, "off") else Path(text)
+    return RULE_OFF if _is_off(text) else Path(text)
+
+
 SPLIT_CHOICES = ("test_seen", "test_similar", "test_novel", "test", "all", "train")
 
 
@@ -228,7 +233,7 @@ def episode_config(args: argparse.Namespace):
         if value is None:  # not given
             recommended = args.rules == "recommended" and name in RECOMMENDED_RULES
             fields[name] = RECOMMENDED_RULES[name] if recommended else getattr(defaults, name)
-        elif isinstance(value, str) and value == RULE_OFF:
+        elif value == RULE_OFF:
             fields[name] = OFF_VALUE.get(dest)
         else:
             fields[name] = str(value.resolve()) if isinstance(value, Path) else value
