@@ -48,12 +48,11 @@ from edgegrasp.eval.real_frame import (
     score_grasps,
     segment_objects,
 )
-from edgegrasp.grasp.selection import RECOMMENDED_RULES
 from edgegrasp.predict.checkpoint import default_checkpoint_path
 from edgegrasp.predict.config import DEFAULT_TOP_K
 from edgegrasp.predict.outputs import OVERLAY_LINE_WIDTH
 from edgegrasp.predict.predictor import GraspPredictor
-from edgegrasp.predict.robot_rules import RobotRules, rank_for_robot
+from edgegrasp.predict.robot_rules import RobotRules, predictor_changes, rules_applied
 
 logging.getLogger("edgegrasp.predict.predictor").setLevel(logging.ERROR)
 
@@ -204,8 +203,8 @@ def evaluate(
         rules = None
         if args.rules == "recommended":  # the rules examine the predictor's default 50, as predict does
             rules = RobotRules.recommended()
-            predictor = predictor.with_config(top_k=DEFAULT_TOP_K,
-                                              lift_above_plane=RECOMMENDED_RULES["table_margin"])
+            changes = predictor_changes(rules, predictor.config)  # the table lift, as predict's
+            predictor = predictor.with_config(top_k=DEFAULT_TOP_K, **changes)
         if args.depth_preference is not None:
             predictor = predictor.with_config(depth_preference=args.depth_preference)
         for name, files, frame, polygon, segmentation in frames:
@@ -222,8 +221,7 @@ def evaluate(
             grasps = predictor.predict(**call)
             predict_s = time.perf_counter() - t
             if rules is not None:
-                grasps = rank_for_robot(grasps, frame.point_cloud(), rules, predictor.config.gripper,
-                                        seed=predictor.config.sampling_seed).grasps
+                grasps, _ = rules_applied(grasps, frame, rules, predictor.config)
             score = score_grasps(grasps, segmentation, frame.intrinsics, args.top_k, by_score=rules is None)
             row = score_row(ckpt, ckpt_name, name, score, predict_s)
             rows.append(row)

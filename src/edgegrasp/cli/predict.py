@@ -139,17 +139,17 @@ def _add_output_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _robot_rules(args: argparse.Namespace):
-    """The ``RobotRules`` of ``--rules`` (None: by score); ``recommended`` also lifts the grasps clear of the
-    table (``--lift-above-plane``, the episode's table margin) unless that is given."""
-    if getattr(args, "rules", "none") != "recommended":
-        return None
-    from edgegrasp.grasp.selection import RECOMMENDED_RULES
-    from edgegrasp.predict.robot_rules import RobotRules
+def _with_robot_rules(args: argparse.Namespace):
+    """The predictor of the options and the ``RobotRules`` of ``--rules`` (None: by score);
+    ``recommended`` also lifts the grasps clear of the table (``--lift-above-plane``, the episode's table
+    margin) unless that is given (``predict.robot_rules.predictor_changes``)."""
+    from edgegrasp.predict.robot_rules import RobotRules, predictor_changes
 
-    if args.lift_above_plane is None:
-        args.lift_above_plane = RECOMMENDED_RULES["table_margin"]
-    return RobotRules.recommended()
+    predictor = predictor_from_args(args)
+    if getattr(args, "rules", "none") != "recommended":
+        return predictor, None
+    rules = RobotRules.recommended()
+    return predictor.with_config(**predictor_changes(rules, predictor.config)), rules
 
 
 def _box(args: argparse.Namespace) -> WorkspaceBox | None:
@@ -173,8 +173,7 @@ def run(args: argparse.Namespace) -> int:
     from edgegrasp.predict.single_frame import predict_single_frame
 
     check_output_dir(args.out, "--out")  # before loading the model and predicting
-    rules = _robot_rules(args)
-    predictor = predictor_from_args(args)
+    predictor, rules = _with_robot_rules(args)
     result = predict_single_frame(predictor, args.out, args.rgb, args.depth, args.intrinsics, mask=args.mask,
                                   workspace=_box(args), depth_scale=args.depth_scale, cloud=args.cloud,
                                   target=args.target_mask, rules=rules)
@@ -218,8 +217,7 @@ def run_watch(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out, "--out")
     from edgegrasp.predict.predictor import run_info
 
-    rules = _robot_rules(args)  # before the predictor: it may set --lift-above-plane
-    predictor = predictor_from_args(args)
+    predictor, rules = _with_robot_rules(args)
     defaults = WatchDefaults(args.intrinsics, args.mask, _box(args), args.depth_scale)
     print(
         f"watching {args.watch} for frame folders with a {READY_MARKER} file; outputs in {out}/NAME/ "

@@ -166,9 +166,12 @@ def rank_for_robot(grasps: GraspSet, points: np.ndarray, rules: RobotRules,
     contacts = ObservedContacts(points, gripper=gripper, camera_pose=pose)
     if rules.centre_max_shift is not None:
         top = centred_first(top, contacts, rules.centre_max_shift, rules.centre_across_view_deg)
-    result = cloud_collisions(top, points, pose, voxel_size=rules.collision_voxel_size,
-                              thresh=rules.collision_thresh, clearance=rules.collision_clearance,
-                              occlusion_depth=rules.occlusion_depth, gripper=gripper)
+    def check(candidates: GraspSet):
+        return cloud_collisions(candidates, points, pose, voxel_size=rules.collision_voxel_size,
+                                thresh=rules.collision_thresh, clearance=rules.collision_clearance,
+                                occlusion_depth=rules.occlusion_depth, gripper=gripper)
+
+    result = check(top)
     free = np.flatnonzero(~result.collision)
     p_free = np.full(len(free), np.nan)
     if rules.stability_model is not None and len(free):
@@ -176,13 +179,24 @@ def rank_for_robot(grasps: GraspSet, points: np.ndarray, rules: RobotRules,
     blocked = np.flatnonzero(result.collision)
     chosen = top[free]
     if rules.open_extra is not None and len(chosen):
-        def collides(copies: GraspSet) -> np.ndarray:
-            return cloud_collisions(copies, points, pose, voxel_size=rules.collision_voxel_size,
-                                    thresh=rules.collision_thresh, clearance=rules.collision_clearance,
-                                    occlusion_depth=rules.occlusion_depth, gripper=gripper).collision
-
-        chosen = opened_wider(chosen, rules.open_extra, gripper.max_width, collides)
+        chosen = opened_wider(chosen, rules.open_extra, gripper.max_width, lambda g: check(g).collision)
     ranked = GraspSet.concatenate([chosen, top[blocked], rest])
     p_lifted = np.concatenate([p_free, np.full(len(blocked) + len(rest), np.nan)])
     clear = np.concatenate([np.ones(len(free), bool), np.zeros(len(blocked) + len(rest), bool)])
     return RankedGrasps(ranked, p_lifted, clear, table)
+
+
+def predictor_changes(rules: RobotRules | None, config) -> dict:
+    """The ``PredictorConfig`` changes that go with ``rules``: the episode's table lift
+    (``RECOMMENDED_RULES["table_margin"]`` as ``lift_above_plane``) where ``config`` has none; {} without
+    rules."""
+    if rules is None or config.lift_above_plane is not None:
+        return {}
+    return {"lift_above_plane": RECOMMENDED_RULES["table_margin"]}
+
+
+def rules_applied(grasps: GraspSet, frame, rules: RobotRules, config) -> tuple[GraspSet, dict]:
+    """A predicted frame's ``grasps`` in ``rules``' order and what the rules saw (``RankedGrasps.summary``):
+    the frame's workspace cloud, the predictor ``config``'s gripper and sampling seed (the plane fit's)."""
+    ranked = rank_for_robot(grasps, frame.point_cloud(), rules, config.gripper, seed=config.sampling_seed)
+    return ranked.grasps, ranked.summary(rules)

@@ -14,7 +14,7 @@ from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.predict.config import DEFAULT_DEPTH_SCALE, WorkspaceBox
 from edgegrasp.predict.outputs import PredictionFiles, write_prediction
 from edgegrasp.predict.predictor import GraspPredictor, run_info
-from edgegrasp.predict.robot_rules import RobotRules, rank_for_robot
+from edgegrasp.predict.robot_rules import RobotRules, rules_applied
 
 
 @dataclass(frozen=True)
@@ -74,9 +74,7 @@ def predict_single_frame(
     grasps = predictor.predict_frame(frame)
     info = {**run_info(predictor), **inputs, "target": None if target is None else str(target)}
     if rules is not None:
-        ranked = rank_for_robot(grasps, frame.point_cloud(), rules, predictor.config.gripper,
-                                seed=predictor.config.sampling_seed)
-        grasps, info["robot_rules"] = ranked.grasps, ranked.summary(rules)
+        grasps, info["robot_rules"] = rules_applied(grasps, frame, rules, predictor.config)
     files = write_prediction(out_dir, frame, grasps, info, gripper=predictor.config.gripper)
     return SingleFrameResult(frame, grasps, files, info.get("robot_rules"))
 

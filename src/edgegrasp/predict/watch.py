@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 from edgegrasp.errors import EdgeGraspError, InputError, OutputError
 from edgegrasp.predict.config import WorkspaceBox
-from edgegrasp.predict.robot_rules import rank_for_robot
+from edgegrasp.predict.robot_rules import rules_applied
 
 if TYPE_CHECKING:
     from edgegrasp.predict.predictor import GraspPredictor
@@ -196,9 +196,7 @@ def predict_folder_frame(
         grasps = predictor.predict_frame(frame)
         seen = None
         if rules is not None:
-            ranked = rank_for_robot(grasps, frame.point_cloud(), rules, predictor.config.gripper,
-                                    seed=predictor.config.sampling_seed)
-            grasps, seen = ranked.grasps, ranked.summary(rules)
+            grasps, seen = rules_applied(grasps, frame, rules, predictor.config)
     except (EdgeGraspError, OSError) as exc:  # OSError: an input file unreadable (permissions, ...)
         return _failed(folder.name, out_dir, exc, seen_at, t0)
     predict_s = time.perf_counter() - t0

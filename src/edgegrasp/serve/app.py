@@ -38,11 +38,10 @@ from edgegrasp import __version__
 from edgegrasp.errors import EdgeGraspError, InputError
 from edgegrasp.grasp.grasp_set import GraspSet
 from edgegrasp.grasp.gripper import shipped_gripper_name
-from edgegrasp.grasp.selection import RECOMMENDED_RULES
 from edgegrasp.predict.config import grasp_settings
 from edgegrasp.predict.outputs import overlay_png
 from edgegrasp.predict.predictor import GraspPredictor, PredictionError
-from edgegrasp.predict.robot_rules import RobotRules, rank_for_robot
+from edgegrasp.predict.robot_rules import RobotRules, predictor_changes, rules_applied
 from edgegrasp.runtime.allocator import limit_malloc_arenas, release_freed_memory
 from edgegrasp.serve.inputs import (
     NPZ_MEDIA_TYPE,
@@ -283,15 +282,13 @@ def answer(predictor: GraspPredictor, request: GraspRequest, limits: ServeLimits
     t0 = time.perf_counter()
     changes = _settings(request.settings)
     rules = RobotRules.recommended() if request.rules == "recommended" else None
-    if rules is not None and predictor.config.lift_above_plane is None:  # as predict --rules recommended
-        changes["lift_above_plane"] = RECOMMENDED_RULES["table_margin"]
+    changes.update(predictor_changes(rules, predictor.config))  # as predict --rules recommended
     p = predictor.with_config(**changes) if changes else predictor
     frame = _frame(p, request, limits)
     t1 = time.perf_counter()
     grasps, seen = p.predict_frame(frame), None
     if rules is not None:
-        ranked = rank_for_robot(grasps, frame.point_cloud(), rules, p.config.gripper, p.config.sampling_seed)
-        grasps, seen = ranked.grasps, ranked.summary(rules)
+        grasps, seen = rules_applied(grasps, frame, rules, p.config)
     t2 = time.perf_counter()
     drawn = overlay_png(frame, grasps, p.config.gripper) if request.overlay else None
     frame_name = "camera"
